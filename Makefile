@@ -1,0 +1,46 @@
+# twomr: the two commands of the README, plus bench and lint.
+#   make demo   the main job (paper U-turn, AISMC vs ISMC vs PID, with report)
+#   make test   the test suite
+# Both create .venv from PyPI on first use and are fast when it is up to date.
+
+VENV   ?= .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.twomr-installed
+OUT    ?= out/demo
+
+# DDS stays on this machine unless the caller says otherwise: every rclpy
+# process started from here talks only over loopback, on its own domain.
+export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
+export ROS_DOMAIN_ID ?= 57
+
+.PHONY: demo test test-fast bench lint venv clean
+
+venv: $(STAMP)
+
+$(STAMP): setup.py setup.cfg package.xml requirements/base.txt requirements/dev.txt requirements/ros-jazzy-pypi.txt
+	@test -x $(PY) || python3 -m venv $(VENV)
+	$(PY) -m pip install --quiet --disable-pip-version-check "setuptools>=64" wheel \
+	    -r requirements/ros-jazzy-pypi.txt -r requirements/base.txt -r requirements/dev.txt
+	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .
+	@# setup.cfg puts executables in lib/twomr (where `ros2 run` looks); link them onto PATH.
+	@for f in $(VENV)/lib/twomr/*; do ln -sf "../lib/twomr/$$(basename $$f)" $(VENV)/bin/; done
+	@touch $@
+
+demo: $(STAMP)
+	$(VENV)/bin/twomr sim --config config/paper_uturn.yaml --compare aismc,ismc,pid --out $(OUT)
+	@echo "demo output: $(abspath $(OUT)) (open report.md)"
+
+test: $(STAMP)
+	$(PY) -m pytest
+
+test-fast: $(STAMP)
+	$(PY) -m pytest -m "not slow"
+
+bench: $(STAMP)
+	$(PY) bench/bench_sim.py
+
+lint: $(STAMP)
+	$(PY) -m flake8 twomr_control twomr_sim test bench setup.py
+
+clean:
+	rm -rf build install log out .pytest_cache

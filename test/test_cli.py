@@ -1,0 +1,102 @@
+"""``twomr sim``: outputs, columns, and bad input (exit 2, nothing written)."""
+
+import csv
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from twomr_sim.cli import main
+from twomr_sim.timeseries import COLUMNS, read_csv
+
+from conftest import PAPER_CONFIG
+
+SHORT = ["--config", str(PAPER_CONFIG), "--duration", "2.0"]
+
+
+def test_single_run_writes_csv_metrics_and_figures(tmp_path):
+    out = tmp_path / "run"
+    assert main(["sim", *SHORT, "--controller", "ismc", "--out", str(out)]) == 0
+    with open(out / "timeseries.csv") as fh:
+        header = next(csv.reader(fh))
+    assert tuple(header) == COLUMNS
+    run = read_csv(out / "timeseries.csv")
+    assert run["t"].size == 401 and run["t"][-1] == pytest.approx(2.0)
+    assert np.isnan(run["a_hat_w"]).all() and np.isfinite(run["sigma_w"]).all()
+    m = json.loads((out / "metrics.json").read_text())
+    assert len(m["chattering_index"]) == 3
+    assert (out / "fig6_wheel_voltages.png").stat().st_size > 1000
+    assert (out / "report.md").is_file()
+
+
+def test_compare_writes_overlay_report(tmp_path):
+    out = tmp_path / "cmp"
+    assert main(["sim", *SHORT, "--compare", "aismc,pid", "--out", str(out)]) == 0
+    assert (out / "aismc" / "timeseries.csv").is_file() and (out / "pid" / "metrics.json").is_file()
+    pid = read_csv(out / "pid" / "timeseries.csv")
+    assert np.isnan(pid["sigma_vx"]).all()
+    text = (out / "report.md").read_text()
+    assert "| metric | aismc | pid |" in text and "fig8_xy_path.png" in text
+
+
+def test_open_loop_drives_plant_with_held_voltages(tmp_path):
+    v = tmp_path / "v.csv"
+    v.write_text("t,u1,u2,u3\n0.0,0.0,-10.0,10.0\n1.0,0.0,0.0,0.0\n2.0,0.0,0.0,0.0\n")
+    out = tmp_path / "ol"
+    assert main(["sim", "--config", str(PAPER_CONFIG), "--open-loop", str(v),
+                 "--out", str(out)]) == 0
+    run = read_csv(out / "timeseries.csv")
+    assert run["u2"][0] == -10.0 and run["u2"][-1] == 0.0
+    assert np.isnan(run["e_vx"]).all() and np.isnan(run["a_hat_vx"]).all()
+    assert run["x"][-1] > 0.01      # wheels 2 and 3 opposite: forward motion
+    assert abs(run["y"][-1]) < 1e-3 and abs(run["theta"][-1]) < 1e-3
+
+
+@pytest.mark.parametrize("content,fragment", [
+    ("t,u1,u2,u3\n0.0,1.0,nan,0.0\n", "v.csv:2: column u2: 'nan' is not finite"),
+    ("t,u1,u3\n0.0,1.0,0.0\n", "v.csv:1: missing column(s) u2"),
+    ("t,u1,u2,u3\n0.0,1,1,1\n0.5,1,1,1\n0.5,1,1,1\n", "v.csv:4: t = 0.5 does not increase"),
+    ("t,u1,u2,u3\n0.0,1,x,1\n", "v.csv:2: column u2: 'x' is not a number"),
+])
+def test_bad_voltage_file(tmp_path, capsys, content, fragment):
+    v = tmp_path / "v.csv"
+    v.write_text(content)
+    out = tmp_path / "never"
+    assert main(["sim", "--config", str(PAPER_CONFIG), "--open-loop", str(v),
+                 "--out", str(out)]) == 2
+    assert fragment in capsys.readouterr().err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("yaml_text,fragment", [
+    ("plant_node:\n  ros__parameters:\n    mass: -9.5\n", "plant_node.mass = -9.5"),
+    ("controller_node:\n  ros__parameters:\n    delta: [0.1, 0.1, 0.0]\n", "delta"),
+    ("controller_node:\n  ros__parameters:\n    controller: mpc\n", "'mpc'"),
+    ("controller_node:\n  ros__parameters:\n    rho: [1.0]\n", "a list of 3 floats"),
+    ("controller_node:\n  ros__parameters:\n    speed: 1.0\n", "unknown parameter"),
+    ("plant_node: [\n", "not valid YAML"),
+])
+def test_bad_config_exit_2_nothing_written(tmp_path, capsys, yaml_text, fragment):
+    cfg = tmp_path / "bad.yaml"
+    cfg.write_text(yaml_text)
+    out = tmp_path / "never"
+    assert main(["sim", "--config", str(cfg), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert fragment in err and "bad.yaml:" in err and err.count("\n") == 1
+    assert not out.exists()
+
+
+def test_bad_arguments(tmp_path, capsys):
+    assert main(["sim", *SHORT, "--compare", "aismc,foo", "--out", str(tmp_path / "x")]) == 2
+    assert "accepted a comma-separated list" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exc:
+        main(["sim", "--controller", "foo", "--out", str(tmp_path)])
+    assert exc.value.code == 2
+
+
+def test_console_script_help():
+    r = subprocess.run([sys.executable, "-m", "twomr_sim.cli", "sim", "--help"],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0 and "--open-loop" in r.stdout and "--compare" in r.stdout

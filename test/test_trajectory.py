@@ -1,0 +1,76 @@
+"""Reference profiles and the ideal path."""
+
+import math
+
+import pytest
+
+from twomr_control import trajectory
+from twomr_control.params import defaults
+from twomr_control.trajectory import PAPER_UTURN, Profile
+
+
+def test_paper_uturn_values():
+    p = Profile(PAPER_UTURN, 50.0)
+    assert p(0.0) == (0.05, 0.0, 0.0)
+    assert p(9.999) == (0.05, 0.0, 0.0)
+    assert p(10.0) == (0.05, 0.0, 0.2)
+    assert p(24.9) == (0.05, 0.0, 0.2)
+    assert p(25.0) == (0.05, 0.0, 0.0)
+    assert p(35.0) == (0.05, 0.0, 0.2)
+    assert p(49.999) == (0.05, 0.0, 0.2)
+    assert p(50.0) == (0.0, 0.0, 0.0)   # stops at the end
+    assert p(80.0) == (0.0, 0.0, 0.0)
+
+
+def test_paper_uturn_ideal_end():
+    # model.md section 5: ends near (-0.065, 0.081), heading 6.0 rad.
+    # Closed form: straight 0.5 m; arc radius 0.25 over 3 rad; straight 0.5 m
+    # along heading 3; arc over 3 rad.
+    p = Profile(PAPER_UTURN, 50.0)
+    _, xs, ys, ths = trajectory.integrate_path(p, 50.0, 0.01)
+    r = 0.25
+    x, y = 0.5, 0.0
+    x, y = x + r * math.sin(3.0), y + r * (1 - math.cos(3.0))
+    x, y = x + 0.5 * math.cos(3.0), y + 0.5 * math.sin(3.0)
+    x, y = x + r * (math.sin(6.0) - math.sin(3.0)), y + r * (math.cos(3.0) - math.cos(6.0))
+    assert (xs[-1], ys[-1], ths[-1]) == pytest.approx((x, y, 6.0), abs=1e-9)
+    assert (x, y) == pytest.approx((-0.065, 0.081), abs=1e-3)
+
+
+def test_accel_limit_makes_reference_continuous():
+    p = Profile(PAPER_UTURN, 50.0, accel_limit=(0.1, 0.1, 0.4))
+    assert p(0.0) == (0.0, 0.0, 0.0)                     # from rest
+    assert p(0.25)[0] == pytest.approx(0.025)            # ramp 0.1 m/s^2
+    assert p(1.0)[0] == pytest.approx(0.05)
+    assert p(10.25)[2] == pytest.approx(0.1)             # 0.4 rad/s^2
+    assert p.derivative(10.25) == pytest.approx((0.0, 0.0, 0.4))
+    assert p.derivative(12.0) == (0.0, 0.0, 0.0)
+    ts = [i * 0.001 for i in range(52000)]
+    vals = [p(t) for t in ts]
+    jumps = max(abs(a[c] - b[c]) for a, b in zip(vals, vals[1:]) for c in range(3))
+    assert jumps <= 0.4 * 0.001 + 1e-12
+
+
+def test_segments_and_constant_profiles_from_params():
+    v = defaults("trajectory_node")
+    seg = trajectory.from_params({**v, "profile": "segments", "duration": 6.0,
+                                  "segments": (1.0, 0.1, 0.2, 0.3, 4.0, 0.0, -0.1, 0.0)})
+    assert seg(0.5) == (0.0, 0.0, 0.0)                  # before the first segment
+    assert seg(2.0) == (0.1, 0.2, 0.3)
+    assert seg(5.0) == (0.0, -0.1, 0.0)
+    assert seg(6.0) == (0.0, 0.0, 0.0)
+    const = trajectory.from_params({**v, "profile": "constant", "duration": 3.0,
+                                    "constant_twist": (0.0, 0.1, 0.0)})
+    assert const(2.9) == (0.0, 0.1, 0.0) and const(3.0) == (0.0, 0.0, 0.0)
+
+
+def test_loop_repeats():
+    p = Profile(PAPER_UTURN, 50.0, loop=True)
+    assert p(60.0) == p(10.0) and p(50.0) == p(0.0)
+
+
+def test_bad_profiles():
+    with pytest.raises(ValueError):
+        Profile([(1.0, 0, 0, 0), (1.0, 0, 0, 0)], 5.0)
+    with pytest.raises(ValueError):
+        Profile([(0.0, 0, 0, 0)], 0.0)

@@ -1,0 +1,125 @@
+"""Read a ROS 2 parameters file (``<node>: ros__parameters: ...``) into a Scenario.
+
+The same file configures the three nodes (``ros2 run ... --params-file``)
+and the offline simulator, and is checked here against the specs of
+:mod:`twomr_control.params`, so that a mistake is reported before anything
+runs.  Errors name the file, the line, the key, the value and what would
+be accepted.
+"""
+
+from __future__ import annotations
+
+import yaml
+
+from .params import NODES, ParamError, Scenario, check_consistency, defaults, spec_map
+
+#: Parameters every ROS 2 node has; accepted in any block, unused offline.
+ROS_COMMON = {"use_sim_time": bool}
+WILDCARDS = ("/**", "**")
+
+
+class ConfigError(ValueError):
+    """A bad parameters file; ``str()`` says where and what to fix."""
+
+    def __init__(self, path, line, message, param_error: ParamError | None = None):
+        self.path, self.line, self.param_error = str(path), line, param_error
+        at = f"{path}:{line}" if line else str(path)
+        super().__init__(f"{at}: {message}")
+
+
+def _lines(root) -> dict:
+    """``{(node, key): line}`` (1-based) from a composed YAML document."""
+    out = {}
+    if not isinstance(root, yaml.MappingNode):
+        return out
+    for knode, vnode in root.value:
+        node = knode.value
+        out[(node, None)] = knode.start_mark.line + 1
+        if isinstance(vnode, yaml.MappingNode):
+            for k2, v2 in vnode.value:
+                if k2.value == "ros__parameters" and isinstance(v2, yaml.MappingNode):
+                    out[(node, "ros__parameters")] = k2.start_mark.line + 1
+                    for k3, _ in v2.value:
+                        out[(node, k3.value)] = k3.start_mark.line + 1
+    return out
+
+
+def node_name(block: str) -> str:
+    """``/ns/controller_node`` -> ``controller_node``; wildcards stay as they are."""
+    return block if block in WILDCARDS else block.rstrip("/").split("/")[-1]
+
+
+def read_params_file(path) -> tuple:
+    """Parse ``path``; returns ``(data, lines)`` or raises :class:`ConfigError`."""
+    try:
+        with open(path) as fh:
+            text = fh.read()
+    except OSError as exc:
+        raise ConfigError(path, 0, f"cannot read parameters file: {exc.strerror}") from None
+    try:
+        data = yaml.safe_load(text)
+        lines = _lines(yaml.compose(text))
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        line = mark.line + 1 if mark is not None else 0
+        problem = getattr(exc, "problem", None) or str(exc)
+        raise ConfigError(path, line, f"not valid YAML: {problem}") from None
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ConfigError(path, 1, "expected a mapping of node names to "
+                          "{ros__parameters: {...}}")
+    return data, lines
+
+
+def load_scenario(path) -> Scenario:
+    """Validated :class:`Scenario` from a parameters file.
+
+    Blocks may be named ``plant_node``, ``trajectory_node``,
+    ``controller_node`` (optionally with a namespace, ``/ns/plant_node``) or
+    ``/**``; a missing block or key keeps its default.
+    """
+    data, lines = read_params_file(path)
+    values = {n: defaults(n) for n in NODES}
+    seen = {}
+    for block, body in data.items():
+        name = node_name(str(block))
+        line = lines.get((block, None), 0)
+        if name not in NODES and name not in WILDCARDS:
+            raise ConfigError(path, line, f"unknown node {block!r}: expected one of "
+                              + ", ".join(list(NODES) + ["/**"]))
+        if name in seen:
+            raise ConfigError(path, line, f"node {name!r} configured twice "
+                              f"(first at line {seen[name]})")
+        seen[name] = line
+        if not isinstance(body, dict) or set(body) != {"ros__parameters"} or \
+                not isinstance(body["ros__parameters"], dict):
+            raise ConfigError(path, line, f"{block}: expected exactly one key "
+                              "'ros__parameters' holding a mapping")
+        for key, value in body["ros__parameters"].items():
+            kline = lines.get((block, key), line)
+            if key in ROS_COMMON:
+                if not isinstance(value, ROS_COMMON[key]):
+                    raise ConfigError(path, kline, f"{name}.{key} = {value!r}: accepted "
+                                      "true or false")
+                continue
+            if name in WILDCARDS:
+                raise ConfigError(path, kline, f"{block}.{key}: only "
+                                  + ", ".join(ROS_COMMON) + " may be set for all nodes; "
+                                  "put node parameters in that node's block")
+            specs = spec_map(name)
+            if key not in specs:
+                raise ConfigError(path, kline, f"unknown parameter {name}.{key}; "
+                                  f"{name} has: " + ", ".join(sorted(specs)))
+            try:
+                values[name][key] = specs[key].validate(value, name)
+            except ParamError as exc:
+                raise ConfigError(path, kline, str(exc), exc) from None
+        if name in NODES:
+            try:
+                check_consistency(name, values[name])
+            except ParamError as exc:
+                kline = lines.get((block, exc.key), line)
+                raise ConfigError(path, kline, str(exc), exc) from None
+    return Scenario(plant=values["plant_node"], trajectory=values["trajectory_node"],
+                    controller=values["controller_node"])

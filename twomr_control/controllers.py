@@ -1,0 +1,306 @@
+"""Body-twist controllers: ISMC (eq. 18), AISMC (eqs. 19-20) and a PI(D) baseline.
+
+Pure module (numpy only through :mod:`twomr_control.model`).  Every
+controller has explicit state that can be inspected and reset
+(``integral_e``, ``a_hat``, ``z_d_prev``) and one method,
+``update(z, z_d, dt) -> ControlOutput``, that computes the wheel voltages
+from the measured body twist ``z = [vx, vy, w]`` and the reference ``z_d``
+held over the last control period ``dt`` [s].
+
+Shared practical rules (model.md section 4, "what the paper leaves open"):
+
+* **Voltage limit.**  If any ``|u_i|`` exceeds ``voltage_limit`` all three are
+  scaled by one common factor, so the direction of the commanded wheel
+  force (hence of motion) is kept.
+* **Anti-windup.**  While the output is limited, neither the integral of the
+  error nor the adaptive gains are updated (conditional integration).
+* **Reference derivative.**  ``z_d_dot`` is estimated as
+  ``(z_d[k] - z_d[k-1]) / dt`` clipped to ``max_reference_accel``.  On an
+  acceleration-limited reference this recovers the ramp slope exactly; at a
+  reference *step* the true derivative is an impulse, which no motor can
+  follow, so its feed-forward is bounded by the clip (at most
+  ``B_hat^-1 max_reference_accel`` for one period) and the rest of the step
+  enters through the error ``e`` and the sliding variable, where the
+  boundary layer keeps the voltage bounded and smooth.
+
+State update order: the output at step k uses the state from step k-1;
+the state is advanced after the output (unless limited).  So
+``integral_e[k] = sum_{j<k} e_j dt_j`` (forward Euler).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+from .model import NominalModel, RobotParams
+
+
+class ControlOutput(NamedTuple):
+    """Everything one control step computed; ``u`` is what is applied [V].
+
+    ``sigma`` is None for PID; ``a_hat`` is None for ISMC and PID.
+    ``u_eq`` and ``u_sw`` are the equivalent and switching (PID: feedback)
+    parts before limiting; ``scale`` is the common limiting factor (1 = not
+    limited).
+    """
+
+    u: tuple
+    e: tuple
+    sigma: tuple | None
+    a_hat: tuple | None
+    u_eq: tuple
+    u_sw: tuple
+    z_d_dot: tuple
+    saturated: bool
+    scale: float
+
+
+_isfinite = math.isfinite
+
+
+def _check_vec(name: str, v) -> tuple:
+    """``v`` as a tuple of 3 finite floats, or ValueError naming ``name``."""
+    if len(v) != 3:
+        raise ValueError(f"{name} must have 3 entries, got {len(v)}")
+    a, b, c = float(v[0]), float(v[1]), float(v[2])
+    if not (_isfinite(a) and _isfinite(b) and _isfinite(c)):
+        raise ValueError(f"{name} must be finite, got {(a, b, c)}")
+    return (a, b, c)
+
+
+def switching_function(kind: str):
+    """Return ``psi(s)`` for ``kind`` in ``sat``, ``tanh``, ``sign`` (eq. 18).
+
+    ``sat`` and ``tanh`` take ``s = sigma / delta``; ``sign`` ignores delta's
+    scale (``sign(sigma / delta) = sign(sigma)``) and chatters in discrete time.
+    """
+    if kind == "sat":
+        return lambda s: 1.0 if s > 1.0 else (-1.0 if s < -1.0 else s)
+    if kind == "tanh":
+        return math.tanh
+    if kind == "sign":
+        return lambda s: (s > 0.0) - (s < 0.0)
+    raise ValueError(f"unknown switching function {kind!r}: use sat, tanh or sign")
+
+
+class _BodyTwistController:
+    """Nominal model, reference derivative, voltage limit: common to all laws."""
+
+    def __init__(self, model: NominalModel, voltage_limit: float = 24.0,
+                 max_reference_accel=(1.0, 1.0, 4.0)):
+        if not voltage_limit > 0.0:
+            raise ValueError(f"voltage_limit must be > 0 V, got {voltage_limit}")
+        self.model = model
+        self.a_diag = tuple(float(model.A_hat[i, i]) for i in range(3))
+        self.b_inv = tuple(tuple(float(x) for x in row) for row in model.B_hat_inv)
+        self.voltage_limit = float(voltage_limit)
+        self.max_reference_accel = tuple(float(a) for a in max_reference_accel)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the integral and the previous reference."""
+        self.integral_e = [0.0, 0.0, 0.0]
+        self.z_d_prev = None
+
+    def _inputs(self, z, z_d, dt):
+        z = _check_vec("z", z)
+        z_d = _check_vec("z_d", z_d)
+        if not (math.isfinite(dt) and dt > 0.0):
+            raise ValueError(f"dt must be a finite time > 0 s, got {dt}")
+        return z, z_d, float(dt)
+
+    def _reference_derivative(self, z_d, dt) -> tuple:
+        if self.z_d_prev is None:
+            return (0.0, 0.0, 0.0)
+        prev, lim = self.z_d_prev, self.max_reference_accel
+        out = [0.0, 0.0, 0.0]
+        for i in (0, 1, 2):
+            d = (z_d[i] - prev[i]) / dt
+            out[i] = lim[i] if d > lim[i] else (-lim[i] if d < -lim[i] else d)
+        return tuple(out)
+
+    def _to_volts(self, acc) -> tuple:
+        """``B_hat^-1 acc``: body acceleration [m/s^2, m/s^2, rad/s^2] to volts."""
+        (b0, b1, b2) = self.b_inv
+        a0, a1, a2 = acc
+        return (b0[0] * a0 + b0[1] * a1 + b0[2] * a2,
+                b1[0] * a0 + b1[1] * a1 + b1[2] * a2,
+                b2[0] * a0 + b2[1] * a1 + b2[2] * a2)
+
+    def _limit(self, u_raw: tuple) -> tuple:
+        """Scale all three voltages by one factor so that max |u_i| <= limit.
+
+        Returns ``(u, saturated, scale)``.
+        """
+        peak = max(abs(u_raw[0]), abs(u_raw[1]), abs(u_raw[2]))
+        if peak <= self.voltage_limit:
+            return u_raw, False, 1.0
+        scale = self.voltage_limit / peak
+        return (u_raw[0] * scale, u_raw[1] * scale, u_raw[2] * scale), True, scale
+
+
+class SlidingModeController(_BodyTwistController):
+    """Integral sliding mode control on the body twist, fixed or adaptive gain.
+
+    ``sigma = e + rho * integral(e)`` (eq. 15) and
+
+    ``u = B_hat^-1 [z_d_dot - A_hat z - c(z) + rho e] + B_hat^-1 K psi(sigma / delta)``
+
+    with ``K = diag(G)`` for ISMC (eq. 18) or ``K = diag(a_hat)`` for AISMC
+    (eqs. 19-20).  Parameters are per-channel 3-sequences.
+
+    Parameters
+    ----------
+    model : NominalModel
+    rho : integral gain [1/s], > 0
+    delta : boundary layer [m/s, m/s, rad/s], > 0
+    switching : 'sat' | 'tanh' | 'sign'
+    gain : G for ISMC, or ``a_hat(0)`` for AISMC [m/s^2, m/s^2, rad/s^2]
+    adaptive : None for ISMC, else an :class:`AdaptiveGain`
+    """
+
+    def __init__(self, model: NominalModel, rho, delta, gain, switching="sat",
+                 adaptive: "AdaptiveGain | None" = None, voltage_limit=24.0,
+                 max_reference_accel=(1.0, 1.0, 4.0)):
+        self.rho = _check_vec("rho", rho)
+        self.delta = _check_vec("delta", delta)
+        if min(self.rho) <= 0.0 or min(self.delta) <= 0.0:
+            raise ValueError(f"rho and delta must be > 0, got {self.rho}, {self.delta}")
+        self.gain0 = _check_vec("gain", gain)
+        self.psi = switching_function(switching)
+        self.adaptive = adaptive
+        super().__init__(model, voltage_limit, max_reference_accel)
+
+    def reset(self) -> None:
+        super().reset()
+        self.a_hat = list(self.gain0)
+        if self.adaptive is not None:
+            self.a_hat = [self.adaptive.clamp(i, a) for i, a in enumerate(self.a_hat)]
+
+    def update(self, z, z_d, dt) -> ControlOutput:
+        """One control step; refuses non-finite input without changing state."""
+        z, z_d, dt = self._inputs(z, z_d, dt)
+        z_d_dot = self._reference_derivative(z_d, dt)
+        vx, vy, w = z
+        c = (w * vy, -w * vx, 0.0)                     # c(z), model.md section 3
+        k, psi = self.a_hat, self.psi
+        e, sigma, acc_eq, acc_sw = [0.0] * 3, [0.0] * 3, [0.0] * 3, [0.0] * 3
+        for i in (0, 1, 2):
+            e[i] = z_d[i] - z[i]                                  # eq. 14
+            sigma[i] = e[i] + self.rho[i] * self.integral_e[i]    # eq. 15
+            acc_eq[i] = (z_d_dot[i] - self.a_diag[i] * z[i] - c[i]
+                         + self.rho[i] * e[i])                    # eq. 17
+            acc_sw[i] = k[i] * psi(sigma[i] / self.delta[i])      # eqs. 18, 20
+        u_eq = self._to_volts(acc_eq)
+        u_sw = self._to_volts(acc_sw)
+        u, saturated, scale = self._limit(
+            (u_eq[0] + u_sw[0], u_eq[1] + u_sw[1], u_eq[2] + u_sw[2]))
+        a_used = tuple(k) if self.adaptive is not None else None
+        if not saturated:                                         # anti-windup
+            for i in (0, 1, 2):
+                self.integral_e[i] += e[i] * dt
+            if self.adaptive is not None:
+                step = self.adaptive.step
+                self.a_hat = [step(i, k[i], sigma[i], dt) for i in (0, 1, 2)]
+        self.z_d_prev = z_d
+        return ControlOutput(u, tuple(e), tuple(sigma), a_used, u_eq, u_sw, z_d_dot,
+                             saturated, scale)
+
+
+class AdaptiveGain:
+    """Adaptive law for ``a_hat`` (model.md section 4), one Euler step per call.
+
+    * ``abs``: ``a_hat_dot_i = g_i |sigma_i|`` while ``|sigma_i| > eps_i``
+      (dead zone), the law the Lyapunov function of eq. 21 needs;
+    * ``plestan``: ``a_hat_dot_i = g_i |sigma_i| sign(|sigma_i| - eps_i)``
+      (Plestan et al. 2010), which lets the gain come down again.
+
+    Both are clamped to ``[a_min_i, a_max_i]``.
+    """
+
+    def __init__(self, rate, dead_zone, a_min, a_max, law="abs"):
+        if law not in ("abs", "plestan"):
+            raise ValueError(f"unknown adaptation law {law!r}: use abs or plestan")
+        self.rate = _check_vec("adaptation_rate", rate)
+        self.dead_zone = _check_vec("adaptation_dead_zone", dead_zone)
+        self.a_min = _check_vec("a_min", a_min)
+        self.a_max = _check_vec("a_max", a_max)
+        if any(lo > hi for lo, hi in zip(self.a_min, self.a_max)):
+            raise ValueError(f"a_min {self.a_min} must be <= a_max {self.a_max}")
+        self.law = law
+
+    def clamp(self, i: int, a: float) -> float:
+        lo, hi = self.a_min[i], self.a_max[i]
+        return lo if a < lo else (hi if a > hi else a)
+
+    def step(self, i: int, a: float, sigma: float, dt: float) -> float:
+        s = abs(sigma)
+        eps = self.dead_zone[i]
+        if self.law == "abs":
+            a_dot = self.rate[i] * s if s > eps else 0.0
+        else:
+            a_dot = self.rate[i] * s * (1.0 if s > eps else -1.0)
+        return self.clamp(i, a + a_dot * dt)
+
+
+class PidController(_BodyTwistController):
+    """PI(D) baseline: per-channel PI on the body-twist error through ``B_hat^-1``.
+
+    ``u = B_hat^-1 [Kp e + Ki integral(e) - Kd z_dot]``, with no model
+    feed-forward: what a practitioner tunes per axis on a kiwi base when no
+    model is trusted.  The derivative acts on the measured twist (estimated
+    by backward difference) so reference steps cause no derivative kick.
+    ``u_eq`` is reported as zeros, ``u_sw`` holds the feedback part.
+    """
+
+    def __init__(self, model: NominalModel, kp, ki, kd=(0.0, 0.0, 0.0),
+                 voltage_limit=24.0, max_reference_accel=(1.0, 1.0, 4.0)):
+        self.kp = _check_vec("pid_kp", kp)
+        self.ki = _check_vec("pid_ki", ki)
+        self.kd = _check_vec("pid_kd", kd)
+        super().__init__(model, voltage_limit, max_reference_accel)
+
+    def reset(self) -> None:
+        super().reset()
+        self.z_prev = None
+
+    def update(self, z, z_d, dt) -> ControlOutput:
+        z, z_d, dt = self._inputs(z, z_d, dt)
+        z_d_dot = self._reference_derivative(z_d, dt)
+        e = tuple(z_d[i] - z[i] for i in range(3))
+        zp = self.z_prev if self.z_prev is not None else z
+        acc = [self.kp[i] * e[i] + self.ki[i] * self.integral_e[i]
+               - self.kd[i] * (z[i] - zp[i]) / dt for i in (0, 1, 2)]
+        u_fb = self._to_volts(acc)
+        u, saturated, scale = self._limit(u_fb)
+        if not saturated:
+            for i in range(3):
+                self.integral_e[i] += e[i] * dt
+        self.z_d_prev, self.z_prev = z_d, z
+        return ControlOutput(u, e, None, None, (0.0, 0.0, 0.0), u_fb, z_d_dot,
+                             saturated, scale)
+
+
+def make_controller(values: dict):
+    """Build the controller a validated ``controller_node`` parameter dict asks for."""
+    model = NominalModel.from_params(RobotParams(
+        mass=values["nominal_mass"], inertia=values["nominal_inertia"],
+        r_o=values["nominal_r_o"], alpha=values["nominal_alpha"],
+        beta=values["nominal_beta"]))
+    common = dict(voltage_limit=values["voltage_limit"],
+                  max_reference_accel=values["max_reference_accel"])
+    kind = values["controller"]
+    if kind == "pid":
+        return PidController(model, values["pid_kp"], values["pid_ki"], values["pid_kd"],
+                             **common)
+    if kind == "ismc":
+        return SlidingModeController(model, values["rho"], values["delta"],
+                                     values["ismc_gain"], values["switching"], None, **common)
+    if kind == "aismc":
+        law = AdaptiveGain(values["adaptation_rate"], values["adaptation_dead_zone"],
+                           values["a_min"], values["a_max"], values["adaptation_law"])
+        return SlidingModeController(model, values["rho"], values["delta"],
+                                     values["a_hat_initial"], values["switching"], law,
+                                     **common)
+    raise ValueError(f"unknown controller {kind!r}: use aismc, ismc or pid")

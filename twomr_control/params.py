@@ -1,0 +1,364 @@
+"""The one source of truth for every parameter of every twomr node.
+
+Each :class:`ParamSpec` holds a parameter's name, default, unit, accepted
+range and description.  The ROS nodes declare their parameters from these
+specs (with ``ParameterDescriptor`` ranges), the offline simulator validates
+the same YAML file against them, and ``twomr_msgs_docs/parameters.md`` is
+generated from them.  Pure module: standard library only.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+DOUBLE, DOUBLE_ARRAY, STRING, BOOL, INTEGER = (
+    "double", "double[]", "string", "bool", "integer")
+
+
+class ParamError(ValueError):
+    """A parameter value outside what its spec accepts.
+
+    ``str()`` names the node, the key, the value and the accepted range, so
+    it can be shown to a user as it is.
+    """
+
+    def __init__(self, key: str, value, accepted: str, node: str = ""):
+        self.key, self.value, self.accepted, self.node = key, value, accepted, node
+        where = f"{node}.{key}" if node else key
+        super().__init__(f"{where} = {value!r}: accepted {accepted}")
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """Name, type, default, unit, range and meaning of one parameter.
+
+    ``low``/``high`` bound a number (or every element of an array);
+    ``low_open`` makes the lower bound strict (``> low``).  ``length`` fixes
+    an array's length (``multiple_of`` asks for a multiple instead).
+    ``read_only`` marks physical constants a node must not change at run time.
+    """
+
+    name: str
+    type: str
+    default: object
+    unit: str
+    description: str
+    low: float | None = None
+    high: float | None = None
+    low_open: bool = False
+    choices: tuple = ()
+    length: int | None = None
+    multiple_of: int | None = None
+    read_only: bool = False
+    runtime: bool = True  # False: read at start-up only (documented as such)
+
+    def accepted(self) -> str:
+        """Human-readable statement of what values are accepted."""
+        if self.type == STRING and self.choices:
+            return "one of " + ", ".join(repr(c) for c in self.choices)
+        if self.type == BOOL:
+            return "true or false"
+        parts = []
+        if self.low is not None or self.high is not None:
+            lo = "-inf" if self.low is None else _fmt(self.low)
+            hi = "inf" if self.high is None else _fmt(self.high)
+            parts.append(f"{'(' if self.low_open else '['}{lo}, {hi}]")
+        kind = {DOUBLE: "a float", INTEGER: "an integer",
+                DOUBLE_ARRAY: "a list of floats", STRING: "a string"}[self.type]
+        if self.length is not None:
+            kind = f"a list of {self.length} floats"
+        elif self.multiple_of is not None:
+            kind = f"a list of floats, length a multiple of {self.multiple_of}"
+        if parts:
+            kind += (" with every element in " if self.type == DOUBLE_ARRAY else " in ") + parts[0]
+        if self.unit:
+            kind += f" [{self.unit}]"
+        return kind
+
+    def validate(self, value, node: str = ""):
+        """Return ``value`` normalised (arrays as tuples) or raise :class:`ParamError`."""
+        err = ParamError(self.name, value, self.accepted(), node)
+        if self.type == BOOL:
+            if not isinstance(value, bool):
+                raise err
+            return value
+        if self.type == STRING:
+            if not isinstance(value, str) or (self.choices and value not in self.choices):
+                raise err
+            return value
+        if self.type == INTEGER:
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise err
+            self._check_range(float(value), err)
+            return value
+        if self.type == DOUBLE:
+            # ROS 2 parameters are typed: 10 is an integer, 10.0 a double.
+            if not isinstance(value, float):
+                raise ParamError(self.name, value, self.accepted()
+                                 + " (write floats with a decimal point, e.g. 10.0)", node) \
+                    if isinstance(value, int) and not isinstance(value, bool) else err
+            self._check_range(value, err)
+            return value
+        # DOUBLE_ARRAY
+        if not isinstance(value, (list, tuple)) or not all(
+                isinstance(v, float) for v in value):
+            raise ParamError(self.name, value, self.accepted()
+                             + " (every element a float with a decimal point, e.g. [1.0, 0.0])",
+                             node)
+        if self.length is not None and len(value) != self.length:
+            raise err
+        if self.multiple_of is not None and len(value) % self.multiple_of:
+            raise err
+        for v in value:
+            self._check_range(v, err)
+        return tuple(value)
+
+    def _check_range(self, v: float, err: ParamError):
+        if not math.isfinite(v):
+            raise err
+        if self.low is not None and (v < self.low or (self.low_open and v == self.low)):
+            raise err
+        if self.high is not None and v > self.high:
+            raise err
+
+
+def _fmt(x: float) -> str:
+    return f"{x:g}"
+
+
+def _d(name, default, unit, desc, low=None, high=None, **kw):
+    return ParamSpec(name, DOUBLE, default, unit, desc, low, high, **kw)
+
+
+def _v3(name, default, unit, desc, low=None, high=None, **kw):
+    return ParamSpec(name, DOUBLE_ARRAY, tuple(default), unit, desc, low, high,
+                     length=3, **kw)
+
+
+def _s(name, default, desc, choices=(), **kw):
+    return ParamSpec(name, STRING, default, "", desc, choices=tuple(choices), **kw)
+
+
+def _b(name, default, desc, **kw):
+    return ParamSpec(name, BOOL, default, "", desc, **kw)
+
+
+# ------------------------------------------------------------------- plant
+_PHYSICAL = dict(read_only=True, runtime=False)
+
+PLANT = (
+    _d("mass", 9.5, "kg", "Robot mass m (paper Sect. 4).", 0.0, 1e4, low_open=True, **_PHYSICAL),
+    _d("inertia", 0.17, "kg m^2", "Yaw moment of inertia I (paper Sect. 4).",
+       0.0, 1e4, low_open=True, **_PHYSICAL),
+    _d("r_o", 0.17, "m", "Distance from the geometric centre to each wheel (paper Sect. 4).",
+       0.0, 10.0, low_open=True, **_PHYSICAL),
+    _d("mu_max", 0.26, "-", "Peak wheel friction coefficient (paper eq. 10).", 0.0, 5.0,
+       **_PHYSICAL),
+    _d("gravity", 9.8, "m/s^2", "Gravitational acceleration g.", 0.0, 100.0, **_PHYSICAL),
+    _d("alpha", 1.0, "N/V", "Motor force per volt, F = alpha u - beta v (eq. 7).",
+       0.0, 1e4, low_open=True, **_PHYSICAL),
+    _d("beta", 1.0, "kg/s", "Motor back-EMF damping (eq. 7).", 0.0, 1e4, **_PHYSICAL),
+    _d("k_friction", 1000.0, "s/m", "Sharpness k of the atan friction law (eq. 10).",
+       0.0, 1e7, **_PHYSICAL),
+    _d("disturbance_amplitude", 5.0, "N",
+       "Amplitude of the matched disturbance n = A dir cos(omega t + phase) (eq. 13).",
+       0.0, 1e4),
+    _d("disturbance_omega", 1.0, "rad/s", "Angular frequency of the disturbance.", 0.0, 1e4),
+    _d("disturbance_phase", 0.0, "rad", "Phase of the disturbance.", -2 * math.pi, 2 * math.pi),
+    _d("disturbance_t_start", 15.0, "s", "Disturbance is on for t_start <= t < t_end.",
+       0.0, 1e7),
+    _d("disturbance_t_end", 25.0, "s", "End of the disturbance window.", 0.0, 1e7),
+    _v3("disturbance_direction", (1.0, 1.0, 1.0), "-",
+        "Per-wheel weights of the disturbance; equal weights make a pure yaw torque.",
+        -10.0, 10.0),
+    _v3("initial_pose", (0.0, 0.0, 0.0), "m, m, rad", "Initial pose [x, y, theta] in odom.",
+        -1e6, 1e6, read_only=True, runtime=False),
+    _v3("initial_twist", (0.0, 0.0, 0.0), "m/s, m/s, rad/s",
+        "Initial body twist [vx, vy, w].", -100.0, 100.0, read_only=True, runtime=False),
+    _d("step_period", 0.005, "s",
+       "Control period: the plant holds each voltage command this long (zero-order hold) "
+       "and publishes odometry once per period.", 1e-4, 1.0, read_only=True, runtime=False),
+    _d("integration_step", 0.001, "s",
+       "Largest RK4 sub-step inside one step_period.", 1e-5, 0.1, read_only=True,
+       runtime=False),
+    _d("voltage_limit", 24.0, "V", "Largest |voltage| the motor driver accepts per wheel.",
+       0.0, 1000.0, low_open=True, read_only=True, runtime=False),
+    _d("input_timeout", 0.1, "s",
+       "Dead-man: with no valid voltage message for this long the plant applies 0 V.",
+       0.0, 60.0, low_open=True),
+    _v3("odom_twist_noise_std", (0.0, 0.0, 0.0), "m/s, m/s, rad/s",
+        "Standard deviation of Gaussian noise on the published body twist (0 = off).",
+        0.0, 10.0),
+    _v3("odom_pose_noise_std", (0.0, 0.0, 0.0), "m, m, rad",
+        "Standard deviation of Gaussian noise on the published pose (0 = off).", 0.0, 10.0),
+    ParamSpec("noise_seed", INTEGER, 0, "-", "Seed of the sensor-noise generator.",
+              0, 2**31 - 1, read_only=True, runtime=False),
+    _b("lockstep", False,
+       "Lockstep simulation: publish /clock and advance one step_period only after the "
+       "voltages computed from the latest odometry have arrived.", read_only=True,
+       runtime=False),
+    _s("odom_frame", "odom", "frame_id of the published odometry.", read_only=True,
+       runtime=False),
+    _s("base_frame", "base_link", "child_frame_id of the published odometry.",
+       read_only=True, runtime=False),
+)
+
+# -------------------------------------------------------------- trajectory
+PROFILES = ("paper_uturn", "constant", "segments")
+
+TRAJECTORY = (
+    _s("profile", "paper_uturn",
+       "Reference profile: the paper's U-turn, a constant twist, or piecewise segments.",
+       PROFILES, runtime=False),
+    _d("duration", 50.0, "s",
+       "Length of the profile; after it the reference is a zero twist.", 0.0, 1e7,
+       low_open=True, runtime=False),
+    _v3("constant_twist", (0.05, 0.0, 0.0), "m/s, m/s, rad/s",
+        "Twist [vx, vy, w] of the 'constant' profile.", -100.0, 100.0, runtime=False),
+    ParamSpec("segments", DOUBLE_ARRAY, (0.0, 0.05, 0.0, 0.0), "s, m/s, m/s, rad/s",
+              "Flat list of segments [t_start, vx, vy, w, t_start, ...] for the 'segments' "
+              "profile; t_start strictly increasing, the twist held until the next one.",
+              -1e7, 1e7, multiple_of=4, runtime=False),
+    _v3("accel_limit", (0.0, 0.0, 0.0), "m/s^2, m/s^2, rad/s^2",
+        "Per-channel acceleration limit that makes the reference continuous (0 = steps).",
+        0.0, 1e4, runtime=False),
+    _d("publish_period", 0.005, "s", "Period of cmd_vel messages.", 1e-4, 10.0,
+       runtime=False),
+    _b("loop", False, "Restart the profile after 'duration' instead of stopping.",
+       runtime=False),
+    _b("stamped", False, "Publish geometry_msgs/TwistStamped instead of Twist.",
+       read_only=True, runtime=False),
+    _s("frame_id", "base_link", "header.frame_id of TwistStamped messages.", read_only=True,
+       runtime=False),
+)
+
+# -------------------------------------------------------------- controller
+CONTROLLERS = ("aismc", "ismc", "pid")
+
+CONTROLLER = (
+    _s("controller", "aismc",
+       "Control law: adaptive ISMC (eqs. 19-20), ISMC (eq. 18), or the PI(D) baseline.",
+       CONTROLLERS, runtime=False),
+    _d("nominal_mass", 9.5, "kg", "Mass in the controller's nominal model.",
+       0.0, 1e4, low_open=True, **_PHYSICAL),
+    _d("nominal_inertia", 0.17, "kg m^2", "Inertia in the nominal model.",
+       0.0, 1e4, low_open=True, **_PHYSICAL),
+    _d("nominal_r_o", 0.17, "m", "Centre-to-wheel distance in the nominal model.",
+       0.0, 10.0, low_open=True, **_PHYSICAL),
+    _d("nominal_alpha", 1.0, "N/V", "Motor force per volt in the nominal model.",
+       0.0, 1e4, low_open=True, **_PHYSICAL),
+    _d("nominal_beta", 1.0, "kg/s", "Motor damping in the nominal model.", 0.0, 1e4,
+       **_PHYSICAL),
+    _v3("rho", (4.0, 4.0, 8.0), "1/s", "Integral gain of the sliding surface (eq. 15).",
+        0.0, 1e4, low_open=True),
+    _v3("delta", (0.05, 0.05, 0.6), "m/s, m/s, rad/s",
+        "Boundary-layer width of sat(sigma/delta) and tanh(sigma/delta) (eq. 18).",
+        0.0, 1e3, low_open=True),
+    _s("switching", "sat", "Switching function: sat, tanh, or sign (chatters).",
+       ("sat", "tanh", "sign")),
+    _v3("ismc_gain", (1.5, 1.5, 12.0), "m/s^2, m/s^2, rad/s^2",
+        "ISMC switching gain G (eq. 18).", 0.0, 1e5),
+    _s("adaptation_law", "abs",
+       "AISMC law: 'abs' a_hat_dot = g |sigma| (Lyapunov-consistent eq. 19), or 'plestan' "
+       "a_hat_dot = g |sigma| sign(|sigma| - eps) (Plestan et al. 2010).", ("abs", "plestan")),
+    _v3("adaptation_rate", (100.0, 100.0, 1500.0), "1/s^2",
+        "Adaptation rate g of AISMC (a_hat_dot = g |sigma|).", 0.0, 1e7),
+    _v3("adaptation_dead_zone", (0.025, 0.025, 0.3), "m/s, m/s, rad/s",
+        "eps: no adaptation while |sigma| <= eps ('abs'); target |sigma| ('plestan').",
+        0.0, 1e3),
+    _v3("a_hat_initial", (1.0, 1.0, 8.0), "m/s^2, m/s^2, rad/s^2",
+        "Initial adaptive gain a_hat(0).", 0.0, 1e5),
+    _v3("a_min", (0.1, 0.1, 1.0), "m/s^2, m/s^2, rad/s^2", "Lower clamp of a_hat.",
+        0.0, 1e5),
+    _v3("a_max", (5.0, 5.0, 60.0), "m/s^2, m/s^2, rad/s^2", "Upper clamp of a_hat.",
+        0.0, 1e5),
+    _v3("pid_kp", (20.0, 20.0, 40.0), "1/s", "PID baseline: proportional gain on e.",
+        0.0, 1e5),
+    _v3("pid_ki", (100.0, 100.0, 400.0), "1/s^2", "PID baseline: integral gain on e.",
+        0.0, 1e6),
+    _v3("pid_kd", (0.0, 0.0, 0.0), "-",
+        "PID baseline: derivative gain on the measured twist (no kick on reference steps).",
+        0.0, 1e3),
+    _d("voltage_limit", 24.0, "V",
+       "Per-wheel limit; larger commands are scaled down by one common factor.",
+       0.0, 1000.0, low_open=True),
+    _v3("max_reference_accel", (1.0, 1.0, 4.0), "m/s^2, m/s^2, rad/s^2",
+        "Clip of the reference derivative estimate (z_d[k] - z_d[k-1]) / dt used as "
+        "feed-forward; a step in the reference then adds at most this.", 0.0, 1e5),
+)
+
+NODES = {
+    "plant_node": PLANT,
+    "trajectory_node": TRAJECTORY,
+    "controller_node": CONTROLLER,
+}
+
+
+def spec_map(node: str) -> dict:
+    """``{name: ParamSpec}`` for one node."""
+    return {s.name: s for s in NODES[node]}
+
+
+def defaults(node: str) -> dict:
+    """``{name: default}`` for one node."""
+    return {s.name: s.default for s in NODES[node]}
+
+
+def check_consistency(node: str, values: dict) -> None:
+    """Checks that involve more than one parameter; raises :class:`ParamError`."""
+    if node == "plant_node":
+        if values["disturbance_t_end"] < values["disturbance_t_start"]:
+            raise ParamError("disturbance_t_end", values["disturbance_t_end"],
+                             f">= disturbance_t_start ({values['disturbance_t_start']:g})", node)
+        if values["integration_step"] > values["step_period"]:
+            raise ParamError("integration_step", values["integration_step"],
+                             f"<= step_period ({values['step_period']:g})", node)
+    elif node == "controller_node":
+        for i in range(3):
+            lo, hi, a0 = values["a_min"][i], values["a_max"][i], values["a_hat_initial"][i]
+            if lo > hi:
+                raise ParamError("a_max", values["a_max"], f"a_max >= a_min elementwise "
+                                 f"(a_min = {list(values['a_min'])})", node)
+            if not lo <= a0 <= hi:
+                raise ParamError("a_hat_initial", values["a_hat_initial"],
+                                 "a_min <= a_hat_initial <= a_max elementwise", node)
+    elif node == "trajectory_node":
+        seg = values["segments"]
+        if len(seg) < 4:
+            raise ParamError("segments", list(seg), "at least one segment "
+                             "[t_start, vx, vy, w]", node)
+        starts = seg[0::4]
+        if any(b <= a for a, b in zip(starts, starts[1:])) or starts[0] < 0.0:
+            raise ParamError("segments", list(seg), "t_start values >= 0 and strictly "
+                             "increasing (every 4th element)", node)
+
+
+def validate_node(node: str, overrides: dict) -> dict:
+    """Defaults of ``node`` updated with validated ``overrides``.
+
+    Raises :class:`ParamError` for an unknown key, a bad value, or an
+    inconsistent combination.
+    """
+    specs = spec_map(node)
+    values = defaults(node)
+    for key, value in overrides.items():
+        if key not in specs:
+            raise ParamError(key, value, "a parameter of " + node + " (known: "
+                             + ", ".join(sorted(specs)) + ")", node)
+        values[key] = specs[key].validate(value, node)
+    check_consistency(node, values)
+    return values
+
+
+@dataclass
+class Scenario:
+    """Validated parameters of the three nodes, as one params file gives them."""
+
+    plant: dict = field(default_factory=lambda: defaults("plant_node"))
+    trajectory: dict = field(default_factory=lambda: defaults("trajectory_node"))
+    controller: dict = field(default_factory=lambda: defaults("controller_node"))
+
+    def by_node(self) -> dict:
+        return {"plant_node": self.plant, "trajectory_node": self.trajectory,
+                "controller_node": self.controller}

@@ -1,0 +1,147 @@
+"""Reference profiles: desired body twist ``z_d(t) = [vx_d, vy_d, w_d]``.
+
+Pure module (standard library only).  A profile is a piecewise-constant list
+of segments ``(t_start, vx, vy, w)``, optionally passed through a per-channel
+acceleration limit that makes it continuous; after ``duration`` the
+reference is a zero twist (the robot is told to stop).
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+
+#: The paper's U-turn (Sect. 4, model.md section 5): v_d = 0.05 m/s
+#: throughout; w_d = 0.2 rad/s on [10, 25) and [35, 50) s, else 0.
+PAPER_UTURN = ((0.0, 0.05, 0.0, 0.0), (10.0, 0.05, 0.0, 0.2), (25.0, 0.05, 0.0, 0.0),
+               (35.0, 0.05, 0.0, 0.2))
+PAPER_UTURN_DURATION = 50.0  # [s]
+
+
+class Profile:
+    """Piecewise-constant twist, optionally acceleration-limited.
+
+    Parameters
+    ----------
+    segments : sequence of ``(t_start, vx, vy, w)`` [s, m/s, m/s, rad/s],
+        ``t_start`` strictly increasing; before the first ``t_start`` the
+        reference is zero.
+    duration : float
+        End of the profile [s]; from then on the target is a zero twist.
+    accel_limit : 3 floats [m/s^2, m/s^2, rad/s^2]
+        0 in a channel keeps its steps; > 0 ramps each change at that rate,
+        starting from rest at t = 0 (so a robot at rest is not asked for a step).
+    loop : bool
+        Repeat the profile with period ``duration`` instead of stopping.
+    """
+
+    def __init__(self, segments, duration: float, accel_limit=(0.0, 0.0, 0.0),
+                 loop: bool = False):
+        segs = [tuple(float(x) for x in s) for s in segments]
+        if not segs:
+            raise ValueError("a profile needs at least one segment")
+        starts = [s[0] for s in segs]
+        if any(b <= a for a, b in zip(starts, starts[1:])):
+            raise ValueError(f"segment start times must increase strictly: {starts}")
+        if not duration > 0.0:
+            raise ValueError(f"duration must be > 0 s, got {duration}")
+        if starts[0] > 0.0:
+            segs.insert(0, (0.0, 0.0, 0.0, 0.0))
+        # breakpoints and targets, with the final stop at `duration`
+        self._t = [s[0] for s in segs if s[0] < duration] + [duration]
+        self._targets = [s[1:] for s in segs if s[0] < duration] + [(0.0, 0.0, 0.0)]
+        self.duration = float(duration)
+        self.accel_limit = tuple(float(a) for a in accel_limit)
+        self.loop = bool(loop)
+        # value of the rate-limited reference at each breakpoint, per channel
+        self._at_break = []
+        y = [0.0, 0.0, 0.0]
+        for j, tj in enumerate(self._t):
+            self._at_break.append(tuple(y))
+            t_next = self._t[j + 1] if j + 1 < len(self._t) else math.inf
+            y = [self._move(y[c], self._targets[j][c], self.accel_limit[c], t_next - tj)
+                 for c in range(3)]
+
+    @staticmethod
+    def _move(y0: float, target: float, a: float, dt: float) -> float:
+        if a <= 0.0:
+            return target
+        step = a * dt
+        if abs(target - y0) <= step:
+            return target
+        return y0 + math.copysign(step, target - y0)
+
+    def __call__(self, t: float) -> tuple:
+        """Desired twist at time ``t`` [s]."""
+        if self.loop and t >= self.duration:
+            t = math.fmod(t, self.duration)
+        if t < 0.0:
+            t = 0.0
+        j = bisect.bisect_right(self._t, t) - 1
+        if j < 0:
+            return (0.0, 0.0, 0.0)
+        tj, y0, tgt = self._t[j], self._at_break[j], self._targets[j]
+        return tuple(self._move(y0[c], tgt[c], self.accel_limit[c], t - tj) for c in range(3))
+
+    def derivative(self, t: float) -> tuple:
+        """Right derivative of the reference [m/s^2, m/s^2, rad/s^2]; 0 at and between steps."""
+        now = self(t)
+        if self.loop and t >= self.duration:
+            t = math.fmod(t, self.duration)
+        j = max(0, bisect.bisect_right(self._t, t) - 1)
+        out = []
+        for c in range(3):
+            a, tgt = self.accel_limit[c], self._targets[j][c]
+            out.append(0.0 if a <= 0.0 or now[c] == tgt else math.copysign(a, tgt - now[c]))
+        return tuple(out)
+
+
+def from_params(values: dict) -> Profile:
+    """Build the profile a validated ``trajectory_node`` parameter dict describes."""
+    kind = values["profile"]
+    if kind == "paper_uturn":
+        segments = PAPER_UTURN
+    elif kind == "constant":
+        segments = ((0.0, *values["constant_twist"]),)
+    elif kind == "segments":
+        flat = values["segments"]
+        segments = [flat[i:i + 4] for i in range(0, len(flat), 4)]
+    else:
+        raise ValueError(f"unknown profile {kind!r}: use paper_uturn, constant or segments")
+    return Profile(segments, values["duration"], values["accel_limit"], values["loop"])
+
+
+def integrate_path(profile: Profile, t_end: float, step: float, pose0=(0.0, 0.0, 0.0)):
+    """Pose reached by following the reference exactly: the ideal path.
+
+    RK4 on ``q_dot = R3(theta) z_d(t)`` from ``pose0`` with steps of at most
+    ``step`` [s], each step cut at the profile's breakpoints so steps in the
+    reference are integrated exactly.  Returns ``(t, x, y, theta)`` lists.
+    """
+    cuts = sorted({0.0, t_end, *[b for b in profile._t if 0.0 < b < t_end]})
+    ts, xs, ys, ths = [0.0], [pose0[0]], [pose0[1]], [pose0[2]]
+    x, y, th = pose0
+
+    def f(t, th_):
+        vx, vy, w = profile(t)
+        c, s = math.cos(th_), math.sin(th_)
+        return c * vx - s * vy, s * vx + c * vy, w
+
+    for a, b in zip(cuts, cuts[1:]):
+        n = max(1, math.ceil((b - a) / step - 1e-9))
+        h = (b - a) / n
+        for i in range(n):
+            t = a + i * h
+            tm = t + 0.5 * h  # stages stay inside [a, b): b's new value is not sampled
+            k1 = f(t, th)
+            k2 = f(tm, th + 0.5 * h * k1[2])
+            k3 = f(tm, th + 0.5 * h * k2[2])
+            k4 = f(min(t + h, math.nextafter(b, a)), th + h * k3[2])
+            x += h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
+            y += h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
+            th += h / 6 * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2])
+            ts.append(t + h)
+            xs.append(x)
+            ys.append(y)
+            ths.append(th)
+    return ts, xs, ys, ths

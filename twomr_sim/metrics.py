@@ -1,0 +1,116 @@
+"""Metrics of a run: per-window tracking errors, sliding variables, chattering.
+
+Pure module (numpy only).  A run is a dict of arrays keyed by
+:data:`twomr_sim.timeseries.COLUMNS`; windows are half-open ``[a, b)`` [s].
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .timeseries import CHANNELS
+
+#: The windows the paper's claims speak of [s].
+PAPER_WINDOWS = {
+    "friction": (2.0, 15.0),        # friction only
+    "disturbance": (15.0, 25.0),    # n = 5 cos(t) on
+    "late_disturbance": (20.0, 25.0),
+    "after": (25.0, 50.0),
+}
+
+
+def _finite_or_none(x):
+    x = float(x)
+    return x if np.isfinite(x) else None
+
+
+def window(run: dict, a: float, b: float) -> np.ndarray:
+    """Boolean mask of the rows with ``a <= t < b``."""
+    t = run["t"]
+    return (t >= a - 1e-9) & (t < b - 1e-9)
+
+
+def rms(x) -> float:
+    x = np.asarray(x, dtype=float)
+    return float(np.sqrt(np.mean(x * x))) if x.size else float("nan")
+
+
+def sample_periods(t) -> np.ndarray:
+    """Length of time each row stands for (forward difference, last = previous) [s]."""
+    t = np.asarray(t, dtype=float)
+    if t.size < 2:
+        return np.zeros_like(t)
+    dt = np.diff(t)
+    return np.append(dt, dt[-1])
+
+
+def chattering_index(run: dict, t_end: float | None = None) -> list:
+    """Total variation of each wheel voltage divided by the run's length [V/s].
+
+    ``sum_k |u_i[k+1] - u_i[k]| / (t_last - t_first)`` over rows with
+    ``t < t_end`` (default: all rows).
+    """
+    t = run["t"]
+    m = np.ones_like(t, dtype=bool) if t_end is None else t < t_end - 1e-9
+    tt = t[m]
+    span = float(tt[-1] - tt[0]) if tt.size > 1 else float("nan")
+    out = []
+    for w in ("u1", "u2", "u3"):
+        u = run[w][m]
+        out.append(float(np.sum(np.abs(np.diff(u)))) / span if span > 0 else float("nan"))
+    return out
+
+
+def window_metrics(run: dict, a: float, b: float) -> dict:
+    """RMS, max |e|, IAE and max |sigma| per channel over ``[a, b)``."""
+    m = window(run, a, b)
+    dt = sample_periods(run["t"])[m]
+    out = {"t_start": a, "t_end": b, "samples": int(m.sum())}
+    for ch in CHANNELS:
+        e = run["e_" + ch][m]
+        s = run["sigma_" + ch][m]
+        out["rms_e_" + ch] = _finite_or_none(rms(e))
+        out["max_e_" + ch] = _finite_or_none(np.max(np.abs(e))) if e.size else None
+        out["iae_" + ch] = _finite_or_none(np.sum(np.abs(e) * dt))
+        out["max_sigma_" + ch] = (_finite_or_none(np.max(np.abs(s)))
+                                  if s.size and np.isfinite(s).any() else None)
+    return out
+
+
+def value_at(run: dict, column: str, t: float):
+    """Value of ``column`` at the first row with ``t_row >= t`` (None if none)."""
+    idx = np.searchsorted(run["t"], t - 1e-9)
+    return _finite_or_none(run[column][idx]) if idx < run["t"].size else None
+
+
+def compute(run: dict, ideal_end=None, windows=None, t_end=None) -> dict:
+    """All metrics of a run as a JSON-ready dict.
+
+    ``ideal_end``: ``(x, y, theta)`` at the end of the reference-integrated
+    path; ``t_end``: end of the run for chattering and energy [s] (the last
+    row, the final state, is excluded from those).
+    """
+    windows = PAPER_WINDOWS if windows is None else windows
+    t = run["t"]
+    t_end = float(t[-1]) if t_end is None else t_end
+    res = {"windows": {name: window_metrics(run, a, b) for name, (a, b) in windows.items()},
+           "whole_run": window_metrics(run, float(t[0]), t_end)}
+    final = (float(run["x"][-1]), float(run["y"][-1]), float(run["theta"][-1]))
+    res["final_pose"] = {"t": float(t[-1]), "x": final[0], "y": final[1], "theta": final[2]}
+    if ideal_end is not None:
+        res["ideal_end"] = {"x": ideal_end[0], "y": ideal_end[1], "theta": ideal_end[2]}
+        res["final_distance_to_ideal_end"] = float(np.hypot(final[0] - ideal_end[0],
+                                                            final[1] - ideal_end[1]))
+    res["chattering_index"] = chattering_index(run, t_end)
+    m = t < t_end - 1e-9
+    dt = sample_periods(t)[m]
+    energy = [float(np.sum(run[w][m] ** 2 * dt)) for w in ("u1", "u2", "u3")]
+    res["control_energy"] = energy
+    res["control_energy_total"] = float(sum(energy))
+    res["max_abs_voltage"] = float(np.max(np.abs(np.stack([run[w] for w in ("u1", "u2", "u3")]))))
+    if np.isfinite(run["a_hat_w"]).any():
+        res["a_hat"] = {ch: {"initial": _finite_or_none(run["a_hat_" + ch][0]),
+                             "final": _finite_or_none(run["a_hat_" + ch][-1]),
+                             "max": _finite_or_none(np.nanmax(run["a_hat_" + ch]))}
+                        for ch in CHANNELS}
+    return res

@@ -1,0 +1,85 @@
+"""The simulated TWOMR plant: true dynamics, zero-order hold, sensor noise.
+
+Pure module (standard library and :mod:`twomr_control.model`).  Used as it
+is by the offline simulator and by ``plant_node``, so both integrate the
+same way.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+
+from twomr_control.model import Disturbance, RobotParams, make_body_rhs
+
+from .integrator import advance, substeps
+
+
+def robot_params(values: dict) -> RobotParams:
+    """:class:`RobotParams` from validated ``plant_node`` parameters."""
+    return RobotParams(mass=values["mass"], inertia=values["inertia"], r_o=values["r_o"],
+                       mu_max=values["mu_max"], gravity=values["gravity"],
+                       alpha=values["alpha"], beta=values["beta"],
+                       k_friction=values["k_friction"])
+
+
+def disturbance(values: dict) -> Disturbance:
+    """:class:`Disturbance` from validated ``plant_node`` parameters."""
+    return Disturbance(amplitude=values["disturbance_amplitude"],
+                       omega=values["disturbance_omega"], phase=values["disturbance_phase"],
+                       t_start=values["disturbance_t_start"],
+                       t_end=values["disturbance_t_end"],
+                       direction=tuple(values["disturbance_direction"]))
+
+
+class Plant:
+    """TWOMR integrated with RK4 sub-steps under a held voltage.
+
+    State ``x = (x, y, theta, vx, vy, w)`` [m, m, rad, m/s, m/s, rad/s]
+    (pose in odom, twist in the body frame); time advances in whole steps
+    of ``step_period`` (``t = k * step_period``, no drift).
+    """
+
+    def __init__(self, values: dict):
+        self.values = dict(values)
+        self.params = robot_params(values)
+        self.period = float(values["step_period"])
+        self.n_sub = substeps(self.period, values["integration_step"])
+        self.twist_noise = tuple(values["odom_twist_noise_std"])
+        self.pose_noise = tuple(values["odom_pose_noise_std"])
+        self.set_disturbance(disturbance(values))
+        self.reset()
+
+    def set_disturbance(self, dist: Disturbance) -> None:
+        """Change the disturbance (a run-time parameter of the plant node)."""
+        self.rhs = make_body_rhs(self.params, dist)
+
+    def reset(self) -> None:
+        self.k = 0
+        self.x = tuple(float(v) for v in (*self.values["initial_pose"],
+                                          *self.values["initial_twist"]))
+        self.rng = random.Random(self.values["noise_seed"])
+
+    @property
+    def t(self) -> float:
+        """Simulated time [s]."""
+        return self.k * self.period
+
+    def step(self, u) -> None:
+        """Hold voltages ``u`` [V] for one ``step_period`` and advance."""
+        x = advance(self.rhs, self.t, self.x, u, self.period, self.n_sub)
+        # keep theta in (-pi, pi] so long runs do not lose precision
+        th = math.remainder(x[2], 2.0 * math.pi)
+        self.x = (x[0], x[1], th, x[3], x[4], x[5])
+        self.k += 1
+
+    def measure(self) -> tuple:
+        """Odometry as published: ``(pose, twist)`` with Gaussian noise if enabled."""
+        x = self.x
+        pose, twist = [x[0], x[1], x[2]], [x[3], x[4], x[5]]
+        for i in range(3):
+            if self.pose_noise[i] > 0.0:
+                pose[i] += self.rng.gauss(0.0, self.pose_noise[i])
+            if self.twist_noise[i] > 0.0:
+                twist[i] += self.rng.gauss(0.0, self.twist_noise[i])
+        return tuple(pose), tuple(twist)

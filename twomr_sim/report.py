@@ -1,0 +1,180 @@
+"""Paper-style figures (Figs. 2-8) and ``report.md`` for one or more runs.
+
+Runs come as ``{label: run}`` dicts (see :mod:`twomr_sim.timeseries`),
+whatever made them: the offline simulator, or a recorded bag.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from . import claims as paper_claims
+from .timeseries import CHANNELS
+
+DISTURBANCE_WINDOW = (15.0, 25.0)
+FIGURES = {
+    "fig2_linear_velocity_error.png": "Fig. 2: linear velocity errors e_vx, e_vy",
+    "fig3_angular_velocity_error.png": "Fig. 3: angular velocity error e_w",
+    "fig4_sliding_surface_linear.png": "Fig. 4: sliding variables sigma_vx, sigma_vy",
+    "fig5_sliding_surface_angular.png": "Fig. 5: sliding variable sigma_w",
+    "fig6_wheel_voltages.png": "Fig. 6: wheel voltages u1, u2, u3",
+    "fig7_adaptive_gains.png": "Fig. 7: adaptive gains a_hat",
+    "fig8_xy_path.png": "Fig. 8: XY path with start and stop points",
+}
+
+
+def _plt():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def _has(run, col) -> bool:
+    return col in run and np.isfinite(run[col]).any()
+
+
+def _shade(ax, window):
+    if window is not None:
+        ax.axvspan(*window, color="0.9", zorder=0, label="_disturbance")
+
+
+def _time_figure(plt, runs, cols, ylabels, title, path, window):
+    fig, axes = plt.subplots(len(cols), 1, sharex=True, figsize=(8, 2.6 * len(cols)),
+                             squeeze=False)
+    for ax, col, yl in zip(axes[:, 0], cols, ylabels):
+        _shade(ax, window)
+        for label, run in runs.items():
+            if _has(run, col):
+                ax.plot(run["t"], run[col], lw=1.0, label=label)
+        ax.set_ylabel(yl)
+        ax.grid(True, lw=0.3)
+    axes[0, 0].set_title(title)
+    axes[0, 0].legend(loc="best", fontsize=8)
+    axes[-1, 0].set_xlabel("t [s]")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def draw_figures(runs: dict, out: Path, ideal_path=None, window=DISTURBANCE_WINDOW) -> dict:
+    """Write the Figs. 2-8 PNGs into ``out``; returns ``{file: note}``.
+
+    A figure whose columns no run has is skipped, and its note says why.
+    """
+    plt = _plt()
+    out = Path(out)
+    notes = {}
+
+    def want(name, cols):
+        ok = any(_has(r, c) for r in runs.values() for c in cols)
+        if not ok:
+            notes[name] = "skipped: no run has " + ", ".join(cols)
+        return ok
+
+    specs = [
+        ("fig2_linear_velocity_error.png", ["e_vx", "e_vy"], ["e_vx [m/s]", "e_vy [m/s]"]),
+        ("fig3_angular_velocity_error.png", ["e_w"], ["e_w [rad/s]"]),
+        ("fig4_sliding_surface_linear.png", ["sigma_vx", "sigma_vy"],
+         ["sigma_vx [m/s]", "sigma_vy [m/s]"]),
+        ("fig5_sliding_surface_angular.png", ["sigma_w"], ["sigma_w [rad/s]"]),
+        ("fig6_wheel_voltages.png", ["u1", "u2", "u3"], ["u1 [V]", "u2 [V]", "u3 [V]"]),
+        ("fig7_adaptive_gains.png", ["a_hat_vx", "a_hat_vy", "a_hat_w"],
+         ["a_hat_vx [m/s^2]", "a_hat_vy [m/s^2]", "a_hat_w [rad/s^2]"]),
+    ]
+    for name, cols, ylabels in specs:
+        if want(name, cols):
+            _time_figure(plt, runs, cols, ylabels, FIGURES[name], out / name, window)
+            notes[name] = FIGURES[name]
+    name = "fig8_xy_path.png"
+    if want(name, ["x", "y"]):
+        fig, ax = plt.subplots(figsize=(6.5, 6.5))
+        if ideal_path is not None:
+            ax.plot(ideal_path[0], ideal_path[1], "k--", lw=1.0, label="ideal (reference)")
+            ax.plot(ideal_path[0][-1], ideal_path[1][-1], "kx", ms=9, label="ideal end")
+        for label, run in runs.items():
+            line, = ax.plot(run["x"], run["y"], lw=1.2, label=label)
+            ax.plot(run["x"][0], run["y"][0], "o", color=line.get_color(), ms=6)
+            ax.plot(run["x"][-1], run["y"][-1], "s", color=line.get_color(), ms=6,
+                    label=f"{label} stop")
+            if window is not None:
+                for tw in window:
+                    i = int(np.searchsorted(run["t"], tw))
+                    if i < run["t"].size:
+                        ax.annotate(f"t={tw:g}", (run["x"][i], run["y"][i]), fontsize=7)
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.grid(True, lw=0.3)
+        ax.legend(fontsize=8)
+        ax.set_title(FIGURES[name] + " (o start, s stop)")
+        fig.tight_layout()
+        fig.savefig(out / name, dpi=110)
+        plt.close(fig)
+        notes[name] = FIGURES[name]
+    return notes
+
+
+def _f(x, fmt="{:.4g}"):
+    return "n/a" if x is None or (isinstance(x, float) and math.isnan(x)) else fmt.format(x)
+
+
+def metrics_table(metrics: dict) -> str:
+    """Markdown table: one row per run, the key figures per window."""
+    labels = list(metrics)
+    rows = []
+
+    def add(name, get):
+        rows.append("| " + name + " | " + " | ".join(_f(get(metrics[lb])) for lb in labels)
+                    + " |")
+
+    for wname in ("friction", "disturbance", "late_disturbance", "after"):
+        for ch in CHANNELS:
+            add(f"{wname}: RMS e_{ch}", lambda m, w=wname, c=ch: m["windows"][w]["rms_e_" + c])
+        add(f"{wname}: max e_w", lambda m, w=wname: m["windows"][w]["max_e_w"])
+        add(f"{wname}: max sigma_w", lambda m, w=wname: m["windows"][w]["max_sigma_w"])
+    for ch in CHANNELS:
+        add(f"whole run: IAE e_{ch}", lambda m, c=ch: m["whole_run"]["iae_" + c])
+    add("final distance to ideal end [m]", lambda m: m.get("final_distance_to_ideal_end"))
+    for i in range(3):
+        add(f"chattering index u{i + 1} [V/s]", lambda m, i=i: m["chattering_index"][i])
+    add("control energy [V^2 s]", lambda m: m["control_energy_total"])
+    add("max |u| [V]", lambda m: m["max_abs_voltage"])
+    head = "| metric | " + " | ".join(labels) + " |\n|---|" + "---|" * len(labels) + "\n"
+    return head + "\n".join(rows) + "\n"
+
+
+def write_report(runs: dict, metrics: dict, out, title: str, ideal_path=None,
+                 sources: dict | None = None, notes: list | None = None) -> Path:
+    """Figures, ``metrics.json`` and ``report.md`` for ``runs`` into ``out``."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    fig_notes = draw_figures(runs, out, ideal_path)
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    lines = [f"# {title}", ""]
+    if sources:
+        lines += ["Runs:", ""] + [f"- **{k}**: {v}" for k, v in sources.items()] + [""]
+    for n in notes or []:
+        lines += [f"> {n}", ""]
+    lines += ["## Metrics", "", "Windows are half-open [a, b) s: friction [2, 15), "
+              "disturbance [15, 25), late_disturbance [20, 25), after [25, 50).", "",
+              metrics_table(metrics)]
+    if "aismc" in runs and "ismc" in metrics and "aismc" in metrics:
+        lines += ["## The paper's claims", "", "| claim | statement | value | bound | holds |",
+                  "|---|---|---|---|---|"]
+        for c in paper_claims.evaluate(runs["aismc"], metrics["aismc"], metrics["ismc"]):
+            lines.append(f"| {c.name} | {c.statement} | {c.value:.4g} | {c.bound:.4g} | "
+                         f"{'yes' if c.holds else '**no**'} |")
+        lines.append("")
+    lines += ["## Figures", ""]
+    for name, note in fig_notes.items():
+        if note.startswith("skipped"):
+            lines.append(f"- `{name}`: {note}")
+        else:
+            lines.append(f"- {note}: ![{name}]({name})")
+    (out / "report.md").write_text("\n".join(lines) + "\n")
+    return out / "report.md"

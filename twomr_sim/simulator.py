@@ -1,0 +1,98 @@
+"""Offline closed-loop simulation: plant, reference and controller in one process.
+
+No DDS and no clocks: the loop below is what the three ROS nodes do in
+lockstep, one control period at a time, so the two can be compared.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from twomr_control import trajectory
+from twomr_control.controllers import make_controller
+from twomr_control.params import Scenario
+
+from .plant import Plant
+from .timeseries import COLUMNS
+
+_NAN3 = (math.nan, math.nan, math.nan)
+
+
+def reference_sampler(scenario: Scenario):
+    """``t -> z_d``: the profile held on the trajectory node's publish grid.
+
+    The controller sees the latest cmd_vel, which the trajectory node
+    publishes every ``publish_period``; sampling the profile the same way
+    here keeps the offline run equal to the run over DDS.
+    """
+    profile = trajectory.from_params(scenario.trajectory)
+    tp = scenario.trajectory["publish_period"]
+
+    def z_d(t: float) -> tuple:
+        return profile(tp * math.floor(t / tp + 1e-9))
+
+    return z_d
+
+
+def n_steps(duration: float, period: float) -> int:
+    """Whole control periods in ``duration`` [s] (at least one)."""
+    return max(1, int(round(duration / period)))
+
+
+def _to_run(rows) -> dict:
+    arr = np.array(rows, dtype=float)
+    return {c: arr[:, i] for i, c in enumerate(COLUMNS)}
+
+
+def simulate(scenario: Scenario, controller: str | None = None,
+             duration: float | None = None) -> dict:
+    """Closed-loop run; returns a run dict (see :mod:`twomr_sim.timeseries`).
+
+    ``controller`` overrides ``controller_node.controller``; ``duration``
+    [s] overrides ``trajectory_node.duration``.  Rows ``k = 0..N`` at
+    ``t = k * step_period``; the last row is the state at the end.
+    """
+    cvals = dict(scenario.controller)
+    if controller is not None:
+        cvals["controller"] = controller
+    plant = Plant(scenario.plant)
+    ctrl = make_controller(cvals)
+    z_d_at = reference_sampler(scenario)
+    T = plant.period
+    N = n_steps(duration if duration is not None else scenario.trajectory["duration"], T)
+    rows = []
+    append = rows.append
+    for k in range(N + 1):
+        pose, twist = plant.measure()
+        t = plant.t
+        z_d = z_d_at(t)
+        out = ctrl.update(twist, z_d, T)
+        append((t, *pose, *twist, *z_d, *out.e,
+                *(out.sigma if out.sigma is not None else _NAN3),
+                *(out.a_hat if out.a_hat is not None else _NAN3), *out.u))
+        if k < N:
+            plant.step(out.u)
+    return _to_run(rows)
+
+
+def simulate_open_loop(scenario: Scenario, t_u, u, duration: float | None = None) -> dict:
+    """Drive the plant alone with voltages ``u[j]`` held from ``t_u[j]`` on.
+
+    Before ``t_u[0]`` the voltages are 0.  ``duration`` defaults to the last
+    time in ``t_u``.  Controller and reference columns are NaN.
+    """
+    plant = Plant(scenario.plant)
+    T = plant.period
+    N = n_steps(duration if duration is not None else float(t_u[-1]), T)
+    rows = []
+    for k in range(N + 1):
+        pose, twist = plant.measure()
+        t = plant.t
+        j = int(np.searchsorted(t_u, t + 1e-9 * T, side="right")) - 1
+        uk = tuple(float(v) for v in u[j]) if j >= 0 else (0.0, 0.0, 0.0)
+        rows.append((t, *pose, *twist, *_NAN3, *_NAN3, *_NAN3, *_NAN3, *uk))
+        if k < N:
+            plant.step(uk)
+    return _to_run(rows)

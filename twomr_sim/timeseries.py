@@ -1,0 +1,107 @@
+"""The run record: one row per control period, and its CSV form.
+
+Pure module (numpy and the standard library).  A run is a dict of numpy
+arrays keyed by :data:`COLUMNS` (NaN where a column does not apply, e.g.
+``a_hat_*`` for ISMC); in the CSV such cells are empty.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+
+import numpy as np
+
+#: Column order of ``timeseries.csv``; SI units: s, m, rad, m/s, rad/s, V.
+COLUMNS = ("t", "x", "y", "theta", "vx", "vy", "w", "vx_d", "vy_d", "w_d",
+           "e_vx", "e_vy", "e_w", "sigma_vx", "sigma_vy", "sigma_w",
+           "a_hat_vx", "a_hat_vy", "a_hat_w", "u1", "u2", "u3")
+
+CHANNELS = ("vx", "vy", "w")
+
+
+class InputFileError(ValueError):
+    """A problem with a user's file; ``str()`` names the file and line."""
+
+    def __init__(self, path, line, what):
+        self.path, self.line, self.what = str(path), line, what
+        at = f"{path}:{line}" if line else f"{path}"
+        super().__init__(f"{at}: {what}")
+
+
+def empty_run(n: int) -> dict:
+    """A run of ``n`` rows, every cell NaN."""
+    return {c: np.full(n, np.nan) for c in COLUMNS}
+
+
+def write_csv(run: dict, path) -> None:
+    """Write ``run`` as CSV with the :data:`COLUMNS` header; NaN cells empty."""
+    cols = [np.asarray(run[c], dtype=float) for c in COLUMNS]
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(COLUMNS)
+        for row in zip(*cols):
+            w.writerow(["" if math.isnan(v) else repr(float(v)) for v in row])
+
+
+def read_csv(path) -> dict:
+    """Read a ``timeseries.csv`` back into a run (empty cells become NaN)."""
+    with open(path, newline="") as fh:
+        rows = list(csv.reader(fh))
+    if not rows or tuple(rows[0]) != COLUMNS:
+        raise InputFileError(path, 1, "header must be " + ",".join(COLUMNS))
+    run = empty_run(len(rows) - 1)
+    for i, row in enumerate(rows[1:]):
+        for c, cell in zip(COLUMNS, row):
+            if cell != "":
+                run[c][i] = float(cell)
+    return run
+
+
+def read_voltage_csv(path):
+    """Read an open-loop voltage file with header ``t,u1,u2,u3``.
+
+    Returns ``(t, u)`` numpy arrays, ``u`` of shape (n, 3).  Raises
+    :class:`InputFileError` naming the file and line for a missing file, a
+    missing column, a cell that is not a finite number, or ``t`` that does
+    not increase strictly.
+    """
+    try:
+        fh = open(path, newline="")
+    except OSError as exc:
+        raise InputFileError(path, 0, f"cannot open voltage file: {exc.strerror}") from None
+    with fh:
+        reader = csv.reader(fh)
+        header = next(reader, None)
+        if header is None:
+            raise InputFileError(path, 1, "empty file; expected header t,u1,u2,u3")
+        header = [h.strip() for h in header]
+        missing = [c for c in ("t", "u1", "u2", "u3") if c not in header]
+        if missing:
+            raise InputFileError(path, 1, "missing column(s) " + ", ".join(missing)
+                                 + f" in header {','.join(header)}; expected t,u1,u2,u3")
+        idx = [header.index(c) for c in ("t", "u1", "u2", "u3")]
+        ts, us = [], []
+        for lineno, row in enumerate(reader, start=2):
+            if not row or all(not c.strip() for c in row):
+                continue
+            vals = []
+            for name, j in zip(("t", "u1", "u2", "u3"), idx):
+                cell = row[j].strip() if j < len(row) else ""
+                try:
+                    v = float(cell)
+                except ValueError:
+                    raise InputFileError(path, lineno, f"column {name}: {cell!r} is not a "
+                                         "number") from None
+                if not math.isfinite(v):
+                    raise InputFileError(path, lineno, f"column {name}: {cell!r} is not "
+                                         "finite")
+                vals.append(v)
+            if ts and vals[0] <= ts[-1]:
+                raise InputFileError(path, lineno, f"t = {vals[0]:g} does not increase "
+                                     f"(previous t = {ts[-1]:g})")
+            ts.append(vals[0])
+            us.append(vals[1:])
+    if not ts:
+        raise InputFileError(path, 2, "no data rows")
+    return np.array(ts), np.array(us)
