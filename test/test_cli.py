@@ -34,7 +34,8 @@ def test_single_run_writes_csv_metrics_and_figures(tmp_path):
 def test_compare_writes_overlay_report(tmp_path):
     out = tmp_path / "cmp"
     assert main(["sim", *SHORT, "--compare", "aismc,pid", "--out", str(out)]) == 0
-    assert (out / "aismc" / "timeseries.csv").is_file() and (out / "pid" / "metrics.json").is_file()
+    assert (out / "aismc" / "timeseries.csv").is_file()
+    assert (out / "pid" / "metrics.json").is_file()
     pid = read_csv(out / "pid" / "timeseries.csv")
     assert np.isnan(pid["sigma_vx"]).all()
     text = (out / "report.md").read_text()

@@ -66,7 +66,7 @@ def test_anti_windup_freezes_integral_and_gain_while_saturated():
     law = AdaptiveGain((100.0,) * 3, (0.0,) * 3, (0.0,) * 3, (1e4,) * 3)
     c = SlidingModeController(NM, (4.0,) * 3, (0.05,) * 3, (50.0, 50.0, 500.0),
                               adaptive=law)
-    before = (list(c.integral_e), list(c.a_hat))
+    before = (list(c.integral_e), c.a_hat)
     out = c.update((0.0, 0.0, 0.0), (1.0, 0.5, 2.0), 0.005)
     assert out.saturated
     assert (c.integral_e, c.a_hat) == before
@@ -108,7 +108,7 @@ def test_adaptive_laws_dead_zone_clamp_and_decay():
 def test_non_finite_input_is_refused_and_state_kept():
     c = make_controller(defaults("controller_node"))
     c.update((0.01, 0.0, 0.1), (0.05, 0.0, 0.2), 0.005)
-    state = (list(c.integral_e), list(c.a_hat), c.z_d_prev)
+    state = (list(c.integral_e), c.a_hat, c.z_d_prev)
     for z, zd, dt in [((math.nan, 0, 0), (0, 0, 0), 0.005), ((0, 0, 0), (0, math.inf, 0), 0.005),
                       ((0, 0, 0), (0, 0, 0), 0.0), ((0, 0, 0), (0, 0, 0), math.nan),
                       ((0, 0), (0, 0, 0), 0.005)]:
@@ -134,4 +134,4 @@ def test_make_controller_kinds():
         c = make_controller({**v, "controller": kind})
         assert isinstance(c, cls)
     assert make_controller({**v, "controller": "ismc"}).adaptive is None
-    assert make_controller(v).a_hat == list(v["a_hat_initial"])
+    assert make_controller(v).a_hat == tuple(v["a_hat_initial"])

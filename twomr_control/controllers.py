@@ -69,6 +69,14 @@ def _check_vec(name: str, v) -> tuple:
     return (a, b, c)
 
 
+def _sat(s: float) -> float:
+    return 1.0 if s > 1.0 else (-1.0 if s < -1.0 else s)
+
+
+def _sign(s: float) -> float:
+    return 1.0 if s > 0.0 else (-1.0 if s < 0.0 else 0.0)
+
+
 def switching_function(kind: str):
     """Return ``psi(s)`` for ``kind`` in ``sat``, ``tanh``, ``sign`` (eq. 18).
 
@@ -76,11 +84,11 @@ def switching_function(kind: str):
     scale (``sign(sigma / delta) = sign(sigma)``) and chatters in discrete time.
     """
     if kind == "sat":
-        return lambda s: 1.0 if s > 1.0 else (-1.0 if s < -1.0 else s)
+        return _sat
     if kind == "tanh":
         return math.tanh
     if kind == "sign":
-        return lambda s: (s > 0.0) - (s < 0.0)
+        return _sign
     raise ValueError(f"unknown switching function {kind!r}: use sat, tanh or sign")
 
 
@@ -103,17 +111,27 @@ class _BodyTwistController:
         self.integral_e = [0.0, 0.0, 0.0]
         self.z_d_prev = None
 
-    def _inputs(self, z, z_d, dt):
-        z = _check_vec("z", z)
-        z_d = _check_vec("z_d", z_d)
-        if not (math.isfinite(dt) and dt > 0.0):
-            raise ValueError(f"dt must be a finite time > 0 s, got {dt}")
-        return z, z_d, float(dt)
+    @staticmethod
+    def _inputs(z, z_d, dt):
+        """Inputs as float 3-tuples; ValueError (state untouched) if not finite."""
+        if len(z) != 3 or len(z_d) != 3:
+            raise ValueError(f"z and z_d must have 3 entries, got {len(z)} and {len(z_d)}")
+        z0, z1, z2 = float(z[0]), float(z[1]), float(z[2])
+        r0, r1, r2 = float(z_d[0]), float(z_d[1]), float(z_d[2])
+        dt = float(dt)
+        # x - x is 0.0 for every finite x and NaN for NaN and +-inf: one
+        # expression instead of seven isfinite() calls on this hot path.
+        if (z0 - z0) + (z1 - z1) + (z2 - z2) + (r0 - r0) + (r1 - r1) + (r2 - r2) != 0.0 \
+                or not (dt - dt == 0.0 and dt > 0.0):
+            raise ValueError(f"z, z_d must be finite and dt > 0 s, got z = {(z0, z1, z2)}, "
+                             f"z_d = {(r0, r1, r2)}, dt = {dt}")
+        return (z0, z1, z2), (r0, r1, r2), dt
 
     def _reference_derivative(self, z_d, dt) -> tuple:
-        if self.z_d_prev is None:
+        prev = self.z_d_prev
+        if prev is None or prev == z_d:   # first step, or a constant reference
             return (0.0, 0.0, 0.0)
-        prev, lim = self.z_d_prev, self.max_reference_accel
+        lim = self.max_reference_accel
         out = [0.0, 0.0, 0.0]
         for i in (0, 1, 2):
             d = (z_d[i] - prev[i]) / dt
@@ -168,44 +186,46 @@ class SlidingModeController(_BodyTwistController):
         if min(self.rho) <= 0.0 or min(self.delta) <= 0.0:
             raise ValueError(f"rho and delta must be > 0, got {self.rho}, {self.delta}")
         self.gain0 = _check_vec("gain", gain)
+        self.switching = switching
         self.psi = switching_function(switching)
         self.adaptive = adaptive
         super().__init__(model, voltage_limit, max_reference_accel)
 
     def reset(self) -> None:
         super().reset()
-        self.a_hat = list(self.gain0)
+        self.a_hat = self.gain0             # a tuple: replaced, never mutated
         if self.adaptive is not None:
-            self.a_hat = [self.adaptive.clamp(i, a) for i, a in enumerate(self.a_hat)]
+            self.a_hat = tuple(self.adaptive.clamp(i, a) for i, a in enumerate(self.a_hat))
 
     def update(self, z, z_d, dt) -> ControlOutput:
         """One control step; refuses non-finite input without changing state."""
         z, z_d, dt = self._inputs(z, z_d, dt)
-        z_d_dot = self._reference_derivative(z_d, dt)
+        zdd = self._reference_derivative(z_d, dt)
         vx, vy, w = z
-        c = (w * vy, -w * vx, 0.0)                     # c(z), model.md section 3
-        k, psi = self.a_hat, self.psi
-        e, sigma, acc_eq, acc_sw = [0.0] * 3, [0.0] * 3, [0.0] * 3, [0.0] * 3
-        for i in (0, 1, 2):
-            e[i] = z_d[i] - z[i]                                  # eq. 14
-            sigma[i] = e[i] + self.rho[i] * self.integral_e[i]    # eq. 15
-            acc_eq[i] = (z_d_dot[i] - self.a_diag[i] * z[i] - c[i]
-                         + self.rho[i] * e[i])                    # eq. 17
-            acc_sw[i] = k[i] * psi(sigma[i] / self.delta[i])      # eqs. 18, 20
+        rho, ie, A, d, k, psi = (self.rho, self.integral_e, self.a_diag, self.delta,
+                                 self.a_hat, self.psi)
+        e = (z_d[0] - vx, z_d[1] - vy, z_d[2] - w)                          # eq. 14
+        sigma = (e[0] + rho[0] * ie[0], e[1] + rho[1] * ie[1], e[2] + rho[2] * ie[2])  # eq. 15
+        # eq. 17 with c(z) = w [vy, -vx, 0]: z_d_dot - A_hat z - c(z) + rho e
+        acc_eq = (zdd[0] - A[0] * vx - w * vy + rho[0] * e[0],
+                  zdd[1] - A[1] * vy + w * vx + rho[1] * e[1],
+                  zdd[2] - A[2] * w + rho[2] * e[2])
+        # eqs. 18 / 20: K psi(sigma / delta), K = G (ISMC) or a_hat (AISMC)
+        acc_sw = (k[0] * psi(sigma[0] / d[0]), k[1] * psi(sigma[1] / d[1]),
+                  k[2] * psi(sigma[2] / d[2]))
         u_eq = self._to_volts(acc_eq)
         u_sw = self._to_volts(acc_sw)
         u, saturated, scale = self._limit(
             (u_eq[0] + u_sw[0], u_eq[1] + u_sw[1], u_eq[2] + u_sw[2]))
-        a_used = tuple(k) if self.adaptive is not None else None
+        a_used = k if self.adaptive is not None else None
         if not saturated:                                         # anti-windup
-            for i in (0, 1, 2):
-                self.integral_e[i] += e[i] * dt
+            ie[0] += e[0] * dt
+            ie[1] += e[1] * dt
+            ie[2] += e[2] * dt
             if self.adaptive is not None:
-                step = self.adaptive.step
-                self.a_hat = [step(i, k[i], sigma[i], dt) for i in (0, 1, 2)]
+                self.a_hat = self.adaptive.step3(k, sigma, dt)
         self.z_d_prev = z_d
-        return ControlOutput(u, tuple(e), tuple(sigma), a_used, u_eq, u_sw, z_d_dot,
-                             saturated, scale)
+        return ControlOutput(u, e, sigma, a_used, u_eq, u_sw, zdd, saturated, scale)
 
 
 class AdaptiveGain:
@@ -235,13 +255,31 @@ class AdaptiveGain:
         return lo if a < lo else (hi if a > hi else a)
 
     def step(self, i: int, a: float, sigma: float, dt: float) -> float:
+        """``a_hat_i`` after one Euler step of length ``dt`` [s] at ``sigma_i``."""
         s = abs(sigma)
-        eps = self.dead_zone[i]
-        if self.law == "abs":
-            a_dot = self.rate[i] * s if s > eps else 0.0
+        if s > self.dead_zone[i]:
+            a_dot = self.rate[i] * s
         else:
-            a_dot = self.rate[i] * s * (1.0 if s > eps else -1.0)
-        return self.clamp(i, a + a_dot * dt)
+            a_dot = 0.0 if self.law == "abs" else -self.rate[i] * s
+        a += a_dot * dt
+        lo, hi = self.a_min[i], self.a_max[i]
+        return lo if a < lo else (hi if a > hi else a)
+
+    def step3(self, a_hat, sigma, dt: float) -> tuple:
+        """:meth:`step` for all three channels (inlined: it runs every period)."""
+        out = [0.0, 0.0, 0.0]
+        rate, eps, a_min, a_max = self.rate, self.dead_zone, self.a_min, self.a_max
+        decay = self.law != "abs"
+        for i in (0, 1, 2):
+            s = sigma[i] if sigma[i] >= 0.0 else -sigma[i]
+            if s > eps[i]:
+                a = a_hat[i] + rate[i] * s * dt
+            elif decay:
+                a = a_hat[i] - rate[i] * s * dt
+            else:
+                a = a_hat[i]
+            out[i] = a_min[i] if a < a_min[i] else (a_max[i] if a > a_max[i] else a)
+        return tuple(out)
 
 
 class PidController(_BodyTwistController):

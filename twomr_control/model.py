@@ -173,7 +173,7 @@ def make_body_rhs(p: RobotParams, disturbance: Disturbance | None = None):
     simulation.  ``test_model`` checks it against :func:`body_dynamics` and
     :func:`world_dynamics`.
     """
-    m, inertia, r_o = p.mass, p.inertia, p.r_o
+    inv_m, r_i, r_o = 1.0 / p.mass, p.r_o / p.inertia, p.r_o
     alpha, beta, k, fs = p.alpha, p.beta, p.k_friction, p.friction_scale
     d = disturbance if disturbance is not None else Disturbance()
     amp, om, ph, t_on, t_off = d.amplitude, d.omega, d.phase, d.t_start, d.t_end
@@ -199,9 +199,9 @@ def make_body_rhs(p: RobotParams, disturbance: Disturbance | None = None):
         return (c * vx - s * vy,              # q_dot = R3 nu
                 s * vx + c * vy,
                 w,
-                s3 * (f3 - f2) / m + w * vy,  # M^-1 J_b^T (...) + c(nu)
-                (f1 - 0.5 * (f2 + f3)) / m - w * vx,
-                r_o * (f1 + f2 + f3) / inertia)
+                s3 * (f3 - f2) * inv_m + w * vy,  # M^-1 J_b^T (...) + c(nu)
+                (f1 - 0.5 * (f2 + f3)) * inv_m - w * vx,
+                r_i * (f1 + f2 + f3))
 
     return rhs
 

@@ -52,6 +52,7 @@ class Profile:
         self._targets = [s[1:] for s in segs if s[0] < duration] + [(0.0, 0.0, 0.0)]
         self.duration = float(duration)
         self.accel_limit = tuple(float(a) for a in accel_limit)
+        self._limited = any(a > 0.0 for a in self.accel_limit)
         self.loop = bool(loop)
         # value of the rate-limited reference at each breakpoint, per channel
         self._at_break = []
@@ -80,8 +81,12 @@ class Profile:
         j = bisect.bisect_right(self._t, t) - 1
         if j < 0:
             return (0.0, 0.0, 0.0)
-        tj, y0, tgt = self._t[j], self._at_break[j], self._targets[j]
-        return tuple(self._move(y0[c], tgt[c], self.accel_limit[c], t - tj) for c in range(3))
+        tgt = self._targets[j]
+        if not self._limited:
+            return tgt
+        tj, y0, a = self._t[j], self._at_break[j], self.accel_limit
+        return (self._move(y0[0], tgt[0], a[0], t - tj), self._move(y0[1], tgt[1], a[1], t - tj),
+                self._move(y0[2], tgt[2], a[2], t - tj))
 
     def derivative(self, t: float) -> tuple:
         """Right derivative of the reference [m/s^2, m/s^2, rad/s^2]; 0 at and between steps."""

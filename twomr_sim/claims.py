@@ -26,16 +26,16 @@ class Claim(NamedTuple):
 
 def evaluate(aismc_run: dict, aismc_m: dict, ismc_m: dict) -> list:
     """The six claims of the core issue, from metrics (see :mod:`.metrics`)."""
-    A, I = aismc_m["windows"], ismc_m["windows"]
+    A, S = aismc_m["windows"], ismc_m["windows"]   # AISMC, (plain) ISMC
     out = []
     for ch in CHANNELS:
-        a, i = A["friction"]["rms_e_" + ch], I["friction"]["rms_e_" + ch]
+        a, i = A["friction"]["rms_e_" + ch], S["friction"]["rms_e_" + ch]
         out.append(Claim(f"1.{ch}", f"friction only [2, 15) s: AISMC RMS e_{ch} <= "
                          f"1.5 x ISMC + 1e-3", a, 1.5 * i + 1e-3, a <= 1.5 * i + 1e-3))
-    a, i = A["disturbance"]["rms_e_w"], I["disturbance"]["rms_e_w"]
+    a, i = A["disturbance"]["rms_e_w"], S["disturbance"]["rms_e_w"]
     out.append(Claim("2", "disturbance [15, 25) s: ISMC RMS e_w >= 5 x AISMC (ratio shown)",
                      i / a if a > 0 else float("inf"), 5.0, i >= 5.0 * a))
-    a, i = A["late_disturbance"]["max_sigma_w"], I["late_disturbance"]["max_sigma_w"]
+    a, i = A["late_disturbance"]["max_sigma_w"], S["late_disturbance"]["max_sigma_w"]
     out.append(Claim("3", "[20, 25) s: AISMC max |sigma_w| <= ISMC / 5", a, i / 5.0,
                      a <= i / 5.0))
     chat = max(aismc_m["chattering_index"])

@@ -12,7 +12,7 @@ import random
 
 from twomr_control.model import Disturbance, RobotParams, make_body_rhs
 
-from .integrator import advance, substeps
+from .integrator import rk4_step6, substeps
 
 
 def robot_params(values: dict) -> RobotParams:
@@ -37,16 +37,21 @@ class Plant:
 
     State ``x = (x, y, theta, vx, vy, w)`` [m, m, rad, m/s, m/s, rad/s]
     (pose in odom, twist in the body frame); time advances in whole steps
-    of ``step_period`` (``t = k * step_period``, no drift).
+    of ``step_period`` (``t = k * step_period``, counted in nanoseconds: no drift).
     """
 
     def __init__(self, values: dict):
         self.values = dict(values)
         self.params = robot_params(values)
         self.period = float(values["step_period"])
+        # time is counted in whole nanoseconds, as ROS stamps are, so that
+        # t = k * period_ns / 1e9 is bit-identical here and over DDS
+        self.period_ns = int(round(self.period * 1e9))
         self.n_sub = substeps(self.period, values["integration_step"])
+        self.h = self.period / self.n_sub           # RK4 sub-step [s]
         self.twist_noise = tuple(values["odom_twist_noise_std"])
         self.pose_noise = tuple(values["odom_pose_noise_std"])
+        self.noisy = any(self.twist_noise) or any(self.pose_noise)
         self.set_disturbance(disturbance(values))
         self.reset()
 
@@ -61,21 +66,32 @@ class Plant:
         self.rng = random.Random(self.values["noise_seed"])
 
     @property
+    def t_ns(self) -> int:
+        """Simulated time [ns]."""
+        return self.k * self.period_ns
+
+    @property
     def t(self) -> float:
         """Simulated time [s]."""
-        return self.k * self.period
+        return self.k * self.period_ns / 1e9
 
     def step(self, u) -> None:
         """Hold voltages ``u`` [V] for one ``step_period`` and advance."""
-        x = advance(self.rhs, self.t, self.x, u, self.period, self.n_sub)
-        # keep theta in (-pi, pi] so long runs do not lose precision
-        th = math.remainder(x[2], 2.0 * math.pi)
-        self.x = (x[0], x[1], th, x[3], x[4], x[5])
+        x, f, h = self.x, self.rhs, self.h
+        t0 = self.k * self.period_ns / 1e9
+        for i in range(self.n_sub):   # advance() inlined: this runs at 1 kHz and more
+            x = rk4_step6(f, t0 + i * h, x, u, h)
+        if not -math.pi <= x[2] <= math.pi:
+            # keep theta in [-pi, pi] so long runs do not lose precision
+            x = (x[0], x[1], math.remainder(x[2], 2.0 * math.pi), x[3], x[4], x[5])
+        self.x = x
         self.k += 1
 
     def measure(self) -> tuple:
         """Odometry as published: ``(pose, twist)`` with Gaussian noise if enabled."""
         x = self.x
+        if not self.noisy:
+            return (x[0], x[1], x[2]), (x[3], x[4], x[5])
         pose, twist = [x[0], x[1], x[2]], [x[3], x[4], x[5]]
         for i in range(3):
             if self.pose_noise[i] > 0.0:

@@ -6,6 +6,8 @@ lockstep, one control period at a time, so the two can be compared.
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import math
 
 import numpy as np
@@ -29,6 +31,8 @@ def reference_sampler(scenario: Scenario):
     """
     profile = trajectory.from_params(scenario.trajectory)
     tp = scenario.trajectory["publish_period"]
+    if tp == scenario.plant["step_period"]:
+        return profile        # published every control period: no hold to model
 
     def z_d(t: float) -> tuple:
         return profile(tp * math.floor(t / tp + 1e-9))
@@ -39,6 +43,20 @@ def reference_sampler(scenario: Scenario):
 def n_steps(duration: float, period: float) -> int:
     """Whole control periods in ``duration`` [s] (at least one)."""
     return max(1, int(round(duration / period)))
+
+
+@contextlib.contextmanager
+def _no_gc():
+    """Pause the cyclic garbage collector: the loop makes no cycles, only
+    short tuples, and collecting them while 10^5 results are kept alive
+    would cost a third of the run time."""
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
 
 
 def _to_run(rows) -> dict:
@@ -64,16 +82,17 @@ def simulate(scenario: Scenario, controller: str | None = None,
     N = n_steps(duration if duration is not None else scenario.trajectory["duration"], T)
     rows = []
     append = rows.append
-    for k in range(N + 1):
-        pose, twist = plant.measure()
-        t = plant.t
-        z_d = z_d_at(t)
-        out = ctrl.update(twist, z_d, T)
-        append((t, *pose, *twist, *z_d, *out.e,
-                *(out.sigma if out.sigma is not None else _NAN3),
-                *(out.a_hat if out.a_hat is not None else _NAN3), *out.u))
-        if k < N:
-            plant.step(out.u)
+    with _no_gc():
+        for k in range(N + 1):
+            pose, twist = plant.measure()
+            t = k * plant.period_ns / 1e9
+            z_d = z_d_at(t)
+            out = ctrl.update(twist, z_d, T)
+            append((t, *pose, *twist, *z_d, *out.e,
+                    *(out.sigma if out.sigma is not None else _NAN3),
+                    *(out.a_hat if out.a_hat is not None else _NAN3), *out.u))
+            if k < N:
+                plant.step(out.u)
     return _to_run(rows)
 
 
@@ -89,7 +108,7 @@ def simulate_open_loop(scenario: Scenario, t_u, u, duration: float | None = None
     rows = []
     for k in range(N + 1):
         pose, twist = plant.measure()
-        t = plant.t
+        t = k * plant.period_ns / 1e9
         j = int(np.searchsorted(t_u, t + 1e-9 * T, side="right")) - 1
         uk = tuple(float(v) for v in u[j]) if j >= 0 else (0.0, 0.0, 0.0)
         rows.append((t, *pose, *twist, *_NAN3, *_NAN3, *_NAN3, *_NAN3, *uk))
