@@ -12,8 +12,10 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def test_flake8_clean():
     pytest.importorskip("flake8")
-    r = subprocess.run([sys.executable, "-m", "flake8", "twomr_control", "twomr_sim", "test",
-                        "bench", "launch", "setup.py"], cwd=ROOT, capture_output=True, text=True)
+    paths = [p for p in ("twomr_control", "twomr_sim", "test", "bench", "launch", "setup.py")
+             if (ROOT / p).exists()]
+    r = subprocess.run([sys.executable, "-m", "flake8", *paths], cwd=ROOT,
+                       capture_output=True, text=True)
     assert r.returncode == 0, r.stdout + r.stderr
 
 
