@@ -1,12 +1,12 @@
 # twomr: the two commands of the README, plus bench and lint.
-#   make demo   the main job (paper U-turn, AISMC vs ISMC vs PID, with report)
+#   make demo   the main job (paper U-turn through the three ROS nodes, AISMC and ISMC,
+#               recorded to bags, report from the bags)
 #   make test   the test suite
 # Both create .venv from PyPI on first use and are fast when it is up to date.
 
 VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.twomr-installed
-OUT    ?= out/demo
 
 # DDS stays on this machine unless the caller says otherwise: every rclpy
 # process started from here talks only over loopback, on its own domain.
@@ -27,8 +27,7 @@ $(STAMP): setup.py setup.cfg package.xml requirements/base.txt requirements/dev.
 	@touch $@
 
 demo: $(STAMP)
-	$(VENV)/bin/twomr sim --config config/paper_uturn.yaml --compare aismc,ismc,pid --out $(OUT)
-	@echo "demo output: $(abspath $(OUT)) (open report.md)"
+	$(VENV)/bin/twomr demo --params config/paper_uturn.yaml
 
 test: $(STAMP)
 	$(PY) -m pytest

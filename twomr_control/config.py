@@ -49,13 +49,18 @@ def node_name(block: str) -> str:
     return block if block in WILDCARDS else block.rstrip("/").split("/")[-1]
 
 
-def read_params_file(path) -> tuple:
-    """Parse ``path``; returns ``(data, lines)`` or raises :class:`ConfigError`."""
-    try:
-        with open(path) as fh:
-            text = fh.read()
-    except OSError as exc:
-        raise ConfigError(path, 0, f"cannot read parameters file: {exc.strerror}") from None
+def read_params_file(path, text: str | None = None) -> tuple:
+    """Parse ``path`` (or ``text``, named ``path`` in errors); returns ``(data, lines)``.
+
+    Raises :class:`ConfigError`.
+    """
+    if text is None:
+        try:
+            with open(path) as fh:
+                text = fh.read()
+        except OSError as exc:
+            raise ConfigError(path, 0, f"cannot read parameters file: {exc.strerror}") \
+                from None
     try:
         data = yaml.safe_load(text)
         lines = _lines(yaml.compose(text))
@@ -72,14 +77,14 @@ def read_params_file(path) -> tuple:
     return data, lines
 
 
-def load_scenario(path) -> Scenario:
-    """Validated :class:`Scenario` from a parameters file.
+def load_scenario(path, text: str | None = None) -> Scenario:
+    """Validated :class:`Scenario` from a parameters file (or its ``text``).
 
     Blocks may be named ``plant_node``, ``trajectory_node``,
     ``controller_node`` (optionally with a namespace, ``/ns/plant_node``) or
     ``/**``; a missing block or key keeps its default.
     """
-    data, lines = read_params_file(path)
+    data, lines = read_params_file(path, text)
     values = {n: defaults(n) for n in NODES}
     seen = {}
     for block, body in data.items():

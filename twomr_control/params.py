@@ -198,6 +198,15 @@ PLANT = (
        "Lockstep simulation: publish /clock and advance one step_period only after the "
        "voltages computed from the latest odometry have arrived.", read_only=True,
        runtime=False),
+    _b("paused", False,
+       "Hold the simulation: no steps while true (lockstep waits to start, real time "
+       "skips ticks). twomr bringup --record starts paused until the recorder is matched."),
+    _d("stop_time", 0.0, "s",
+       "Lockstep: stop stepping once simulated time reaches this (0 = never).",
+       0.0, 1e7, runtime=False),
+    _d("lockstep_resend_period", 0.5, "s",
+       "Lockstep: wall time to wait for voltages before publishing the same odometry "
+       "again (start-up, or a controller restart).", 0.01, 60.0, runtime=False),
     _s("odom_frame", "odom", "frame_id of the published odometry.", read_only=True,
        runtime=False),
     _s("base_frame", "base_link", "child_frame_id of the published odometry.",
@@ -231,6 +240,10 @@ TRAJECTORY = (
        read_only=True, runtime=False),
     _s("frame_id", "base_link", "header.frame_id of TwistStamped messages.", read_only=True,
        runtime=False),
+    _b("publish_on_clock", False,
+       "Lockstep: publish on /clock messages (the sample for the publish_period boundary "
+       "each one crosses), with the profile on absolute sim time, instead of on a timer.",
+       read_only=True, runtime=False),
 )
 
 # -------------------------------------------------------------- controller
@@ -286,6 +299,30 @@ CONTROLLER = (
     _v3("max_reference_accel", (1.0, 1.0, 4.0), "m/s^2, m/s^2, rad/s^2",
         "Clip of the reference derivative estimate (z_d[k] - z_d[k-1]) / dt used as "
         "feed-forward; a step in the reference then adds at most this.", 0.0, 1e5),
+    _s("mode", "event", "When to compute: on every odometry message (event) or on a "
+       "timer of control_period with the latest odometry (timer).", ("event", "timer"),
+       read_only=True, runtime=False),
+    _d("control_period", 0.005, "s",
+       "Timer mode: control period; event mode: dt of the first step and watchdog period.",
+       1e-4, 1.0, read_only=True, runtime=False),
+    _b("cmd_vel_stamped", False,
+       "Subscribe to cmd_vel as geometry_msgs/TwistStamped instead of Twist.",
+       read_only=True, runtime=False),
+    _d("reference_sync_period", 0.0, "s",
+       "Lockstep: before computing for odometry stamped t, wait for a stamped reference "
+       "with stamp > t - this (set to the trajectory's publish_period); 0 = no waiting.",
+       0.0, 10.0, read_only=True, runtime=False),
+    _s("odom_qos", "reliable", "QoS of the odom subscription: reliable, or best_effort "
+       "(sensor data) for drivers that publish best effort.", ("reliable", "best_effort"),
+       read_only=True, runtime=False),
+    _d("odom_timeout", 0.05, "s",
+       "Odometry older than this (by the node clock) makes the controller hold 0 V.",
+       0.0, 60.0, low_open=True),
+    _d("cmd_vel_timeout", 0.5, "s",
+       "A reference older than this (stamp, or arrival for Twist) makes it hold 0 V.",
+       0.0, 600.0, low_open=True),
+    _b("publish_state", True, "Publish the ~/ state topics (reference, error, sigma, gain, "
+       "u_eq, u_sw, u, status) every step.", runtime=False, read_only=True),
 )
 
 NODES = {

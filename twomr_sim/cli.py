@@ -12,6 +12,8 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 from twomr_control import trajectory
 from twomr_control.config import ConfigError, load_scenario
 from twomr_control.params import CONTROLLERS
@@ -41,12 +43,15 @@ def default_config() -> Path:
     return share_dir() / "config" / "paper_uturn.yaml"
 
 
-def ideal_path(scenario):
-    """The reference integrated exactly from the initial pose: ``(xs, ys, end_pose)``."""
+def ideal_path(scenario, t_end: float | None = None):
+    """The reference integrated exactly from the initial pose: ``(xs, ys, end_pose)``.
+
+    Up to ``t_end`` [s] (default: the profile's duration).
+    """
     prof = trajectory.from_params(scenario.trajectory)
     _, xs, ys, ths = trajectory.integrate_path(
-        prof, scenario.trajectory["duration"], scenario.plant["integration_step"],
-        scenario.plant["initial_pose"])
+        prof, scenario.trajectory["duration"] if t_end is None else t_end,
+        scenario.plant["integration_step"], scenario.plant["initial_pose"])
     return xs, ys, (xs[-1], ys[-1], ths[-1])
 
 
@@ -68,8 +73,8 @@ def cmd_sim(args) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {out}: exists and is not a folder")
-    xs, ys, end = ideal_path(scenario)
     t_end = args.duration if args.duration is not None else scenario.trajectory["duration"]
+    xs, ys, end = ideal_path(scenario, t_end)
     if args.open_loop:
         t_u, u = read_voltage_csv(args.open_loop)  # all input checked before writing
         t0 = time.perf_counter()
@@ -90,8 +95,7 @@ def cmd_sim(args) -> int:
         t0 = time.perf_counter()
         runs[name] = simulate(scenario, name, args.duration)
         wall = time.perf_counter() - t0
-        metrics[name] = run_metrics.compute(runs[name], end if args.duration is None else None,
-                                            t_end=t_end)
+        metrics[name] = run_metrics.compute(runs[name], end, t_end=t_end)
         metrics[name]["wall_time_s"] = wall
         metrics[name]["real_time_factor"] = t_end / wall
         sources[name] = f"offline simulation of {args.config}, {wall:.2f} s wall " \
@@ -117,6 +121,125 @@ def cmd_sim(args) -> int:
     return 0
 
 
+def cmd_bringup(args) -> int:
+    from .bringup import Bringup
+    from .recorder import RecordError
+    if args.duration is not None and not args.duration > 0:
+        raise UsageError(f"--duration {args.duration}: accepted a time > 0 s")
+    extra = {"controller_node": {"controller": args.controller}} if args.controller else None
+    try:
+        b = Bringup(args.params, lockstep=args.lockstep, duration=args.duration,
+                    record=args.record, storage=args.storage, namespace=args.namespace,
+                    extra=extra, custom_data=bag_custom_data(args.params))
+    except (RecordError, FileNotFoundError) as exc:
+        raise UsageError(str(exc)) from None
+    rc = b.run()
+    if b.recorder is not None:
+        total = sum(b.recorder.counts.values())
+        print(f"bag: {args.record} ({total} messages on {len(b.recorder.counts)} topics)")
+    return rc
+
+
+def cmd_report(args) -> int:
+    from .bag_io import BagError, custom_data, read_run
+    runs, metrics, sources, notes = {}, {}, {}, []
+    scenario, labels = None, (args.labels.split(",") if args.labels else [])
+    if labels and len(labels) != len(args.bags):
+        raise UsageError(f"--labels names {len(labels)} runs for {len(args.bags)} bags")
+    topics = {"odom": args.odom_topic, "cmd_vel": args.cmd_vel_topic,
+              "wheel_voltages": args.voltage_topic, "state": args.state_ns}
+    loaded = []
+    for i, bag in enumerate(args.bags):
+        try:
+            run, info = read_run(bag, topics)
+            meta = custom_data(bag)
+        except BagError as exc:
+            raise UsageError(str(exc)) from None
+        label = labels[i] if labels else (info["controller"] or Path(bag).name)
+        if label in runs:
+            label = f"{label}-{i + 1}"
+        sc = None
+        if "twomr.params" in meta:
+            try:
+                sc = load_scenario(f"{bag}[metadata twomr.params]", meta["twomr.params"])
+            except ConfigError as exc:
+                notes.append(f"{bag}: its stored params are not usable ({exc})")
+        scenario = scenario or sc
+        runs[label] = run
+        loaded.append((label, bag, info))
+    if args.config:
+        scenario = load_scenario(args.config)
+    ideal = None
+    if scenario is not None:
+        ideal = ideal_path(scenario, max(float(r["t"][-1]) for r in runs.values()))
+    else:
+        notes.append("no scenario (params) in the bags and no --config: no ideal path")
+    for label, bag, info in loaded:
+        run = runs[label]
+        same_end = ideal is not None and abs(float(run["t"][-1]) - max(
+            float(r["t"][-1]) for r in runs.values())) < 1e-9
+        metrics[label] = run_metrics.compute(run, ideal[2] if same_end else None)
+        sources[label] = f"bag {bag} ({info['rows']} steps; {info['source']})"
+        missing = [c for c in ("vx_d", "e_vx", "sigma_vx", "u1")
+                   if not np.isfinite(run[c]).any()]
+        if missing:
+            notes.append(f"{label}: no data for " + ", ".join(missing)
+                         + "; the figures that need them are skipped")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    for label in runs:
+        (out / label).mkdir(exist_ok=True)
+        write_csv(runs[label], out / label / "timeseries.csv")
+    report = write_report(runs, metrics, out, "twomr report from bags: " + ", ".join(runs),
+                          (ideal[0], ideal[1]) if ideal else None, sources, notes)
+    for label in runs:
+        d = metrics[label].get("final_distance_to_ideal_end")
+        print(f"{label}: final distance to ideal end "
+              f"{'n/a' if d is None else f'{d * 100:.2f} cm'}")
+    print(f"report: {report}")
+    return 0
+
+
+def cmd_demo(args) -> int:
+    """The main job: the paper's U-turn through the three nodes, AISMC then ISMC."""
+    from .bringup import Bringup
+    from .recorder import RecordError
+    out = Path(args.out or time.strftime("out/demo-%Y%m%d-%H%M%S"))
+    if out.exists():
+        raise UsageError(f"--out {out}: exists; the demo never overwrites a run")
+    scenario = load_scenario(args.params)
+    duration = scenario.trajectory["duration"]
+    bags = []
+    for ctrl in args.controllers.split(","):
+        bag = out / "bags" / ctrl
+        print(f"demo: {ctrl} through plant_node, trajectory_node and controller_node "
+              f"in lockstep, {duration:g} s simulated, recording {bag}", flush=True)
+        try:
+            b = Bringup(args.params, lockstep=True, duration=duration, record=bag,
+                        storage=args.storage, extra={"controller_node": {"controller": ctrl}},
+                        custom_data=bag_custom_data(args.params), quiet=not args.verbose)
+        except RecordError as exc:
+            raise UsageError(str(exc)) from None
+        if b.run() != 0:
+            print(f"demo: the {ctrl} run failed (a node died); run with --verbose to see "
+                  "the node logs", file=sys.stderr)
+            return 1
+        print(f"demo: {ctrl}: {duration:g} s simulated in {b.wall_time:.1f} s wall "
+              f"({duration / b.wall_time:.1f}x real time, start-up included), "
+              f"{sum(b.recorder.counts.values())} messages recorded", flush=True)
+        bags.append(str(bag))
+    rc = main(["report", *bags, "--out", str(out / "report")])
+    print(f"demo output: {out.resolve()} (report: {(out / 'report' / 'report.md').resolve()})")
+    return rc
+
+
+def bag_custom_data(params) -> dict:
+    """What a bag stores about itself: the params file and the package version."""
+    from . import __version__
+    return {"twomr.version": __version__, "twomr.params_file": str(params),
+            "twomr.params": Path(params).read_text()}
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="twomr", description="Kiwi-drive (TWOMR) adaptive sliding mode control: "
@@ -140,6 +263,57 @@ def build_parser() -> argparse.ArgumentParser:
                    "(default: trajectory_node.duration, or the voltage file's last t)")
     s.add_argument("--out", required=True, help="output folder (created if needed)")
     s.set_defaults(func=cmd_sim)
+    b = sub.add_parser(
+        "bringup", help="start plant, trajectory and controller nodes as ros2 run would",
+        description="Start plant_node, trajectory_node and controller_node as separate "
+        "processes with --ros-args --params-file PARAMS, forward Ctrl-C / SIGTERM, stop "
+        "them all cleanly; exit status 1 if a node died.  DDS discovery defaults to "
+        "LOCALHOST unless ROS_AUTOMATIC_DISCOVERY_RANGE is set.")
+    b.add_argument("--params", default=str(default_config()),
+                   help="ROS 2 parameters file (default: %(default)s)")
+    b.add_argument("--lockstep", action="store_true",
+                   help="simulation in lockstep: the plant publishes /clock and steps only "
+                   "when the controller has answered; all nodes on sim time")
+    b.add_argument("--duration", type=float,
+                   help="stop after this many seconds (sim time with --lockstep, else wall)")
+    b.add_argument("--record", metavar="DIR",
+                   help="record every topic of the system to a new rosbag2 bag DIR")
+    b.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap",
+                   help="bag storage (default: %(default)s)")
+    b.add_argument("--controller", choices=CONTROLLERS,
+                   help="override controller_node.controller from the params file")
+    b.add_argument("--namespace", default="", help="ROS namespace for all nodes, e.g. /robot1")
+    b.set_defaults(func=cmd_bringup)
+    r = sub.add_parser(
+        "report", help="metrics and paper-style figures from one or more bags",
+        description="Read bags (mcap or sqlite3; written by twomr bringup --record or by "
+        "ros2 bag record with the same topics), overlay them and write report.md, "
+        "metrics.json, figures and one timeseries.csv per bag into --out.")
+    r.add_argument("bags", nargs="+", metavar="BAG")
+    r.add_argument("--out", required=True, help="output folder (created if needed)")
+    r.add_argument("--labels", help="comma-separated names for the runs "
+                   "(default: the controller recorded in each bag, else its folder name)")
+    r.add_argument("--config", help="params file for the ideal path "
+                   "(default: the one stored in the bag)")
+    r.add_argument("--odom-topic", default="/odom")
+    r.add_argument("--cmd-vel-topic", default="/cmd_vel")
+    r.add_argument("--voltage-topic", default="/wheel_voltages")
+    r.add_argument("--state-ns", default="/controller_node",
+                   help="namespace of the controller's state topics (default: %(default)s)")
+    r.set_defaults(func=cmd_report)
+    d = sub.add_parser(
+        "demo", help="the main job: paper U-turn over ROS (AISMC, ISMC), bags and report",
+        description="Run the paper's U-turn through the three ROS nodes in lockstep, once "
+        "per controller, record each run to a bag, and write the paper-style report "
+        "computed from the bags.  Prints the output folder at the end.")
+    d.add_argument("--params", default=str(default_config()),
+                   help="ROS 2 parameters file (default: %(default)s)")
+    d.add_argument("--controllers", default="aismc,ismc",
+                   help="controllers to run, in order (default: %(default)s)")
+    d.add_argument("--out", help="new output folder (default: out/demo-<date>-<time>)")
+    d.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
+    d.add_argument("--verbose", action="store_true", help="show the nodes' logs")
+    d.set_defaults(func=cmd_demo)
     return p
 
 

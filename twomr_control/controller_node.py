@@ -1,0 +1,301 @@
+"""``controller_node``: AISMC / ISMC / PI on the body twist, over ROS topics.
+
+In:  ``odom`` (nav_msgs/Odometry; the body twist ``twist.twist`` is the
+     measured ``z``), ``cmd_vel`` (geometry_msgs/Twist or TwistStamped: ``z_d``).
+Out: ``wheel_voltages`` (std_msgs/Float64MultiArray, 3 values [V]) and the
+     controller's state on ``~/reference``, ``~/error``, ``~/sigma``,
+     ``~/gain``, ``~/u_eq``, ``~/u_sw``, ``~/u``, ``~/status``.
+
+The math is :func:`twomr_control.controllers.make_controller`; this node
+converts messages, decides *when* to compute and what to do without data:
+until it has valid odometry and a reference that is not stale it holds 0 V.
+
+Event mode (default) computes once per odometry message, with
+``dt`` from the odometry stamps; a repeated stamp (a lockstep resend) gets
+the same answer again.  With ``reference_sync_period > 0`` (lockstep) it
+waits for the stamped reference of the odometry's period before computing,
+which makes a run independent of message arrival order.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections import deque
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import AccelStamped, Twist, TwistStamped, Vector3Stamped
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, qos_profile_sensor_data
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+from .controllers import make_controller
+from .node_common import NodeParameters, ThrottledLog, help_and_exit_if_asked, spin
+
+ZERO3 = (0.0, 0.0, 0.0)
+#: Parameters whose change rebuilds the control law (state is carried over).
+LAW_PARAMS = {"rho", "delta", "switching", "ismc_gain", "adaptation_law", "adaptation_rate",
+              "adaptation_dead_zone", "a_min", "a_max", "pid_kp", "pid_ki", "pid_kd",
+              "voltage_limit", "max_reference_accel"}
+
+
+def _stamp_ns(header) -> int:
+    return header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
+
+
+def _finite(*xs) -> bool:
+    return all(math.isfinite(x) for x in xs)
+
+
+class ControllerNode(Node):
+
+    def __init__(self, argv=None):
+        super().__init__("controller_node")
+        self.params = NodeParameters(self, "controller_node", self._on_change, argv)
+        v = self.params.values
+        self.ctrl = make_controller(v)
+        self.log = ThrottledLog(self.get_logger())
+        self.stamped = v["cmd_vel_stamped"]
+        self.sync_ns = int(round(v["reference_sync_period"] * 1e9))
+        self.refs = deque(maxlen=64)        # (stamp_ns, z_d) received, oldest first
+        self.pending = None                 # (stamp_ns, z) waiting for its reference
+        self.last_stamp_ns = None           # odometry stamp of the last step
+        self.last_answer = None             # (u, reason) of that step, for resends
+        self.last_odom_rx_ns = None         # node-clock time of the last odometry
+        self.holding = "no odometry yet"    # why the output is 0 V, or None
+        self.voltage_msg = Float64MultiArray()
+        self.voltage_msg.layout.dim = [MultiArrayDimension(label="wheel", size=3, stride=3)]
+        self.voltage_pub = self.create_publisher(Float64MultiArray, "wheel_voltages", 10)
+        self.publish_state = v["publish_state"]
+        if self.publish_state:
+            self._make_state_publishers()
+        qos = qos_profile_sensor_data if v["odom_qos"] == "best_effort" else QoSProfile(depth=10)
+        self.create_subscription(Odometry, "odom", self._on_odom, qos)
+        self.create_subscription(TwistStamped if self.stamped else Twist, "cmd_vel",
+                                 self._on_cmd_vel, 10)
+        self.mode = v["mode"]
+        period = v["control_period"]
+        self.create_timer(period, self._on_timer if self.mode == "timer" else self._watchdog)
+        self.get_logger().info(
+            f"controller_node: {v['controller']}, {self.mode} mode, cmd_vel as "
+            f"{'TwistStamped' if self.stamped else 'Twist'}, odom QoS {v['odom_qos']}, "
+            f"voltage limit {v['voltage_limit']:g} V"
+            + (f", waiting for the reference of each {v['reference_sync_period']:g} s period"
+               if self.sync_ns else ""))
+
+    # ------------------------------------------------------------ parameters
+    def _on_change(self, changed: dict) -> None:
+        if not LAW_PARAMS & set(changed):
+            return
+        old = self.ctrl
+        self.ctrl = make_controller(self.params.values)
+        self.ctrl.integral_e = list(old.integral_e)
+        self.ctrl.z_d_prev = old.z_d_prev
+        if hasattr(old, "a_hat") and self.ctrl.adaptive is not None:
+            self.ctrl.a_hat = tuple(self.ctrl.adaptive.clamp(i, a)
+                                    for i, a in enumerate(old.a_hat))
+        self.get_logger().info("gains changed: " + ", ".join(
+            f"{k} = {list(x) if isinstance(x, tuple) else x}" for k, x in changed.items()))
+
+    # --------------------------------------------------------------- inputs
+    def _on_odom(self, msg: Odometry) -> None:
+        tw = msg.twist.twist
+        z = (tw.linear.x, tw.linear.y, tw.angular.z)
+        stamp = _stamp_ns(msg.header)
+        if not _finite(*z):
+            self.log("odom-nonfinite", f"ignoring odometry with a non-finite twist {z}")
+            return
+        self.last_odom_rx_ns = self.get_clock().now().nanoseconds
+        if self.mode == "timer":
+            self.pending = (stamp, z)
+            return
+        if self.last_stamp_ns is not None:
+            if stamp < self.last_stamp_ns:
+                self.log("odom-stale", f"dropping odometry stamped {stamp / 1e9:.3f} s, older "
+                         f"than the last one used ({self.last_stamp_ns / 1e9:.3f} s)")
+                return
+            if stamp == self.last_stamp_ns and self.last_answer is not None:
+                self._publish_voltages(self.last_answer)   # a resend: same answer
+                return
+        self.pending = (stamp, z)
+        self._try_step()
+
+    def _on_cmd_vel(self, msg) -> None:
+        tw = msg.twist if self.stamped else msg
+        z_d = (tw.linear.x, tw.linear.y, tw.angular.z)
+        if not _finite(*z_d):
+            self.log("cmd-nonfinite", f"ignoring cmd_vel with a non-finite value {z_d}")
+            return
+        stamp = _stamp_ns(msg.header) if self.stamped else self.get_clock().now().nanoseconds
+        if self.refs and stamp < self.refs[-1][0]:
+            self.log("cmd-stale", "dropping a cmd_vel stamped earlier than the last one")
+            return
+        self.refs.append((stamp, z_d))
+        if self.mode == "event":
+            self._try_step()
+
+    def _reference_for(self, t_ns: int):
+        """Latest reference with stamp <= t (any, for unstamped), or None."""
+        if not self.stamped:
+            return self.refs[-1] if self.refs else None
+        for stamp, z_d in reversed(self.refs):
+            if stamp <= t_ns:
+                return stamp, z_d
+        return None
+
+    # ---------------------------------------------------------------- steps
+    def _try_step(self) -> None:
+        if self.pending is None:
+            return
+        t_ns, z = self.pending
+        ref = self._reference_for(t_ns)
+        if self.sync_ns and (ref is None or ref[0] <= t_ns - self.sync_ns):
+            return                # the sample for this period has not arrived yet: wait
+        self.pending = None
+        self._step(t_ns, z, ref)
+
+    def _on_timer(self) -> None:
+        """Timer mode: one step per control_period with the latest odometry."""
+        if self.pending is None or self._odom_stale():
+            self._hold(self.get_clock().now().nanoseconds, "no fresh odometry")
+            return
+        t_ns, z = self.pending
+        self._step(t_ns, z, self._reference_for(t_ns), dt=self.params.values["control_period"])
+
+    def _watchdog(self) -> None:
+        """Event mode: if odometry stops, publish 0 V every control_period."""
+        if self.last_odom_rx_ns is not None and self._odom_stale():
+            self._hold(self.get_clock().now().nanoseconds, "odometry timed out")
+
+    def _odom_stale(self) -> bool:
+        now = self.get_clock().now().nanoseconds
+        return (self.last_odom_rx_ns is None or
+                now - self.last_odom_rx_ns > self.params.values["odom_timeout"] * 1e9)
+
+    def _step(self, t_ns: int, z, ref, dt: float | None = None) -> None:
+        v = self.params.values
+        if ref is None:
+            self._hold(t_ns, "no cmd_vel yet")
+            return
+        age = (t_ns if self.stamped else self.get_clock().now().nanoseconds) - ref[0]
+        if age > v["cmd_vel_timeout"] * 1e9:
+            self._hold(t_ns, f"cmd_vel older than {v['cmd_vel_timeout']:g} s")
+            return
+        if dt is None:
+            dt = (t_ns - self.last_stamp_ns) / 1e9 if self.last_stamp_ns is not None \
+                and self.holding is None else v["control_period"]
+        try:
+            out = self.ctrl.update(z, ref[1], dt)
+        except ValueError as exc:
+            self.log("update", f"controller refused its input: {exc}")
+            self._hold(t_ns, "controller refused its input")
+            return
+        if self.holding is not None:
+            self.get_logger().info(f"valid odometry and cmd_vel: controlling "
+                                   f"(was holding 0 V: {self.holding})")
+            self.holding = None
+        self.last_stamp_ns = t_ns
+        self.last_answer = out.u
+        self._publish_voltages(out.u)
+        if self.publish_state:
+            self._publish_state(t_ns, ref[1], out)
+
+    def _hold(self, t_ns: int, reason: str) -> None:
+        """Publish 0 V (and say why, once per change of reason)."""
+        if self.holding != reason:
+            self.get_logger().warning(f"holding 0 V: {reason}")
+            self.holding = reason
+        self.last_stamp_ns = t_ns
+        self.last_answer = ZERO3
+        self._publish_voltages(ZERO3)
+        if self.publish_state:
+            self._publish_status(t_ns, None, reason)
+
+    # -------------------------------------------------------------- outputs
+    def _publish_voltages(self, u) -> None:
+        self.voltage_msg.data = [float(u[0]), float(u[1]), float(u[2])]
+        self.voltage_pub.publish(self.voltage_msg)
+
+    def _make_state_publishers(self) -> None:
+        self.state_pubs = {
+            "reference": self.create_publisher(TwistStamped, "~/reference", 10),
+            "error": self.create_publisher(TwistStamped, "~/error", 10),
+            "sigma": self.create_publisher(TwistStamped, "~/sigma", 10),
+            "gain": self.create_publisher(AccelStamped, "~/gain", 10),
+            "u_eq": self.create_publisher(Vector3Stamped, "~/u_eq", 10),
+            "u_sw": self.create_publisher(Vector3Stamped, "~/u_sw", 10),
+            "u": self.create_publisher(Vector3Stamped, "~/u", 10),
+            "status": self.create_publisher(DiagnosticArray, "~/status", 10),
+        }
+        base = self.params.values["controller"]
+        self.status = DiagnosticStatus(name="twomr controller_node", hardware_id=base)
+
+    @staticmethod
+    def _twist(msg, stamp, frame, v3):
+        msg.header.stamp.sec, msg.header.stamp.nanosec = stamp
+        msg.header.frame_id = frame
+        lin, ang = (msg.twist.linear, msg.twist.angular) if hasattr(msg, "twist") else \
+            (msg.accel.linear, msg.accel.angular)
+        lin.x, lin.y, ang.z = v3
+        return msg
+
+    @staticmethod
+    def _vec(stamp, v3):
+        m = Vector3Stamped()
+        m.header.stamp.sec, m.header.stamp.nanosec = stamp
+        m.header.frame_id = "wheels"
+        m.vector.x, m.vector.y, m.vector.z = (float(x) for x in v3)
+        return m
+
+    def _publish_state(self, t_ns: int, z_d, out) -> None:
+        stamp = divmod(t_ns, 1_000_000_000)
+        p = self.state_pubs
+        p["reference"].publish(self._twist(TwistStamped(), stamp, "base_link", z_d))
+        p["error"].publish(self._twist(TwistStamped(), stamp, "base_link", out.e))
+        p["sigma"].publish(self._twist(TwistStamped(), stamp, "base_link",
+                                       out.sigma if out.sigma is not None else ZERO3))
+        gain = out.a_hat if out.a_hat is not None else (
+            tuple(self.ctrl.gain0) if hasattr(self.ctrl, "gain0") else ZERO3)
+        p["gain"].publish(self._twist(AccelStamped(), stamp, "base_link", gain))
+        p["u_eq"].publish(self._vec(stamp, out.u_eq))
+        p["u_sw"].publish(self._vec(stamp, out.u_sw))
+        p["u"].publish(self._vec(stamp, out.u))
+        self._publish_status(t_ns, out, None)
+
+    def _publish_status(self, t_ns: int, out, holding) -> None:
+        st = self.status
+        if holding is not None:
+            st.level, st.message = DiagnosticStatus.ERROR, f"holding 0 V: {holding}"
+            saturated, scale = False, 1.0
+        else:
+            saturated, scale = out.saturated, out.scale
+            st.level = DiagnosticStatus.WARN if saturated else DiagnosticStatus.OK
+            st.message = "voltage limited" if saturated else "ok"
+        st.values = [KeyValue(key="saturated", value=str(saturated).lower()),
+                     KeyValue(key="scale", value=repr(float(scale))),
+                     KeyValue(key="holding", value="true" if holding else "false"),
+                     KeyValue(key="odom_stamp_ns", value=str(t_ns)),
+                     KeyValue(key="controller", value=self.params.values["controller"])]
+        msg = DiagnosticArray(status=[st])
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t_ns, 1_000_000_000)
+        self.state_pubs["status"].publish(msg)
+
+
+DESCRIPTION = ("Kiwi-drive body-twist controller (AISMC, ISMC or PI): subscribes odom "
+               "(nav_msgs/Odometry) and cmd_vel (geometry_msgs/Twist, or TwistStamped), "
+               "publishes wheel_voltages (std_msgs/Float64MultiArray, 3 values [V]) and its "
+               "state on ~/reference, ~/error, ~/sigma, ~/gain, ~/u_eq, ~/u_sw, ~/u, "
+               "~/status.")
+
+
+def main(args=None):
+    argv = sys.argv if args is None else args
+    help_and_exit_if_asked(argv, "controller_node", DESCRIPTION, "controller_node")
+    rclpy.init(args=argv)
+    spin(ControllerNode(argv))
+
+
+if __name__ == "__main__":
+    main()

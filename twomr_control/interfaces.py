@@ -1,0 +1,103 @@
+"""Every topic of the twomr system: the one table the docs, the recorder and the
+graph test read.  Pure module (standard library only).
+
+Names are relative (resolved in the node's namespace) unless they start with
+``/``; ``~/`` names are private to the controller node
+(``controller_node/<name>``).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+
+class Topic(NamedTuple):
+    name: str           # as the node creates it
+    type: str           # ROS type, pkg/msg/Type
+    publisher: str      # node that publishes it
+    subscribers: tuple  # nodes that subscribe to it
+    units: str
+    rate: str
+    qos: str
+    description: str
+
+
+RELIABLE = "reliable, volatile, keep last 10"
+
+TOPICS = (
+    Topic("wheel_voltages", "std_msgs/msg/Float64MultiArray", "controller_node",
+          ("plant_node",), "V",
+          "one per odometry message (event mode) or per control_period (timer mode)",
+          RELIABLE,
+          "Exactly 3 values u1, u2, u3 in the wheel order of model.md (wheel 1 on the body's "
+          "+x axis, drive direction +y; wheels 2, 3 at +120, +240 deg); "
+          "layout.dim[0] = {label: wheel, size: 3, stride: 3}."),
+    Topic("odom", "nav_msgs/msg/Odometry", "plant_node", ("controller_node",),
+          "m, rad, m/s, rad/s", "1 / step_period (200 Hz in the paper config)",
+          RELIABLE + " (controller side: parameter odom_qos)",
+          "header.stamp = time of the state; frame_id odom, child_frame_id base_link; "
+          "pose in odom, twist in base_link (REP 105): linear.x = vx, linear.y = vy, "
+          "angular.z = w. Covariances: see topics.md."),
+    Topic("cmd_vel", "geometry_msgs/msg/Twist", "trajectory_node", ("controller_node",),
+          "m/s, rad/s", "1 / publish_period; every sim tick in lockstep", RELIABLE,
+          "Desired body twist: linear.x = vx_d, linear.y = vy_d, angular.z = w_d. "
+          "geometry_msgs/msg/TwistStamped instead when trajectory_node.stamped and "
+          "controller_node.cmd_vel_stamped are true (lockstep always uses it)."),
+    Topic("/clock", "rosgraph_msgs/msg/Clock", "plant_node",
+          ("controller_node", "trajectory_node"), "s", "one per step in lockstep only",
+          "reliable, volatile, keep last 10 (subscribers: the rclpy clock QoS)",
+          "Simulation time; published by the plant in lockstep mode only."),
+    Topic("~/reference", "geometry_msgs/msg/TwistStamped", "controller_node", (),
+          "m/s, rad/s", "one per control step", RELIABLE,
+          "The reference z_d the step used; header.stamp = stamp of the odometry it used."),
+    Topic("~/error", "geometry_msgs/msg/TwistStamped", "controller_node", (),
+          "m/s, rad/s", "one per control step", RELIABLE,
+          "e = z_d - z (eq. 14) as a twist; same stamp as ~/reference."),
+    Topic("~/sigma", "geometry_msgs/msg/TwistStamped", "controller_node", (),
+          "m/s, rad/s", "one per control step", RELIABLE,
+          "Sliding variable sigma = e + rho int(e) (eq. 15); zeros for pid."),
+    Topic("~/gain", "geometry_msgs/msg/AccelStamped", "controller_node", (),
+          "m/s^2, rad/s^2", "one per control step", RELIABLE,
+          "Switching gain in use: a_hat (aismc, eq. 19) or G (ismc); zeros for pid."),
+    Topic("~/u_eq", "geometry_msgs/msg/Vector3Stamped", "controller_node", (), "V",
+          "one per control step", RELIABLE,
+          "Equivalent control (eq. 17) before limiting; x, y, z = wheels 1, 2, 3."),
+    Topic("~/u_sw", "geometry_msgs/msg/Vector3Stamped", "controller_node", (), "V",
+          "one per control step", RELIABLE,
+          "Switching part (eqs. 18, 20; pid: the PI part) before limiting; x, y, z = wheels."),
+    Topic("~/u", "geometry_msgs/msg/Vector3Stamped", "controller_node", (), "V",
+          "one per control step", RELIABLE,
+          "The voltages published on wheel_voltages, stamped with the odometry they answer."),
+    Topic("~/status", "diagnostic_msgs/msg/DiagnosticArray", "controller_node", (), "-",
+          "one per control step", RELIABLE,
+          "One DiagnosticStatus: level OK / WARN (limited) / ERROR (holding zero), message, "
+          "and key-values saturated, scale, holding, odom_stamp_ns, controller."),
+)
+
+
+def resolved(name: str, namespace: str = "/", node: str = "controller_node") -> str:
+    """Fully qualified topic name as it appears on the ROS graph."""
+    ns = namespace.rstrip("/")
+    if name.startswith("/"):
+        return name
+    if name.startswith("~/"):
+        return f"{ns}/{node}/{name[2:]}"
+    return f"{ns}/{name}"
+
+
+def expected_graph(namespace: str = "/", stamped_cmd_vel: bool = False,
+                   lockstep: bool = False) -> dict:
+    """``{resolved name: type}`` the three nodes create (besides /rosout etc.)."""
+    out = {}
+    for t in TOPICS:
+        if t.name == "/clock" and not lockstep:
+            continue
+        typ = t.type
+        if t.name == "cmd_vel" and stamped_cmd_vel:
+            typ = "geometry_msgs/msg/TwistStamped"
+        out[resolved(t.name, namespace)] = typ
+    return out
+
+
+#: Topics every rclpy node creates by itself; not part of the twomr interface.
+ROS_INFRASTRUCTURE = ("/rosout", "/parameter_events")

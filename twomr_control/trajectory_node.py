@@ -1,0 +1,94 @@
+"""``trajectory_node``: publishes the desired body twist on ``cmd_vel``.
+
+Out: ``cmd_vel`` (geometry_msgs/Twist, or TwistStamped with ``stamped``).
+The profile is :mod:`twomr_control.trajectory`; after ``duration`` it
+publishes a zero twist (stop) unless ``loop`` restarts it.
+
+Timing: on a timer of ``publish_period`` the profile runs from the first
+tick (wall or sim time).  With ``publish_on_clock`` (lockstep) it publishes
+on ``/clock``: for each ``publish_period`` boundary a clock message crosses,
+the sample at that boundary, stamped with it, with the profile on absolute
+sim time, so the controller can wait for exactly that sample.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import rclpy
+from geometry_msgs.msg import Twist, TwistStamped
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+
+from . import trajectory
+from .node_common import NodeParameters, help_and_exit_if_asked, spin
+
+
+class TrajectoryNode(Node):
+
+    def __init__(self, argv=None):
+        super().__init__("trajectory_node")
+        self.params = NodeParameters(self, "trajectory_node", None, argv)
+        v = self.params.values
+        self.profile = trajectory.from_params(v)
+        self.period_ns = int(round(v["publish_period"] * 1e9))
+        self.stamped = v["stamped"]
+        self.msg = TwistStamped() if self.stamped else Twist()
+        if self.stamped:
+            self.msg.header.frame_id = v["frame_id"]
+        self.pub = self.create_publisher(TwistStamped if self.stamped else Twist, "cmd_vel", 10)
+        self.t0_ns = None
+        self.last_index = None
+        self.finished = False
+        if v["publish_on_clock"]:
+            self.create_subscription(Clock, "/clock", self._on_clock, 10)
+        else:
+            self.create_timer(v["publish_period"], self._on_timer)
+        self.get_logger().info(
+            f"trajectory_node: profile {v['profile']} for {v['duration']:g} s"
+            f"{' (looping)' if v['loop'] else ''}, every {v['publish_period']:g} s"
+            f"{' on /clock' if v['publish_on_clock'] else ''}, "
+            f"{'TwistStamped' if self.stamped else 'Twist'}")
+
+    def _on_timer(self) -> None:
+        now = self.get_clock().now().nanoseconds
+        if self.t0_ns is None:
+            self.t0_ns = now
+        self._publish(now - self.t0_ns, now)
+
+    def _on_clock(self, msg: Clock) -> None:
+        t_ns = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
+        index = t_ns // self.period_ns
+        if index == self.last_index:
+            return
+        self.last_index = index
+        boundary = index * self.period_ns
+        self._publish(boundary, boundary)
+
+    def _publish(self, t_ns: int, stamp_ns: int) -> None:
+        vx, vy, w = self.profile(t_ns / 1e9)
+        if not self.finished and not self.profile.loop and t_ns / 1e9 >= self.profile.duration:
+            self.finished = True
+            self.get_logger().info("profile finished: publishing a zero twist (stop)")
+        m = self.msg
+        tw = m.twist if self.stamped else m
+        tw.linear.x, tw.linear.y, tw.angular.z = vx, vy, w
+        if self.stamped:
+            m.header.stamp.sec, m.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
+        self.pub.publish(m)
+
+
+DESCRIPTION = ("Reference generator: publishes the desired body twist of a profile (the "
+               "paper's U-turn, a constant twist, or segments from YAML) on cmd_vel "
+               "(geometry_msgs/Twist: linear.x = vx_d, linear.y = vy_d, angular.z = w_d).")
+
+
+def main(args=None):
+    argv = sys.argv if args is None else args
+    help_and_exit_if_asked(argv, "trajectory_node", DESCRIPTION, "trajectory_node")
+    rclpy.init(args=argv)
+    spin(TrajectoryNode(argv))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,191 @@
+"""Read a rosbag2 bag (mcap or sqlite3) into a run dict, with ``rosbags`` (no rclpy).
+
+A *run* has one row per control step (see :mod:`twomr_sim.timeseries`).
+Rows are the odometry messages, keyed by their header stamps; the
+controller's state topics (``controller_node/reference``, ``/error`` ...)
+carry the stamp of the odometry they answer, so they are joined on it,
+whatever order the recorder happened to receive them in.  A bag without the
+state topics (``ros2 bag record`` on a robot with another controller) still
+gives a run: the reference comes from ``cmd_vel`` and the voltages from
+``wheel_voltages``, each held from its arrival (record time) on.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from .timeseries import COLUMNS
+
+
+class BagError(ValueError):
+    """A bag that cannot be read as asked; ``str()`` names the file and the problem."""
+
+
+#: Default topic names of a bag written by ``twomr bringup --record``.
+DEFAULT_TOPICS = {
+    "odom": "/odom", "cmd_vel": "/cmd_vel", "wheel_voltages": "/wheel_voltages",
+    "state": "/controller_node",
+}
+
+
+def _stamp(msg) -> int:
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+def custom_data(path) -> dict:
+    """The bag's ``custom_data`` from metadata.yaml (twomr stores its params there).
+
+    Empty for a single-file bag or a bag without metadata.
+    """
+    import yaml
+    meta = Path(path) / "metadata.yaml"
+    if not meta.is_file():
+        return {}
+    try:
+        info = yaml.safe_load(meta.read_text()) or {}
+    except yaml.YAMLError as exc:
+        raise BagError(f"{meta}: not valid YAML: {exc}") from None
+    data = (info.get("rosbag2_bagfile_information") or {}).get("custom_data") or {}
+    return {str(k): str(v) for k, v in data.items()}
+
+
+def read_run(path, topics: dict | None = None):
+    """``(run, info)`` from the bag at ``path``.
+
+    ``info`` says which topics were used and found, and the controller kind
+    if the bag has the state topics.  Raises :class:`BagError`.
+    """
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+    names = dict(DEFAULT_TOPICS, **(topics or {}))
+    st = names["state"].rstrip("/")
+    state_topics = {k: f"{st}/{k}"
+                    for k in ("reference", "error", "sigma", "gain", "u", "status")}
+    path = Path(path)
+    if not path.exists():
+        raise BagError(f"{path}: no such bag (file or folder)")
+    try:
+        reader = AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY))
+        reader.open()
+    except Exception as exc:  # rosbags raises several kinds for broken bags
+        raise BagError(f"{path}: cannot open as a rosbag2 bag: {exc}") from None
+    try:
+        present = {c.topic for c in reader.connections}
+        if names["odom"] not in present:
+            raise BagError(f"{path}: no odometry topic {names['odom']!r} (topics: "
+                           + ", ".join(sorted(present)) + ")")
+        wanted = {names["odom"], names["cmd_vel"], names["wheel_voltages"],
+                  *state_topics.values()} & present
+        odom, state, cmd, volts = {}, {k: {} for k in state_topics}, [], []
+        by_topic = {v: k for k, v in state_topics.items()}
+        conns = [c for c in reader.connections if c.topic in wanted]
+        for conn, t_rec, raw in reader.messages(connections=conns):
+            msg = _deserialize(reader, raw, conn)
+            if msg is None:
+                continue
+            topic = conn.topic
+            if topic == names["odom"]:
+                odom[_stamp(msg)] = msg
+            elif topic in by_topic:
+                state[by_topic[topic]][_stamp(msg)] = msg
+            elif topic == names["cmd_vel"]:
+                tw = msg.twist if hasattr(msg, "twist") else msg
+                cmd.append((t_rec, (tw.linear.x, tw.linear.y, tw.angular.z)))
+            elif topic == names["wheel_voltages"]:
+                if len(msg.data) == 3:
+                    volts.append((t_rec, tuple(float(x) for x in msg.data)))
+        odom_rec = None
+        if not state["reference"] and (cmd or volts):
+            odom_rec = _record_times(reader, conns, names["odom"])
+    finally:
+        reader.close()
+    if not odom:
+        raise BagError(f"{path}: topic {names['odom']!r} holds no messages")
+    stamps = sorted(odom)
+    info = {"bag": str(path), "topics_found": sorted(wanted), "rows": len(stamps)}
+    kind = None
+    if state["status"]:
+        kv = {k.key: k.value for k in next(iter(state["status"].values())).status[0].values}
+        kind = kv.get("controller")
+    info["controller"] = kind
+    t0 = stamps[0]
+    run = {c: np.full(len(stamps), np.nan) for c in COLUMNS}
+    for i, s in enumerate(stamps):
+        m = odom[s]
+        run["t"][i] = (s - t0) / 1e9
+        p, q, tw = m.pose.pose.position, m.pose.pose.orientation, m.twist.twist
+        run["x"][i], run["y"][i] = p.x, p.y
+        run["theta"][i] = 2.0 * math.atan2(q.z, q.w) if q.x == 0 and q.y == 0 else \
+            math.atan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y * q.y + q.z * q.z))
+        run["vx"][i], run["vy"][i], run["w"][i] = tw.linear.x, tw.linear.y, tw.angular.z
+    run["theta"] = np.remainder(run["theta"] + math.pi, 2 * math.pi) - math.pi
+    info["t0_ns"] = t0
+    if state["reference"]:
+        info["source"] = "controller state topics (joined on odometry stamps)"
+        _fill(run, stamps, state["reference"], ("vx_d", "vy_d", "w_d"), _twist3)
+        _fill(run, stamps, state["error"], ("e_vx", "e_vy", "e_w"), _twist3)
+        if kind != "pid":
+            _fill(run, stamps, state["sigma"], ("sigma_vx", "sigma_vy", "sigma_w"), _twist3)
+        if kind == "aismc":
+            _fill(run, stamps, state["gain"], ("a_hat_vx", "a_hat_vy", "a_hat_w"), _accel3)
+        _fill(run, stamps, state["u"], ("u1", "u2", "u3"), _vec3)
+    else:
+        info["source"] = "cmd_vel and wheel_voltages, held from their record times"
+        _hold(run, odom_rec, cmd, ("vx_d", "vy_d", "w_d"))
+        _hold(run, odom_rec, volts, ("u1", "u2", "u3"))
+        for ch in ("vx", "vy", "w"):
+            run["e_" + ch] = run[ch + "_d" if ch != "w" else "w_d"] - run[ch]
+    return run, info
+
+
+def _deserialize(reader, raw, conn):
+    try:
+        return reader.deserialize(raw, conn.msgtype)
+    except Exception:
+        return None
+
+
+def _record_times(reader, conns, topic) -> dict:
+    """``{odom stamp: record time}`` for holding unstamped topics."""
+    out = {}
+    for conn, t_rec, raw in reader.messages(connections=[c for c in conns if c.topic == topic]):
+        msg = _deserialize(reader, raw, conn)
+        if msg is not None:
+            out[_stamp(msg)] = t_rec
+    return out
+
+
+def _twist3(m):
+    return (m.twist.linear.x, m.twist.linear.y, m.twist.angular.z)
+
+
+def _accel3(m):
+    return (m.accel.linear.x, m.accel.linear.y, m.accel.angular.z)
+
+
+def _vec3(m):
+    return (m.vector.x, m.vector.y, m.vector.z)
+
+
+def _fill(run, stamps, msgs: dict, cols, get):
+    for i, s in enumerate(stamps):
+        m = msgs.get(s)
+        if m is not None:
+            for c, v in zip(cols, get(m)):
+                run[c][i] = v
+
+
+def _hold(run, odom_rec, series, cols):
+    """Zero-order hold of ``[(record time, 3-tuple)]`` onto the odometry rows."""
+    if not series or not odom_rec:
+        return
+    times = np.array([t for t, _ in series])
+    vals = np.array([v for _, v in series], dtype=float)
+    rec = np.array([odom_rec.get(s, np.nan) for s in sorted(odom_rec)], dtype=float)
+    idx = np.searchsorted(times, rec, side="right") - 1
+    ok = idx >= 0
+    for j, c in enumerate(cols):
+        run[c][ok] = vals[idx[ok], j]

@@ -1,0 +1,221 @@
+"""``plant_node``: the simulated TWOMR base, behind the interface of a real driver.
+
+In:  ``wheel_voltages`` (std_msgs/Float64MultiArray, 3 values [V]).
+Out: ``odom`` (nav_msgs/Odometry), and ``/clock`` in lockstep mode.
+
+The math is :class:`twomr_sim.plant.Plant`; this file only converts
+messages, keeps time and enforces the driver contract
+(``twomr_msgs_docs/driver_contract.md``): bad voltage messages are ignored
+and the last good command is held, until ``input_timeout`` passes without
+a good one, when 0 V is applied (dead-man).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+
+import rclpy
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Float64MultiArray
+
+from twomr_control.node_common import (NodeParameters, ThrottledLog, help_and_exit_if_asked,
+                                       spin)
+
+from .plant import Plant, disturbance
+
+#: Variance reported for the axes a planar base does not observe (z, roll, pitch).
+UNOBSERVED_VARIANCE = 1e6
+#: Smallest variance reported for an observed axis, so filters never see a
+#: singular covariance when sensor noise is off.
+MIN_VARIANCE = 1e-9
+
+
+def _covariance(std3) -> list:
+    """6x6 row-major covariance for (x, y, z, roll, pitch, yaw) from [x, y, yaw] std."""
+    c = [0.0] * 36
+    for i, var in zip(range(6), (std3[0] ** 2, std3[1] ** 2, UNOBSERVED_VARIANCE,
+                                 UNOBSERVED_VARIANCE, UNOBSERVED_VARIANCE, std3[2] ** 2)):
+        c[7 * i] = max(var, MIN_VARIANCE)
+    return c
+
+
+class PlantNode(Node):
+    """Integrates the plant one ``step_period`` at a time and publishes odometry."""
+
+    def __init__(self, argv=None):
+        super().__init__("plant_node")
+        self.params = NodeParameters(self, "plant_node", self._on_change, argv)
+        v = self.params.values
+        self.plant = Plant(v)
+        self.limit = v["voltage_limit"]
+        self.lockstep = v["lockstep"]
+        self.log = ThrottledLog(self.get_logger())
+        self.u = (0.0, 0.0, 0.0)          # held command [V]
+        self.u_good_ns = None             # time of the last good command [ns]
+        self.dead_man = False
+        self.ticked = False               # real time: the first tick publishes the start
+        self.odom_msg = Odometry()
+        self.odom_msg.header.frame_id = v["odom_frame"]
+        self.odom_msg.child_frame_id = v["base_frame"]
+        self._set_covariances()
+        self.odom_pub = self.create_publisher(Odometry, "odom", 10)
+        sub = self.create_subscription(Float64MultiArray, "wheel_voltages",
+                                       self._on_voltages, 10)
+        self.voltage_topic = sub.topic_name
+        if self.lockstep:
+            self.clock_pub = self.create_publisher(Clock, "/clock", 10)
+            self.waiting_since = None     # wall time [s] odometry k went out unanswered
+            self.started = self.stopped = self.deferred = False
+            # wall-clock watchdog: start once someone listens; resend when unanswered
+            self.create_timer(0.02, self._lockstep_watchdog)
+        else:
+            self.create_timer(self.plant.period, self._tick)
+        mode = "lockstep (publishing /clock)" if self.lockstep else "real time"
+        self.get_logger().info(
+            f"plant_node: {mode}, step_period {self.plant.period:g} s, "
+            f"{self.plant.n_sub} RK4 sub-steps, voltage limit {self.limit:g} V, "
+            f"input timeout {v['input_timeout']:g} s")
+
+    # ------------------------------------------------------------ parameters
+    def _on_change(self, changed: dict) -> None:
+        v = self.params.values
+        if changed.get("paused") is False and self.lockstep and self.deferred:
+            self.deferred = False          # the answer that came while paused
+            self._advance()
+            self._publish()
+        if any(k.startswith("disturbance_") for k in changed):
+            self.plant.set_disturbance(disturbance(v))
+        if "odom_twist_noise_std" in changed or "odom_pose_noise_std" in changed:
+            self.plant.twist_noise = tuple(v["odom_twist_noise_std"])
+            self.plant.pose_noise = tuple(v["odom_pose_noise_std"])
+            self.plant.noisy = any(self.plant.twist_noise) or any(self.plant.pose_noise)
+            self._set_covariances()
+
+    def _set_covariances(self):
+        v = self.params.values
+        self.odom_msg.pose.covariance = _covariance(v["odom_pose_noise_std"])
+        self.odom_msg.twist.covariance = _covariance(v["odom_twist_noise_std"])
+
+    # ------------------------------------------------------------- commands
+    def _now_ns(self) -> int:
+        """Plant time [ns]: sim time in lockstep, the node clock otherwise."""
+        if self.lockstep:
+            return self.plant.t_ns
+        return self.get_clock().now().nanoseconds
+
+    def _check(self, msg) -> str | None:
+        d = msg.data
+        if len(d) != 3:
+            return f"wrong length {len(d)} (expected 3 values u1, u2, u3)"
+        if not all(math.isfinite(x) for x in d):
+            return f"non-finite value in {list(d)}"
+        if max(abs(x) for x in d) > self.limit:
+            return f"beyond the voltage limit {self.limit:g} V: {list(d)}"
+        return None
+
+    def _on_voltages(self, msg: Float64MultiArray) -> None:
+        problem = self._check(msg)
+        if problem is None:
+            self.u = (float(msg.data[0]), float(msg.data[1]), float(msg.data[2]))
+            self.u_good_ns = self._now_ns()
+            if self.dead_man:
+                self.get_logger().info("wheel_voltages valid again: applying them")
+                self.dead_man = False
+        else:
+            kind = problem.split(" ")[0]
+            self.log(kind, f"ignoring a wheel_voltages message: {problem}; holding the "
+                           "last good command")
+        if self.lockstep:
+            if self.waiting_since is None:
+                self.log("unsolicited", "lockstep: a wheel_voltages message arrived while "
+                         "no odometry was waiting for an answer; not stepping", "info")
+                return
+            self.waiting_since = None
+            if self.params.values["paused"]:
+                self.deferred = True
+                return
+            stop_ns = int(round(self.params.values["stop_time"] * 1e9))
+            if stop_ns and self.plant.t_ns >= stop_ns:
+                if not self.stopped:
+                    self.stopped = True
+                    self.get_logger().info(f"lockstep: stop_time {stop_ns / 1e9:g} s "
+                                           "reached; not stepping further")
+                return
+            self._advance()
+            self._publish()
+
+    def _command(self) -> tuple:
+        """The voltages to hold for the next step, after the dead-man check."""
+        timeout_ns = int(self.params.values["input_timeout"] * 1e9)
+        now = self._now_ns()
+        fresh = self.u_good_ns is not None and now - self.u_good_ns <= timeout_ns
+        if not fresh and not self.dead_man and self.u_good_ns is not None:
+            self.get_logger().warning(
+                f"no valid wheel_voltages for more than {timeout_ns / 1e9:g} s: applying 0 V")
+            self.dead_man = True
+        return self.u if fresh else (0.0, 0.0, 0.0)
+
+    # ------------------------------------------------------------------ time
+    def _advance(self) -> None:
+        self.plant.step(self._command())
+
+    def _tick(self) -> None:
+        """Real-time mode: one step per timer period (the first publishes the start)."""
+        if self.params.values["paused"]:
+            return
+        if self.ticked:
+            self._advance()
+        self.ticked = True
+        self._publish(self.get_clock().now().nanoseconds)
+
+    def _lockstep_watchdog(self) -> None:
+        now = self.get_clock().now().nanoseconds / 1e9
+        if not self.started:
+            if (not self.params.values["paused"] and self.odom_pub.get_subscription_count() > 0
+                    and self.count_publishers(self.voltage_topic) > 0):
+                self.started = True
+                self.get_logger().info("lockstep: odometry has a subscriber and "
+                                       "wheel_voltages a publisher; starting at t = 0")
+                self._publish()
+            return
+        resend = self.params.values["lockstep_resend_period"]
+        if self.waiting_since is not None and now - self.waiting_since > resend:
+            self.log("resend", f"lockstep: no wheel_voltages for t = {self.plant.t:.3f} s "
+                     f"after {resend:g} s; publishing that odometry again", "info")
+            self._publish()
+
+    def _publish(self, stamp_ns: int | None = None) -> None:
+        if self.lockstep:
+            stamp_ns = self.plant.t_ns
+            clock = Clock()
+            clock.clock.sec, clock.clock.nanosec = divmod(stamp_ns, 1_000_000_000)
+            self.clock_pub.publish(clock)
+            self.waiting_since = self.get_clock().now().nanoseconds / 1e9
+        (x, y, th), (vx, vy, w) = self.plant.measure()
+        m = self.odom_msg
+        m.header.stamp.sec, m.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
+        m.pose.pose.position.x, m.pose.pose.position.y = x, y
+        m.pose.pose.orientation.z = math.sin(0.5 * th)
+        m.pose.pose.orientation.w = math.cos(0.5 * th)
+        m.twist.twist.linear.x, m.twist.twist.linear.y, m.twist.twist.angular.z = vx, vy, w
+        self.odom_pub.publish(m)
+
+
+DESCRIPTION = ("Simulated kiwi-drive base: integrates the TWOMR dynamics (motors, friction, "
+               "disturbance) under the wheel voltages it receives and publishes odometry. "
+               "Subscribes wheel_voltages (std_msgs/Float64MultiArray, 3 values [V]); "
+               "publishes odom (nav_msgs/Odometry) and, with lockstep:=true, /clock.")
+
+
+def main(args=None):
+    argv = sys.argv if args is None else args
+    help_and_exit_if_asked(argv, "plant_node", DESCRIPTION, "plant_node")
+    rclpy.init(args=argv)
+    spin(PlantNode(argv))
+
+
+if __name__ == "__main__":
+    main()
