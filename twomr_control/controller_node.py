@@ -159,7 +159,8 @@ class ControllerNode(Node):
     def _on_timer(self) -> None:
         """Timer mode: one step per control_period with the latest odometry."""
         if self.pending is None or self._odom_stale():
-            self._hold(self.get_clock().now().nanoseconds, "no fresh odometry")
+            self._hold(self.get_clock().now().nanoseconds, "no fresh odometry",
+                       answers_odom=False)
             return
         t_ns, z = self.pending
         self._step(t_ns, z, self._reference_for(t_ns), dt=self.params.values["control_period"])
@@ -167,7 +168,8 @@ class ControllerNode(Node):
     def _watchdog(self) -> None:
         """Event mode: if odometry stops, publish 0 V every control_period."""
         if self.last_odom_rx_ns is not None and self._odom_stale():
-            self._hold(self.get_clock().now().nanoseconds, "odometry timed out")
+            self._hold(self.get_clock().now().nanoseconds, "odometry timed out",
+                       answers_odom=False)
 
     def _odom_stale(self) -> bool:
         now = self.get_clock().now().nanoseconds
@@ -202,13 +204,18 @@ class ControllerNode(Node):
         if self.publish_state:
             self._publish_state(t_ns, ref[1], out)
 
-    def _hold(self, t_ns: int, reason: str) -> None:
-        """Publish 0 V (and say why, once per change of reason)."""
+    def _hold(self, t_ns: int, reason: str, answers_odom: bool = True) -> None:
+        """Publish 0 V (and say why, once per change of reason).
+
+        ``answers_odom``: the zeros answer the odometry stamped ``t_ns`` (a
+        resend of it gets zeros again); the watchdog's zeros answer none.
+        """
         if self.holding != reason:
             self.get_logger().warning(f"holding 0 V: {reason}")
             self.holding = reason
-        self.last_stamp_ns = t_ns
-        self.last_answer = ZERO3
+        if answers_odom:
+            self.last_stamp_ns = t_ns
+            self.last_answer = ZERO3
         self._publish_voltages(ZERO3)
         if self.publish_state:
             self._publish_status(t_ns, None, reason)

@@ -218,6 +218,11 @@ def spin(node) -> None:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        # A callback caught half-way by a shutdown (Ctrl-C, SIGTERM) fails to
+        # publish on the closed context: that is the shutdown, not an error.
+        if node.context.ok():
+            raise
     finally:
         node.destroy_node()
         rclpy.try_shutdown()

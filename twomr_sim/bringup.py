@@ -102,6 +102,7 @@ class Bringup:
         self.stop_reason = None
         self.sim_time = 0.0
         self.recorder = None
+        self.spin_error = None
         if record is not None:
             from .recorder import check_target
             check_target(record)                         # refuse before anything runs
@@ -117,25 +118,41 @@ class Bringup:
         self.node = rclpy.create_node("twomr_bringup", context=self.ctx)
         if self.lockstep:
             self.node.create_subscription(Clock, "/clock", self._on_clock, 10)
-        if self.record is not None:
-            from .recorder import BagRecorder
-            ns = self.namespace or "/"
-            topics = sorted(expected_graph(ns, stamped_cmd_vel=self.lockstep or self.scenario
-                                           .trajectory["stamped"],
-                                           lockstep=self.lockstep).items())
-            self.recorder = BagRecorder(self.node, self.record, topics, self.storage,
-                                        self.custom_data)
         self.executor = SingleThreadedExecutor(context=self.ctx)
         self.executor.add_node(self.node)
+        self._ready = threading.Event()
+        self.spin_error = None
         self.spin_thread = threading.Thread(target=self._spin, daemon=True)
         self.spin_thread.start()
+        self._ready.wait()
+        if self.spin_error is not None:
+            raise self.spin_error
 
     def _spin(self):
+        """The ROS thread: owns the recorder (sqlite3 objects stay in one thread)."""
+        try:
+            if self.record is not None:
+                from .recorder import BagRecorder
+                ns = self.namespace or "/"
+                stamped = self.lockstep or self.scenario.trajectory["stamped"]
+                topics = sorted(expected_graph(ns, stamped_cmd_vel=stamped,
+                                               lockstep=self.lockstep).items())
+                self.recorder = BagRecorder(self.node, self.record, topics, self.storage,
+                                            self.custom_data)
+        except Exception as exc:
+            self.spin_error = exc
+            return
+        finally:
+            self._ready.set()
         try:
             while self.ctx.ok() and not self._spin_stop:
                 self.executor.spin_once(timeout_sec=0.05)
-        except Exception:   # context shut down under us
-            pass
+        except Exception as exc:
+            self.spin_error = exc
+            self.stop_reason = self.stop_reason or f"recorder failed: {exc}"
+        finally:
+            if self.recorder is not None:
+                self.recorder.close()
 
     def _on_clock(self, msg):
         self.sim_time = msg.clock.sec + msg.clock.nanosec * 1e-9
@@ -143,9 +160,7 @@ class Bringup:
     def _stop_ros(self):
         self._spin_stop = True
         if getattr(self, "spin_thread", None) is not None:
-            self.spin_thread.join(timeout=5.0)
-        if self.recorder is not None:
-            self.recorder.close()
+            self.spin_thread.join(timeout=30.0)
         if getattr(self, "node", None) is not None:
             self.node.destroy_node()
             self.ctx.try_shutdown()
@@ -236,4 +251,7 @@ class Bringup:
                   file=sys.stderr)
         for d in died:
             print(f"twomr bringup: {d}", file=sys.stderr)
+        if self.spin_error is not None:
+            print(f"twomr bringup: recorder failed: {self.spin_error}", file=sys.stderr)
+            return 1
         return 1 if died else 0

@@ -1,0 +1,127 @@
+"""Helpers for tests over DDS: a private domain per test, node processes, waiting.
+
+Every process started here gets ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and
+the test's own ROS_DOMAIN_ID, so tests neither leave the machine nor see
+each other.
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+import signal
+import subprocess
+import sys
+import time
+from contextlib import contextmanager
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+BIN = Path(sys.executable).parent
+# Domains 1-101 are safe; spread by pid so parallel sessions rarely meet.
+_domains = itertools.count(1 + (os.getpid() * 7) % 60)
+
+
+def next_domain() -> int:
+    return 1 + (next(_domains) % 100)
+
+
+def ros_env(domain: int) -> dict:
+    env = dict(os.environ)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["ROS_DOMAIN_ID"] = str(domain)
+    env["PYTHONUNBUFFERED"] = "1"
+    env["RCUTILS_LOGGING_BUFFERED_STREAM"] = "0"
+    return env
+
+
+def exe(name: str) -> str:
+    path = BIN / name
+    if not path.exists():
+        raise RuntimeError(f"{path} missing: run `make venv` (pip install -e .) first")
+    return str(path)
+
+
+class Proc:
+    """A node process whose output goes to a file the test can read."""
+
+    def __init__(self, argv, domain, log_dir: Path, name: str):
+        self.log_path = Path(log_dir) / f"{name}.log"
+        self._fh = open(self.log_path, "w")
+        self.p = subprocess.Popen(argv, env=ros_env(domain), stdout=self._fh,
+                                  stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+
+    def log(self) -> str:
+        if not self._fh.closed:
+            self._fh.flush()
+        return self.log_path.read_text()
+
+    def alive(self) -> bool:
+        return self.p.poll() is None
+
+    def stop(self, timeout=10.0) -> int:
+        if self.p.poll() is None:
+            self.p.send_signal(signal.SIGINT)
+            try:
+                self.p.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.p.kill()
+                self.p.wait()
+        self._fh.close()
+        return self.p.returncode
+
+
+def start_node(name, domain, log_dir, params=None, ros_args=(), extra_args=()):
+    argv = [exe(name), *extra_args, "--ros-args"]
+    if params is not None:
+        argv += ["--params-file", str(params)]
+    argv += list(ros_args)
+    return Proc(argv, domain, log_dir, name)
+
+
+@contextmanager
+def ros_node(domain: int, name: str = "test_peer"):
+    """An rclpy node in its own context on ``domain``; yields ``(node, spin)``.
+
+    ``spin(seconds, until=None)`` spins until the time is up or ``until()``.
+    """
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    node = rclpy.create_node(name, context=ctx)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+
+    def spin(seconds: float, until=None) -> bool:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.01)
+            if until is not None and until():
+                return True
+        return until() if until is not None else True
+
+    try:
+        yield node, spin
+    finally:
+        ex.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+
+
+def wait_for(pred, timeout: float, step: float = 0.05) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if pred():
+            return True
+        time.sleep(step)
+    return pred()
+
+
+def write_params(path: Path, blocks: dict) -> Path:
+    """A params file from ``{node: {key: value}}`` (values already YAML text)."""
+    lines = []
+    for node, kv in blocks.items():
+        lines += [f"{node}:", "  ros__parameters:"] + [f"    {k}: {v}" for k, v in kv.items()]
+    path.write_text("\n".join(lines) + "\n")
+    return path

@@ -1,0 +1,213 @@
+"""The nodes together: parameters, remapping, the ROS graph, bring-up, lockstep."""
+
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from twomr_control.interfaces import ROS_INFRASTRUCTURE, expected_graph
+from twomr_sim import metrics
+from twomr_sim.bag_io import custom_data, read_run
+from twomr_sim.simulator import simulate
+
+from conftest import PAPER_CONFIG
+from ros_helpers import BIN, next_domain, ros_env, ros_node, start_node, wait_for, write_params
+
+pytestmark = pytest.mark.dds
+rclpy = pytest.importorskip("rclpy")
+
+from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
+
+
+def _call(spin, future, timeout=10.0):
+    assert spin(timeout, until=future.done)
+    return future.result()
+
+
+def test_parameters_validated_at_run_time(tmp_path):
+    d = next_domain()
+    ctrl = start_node("controller_node", d, tmp_path, PAPER_CONFIG)
+    try:
+        with ros_node(d) as (node, spin):
+            client = AsyncParameterClient(node, "/controller_node")
+            assert spin(15.0, until=lambda: client.services_are_ready())
+            cases = [
+                (Parameter("rho", value=[1.0, 2.0]), "a list of 3 floats"),
+                (Parameter("delta", value=[0.1, 0.0, 0.1]), "(0, 1000]"),
+                (Parameter("delta", value=[0.1, float("nan"), 0.1]), "delta"),
+                (Parameter("rho", value="fast"), ""),              # wrong type
+                (Parameter("a_min", value=[100.0, 0.1, 1.0]), "a_max >= a_min"),
+                (Parameter("nominal_mass", value=10.0), "read-only"),
+                (Parameter("controller", value="ismc"), "read-only"),
+            ]
+            for param, fragment in cases:
+                res = _call(spin, client.set_parameters([param])).results[0]
+                assert not res.successful, param.name
+                assert fragment in res.reason, (param.name, res.reason)
+            res = _call(spin, client.set_parameters(
+                [Parameter("rho", value=[2.0, 2.0, 6.0])])).results[0]
+            assert res.successful, res.reason
+            got = _call(spin, client.get_parameters(["rho", "delta"])).values
+            assert list(got[0].double_array_value) == [2.0, 2.0, 6.0]
+            assert list(got[1].double_array_value) == [0.05, 0.05, 0.6]   # kept
+            desc = _call(spin, client.describe_parameters(["delta", "nominal_mass"]))
+            assert "[m/s, m/s, rad/s]" in desc.descriptors[0].description
+            assert desc.descriptors[1].read_only
+            assert desc.descriptors[1].floating_point_range[0].to_value == 1e4
+        assert ctrl.alive()
+    finally:
+        ctrl.stop()
+    assert "gains changed: rho = [2.0, 2.0, 6.0]" in ctrl.log()
+
+
+def test_bad_params_file_logs_and_keeps_running(tmp_path):
+    d = next_domain()
+    params = write_params(tmp_path / "bad.yaml", {
+        "planner_node": {"x": "1.0"},
+        "controller_node": {"rho": "[1.0]", "voltage_limit": "24", "speed": "1.0",
+                            "delta": "[0.05, 0.05, -1.0]"},
+    })
+    ctrl = start_node("controller_node", d, tmp_path, params)
+    try:
+        assert wait_for(lambda: "controller_node: aismc" in ctrl.log(), 15.0), ctrl.log()
+        time.sleep(0.5)
+        assert ctrl.alive()
+    finally:
+        ctrl.stop()
+    log = ctrl.log()
+    assert "unknown node 'planner_node'" in log
+    assert "unknown parameter controller_node.speed" in log
+    assert "controller_node.rho" in log and "using the default" in log
+    assert "voltage_limit" in log and "delta" in log
+
+
+def test_namespace_and_remapping(tmp_path):
+    d = next_domain()
+    ctrl = start_node("controller_node", d, tmp_path, PAPER_CONFIG,
+                      ["-r", "__ns:=/robot1", "-r", "odom:=odometry/filtered"])
+    try:
+        with ros_node(d) as (node, spin):
+            def topics():
+                return dict(node.get_topic_names_and_types())
+            want = {"/robot1/odometry/filtered", "/robot1/cmd_vel", "/robot1/wheel_voltages",
+                    "/robot1/controller_node/u", "/robot1/controller_node/status"}
+            assert spin(15.0, until=lambda: want <= set(topics())), topics()
+            assert "/odom" not in topics() and "/robot1/odom" not in topics()
+    finally:
+        ctrl.stop()
+
+
+def test_graph_is_exactly_the_documented_interface(tmp_path):
+    d = next_domain()
+    bringup = subprocess.Popen([str(BIN / "twomr"), "bringup", "--lockstep",
+                                "--params", str(PAPER_CONFIG)], env=ros_env(d),
+                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    want = expected_graph("/", stamped_cmd_vel=True, lockstep=True)
+    try:
+        with ros_node(d) as (node, spin):
+            def graph():
+                return {n: sorted(t) for n, t in node.get_topic_names_and_types()
+                        if n not in ROS_INFRASTRUCTURE}
+            spin(20.0, until=lambda: set(want) <= set(graph()))
+            time.sleep(0.5)
+            spin(0.5)
+            assert graph() == {n: [t] for n, t in want.items()}
+            nodes = set(node.get_node_names())
+            assert {"plant_node", "trajectory_node", "controller_node"} <= nodes
+    finally:
+        bringup.send_signal(signal.SIGINT)
+        bringup.wait(30)
+
+
+def _children(pid):
+    out = subprocess.run(["ps", "-o", "pid=", "--ppid", str(pid)], capture_output=True,
+                         text=True).stdout
+    return [int(x) for x in out.split()]
+
+
+def test_bringup_stops_everything_on_sigint_and_reports_a_death(tmp_path):
+    d = next_domain()
+    argv = [str(BIN / "twomr"), "bringup", "--params", str(PAPER_CONFIG)]
+    b = subprocess.Popen(argv, env=ros_env(d), stdout=subprocess.DEVNULL,
+                         stderr=subprocess.PIPE, text=True)
+    assert wait_for(lambda: len(_children(b.pid)) == 3, 20.0)
+    kids = _children(b.pid)
+    time.sleep(2.0)
+    b.send_signal(signal.SIGINT)
+    assert b.wait(30) == 0
+    assert not any(_alive(k) for k in kids)
+    # a node that dies makes bring-up stop the rest and fail, naming it
+    b = subprocess.Popen(argv, env=ros_env(d), stdout=subprocess.DEVNULL,
+                         stderr=subprocess.PIPE, text=True)
+    assert wait_for(lambda: len(_children(b.pid)) == 3, 20.0)
+    kids = _children(b.pid)
+    time.sleep(1.5)
+    victim = kids[2]                     # controller_node, started last
+    subprocess.run(["kill", "-9", str(victim)])
+    assert b.wait(30) == 1
+    assert "controller_node exited with status -9" in b.stderr.read()
+    assert not any(_alive(k) for k in kids)
+
+
+def _alive(pid):
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().split()[2] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+def test_bag_finalized_on_sigterm_and_never_overwritten(tmp_path):
+    d = next_domain()
+    bag = tmp_path / "bag"
+    argv = [str(BIN / "twomr"), "bringup", "--lockstep", "--params", str(PAPER_CONFIG),
+            "--record", str(bag), "--storage", "sqlite3"]
+    b = subprocess.Popen(argv, env=ros_env(d), stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    time.sleep(8.0)
+    b.send_signal(signal.SIGTERM)
+    assert b.wait(30) == 0
+    run, info = read_run(bag)
+    assert run["t"].size > 50 and info["controller"] == "aismc"
+    meta = custom_data(bag)
+    assert "controller_node:" in meta["twomr.params"] and meta["twomr.version"]
+    again = subprocess.run(argv, env=ros_env(d), capture_output=True, text=True, timeout=30)
+    assert again.returncode == 2 and "exists" in again.stderr
+
+
+@pytest.mark.slow
+def test_lockstep_over_dds_matches_offline_and_beats_real_time(tmp_path, paper_scenario):
+    d = next_domain()
+    bag = tmp_path / "bag"
+    t0 = time.monotonic()
+    r = subprocess.run([str(BIN / "twomr"), "bringup", "--lockstep", "--duration", "50.0",
+                        "--params", str(PAPER_CONFIG), "--record", str(bag)],
+                       env=ros_env(d), capture_output=True, text=True, timeout=300)
+    wall = time.monotonic() - t0
+    assert r.returncode == 0, r.stderr[-3000:]
+    dds, _ = read_run(bag)
+    off = simulate(paper_scenario, "aismc")
+    assert dds["t"].size == off["t"].size == 10001
+    md, mo = metrics.compute(dds), metrics.compute(off)
+    for w in ("friction", "disturbance", "after"):
+        for ch in ("vx", "vy", "w"):
+            a, b = md["windows"][w]["rms_e_" + ch], mo["windows"][w]["rms_e_" + ch]
+            assert abs(a - b) <= 0.02 * b + 1e-12, (w, ch, a, b)
+    assert np.hypot(dds["x"][-1] - off["x"][-1], dds["y"][-1] - off["y"][-1]) <= 1e-3
+    assert wall < 50.0, f"lockstep run took {wall:.1f} s of wall time for 50 s simulated"
+    print(f"lockstep 50 s over DDS: {wall:.1f} s wall ({50 / wall:.1f}x real time); "
+          f"max |u| difference {np.max(np.abs(dds['u1'] - off['u1'])):.2e} V")
+
+
+def test_executables_help():
+    for name in ("plant_node", "trajectory_node", "controller_node"):
+        r = subprocess.run([str(BIN / name), "--help"], capture_output=True, text=True,
+                           timeout=30)
+        assert r.returncode == 0 and "parameters:" in r.stdout, name
+    r = subprocess.run([sys.executable, "-m", "twomr_sim.cli", "bringup", "--help"],
+                       capture_output=True, text=True, timeout=30)
+    assert "--lockstep" in r.stdout and "--record" in r.stdout
