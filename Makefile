@@ -13,7 +13,7 @@ STAMP  := $(VENV)/.twomr-installed
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export ROS_DOMAIN_ID ?= 57
 
-.PHONY: demo test test-fast bench lint venv clean
+.PHONY: demo test test-fast bench lint docs venv clean
 
 venv: $(STAMP)
 
@@ -43,3 +43,6 @@ lint: $(STAMP)
 
 clean:
 	rm -rf build install log out .pytest_cache
+
+docs: $(STAMP)
+	$(PY) -m twomr_control.gen_docs

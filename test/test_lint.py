@@ -43,3 +43,17 @@ def test_ci_runs_exactly_the_readme_test_command():
     ci = [ln.strip() for ln in (ROOT / ".ci" / "run").read_text().splitlines()
           if ln.strip() and not ln.strip().startswith("#")]
     assert ci[-1] == "make test"
+
+
+def test_generated_docs_are_up_to_date():
+    r = subprocess.run([sys.executable, "-m", "twomr_control.gen_docs", "--check"], cwd=ROOT,
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+
+
+def test_launch_file_compiles_and_mirrors_bringup():
+    import py_compile
+    path = ROOT / "launch" / "twomr.launch.py"
+    py_compile.compile(str(path), doraise=True)
+    text = path.read_text()
+    assert "lockstep_overrides" in text and "params_file" in text

@@ -240,6 +240,10 @@ TRAJECTORY = (
        read_only=True, runtime=False),
     _s("frame_id", "base_link", "header.frame_id of TwistStamped messages.", read_only=True,
        runtime=False),
+    _b("wait_for_subscriber", True,
+       "Timer mode: start the profile (t = 0) only once cmd_vel has a subscriber, so a "
+       "controller started later does not miss its beginning.", runtime=False,
+       read_only=True),
     _b("publish_on_clock", False,
        "Lockstep: publish on /clock messages (the sample for the publish_period boundary "
        "each one crosses), with the profile on absolute sim time, instead of on a timer.",

@@ -5,10 +5,11 @@ The profile is :mod:`twomr_control.trajectory`; after ``duration`` it
 publishes a zero twist (stop) unless ``loop`` restarts it.
 
 Timing: on a timer of ``publish_period`` the profile runs from the first
-tick (wall or sim time).  With ``publish_on_clock`` (lockstep) it publishes
-on ``/clock``: for each ``publish_period`` boundary a clock message crosses,
-the sample at that boundary, stamped with it, with the profile on absolute
-sim time, so the controller can wait for exactly that sample.
+tick at which ``cmd_vel`` has a subscriber (wall or sim time).  With
+``publish_on_clock`` (lockstep) it publishes on ``/clock``: for each
+``publish_period`` boundary a clock message crosses, the sample at that
+boundary, stamped with it, with the profile on absolute sim time, so the
+controller can wait for exactly that sample.
 """
 
 from __future__ import annotations
@@ -53,7 +54,11 @@ class TrajectoryNode(Node):
     def _on_timer(self) -> None:
         now = self.get_clock().now().nanoseconds
         if self.t0_ns is None:
+            if self.params.values["wait_for_subscriber"] and \
+                    self.pub.get_subscription_count() == 0:
+                return
             self.t0_ns = now
+            self.get_logger().info("cmd_vel has a subscriber: profile starts (t = 0)")
         self._publish(now - self.t0_ns, now)
 
     def _on_clock(self, msg: Clock) -> None:

@@ -1,0 +1,51 @@
+"""ros2 launch twomr twomr.launch.py [params_file:=FILE] [lockstep:=true] [controller:=ismc]
+
+Starts plant_node, trajectory_node and controller_node with one params file, as
+`twomr bringup` does (which is what to use where `ros2 launch` is not installed).
+`lockstep:=true` applies the same overrides as `twomr bringup --lockstep`.
+"""
+
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
+from launch_ros.actions import Node
+from launch_ros.substitutions import FindPackageShare
+
+NODES = ("plant_node", "trajectory_node", "controller_node")
+
+
+def _nodes(context):
+    from twomr_control.config import load_scenario
+    from twomr_sim.bringup import lockstep_overrides
+    params = LaunchConfiguration("params_file").perform(context)
+    lockstep = LaunchConfiguration("lockstep").perform(context).lower() == "true"
+    controller = LaunchConfiguration("controller").perform(context)
+    over = lockstep_overrides(load_scenario(params)) if lockstep else {n: {} for n in NODES}
+    if controller:
+        over["controller_node"]["controller"] = controller
+    return [Node(package="twomr", executable=n, name=n, output="screen",
+                 parameters=[params, {k: _typed(v) for k, v in over[n].items()}])
+            for n in NODES]
+
+
+def _typed(text):
+    """The -p style override strings of lockstep_overrides as YAML-typed values."""
+    if text in ("true", "false"):
+        return text == "true"
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
+def generate_launch_description():
+    default = PathJoinSubstitution([FindPackageShare("twomr"), "config", "paper_uturn.yaml"])
+    return LaunchDescription([
+        DeclareLaunchArgument("params_file", default_value=default,
+                              description="ROS 2 parameters file for the three nodes"),
+        DeclareLaunchArgument("lockstep", default_value="false",
+                              description="true: lockstep simulation on /clock"),
+        DeclareLaunchArgument("controller", default_value="",
+                              description="override controller_node.controller"),
+        OpaqueFunction(function=_nodes),
+    ])
