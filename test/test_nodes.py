@@ -131,6 +131,9 @@ def test_controller_holds_zero_then_matches_core(tmp_path):
                 assert spin(5.0, until=lambda: len(answers) == k + 1), ctrl.log()
             bad = odom(20, (math.nan, 0.0, 0.0))
             odom_pub.publish(bad)                              # ignored: no answer
+            bad_cmd = Twist()
+            bad_cmd.angular.z = math.inf
+            cmd_pub.publish(bad_cmd)                           # ignored: reference kept
             odom_pub.publish(odom(3, (0.0, 0.0, 0.0)))          # older stamp: dropped
             spin(0.5)
             assert len(answers) == len(zs) + 1
@@ -144,4 +147,34 @@ def test_controller_holds_zero_then_matches_core(tmp_path):
     assert [_stamp_ns(s) for s in states] == [k * 5_000_000 for k in range(1, 8)]
     log = ctrl.log()
     assert "holding 0 V: no cmd_vel yet" in log and "non-finite twist" in log
+    assert "cmd_vel with a non-finite value" in log
     assert "older than the last one used" in log
+
+
+def test_controller_timer_mode_computes_on_its_own_period(tmp_path):
+    d = next_domain()
+    ctrl = start_node("controller_node", d, tmp_path, PAPER_CONFIG,
+                      ["-p", "mode:=timer", "-p", "control_period:=0.02",
+                       "-p", "odom_timeout:=5.0", "-p", "cmd_vel_timeout:=10.0"])
+    answers = []
+    try:
+        with ros_node(d) as (node, spin):
+            odom_pub = node.create_publisher(Odometry, "odom", 10)
+            cmd_pub = node.create_publisher(Twist, "cmd_vel", 10)
+            node.create_subscription(Float64MultiArray, "wheel_voltages",
+                                     lambda m: answers.append(tuple(m.data)), 10)
+            assert spin(15.0, until=lambda: odom_pub.get_subscription_count() > 0
+                        and cmd_pub.get_subscription_count() > 0)
+            spin(0.5)
+            cmd = Twist()
+            cmd.linear.x = 0.05
+            cmd_pub.publish(cmd)
+            odom_pub.publish(Odometry())          # one odometry, held by the timer
+            spin(0.3)
+            n0 = len(answers)
+            spin(1.0)
+            n1 = len(answers)
+    finally:
+        ctrl.stop()
+    assert 35 <= n1 - n0 <= 65, n1 - n0            # ~50 steps of 0.02 s in 1 s
+    assert all(a != (0.0, 0.0, 0.0) for a in answers[-20:])

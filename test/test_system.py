@@ -211,3 +211,29 @@ def test_executables_help():
     r = subprocess.run([sys.executable, "-m", "twomr_sim.cli", "bringup", "--help"],
                        capture_output=True, text=True, timeout=30)
     assert "--lockstep" in r.stdout and "--record" in r.stdout
+
+
+def test_real_time_mode_tracks_on_wall_clock(tmp_path):
+    """Without lockstep: the plant steps on its wall timer and the loop still tracks."""
+    d = next_domain()
+    b = subprocess.Popen([str(BIN / "twomr"), "bringup", "--params", str(PAPER_CONFIG),
+                          "--duration", "30"], env=ros_env(d), stdout=subprocess.DEVNULL,
+                         stderr=subprocess.DEVNULL)
+    from nav_msgs.msg import Odometry
+    got = []
+    try:
+        with ros_node(d) as (node, spin):
+            node.create_subscription(Odometry, "odom", got.append, 10)
+            assert spin(20.0, until=lambda: len(got) > 0)
+            assert spin(20.0, until=lambda: got[-1].pose.pose.position.x > 0.05)
+            spin(1.0)
+            vx = [m.twist.twist.linear.x for m in got[-100:]]
+            stamps = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in got]
+    finally:
+        b.send_signal(signal.SIGINT)
+        b.wait(30)
+    # tracking v_d = 0.05 m/s within a few mm/s, published at about 200 Hz wall
+    assert abs(np.mean(vx) - 0.05) < 0.005, np.mean(vx)
+    rate = (len(stamps) - 1) / (stamps[-1] - stamps[0])
+    assert 120 < rate < 260, rate
+    assert abs(stamps[-1] - time.time()) < 5.0          # wall-clock stamps
