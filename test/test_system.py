@@ -116,8 +116,9 @@ def test_graph_is_exactly_the_documented_interface(tmp_path):
             time.sleep(0.5)
             spin(0.5)
             assert graph() == {n: [t] for n, t in want.items()}
-            nodes = set(node.get_node_names())
-            assert {"plant_node", "trajectory_node", "controller_node"} <= nodes
+            names = {"plant_node", "trajectory_node", "controller_node"}
+            assert spin(15.0, until=lambda: names <= set(node.get_node_names())), \
+                node.get_node_names()
     finally:
         bringup.send_signal(signal.SIGINT)
         bringup.wait(30)
