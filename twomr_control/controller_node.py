@@ -31,7 +31,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from .controllers import make_controller
+from .controllers import event_dt, make_controller
 from .node_common import NodeParameters, ThrottledLog, help_and_exit_if_asked, spin
 
 ZERO3 = (0.0, 0.0, 0.0)
@@ -60,7 +60,8 @@ class ControllerNode(Node):
         self.stamped = v["cmd_vel_stamped"]
         self.sync_ns = int(round(v["reference_sync_period"] * 1e9))
         self.refs = deque(maxlen=64)        # (stamp_ns, z_d) received, oldest first
-        self.pending = None                 # (stamp_ns, z) waiting for its reference
+        self.pending = deque(maxlen=256)    # (stamp_ns, z) waiting for their reference
+        self.latest_odom = None             # timer mode: the last odometry received
         self.last_stamp_ns = None           # odometry stamp of the last step
         self.last_answer = None             # (u, reason) of that step, for resends
         self.last_odom_rx_ns = None         # node-clock time of the last odometry
@@ -109,7 +110,7 @@ class ControllerNode(Node):
             return
         self.last_odom_rx_ns = self.get_clock().now().nanoseconds
         if self.mode == "timer":
-            self.pending = (stamp, z)
+            self.latest_odom = (stamp, z)
             return
         if self.last_stamp_ns is not None:
             if stamp < self.last_stamp_ns:
@@ -119,7 +120,9 @@ class ControllerNode(Node):
             if stamp == self.last_stamp_ns and self.last_answer is not None:
                 self._publish_voltages(self.last_answer)   # a resend: same answer
                 return
-        self.pending = (stamp, z)
+        if self.pending and stamp <= self.pending[-1][0]:
+            return                            # a resend of one still waiting
+        self.pending.append((stamp, z))
         self._try_step()
 
     def _on_cmd_vel(self, msg) -> None:
@@ -147,22 +150,27 @@ class ControllerNode(Node):
 
     # ---------------------------------------------------------------- steps
     def _try_step(self) -> None:
-        if self.pending is None:
-            return
-        t_ns, z = self.pending
-        ref = self._reference_for(t_ns)
-        if self.sync_ns and (ref is None or ref[0] <= t_ns - self.sync_ns):
-            return                # the sample for this period has not arrived yet: wait
-        self.pending = None
-        self._step(t_ns, z, ref)
+        """Step every waiting odometry message, in stamp order, whose reference is here.
+
+        Without reference_sync_period that is at once; with it (lockstep, or
+        a replayed bag) an odometry message waits for the reference of its
+        period, and later ones queue behind it instead of replacing it.
+        """
+        while self.pending:
+            t_ns, z = self.pending[0]
+            ref = self._reference_for(t_ns)
+            if self.sync_ns and (ref is None or ref[0] <= t_ns - self.sync_ns):
+                return            # the sample for this period has not arrived yet: wait
+            self.pending.popleft()
+            self._step(t_ns, z, ref)
 
     def _on_timer(self) -> None:
         """Timer mode: one step per control_period with the latest odometry."""
-        if self.pending is None or self._odom_stale():
+        if self.latest_odom is None or self._odom_stale():
             self._hold(self.get_clock().now().nanoseconds, "no fresh odometry",
                        answers_odom=False)
             return
-        t_ns, z = self.pending
+        t_ns, z = self.latest_odom
         self._step(t_ns, z, self._reference_for(t_ns), dt=self.params.values["control_period"])
 
     def _watchdog(self) -> None:
@@ -186,8 +194,8 @@ class ControllerNode(Node):
             self._hold(t_ns, f"cmd_vel older than {v['cmd_vel_timeout']:g} s")
             return
         if dt is None:
-            dt = (t_ns - self.last_stamp_ns) / 1e9 if self.last_stamp_ns is not None \
-                and self.holding is None else v["control_period"]
+            dt = event_dt(t_ns, self.last_stamp_ns, self.holding is not None,
+                          v["control_period"])
         try:
             out = self.ctrl.update(z, ref[1], dt)
         except ValueError as exc:

@@ -320,6 +320,19 @@ class PidController(_BodyTwistController):
                              saturated, scale)
 
 
+def event_dt(t_ns: int, last_t_ns: int | None, resuming: bool, control_period: float) -> float:
+    """``dt`` [s] of an event-driven step at odometry stamp ``t_ns`` [ns].
+
+    The difference to the previous step's stamp; ``control_period`` for the
+    first step and for the first step after holding 0 V (the time spent
+    holding is not integrated).  The controller node and ``twomr rerun``
+    both use this, so a rerun of a bag repeats the node's arithmetic.
+    """
+    if last_t_ns is None or resuming or t_ns <= last_t_ns:
+        return control_period
+    return (t_ns - last_t_ns) / 1e9
+
+
 def make_controller(values: dict):
     """Build the controller a validated ``controller_node`` parameter dict asks for."""
     model = NominalModel.from_params(RobotParams(

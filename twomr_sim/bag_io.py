@@ -13,6 +13,7 @@ gives a run: the reference comes from ``cmd_vel`` and the voltages from
 from __future__ import annotations
 
 import math
+import sqlite3
 from pathlib import Path
 
 import numpy as np
@@ -52,64 +53,137 @@ def custom_data(path) -> dict:
     return {str(k): str(v) for k, v in data.items()}
 
 
+def _load(path, topics: dict | None = None) -> dict:
+    """Every message of the topics a run needs, deserialized, keyed for joining."""
+    names = dict(DEFAULT_TOPICS, **(topics or {}))
+    st = names["state"].rstrip("/")
+    state_topics = {k: f"{st}/{k}"
+                    for k in ("reference", "error", "sigma", "gain", "u", "status")}
+    path = Path(path)
+    bag = BagSource(path)
+    present, decode = set(bag.topics), bag.decode
+    try:
+        if names["odom"] not in present:
+            raise BagError(f"{path}: no odometry topic {names['odom']!r} (topics: "
+                           + ", ".join(sorted(present)) + ")")
+        wanted = {names["odom"], names["cmd_vel"], names["wheel_voltages"],
+                  *state_topics.values()} & present
+        odom, odom_rec, state, cmd, volts = {}, {}, {k: {} for k in state_topics}, [], []
+        by_topic = {v: k for k, v in state_topics.items()}
+        try:
+            for topic, msgtype, t_rec, raw in bag.messages(wanted):
+                msg = deserialize(decode, raw, msgtype)
+                if msg is None:
+                    continue
+                if topic == names["odom"]:
+                    odom[_stamp(msg)] = msg
+                    odom_rec[_stamp(msg)] = t_rec
+                elif topic in by_topic:
+                    state[by_topic[topic]][_stamp(msg)] = msg
+                elif topic == names["cmd_vel"]:
+                    tw = msg.twist if hasattr(msg, "twist") else msg
+                    cmd.append((t_rec, (tw.linear.x, tw.linear.y, tw.angular.z)))
+                elif topic == names["wheel_voltages"]:
+                    if len(msg.data) == 3:
+                        volts.append((t_rec, tuple(float(x) for x in msg.data)))
+        except BagError:
+            raise
+        except Exception as exc:
+            raise BagError(f"{path}: unreadable data after {len(odom)} odometry messages "
+                           f"(truncated or corrupted storage file?): {exc}") from None
+    finally:
+        bag.close()
+    if not odom:
+        raise BagError(f"{path}: topic {names['odom']!r} holds no messages")
+    return {"names": names, "present": present, "wanted": wanted, "odom": odom,
+            "odom_rec": odom_rec, "state": state, "cmd": cmd, "volts": volts,
+            "source": bag.note}
+
+
+class BagSource:
+    """Messages of a bag, or of what a killed recorder left (no ``metadata.yaml``).
+
+    ``topics``: ``{topic: type}``; ``messages(wanted, start, stop)`` yields
+    ``(topic, type, record time ns, cdr)`` in time order; ``decode(raw,
+    type)`` is the rosbags deserializer; ``note`` says where the messages
+    came from.  Raises :class:`BagError` for anything unreadable.
+    """
+
+    def __init__(self, path):
+        from rosbags.highlevel import AnyReader
+        from rosbags.typesys import Stores, get_typestore
+        path = Path(path)
+        store = get_typestore(Stores.ROS2_JAZZY)
+        self.decode = store.deserialize_cdr
+        self._reader = None
+        if not path.exists():
+            raise BagError(f"{path}: no such bag (file or folder)")
+        if path.is_dir() and not (path / "metadata.yaml").exists():
+            from .bag_recovery import scan
+            try:
+                f, self._msgs = scan(path)
+            except (ValueError, OSError, sqlite3.DatabaseError) as exc:
+                raise BagError(f"{path}: {exc}") from None
+            if not self._msgs:
+                raise BagError(f"{path}: no metadata.yaml (the recorder did not close it) "
+                               f"and no message recoverable from {f.name}")
+            self.topics = {m[0]: m[1] for m in self._msgs}
+            self.start_time = self._msgs[0][2]
+            self.recovered = True
+            self.note = (f"recovered {len(self._msgs)} messages from {f.name} (no "
+                         "metadata.yaml: the recorder was killed before closing the bag)")
+        else:
+            try:
+                self._reader = AnyReader([path], default_typestore=store)
+                self._reader.open()
+            except Exception as exc:  # rosbags raises several kinds for broken bags
+                raise BagError(f"{path}: cannot open as a rosbag2 bag: {exc}") from None
+            self.topics = {c.topic: c.msgtype for c in self._reader.connections}
+            self.start_time = self._reader.start_time
+            self.decode = self._reader.deserialize
+            self.recovered = False
+            self.note = str(path)
+        unknown = sorted({t for t in self.topics.values() if t not in store.types and (
+            self._reader is None or t not in self._reader.typestore.types)})
+        if unknown:
+            self.close()
+            raise BagError(f"{path}: unknown message type(s) " + ", ".join(unknown))
+
+    def messages(self, wanted, start=None, stop=None):
+        if self._reader is None:
+            return (m for m in self._msgs if m[0] in wanted
+                    and (start is None or m[2] >= start) and (stop is None or m[2] < stop))
+        conns = [c for c in self._reader.connections if c.topic in wanted]
+        return ((c.topic, c.msgtype, t, raw) for c, t, raw in
+                self._reader.messages(connections=conns, start=start, stop=stop))
+
+    def close(self) -> None:
+        if self._reader is not None:
+            self._reader.close()
+
+
+def controller_kind(state: dict):
+    """The controller recorded in the bag's ~/status, or None."""
+    if not state["status"]:
+        return None
+    kv = {k.key: k.value for k in next(iter(state["status"].values())).status[0].values}
+    return kv.get("controller")
+
+
 def read_run(path, topics: dict | None = None):
     """``(run, info)`` from the bag at ``path``.
 
     ``info`` says which topics were used and found, and the controller kind
     if the bag has the state topics.  Raises :class:`BagError`.
     """
-    from rosbags.highlevel import AnyReader
-    from rosbags.typesys import Stores, get_typestore
-    names = dict(DEFAULT_TOPICS, **(topics or {}))
-    st = names["state"].rstrip("/")
-    state_topics = {k: f"{st}/{k}"
-                    for k in ("reference", "error", "sigma", "gain", "u", "status")}
-    path = Path(path)
-    if not path.exists():
-        raise BagError(f"{path}: no such bag (file or folder)")
-    try:
-        reader = AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY))
-        reader.open()
-    except Exception as exc:  # rosbags raises several kinds for broken bags
-        raise BagError(f"{path}: cannot open as a rosbag2 bag: {exc}") from None
-    try:
-        present = {c.topic for c in reader.connections}
-        if names["odom"] not in present:
-            raise BagError(f"{path}: no odometry topic {names['odom']!r} (topics: "
-                           + ", ".join(sorted(present)) + ")")
-        wanted = {names["odom"], names["cmd_vel"], names["wheel_voltages"],
-                  *state_topics.values()} & present
-        odom, state, cmd, volts = {}, {k: {} for k in state_topics}, [], []
-        by_topic = {v: k for k, v in state_topics.items()}
-        conns = [c for c in reader.connections if c.topic in wanted]
-        for conn, t_rec, raw in reader.messages(connections=conns):
-            msg = _deserialize(reader, raw, conn)
-            if msg is None:
-                continue
-            topic = conn.topic
-            if topic == names["odom"]:
-                odom[_stamp(msg)] = msg
-            elif topic in by_topic:
-                state[by_topic[topic]][_stamp(msg)] = msg
-            elif topic == names["cmd_vel"]:
-                tw = msg.twist if hasattr(msg, "twist") else msg
-                cmd.append((t_rec, (tw.linear.x, tw.linear.y, tw.angular.z)))
-            elif topic == names["wheel_voltages"]:
-                if len(msg.data) == 3:
-                    volts.append((t_rec, tuple(float(x) for x in msg.data)))
-        odom_rec = None
-        if not state["reference"] and (cmd or volts):
-            odom_rec = _record_times(reader, conns, names["odom"])
-    finally:
-        reader.close()
-    if not odom:
-        raise BagError(f"{path}: topic {names['odom']!r} holds no messages")
+    b = _load(path, topics)
+    odom, state, cmd, volts, odom_rec = b["odom"], b["state"], b["cmd"], b["volts"], \
+        b["odom_rec"]
+    wanted = b["wanted"]
     stamps = sorted(odom)
-    info = {"bag": str(path), "topics_found": sorted(wanted), "rows": len(stamps)}
-    kind = None
-    if state["status"]:
-        kv = {k.key: k.value for k in next(iter(state["status"].values())).status[0].values}
-        kind = kv.get("controller")
+    info = {"bag": str(path), "topics_found": sorted(wanted), "rows": len(stamps),
+            "storage": b["source"], "recovered": b["source"].startswith("recovered")}
+    kind = controller_kind(state)
     info["controller"] = kind
     t0 = stamps[0]
     run = {c: np.full(len(stamps), np.nan) for c in COLUMNS}
@@ -118,10 +192,8 @@ def read_run(path, topics: dict | None = None):
         run["t"][i] = (s - t0) / 1e9
         p, q, tw = m.pose.pose.position, m.pose.pose.orientation, m.twist.twist
         run["x"][i], run["y"][i] = p.x, p.y
-        run["theta"][i] = 2.0 * math.atan2(q.z, q.w) if q.x == 0 and q.y == 0 else \
-            math.atan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y * q.y + q.z * q.z))
+        run["theta"][i] = math.atan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y * q.y + q.z * q.z))
         run["vx"][i], run["vy"][i], run["w"][i] = tw.linear.x, tw.linear.y, tw.angular.z
-    run["theta"] = np.remainder(run["theta"] + math.pi, 2 * math.pi) - math.pi
     info["t0_ns"] = t0
     if state["reference"]:
         info["source"] = "controller state topics (joined on odometry stamps)"
@@ -137,25 +209,26 @@ def read_run(path, topics: dict | None = None):
         _hold(run, odom_rec, cmd, ("vx_d", "vy_d", "w_d"))
         _hold(run, odom_rec, volts, ("u1", "u2", "u3"))
         for ch in ("vx", "vy", "w"):
-            run["e_" + ch] = run[ch + "_d" if ch != "w" else "w_d"] - run[ch]
+            run["e_" + ch] = run[ch + "_d"] - run[ch]
     return run, info
 
 
-def _deserialize(reader, raw, conn):
-    try:
-        return reader.deserialize(raw, conn.msgtype)
-    except Exception:
-        return None
+def deserialize(deserialize_cdr, raw, msgtype):
+    """CDR bytes to a message, tolerant of trailing bytes after the message.
 
-
-def _record_times(reader, conns, topic) -> dict:
-    """``{odom stamp: record time}`` for holding unstamped topics."""
-    out = {}
-    for conn, t_rec, raw in reader.messages(connections=[c for c in conns if c.topic == topic]):
-        msg = _deserialize(reader, raw, conn)
-        if msg is not None:
-            out[_stamp(msg)] = t_rec
-    return out
+    rclpy's ``serialize_message`` (Fast-CDR) pads some messages, e.g. one
+    that ends in an empty ``float64[]``, to a multiple of 8 bytes; rosbags'
+    deserializer insists that the buffer ends with the message.  The bytes
+    after the message carry nothing, so up to 7 of them are cut off and the
+    message read again.  Returns None if it still cannot be read.
+    """
+    raw = bytes(raw)
+    for cut in range(8):
+        try:
+            return deserialize_cdr(raw[:len(raw) - cut] if cut else raw, msgtype)
+        except Exception:
+            continue
+    return None
 
 
 def _twist3(m):

@@ -85,6 +85,15 @@ def node_commands(params: str, lockstep: bool, scenario, namespace: str = "",
     return cmds
 
 
+def _overrides_of(cmds: dict) -> dict:
+    """``{node: {name: text}}`` of the ``-p name:=text`` arguments in ``cmds``."""
+    out = {}
+    for node, argv in cmds.items():
+        out[node] = dict(argv[i + 1].split(":=", 1) for i, a in enumerate(argv)
+                         if a == "-p" and i + 1 < len(argv))
+    return out
+
+
 class Bringup:
     """Runs the nodes (and optionally a recorder) until the duration, a signal or a death."""
 
@@ -96,7 +105,12 @@ class Bringup:
         self.namespace = namespace.rstrip("/") if namespace not in ("", "/") else ""
         self.cmds = node_commands(self.params, lockstep, self.scenario, self.namespace, extra,
                                   duration)
-        self.record, self.storage, self.custom_data = record, storage, custom_data or {}
+        self.overrides = _overrides_of(self.cmds)
+        self.record, self.storage = record, storage
+        if custom_data is None and record is not None:
+            from .cli import bag_custom_data
+            custom_data = bag_custom_data(params, self.overrides)
+        self.custom_data = custom_data or {}
         self.quiet = quiet
         self.procs = {}
         self.stop_reason = None

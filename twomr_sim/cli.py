@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -130,7 +131,7 @@ def cmd_bringup(args) -> int:
     try:
         b = Bringup(args.params, lockstep=args.lockstep, duration=args.duration,
                     record=args.record, storage=args.storage, namespace=args.namespace,
-                    extra=extra, custom_data=bag_custom_data(args.params))
+                    extra=extra)
     except (RecordError, FileNotFoundError) as exc:
         raise UsageError(str(exc)) from None
     rc = b.run()
@@ -155,6 +156,8 @@ def cmd_report(args) -> int:
             meta = custom_data(bag)
         except BagError as exc:
             raise UsageError(str(exc)) from None
+        if info["recovered"]:
+            notes.append(f"{bag}: {info['storage']}")
         label = labels[i] if labels else (info["controller"] or Path(bag).name)
         if label in runs:
             label = f"{label}-{i + 1}"
@@ -217,7 +220,7 @@ def cmd_demo(args) -> int:
         try:
             b = Bringup(args.params, lockstep=True, duration=duration, record=bag,
                         storage=args.storage, extra={"controller_node": {"controller": ctrl}},
-                        custom_data=bag_custom_data(args.params), quiet=not args.verbose)
+                        quiet=not args.verbose)
         except RecordError as exc:
             raise UsageError(str(exc)) from None
         if b.run() != 0:
@@ -233,11 +236,113 @@ def cmd_demo(args) -> int:
     return rc
 
 
-def bag_custom_data(params) -> dict:
-    """What a bag stores about itself: the params file and the package version."""
+def cmd_rerun(args) -> int:
+    import json as _json
+    from .bag_io import BagError, custom_data
+    from .rerun import compare, rerun, steps_from_bag
+    try:
+        steps, info = steps_from_bag(args.bag, {"state": args.state_ns,
+                                                "odom": args.odom_topic,
+                                                "cmd_vel": args.cmd_vel_topic,
+                                                "wheel_voltages": args.voltage_topic})
+        meta = custom_data(args.bag)
+    except BagError as exc:
+        raise UsageError(str(exc)) from None
+    if not steps:
+        raise UsageError(f"{args.bag}: no control steps to rerun (no odometry with answers)")
+    if args.params:
+        values = load_scenario(args.params).controller
+        source = args.params
+    elif "twomr.params" in meta:
+        values = load_scenario(f"{args.bag}[metadata twomr.params]",
+                               meta["twomr.params"]).controller
+        source = "the params stored in the bag"
+        over = _json.loads(meta.get("twomr.overrides", "{}")).get("controller_node", {})
+        values = validate_controller_overrides(values, over)
+    else:
+        raise UsageError(f"{args.bag}: holds no params (not written by twomr bringup); "
+                         "give --params FILE")
+    if args.controller:
+        values = dict(values, controller=args.controller)
+    elif info["controller"] and not args.params:
+        values = dict(values, controller=info["controller"])
+    u_new, u_rec = rerun(steps, values)
+    res = compare(u_new, u_rec)
+    print(f"rerun of {args.bag}: {info['steps']} steps, {values['controller']} with "
+          f"{source} ({info['mode']})")
+    for i in range(3):
+        print(f"  u{i + 1}: max |diff| {res['max_abs_diff'][i]:.3e} V, "
+              f"RMS diff {res['rms_diff'][i]:.3e} V")
+    worst = max(res["max_abs_diff"])
+    if args.out:
+        Path(args.out).write_text(_json.dumps({**res, **info, "tolerance": args.tolerance},
+                                              indent=2) + "\n")
+    if worst > args.tolerance:
+        print(f"rerun: differs from the recorded voltages by up to {worst:.3e} V "
+              f"(tolerance {args.tolerance:g} V)", file=sys.stderr)
+        return 1
+    print(f"rerun: equal to the recorded voltages within {args.tolerance:g} V")
+    return 0
+
+
+def cmd_replay(args) -> int:
+    import signal as _signal
+    from .bag_io import BagError
+    from .replay import open_bag, parse_remaps, replay
+    if not args.rate > 0:
+        raise UsageError(f"--rate {args.rate}: accepted a speed factor > 0")
+    try:
+        remaps = parse_remaps(args.remap)
+        bag, topics = open_bag(args.bag, args.topics)
+    except (BagError, ValueError) as exc:
+        raise UsageError(str(exc)) from None
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+    from .bringup import default_ros_env
+    os.environ.update(default_ros_env())
+    stop = []
+    old = {s: _signal.signal(s, lambda *a: stop.append(1))
+           for s in (_signal.SIGINT, _signal.SIGTERM)}
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, signal_handler_options=SignalHandlerOptions.NO)
+    node = rclpy.create_node("twomr_replay", context=ctx)
+    try:
+        sent = replay(node, bag, topics, rate=args.rate, loop=args.loop, start=args.start,
+                      end=args.end, clock=args.clock, remaps=remaps,
+                      should_stop=lambda: bool(stop), wait=args.wait)
+    finally:
+        bag.close()
+        node.destroy_node()
+        ctx.try_shutdown()
+        for s, h in old.items():
+            _signal.signal(s, h)
+    print(f"replay: {sent} messages from {args.bag} on "
+          + ", ".join(sorted({remaps.get(t, t) for t in topics}))
+          + (" (stopped)" if stop else ""))
+    return 0
+
+
+def validate_controller_overrides(values: dict, over: dict) -> dict:
+    """Apply ``-p``-style overrides (strings) recorded by bring-up to controller values."""
+    from twomr_control.params import spec_map
+    specs = spec_map("controller_node")
+    out = dict(values)
+    for key, text in over.items():
+        if key in specs:
+            spec = specs[key]
+            value = {"true": True, "false": False}.get(text, text)
+            if spec.type == "double":
+                value = float(text)
+            out[key] = spec.validate(value, "controller_node")
+    return out
+
+
+def bag_custom_data(params, overrides: dict | None = None) -> dict:
+    """What a bag stores about itself: params file, overrides, package version."""
     from . import __version__
     return {"twomr.version": __version__, "twomr.params_file": str(params),
-            "twomr.params": Path(params).read_text()}
+            "twomr.params": Path(params).read_text(),
+            "twomr.overrides": json.dumps(overrides or {}, sort_keys=True)}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -301,6 +406,40 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--state-ns", default="/controller_node",
                    help="namespace of the controller's state topics (default: %(default)s)")
     r.set_defaults(func=cmd_report)
+    rp = sub.add_parser(
+        "replay", help="publish a bag's messages with their original timing",
+        description="Publish the messages of a bag (mcap or sqlite3) on their topics with "
+        "their recorded timing and types.  Ctrl-C stops it cleanly.")
+    rp.add_argument("bag", metavar="BAG")
+    rp.add_argument("--rate", type=float, default=1.0, help="speed factor (default: 1)")
+    rp.add_argument("--loop", action="store_true", help="start again at the end")
+    rp.add_argument("--topics", nargs="+", metavar="TOPIC", help="only these topics")
+    rp.add_argument("--remap", action="append", metavar="OLD:=NEW",
+                    help="publish topic OLD as NEW (repeatable)")
+    rp.add_argument("--start", type=float, help="start this many seconds into the bag")
+    rp.add_argument("--end", type=float, help="stop this many seconds into the bag")
+    rp.add_argument("--clock", action="store_true",
+                    help="publish /clock from the bag's time (for use_sim_time nodes)")
+    rp.add_argument("--wait", type=float, default=2.0,
+                    help="seconds to wait for subscribers before starting (default: 2)")
+    rp.set_defaults(func=cmd_replay)
+    rr = sub.add_parser(
+        "rerun", help="recompute a bag's voltages with the controller core and compare",
+        description="Feed the bag's odometry and references into the controller core "
+        "offline (no DDS), with the params stored in the bag or --params, and compare the "
+        "voltages with the recorded ones.  Exit status 1 beyond --tolerance.")
+    rr.add_argument("bag", metavar="BAG")
+    rr.add_argument("--params", help="params file (default: the one stored in the bag); "
+                    "use it to try other gains on recorded data")
+    rr.add_argument("--controller", choices=CONTROLLERS, help="override the controller kind")
+    rr.add_argument("--tolerance", type=float, default=1e-9,
+                    help="largest accepted |difference| per wheel [V] (default: %(default)g)")
+    rr.add_argument("--out", help="also write the comparison as JSON to this file")
+    rr.add_argument("--odom-topic", default="/odom")
+    rr.add_argument("--cmd-vel-topic", default="/cmd_vel")
+    rr.add_argument("--voltage-topic", default="/wheel_voltages")
+    rr.add_argument("--state-ns", default="/controller_node")
+    rr.set_defaults(func=cmd_rerun)
     d = sub.add_parser(
         "demo", help="the main job: paper U-turn over ROS (AISMC, ISMC), bags and report",
         description="Run the paper's U-turn through the three ROS nodes in lockstep, once "

@@ -3,11 +3,18 @@
 Messages are taken as serialized CDR (``raw=True`` subscriptions) and
 written as they are, so nothing is re-encoded on the way and the bag reads
 back in Jazzy's ``ros2 bag`` and with ``rosbags``.
+
+If the recorder is killed (SIGKILL) before it can close the bag, there is no
+``metadata.yaml``; what was flushed is still there: with sqlite3 every
+message up to the last commit (each second), with mcap every finished
+1 MiB chunk.  :mod:`twomr_sim.bag_io` reads such a bag by scanning the
+storage file (``twomr report`` says it recovered it).
 """
 
 from __future__ import annotations
 
 import importlib
+import shutil
 from pathlib import Path
 
 from rclpy.qos import QoSProfile
@@ -15,6 +22,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
 STORAGE = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
+FLUSH_PERIOD = 1.0   # [s] wall: at most this much is lost if the recorder is SIGKILLed
 
 
 class RecordError(RuntimeError):
@@ -27,20 +35,29 @@ def message_class(type_name: str):
     return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
 
 
+#: Free space a new bag needs before recording starts [bytes] (a 50-s paper run
+#: is about 30 MB in mcap).
+MIN_FREE_BYTES = 64 * 2**20
+
+
 def check_target(path) -> Path:
-    """Refuse a target that exists or whose parent cannot be written."""
+    """Refuse a target that exists, cannot be written, or sits on a nearly full disk."""
     path = Path(path)
     if path.exists():
         raise RecordError(f"{path}: exists; a bag is never overwritten or appended to, "
                           "choose a new folder")
     parent = path.parent if str(path.parent) else Path(".")
-    parent.mkdir(parents=True, exist_ok=True)
-    probe = parent / f".twomr-write-test-{path.name}"
     try:
+        parent.mkdir(parents=True, exist_ok=True)
+        probe = parent / f".twomr-write-test-{path.name}"
         probe.write_bytes(b"x")
         probe.unlink()
     except OSError as exc:
         raise RecordError(f"{path}: cannot write into {parent}: {exc.strerror}") from None
+    free = shutil.disk_usage(parent).free
+    if free < MIN_FREE_BYTES:
+        raise RecordError(f"{path}: only {free / 2**20:.0f} MiB free on its disk; a bag "
+                          f"needs at least {MIN_FREE_BYTES / 2**20:.0f} MiB")
     return path
 
 
@@ -68,6 +85,27 @@ class BagRecorder:
                 message_class(type_name), name, self._callback(conn, name),
                 QoSProfile(depth=1000), raw=True))
         self.closed = False
+        self.flushes = 0
+        node.create_timer(FLUSH_PERIOD, self.flush)
+
+    def flush(self) -> None:
+        """Make what is written so far survive a SIGKILL of this process.
+
+        sqlite3: commit the open transaction (rosbags commits only at close);
+        mcap: push finished chunks (1 MiB each) from Python's buffer to the OS.
+        Both reach into the rosbags storage writer, guarded so a rosbags
+        without those attributes only loses this protection.
+        """
+        if self.closed:
+            return
+        storage = getattr(self.writer, "storage", None)
+        conn = getattr(storage, "conn", None)
+        bio = getattr(storage, "bio", None)
+        if conn is not None:
+            conn.commit()
+        elif bio is not None:
+            bio.flush()
+        self.flushes += 1
 
     def unmatched(self) -> list:
         """Topics that no publisher has been matched to yet."""

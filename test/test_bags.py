@@ -1,0 +1,413 @@
+"""Bags: rerun, replay, report, recording without loss, compatibility, bad bags."""
+
+import json
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from twomr_sim.bag_io import BagError, deserialize, read_run
+from twomr_sim.recorder import RecordError, check_target
+
+from conftest import PAPER_CONFIG
+from ros_helpers import BIN, next_domain, ros_env, ros_node, start_node, write_params
+
+pytestmark = pytest.mark.dds
+rclpy = pytest.importorskip("rclpy")
+
+from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
+from rosbags.rosbag2 import StoragePlugin, Writer  # noqa: E402
+from rosbags.typesys import Stores, get_typestore  # noqa: E402
+
+TWOMR = str(BIN / "twomr")
+STORE = get_typestore(Stores.ROS2_JAZZY)
+
+
+def twomr(*args, domain=None, timeout=300):
+    return subprocess.run([TWOMR, *map(str, args)], capture_output=True, text=True,
+                          timeout=timeout, env=ros_env(domain or next_domain()))
+
+
+@pytest.fixture(scope="module")
+def lockstep_bag(tmp_path_factory):
+    """A 10-s lockstep AISMC run recorded by twomr bringup (mcap)."""
+    bag = tmp_path_factory.mktemp("bags") / "aismc"
+    r = twomr("bringup", "--lockstep", "--duration", "10.0", "--params", PAPER_CONFIG,
+              "--record", bag)
+    assert r.returncode == 0, r.stderr[-2000:]
+    return bag
+
+
+def write_bag(path, messages, storage=StoragePlugin.MCAP):
+    """A bag from ``[(topic, type, t_ns, cdr bytes)]`` written with rosbags."""
+    with Writer(path, version=9, storage_plugin=storage) as w:
+        conns = {}
+        for topic, typ, t, raw in messages:
+            if topic not in conns:
+                conns[topic] = w.add_connection(topic, typ, typestore=STORE)
+            w.write(conns[topic], t, raw)
+    return path
+
+
+def raw_messages(bag):
+    from rosbags.highlevel import AnyReader
+    with AnyReader([Path(bag)], default_typestore=STORE) as r:
+        return [(c.topic, c.msgtype, t, bytes(raw)) for c, t, raw in r.messages()]
+
+
+# ------------------------------------------------------------------------ rerun
+
+def test_rerun_is_exact_on_a_lockstep_bag(lockstep_bag, tmp_path):
+    r = twomr("rerun", lockstep_bag, "--out", tmp_path / "rerun.json")
+    assert r.returncode == 0, r.stdout + r.stderr
+    res = json.loads((tmp_path / "rerun.json").read_text())
+    assert res["steps"] == 2001 and res["max_abs_diff"] == [0.0, 0.0, 0.0]
+    assert "exact" in res["mode"]
+
+
+def test_rerun_does_not_depend_on_record_order(lockstep_bag, tmp_path):
+    # Rewrite the bag with every state message recorded *before* the odometry
+    # it answers and cmd_vel after it: a recorder receiving in another order.
+    msgs = []
+    for topic, typ, t, raw in raw_messages(lockstep_bag):
+        shift = -3_000_000 if "/controller_node/" in topic else (
+            4_000_000 if topic == "/cmd_vel" else 0)
+        msgs.append((topic, typ, t + shift, raw))
+    msgs.sort(key=lambda m: m[2])
+    bag = write_bag(tmp_path / "reordered", msgs)
+    r = twomr("rerun", bag, "--params", PAPER_CONFIG)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "max |diff| 0.000e+00 V" in r.stdout
+
+
+def test_rerun_with_other_gains_reports_the_difference(lockstep_bag, tmp_path):
+    params = tmp_path / "p.yaml"
+    params.write_text(PAPER_CONFIG.read_text().replace("rho: [4.0, 4.0, 8.0]",
+                                                       "rho: [2.0, 2.0, 4.0]"))
+    r = twomr("rerun", lockstep_bag, "--params", params)
+    assert r.returncode == 1 and "differs from the recorded voltages" in r.stderr
+    r = twomr("rerun", lockstep_bag, "--params", params, "--tolerance", "100.0")
+    assert r.returncode == 0
+
+
+# ----------------------------------------------------------------------- report
+
+def test_report_from_a_bag_and_from_a_bag_missing_topics(lockstep_bag, tmp_path):
+    r = twomr("report", lockstep_bag, "--out", tmp_path / "rep")
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "rep" / "fig7_adaptive_gains.png").is_file()
+    run = read_run(lockstep_bag)[0]
+    # only odometry, as a plain `ros2 bag record /odom` on a robot would give
+    bag = write_bag(tmp_path / "odom_only", [m for m in raw_messages(lockstep_bag)
+                                             if m[0] == "/odom"])
+    r = twomr("report", bag, "--out", tmp_path / "rep2", "--config", PAPER_CONFIG)
+    assert r.returncode == 0, r.stderr
+    text = (tmp_path / "rep2" / "report.md").read_text()
+    assert "no data for vx_d, e_vx, sigma_vx, u1" in text
+    assert "skipped: no run has u1, u2, u3" in text
+    assert (tmp_path / "rep2" / "fig8_xy_path.png").is_file()
+    assert run["t"].size == 2001
+
+
+# ----------------------------------------------------------------------- replay
+
+def test_replay_odom_and_cmd_vel_into_a_controller_reproduces_its_voltages(
+        lockstep_bag, tmp_path):
+    from geometry_msgs.msg import Vector3Stamped
+    d = next_domain()
+    ctrl = start_node("controller_node", d, tmp_path, PAPER_CONFIG,
+                      ["-p", "cmd_vel_stamped:=true", "-p", "reference_sync_period:=0.005",
+                       "-p", "odom_timeout:=10.0"])
+    got = {}
+    try:
+        with ros_node(d) as (node, spin):
+            sub = node.create_subscription(
+                Vector3Stamped, "controller_node/u",
+                lambda m: got.__setitem__(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec,
+                                          (m.vector.x, m.vector.y, m.vector.z)), 1000)
+            assert spin(20.0, until=lambda: sub.get_publisher_count() > 0)
+            spin(1.0)                   # the controller's writer matches us a moment later
+            # half speed: the bag was recorded at ~2x real time, and a controller
+            # that falls 10 messages behind its keep-last-10 queue would lose some
+            rep = subprocess.Popen([TWOMR, "replay", str(lockstep_bag), "--topics", "/odom",
+                                    "/cmd_vel", "--rate", "0.5", "--wait", "10"],
+                                   env=ros_env(d), stdout=subprocess.PIPE, text=True)
+            spin(120.0, until=lambda: rep.poll() is not None)
+            assert spin(5.0, until=lambda: len(got) >= 2001), \
+                sorted(set(read_run_u(lockstep_bag)) - set(got))[:20]
+            spin(0.5)
+    finally:
+        ctrl.stop()
+    assert "replay: 4002 messages" in rep.stdout.read()
+    want = {k: v for k, v in read_run_u(lockstep_bag).items()}
+    assert got == want
+
+
+def read_run_u(bag):
+    from twomr_sim.bag_io import _load
+    u = _load(bag)["state"]["u"]
+    return {s: (m.vector.x, m.vector.y, m.vector.z) for s, m in u.items()}
+
+
+def test_replay_cmd_vel_drives_a_live_plant_and_controller(tmp_path):
+    from geometry_msgs.msg import Twist
+    from nav_msgs.msg import Odometry
+    cmd = Twist()
+    cmd.linear.x = 0.05
+    msgs = [("/cmd_vel", "geometry_msgs/msg/Twist", 10**9 + k * 10**7, serialize_message(cmd))
+            for k in range(400)]                                       # 4 s at 100 Hz
+    bag = write_bag(tmp_path / "cmd", msgs, StoragePlugin.SQLITE3)
+    d = next_domain()
+    plant = start_node("plant_node", d, tmp_path, PAPER_CONFIG)
+    ctrl = start_node("controller_node", d, tmp_path, PAPER_CONFIG)
+    odom = []
+    try:
+        with ros_node(d) as (node, spin):
+            node.create_subscription(Odometry, "odom", odom.append, 100)
+            spin(2.0)
+            r = subprocess.Popen([TWOMR, "replay", str(bag), "--wait", "10"], env=ros_env(d),
+                                 stdout=subprocess.PIPE, text=True)
+            assert spin(60.0, until=lambda: r.poll() is not None)
+            spin(0.2)
+    finally:
+        plant.stop()
+        ctrl.stop()
+    assert r.returncode == 0 and "replay: 400 messages" in r.stdout.read()
+    x = [m.pose.pose.position.x for m in odom]
+    assert max(x) > 0.1                                    # ~0.05 m/s for ~3 s
+    # tracking: at least 2 s (400 odometry messages) within 1 cm/s of v_d
+    good = [abs(m.twist.twist.linear.x - 0.05) < 0.01 for m in odom]
+    longest = max(len(run) for run in "".join("1" if g else "0" for g in good).split("0"))
+    assert longest >= 400, longest
+
+
+# ------------------------------------------------------- recording, compatibility
+
+def test_metadata_has_what_jazzy_ros2_bag_info_reads(lockstep_bag):
+    info = yaml.safe_load((lockstep_bag / "metadata.yaml").read_text())
+    m = info["rosbag2_bagfile_information"]
+    assert m["version"] == 9 and m["storage_identifier"] == "mcap"
+    for key in ("duration", "starting_time", "message_count", "topics_with_message_count",
+                "compression_format", "compression_mode", "relative_file_paths", "files",
+                "custom_data", "ros_distro"):
+        assert key in m, key
+    assert m["message_count"] == sum(t["message_count"] for t in m["topics_with_message_count"])
+    for t in m["topics_with_message_count"]:
+        tm = t["topic_metadata"]
+        assert {"name", "type", "serialization_format", "offered_qos_profiles",
+                "type_description_hash"} <= set(tm)
+        assert tm["type_description_hash"].startswith("RIHS01_")
+        assert t["message_count"] == 2001, tm["name"]
+    assert m["custom_data"]["twomr.version"]
+
+
+def test_recorded_messages_deserialize_with_rclpy_equal_to_published(tmp_path):
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    from geometry_msgs.msg import AccelStamped, Twist, TwistStamped, Vector3Stamped
+    from nav_msgs.msg import Odometry
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Float64MultiArray
+    from twomr_sim.recorder import BagRecorder
+    rng = np.random.default_rng(0)
+
+    def filled(cls, k):
+        m = cls()
+        if cls is Odometry:
+            m.header.stamp.sec, m.header.frame_id, m.child_frame_id = k, "odom", "base_link"
+            m.pose.pose.position.x, m.twist.twist.angular.z = rng.normal(), rng.normal()
+            m.pose.covariance = list(rng.normal(size=36))
+        elif cls in (TwistStamped, AccelStamped):
+            m.header.stamp.nanosec = k
+            (m.twist if cls is TwistStamped else m.accel).linear.y = rng.normal()
+        elif cls is Twist:
+            m.linear.x = rng.normal()
+        elif cls is Vector3Stamped:
+            m.vector.z = rng.normal()
+        elif cls is Float64MultiArray:
+            m.data = list(rng.normal(size=k % 4))           # includes empty arrays
+        elif cls is Clock:
+            m.clock.sec = k
+        elif cls is DiagnosticArray:
+            m.status = [DiagnosticStatus(name="x", values=[KeyValue(key="k", value=str(k))])]
+        return m
+
+    types = {"/a": Odometry, "/b": TwistStamped, "/c": Twist, "/d": Vector3Stamped,
+             "/e": Float64MultiArray, "/f": Clock, "/g": AccelStamped, "/h": DiagnosticArray}
+    names = {t: f"{c.__module__.split('.')[0]}/msg/{c.__name__}" for t, c in types.items()}
+    d = next_domain()
+    sent = {t: [filled(c, k) for k in range(12)] for t, c in types.items()}
+    bag = tmp_path / "bag"
+    with ros_node(d, "recorder") as (rnode, rspin), ros_node(d, "talker") as (tnode, tspin):
+        rec = BagRecorder(rnode, bag, sorted(names.items()))
+        pubs = {t: tnode.create_publisher(c, t, 10) for t, c in types.items()}
+        assert rspin(15.0, until=lambda: rec.all_matched() and all(
+            p.get_subscription_count() for p in pubs.values()))
+        rspin(0.5)
+        for k in range(12):
+            for t, p in pubs.items():
+                p.publish(sent[t][k])
+            rspin(0.02)
+        rspin(3.0, until=lambda: sum(rec.counts.values()) == 12 * len(types))
+        rec.close()
+    got = {}
+    for topic, typ, _, raw in raw_messages(bag):
+        got.setdefault(topic, []).append(deserialize_message(raw, types[topic]))
+    assert got == sent
+
+
+def test_empty_float64_array_padding_is_read(tmp_path):
+    from std_msgs.msg import Float64MultiArray
+    raw = serialize_message(Float64MultiArray())
+    with pytest.raises(Exception):                      # what rosbags alone does with it
+        STORE.deserialize_cdr(raw, "std_msgs/msg/Float64MultiArray")
+    msg = deserialize(STORE.deserialize_cdr, raw, "std_msgs/msg/Float64MultiArray")
+    assert msg is not None and len(msg.data) == 0
+    # in a bag, next to odometry: read_run keeps going
+    from nav_msgs.msg import Odometry
+    msgs = []
+    for k in range(5):
+        o = Odometry()
+        o.header.stamp.nanosec = k * 5_000_000
+        msgs.append(("/odom", "nav_msgs/msg/Odometry", 10 + k, serialize_message(o)))
+        data = [] if k % 2 else [1.0, 2.0, 3.0]
+        msgs.append(("/wheel_voltages", "std_msgs/msg/Float64MultiArray", 11 + k,
+                     serialize_message(Float64MultiArray(data=data))))
+    run, info = read_run(write_bag(tmp_path / "pad", msgs))
+    assert run["t"].size == 5 and np.isfinite(run["u1"]).any()
+
+
+@pytest.mark.slow
+def test_no_message_lost_at_1khz_for_10_s(tmp_path):
+    from twomr_sim.recorder import BagRecorder
+    d = next_domain()
+    talker = subprocess.Popen([sys.executable, "-c", TALKER_1KHZ], env=ros_env(d),
+                              stdout=subprocess.PIPE, text=True)
+    bag = tmp_path / "bag"
+    with ros_node(d, "recorder") as (node, spin):
+        rec = BagRecorder(node, bag, [("/odom", "nav_msgs/msg/Odometry")])
+        spin(60.0, until=lambda: talker.poll() is not None)
+        spin(1.0)
+        rec.close()
+    sent = int(talker.stdout.read().split()[-1])
+    assert sent == 10_000
+    assert rec.counts["/odom"] == sent
+    from nav_msgs.msg import Odometry
+    stamps = [(m.header.stamp.sec, m.header.stamp.nanosec) for m in
+              (deserialize_message(raw, Odometry) for _, _, _, raw in raw_messages(bag))]
+    assert len(set(stamps)) == sent
+
+
+TALKER_1KHZ = """
+import time, rclpy
+from nav_msgs.msg import Odometry
+rclpy.init()
+n = rclpy.create_node('talker_1khz')
+p = n.create_publisher(Odometry, '/odom', 10)
+t0 = time.time()
+while p.get_subscription_count() == 0 and time.time() - t0 < 30:
+    time.sleep(0.01)
+time.sleep(1.0)
+m = Odometry()
+start = time.perf_counter()
+for k in range(10000):
+    m.header.stamp.sec, m.header.stamp.nanosec = divmod(k * 1000000, 10**9)
+    p.publish(m)
+    due = start + (k + 1) * 0.001
+    while time.perf_counter() < due:
+        pass
+time.sleep(1.0)
+print('sent', 10000)
+"""
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_sigkilled_recorder_leaves_a_recoverable_bag(tmp_path, storage):
+    d = next_domain()
+    bag = tmp_path / "bag"
+    b = subprocess.Popen([TWOMR, "bringup", "--lockstep", "--params", str(PAPER_CONFIG),
+                          "--record", str(bag), "--storage", storage], env=ros_env(d),
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                         start_new_session=True)
+    time.sleep(9.0)
+    kids = subprocess.run(["ps", "-o", "pid=", "--ppid", str(b.pid)], capture_output=True,
+                          text=True).stdout.split()
+    b.send_signal(signal.SIGKILL)
+    b.wait(10)
+    for k in kids:
+        subprocess.run(["kill", "-INT", k])
+    time.sleep(1.0)
+    assert not (bag / "metadata.yaml").exists()
+    r = twomr("report", bag, "--out", tmp_path / "rep", "--config", PAPER_CONFIG)
+    assert r.returncode == 0, r.stderr
+    text = (tmp_path / "rep" / "report.md").read_text()
+    assert "recovered" in text and "the recorder was killed" in text
+    run, info = read_run(bag)
+    assert info["recovered"] and run["t"].size > 100
+
+
+# -------------------------------------------------------------------- bad input
+
+def _bad_bags(tmp_path, lockstep_bag):
+    cases = {}
+    cases["missing"] = (tmp_path / "nope", "no such bag")
+    (tmp_path / "empty").mkdir()
+    cases["not a bag"] = (tmp_path / "empty", "not a bag")
+    trunc = tmp_path / "truncated"
+    shutil.copytree(lockstep_bag, trunc)
+    f = next(trunc.glob("*.mcap"))
+    f.write_bytes(f.read_bytes()[: f.stat().st_size // 2])
+    cases["truncated mcap"] = (trunc, str(trunc))
+    corrupt = tmp_path / "corrupt"
+    corrupt.mkdir()
+    (corrupt / "corrupt.db3").write_bytes(b"this is not sqlite" * 100)
+    cases["corrupted db3"] = (corrupt, str(corrupt))
+    from geometry_msgs.msg import Twist
+    cases["no odometry"] = (write_bag(tmp_path / "twist", [
+        ("/cmd_vel", "geometry_msgs/msg/Twist", 1, serialize_message(Twist()))]),
+        "no odometry topic '/odom'")
+    unknown = tmp_path / "unknown"
+    with Writer(unknown, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        c = w.add_connection("/odom", "my_msgs/msg/Thing", msgdef="float64 x",
+                             rihs01="RIHS01_" + "0" * 64)
+        w.write(c, 1, b"\x00\x01\x00\x00" + b"\x00" * 8)
+    cases["unknown type"] = (unknown, "my_msgs/msg/Thing")
+    return cases
+
+
+def test_bad_bags_give_one_clear_error(tmp_path, lockstep_bag):
+    for name, (bag, fragment) in _bad_bags(tmp_path, lockstep_bag).items():
+        for cmd in (["report", bag, "--out", tmp_path / f"out-{name}"], ["rerun", bag],
+                    ["replay", bag, "--wait", "0"]):
+            r = twomr(*cmd, timeout=60)
+            if cmd[0] == "replay" and name in ("no odometry",):
+                continue                      # replaying a bag without odometry is fine
+            assert r.returncode == 2, (name, cmd[0], r.stdout, r.stderr)
+            assert "Traceback" not in r.stderr, (name, cmd[0], r.stderr)
+            assert fragment in r.stderr, (name, cmd[0], r.stderr)
+            assert r.stderr.count("\n") == 1, (name, cmd[0], r.stderr)
+
+
+def test_record_target_checks(tmp_path, monkeypatch):
+    (tmp_path / "exists").mkdir()
+    with pytest.raises(RecordError, match="exists; a bag is never overwritten"):
+        check_target(tmp_path / "exists")
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(RecordError, match="cannot write into"):
+        check_target(tmp_path / "file" / "bag")
+    import twomr_sim.recorder as recorder
+    monkeypatch.setattr(recorder.shutil, "disk_usage",
+                        lambda p: shutil._ntuple_diskusage(100, 99, 1))
+    with pytest.raises(RecordError, match="MiB free"):
+        check_target(tmp_path / "new")
+    with pytest.raises(BagError):
+        read_run(tmp_path / "nope")
+    params = write_params(tmp_path / "p.yaml", {"controller_node": {"controller": "ismc"}})
+    r = twomr("bringup", "--params", params, "--record", tmp_path / "file" / "bag")
+    assert r.returncode == 2 and "cannot write into" in r.stderr

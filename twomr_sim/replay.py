@@ -1,0 +1,94 @@
+"""``twomr replay BAG``: publish a bag's messages on their topics with their timing.
+
+Messages go out as the serialized CDR stored in the bag (``publish`` of
+bytes), under the types recorded in the bag, at their record times scaled
+by ``rate``.  With ``clock`` the bag's time is published on ``/clock``
+before each message, so nodes with ``use_sim_time`` follow it.
+"""
+
+from __future__ import annotations
+
+import time
+
+from .bag_io import BagError, BagSource
+from .recorder import message_class
+
+
+def parse_remaps(items) -> dict:
+    out = {}
+    for item in items or ():
+        if ":=" not in item:
+            raise ValueError(f"--remap {item!r}: expected OLD:=NEW")
+        old, new = item.split(":=", 1)
+        out[old] = new
+    return out
+
+
+def open_bag(path, topics=None):
+    """``(bag, topics)``: the :class:`BagSource` and the topics to replay."""
+    bag = BagSource(path)
+    if topics:
+        missing = [t for t in topics if t not in bag.topics]
+        if missing:
+            bag.close()
+            raise BagError(f"{path}: no topic(s) " + ", ".join(missing) + " (bag has: "
+                           + ", ".join(sorted(bag.topics)) + ")")
+    else:
+        topics = list(bag.topics)
+    for t in topics:
+        try:
+            message_class(bag.topics[t])
+        except (ImportError, AttributeError, ValueError):
+            bag.close()
+            raise BagError(f"{path}: topic {t} has type {bag.topics[t]}, which this ROS "
+                           "install does not have") from None
+    return bag, sorted(topics)
+
+
+def replay(node, bag, topics, rate=1.0, loop=False, start=None, end=None, clock=False,
+           remaps=None, should_stop=lambda: False, qos_depth=1000, wait=2.0) -> int:
+    """Publish until the end (or ``should_stop()``); returns the number of messages sent.
+
+    Before the first message, waits up to ``wait`` seconds for every topic to
+    have a subscriber (DDS discovery takes a moment; a message published
+    before a subscriber is matched is lost to it); at the end, waits for the
+    subscribers to acknowledge what was sent.
+    """
+    from rclpy.duration import Duration
+    from rclpy.qos import QoSProfile
+    from rosgraph_msgs.msg import Clock
+    remaps = remaps or {}
+    pubs = {t: node.create_publisher(message_class(bag.topics[t]), remaps.get(t, t),
+                                     QoSProfile(depth=qos_depth)) for t in topics}
+    clock_pub = node.create_publisher(Clock, "/clock", 10) if clock else None
+    deadline = time.monotonic() + wait
+    while time.monotonic() < deadline and not should_stop() and \
+            any(p.get_subscription_count() == 0 for p in pubs.values()):
+        time.sleep(0.05)
+    t_begin = bag.start_time + int((start or 0.0) * 1e9)
+    t_stop = bag.start_time + int(end * 1e9) if end is not None else None
+    sent = 0
+    while True:
+        wall0, first = None, None
+        for topic, _, t_rec, raw in bag.messages(set(topics), t_begin, t_stop):
+            if should_stop():
+                break
+            if first is None:
+                first, wall0 = t_rec, time.monotonic()
+            due = wall0 + (t_rec - first) / 1e9 / rate
+            while True:
+                lag = due - time.monotonic()
+                if lag <= 0 or should_stop():
+                    break
+                time.sleep(min(lag, 0.05))
+            if clock_pub is not None:
+                msg = Clock()
+                msg.clock.sec, msg.clock.nanosec = divmod(t_rec, 1_000_000_000)
+                clock_pub.publish(msg)
+            pubs[topic].publish(bytes(raw))
+            sent += 1
+        if not loop or should_stop():
+            break
+    for p in pubs.values():
+        p.wait_for_all_acked(Duration(seconds=2.0))
+    return sent

@@ -1,0 +1,107 @@
+"""``twomr rerun``: feed a bag's odometry and references through the controller core.
+
+No DDS: the recorded inputs go straight into
+:func:`twomr_control.controllers.make_controller`, step by step, with the
+node's own timing rule (:func:`twomr_control.controllers.event_dt`), and the
+voltages it computes are compared with the recorded ones.
+
+With a bag of this project the controller's state topics say, for every
+step, which odometry stamp and which reference it used and whether it was
+holding 0 V, so the rerun repeats the node's arithmetic exactly, whatever
+order the recorder received the messages in.  A bag without them (recorded
+on a robot with ``ros2 bag record /odom /cmd_vel /wheel_voltages``) is
+rerun approximately: each odometry message with the latest cmd_vel recorded
+before it, compared with the first wheel_voltages recorded after it.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+
+import numpy as np
+
+from twomr_control.controllers import event_dt, make_controller
+
+from .bag_io import _load, controller_kind
+
+
+def _twist(m):
+    tw = m.twist.twist if hasattr(m.twist, "twist") else m.twist
+    return (tw.linear.x, tw.linear.y, tw.angular.z)
+
+
+def _status(msg) -> dict:
+    return {kv.key: kv.value for kv in msg.status[0].values}
+
+
+def steps_from_bag(path, topics=None):
+    """``(steps, info)``: ``[(stamp_ns, z, z_d or None, u_recorded)]`` in stamp order.
+
+    ``z_d`` None marks a step where the node held 0 V; ``z`` None a hold that
+    answered no odometry (the watchdog's), which only matters for the next
+    step's ``dt``.
+    """
+    b = _load(path, topics)
+    odom, state = b["odom"], b["state"]
+    steps = []
+    if state["reference"]:
+        mode = "exact: controller state topics joined on odometry stamps"
+        for s in sorted(state["status"]):
+            st = _status(state["status"][s])
+            if s not in odom:
+                if st.get("holding") == "true":
+                    steps.append((s, None, None, None))   # a watchdog hold
+                continue
+            z = _twist(odom[s])
+            if st.get("holding") == "true":
+                steps.append((s, z, None, (0.0, 0.0, 0.0)))
+            elif s in state["reference"] and s in state["u"]:
+                ref, u = state["reference"][s].twist, state["u"][s].vector
+                steps.append((s, z, (ref.linear.x, ref.linear.y, ref.angular.z),
+                              (u.x, u.y, u.z)))
+    else:
+        mode = "approximate: cmd_vel and wheel_voltages matched by record time"
+        cmd_t = [t for t, _ in b["cmd"]]
+        volt_t = [t for t, _ in b["volts"]]
+        for s in sorted(odom):
+            t_rec = b["odom_rec"][s]
+            i = bisect.bisect_right(cmd_t, t_rec) - 1
+            j = bisect.bisect_left(volt_t, t_rec)
+            if j >= len(volt_t):
+                break
+            steps.append((s, _twist(odom[s]), b["cmd"][i][1] if i >= 0 else None,
+                          b["volts"][j][1]))
+    info = {"mode": mode, "controller": controller_kind(state), "steps": len(steps)}
+    return steps, info
+
+
+def rerun(steps, controller_values: dict):
+    """Recompute the voltages of ``steps``; returns ``(u_new, u_recorded)`` arrays (n, 3)."""
+    ctrl = make_controller(controller_values)
+    period = controller_values["control_period"]
+    last, holding = None, True          # the node starts out holding ("no odometry yet")
+    new, old = [], []
+    for stamp, z, z_d, u_rec in steps:
+        if z is None:                   # held without answering: only the state changes
+            holding = True
+            continue
+        if z_d is None:
+            u = (0.0, 0.0, 0.0)
+            holding = True
+        else:
+            u = ctrl.update(z, z_d, event_dt(stamp, last, holding, period)).u
+            holding = False
+        last = stamp
+        new.append(u)
+        old.append(u_rec)
+    return np.array(new, dtype=float).reshape(-1, 3), np.array(old, dtype=float).reshape(-1, 3)
+
+
+def compare(u_new, u_rec) -> dict:
+    """Max and RMS difference per wheel [V]."""
+    d = u_new - u_rec
+    return {"max_abs_diff": [float(np.max(np.abs(d[:, i]))) if len(d) else math.nan
+                             for i in range(3)],
+            "rms_diff": [float(np.sqrt(np.mean(d[:, i] ** 2))) if len(d) else math.nan
+                         for i in range(3)]}
