@@ -411,3 +411,21 @@ def test_record_target_checks(tmp_path, monkeypatch):
     params = write_params(tmp_path / "p.yaml", {"controller_node": {"controller": "ismc"}})
     r = twomr("bringup", "--params", params, "--record", tmp_path / "file" / "bag")
     assert r.returncode == 2 and "cannot write into" in r.stderr
+
+
+def test_a_node_crash_still_leaves_a_complete_bag(tmp_path):
+    d = next_domain()
+    bag = tmp_path / "bag"
+    b = subprocess.Popen([TWOMR, "bringup", "--lockstep", "--params", str(PAPER_CONFIG),
+                          "--record", str(bag)], env=ros_env(d), stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    time.sleep(8.0)
+    kids = subprocess.run(["ps", "-o", "pid=,args=", "--ppid", str(b.pid)],
+                          capture_output=True, text=True).stdout.splitlines()
+    plant = next(int(k.split()[0]) for k in kids if "plant_node" in k)
+    subprocess.run(["kill", "-9", str(plant)])
+    assert b.wait(30) == 1
+    assert "plant_node exited with status -9" in b.stderr.read()
+    assert (bag / "metadata.yaml").exists()
+    run, info = read_run(bag)
+    assert not info["recovered"] and run["t"].size > 100
