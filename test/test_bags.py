@@ -429,3 +429,21 @@ def test_a_node_crash_still_leaves_a_complete_bag(tmp_path):
     assert (bag / "metadata.yaml").exists()
     run, info = read_run(bag)
     assert not info["recovered"] and run["t"].size > 100
+
+
+def test_report_writes_only_inside_out_whatever_the_bag_says(lockstep_bag, tmp_path):
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    evil = []
+    for topic, typ, t, raw in raw_messages(lockstep_bag):
+        if topic == "/controller_node/status":
+            m = deserialize_message(raw, DiagnosticArray)
+            m.status = [DiagnosticStatus(values=[KeyValue(key="controller",
+                                                          value="../../escaped")])]
+            raw = serialize_message(m)
+        evil.append((topic, typ, t, raw))
+    bag = write_bag(tmp_path / "evil", evil)
+    out = tmp_path / "deep" / "out"
+    r = twomr("report", bag, "--out", out)
+    assert r.returncode == 0, r.stderr
+    assert not (tmp_path / "escaped").exists() and not (tmp_path / "deep" / "escaped").exists()
+    assert (out / ".._.._escaped" / "timeseries.csv").is_file()

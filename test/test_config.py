@@ -31,8 +31,8 @@ def write(tmp_path, text):
 
 
 @pytest.mark.parametrize("block,key,value,fragment", [
-    ("plant_node", "mass", "-1.0", "(0, 10000] [kg]"),
-    ("controller_node", "delta", "[0.05, 0.0, 0.6]", "every element in (0, 1000]"),
+    ("plant_node", "mass", "-1.0", "[0.001, 10000] [kg]"),
+    ("controller_node", "delta", "[0.05, 0.0, 0.6]", "every element in [1e-09, 1000]"),
     ("controller_node", "controller", "lqr", "one of 'aismc', 'ismc', 'pid'"),
     ("controller_node", "rho", "[1.0, 2.0]", "a list of 3 floats"),
     ("plant_node", "mass", "10", "decimal point"),

@@ -37,7 +37,7 @@ def test_parameters_validated_at_run_time(tmp_path):
             assert spin(15.0, until=lambda: client.services_are_ready())
             cases = [
                 (Parameter("rho", value=[1.0, 2.0]), "a list of 3 floats"),
-                (Parameter("delta", value=[0.1, 0.0, 0.1]), "(0, 1000]"),
+                (Parameter("delta", value=[0.1, 0.0, 0.1]), "[1e-09, 1000]"),
                 (Parameter("delta", value=[0.1, float("nan"), 0.1]), "delta"),
                 (Parameter("rho", value="fast"), ""),              # wrong type
                 (Parameter("a_min", value=[100.0, 0.1, 1.0]), "a_max >= a_min"),

@@ -35,6 +35,8 @@ from .controllers import event_dt, make_controller
 from .node_common import NodeParameters, ThrottledLog, help_and_exit_if_asked, spin
 
 ZERO3 = (0.0, 0.0, 0.0)
+#: Stamps more than this ahead of the node clock are dropped [ns].
+FUTURE_TOLERANCE_NS = 1_000_000_000
 #: Parameters whose change rebuilds the control law (state is carried over).
 LAW_PARAMS = {"rho", "delta", "switching", "ismc_gain", "adaptation_law", "adaptation_rate",
               "adaptation_dead_zone", "a_min", "a_max", "pid_kp", "pid_ki", "pid_kd",
@@ -108,6 +110,10 @@ class ControllerNode(Node):
         if not _finite(*z):
             self.log("odom-nonfinite", f"ignoring odometry with a non-finite twist {z}")
             return
+        if self._from_the_future(stamp):
+            self.log("odom-future", f"dropping odometry stamped {stamp / 1e9:.3f} s, more "
+                     f"than {FUTURE_TOLERANCE_NS / 1e9:g} s ahead of this node's clock")
+            return
         self.last_odom_rx_ns = self.get_clock().now().nanoseconds
         if self.mode == "timer":
             self.latest_odom = (stamp, z)
@@ -132,12 +138,24 @@ class ControllerNode(Node):
             self.log("cmd-nonfinite", f"ignoring cmd_vel with a non-finite value {z_d}")
             return
         stamp = _stamp_ns(msg.header) if self.stamped else self.get_clock().now().nanoseconds
+        if self.stamped and self._from_the_future(stamp):
+            self.log("cmd-future", f"dropping cmd_vel stamped {stamp / 1e9:.3f} s, more than "
+                     f"{FUTURE_TOLERANCE_NS / 1e9:g} s ahead of this node's clock")
+            return
         if self.refs and stamp < self.refs[-1][0]:
             self.log("cmd-stale", "dropping a cmd_vel stamped earlier than the last one")
             return
         self.refs.append((stamp, z_d))
         if self.mode == "event":
             self._try_step()
+
+    def _from_the_future(self, stamp_ns: int) -> bool:
+        """A stamp far ahead of the node clock (a broken or unsynchronized source).
+
+        Accepting one would make every later, correct message look stale.
+        """
+        now = self.get_clock().now().nanoseconds
+        return stamp_ns - now > FUTURE_TOLERANCE_NS
 
     def _reference_for(self, t_ns: int):
         """Latest reference with stamp <= t (any, for unstamped), or None."""
@@ -292,6 +310,9 @@ class ControllerNode(Node):
                      KeyValue(key="scale", value=repr(float(scale))),
                      KeyValue(key="holding", value="true" if holding else "false"),
                      KeyValue(key="odom_stamp_ns", value=str(t_ns)),
+                     KeyValue(key="dropped", value=str(sum(
+                         n for k, n in self.log.counts.items()
+                         if k.endswith(("stale", "future", "nonfinite"))))),
                      KeyValue(key="controller", value=self.params.values["controller"])]
         msg = DiagnosticArray(status=[st])
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t_ns, 1_000_000_000)

@@ -149,8 +149,12 @@ class _BodyTwistController:
     def _limit(self, u_raw: tuple) -> tuple:
         """Scale all three voltages by one factor so that max |u_i| <= limit.
 
-        Returns ``(u, saturated, scale)``.
+        Returns ``(u, saturated, scale)``.  Raises ValueError (before any state
+        changes) if the law gave a non-finite voltage: finite but huge inputs
+        (1e308) can overflow on the way.
         """
+        if (u_raw[0] - u_raw[0]) + (u_raw[1] - u_raw[1]) + (u_raw[2] - u_raw[2]) != 0.0:
+            raise ValueError(f"the control law overflowed to {u_raw} V; input refused")
         peak = max(abs(u_raw[0]), abs(u_raw[1]), abs(u_raw[2]))
         if peak <= self.voltage_limit:
             return u_raw, False, 1.0

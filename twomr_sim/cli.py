@@ -141,6 +141,17 @@ def cmd_bringup(args) -> int:
     return rc
 
 
+def safe_label(text: str) -> str:
+    """A run label usable as one folder name inside --out.
+
+    Labels can come from a bag (the recorded controller kind), so nothing in
+    them may lead a write outside the output folder: only letters, digits,
+    ``-``, ``_`` and ``.`` are kept, and no label is ``.`` or ``..``.
+    """
+    keep = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in str(text))[:64]
+    return keep if keep.strip(".") else "run"
+
+
 def cmd_report(args) -> int:
     from .bag_io import BagError, custom_data, read_run
     runs, metrics, sources, notes = {}, {}, {}, []
@@ -158,7 +169,7 @@ def cmd_report(args) -> int:
             raise UsageError(str(exc)) from None
         if info["recovered"]:
             notes.append(f"{bag}: {info['storage']}")
-        label = labels[i] if labels else (info["controller"] or Path(bag).name)
+        label = safe_label(labels[i] if labels else (info["controller"] or Path(bag).name))
         if label in runs:
             label = f"{label}-{i + 1}"
         sc = None

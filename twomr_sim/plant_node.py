@@ -57,6 +57,8 @@ class PlantNode(Node):
         self.u_good_ns = None             # time of the last good command [ns]
         self.dead_man = False
         self.ticked = False               # real time: the first tick publishes the start
+        self.next_tick_ns = None          # real time: when the next tick is due [ns]
+        self.deadline_misses = 0
         self.odom_msg = Odometry()
         self.odom_msg.header.frame_id = v["odom_frame"]
         self.odom_msg.child_frame_id = v["base_frame"]
@@ -108,6 +110,8 @@ class PlantNode(Node):
 
     def _check(self, msg) -> str | None:
         d = msg.data
+        if len(d) == 0:
+            return "empty message (expected 3 values u1, u2, u3)"
         if len(d) != 3:
             return f"wrong length {len(d)} (expected 3 values u1, u2, u3)"
         if not all(math.isfinite(x) for x in d):
@@ -163,13 +167,27 @@ class PlantNode(Node):
         self.plant.step(self._command())
 
     def _tick(self) -> None:
-        """Real-time mode: one step per timer period (the first publishes the start)."""
+        """Real-time mode: one step per timer period (the first publishes the start).
+
+        A tick that comes more than half a period late is a deadline miss: the
+        plant still steps one period (simulated time then lags the wall clock),
+        and says so, with the count, instead of degrading silently.
+        """
         if self.params.values["paused"]:
             return
+        now = self.get_clock().now().nanoseconds
+        period_ns = self.plant.period_ns
+        if self.next_tick_ns is not None and now - self.next_tick_ns > period_ns // 2:
+            self.deadline_misses += 1
+            self.log("deadline", f"real time: tick {(now - self.next_tick_ns) / 1e6:.1f} ms "
+                     f"late; {self.deadline_misses} deadline misses so far (the machine is "
+                     "too busy for this step_period)")
+        self.next_tick_ns = now + period_ns if self.next_tick_ns is None or \
+            now - self.next_tick_ns > 10 * period_ns else self.next_tick_ns + period_ns
         if self.ticked:
             self._advance()
         self.ticked = True
-        self._publish(self.get_clock().now().nanoseconds)
+        self._publish(now)
 
     def _lockstep_watchdog(self) -> None:
         now = self.get_clock().now().nanoseconds / 1e9

@@ -1,0 +1,279 @@
+"""Faults over DDS: parameter attacks, malformed messages, dying nodes, a starved CPU."""
+
+import math
+import multiprocessing
+import subprocess
+import time
+
+import numpy as np
+import pytest
+
+from twomr_control.params import BOOL, DOUBLE, DOUBLE_ARRAY, INTEGER, NODES, STRING
+
+from conftest import PAPER_CONFIG
+from ros_helpers import BIN, next_domain, ros_env, ros_node, start_node, wait_for
+
+pytestmark = pytest.mark.dds
+rclpy = pytest.importorskip("rclpy")
+
+from geometry_msgs.msg import Twist  # noqa: E402
+from nav_msgs.msg import Odometry  # noqa: E402
+from rclpy.parameter import Parameter, parameter_value_to_python  # noqa: E402
+from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
+from std_msgs.msg import Float64MultiArray  # noqa: E402
+
+
+def attacks(spec):
+    """Values that must all be refused for ``spec``: wrong type, out of range, NaN."""
+    out = []
+    if spec.type == DOUBLE:
+        out += ["fast", [1.0, 2.0], math.nan, math.inf]
+        if spec.high is not None:
+            out.append(spec.high * 10 + 1.0)
+        if spec.low is not None:
+            out.append(spec.low - 1.0 - abs(spec.low))
+    elif spec.type == DOUBLE_ARRAY:
+        out += ["fast", 1.0, [1.0] * ((spec.length or 4) + 1), [math.nan] * (spec.length or 4)]
+        if spec.high is not None:
+            out.append([spec.high * 10 + 1.0] * (spec.length or 4))
+    elif spec.type == STRING:
+        out += [3.0, True] + (["no-such-choice"] if spec.choices else [])
+    elif spec.type == BOOL:
+        out += ["yes", 1.0]
+    elif spec.type == INTEGER:
+        out += ["x", 2.5, int(spec.high) + 1]
+    return out
+
+
+@pytest.mark.parametrize("node", list(NODES))
+def test_every_parameter_refuses_wrong_types_ranges_and_nan(tmp_path, node):
+    d = next_domain()
+    proc = start_node(node, d, tmp_path, PAPER_CONFIG)
+    try:
+        with ros_node(d) as (peer, spin):
+            client = AsyncParameterClient(peer, f"/{node}")
+            assert spin(15.0, until=client.services_are_ready)
+            names = [s.name for s in NODES[node]]
+            fut = client.get_parameters(names)
+            assert spin(10.0, until=fut.done)
+            before = [parameter_value_to_python(v) for v in fut.result().values]
+            refused = 0
+            for spec in NODES[node]:
+                for bad in attacks(spec):
+                    f = client.set_parameters([Parameter(spec.name, value=bad)])
+                    assert spin(10.0, until=f.done), spec.name
+                    res = f.result().results[0]
+                    assert not res.successful, (spec.name, bad)
+                    assert res.reason, (spec.name, bad)
+                    refused += 1
+            fut = client.get_parameters(names)
+            assert spin(10.0, until=fut.done)
+            after = [parameter_value_to_python(v) for v in fut.result().values]
+            assert [list(x) if isinstance(x, (list, tuple)) else x for x in after] == \
+                [list(x) if isinstance(x, (list, tuple)) else x for x in before]
+        assert proc.alive() and refused > 3 * len(names)
+    finally:
+        proc.stop()
+
+
+def _finite_odom(msgs):
+    return all(math.isfinite(v) for m in msgs for v in (
+        m.pose.pose.position.x, m.pose.pose.position.y, m.twist.twist.linear.x,
+        m.twist.twist.angular.z))
+
+
+def test_malformed_voltages_to_the_plant(tmp_path):
+    d = next_domain()
+    plant = start_node("plant_node", d, tmp_path, PAPER_CONFIG)
+    kinds = {"wrong length": [1.0, 2.0], "empty": [], "NaN": [math.nan, 0.0, 0.0],
+             "Inf": [0.0, -math.inf, 0.0], "1e308": [1e308, 0.0, 0.0]}
+    odom = []
+    try:
+        with ros_node(d) as (node, spin):
+            pub = node.create_publisher(Float64MultiArray, "wheel_voltages", 10)
+            node.create_subscription(Odometry, "odom", odom.append, 100)
+            assert spin(15.0, until=lambda: pub.get_subscription_count() > 0 and odom)
+            for data in kinds.values():
+                for _ in range(50):                     # a flood of each kind
+                    pub.publish(Float64MultiArray(data=data))
+                spin(0.1)
+            spin(0.5)
+        assert plant.alive()
+    finally:
+        plant.stop()
+    log = plant.log()
+    for fragment in ("wrong length 2", "empty message", "non-finite value", "beyond the "
+                     "voltage limit"):
+        assert fragment in log, fragment
+    assert log.count("ignoring a wheel_voltages message") <= 10   # rate-limited, not 250
+    assert _finite_odom(odom) and max(abs(m.twist.twist.linear.x) for m in odom) < 1e-9
+
+
+def test_malformed_odometry_and_cmd_vel_to_the_controller(tmp_path):
+    d = next_domain()
+    ctrl = start_node("controller_node", d, tmp_path, PAPER_CONFIG,
+                      ["-p", "odom_timeout:=30.0", "-p", "cmd_vel_timeout:=30.0"])
+    volts = []
+    try:
+        with ros_node(d) as (node, spin):
+            odom_pub = node.create_publisher(Odometry, "odom", 10)
+            cmd_pub = node.create_publisher(Twist, "cmd_vel", 10)
+            node.create_subscription(Float64MultiArray, "wheel_voltages",
+                                     lambda m: volts.append(list(m.data)), 100)
+            assert spin(15.0, until=lambda: odom_pub.get_subscription_count() > 0
+                        and cmd_pub.get_subscription_count() > 0)
+            spin(0.5)
+            now = time.time_ns()
+
+            def odom(stamp_ns, vx=0.0, w=0.0):
+                m = Odometry()
+                m.header.stamp.sec, m.header.stamp.nanosec = divmod(stamp_ns, 10 ** 9)
+                m.twist.twist.linear.x, m.twist.twist.angular.z = vx, w
+                return m
+            cmd = Twist()
+            cmd.linear.x = 0.05
+            cmd_pub.publish(cmd)
+            spin(0.3)
+            odom_pub.publish(odom(now))                      # a good one first
+            spin(0.3)
+            table = [odom(now + 10 ** 6, math.nan), odom(now + 2 * 10 ** 6, math.inf),
+                     odom(now + 3 * 10 ** 6, 1e308), odom(0), odom(now + 10 ** 15)]
+            for m in table:
+                for _ in range(20):
+                    odom_pub.publish(m)
+                spin(0.1)
+            for bad in (math.nan, math.inf, 1e308):
+                c = Twist()
+                c.angular.z = bad
+                cmd_pub.publish(c)
+                spin(0.1)
+            cmd_pub.publish(cmd)                                 # still works afterwards
+            spin(0.2)
+            odom_pub.publish(odom(time.time_ns()))
+            spin(0.5)
+        assert ctrl.alive()
+    finally:
+        ctrl.stop()
+    log = ctrl.log()
+    for fragment in ("non-finite twist", "older than the last one used", "ahead of this "
+                     "node's clock", "controller refused its input", "cmd_vel with a "
+                     "non-finite value"):
+        assert fragment in log, fragment
+    assert all(math.isfinite(u) and abs(u) <= 24.0 for v in volts for u in v)
+    assert len(volts) >= 2 and any(v != [0.0, 0.0, 0.0] for v in volts[-1:])
+
+
+def _track(node, spin, odom, seconds):
+    """Spin and return the mean forward speed over the last second."""
+    spin(seconds)
+    recent = [m.twist.twist.linear.x for m in odom[-200:]]
+    return float(np.mean(recent)) if recent else float("nan")
+
+
+def test_controller_killed_and_restarted(tmp_path):
+    d = next_domain()
+    plant = start_node("plant_node", d, tmp_path, PAPER_CONFIG)
+    params = tmp_path / "const.yaml"
+    params.write_text("trajectory_node:\n  ros__parameters:\n    profile: constant\n"
+                      "    duration: 1000.0\n    constant_twist: [0.05, 0.0, 0.0]\n")
+    traj = start_node("trajectory_node", d, tmp_path, params)
+    ctrl = start_node("controller_node", d, tmp_path, PAPER_CONFIG)
+    (tmp_path / "again").mkdir()
+    odom = []
+    try:
+        with ros_node(d) as (node, spin):
+            node.create_subscription(Odometry, "odom", odom.append, 100)
+            assert spin(20.0, until=lambda: len(odom) > 400 and abs(
+                odom[-1].twist.twist.linear.x - 0.05) < 0.005), "no tracking at the start"
+            ctrl.p.kill()                                # SIGKILL mid-run
+            ctrl.p.wait()
+            t_kill = time.monotonic()
+            assert spin(5.0, until=lambda: "applying 0 V" in plant.log())
+            dead_man = time.monotonic() - t_kill
+            v_stopped = _track(node, spin, odom, 2.0)
+            ctrl2 = start_node("controller_node", d, tmp_path / "again", PAPER_CONFIG)
+            try:
+                assert spin(20.0, until=lambda: abs(odom[-1].twist.twist.linear.x - 0.05)
+                            < 0.005), "no tracking after the restart"
+                v_again = _track(node, spin, odom, 2.0)
+            finally:
+                ctrl2.stop()
+    finally:
+        for p in (plant, traj, ctrl):
+            p.stop()
+    assert dead_man < 1.0                              # input_timeout 0.1 s + the log
+    assert abs(v_stopped) < 0.01                       # 0 V: friction stops the robot
+    assert abs(v_again - 0.05) < 0.005
+
+
+def test_plant_dies_controller_holds_zero_without_busy_loop(tmp_path):
+    d = next_domain()
+    plant = start_node("plant_node", d, tmp_path, PAPER_CONFIG)
+    traj = start_node("trajectory_node", d, tmp_path, PAPER_CONFIG)
+    ctrl = start_node("controller_node", d, tmp_path, PAPER_CONFIG)
+    volts = []
+    try:
+        with ros_node(d) as (node, spin):
+            node.create_subscription(Float64MultiArray, "wheel_voltages",
+                                     lambda m: volts.append(list(m.data)), 100)
+            assert spin(20.0, until=lambda: len(volts) > 200)
+            plant.p.kill()
+            plant.p.wait()
+            assert wait_for(lambda: "odometry timed out" in ctrl.log(), 5.0)
+            spin(0.5)
+            n0 = len(volts)
+            cpu0 = _cpu_seconds(ctrl.p.pid)
+            spin(3.0)
+            cpu = _cpu_seconds(ctrl.p.pid) - cpu0
+            n = len(volts) - n0
+        assert ctrl.alive()
+    finally:
+        for p in (traj, ctrl):
+            p.stop()
+    assert n > 0 and all(v == [0.0, 0.0, 0.0] for v in volts[-n:]), volts[-5:]
+    # zeros on the 200 Hz watchdog for 3 s (fewer on a loaded machine), not a flood
+    assert 100 < n < 900, n
+    assert cpu < 1.5, f"controller used {cpu:.2f} s of CPU in 3 s holding zero"
+    assert "Traceback" not in ctrl.log()
+
+
+def _cpu_seconds(pid):
+    with open(f"/proc/{pid}/stat") as fh:
+        f = fh.read().rsplit(")", 1)[1].split()
+    return (int(f[11]) + int(f[12])) / 100.0     # utime + stime, clock ticks
+
+
+def _burn(stop):
+    while not stop.is_set():
+        pass
+
+
+@pytest.mark.slow
+def test_cpu_starvation_lockstep_unchanged_real_time_reports_misses(tmp_path, paper_scenario):
+    from twomr_sim.bag_io import read_run
+    from twomr_sim.simulator import simulate
+    stop = multiprocessing.Event()
+    burners = [multiprocessing.Process(target=_burn, args=(stop,)) for _ in range(2)]
+    for b in burners:
+        b.start()
+    try:
+        d = next_domain()
+        bag = tmp_path / "bag"
+        r = subprocess.run([str(BIN / "twomr"), "bringup", "--lockstep", "--duration", "5.0",
+                            "--params", str(PAPER_CONFIG), "--record", str(bag)],
+                           env=ros_env(d), capture_output=True, text=True, timeout=300)
+        assert r.returncode == 0, r.stderr[-2000:]
+        dds, _ = read_run(bag)
+        off = simulate(paper_scenario, "aismc", 5.0)
+        for c in ("x", "y", "vx", "w", "u1", "u2", "u3", "sigma_w", "a_hat_w"):
+            assert np.array_equal(dds[c], off[c]), c            # bit for bit, under load
+        # real time at 1 kHz on a starved machine: it must say it misses deadlines
+        plant = start_node("plant_node", d, tmp_path, PAPER_CONFIG,
+                           ["-p", "step_period:=0.001", "-p", "integration_step:=0.001"])
+        time.sleep(6.0)
+        plant.stop()
+        assert "deadline misses so far" in plant.log(), plant.log()[-2000:]
+    finally:
+        stop.set()
+        for b in burners:
+            b.join()
