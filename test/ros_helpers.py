@@ -125,3 +125,28 @@ def write_params(path: Path, blocks: dict) -> Path:
         lines += [f"{node}:", "  ros__parameters:"] + [f"    {k}: {v}" for k, v in kv.items()]
     path.write_text("\n".join(lines) + "\n")
     return path
+
+
+def odom_msg(stamp_ns: int, vx: float = 0.0, vy: float = 0.0, w: float = 0.0):
+    """nav_msgs/Odometry stamped ``stamp_ns`` with body twist (vx, vy, w)."""
+    from nav_msgs.msg import Odometry
+    m = Odometry()
+    m.header.stamp.sec, m.header.stamp.nanosec = divmod(stamp_ns, 10 ** 9)
+    m.twist.twist.linear.x, m.twist.twist.linear.y, m.twist.twist.angular.z = vx, vy, w
+    return m
+
+
+def controller_peer(node, spin, on_voltages, depth=10):
+    """Publishers of odom and cmd_vel (Twist) for a controller under test, and a
+    wheel_voltages subscription; returns ``(odom_pub, cmd_pub)`` once both are matched."""
+    from geometry_msgs.msg import Twist
+    from nav_msgs.msg import Odometry
+    from std_msgs.msg import Float64MultiArray
+    odom_pub = node.create_publisher(Odometry, "odom", 10)
+    cmd_pub = node.create_publisher(Twist, "cmd_vel", 10)
+    node.create_subscription(Float64MultiArray, "wheel_voltages",
+                             lambda m: on_voltages(list(m.data)), depth)
+    assert spin(15.0, until=lambda: odom_pub.get_subscription_count() > 0
+                and cmd_pub.get_subscription_count() > 0), "controller not matched"
+    spin(0.5)
+    return odom_pub, cmd_pub

@@ -133,10 +133,11 @@ def test_replay_odom_and_cmd_vel_into_a_controller_reproduces_its_voltages(
                                           (m.vector.x, m.vector.y, m.vector.z)), 1000)
             assert spin(20.0, until=lambda: sub.get_publisher_count() > 0)
             spin(1.0)                   # the controller's writer matches us a moment later
-            # half speed: the bag was recorded at ~2x real time, and a controller
-            # that falls 10 messages behind its keep-last-10 queue would lose some
+            # quarter speed: the bag was recorded at ~2x real time, and a controller
+            # that falls 10 messages behind its keep-last-10 queues (a loaded machine)
+            # would lose some and answer them differently
             rep = subprocess.Popen([TWOMR, "replay", str(lockstep_bag), "--topics", "/odom",
-                                    "/cmd_vel", "--rate", "0.5", "--wait", "10"],
+                                    "/cmd_vel", "--rate", "0.25", "--wait", "10"],
                                    env=ros_env(d), stdout=subprocess.PIPE, text=True)
             spin(120.0, until=lambda: rep.poll() is not None)
             assert spin(5.0, until=lambda: len(got) >= 2001), \

@@ -11,7 +11,8 @@ import pytest
 from twomr_control.params import BOOL, DOUBLE, DOUBLE_ARRAY, INTEGER, NODES, STRING
 
 from conftest import PAPER_CONFIG
-from ros_helpers import BIN, next_domain, ros_env, ros_node, start_node, wait_for
+from ros_helpers import (BIN, controller_peer, next_domain, odom_msg, ros_env, ros_node,
+                         start_node, wait_for)
 
 pytestmark = pytest.mark.dds
 rclpy = pytest.importorskip("rclpy")
@@ -116,20 +117,9 @@ def test_malformed_odometry_and_cmd_vel_to_the_controller(tmp_path):
     volts = []
     try:
         with ros_node(d) as (node, spin):
-            odom_pub = node.create_publisher(Odometry, "odom", 10)
-            cmd_pub = node.create_publisher(Twist, "cmd_vel", 10)
-            node.create_subscription(Float64MultiArray, "wheel_voltages",
-                                     lambda m: volts.append(list(m.data)), 100)
-            assert spin(15.0, until=lambda: odom_pub.get_subscription_count() > 0
-                        and cmd_pub.get_subscription_count() > 0)
-            spin(0.5)
+            odom_pub, cmd_pub = controller_peer(node, spin, volts.append, depth=100)
             now = time.time_ns()
-
-            def odom(stamp_ns, vx=0.0, w=0.0):
-                m = Odometry()
-                m.header.stamp.sec, m.header.stamp.nanosec = divmod(stamp_ns, 10 ** 9)
-                m.twist.twist.linear.x, m.twist.twist.angular.z = vx, w
-                return m
+            odom = odom_msg
             cmd = Twist()
             cmd.linear.x = 0.05
             cmd_pub.publish(cmd)

@@ -13,7 +13,8 @@ from twomr_control.params import defaults
 from twomr_sim.plant import Plant
 
 from conftest import PAPER_CONFIG
-from ros_helpers import next_domain, ros_node, start_node, write_params
+from ros_helpers import (controller_peer, next_domain, odom_msg, ros_node, start_node,
+                         write_params)
 
 pytestmark = pytest.mark.dds
 rclpy = pytest.importorskip("rclpy")
@@ -102,22 +103,12 @@ def test_controller_holds_zero_then_matches_core(tmp_path):
     answers, states = [], []
     try:
         with ros_node(d) as (node, spin):
-            odom_pub = node.create_publisher(Odometry, "odom", 10)
-            cmd_pub = node.create_publisher(Twist, "cmd_vel", 10)
-            node.create_subscription(Float64MultiArray, "wheel_voltages",
-                                     lambda m: answers.append(tuple(m.data)), 10)
             node.create_subscription(Vector3Stamped, "controller_node/u", states.append, 10)
+            odom_pub, cmd_pub = controller_peer(node, spin, lambda u: answers.append(tuple(u)))
 
             def odom(k, z):
-                m = Odometry()
-                m.header.stamp.sec, m.header.stamp.nanosec = divmod(k * 5_000_000, 10 ** 9)
-                m.twist.twist.linear.x, m.twist.twist.linear.y = z[0], z[1]
-                m.twist.twist.angular.z = z[2]
-                return m
+                return odom_msg(k * 5_000_000, *z)
 
-            assert spin(15.0, until=lambda: odom_pub.get_subscription_count() > 0
-                        and cmd_pub.get_subscription_count() > 0)
-            spin(0.5)
             odom_pub.publish(odom(0, (0.0, 0.0, 0.0)))         # no cmd_vel yet
             assert spin(5.0, until=lambda: len(answers) == 1)
             assert answers[0] == (0.0, 0.0, 0.0)
@@ -159,13 +150,7 @@ def test_controller_timer_mode_computes_on_its_own_period(tmp_path):
     answers = []
     try:
         with ros_node(d) as (node, spin):
-            odom_pub = node.create_publisher(Odometry, "odom", 10)
-            cmd_pub = node.create_publisher(Twist, "cmd_vel", 10)
-            node.create_subscription(Float64MultiArray, "wheel_voltages",
-                                     lambda m: answers.append(tuple(m.data)), 10)
-            assert spin(15.0, until=lambda: odom_pub.get_subscription_count() > 0
-                        and cmd_pub.get_subscription_count() > 0)
-            spin(0.5)
+            odom_pub, cmd_pub = controller_peer(node, spin, lambda u: answers.append(tuple(u)))
             cmd = Twist()
             cmd.linear.x = 0.05
             cmd_pub.publish(cmd)

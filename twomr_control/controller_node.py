@@ -20,10 +20,8 @@ which makes a run independent of message arrival order.
 from __future__ import annotations
 
 import math
-import sys
 from collections import deque
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import AccelStamped, Twist, TwistStamped, Vector3Stamped
 from nav_msgs.msg import Odometry
@@ -32,7 +30,7 @@ from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from .controllers import event_dt, make_controller
-from .node_common import NodeParameters, ThrottledLog, help_and_exit_if_asked, spin
+from .node_common import NodeParameters, ThrottledLog, node_main
 
 ZERO3 = (0.0, 0.0, 0.0)
 #: Stamps more than this ahead of the node clock are dropped [ns].
@@ -176,11 +174,12 @@ class ControllerNode(Node):
         """
         while self.pending:
             t_ns, z = self.pending[0]
-            ref = self._reference_for(t_ns)
-            if self.sync_ns and (ref is None or ref[0] <= t_ns - self.sync_ns):
+            if self.sync_ns and (not self.refs or self.refs[-1][0] <= t_ns - self.sync_ns):
                 return            # the sample for this period has not arrived yet: wait
+            # (a newer sample has arrived: the one for this period was lost, and
+            # waiting would stall; the latest one not after t is used, as a hold)
             self.pending.popleft()
-            self._step(t_ns, z, ref)
+            self._step(t_ns, z, self._reference_for(t_ns))
 
     def _on_timer(self) -> None:
         """Timer mode: one step per control_period with the latest odometry."""
@@ -326,11 +325,7 @@ DESCRIPTION = ("Kiwi-drive body-twist controller (AISMC, ISMC or PI): subscribes
                "~/status.")
 
 
-def main(args=None):
-    argv = sys.argv if args is None else args
-    help_and_exit_if_asked(argv, "controller_node", DESCRIPTION, "controller_node")
-    rclpy.init(args=argv)
-    spin(ControllerNode(argv))
+main = node_main(ControllerNode, "controller_node", DESCRIPTION)
 
 
 if __name__ == "__main__":

@@ -226,3 +226,15 @@ def spin(node) -> None:
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
+
+
+def node_main(node_cls, name: str, description: str):
+    """The ``main(args=None)`` of a node executable: ``--help``, init, spin, shutdown."""
+    def main(args=None):
+        import rclpy
+        argv = sys.argv if args is None else args
+        help_and_exit_if_asked(argv, name, description, name)
+        rclpy.init(args=argv)
+        spin(node_cls(argv))
+    main.__doc__ = f"Entry point of ``{name}``."
+    return main

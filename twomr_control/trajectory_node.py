@@ -14,15 +14,13 @@ controller can wait for exactly that sample.
 
 from __future__ import annotations
 
-import sys
 
-import rclpy
 from geometry_msgs.msg import Twist, TwistStamped
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
 from . import trajectory
-from .node_common import NodeParameters, help_and_exit_if_asked, spin
+from .node_common import NodeParameters, node_main
 
 
 class TrajectoryNode(Node):
@@ -88,11 +86,7 @@ DESCRIPTION = ("Reference generator: publishes the desired body twist of a profi
                "(geometry_msgs/Twist: linear.x = vx_d, linear.y = vy_d, angular.z = w_d).")
 
 
-def main(args=None):
-    argv = sys.argv if args is None else args
-    help_and_exit_if_asked(argv, "trajectory_node", DESCRIPTION, "trajectory_node")
-    rclpy.init(args=argv)
-    spin(TrajectoryNode(argv))
+main = node_main(TrajectoryNode, "trajectory_node", DESCRIPTION)
 
 
 if __name__ == "__main__":

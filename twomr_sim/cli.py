@@ -158,8 +158,7 @@ def cmd_report(args) -> int:
     scenario, labels = None, (args.labels.split(",") if args.labels else [])
     if labels and len(labels) != len(args.bags):
         raise UsageError(f"--labels names {len(labels)} runs for {len(args.bags)} bags")
-    topics = {"odom": args.odom_topic, "cmd_vel": args.cmd_vel_topic,
-              "wheel_voltages": args.voltage_topic, "state": args.state_ns}
+    topics = _topic_names(args)
     loaded = []
     for i, bag in enumerate(args.bags):
         try:
@@ -252,10 +251,7 @@ def cmd_rerun(args) -> int:
     from .bag_io import BagError, custom_data
     from .rerun import compare, rerun, steps_from_bag
     try:
-        steps, info = steps_from_bag(args.bag, {"state": args.state_ns,
-                                                "odom": args.odom_topic,
-                                                "cmd_vel": args.cmd_vel_topic,
-                                                "wheel_voltages": args.voltage_topic})
+        steps, info = steps_from_bag(args.bag, _topic_names(args))
         meta = custom_data(args.bag)
     except BagError as exc:
         raise UsageError(str(exc)) from None
@@ -356,6 +352,22 @@ def bag_custom_data(params, overrides: dict | None = None) -> dict:
             "twomr.overrides": json.dumps(overrides or {}, sort_keys=True)}
 
 
+def _add_topic_options(parser) -> None:
+    """Topic names to read from a bag (robots often record under other names)."""
+    parser.add_argument("--odom-topic", default="/odom", help="(default: %(default)s)")
+    parser.add_argument("--cmd-vel-topic", default="/cmd_vel", help="(default: %(default)s)")
+    parser.add_argument("--voltage-topic", default="/wheel_voltages",
+                        help="(default: %(default)s)")
+    parser.add_argument("--state-ns", default="/controller_node",
+                        help="namespace of the controller's state topics "
+                        "(default: %(default)s)")
+
+
+def _topic_names(args) -> dict:
+    return {"odom": args.odom_topic, "cmd_vel": args.cmd_vel_topic,
+            "wheel_voltages": args.voltage_topic, "state": args.state_ns}
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="twomr", description="Kiwi-drive (TWOMR) adaptive sliding mode control: "
@@ -411,11 +423,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "(default: the controller recorded in each bag, else its folder name)")
     r.add_argument("--config", help="params file for the ideal path "
                    "(default: the one stored in the bag)")
-    r.add_argument("--odom-topic", default="/odom")
-    r.add_argument("--cmd-vel-topic", default="/cmd_vel")
-    r.add_argument("--voltage-topic", default="/wheel_voltages")
-    r.add_argument("--state-ns", default="/controller_node",
-                   help="namespace of the controller's state topics (default: %(default)s)")
+    _add_topic_options(r)
     r.set_defaults(func=cmd_report)
     rp = sub.add_parser(
         "replay", help="publish a bag's messages with their original timing",
@@ -446,10 +454,7 @@ def build_parser() -> argparse.ArgumentParser:
     rr.add_argument("--tolerance", type=float, default=1e-9,
                     help="largest accepted |difference| per wheel [V] (default: %(default)g)")
     rr.add_argument("--out", help="also write the comparison as JSON to this file")
-    rr.add_argument("--odom-topic", default="/odom")
-    rr.add_argument("--cmd-vel-topic", default="/cmd_vel")
-    rr.add_argument("--voltage-topic", default="/wheel_voltages")
-    rr.add_argument("--state-ns", default="/controller_node")
+    _add_topic_options(rr)
     rr.set_defaults(func=cmd_rerun)
     d = sub.add_parser(
         "demo", help="the main job: paper U-turn over ROS (AISMC, ISMC), bags and report",

@@ -13,16 +13,13 @@ a good one, when 0 V is applied (dead-man).
 from __future__ import annotations
 
 import math
-import sys
 
-import rclpy
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 
-from twomr_control.node_common import (NodeParameters, ThrottledLog, help_and_exit_if_asked,
-                                       spin)
+from twomr_control.node_common import NodeParameters, ThrottledLog, node_main
 
 from .plant import Plant, disturbance
 
@@ -228,11 +225,7 @@ DESCRIPTION = ("Simulated kiwi-drive base: integrates the TWOMR dynamics (motors
                "publishes odom (nav_msgs/Odometry) and, with lockstep:=true, /clock.")
 
 
-def main(args=None):
-    argv = sys.argv if args is None else args
-    help_and_exit_if_asked(argv, "plant_node", DESCRIPTION, "plant_node")
-    rclpy.init(args=argv)
-    spin(PlantNode(argv))
+main = node_main(PlantNode, "plant_node", DESCRIPTION)
 
 
 if __name__ == "__main__":

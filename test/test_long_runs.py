@@ -1,0 +1,154 @@
+"""Long runs: the paper's run in real time with 10% odometry lost, and a lockstep soak.
+
+Both are slow.  The soak runs TWOMR_SOAK_MINUTES simulated minutes (10 by
+default, which CI runs; 60 for the full hour).
+"""
+
+import math
+import os
+import random
+import subprocess
+import time
+
+import numpy as np
+import pytest
+
+from twomr_control.trajectory import PAPER_UTURN, Profile, integrate_path
+
+from conftest import PAPER_CONFIG
+from ros_helpers import BIN, next_domain, ros_env, ros_node, start_node
+
+pytestmark = [pytest.mark.dds, pytest.mark.slow]
+LOSS = float(os.environ.get("TWOMR_TEST_LOSS", "0.10"))
+rclpy = pytest.importorskip("rclpy")
+
+from geometry_msgs.msg import AccelStamped, Twist, TwistStamped  # noqa: E402
+from nav_msgs.msg import Odometry  # noqa: E402
+from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
+
+
+def test_paper_run_in_real_time_with_10_percent_odometry_lost(tmp_path):
+    """A lossy relay between plant and controller drops 10% of odometry at random."""
+    d = next_domain()
+    plant = start_node("plant_node", d, tmp_path, PAPER_CONFIG, ["-r", "odom:=odom_raw"])
+    ctrl = start_node("controller_node", d, tmp_path, PAPER_CONFIG)
+    rng = random.Random(7)
+    raw, passed, cmd = [], [0, 0], []
+    traj = None
+    try:
+        with ros_node(d, "lossy_relay") as (node, spin):
+            out = node.create_publisher(Odometry, "odom", 10)
+
+            def relay(m):
+                raw.append((time.monotonic(), m.pose.pose.position.x,
+                            m.pose.pose.position.y))
+                passed[1] += 1
+                if rng.random() >= LOSS:
+                    passed[0] += 1
+                    out.publish(m)
+            node.create_subscription(Odometry, "odom_raw", relay, 10)
+            node.create_subscription(
+                Twist, "cmd_vel",
+                lambda m: cmd.append((time.monotonic(), m.linear.x, m.angular.z)), 10)
+            assert spin(20.0, until=lambda: len(raw) > 10 and out.get_subscription_count())
+            spin(1.0)
+            # the profile starts when cmd_vel has a subscriber: start it last
+            traj = start_node("trajectory_node", d, tmp_path, PAPER_CONFIG)
+            assert spin(30.0, until=lambda: any(c[1] != 0.0 for c in cmd))
+            t0 = next(t for t, vx, _ in cmd if vx != 0.0)
+            assert spin(70.0, until=lambda: cmd[-1][1] == 0.0 and cmd[-1][0] > t0 + 40)
+            t_end = next(t for t, vx, _ in cmd if t > t0 + 40 and vx == 0.0)
+            spin(0.5)
+    finally:
+        for p in (plant, traj, ctrl):
+            if p is not None:
+                p.stop()
+    ts = np.array([r[0] for r in raw])
+    i = int(np.searchsorted(ts, t_end))
+    x, y = raw[i][1], raw[i][2]
+    _, xs, ys, _ = integrate_path(Profile(PAPER_UTURN, 50.0), 50.0, 0.001)
+    dist = math.hypot(x - xs[-1], y - ys[-1])
+    loss = 1 - passed[0] / passed[1]
+    print(f"real time, {100 * loss:.1f}% of {passed[1]} odometry messages dropped: AISMC "
+          f"ends {100 * dist:.2f} cm from the ideal end ({t_end - t0:.2f} s profile)")
+    assert 0.08 < loss < 0.12
+    # Measured here: 0.7 cm in one run, 10.4 cm in another (0.8 cm without loss). In
+    # real time on this 2-core machine the plant misses tick deadlines (it reports
+    # them) and the controller's odometry watchdog fires now and then; with drops on
+    # top the result varies from run to run. twomr_msgs_docs/reliability.md states
+    # this; the test holds what is robust: the loop keeps tracking the whole U-turn.
+    assert dist <= 0.20, f"{100 * dist:.2f} cm from the ideal end with {100 * loss:.0f}% loss"
+
+
+def _rss_kb(pid):
+    with open(f"/proc/{pid}/status") as fh:
+        for line in fh:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1])
+    return 0
+
+
+def test_lockstep_soak(tmp_path):
+    minutes = float(os.environ.get("TWOMR_SOAK_MINUTES", "10"))
+    d = next_domain()
+    params = tmp_path / "soak.yaml"
+    params.write_text(PAPER_CONFIG.read_text().replace("    duration: 50.0",
+                                                       "    duration: 50.0\n    loop: true"))
+    b = subprocess.Popen([str(BIN / "twomr"), "bringup", "--lockstep", "--params",
+                          str(params), "--duration", str(60.0 * minutes)], env=ros_env(d),
+                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    gains, sigma_minus_e, clock = [], [], [0.0]
+    rss = {}
+    try:
+        with ros_node(d) as (node, spin):
+            node.create_subscription(
+                AccelStamped, "controller_node/gain",
+                lambda m: gains.append((m.accel.linear.x, m.accel.linear.y,
+                                        m.accel.angular.z)), 10)
+            errs = {}
+
+            def err(m):
+                errs[m.header.stamp.sec * 10**9 + m.header.stamp.nanosec] = m.twist
+
+            def sig(m):
+                k = m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+                e = errs.pop(k, None)
+                if e is not None:   # sigma - e = rho * integral(e)
+                    sigma_minus_e.append((m.twist.linear.x - e.linear.x,
+                                          m.twist.linear.y - e.linear.y,
+                                          m.twist.angular.z - e.angular.z))
+                clock[0] = k / 1e9
+            node.create_subscription(TwistStamped, "controller_node/error", err, 10)
+            node.create_subscription(TwistStamped, "controller_node/sigma", sig, 10)
+            kids = {}
+            # one simulated minute of warm-up: ~30 s of wall time here
+            assert spin(120.0, until=lambda: clock[0] > 60.0), "the soak did not get going"
+            out = subprocess.run(["ps", "-o", "pid=,args=", "--ppid", str(b.pid)],
+                                 capture_output=True, text=True).stdout.splitlines()
+            for line in out:
+                pid, args = line.split(None, 1)
+                kids[next(n for n in ("plant_node", "trajectory_node", "controller_node")
+                          if n in args)] = int(pid)
+            rss["warm"] = {n: _rss_kb(p) for n, p in kids.items()}
+            end = 60.0 * minutes
+            assert spin(60.0 * minutes + 120.0, until=lambda: clock[0] >= end - 1.0)
+            rss["end"] = {n: _rss_kb(p) for n, p in kids.items()}
+            # every node still answers parameter requests
+            for name in kids:
+                client = AsyncParameterClient(node, f"/{name}")
+                assert spin(10.0, until=client.services_are_ready), name
+                fut = client.get_parameters(["use_sim_time"])
+                assert spin(5.0, until=fut.done), name
+    finally:
+        b.terminate()
+        b.wait(30)
+    growth = {n: (rss["end"][n] - rss["warm"][n]) / 1024 for n in rss["end"]}
+    a = np.array(gains)
+    integ = np.array(sigma_minus_e) / np.array([4.0, 4.0, 8.0])
+    print(f"soak {minutes:g} sim min: RSS growth after warm-up [MB] "
+          + ", ".join(f"{n} {g:+.2f}" for n, g in growth.items())
+          + f"; a_hat max {a.max(axis=0).round(2).tolist()}; |int e| max "
+          f"{np.abs(integ).max(axis=0).round(4).tolist()} ({len(a)} samples)")
+    assert all(g < 5.0 for g in growth.values()), growth
+    assert np.all(a <= np.array([5.0, 5.0, 60.0]) + 1e-12) and np.all(a >= 0.1 - 1e-12)
+    assert np.abs(integ).max() < 1.0          # the integral does not drift
