@@ -134,7 +134,11 @@ def cmd_bringup(args) -> int:
                     extra=extra)
     except (RecordError, FileNotFoundError) as exc:
         raise UsageError(str(exc)) from None
-    rc = b.run()
+    try:
+        rc = b.run()
+    except RuntimeError as exc:          # the recorder never saw a publisher, etc.
+        print(f"twomr bringup: error: {exc}", file=sys.stderr)
+        return 1
     if b.recorder is not None:
         total = sum(b.recorder.counts.values())
         print(f"bag: {args.record} ({total} messages on {len(b.recorder.counts)} topics)")
@@ -233,9 +237,14 @@ def cmd_demo(args) -> int:
                         quiet=not args.verbose)
         except RecordError as exc:
             raise UsageError(str(exc)) from None
-        if b.run() != 0:
-            print(f"demo: the {ctrl} run failed (a node died); run with --verbose to see "
-                  "the node logs", file=sys.stderr)
+        try:
+            failed = b.run() != 0
+        except RuntimeError as exc:
+            print(f"demo: {exc}", file=sys.stderr)
+            failed = True
+        if failed:
+            print(f"demo: the {ctrl} run failed; run with --verbose to see the node logs",
+                  file=sys.stderr)
             return 1
         print(f"demo: {ctrl}: {duration:g} s simulated in {b.wall_time:.1f} s wall "
               f"({duration / b.wall_time:.1f}x real time, start-up included), "
