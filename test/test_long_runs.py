@@ -25,6 +25,7 @@ rclpy = pytest.importorskip("rclpy")
 from geometry_msgs.msg import AccelStamped, Twist, TwistStamped  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
 from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
+from rosgraph_msgs.msg import Clock  # noqa: E402
 
 
 def test_paper_run_in_real_time_with_10_percent_odometry_lost(tmp_path):
@@ -117,9 +118,13 @@ def test_lockstep_soak(tmp_path):
                     sigma_minus_e.append((m.twist.linear.x - e.linear.x,
                                           m.twist.linear.y - e.linear.y,
                                           m.twist.angular.z - e.angular.z))
-                clock[0] = k / 1e9
             node.create_subscription(TwistStamped, "controller_node/error", err, 10)
             node.create_subscription(TwistStamped, "controller_node/sigma", sig, 10)
+            # progress from /clock itself, so a slow match of the state topics
+            # cannot make the run look stalled
+            node.create_subscription(
+                Clock, "/clock", lambda m: clock.__setitem__(0, m.clock.sec + 1e-9 *
+                                                             m.clock.nanosec), 10)
             kids = {}
             # one simulated minute of warm-up: ~30 s of wall time here
             assert spin(120.0, until=lambda: clock[0] > 60.0), "the soak did not get going"
@@ -142,6 +147,7 @@ def test_lockstep_soak(tmp_path):
     finally:
         b.terminate()
         b.wait(30)
+    assert gains and sigma_minus_e, "no controller state was received"
     growth = {n: (rss["end"][n] - rss["warm"][n]) / 1024 for n in rss["end"]}
     a = np.array(gains)
     integ = np.array(sigma_minus_e) / np.array([4.0, 4.0, 8.0])
