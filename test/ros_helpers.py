@@ -109,6 +109,39 @@ def ros_node(domain: int, name: str = "test_peer"):
         rclpy.try_shutdown(context=ctx)
 
 
+def child_processes(pid: int) -> dict:
+    """``{child pid: command line}`` of ``pid``'s live children, read from /proc.
+
+    Not ``ps``: its output is cut at ``$COLUMNS`` when that is set, which hid the
+    node names in long venv paths on CI.
+    """
+    kids = {}
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry}/stat") as fh:
+                # comm, field 2, may hold spaces and ')': the ppid comes after the last ')'
+                ppid = int(fh.read().rsplit(")", 1)[1].split()[1])
+            if ppid != pid:
+                continue
+            with open(f"/proc/{entry}/cmdline", "rb") as fh:
+                kids[int(entry)] = fh.read().replace(b"\0", b" ").decode(errors="replace")
+        except (OSError, IndexError, ValueError):
+            continue                        # gone while we looked
+    return kids
+
+
+def node_children(pid: int, names=("plant_node", "trajectory_node", "controller_node")):
+    """``{node name: pid}`` of a bring-up's node processes (children of ``pid``)."""
+    found = {}
+    for kid, args in child_processes(pid).items():
+        for n in names:
+            if n in args:
+                found[n] = kid
+    return found
+
+
 def wait_for(pred, timeout: float, step: float = 0.05) -> bool:
     end = time.monotonic() + timeout
     while time.monotonic() < end:

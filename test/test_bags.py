@@ -16,7 +16,8 @@ from twomr_sim.bag_io import BagError, deserialize, read_run
 from twomr_sim.recorder import RecordError, check_target
 
 from conftest import PAPER_CONFIG
-from ros_helpers import BIN, next_domain, ros_env, ros_node, start_node, write_params
+from ros_helpers import (BIN, child_processes, next_domain, node_children, ros_env, ros_node,
+                         start_node, write_params)
 
 pytestmark = pytest.mark.dds
 rclpy = pytest.importorskip("rclpy")
@@ -337,8 +338,7 @@ def test_sigkilled_recorder_leaves_a_recoverable_bag(tmp_path, storage):
                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                          start_new_session=True)
     time.sleep(9.0)
-    kids = subprocess.run(["ps", "-o", "pid=", "--ppid", str(b.pid)], capture_output=True,
-                          text=True).stdout.split()
+    kids = [str(k) for k in child_processes(b.pid)]
     b.send_signal(signal.SIGKILL)
     b.wait(10)
     for k in kids:
@@ -421,9 +421,7 @@ def test_a_node_crash_still_leaves_a_complete_bag(tmp_path):
                           "--record", str(bag)], env=ros_env(d), stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True)
     time.sleep(8.0)
-    kids = subprocess.run(["ps", "-o", "pid=,args=", "--ppid", str(b.pid)],
-                          capture_output=True, text=True).stdout.splitlines()
-    plant = next(int(k.split()[0]) for k in kids if "plant_node" in k)
+    plant = node_children(b.pid)["plant_node"]
     subprocess.run(["kill", "-9", str(plant)])
     assert b.wait(30) == 1
     assert "plant_node exited with status -9" in b.stderr.read()

@@ -16,7 +16,8 @@ import pytest
 from twomr_control.trajectory import PAPER_UTURN, Profile, integrate_path
 
 from conftest import PAPER_CONFIG
-from ros_helpers import BIN, next_domain, ros_env, ros_node, start_node
+from ros_helpers import (BIN, child_processes, next_domain, node_children, ros_env, ros_node,
+                         start_node)
 
 pytestmark = [pytest.mark.dds, pytest.mark.slow]
 LOSS = float(os.environ.get("TWOMR_TEST_LOSS", "0.10"))
@@ -125,15 +126,10 @@ def test_lockstep_soak(tmp_path):
             node.create_subscription(
                 Clock, "/clock", lambda m: clock.__setitem__(0, m.clock.sec + 1e-9 *
                                                              m.clock.nanosec), 10)
-            kids = {}
             # one simulated minute of warm-up: ~30 s of wall time here
             assert spin(120.0, until=lambda: clock[0] > 60.0), "the soak did not get going"
-            out = subprocess.run(["ps", "-o", "pid=,args=", "--ppid", str(b.pid)],
-                                 capture_output=True, text=True).stdout.splitlines()
-            for line in out:
-                pid, args = line.split(None, 1)
-                kids[next(n for n in ("plant_node", "trajectory_node", "controller_node")
-                          if n in args)] = int(pid)
+            kids = node_children(b.pid)
+            assert len(kids) == 3, f"bring-up's node processes: {child_processes(b.pid)}"
             rss["warm"] = {n: _rss_kb(p) for n, p in kids.items()}
             end = 60.0 * minutes
             assert spin(60.0 * minutes + 120.0, until=lambda: clock[0] >= end - 1.0)

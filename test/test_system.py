@@ -14,7 +14,8 @@ from twomr_sim.bag_io import custom_data, read_run
 from twomr_sim.simulator import simulate
 
 from conftest import PAPER_CONFIG
-from ros_helpers import BIN, next_domain, ros_env, ros_node, start_node, wait_for, write_params
+from ros_helpers import (BIN, child_processes, next_domain, ros_env, ros_node, start_node,
+                         wait_for, write_params)
 
 pytestmark = pytest.mark.dds
 rclpy = pytest.importorskip("rclpy")
@@ -125,9 +126,7 @@ def test_graph_is_exactly_the_documented_interface(tmp_path):
 
 
 def _children(pid):
-    out = subprocess.run(["ps", "-o", "pid=", "--ppid", str(pid)], capture_output=True,
-                         text=True).stdout
-    return [int(x) for x in out.split()]
+    return sorted(child_processes(pid))
 
 
 def test_bringup_stops_everything_on_sigint_and_reports_a_death(tmp_path):
