@@ -62,6 +62,19 @@ def test_voltage_limit_scales_and_keeps_direction():
         pytest.approx(1.0)
 
 
+def test_voltage_limit_holds_exactly_for_any_ratio_of_command_to_limit():
+    # found by hypothesis on CI: limit 8e-270 V against a 9e46 V command made
+    # limit / peak a subnormal (~1e-316) with few significant bits, so u * scale
+    # overshot the limit.  (u / peak) * limit stays <= limit in floating point.
+    c = ismc(voltage_limit=24.0)
+    for limit, raw in [(8.046430076997596e-270, (1e-3, -2.5e46, 9.294360225580736e+46)),
+                       (24.0, (1e308, -1e308, 3.0)), (0.1, (5e-324, 0.3, -0.2))]:
+        c.voltage_limit = limit
+        u, saturated, scale = c._limit(raw)
+        assert saturated and max(abs(v) for v in u) <= limit
+        assert max(abs(v) for v in u) == pytest.approx(limit)
+
+
 def test_anti_windup_freezes_integral_and_gain_while_saturated():
     law = AdaptiveGain((100.0,) * 3, (0.0,) * 3, (0.0,) * 3, (1e4,) * 3)
     c = SlidingModeController(NM, (4.0,) * 3, (0.05,) * 3, (50.0, 50.0, 500.0),

@@ -1,6 +1,7 @@
 """Property-based tests of the controller core (hypothesis), parameters drawn from the specs."""
 
 import math
+import os
 
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -53,8 +54,11 @@ moderate = st.floats(min_value=-100.0, max_value=100.0, allow_nan=False)
 vec = st.tuples(finite, finite, finite)
 mvec = st.tuples(moderate, moderate, moderate)
 dts = st.floats(min_value=1e-4, max_value=1.0)
-SETTINGS = settings(max_examples=150, deadline=None,
-                    suppress_health_check=[HealthCheck.too_slow])
+# Reproducible by default (the same examples on every run and on CI); explore new
+# ones with TWOMR_HYPOTHESIS_RANDOM=1 and more of them with TWOMR_HYPOTHESIS_EXAMPLES.
+SETTINGS = settings(max_examples=int(os.environ.get("TWOMR_HYPOTHESIS_EXAMPLES", "150")),
+                    derandomize=not os.environ.get("TWOMR_HYPOTHESIS_RANDOM"),
+                    deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
 def _state(c):

@@ -158,8 +158,12 @@ class _BodyTwistController:
         peak = max(abs(u_raw[0]), abs(u_raw[1]), abs(u_raw[2]))
         if peak <= self.voltage_limit:
             return u_raw, False, 1.0
-        scale = self.voltage_limit / peak
-        return (u_raw[0] * scale, u_raw[1] * scale, u_raw[2] * scale), True, scale
+        # (u_i / peak) * limit, not u_i * (limit / peak): |u_i / peak| <= 1 holds
+        # exactly in floating point, so the result never exceeds the limit, while
+        # limit / peak can underflow to a subnormal number and lose all precision
+        lim = self.voltage_limit
+        return ((u_raw[0] / peak) * lim, (u_raw[1] / peak) * lim, (u_raw[2] / peak) * lim), \
+            True, lim / peak
 
 
 class SlidingModeController(_BodyTwistController):

@@ -183,7 +183,7 @@ PLANT = (
        "Largest RK4 sub-step inside one step_period.", 1e-5, 0.1, read_only=True,
        runtime=False),
     _d("voltage_limit", 24.0, "V", "Largest |voltage| the motor driver accepts per wheel.",
-       0.0, 1000.0, low_open=True, read_only=True, runtime=False),
+       0.1, 1000.0, read_only=True, runtime=False),
     _d("input_timeout", 0.1, "s",
        "Dead-man: with no valid voltage message for this long the plant applies 0 V.",
        0.0, 60.0, low_open=True),
@@ -299,7 +299,7 @@ CONTROLLER = (
         0.0, 1e3),
     _d("voltage_limit", 24.0, "V",
        "Per-wheel limit; larger commands are scaled down by one common factor.",
-       0.0, 1000.0, low_open=True),
+       0.1, 1000.0),
     _v3("max_reference_accel", (1.0, 1.0, 4.0), "m/s^2, m/s^2, rad/s^2",
         "Clip of the reference derivative estimate (z_d[k] - z_d[k-1]) / dt used as "
         "feed-forward; a step in the reference then adds at most this.", 0.0, 1e5),
