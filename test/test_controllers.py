@@ -108,12 +108,14 @@ def test_switching_functions():
 
 def test_adaptive_laws_dead_zone_clamp_and_decay():
     absl = AdaptiveGain((10.0,) * 3, (0.1,) * 3, (1.0,) * 3, (5.0,) * 3, "abs")
-    assert absl.step(0, 2.0, 0.05, 0.1) == 2.0            # inside dead zone
-    assert absl.step(0, 2.0, -0.5, 0.1) == pytest.approx(2.5)   # g |sigma| dt
-    assert absl.step(0, 4.9, 10.0, 1.0) == 5.0            # clamp a_max
+    # three channels, three cases: inside the dead zone, g |sigma| dt, clamp at a_max
+    a = absl.step((2.0, 2.0, 4.9), (0.05, -0.5, 10.0), 0.1)
+    assert a[0] == 2.0 and a[1] == pytest.approx(2.5) and a[2] == 5.0
+    assert absl.step((4.9, 2.0, 2.0), (10.0, 0.0, 0.0), 1.0)[0] == 5.0   # clamp a_max
     pl = AdaptiveGain((10.0,) * 3, (0.1,) * 3, (1.0,) * 3, (5.0,) * 3, "plestan")
-    assert pl.step(0, 2.0, 0.05, 0.1) == pytest.approx(2.0 - 10 * 0.05 * 0.1)  # comes down
-    assert pl.step(0, 1.001, 0.05, 1.0) == 1.0            # floor a_min
+    a = pl.step((2.0, 1.001, 2.0), (0.05, 0.05, 0.0), 0.1)
+    assert a[0] == pytest.approx(2.0 - 10 * 0.05 * 0.1)                   # comes down
+    assert pl.step((1.001, 2.0, 2.0), (0.05, 0.0, 0.0), 1.0)[0] == 1.0    # floor a_min
     with pytest.raises(ValueError):
         AdaptiveGain((1.0,) * 3, (0.1,) * 3, (2.0,) * 3, (1.0,) * 3)
 

@@ -231,7 +231,7 @@ class SlidingModeController(_BodyTwistController):
             ie[1] += e[1] * dt
             ie[2] += e[2] * dt
             if self.adaptive is not None:
-                self.a_hat = self.adaptive.step3(k, sigma, dt)
+                self.a_hat = self.adaptive.step(k, sigma, dt)
         self.z_d_prev = z_d
         return ControlOutput(u, e, sigma, a_used, u_eq, u_sw, zdd, saturated, scale)
 
@@ -262,19 +262,8 @@ class AdaptiveGain:
         lo, hi = self.a_min[i], self.a_max[i]
         return lo if a < lo else (hi if a > hi else a)
 
-    def step(self, i: int, a: float, sigma: float, dt: float) -> float:
-        """``a_hat_i`` after one Euler step of length ``dt`` [s] at ``sigma_i``."""
-        s = abs(sigma)
-        if s > self.dead_zone[i]:
-            a_dot = self.rate[i] * s
-        else:
-            a_dot = 0.0 if self.law == "abs" else -self.rate[i] * s
-        a += a_dot * dt
-        lo, hi = self.a_min[i], self.a_max[i]
-        return lo if a < lo else (hi if a > hi else a)
-
-    def step3(self, a_hat, sigma, dt: float) -> tuple:
-        """:meth:`step` for all three channels (inlined: it runs every period)."""
+    def step(self, a_hat, sigma, dt: float) -> tuple:
+        """``a_hat`` after one Euler step of length ``dt`` [s] at ``sigma``, per channel."""
         out = [0.0, 0.0, 0.0]
         rate, eps, a_min, a_max = self.rate, self.dead_zone, self.a_min, self.a_max
         decay = self.law != "abs"
