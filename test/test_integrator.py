@@ -44,3 +44,17 @@ def test_zero_order_hold_holds_input_and_time():
     f = lambda t, x, u: (u + t,)  # noqa: E731
     x = advance(f, 1.0, (0.0,), 2.0, 0.5, 4)
     assert x[0] == pytest.approx(1.0 + 0.625, abs=1e-12)
+
+
+def test_plant_noise_can_be_switched_on_and_off():
+    from twomr_control.params import defaults
+    from twomr_sim.plant import Plant
+    p = Plant(defaults("plant_node"))
+    p.step((3.0, -2.0, 1.0))
+    exact = p.measure()
+    assert exact == ((p.x[0], p.x[1], p.x[2]), (p.x[3], p.x[4], p.x[5]))
+    p.set_noise((0.1, 0.1, 0.1), (0.0, 0.0, 0.0))      # twist noise only
+    pose, twist = p.measure()
+    assert pose == exact[0] and twist != exact[1]
+    p.set_noise((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    assert p.measure() == exact

@@ -49,11 +49,15 @@ class Plant:
         self.period_ns = int(round(self.period * 1e9))
         self.n_sub = substeps(self.period, values["integration_step"])
         self.h = self.period / self.n_sub           # RK4 sub-step [s]
-        self.twist_noise = tuple(values["odom_twist_noise_std"])
-        self.pose_noise = tuple(values["odom_pose_noise_std"])
-        self.noisy = any(self.twist_noise) or any(self.pose_noise)
+        self.set_noise(values["odom_twist_noise_std"], values["odom_pose_noise_std"])
         self.set_disturbance(disturbance(values))
         self.reset()
+
+    def set_noise(self, twist_std, pose_std) -> None:
+        """Standard deviations of the odometry noise [m/s, m/s, rad/s], [m, m, rad]."""
+        self.twist_noise = tuple(twist_std)
+        self.pose_noise = tuple(pose_std)
+        self.noisy = any(self.twist_noise) or any(self.pose_noise)
 
     def set_disturbance(self, dist: Disturbance) -> None:
         """Change the disturbance (a run-time parameter of the plant node)."""

@@ -88,9 +88,7 @@ class PlantNode(Node):
         if any(k.startswith("disturbance_") for k in changed):
             self.plant.set_disturbance(disturbance(v))
         if "odom_twist_noise_std" in changed or "odom_pose_noise_std" in changed:
-            self.plant.twist_noise = tuple(v["odom_twist_noise_std"])
-            self.plant.pose_noise = tuple(v["odom_pose_noise_std"])
-            self.plant.noisy = any(self.plant.twist_noise) or any(self.plant.pose_noise)
+            self.plant.set_noise(v["odom_twist_noise_std"], v["odom_pose_noise_std"])
             self._set_covariances()
 
     def _set_covariances(self):

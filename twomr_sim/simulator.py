@@ -85,7 +85,7 @@ def simulate(scenario: Scenario, controller: str | None = None,
     with _no_gc():
         for k in range(N + 1):
             pose, twist = plant.measure()
-            t = k * plant.period_ns / 1e9
+            t = plant.t
             z_d = z_d_at(t)
             out = ctrl.update(twist, z_d, T)
             append((t, *pose, *twist, *z_d, *out.e,
@@ -108,7 +108,7 @@ def simulate_open_loop(scenario: Scenario, t_u, u, duration: float | None = None
     rows = []
     for k in range(N + 1):
         pose, twist = plant.measure()
-        t = k * plant.period_ns / 1e9
+        t = plant.t
         j = int(np.searchsorted(t_u, t + 1e-9 * T, side="right")) - 1
         uk = tuple(float(v) for v in u[j]) if j >= 0 else (0.0, 0.0, 0.0)
         rows.append((t, *pose, *twist, *_NAN3, *_NAN3, *_NAN3, *_NAN3, *uk))
