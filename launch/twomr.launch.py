@@ -11,11 +11,10 @@ from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node
 from launch_ros.substitutions import FindPackageShare
 
-NODES = ("plant_node", "trajectory_node", "controller_node")
-
 
 def _nodes(context):
     from twomr_control.config import load_scenario
+    from twomr_control.params import NODES
     from twomr_sim.bringup import lockstep_overrides
     params = LaunchConfiguration("params_file").perform(context)
     lockstep = LaunchConfiguration("lockstep").perform(context).lower() == "true"
@@ -24,18 +23,8 @@ def _nodes(context):
     if controller:
         over["controller_node"]["controller"] = controller
     return [Node(package="twomr", executable=n, name=n, output="screen",
-                 parameters=[params, {k: _typed(v) for k, v in over[n].items()}])
+                 parameters=[params, over[n]])
             for n in NODES]
-
-
-def _typed(text):
-    """The -p style override strings of lockstep_overrides as YAML-typed values."""
-    if text in ("true", "false"):
-        return text == "true"
-    try:
-        return float(text)
-    except ValueError:
-        return text
 
 
 def generate_launch_description():

@@ -11,6 +11,7 @@ process; the bag is finalized on every way out but SIGKILL.
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import signal
@@ -22,8 +23,8 @@ from pathlib import Path
 
 from twomr_control.config import load_scenario
 from twomr_control.interfaces import expected_graph
+from twomr_control.params import NODES
 
-NODES = ("plant_node", "trajectory_node", "controller_node")
 STOP_GRACE = 5.0      # [s] from SIGINT to SIGTERM, and again to SIGKILL
 MATCH_SETTLE = 1.0    # [s] after the recorder has matched every publisher
 
@@ -55,62 +56,68 @@ def executable(name: str) -> str:
 
 
 def lockstep_overrides(scenario) -> dict:
-    """``-p`` overrides per node that turn a params file into a lockstep simulation."""
+    """Parameter overrides per node that turn a params file into a lockstep simulation."""
     return {
-        "plant_node": {"lockstep": "true"},
-        "trajectory_node": {"use_sim_time": "true", "publish_on_clock": "true",
-                            "stamped": "true"},
-        "controller_node": {"use_sim_time": "true", "cmd_vel_stamped": "true",
+        "plant_node": {"lockstep": True},
+        "trajectory_node": {"use_sim_time": True, "publish_on_clock": True, "stamped": True},
+        "controller_node": {"use_sim_time": True, "cmd_vel_stamped": True,
                             "reference_sync_period":
-                                repr(float(scenario.trajectory["publish_period"]))},
+                                float(scenario.trajectory["publish_period"])},
     }
 
 
-def node_commands(params: str, lockstep: bool, scenario, namespace: str = "",
-                  extra: dict | None = None, duration: float | None = None) -> dict:
-    """``{node: argv}`` for the three nodes."""
+def node_overrides(scenario, lockstep: bool, extra: dict | None = None,
+                   duration: float | None = None) -> dict:
+    """``{node: {name: value}}``: what bring-up sets on top of the params file."""
     over = lockstep_overrides(scenario) if lockstep else {n: {} for n in NODES}
     if lockstep and duration:
-        over["plant_node"]["stop_time"] = repr(float(duration))
+        over["plant_node"]["stop_time"] = float(duration)
     for node, kv in (extra or {}).items():
         over[node].update(kv)
+    return over
+
+
+def ros_arg_text(value) -> str:
+    """A parameter value as ``-p name:=TEXT`` needs it (ROS reads TEXT as YAML)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return repr(value) if isinstance(value, float) else str(value)
+
+
+def node_commands(params: str, overrides: dict, namespace: str = "") -> dict:
+    """``{node: argv}`` for the three nodes: the params file, then the overrides."""
     cmds = {}
     for node in NODES:
         argv = [executable(node), "--ros-args", "--params-file", str(params)]
         if namespace:
             argv += ["-r", f"__ns:={namespace}"]
-        for k, v in over[node].items():
-            argv += ["-p", f"{k}:={v}"]
+        for k, v in overrides[node].items():
+            argv += ["-p", f"{k}:={ros_arg_text(v)}"]
         cmds[node] = argv
     return cmds
 
 
-def _overrides_of(cmds: dict) -> dict:
-    """``{node: {name: text}}`` of the ``-p name:=text`` arguments in ``cmds``."""
-    out = {}
-    for node, argv in cmds.items():
-        out[node] = dict(argv[i + 1].split(":=", 1) for i, a in enumerate(argv)
-                         if a == "-p" and i + 1 < len(argv))
-    return out
+def bag_custom_data(params, overrides: dict) -> dict:
+    """What a bag stores about itself: params file, overrides, package version."""
+    from . import __version__
+    return {"twomr.version": __version__, "twomr.params_file": str(params),
+            "twomr.params": Path(params).read_text(),
+            "twomr.overrides": json.dumps(overrides, sort_keys=True)}
 
 
 class Bringup:
     """Runs the nodes (and optionally a recorder) until the duration, a signal or a death."""
 
     def __init__(self, params, lockstep=False, duration=None, record=None, storage="mcap",
-                 namespace="", extra=None, custom_data=None, quiet=False):
+                 namespace="", extra=None, quiet=False):
         self.params = str(params)
         self.scenario = load_scenario(params)           # bad params: fail before starting
         self.lockstep, self.duration = lockstep, duration
         self.namespace = namespace.rstrip("/") if namespace not in ("", "/") else ""
-        self.cmds = node_commands(self.params, lockstep, self.scenario, self.namespace, extra,
-                                  duration)
-        self.overrides = _overrides_of(self.cmds)
+        self.overrides = node_overrides(self.scenario, lockstep, extra, duration)
+        self.cmds = node_commands(self.params, self.overrides, self.namespace)
         self.record, self.storage = record, storage
-        if custom_data is None and record is not None:
-            from .cli import bag_custom_data
-            custom_data = bag_custom_data(params, self.overrides)
-        self.custom_data = custom_data or {}
+        self.custom_data = {} if record is None else bag_custom_data(params, self.overrides)
         self.quiet = quiet
         self.procs = {}
         self.stop_reason = None

@@ -256,7 +256,6 @@ def cmd_demo(args) -> int:
 
 
 def cmd_rerun(args) -> int:
-    import json as _json
     from .bag_io import BagError, custom_data
     from .rerun import compare, rerun, steps_from_bag
     try:
@@ -273,7 +272,7 @@ def cmd_rerun(args) -> int:
         values = load_scenario(f"{args.bag}[metadata twomr.params]",
                                meta["twomr.params"]).controller
         source = "the params stored in the bag"
-        over = _json.loads(meta.get("twomr.overrides", "{}")).get("controller_node", {})
+        over = json.loads(meta.get("twomr.overrides", "{}")).get("controller_node", {})
         values = validate_controller_overrides(values, over)
     else:
         raise UsageError(f"{args.bag}: holds no params (not written by twomr bringup); "
@@ -291,8 +290,8 @@ def cmd_rerun(args) -> int:
               f"RMS diff {res['rms_diff'][i]:.3e} V")
     worst = max(res["max_abs_diff"])
     if args.out:
-        Path(args.out).write_text(_json.dumps({**res, **info, "tolerance": args.tolerance},
-                                              indent=2) + "\n")
+        Path(args.out).write_text(json.dumps({**res, **info, "tolerance": args.tolerance},
+                                             indent=2) + "\n")
     if worst > args.tolerance:
         print(f"rerun: differs from the recorded voltages by up to {worst:.3e} V "
               f"(tolerance {args.tolerance:g} V)", file=sys.stderr)
@@ -339,26 +338,11 @@ def cmd_replay(args) -> int:
 
 
 def validate_controller_overrides(values: dict, over: dict) -> dict:
-    """Apply ``-p``-style overrides (strings) recorded by bring-up to controller values."""
+    """Apply the overrides bring-up recorded in a bag to controller values, validated."""
     from twomr_control.params import spec_map
     specs = spec_map("controller_node")
-    out = dict(values)
-    for key, text in over.items():
-        if key in specs:
-            spec = specs[key]
-            value = {"true": True, "false": False}.get(text, text)
-            if spec.type == "double":
-                value = float(text)
-            out[key] = spec.validate(value, "controller_node")
-    return out
-
-
-def bag_custom_data(params, overrides: dict | None = None) -> dict:
-    """What a bag stores about itself: params file, overrides, package version."""
-    from . import __version__
-    return {"twomr.version": __version__, "twomr.params_file": str(params),
-            "twomr.params": Path(params).read_text(),
-            "twomr.overrides": json.dumps(overrides or {}, sort_keys=True)}
+    return dict(values, **{k: specs[k].validate(v, "controller_node")
+                           for k, v in over.items() if k in specs})
 
 
 def _add_topic_options(parser) -> None:
