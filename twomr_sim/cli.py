@@ -186,15 +186,14 @@ def cmd_report(args) -> int:
         loaded.append((label, bag, info))
     if args.config:
         scenario = load_scenario(args.config)
-    ideal = None
+    ideal, t_last = None, max(float(r["t"][-1]) for r in runs.values())
     if scenario is not None:
-        ideal = ideal_path(scenario, max(float(r["t"][-1]) for r in runs.values()))
+        ideal = ideal_path(scenario, t_last)
     else:
         notes.append("no scenario (params) in the bags and no --config: no ideal path")
     for label, bag, info in loaded:
         run = runs[label]
-        same_end = ideal is not None and abs(float(run["t"][-1]) - max(
-            float(r["t"][-1]) for r in runs.values())) < 1e-9
+        same_end = ideal is not None and abs(float(run["t"][-1]) - t_last) < 1e-9
         metrics[label] = run_metrics.compute(run, ideal[2] if same_end else None)
         sources[label] = f"bag {bag} ({info['rows']} steps; {info['source']})"
         missing = [c for c in ("vx_d", "e_vx", "sigma_vx", "u1")
