@@ -166,8 +166,12 @@ def controller_kind(state: dict):
     """The controller recorded in the bag's ~/status, or None."""
     if not state["status"]:
         return None
-    kv = {k.key: k.value for k in next(iter(state["status"].values())).status[0].values}
-    return kv.get("controller")
+    return status_values(next(iter(state["status"].values()))).get("controller")
+
+
+def status_values(msg) -> dict:
+    """``{key: value}`` of the one DiagnosticStatus in a controller ~/status message."""
+    return {kv.key: kv.value for kv in msg.status[0].values}
 
 
 def read_run(path, topics: dict | None = None):

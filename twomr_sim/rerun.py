@@ -23,16 +23,12 @@ import numpy as np
 
 from twomr_control.controllers import event_dt, make_controller
 
-from .bag_io import _load, controller_kind
+from .bag_io import _load, _twist3, _vec3, controller_kind, status_values
 
 
-def _twist(m):
-    tw = m.twist.twist if hasattr(m.twist, "twist") else m.twist
-    return (tw.linear.x, tw.linear.y, tw.angular.z)
-
-
-def _status(msg) -> dict:
-    return {kv.key: kv.value for kv in msg.status[0].values}
+def _odom_twist(m):
+    """Body twist (vx, vy, w) of an Odometry message."""
+    return _twist3(m.twist)             # Odometry.twist is a TwistWithCovariance
 
 
 def steps_from_bag(path, topics=None):
@@ -48,18 +44,16 @@ def steps_from_bag(path, topics=None):
     if state["reference"]:
         mode = "exact: controller state topics joined on odometry stamps"
         for s in sorted(state["status"]):
-            st = _status(state["status"][s])
+            st = status_values(state["status"][s])
             if s not in odom:
                 if st.get("holding") == "true":
                     steps.append((s, None, None, None))   # a watchdog hold
                 continue
-            z = _twist(odom[s])
+            z = _odom_twist(odom[s])
             if st.get("holding") == "true":
                 steps.append((s, z, None, (0.0, 0.0, 0.0)))
             elif s in state["reference"] and s in state["u"]:
-                ref, u = state["reference"][s].twist, state["u"][s].vector
-                steps.append((s, z, (ref.linear.x, ref.linear.y, ref.angular.z),
-                              (u.x, u.y, u.z)))
+                steps.append((s, z, _twist3(state["reference"][s]), _vec3(state["u"][s])))
     else:
         mode = "approximate: cmd_vel and wheel_voltages matched by record time"
         cmd_t = [t for t, _ in b["cmd"]]
@@ -70,7 +64,7 @@ def steps_from_bag(path, topics=None):
             j = bisect.bisect_left(volt_t, t_rec)
             if j >= len(volt_t):
                 break
-            steps.append((s, _twist(odom[s]), b["cmd"][i][1] if i >= 0 else None,
+            steps.append((s, _odom_twist(odom[s]), b["cmd"][i][1] if i >= 0 else None,
                           b["volts"][j][1]))
     info = {"mode": mode, "controller": controller_kind(state), "steps": len(steps)}
     return steps, info
