@@ -132,11 +132,12 @@ def child_processes(pid: int) -> dict:
     return kids
 
 
-def node_children(pid: int, names=("plant_node", "trajectory_node", "controller_node")):
+def node_children(pid: int):
     """``{node name: pid}`` of a bring-up's node processes (children of ``pid``)."""
+    from twomr_control.params import NODES
     found = {}
     for kid, args in child_processes(pid).items():
-        for n in names:
+        for n in NODES:
             if n in args:
                 found[n] = kid
     return found
