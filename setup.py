@@ -41,9 +41,9 @@ setup(
     entry_points={
         "console_scripts": [
             "twomr = twomr_sim.cli:main",
-            "plant_node = twomr_sim.plant_node:main",
-            "trajectory_node = twomr_control.trajectory_node:main",
-            "controller_node = twomr_control.controller_node:main",
+            "plant_node = twomr_sim.ros.plant_node:main",
+            "trajectory_node = twomr_control.ros.trajectory_node:main",
+            "controller_node = twomr_control.ros.controller_node:main",
         ],
     },
 )

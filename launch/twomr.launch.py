@@ -2,7 +2,9 @@
 
 Starts plant_node, trajectory_node and controller_node with one params file, as
 `twomr bringup` does (which is what to use where `ros2 launch` is not installed).
-`lockstep:=true` applies the same overrides as `twomr bringup --lockstep`.
+`lockstep:=true` applies the same overrides as `twomr bringup --lockstep`. The params
+file and the overrides are validated by twomr_sim.system.plan, as bring-up does, before
+any node starts: a bad value stops the launch with the file, the key and what is accepted.
 """
 
 from launch import LaunchDescription
@@ -13,17 +15,15 @@ from launch_ros.substitutions import FindPackageShare
 
 
 def _nodes(context):
-    from twomr_control.config import load_scenario
     from twomr_control.params import NODES
-    from twomr_sim.bringup import lockstep_overrides
+    from twomr_sim.system import plan
     params = LaunchConfiguration("params_file").perform(context)
     lockstep = LaunchConfiguration("lockstep").perform(context).lower() == "true"
     controller = LaunchConfiguration("controller").perform(context)
-    over = lockstep_overrides(load_scenario(params)) if lockstep else {n: {} for n in NODES}
-    if controller:
-        over["controller_node"]["controller"] = controller
+    extra = {"controller_node": {"controller": controller}} if controller else None
+    p = plan(params, lockstep=lockstep, extra=extra)     # ConfigError: nothing starts
     return [Node(package="twomr", executable=n, name=n, output="screen",
-                 parameters=[params, over[n]])
+                 parameters=[params, p.overrides[n]])
             for n in NODES]
 
 

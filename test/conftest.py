@@ -23,7 +23,7 @@ def paper_scenario():
 def paper_runs(paper_scenario):
     """AISMC, ISMC and PID runs of the paper's U-turn with their metrics."""
     from twomr_sim import metrics
-    from twomr_sim.cli import ideal_path
+    from twomr_sim.simulator import ideal_path
     from twomr_sim.simulator import simulate
     _, _, end = ideal_path(paper_scenario)
     out = {}

@@ -13,7 +13,7 @@ import pytest
 import yaml
 
 from twomr_sim.bag_io import BagError, deserialize, read_run
-from twomr_sim.recorder import RecordError, check_target
+from twomr_sim.ros.recorder import RecordError, check_target
 
 from conftest import PAPER_CONFIG
 from ros_helpers import (BIN, child_processes, next_domain, node_children, ros_env, ros_node,
@@ -152,8 +152,8 @@ def test_replay_odom_and_cmd_vel_into_a_controller_reproduces_its_voltages(
 
 
 def read_run_u(bag):
-    from twomr_sim.bag_io import _load
-    u = _load(bag)["state"]["u"]
+    from twomr_sim.bag_io import load_messages
+    u = load_messages(bag)["state"]["u"]
     return {s: (m.vector.x, m.vector.y, m.vector.z) for s, m in u.items()}
 
 
@@ -215,7 +215,7 @@ def test_recorded_messages_deserialize_with_rclpy_equal_to_published(tmp_path):
     from nav_msgs.msg import Odometry
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import Float64MultiArray
-    from twomr_sim.recorder import BagRecorder
+    from twomr_sim.ros.recorder import BagRecorder
     rng = np.random.default_rng(0)
 
     def filled(cls, k):
@@ -286,7 +286,7 @@ def test_empty_float64_array_padding_is_read(tmp_path):
 
 @pytest.mark.slow
 def test_no_message_lost_at_1khz_for_10_s(tmp_path):
-    from twomr_sim.recorder import BagRecorder
+    from twomr_sim.ros.recorder import BagRecorder
     d = next_domain()
     talker = subprocess.Popen([sys.executable, "-c", TALKER_1KHZ], env=ros_env(d),
                               stdout=subprocess.PIPE, text=True)
@@ -402,7 +402,7 @@ def test_record_target_checks(tmp_path, monkeypatch):
     (tmp_path / "file").write_text("x")
     with pytest.raises(RecordError, match="cannot write into"):
         check_target(tmp_path / "file" / "bag")
-    import twomr_sim.recorder as recorder
+    import twomr_sim.ros.recorder as recorder
     monkeypatch.setattr(recorder.shutil, "disk_usage",
                         lambda p: shutil._ntuple_diskusage(100, 99, 1))
     with pytest.raises(RecordError, match="MiB free"):

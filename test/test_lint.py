@@ -51,9 +51,58 @@ def test_generated_docs_are_up_to_date():
     assert r.returncode == 0, r.stderr
 
 
-def test_launch_file_compiles_and_mirrors_bringup():
-    import py_compile
-    path = ROOT / "launch" / "twomr.launch.py"
-    py_compile.compile(str(path), doraise=True)
-    text = path.read_text()
-    assert "lockstep_overrides" in text and "params_file" in text
+def _launch_with_stand_ins(monkeypatch, arguments: dict):
+    """Run launch/twomr.launch.py's node factory with stand-ins for launch and launch_ros.
+
+    ``ros2 launch`` is not installed here; the stand-ins record what the file
+    asks launch_ros to start, so the test checks the file's own logic: the
+    same validation and overrides as ``twomr bringup``.
+    """
+    import importlib.util
+    import types
+
+    class Recorder:
+        def __init__(self, *args, **kwargs):
+            self.args, self.kwargs = args, kwargs
+
+    class LaunchConfiguration(Recorder):
+        def perform(self, context):
+            return context[self.args[0]]
+
+    fakes = {"launch": {"LaunchDescription": Recorder},
+             "launch.actions": {"DeclareLaunchArgument": Recorder, "OpaqueFunction": Recorder},
+             "launch.substitutions": {"LaunchConfiguration": LaunchConfiguration,
+                                      "PathJoinSubstitution": Recorder},
+             "launch_ros.actions": {"Node": Recorder},
+             "launch_ros.substitutions": {"FindPackageShare": Recorder}}
+    for name, attrs in fakes.items():
+        monkeypatch.setitem(sys.modules, name, types.SimpleNamespace(**attrs))
+    spec = importlib.util.spec_from_file_location("twomr_launch", ROOT / "launch" /
+                                                  "twomr.launch.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    desc = mod.generate_launch_description()
+    opaque = [a for a in desc.args[0] if "function" in a.kwargs][0]
+    return opaque.kwargs["function"](arguments)
+
+
+def test_launch_file_starts_what_bringup_starts(monkeypatch):
+    from twomr_sim.system import plan
+    cfg = str(ROOT / "config" / "paper_uturn.yaml")
+    nodes = _launch_with_stand_ins(monkeypatch, {"params_file": cfg, "lockstep": "true",
+                                                 "controller": "ismc"})
+    expected = plan(cfg, lockstep=True, extra={"controller_node": {"controller": "ismc"}})
+    assert [n.kwargs["executable"] for n in nodes] == list(expected.overrides)
+    for n in nodes:
+        assert n.kwargs["parameters"] == [cfg, expected.overrides[n.kwargs["executable"]]]
+    assert nodes[2].kwargs["parameters"][1]["controller"] == "ismc"
+    assert nodes[0].kwargs["parameters"][1] == {"lockstep": True}
+
+
+def test_launch_file_refuses_a_bad_override_before_starting(monkeypatch):
+    from twomr_control.config import ConfigError
+    cfg = str(ROOT / "config" / "paper_uturn.yaml")
+    with pytest.raises(ConfigError, match=r"controller_node.controller = 'bogus': accepted "
+                       r"one of 'aismc', 'ismc', 'pid'"):
+        _launch_with_stand_ins(monkeypatch, {"params_file": cfg, "lockstep": "false",
+                                             "controller": "bogus"})

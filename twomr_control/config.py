@@ -77,15 +77,20 @@ def read_params_file(path, text: str | None = None) -> tuple:
     return data, lines
 
 
-def load_scenario(path, text: str | None = None) -> Scenario:
+def load_scenario(path, text: str | None = None, overrides: dict | None = None,
+                  overrides_source: str = "overrides") -> Scenario:
     """Validated :class:`Scenario` from a parameters file (or its ``text``).
 
     Blocks may be named ``plant_node``, ``trajectory_node``,
     ``controller_node`` (optionally with a namespace, ``/ns/plant_node``) or
-    ``/**``; a missing block or key keeps its default.
+    ``/**``; a missing block or key keeps its default.  ``overrides``
+    (``{node: {name: value}}``, as bring-up or a launch file sets them on top
+    of the file) go through the same checks, and the cross-parameter rules
+    are checked on the result; their errors name ``overrides_source``.
     """
     data, lines = read_params_file(path, text)
     values = {n: defaults(n) for n in NODES}
+    where = {}          # (node, key) -> (file, line) that set it, for consistency errors
     seen = {}
     for block, body in data.items():
         name = node_name(str(block))
@@ -103,28 +108,41 @@ def load_scenario(path, text: str | None = None) -> Scenario:
                               "'ros__parameters' holding a mapping")
         for key, value in body["ros__parameters"].items():
             kline = lines.get((block, key), line)
-            if key in ROS_COMMON:
-                if not isinstance(value, ROS_COMMON[key]):
-                    raise ConfigError(path, kline, f"{name}.{key} = {value!r}: accepted "
-                                      "true or false")
-                continue
-            if name in WILDCARDS:
+            if name in WILDCARDS and key not in ROS_COMMON:
                 raise ConfigError(path, kline, f"{block}.{key}: only "
                                   + ", ".join(ROS_COMMON) + " may be set for all nodes; "
                                   "put node parameters in that node's block")
-            specs = spec_map(name)
-            if key not in specs:
-                raise ConfigError(path, kline, f"unknown parameter {name}.{key}; "
-                                  f"{name} has: " + ", ".join(sorted(specs)))
-            try:
-                values[name][key] = specs[key].validate(value, name)
-            except ParamError as exc:
-                raise ConfigError(path, kline, str(exc), exc) from None
-        if name in NODES:
-            try:
-                check_consistency(name, values[name])
-            except ParamError as exc:
-                kline = lines.get((block, exc.key), line)
-                raise ConfigError(path, kline, str(exc), exc) from None
+            _set(values, name, key, value, path, kline)
+            where[(name, key)] = (path, kline)
+        where.setdefault((name, None), (path, line))
+    for name, kv in (overrides or {}).items():
+        if name not in NODES:
+            raise ConfigError(overrides_source, 0, f"unknown node {name!r}: expected one of "
+                              + ", ".join(NODES))
+        for key, value in kv.items():
+            _set(values, name, key, value, overrides_source, 0)
+            where[(name, key)] = (overrides_source, 0)
+    for name in NODES:
+        try:
+            check_consistency(name, values[name])
+        except ParamError as exc:
+            src, kline = where.get((name, exc.key), where.get((name, None), (path, 0)))
+            raise ConfigError(src, kline, str(exc), exc) from None
     return Scenario(plant=values["plant_node"], trajectory=values["trajectory_node"],
                     controller=values["controller_node"])
+
+
+def _set(values: dict, name: str, key: str, value, path, line) -> None:
+    """Validate one ``name.key = value`` into ``values``; ROS's own keys are type-checked."""
+    if key in ROS_COMMON:
+        if not isinstance(value, ROS_COMMON[key]):
+            raise ConfigError(path, line, f"{name}.{key} = {value!r}: accepted true or false")
+        return
+    specs = spec_map(name)
+    if key not in specs:
+        raise ConfigError(path, line, f"unknown parameter {name}.{key}; "
+                          f"{name} has: " + ", ".join(sorted(specs)))
+    try:
+        values[name][key] = specs[key].validate(value, name)
+    except ParamError as exc:
+        raise ConfigError(path, line, str(exc), exc) from None

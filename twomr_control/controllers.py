@@ -111,6 +111,20 @@ class _BodyTwistController:
         self.integral_e = [0.0, 0.0, 0.0]
         self.z_d_prev = None
 
+    def carry_state_from(self, old, keep_gains: bool = True) -> None:
+        """Take over ``old``'s state after a gain change (same kind of law).
+
+        The integral of the error and the previous reference always carry
+        over; the adaptive gains too (clamped to this law's limits) unless
+        ``keep_gains`` is False, when they stay at this law's ``a_hat(0)``.
+        """
+        self.integral_e = list(old.integral_e)
+        self.z_d_prev = old.z_d_prev
+        if hasattr(self, "z_prev") and hasattr(old, "z_prev"):
+            self.z_prev = old.z_prev
+        if keep_gains and getattr(self, "adaptive", None) is not None:
+            self.a_hat = tuple(self.adaptive.clamp(i, a) for i, a in enumerate(old.a_hat))
+
     @staticmethod
     def _inputs(z, z_d, dt):
         """Inputs as float 3-tuples; ValueError (state untouched) if not finite."""

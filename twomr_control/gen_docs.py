@@ -39,16 +39,23 @@ def parameters_md() -> str:
            "them with these descriptions, units and ranges (`ros2 param describe`), the "
            "offline simulator validates params files against them, and a run-time change "
            "outside them is refused with the reason shown in *accepted*.\n\n",
-           "*read-only*: a physical constant or a setting read at start-up; change it in "
-           "the params file and restart the node. Everything else can be changed at run "
-           "time (`ros2 param set /controller_node rho \"[4.0, 4.0, 6.0]\"`).\n\n",
+           "*run-time change* says what `ros2 param set` does, from each parameter's "
+           "`change` in the table: *read-only* (a physical constant or a setting read at "
+           "start-up: change it in the params file and restart the node), *next step* "
+           "(taken into use at once), *rebuilds the law, state kept* (the controller "
+           "rebuilds its law; integral, previous reference and a_hat carry over), "
+           "*rebuilds the law, a_hat reset*. A controller parameter lists the laws that use "
+           "it; changing one the running law does not use is refused (it would do "
+           "nothing), e.g. `ros2 param set /controller_node rho \"[4.0, 4.0, 6.0]\"` "
+           "works on aismc and ismc.\n\n",
            "Vectors of three are per channel `[vx, vy, w]` (body frame) unless said "
            "otherwise.\n"]
     for node, specs in NODES.items():
-        out.append(f"\n## {node}\n\n| name | type | default | unit | accepted | run time | "
+        out.append(f"\n## {node}\n\n| name | type | default | unit | accepted | "
+                   "run-time change | "
                    "description |\n|---|---|---|---|---|---|---|\n")
         for s in specs:
-            rt = "read-only" if (s.read_only or not s.runtime) else "yes"
+            rt = s.change_text()
             out.append(f"| `{s.name}` | {s.type} | `{_default(s)}` | {_cell(s.unit)} | "
                        f"{_cell(s.accepted())} | {rt} | {_cell(s.description)} |\n")
     return "".join(out)

@@ -15,6 +15,20 @@ from dataclasses import dataclass, field
 DOUBLE, DOUBLE_ARRAY, STRING, BOOL, INTEGER = (
     "double", "double[]", "string", "bool", "integer")
 
+# What a run-time change of a parameter does: the one notion the nodes' declaration
+# (read-only or not), their set-parameters callback, --help and the docs all read.
+#: Read at start-up only; read-only in ROS (physical constants, wiring, modes).
+FIXED = "fixed"
+#: Taken into use from the next step on (timeouts, disturbance, noise, pause).
+LIVE = "live"
+#: The controller rebuilds its law with the new value; integral(e), a_hat and the
+#: previous reference are carried over.
+REBUILD = "rebuild"
+#: The controller rebuilds its law and sets its state from the new value (a_hat := it).
+RESET = "reset"
+CHANGES = {FIXED: "read-only (set at start-up)", LIVE: "next step",
+           REBUILD: "rebuilds the law, state kept", RESET: "rebuilds the law, a_hat reset"}
+
 
 class ParamError(ValueError):
     """A parameter value outside what its spec accepts.
@@ -36,7 +50,11 @@ class ParamSpec:
     ``low``/``high`` bound a number (or every element of an array);
     ``low_open`` makes the lower bound strict (``> low``).  ``length`` fixes
     an array's length (``multiple_of`` asks for a multiple instead).
-    ``read_only`` marks physical constants a node must not change at run time.
+    ``change`` says what a run-time change does (:data:`FIXED`: refused, the
+    parameter is read-only; :data:`LIVE`, :data:`REBUILD`, :data:`RESET`).
+    ``laws`` names the controllers that use a controller parameter (empty:
+    every one); a run-time change of one the running law does not use is
+    refused, since it would do nothing.
     """
 
     name: str
@@ -50,8 +68,28 @@ class ParamSpec:
     choices: tuple = ()
     length: int | None = None
     multiple_of: int | None = None
-    read_only: bool = False
-    runtime: bool = True  # False: read at start-up only (documented as such)
+    change: str = LIVE
+    laws: tuple = ()
+
+    def __post_init__(self):
+        if self.change not in CHANGES:
+            raise ValueError(f"{self.name}: change {self.change!r} not in {sorted(CHANGES)}")
+
+    @property
+    def read_only(self) -> bool:
+        """True if a run-time change is refused (the parameter is fixed at start-up)."""
+        return self.change == FIXED
+
+    def change_text(self) -> str:
+        """What a run-time change does, in words (``--help``, descriptors, docs)."""
+        text = CHANGES[self.change]
+        if self.laws and not self.read_only:
+            text += " (used by " + ", ".join(self.laws) + ")"
+        return text
+
+    def used_by(self, law: str) -> bool:
+        """Whether controller ``law`` uses this parameter (always, for other nodes)."""
+        return not self.laws or law in self.laws
 
     def accepted(self) -> str:
         """Human-readable statement of what values are accepted."""
@@ -145,7 +183,7 @@ def _b(name, default, desc, **kw):
 
 
 # ------------------------------------------------------------------- plant
-_PHYSICAL = dict(read_only=True, runtime=False)
+_PHYSICAL = dict(change=FIXED)
 
 PLANT = (
     _d("mass", 9.5, "kg", "Robot mass m (paper Sect. 4).", 1e-3, 1e4, **_PHYSICAL),
@@ -173,17 +211,16 @@ PLANT = (
         "Per-wheel weights of the disturbance; equal weights make a pure yaw torque.",
         -10.0, 10.0),
     _v3("initial_pose", (0.0, 0.0, 0.0), "m, m, rad", "Initial pose [x, y, theta] in odom.",
-        -1e6, 1e6, read_only=True, runtime=False),
+        -1e6, 1e6, change=FIXED),
     _v3("initial_twist", (0.0, 0.0, 0.0), "m/s, m/s, rad/s",
-        "Initial body twist [vx, vy, w].", -100.0, 100.0, read_only=True, runtime=False),
+        "Initial body twist [vx, vy, w].", -100.0, 100.0, change=FIXED),
     _d("step_period", 0.005, "s",
        "Control period: the plant holds each voltage command this long (zero-order hold) "
-       "and publishes odometry once per period.", 1e-4, 1.0, read_only=True, runtime=False),
+       "and publishes odometry once per period.", 1e-4, 1.0, change=FIXED),
     _d("integration_step", 0.001, "s",
-       "Largest RK4 sub-step inside one step_period.", 1e-5, 0.1, read_only=True,
-       runtime=False),
+       "Largest RK4 sub-step inside one step_period.", 1e-5, 0.1, change=FIXED),
     _d("voltage_limit", 24.0, "V", "Largest |voltage| the motor driver accepts per wheel.",
-       0.1, 1000.0, read_only=True, runtime=False),
+       0.1, 1000.0, change=FIXED),
     _d("input_timeout", 0.1, "s",
        "Dead-man: with no valid voltage message for this long the plant applies 0 V.",
        0.0, 60.0, low_open=True),
@@ -193,24 +230,22 @@ PLANT = (
     _v3("odom_pose_noise_std", (0.0, 0.0, 0.0), "m, m, rad",
         "Standard deviation of Gaussian noise on the published pose (0 = off).", 0.0, 10.0),
     ParamSpec("noise_seed", INTEGER, 0, "-", "Seed of the sensor-noise generator.",
-              0, 2**31 - 1, read_only=True, runtime=False),
+              0, 2**31 - 1, change=FIXED),
     _b("lockstep", False,
        "Lockstep simulation: publish /clock and advance one step_period only after the "
-       "voltages computed from the latest odometry have arrived.", read_only=True,
-       runtime=False),
+       "voltages computed from the latest odometry have arrived.", change=FIXED),
     _b("paused", False,
        "Hold the simulation: no steps while true (lockstep waits to start, real time "
        "skips ticks). twomr bringup --record starts paused until the recorder is matched."),
     _d("stop_time", 0.0, "s",
        "Lockstep: stop stepping once simulated time reaches this (0 = never).",
-       0.0, 1e7, runtime=False),
+       0.0, 1e7, change=FIXED),
     _d("lockstep_resend_period", 0.5, "s",
        "Lockstep: wall time to wait for voltages before publishing the same odometry "
-       "again (start-up, or a controller restart).", 0.01, 60.0, runtime=False),
-    _s("odom_frame", "odom", "frame_id of the published odometry.", read_only=True,
-       runtime=False),
+       "again (start-up, or a controller restart).", 0.01, 60.0, change=FIXED),
+    _s("odom_frame", "odom", "frame_id of the published odometry.", change=FIXED),
     _s("base_frame", "base_link", "child_frame_id of the published odometry.",
-       read_only=True, runtime=False),
+       change=FIXED),
 )
 
 # -------------------------------------------------------------- trajectory
@@ -219,44 +254,47 @@ PROFILES = ("paper_uturn", "constant", "segments")
 TRAJECTORY = (
     _s("profile", "paper_uturn",
        "Reference profile: the paper's U-turn, a constant twist, or piecewise segments.",
-       PROFILES, runtime=False),
+       PROFILES, change=FIXED),
     _d("duration", 50.0, "s",
        "Length of the profile; after it the reference is a zero twist.", 0.0, 1e7,
-       low_open=True, runtime=False),
+       low_open=True, change=FIXED),
     _v3("constant_twist", (0.05, 0.0, 0.0), "m/s, m/s, rad/s",
-        "Twist [vx, vy, w] of the 'constant' profile.", -100.0, 100.0, runtime=False),
+        "Twist [vx, vy, w] of the 'constant' profile.", -100.0, 100.0, change=FIXED),
     ParamSpec("segments", DOUBLE_ARRAY, (0.0, 0.05, 0.0, 0.0), "s, m/s, m/s, rad/s",
               "Flat list of segments [t_start, vx, vy, w, t_start, ...] for the 'segments' "
               "profile; t_start strictly increasing, the twist held until the next one.",
-              -1e7, 1e7, multiple_of=4, runtime=False),
+              -1e7, 1e7, multiple_of=4, change=FIXED),
     _v3("accel_limit", (0.0, 0.0, 0.0), "m/s^2, m/s^2, rad/s^2",
         "Per-channel acceleration limit that makes the reference continuous (0 = steps).",
-        0.0, 1e4, runtime=False),
+        0.0, 1e4, change=FIXED),
     _d("publish_period", 0.005, "s", "Period of cmd_vel messages.", 1e-4, 10.0,
-       runtime=False),
+       change=FIXED),
     _b("loop", False, "Restart the profile after 'duration' instead of stopping.",
-       runtime=False),
+       change=FIXED),
     _b("stamped", False, "Publish geometry_msgs/TwistStamped instead of Twist.",
-       read_only=True, runtime=False),
-    _s("frame_id", "base_link", "header.frame_id of TwistStamped messages.", read_only=True,
-       runtime=False),
+       change=FIXED),
+    _s("frame_id", "base_link", "header.frame_id of TwistStamped messages.", change=FIXED),
     _b("wait_for_subscriber", True,
-       "Timer mode: start the profile (t = 0) only once cmd_vel has a subscriber, so a "
-       "controller started later does not miss its beginning.", runtime=False,
-       read_only=True),
+       "Timer mode: start the profile (t = 0) only once cmd_vel has a subscriber that "
+       "follows it (recorders such as twomr_bringup and rosbag2_recorder do not count), so "
+       "a controller started later does not miss its beginning.", change=FIXED),
     _b("publish_on_clock", False,
        "Lockstep: publish on /clock messages (the sample for the publish_period boundary "
        "each one crosses), with the profile on absolute sim time, instead of on a timer.",
-       read_only=True, runtime=False),
+       change=FIXED),
 )
 
 # -------------------------------------------------------------- controller
 CONTROLLERS = ("aismc", "ismc", "pid")
 
+_SMC = dict(change=REBUILD, laws=("aismc", "ismc"))
+_ADAPT = dict(change=REBUILD, laws=("aismc",))
+_PID = dict(change=REBUILD, laws=("pid",))
+
 CONTROLLER = (
     _s("controller", "aismc",
        "Control law: adaptive ISMC (eqs. 19-20), ISMC (eq. 18), or the PI(D) baseline.",
-       CONTROLLERS, runtime=False),
+       CONTROLLERS, change=FIXED),
     _d("nominal_mass", 9.5, "kg", "Mass in the controller's nominal model.",
        1e-3, 1e4, **_PHYSICAL),
     _d("nominal_inertia", 0.17, "kg m^2", "Inertia in the nominal model.",
@@ -268,57 +306,58 @@ CONTROLLER = (
     _d("nominal_beta", 1.0, "kg/s", "Motor damping in the nominal model.", 0.0, 1e4,
        **_PHYSICAL),
     _v3("rho", (4.0, 4.0, 8.0), "1/s", "Integral gain of the sliding surface (eq. 15).",
-        1e-9, 1e4),
+        1e-9, 1e4, **_SMC),
     _v3("delta", (0.05, 0.05, 0.6), "m/s, m/s, rad/s",
         "Boundary-layer width of sat(sigma/delta) and tanh(sigma/delta) (eq. 18).",
-        1e-9, 1e3),
+        1e-9, 1e3, **_SMC),
     _s("switching", "sat", "Switching function: sat, tanh, or sign (chatters).",
-       ("sat", "tanh", "sign")),
+       ("sat", "tanh", "sign"), **_SMC),
     _v3("ismc_gain", (1.5, 1.5, 12.0), "m/s^2, m/s^2, rad/s^2",
-        "ISMC switching gain G (eq. 18).", 0.0, 1e5),
+        "ISMC switching gain G (eq. 18).", 0.0, 1e5, change=REBUILD, laws=("ismc",)),
     _s("adaptation_law", "abs",
        "AISMC law: 'abs' a_hat_dot = g |sigma| (Lyapunov-consistent eq. 19), or 'plestan' "
-       "a_hat_dot = g |sigma| sign(|sigma| - eps) (Plestan et al. 2010).", ("abs", "plestan")),
+       "a_hat_dot = g |sigma| sign(|sigma| - eps) (Plestan et al. 2010).", ("abs", "plestan"),
+       **_ADAPT),
     _v3("adaptation_rate", (100.0, 100.0, 1500.0), "1/s^2",
-        "Adaptation rate g of AISMC (a_hat_dot = g |sigma|).", 0.0, 1e7),
+        "Adaptation rate g of AISMC (a_hat_dot = g |sigma|).", 0.0, 1e7, **_ADAPT),
     _v3("adaptation_dead_zone", (0.025, 0.025, 0.3), "m/s, m/s, rad/s",
         "eps: no adaptation while |sigma| <= eps ('abs'); target |sigma| ('plestan').",
-        0.0, 1e3),
+        0.0, 1e3, **_ADAPT),
     _v3("a_hat_initial", (1.0, 1.0, 8.0), "m/s^2, m/s^2, rad/s^2",
-        "Initial adaptive gain a_hat(0).", 0.0, 1e5),
+        "Initial adaptive gain a_hat(0).", 0.0, 1e5, change=RESET, laws=("aismc",)),
     _v3("a_min", (0.1, 0.1, 1.0), "m/s^2, m/s^2, rad/s^2", "Lower clamp of a_hat.",
-        0.0, 1e5),
+        0.0, 1e5, **_ADAPT),
     _v3("a_max", (5.0, 5.0, 60.0), "m/s^2, m/s^2, rad/s^2", "Upper clamp of a_hat.",
-        0.0, 1e5),
+        0.0, 1e5, **_ADAPT),
     _v3("pid_kp", (20.0, 20.0, 40.0), "1/s", "PID baseline: proportional gain on e.",
-        0.0, 1e5),
+        0.0, 1e5, **_PID),
     _v3("pid_ki", (100.0, 100.0, 400.0), "1/s^2", "PID baseline: integral gain on e.",
-        0.0, 1e6),
+        0.0, 1e6, **_PID),
     _v3("pid_kd", (0.0, 0.0, 0.0), "-",
         "PID baseline: derivative gain on the measured twist (no kick on reference steps).",
-        0.0, 1e3),
+        0.0, 1e3, **_PID),
     _d("voltage_limit", 24.0, "V",
        "Per-wheel limit; larger commands are scaled down by one common factor.",
-       0.1, 1000.0),
+       0.1, 1000.0, change=REBUILD),
     _v3("max_reference_accel", (1.0, 1.0, 4.0), "m/s^2, m/s^2, rad/s^2",
         "Clip of the reference derivative estimate (z_d[k] - z_d[k-1]) / dt used as "
-        "feed-forward; a step in the reference then adds at most this.", 0.0, 1e5),
+        "feed-forward; a step in the reference then adds at most this.", 0.0, 1e5, **_SMC),
     _s("mode", "event", "When to compute: on every odometry message (event) or on a "
        "timer of control_period with the latest odometry (timer).", ("event", "timer"),
-       read_only=True, runtime=False),
+       change=FIXED),
     _d("control_period", 0.005, "s",
        "Timer mode: control period; event mode: dt of the first step and watchdog period.",
-       1e-4, 1.0, read_only=True, runtime=False),
+       1e-4, 1.0, change=FIXED),
     _b("cmd_vel_stamped", False,
        "Subscribe to cmd_vel as geometry_msgs/TwistStamped instead of Twist.",
-       read_only=True, runtime=False),
+       change=FIXED),
     _d("reference_sync_period", 0.0, "s",
        "Lockstep: before computing for odometry stamped t, wait for a stamped reference "
        "with stamp > t - this (set to the trajectory's publish_period); 0 = no waiting.",
-       0.0, 10.0, read_only=True, runtime=False),
+       0.0, 10.0, change=FIXED),
     _s("odom_qos", "reliable", "QoS of the odom subscription: reliable, or best_effort "
        "(sensor data) for drivers that publish best effort.", ("reliable", "best_effort"),
-       read_only=True, runtime=False),
+       change=FIXED),
     _d("odom_timeout", 0.05, "s",
        "Odometry older than this (by the node clock) makes the controller hold 0 V.",
        0.0, 60.0, low_open=True),
@@ -326,7 +365,7 @@ CONTROLLER = (
        "A reference older than this (stamp, or arrival for Twist) makes it hold 0 V.",
        0.0, 600.0, low_open=True),
     _b("publish_state", True, "Publish the ~/ state topics (reference, error, sigma, gain, "
-       "u_eq, u_sw, u, status) every step.", runtime=False, read_only=True),
+       "u_eq, u_sw, u, status) every step.", change=FIXED),
 )
 
 NODES = {

@@ -88,6 +88,11 @@ class Profile:
         return (self._move(y0[0], tgt[0], a[0], t - tj), self._move(y0[1], tgt[1], a[1], t - tj),
                 self._move(y0[2], tgt[2], a[2], t - tj))
 
+    @property
+    def breakpoints(self) -> tuple:
+        """Times where the target changes [s], the final stop at ``duration`` included."""
+        return tuple(self._t)
+
     def derivative(self, t: float) -> tuple:
         """Right derivative of the reference [m/s^2, m/s^2, rad/s^2]; 0 at and between steps."""
         now = self(t)
@@ -116,15 +121,17 @@ def from_params(values: dict) -> Profile:
     return Profile(segments, values["duration"], values["accel_limit"], values["loop"])
 
 
-def integrate_path(profile: Profile, t_end: float, step: float, pose0=(0.0, 0.0, 0.0)):
+def integrate_path(profile: Profile, t_end: float, step: float, pose0=(0.0, 0.0, 0.0),
+                   t_start: float = 0.0):
     """Pose reached by following the reference exactly: the ideal path.
 
-    RK4 on ``q_dot = R3(theta) z_d(t)`` from ``pose0`` with steps of at most
-    ``step`` [s], each step cut at the profile's breakpoints so steps in the
-    reference are integrated exactly.  Returns ``(t, x, y, theta)`` lists.
+    RK4 on ``q_dot = R3(theta) z_d(t)`` from ``pose0`` at profile time
+    ``t_start`` to ``t_end`` [s], with steps of at most ``step`` [s], each step
+    cut at the profile's breakpoints so steps in the reference are integrated
+    exactly.  Returns ``(t, x, y, theta)`` lists.
     """
-    cuts = sorted({0.0, t_end, *[b for b in profile._t if 0.0 < b < t_end]})
-    ts, xs, ys, ths = [0.0], [pose0[0]], [pose0[1]], [pose0[2]]
+    cuts = sorted({t_start, t_end, *[b for b in profile.breakpoints if t_start < b < t_end]})
+    ts, xs, ys, ths = [t_start], [pose0[0]], [pose0[1]], [pose0[2]]
     x, y, th = pose0
 
     def f(t, th_):

@@ -53,7 +53,7 @@ def custom_data(path) -> dict:
     return {str(k): str(v) for k, v in data.items()}
 
 
-def _load(path, topics: dict | None = None) -> dict:
+def load_messages(path, topics: dict | None = None) -> dict:
     """Every message of the topics a run needs, deserialized, keyed for joining."""
     names = dict(DEFAULT_TOPICS, **(topics or {}))
     st = names["state"].rstrip("/")
@@ -180,7 +180,7 @@ def read_run(path, topics: dict | None = None):
     ``info`` says which topics were used and found, and the controller kind
     if the bag has the state topics.  Raises :class:`BagError`.
     """
-    b = _load(path, topics)
+    b = load_messages(path, topics)
     odom, state, cmd, volts, odom_rec = b["odom"], b["state"], b["cmd"], b["volts"], \
         b["odom_rec"]
     wanted = b["wanted"]
@@ -201,13 +201,13 @@ def read_run(path, topics: dict | None = None):
     info["t0_ns"] = t0
     if state["reference"]:
         info["source"] = "controller state topics (joined on odometry stamps)"
-        _fill(run, stamps, state["reference"], ("vx_d", "vy_d", "w_d"), _twist3)
-        _fill(run, stamps, state["error"], ("e_vx", "e_vy", "e_w"), _twist3)
+        _fill(run, stamps, state["reference"], ("vx_d", "vy_d", "w_d"), twist3)
+        _fill(run, stamps, state["error"], ("e_vx", "e_vy", "e_w"), twist3)
         if kind != "pid":
-            _fill(run, stamps, state["sigma"], ("sigma_vx", "sigma_vy", "sigma_w"), _twist3)
+            _fill(run, stamps, state["sigma"], ("sigma_vx", "sigma_vy", "sigma_w"), twist3)
         if kind == "aismc":
-            _fill(run, stamps, state["gain"], ("a_hat_vx", "a_hat_vy", "a_hat_w"), _accel3)
-        _fill(run, stamps, state["u"], ("u1", "u2", "u3"), _vec3)
+            _fill(run, stamps, state["gain"], ("a_hat_vx", "a_hat_vy", "a_hat_w"), accel3)
+        _fill(run, stamps, state["u"], ("u1", "u2", "u3"), vector3)
     else:
         info["source"] = "cmd_vel and wheel_voltages, held from their record times"
         _hold(run, odom_rec, cmd, ("vx_d", "vy_d", "w_d"))
@@ -235,15 +235,15 @@ def deserialize(deserialize_cdr, raw, msgtype):
     return None
 
 
-def _twist3(m):
+def twist3(m):
     return (m.twist.linear.x, m.twist.linear.y, m.twist.angular.z)
 
 
-def _accel3(m):
+def accel3(m):
     return (m.accel.linear.x, m.accel.linear.y, m.accel.angular.z)
 
 
-def _vec3(m):
+def vector3(m):
     return (m.vector.x, m.vector.y, m.vector.z)
 
 

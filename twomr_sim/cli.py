@@ -8,20 +8,18 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-from twomr_control import trajectory
 from twomr_control.config import ConfigError, load_scenario
 from twomr_control.params import CONTROLLERS
 
 from . import metrics as run_metrics
 from .report import write_report
-from .simulator import simulate, simulate_open_loop
+from .simulator import ideal_path, simulate, simulate_open_loop
 from .timeseries import InputFileError, read_voltage_csv, write_csv
 
 PACKAGE = "twomr"
@@ -44,27 +42,32 @@ def default_config() -> Path:
     return share_dir() / "config" / "paper_uturn.yaml"
 
 
-def ideal_path(scenario, t_end: float | None = None):
-    """The reference integrated exactly from the initial pose: ``(xs, ys, end_pose)``.
-
-    Up to ``t_end`` [s] (default: the profile's duration).
-    """
-    prof = trajectory.from_params(scenario.trajectory)
-    _, xs, ys, ths = trajectory.integrate_path(
-        prof, scenario.trajectory["duration"] if t_end is None else t_end,
-        scenario.plant["integration_step"], scenario.plant["initial_pose"])
-    return xs, ys, (xs[-1], ys[-1], ths[-1])
-
-
-def _controllers(text: str) -> list:
+def controller_list(text: str, option: str) -> list:
+    """``"aismc,ismc"`` -> ``["aismc", "ismc"]``; UsageError naming a bad or repeated name."""
     names = [c.strip() for c in text.split(",") if c.strip()]
     bad = [c for c in names if c not in CONTROLLERS]
     if bad or not names:
-        raise UsageError(f"--compare {text!r}: accepted a comma-separated list of "
-                         + ", ".join(CONTROLLERS))
+        raise UsageError(f"{option} {text!r}: "
+                         + (f"unknown controller {bad[0]!r}; " if bad else "")
+                         + "accepted a comma-separated list of " + ", ".join(CONTROLLERS))
     if len(set(names)) != len(names):
-        raise UsageError(f"--compare {text!r}: a controller is named twice")
+        raise UsageError(f"{option} {text!r}: a controller is named twice")
     return names
+
+
+def param_overrides(items, controller=None) -> dict | None:
+    """``--param NODE.NAME:=VALUE`` items (and ``--controller``) as ``{node: {name: value}}``."""
+    from .system import parse_param_override
+    extra = {}
+    for item in items or ():
+        try:
+            node, name, value = parse_param_override(item)
+        except ValueError as exc:
+            raise UsageError(str(exc)) from None
+        extra.setdefault(node, {})[name] = value
+    if controller:
+        extra.setdefault("controller_node", {})["controller"] = controller
+    return extra or None
 
 
 def cmd_sim(args) -> int:
@@ -90,7 +93,10 @@ def cmd_sim(args) -> int:
                      {"open-loop": f"voltages {args.open_loop}, plant of {args.config}"})
         print(f"wrote {out}/timeseries.csv and report.md ({wall:.2f} s wall)")
         return 0
-    names = _controllers(args.compare) if args.compare else [args.controller]
+    if args.compare:
+        names = controller_list(args.compare, "--compare")
+    else:   # the file's controller_node.controller unless --controller is given
+        names = [args.controller or scenario.controller["controller"]]
     runs, metrics, sources = {}, {}, {}
     for name in names:
         t0 = time.perf_counter()
@@ -123,11 +129,11 @@ def cmd_sim(args) -> int:
 
 
 def cmd_bringup(args) -> int:
-    from .bringup import Bringup
-    from .recorder import RecordError
+    from .ros.bringup import Bringup
+    from .ros.recorder import RecordError
     if args.duration is not None and not args.duration > 0:
         raise UsageError(f"--duration {args.duration}: accepted a time > 0 s")
-    extra = {"controller_node": {"controller": args.controller}} if args.controller else None
+    extra = param_overrides(args.param, args.controller)
     try:
         b = Bringup(args.params, lockstep=args.lockstep, duration=args.duration,
                     record=args.record, storage=args.storage, namespace=args.namespace,
@@ -218,15 +224,18 @@ def cmd_report(args) -> int:
 
 def cmd_demo(args) -> int:
     """The main job: the paper's U-turn through the three nodes, AISMC then ISMC."""
-    from .bringup import Bringup
-    from .recorder import RecordError
+    from .ros.bringup import Bringup
+    from .ros.recorder import RecordError
+    from .system import plan
+    names = controller_list(args.controllers, "--controllers")   # all checked up front
     out = Path(args.out or time.strftime("out/demo-%Y%m%d-%H%M%S"))
     if out.exists():
         raise UsageError(f"--out {out}: exists; the demo never overwrites a run")
-    scenario = load_scenario(args.params)
-    duration = scenario.trajectory["duration"]
+    duration = load_scenario(args.params).trajectory["duration"]
+    for ctrl in names:
+        plan(args.params, True, duration, {"controller_node": {"controller": ctrl}})
     bags = []
-    for ctrl in args.controllers.split(","):
+    for ctrl in names:
         bag = out / "bags" / ctrl
         print(f"demo: {ctrl} through plant_node, trajectory_node and controller_node "
               f"in lockstep, {duration:g} s simulated, recording {bag}", flush=True)
@@ -255,31 +264,16 @@ def cmd_demo(args) -> int:
 
 
 def cmd_rerun(args) -> int:
-    from .bag_io import BagError, custom_data
-    from .rerun import compare, rerun, steps_from_bag
+    from .bag_io import BagError
+    from .rerun import compare, controller_values, rerun, steps_from_bag
     try:
         steps, info = steps_from_bag(args.bag, _topic_names(args))
-        meta = custom_data(args.bag)
+        if not steps:
+            raise UsageError(f"{args.bag}: no control steps to rerun (no odometry with "
+                             "answers)")
+        values, source = controller_values(args.bag, info, args.params, args.controller)
     except BagError as exc:
         raise UsageError(str(exc)) from None
-    if not steps:
-        raise UsageError(f"{args.bag}: no control steps to rerun (no odometry with answers)")
-    if args.params:
-        values = load_scenario(args.params).controller
-        source = args.params
-    elif "twomr.params" in meta:
-        values = load_scenario(f"{args.bag}[metadata twomr.params]",
-                               meta["twomr.params"]).controller
-        source = "the params stored in the bag"
-        over = json.loads(meta.get("twomr.overrides", "{}")).get("controller_node", {})
-        values = validate_controller_overrides(values, over)
-    else:
-        raise UsageError(f"{args.bag}: holds no params (not written by twomr bringup); "
-                         "give --params FILE")
-    if args.controller:
-        values = dict(values, controller=args.controller)
-    elif info["controller"] and not args.params:
-        values = dict(values, controller=info["controller"])
     u_new, u_rec = rerun(steps, values)
     res = compare(u_new, u_rec)
     print(f"rerun of {args.bag}: {info['steps']} steps, {values['controller']} with "
@@ -300,48 +294,19 @@ def cmd_rerun(args) -> int:
 
 
 def cmd_replay(args) -> int:
-    import signal as _signal
     from .bag_io import BagError
-    from .replay import open_bag, parse_remaps, replay
+    from .ros.replay import replay_bag
     if not args.rate > 0:
         raise UsageError(f"--rate {args.rate}: accepted a speed factor > 0")
     try:
-        remaps = parse_remaps(args.remap)
-        bag, topics = open_bag(args.bag, args.topics)
+        sent, topics, stopped = replay_bag(
+            args.bag, args.topics, args.remap or (), rate=args.rate, loop=args.loop,
+            start=args.start, end=args.end, clock=args.clock, wait=args.wait)
     except (BagError, ValueError) as exc:
         raise UsageError(str(exc)) from None
-    import rclpy
-    from rclpy.signals import SignalHandlerOptions
-    from .bringup import default_ros_env
-    os.environ.update(default_ros_env())
-    stop = []
-    old = {s: _signal.signal(s, lambda *a: stop.append(1))
-           for s in (_signal.SIGINT, _signal.SIGTERM)}
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, signal_handler_options=SignalHandlerOptions.NO)
-    node = rclpy.create_node("twomr_replay", context=ctx)
-    try:
-        sent = replay(node, bag, topics, rate=args.rate, loop=args.loop, start=args.start,
-                      end=args.end, clock=args.clock, remaps=remaps,
-                      should_stop=lambda: bool(stop), wait=args.wait)
-    finally:
-        bag.close()
-        node.destroy_node()
-        ctx.try_shutdown()
-        for s, h in old.items():
-            _signal.signal(s, h)
-    print(f"replay: {sent} messages from {args.bag} on "
-          + ", ".join(sorted({remaps.get(t, t) for t in topics}))
-          + (" (stopped)" if stop else ""))
+    print(f"replay: {sent} messages from {args.bag} on " + ", ".join(topics)
+          + (" (stopped)" if stopped else ""))
     return 0
-
-
-def validate_controller_overrides(values: dict, over: dict) -> dict:
-    """Apply the overrides bring-up recorded in a bag to controller values, validated."""
-    from twomr_control.params import spec_map
-    specs = spec_map("controller_node")
-    return dict(values, **{k: specs[k].validate(v, "controller_node")
-                           for k, v in over.items() if k in specs})
 
 
 def _add_topic_options(parser) -> None:
@@ -373,8 +338,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--config", default=str(default_config()),
                    help="ROS 2 parameters file (default: %(default)s)")
     g = s.add_mutually_exclusive_group()
-    g.add_argument("--controller", choices=CONTROLLERS, default="aismc",
-                   help="controller to run (default: %(default)s)")
+    g.add_argument("--controller", choices=CONTROLLERS,
+                   help="controller to run (default: the file's controller_node.controller)")
     g.add_argument("--compare", metavar="LIST",
                    help="comma-separated controllers to run and overlay, e.g. aismc,ismc,pid")
     g.add_argument("--open-loop", metavar="VOLTAGES.csv",
@@ -395,13 +360,19 @@ def build_parser() -> argparse.ArgumentParser:
                    help="simulation in lockstep: the plant publishes /clock and steps only "
                    "when the controller has answered; all nodes on sim time")
     b.add_argument("--duration", type=float,
-                   help="stop after this many seconds (sim time with --lockstep, else wall)")
+                   help="stop after this much trajectory time [s]: simulated time with "
+                   "--lockstep; in real time, counted from the first cmd_vel (node "
+                   "start-up is not counted)")
     b.add_argument("--record", metavar="DIR",
                    help="record every topic of the system to a new rosbag2 bag DIR")
     b.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap",
                    help="bag storage (default: %(default)s)")
     b.add_argument("--controller", choices=CONTROLLERS,
                    help="override controller_node.controller from the params file")
+    b.add_argument("--param", "-p", action="append", metavar="NODE.NAME:=VALUE",
+                   help="override one parameter on top of the params file, e.g. "
+                   "controller_node.rho:=[4.0,4.0,6.0] (repeatable; checked like the file "
+                   "before any node starts)")
     b.add_argument("--namespace", default="", help="ROS namespace for all nodes, e.g. /robot1")
     b.set_defaults(func=cmd_bringup)
     r = sub.add_parser(

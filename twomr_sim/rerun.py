@@ -23,12 +23,12 @@ import numpy as np
 
 from twomr_control.controllers import event_dt, make_controller
 
-from .bag_io import _load, _twist3, _vec3, controller_kind, status_values
+from .bag_io import load_messages, twist3, vector3, controller_kind, status_values
 
 
 def _odom_twist(m):
     """Body twist (vx, vy, w) of an Odometry message."""
-    return _twist3(m.twist)             # Odometry.twist is a TwistWithCovariance
+    return twist3(m.twist)             # Odometry.twist is a TwistWithCovariance
 
 
 def steps_from_bag(path, topics=None):
@@ -38,7 +38,7 @@ def steps_from_bag(path, topics=None):
     answered no odometry (the watchdog's), which only matters for the next
     step's ``dt``.
     """
-    b = _load(path, topics)
+    b = load_messages(path, topics)
     odom, state = b["odom"], b["state"]
     steps = []
     if state["reference"]:
@@ -53,7 +53,7 @@ def steps_from_bag(path, topics=None):
             if st.get("holding") == "true":
                 steps.append((s, z, None, (0.0, 0.0, 0.0)))
             elif s in state["reference"] and s in state["u"]:
-                steps.append((s, z, _twist3(state["reference"][s]), _vec3(state["u"][s])))
+                steps.append((s, z, twist3(state["reference"][s]), vector3(state["u"][s])))
     else:
         mode = "approximate: cmd_vel and wheel_voltages matched by record time"
         cmd_t = [t for t, _ in b["cmd"]]
@@ -99,3 +99,36 @@ def compare(u_new, u_rec) -> dict:
                              for i in range(3)],
             "rms_diff": [float(np.sqrt(np.mean(d[:, i] ** 2))) if len(d) else math.nan
                          for i in range(3)]}
+
+
+def controller_values(bag, info: dict, params=None, controller=None) -> tuple:
+    """``(values, source)``: the controller parameters a rerun of ``bag`` uses.
+
+    In order: ``params`` (a file, to try other gains on recorded data), else
+    the params file and overrides bring-up stored in the bag's metadata, with
+    the controller kind the bag recorded; ``controller`` overrides the kind.
+    Raises :class:`twomr_control.config.ConfigError` (bad params) or
+    :class:`BagError` (nothing stored and no ``params``).
+    """
+    import json
+
+    from twomr_control.config import load_scenario
+
+    from .bag_io import BagError, custom_data
+    if params:
+        values, source = load_scenario(params).controller, str(params)
+    else:
+        meta = custom_data(bag)
+        if "twomr.params" not in meta:
+            raise BagError(f"{bag}: holds no params (not written by twomr bringup); "
+                           "give --params FILE")
+        over = json.loads(meta.get("twomr.overrides", "{}"))
+        values = load_scenario(f"{bag}[metadata twomr.params]", meta["twomr.params"],
+                               overrides=over,
+                               overrides_source=f"{bag}[metadata twomr.overrides]").controller
+        source = "the params stored in the bag"
+        if info["controller"]:
+            values = dict(values, controller=info["controller"])
+    if controller:
+        values = dict(values, controller=controller)
+    return values, source

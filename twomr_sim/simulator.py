@@ -40,6 +40,23 @@ def reference_sampler(scenario: Scenario):
     return z_d
 
 
+def ideal_path(scenario: Scenario, t_end: float | None = None, t_start: float = 0.0,
+               pose0=None):
+    """The reference integrated exactly: ``(xs, ys, end_pose)``.
+
+    Over profile time ``[t_start, t_end]`` [s] (default: the whole profile)
+    from ``pose0`` (default: the plant's ``initial_pose``), with steps of at
+    most the plant's ``integration_step``.  This is where a robot that
+    tracked the reference perfectly over that time would be.
+    """
+    prof = trajectory.from_params(scenario.trajectory)
+    _, xs, ys, ths = trajectory.integrate_path(
+        prof, scenario.trajectory["duration"] if t_end is None else t_end,
+        scenario.plant["integration_step"],
+        scenario.plant["initial_pose"] if pose0 is None else pose0, t_start)
+    return xs, ys, (xs[-1], ys[-1], ths[-1])
+
+
 def n_steps(duration: float, period: float) -> int:
     """Whole control periods in ``duration`` [s] (at least one)."""
     return max(1, int(round(duration / period)))

@@ -19,9 +19,9 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 
-from twomr_control.node_common import NodeParameters, ThrottledLog, node_main
+from twomr_control.ros.node_common import NodeParameters, ThrottledLog, node_main
 
-from .plant import Plant, disturbance
+from ..plant import Plant, disturbance
 
 #: Variance reported for the axes a planar base does not observe (z, roll, pitch).
 UNOBSERVED_VARIANCE = 1e6

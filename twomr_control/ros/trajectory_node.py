@@ -19,11 +19,16 @@ from geometry_msgs.msg import Twist, TwistStamped
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
-from . import trajectory
+from .. import trajectory
 from .node_common import NodeParameters, node_main
+
+#: Nodes whose cmd_vel subscription does not start the profile: they record or
+#: watch, they do not follow it (twomr bringup and its recorder, ros2 bag record).
+OBSERVERS = ("twomr_bringup", "rosbag2_recorder")
 
 
 class TrajectoryNode(Node):
+    """Publishes the profile of ``trajectory_node``'s parameters on ``cmd_vel``."""
 
     def __init__(self, argv=None):
         super().__init__("trajectory_node")
@@ -52,12 +57,22 @@ class TrajectoryNode(Node):
     def _on_timer(self) -> None:
         now = self.get_clock().now().nanoseconds
         if self.t0_ns is None:
-            if self.params.values["wait_for_subscriber"] and \
-                    self.pub.get_subscription_count() == 0:
+            if self.params.values["wait_for_subscriber"] and not self._followed():
                 return
             self.t0_ns = now
             self.get_logger().info("cmd_vel has a subscriber: profile starts (t = 0)")
         self._publish(now - self.t0_ns, now)
+
+    def _followed(self) -> bool:
+        """cmd_vel has a subscriber that follows it (not only recorders, see OBSERVERS).
+
+        A subscriber whose node name discovery has not brought yet (rclpy shows
+        ``_NODE_NAME_UNKNOWN_``) does not count until its name is known.
+        """
+        if self.pub.get_subscription_count() == 0:
+            return False
+        return any(info.node_name not in OBSERVERS and not info.node_name.startswith("_")
+                   for info in self.get_subscriptions_info_by_topic(self.pub.topic_name))
 
     def _on_clock(self, msg: Clock) -> None:
         t_ns = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec

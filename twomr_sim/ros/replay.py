@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import time
 
-from .bag_io import BagError, BagSource
+from ..bag_io import BagError, BagSource
 from .recorder import message_class
 
 
@@ -92,3 +92,27 @@ def replay(node, bag, topics, rate=1.0, loop=False, start=None, end=None, clock=
     for p in pubs.values():
         p.wait_for_all_acked(Duration(seconds=2.0))
     return sent
+
+
+def replay_bag(path, topics=None, remaps=(), **options) -> tuple:
+    """``twomr replay``: open the bag, publish it from a node of its own; ``(sent, stopped)``.
+
+    ``remaps``: ``OLD:=NEW`` strings; ``options`` go to :func:`replay`.
+    Ctrl-C / SIGTERM stop it cleanly.  Raises :class:`BagError` or ValueError
+    (bad remap) before anything is published.
+    """
+    import os
+
+    from ..system import default_ros_env
+    from .session import private_node, stop_signals
+    remap = parse_remaps(remaps)
+    bag, names = open_bag(path, topics)
+    os.environ.update(default_ros_env())
+    stop = []
+    try:
+        with stop_signals(stop.append), private_node("twomr_replay") as (_, node):
+            sent = replay(node, bag, names, remaps=remap, should_stop=lambda: bool(stop),
+                          **options)
+    finally:
+        bag.close()
+    return sent, sorted({remap.get(t, t) for t in names}), bool(stop)

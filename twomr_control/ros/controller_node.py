@@ -29,16 +29,13 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from .controllers import event_dt, make_controller
+from ..controllers import event_dt, make_controller
+from ..params import REBUILD, RESET
 from .node_common import NodeParameters, ThrottledLog, node_main
 
 ZERO3 = (0.0, 0.0, 0.0)
 #: Stamps more than this ahead of the node clock are dropped [ns].
 FUTURE_TOLERANCE_NS = 1_000_000_000
-#: Parameters whose change rebuilds the control law (state is carried over).
-LAW_PARAMS = {"rho", "delta", "switching", "ismc_gain", "adaptation_law", "adaptation_rate",
-              "adaptation_dead_zone", "a_min", "a_max", "pid_kp", "pid_ki", "pid_kd",
-              "voltage_limit", "max_reference_accel"}
 
 
 def _stamp_ns(header) -> int:
@@ -50,6 +47,7 @@ def _finite(*xs) -> bool:
 
 
 class ControllerNode(Node):
+    """AISMC / ISMC / PI on ``odom`` and ``cmd_vel``, voltages on ``wheel_voltages``."""
 
     def __init__(self, argv=None):
         super().__init__("controller_node")
@@ -88,15 +86,19 @@ class ControllerNode(Node):
 
     # ------------------------------------------------------------ parameters
     def _on_change(self, changed: dict) -> None:
-        if not LAW_PARAMS & set(changed):
+        """Apply accepted changes as the parameter table says (``change`` of each spec).
+
+        LIVE parameters (timeouts) are read where they are used; REBUILD ones
+        rebuild the law with the state carried over (integral, previous
+        reference, a_hat clamped to the new limits); RESET (a_hat_initial)
+        rebuilds it and sets a_hat to the new value.
+        """
+        kinds = {self.params.specs[k].change for k in changed}
+        if not kinds & {REBUILD, RESET}:
             return
         old = self.ctrl
         self.ctrl = make_controller(self.params.values)
-        self.ctrl.integral_e = list(old.integral_e)
-        self.ctrl.z_d_prev = old.z_d_prev
-        if hasattr(old, "a_hat") and self.ctrl.adaptive is not None:
-            self.ctrl.a_hat = tuple(self.ctrl.adaptive.clamp(i, a)
-                                    for i, a in enumerate(old.a_hat))
+        self.ctrl.carry_state_from(old, keep_gains=RESET not in kinds)
         self.get_logger().info("gains changed: " + ", ".join(
             f"{k} = {list(x) if isinstance(x, tuple) else x}" for k, x in changed.items()))
 

@@ -21,9 +21,9 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.parameter import Parameter
 
-from . import config as params_file
-from .params import (BOOL, DOUBLE, DOUBLE_ARRAY, INTEGER, STRING, NODES, ParamError,
-                     check_consistency, spec_map)
+from .. import config as params_file
+from ..params import (BOOL, DOUBLE, DOUBLE_ARRAY, INTEGER, STRING, NODES, ParamError,
+                      check_consistency, spec_map)
 
 _ROS_TYPE = {DOUBLE: ParameterType.PARAMETER_DOUBLE,
              DOUBLE_ARRAY: ParameterType.PARAMETER_DOUBLE_ARRAY,
@@ -34,10 +34,9 @@ _ROS_TYPE = {DOUBLE: ParameterType.PARAMETER_DOUBLE,
 def descriptor(spec) -> ParameterDescriptor:
     """``ParameterDescriptor`` for one spec: description, unit, range, read-only."""
     d = ParameterDescriptor(name=spec.name, type=_ROS_TYPE[spec.type],
-                            read_only=spec.read_only or not spec.runtime)
+                            read_only=spec.read_only)
     unit = f" [{spec.unit}]" if spec.unit else ""
-    when = "" if spec.runtime else " Read at start-up only."
-    d.description = f"{spec.description}{unit}{when}"
+    d.description = f"{spec.description}{unit} Run-time change: {spec.change_text()}."
     d.additional_constraints = "accepted: " + spec.accepted()
     if spec.type == DOUBLE and spec.low is not None and spec.high is not None:
         d.floating_point_range = [FloatingPointRange(from_value=float(spec.low),
@@ -141,7 +140,14 @@ class NodeParameters:
                                     f"unknown parameter {name}.{key}; ignored")
 
     def _validate(self, params) -> SetParametersResult:
+        """Accept a run-time change only if the table allows it and the value is valid.
+
+        rclpy already refuses read-only parameters after declaration; the
+        checks here are the table's: ranges and types, cross-parameter rules,
+        and (controller) parameters the running law does not use.
+        """
         proposed = dict(self.values)
+        law = self.values.get("controller")
         for p in params:
             spec = self.specs.get(p.name)
             if spec is None:   # use_sim_time and other rclpy parameters
@@ -149,6 +155,13 @@ class NodeParameters:
             if p.type_ == Parameter.Type.NOT_SET:
                 return SetParametersResult(successful=False,
                                            reason=f"{p.name} cannot be undeclared")
+            if spec.read_only:   # (rclpy refuses these too; this says what to do)
+                return SetParametersResult(successful=False, reason=(
+                    f"{p.name} is read-only: set it in the params file and restart the node"))
+            if law is not None and not spec.used_by(law):
+                return SetParametersResult(successful=False, reason=(
+                    f"{p.name} is used by {', '.join(spec.laws)}, not by the running "
+                    f"controller {law!r}: the change would do nothing"))
             try:
                 proposed[p.name] = spec.validate(_py(p.value), self.spec_node)
             except ParamError as exc:
@@ -198,8 +211,8 @@ def help_and_exit_if_asked(argv, prog: str, description: str, spec_node: str) ->
     """``<node> --help``: usage, and the node's parameters with units and ranges."""
     from rclpy.utilities import remove_ros_args
     plain = remove_ros_args(args=list(argv))[1:]
-    lines = [f"  {s.name} ({s.type}, default {s.default!r}){' read-only' if s.read_only else ''}"
-             f": {s.description} Accepted: {s.accepted()}."
+    lines = [f"  {s.name} ({s.type}, default {s.default!r}; run-time change: "
+             f"{s.change_text()}): {s.description} Accepted: {s.accepted()}."
              for s in NODES[spec_node]]
     ap = argparse.ArgumentParser(
         prog=prog, description=description,

@@ -1,0 +1,47 @@
+"""An rclpy context of a tool's own (bring-up, replay), and Ctrl-C / SIGTERM as a flag.
+
+Tools that start or feed nodes must not let rclpy install its own signal
+handlers: a Ctrl-C has to reach the tool's own loop, which then stops its
+children and finalizes its bag.  Both :mod:`.bringup` and :mod:`.replay`
+use these two context managers.
+"""
+
+from __future__ import annotations
+
+import signal
+from contextlib import contextmanager
+
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+@contextmanager
+def stop_signals(on_signal):
+    """Call ``on_signal(name)`` on SIGINT or SIGTERM while inside; restore after."""
+    def handler(signum, frame):
+        on_signal(signal.Signals(signum).name)
+    old = {s: signal.signal(s, handler) for s in STOP_SIGNALS}
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
+@contextmanager
+def private_node(name: str):
+    """``(context, node)``: a node in an rclpy context of its own, no signal handlers.
+
+    The context is shut down on the way out, whatever happened inside.
+    """
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, signal_handler_options=SignalHandlerOptions.NO)
+    node = None
+    try:
+        node = rclpy.create_node(name, context=ctx)
+        yield ctx, node
+    finally:
+        if node is not None:
+            node.destroy_node()
+        ctx.try_shutdown()
