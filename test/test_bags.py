@@ -266,7 +266,8 @@ def test_recorded_messages_deserialize_with_rclpy_equal_to_published(tmp_path):
 def test_empty_float64_array_padding_is_read(tmp_path):
     from std_msgs.msg import Float64MultiArray
     raw = serialize_message(Float64MultiArray())
-    with pytest.raises(Exception):                      # what rosbags alone does with it
+    from rosbags.serde import SerdeError
+    with pytest.raises(SerdeError, match="size mismatch"):   # what rosbags alone does
         STORE.deserialize_cdr(raw, "std_msgs/msg/Float64MultiArray")
     msg = deserialize(STORE.deserialize_cdr, raw, "std_msgs/msg/Float64MultiArray")
     assert msg is not None and len(msg.data) == 0

@@ -8,14 +8,18 @@ import pytest
 from twomr_control import model
 from twomr_control.controllers import (AdaptiveGain, PidController, SlidingModeController,
                                        make_controller, switching_function)
-from twomr_control.model import NominalModel, RobotParams
 from twomr_control.params import defaults
 
-NM = NominalModel.from_params(RobotParams())
+from model_helpers import CONTROLLER_DEFAULTS as V
+from model_helpers import paper_nominal_model
+
+NM = paper_nominal_model()
 
 
-def ismc(gain=(0.0, 0.0, 0.0), **kw):
-    return SlidingModeController(NM, (4.0, 4.0, 8.0), (0.05, 0.05, 0.6), gain, **kw)
+def ismc(gain=(0.0, 0.0, 0.0), voltage_limit=V["voltage_limit"],
+         max_reference_accel=V["max_reference_accel"]):
+    return SlidingModeController(NM, (4.0, 4.0, 8.0), (0.05, 0.05, 0.6), gain, "sat", None,
+                                 voltage_limit, max_reference_accel)
 
 
 def nominal_nu_dot(z, u):
@@ -76,9 +80,9 @@ def test_voltage_limit_holds_exactly_for_any_ratio_of_command_to_limit():
 
 
 def test_anti_windup_freezes_integral_and_gain_while_saturated():
-    law = AdaptiveGain((100.0,) * 3, (0.0,) * 3, (0.0,) * 3, (1e4,) * 3)
-    c = SlidingModeController(NM, (4.0,) * 3, (0.05,) * 3, (50.0, 50.0, 500.0),
-                              adaptive=law)
+    law = AdaptiveGain((100.0,) * 3, (0.0,) * 3, (0.0,) * 3, (1e4,) * 3, "abs")
+    c = SlidingModeController(NM, (4.0,) * 3, (0.05,) * 3, (50.0, 50.0, 500.0), "sat", law,
+                              24.0, (1.0, 1.0, 4.0))
     before = (list(c.integral_e), c.a_hat)
     out = c.update((0.0, 0.0, 0.0), (1.0, 0.5, 2.0), 0.005)
     assert out.saturated
@@ -99,10 +103,13 @@ def test_sliding_variable_uses_integral_of_previous_errors():
 
 def test_switching_functions():
     sat, tanh, sign = (switching_function(k) for k in ("sat", "tanh", "sign"))
-    assert (sat(3.0), sat(-3.0), sat(0.25)) == (1.0, -1.0, 0.25)
-    assert tanh(0.5) == pytest.approx(math.tanh(0.5))
+    assert (sat(3.0), sat(-3.0), sat(0.25), sat(1.0)) == (1.0, -1.0, 0.25, 1.0)
+    # tanh(0.5) = (e - 1) / (e + 1) = 0.4621171572600098 (e^{2 x} form, by hand)
+    assert tanh(0.5) == pytest.approx((math.e - 1) / (math.e + 1), rel=1e-15)
+    assert tanh(-0.5) == -tanh(0.5) and tanh(20.0) == pytest.approx(1.0, abs=1e-15)
     assert (sign(0.1), sign(-2.0), sign(0.0)) == (1, -1, 0)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="unknown switching function 'relay': use sat, "
+                       "tanh or sign"):
         switching_function("relay")
 
 
@@ -116,8 +123,8 @@ def test_adaptive_laws_dead_zone_clamp_and_decay():
     a = pl.step((2.0, 1.001, 2.0), (0.05, 0.05, 0.0), 0.1)
     assert a[0] == pytest.approx(2.0 - 10 * 0.05 * 0.1)                   # comes down
     assert pl.step((1.001, 2.0, 2.0), (0.05, 0.0, 0.0), 1.0)[0] == 1.0    # floor a_min
-    with pytest.raises(ValueError):
-        AdaptiveGain((1.0,) * 3, (0.1,) * 3, (2.0,) * 3, (1.0,) * 3)
+    with pytest.raises(ValueError, match=r"a_min \(2.0, 2.0, 2.0\) must be <= a_max"):
+        AdaptiveGain((1.0,) * 3, (0.1,) * 3, (2.0,) * 3, (1.0,) * 3, "abs")
 
 
 def test_non_finite_input_is_refused_and_state_kept():
@@ -127,13 +134,13 @@ def test_non_finite_input_is_refused_and_state_kept():
     for z, zd, dt in [((math.nan, 0, 0), (0, 0, 0), 0.005), ((0, 0, 0), (0, math.inf, 0), 0.005),
                       ((0, 0, 0), (0, 0, 0), 0.0), ((0, 0, 0), (0, 0, 0), math.nan),
                       ((0, 0), (0, 0, 0), 0.005)]:
-        with pytest.raises(ValueError):
+        with pytest.raises(ValueError, match="must have 3 entries|must be finite and dt > 0"):
             c.update(z, zd, dt)
         assert (c.integral_e, c.a_hat, c.z_d_prev) == state
 
 
 def test_pid_is_pi_through_b_inverse():
-    c = PidController(NM, (2.0,) * 3, (10.0,) * 3)
+    c = PidController(NM, (2.0,) * 3, (10.0,) * 3, (0.0,) * 3, 24.0, (1.0, 1.0, 4.0))
     out = c.update((0.0, 0.0, 0.0), (0.1, 0.0, 0.0), 0.01)
     np.testing.assert_allclose(NM.B_hat @ np.array(out.u), (0.2, 0.0, 0.0), atol=1e-12)
     out = c.update((0.0, 0.0, 0.0), (0.1, 0.0, 0.0), 0.01)
@@ -144,9 +151,19 @@ def test_pid_is_pi_through_b_inverse():
 
 def test_make_controller_kinds():
     v = defaults("controller_node")
-    for kind, cls in (("aismc", SlidingModeController), ("ismc", SlidingModeController),
-                      ("pid", PidController)):
-        c = make_controller({**v, "controller": kind})
-        assert isinstance(c, cls)
-    assert make_controller({**v, "controller": "ismc"}).adaptive is None
-    assert make_controller(v).a_hat == tuple(v["a_hat_initial"])
+    # behaviour, not types: the same input gives each law's own first output
+    z, z_d = (0.0, 0.0, 0.0), (0.05, 0.0, 0.2)
+    outs = {k: make_controller({**v, "controller": k}).update(z, z_d, 0.005)
+            for k in ("aismc", "ismc", "pid")}
+    # AISMC and ISMC share u_eq; their switching gains differ: a_hat(0) vs G
+    assert outs["aismc"].u_eq == outs["ismc"].u_eq
+    assert outs["aismc"].a_hat == tuple(v["a_hat_initial"]) and outs["ismc"].a_hat is None
+    # sigma = e on the first step (integral 0); sat(e / delta) on w: 0.2 / 0.6 = 1/3
+    acc_sw = np.linalg.solve(NM.B_hat_inv, outs["ismc"].u_sw)
+    np.testing.assert_allclose(acc_sw, [1.5 * 1.0, 0.0, 12.0 / 3], atol=1e-12)
+    acc_sw = np.linalg.solve(NM.B_hat_inv, outs["aismc"].u_sw)
+    np.testing.assert_allclose(acc_sw, [1.0 * 1.0, 0.0, 8.0 / 3], atol=1e-12)
+    # PI: Kp e through B_hat^-1, no sigma
+    assert outs["pid"].sigma is None and outs["pid"].u_eq == (0.0, 0.0, 0.0)
+    np.testing.assert_allclose(NM.B_hat @ np.array(outs["pid"].u), [20 * 0.05, 0, 40 * 0.2],
+                               atol=1e-12)

@@ -4,8 +4,10 @@ import math
 
 import pytest
 
-from twomr_control.model import Disturbance, RobotParams, make_body_rhs
+from twomr_control.model import make_body_rhs
 from twomr_sim.integrator import advance, rk4_step, rk4_step6, substeps
+
+from model_helpers import paper_disturbance, paper_robot
 
 
 def test_rk4_exponential_decay_is_fourth_order():
@@ -24,7 +26,7 @@ def test_rk4_exponential_decay_is_fourth_order():
 
 
 def test_unrolled_step_equals_generic():
-    f = make_body_rhs(RobotParams(), Disturbance(amplitude=5.0))
+    f = make_body_rhs(paper_robot(), paper_disturbance(amplitude=5.0))
     x = (0.1, -0.2, 0.3, 0.05, -0.01, 0.2)
     for t in (0.0, 15.5):
         assert rk4_step6(f, t, x, (3.0, -2.0, 1.0), 1e-3) == pytest.approx(
@@ -35,7 +37,7 @@ def test_substeps():
     assert substeps(0.005, 0.001) == 5
     assert substeps(0.005, 0.002) == 3      # never longer than the step asked for
     assert substeps(0.001, 0.005) == 1
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=r"period and step must be > 0, got 0.0, 0.001"):
         substeps(0.0, 0.001)
 
 

@@ -6,9 +6,11 @@ import numpy as np
 import pytest
 
 from twomr_control import model
-from twomr_control.model import Disturbance, NominalModel, RobotParams
+from twomr_control.model import NominalModel
 
-P = RobotParams()
+from model_helpers import paper_disturbance, paper_robot
+
+P = paper_robot()
 R_O = P.r_o
 
 
@@ -57,14 +59,14 @@ def test_friction_law_limits_and_voltage_form():
     slope = model.friction([eps], P)[0] / eps
     assert slope == pytest.approx(P.friction_scale * P.k_friction, rel=1e-6)
     # u_f = f / alpha (eq. 11)
-    p2 = RobotParams(alpha=2.5)
+    p2 = paper_robot(alpha=2.5)
     v = np.array([0.01, -0.2, 0.0])
     np.testing.assert_allclose(model.friction_voltage(v, p2), model.friction(v, p2) / 2.5)
 
 
 def test_motor_force():
     # F = alpha u - beta v (eq. 7)
-    p = RobotParams(alpha=2.0, beta=0.5)
+    p = paper_robot(alpha=2.0, beta=0.5)
     np.testing.assert_allclose(model.motor_force([1, 2, 3], [0.2, 0, -2], p),
                                [2 - 0.1, 4, 6 + 1])
 
@@ -93,7 +95,7 @@ def test_world_and_body_dynamics_agree(seed):
 
 @pytest.mark.parametrize("t", [1.0, 16.0])
 def test_fast_rhs_equals_numpy_body_dynamics(t):
-    dist = Disturbance(amplitude=5.0)
+    dist = paper_disturbance(amplitude=5.0)
     f = model.make_body_rhs(P, dist)
     rng = np.random.default_rng(1)
     for _ in range(10):
@@ -104,7 +106,7 @@ def test_fast_rhs_equals_numpy_body_dynamics(t):
 
 
 def test_disturbance_window_and_direction():
-    d = Disturbance(amplitude=5.0, t_start=15.0, t_end=25.0)
+    d = paper_disturbance(amplitude=5.0, t_start=15.0, t_end=25.0)
     assert d(14.999) == (0.0, 0.0, 0.0)
     assert d(25.0) == (0.0, 0.0, 0.0)
     assert d(15.0) == pytest.approx((5 * math.cos(15.0),) * 3)
@@ -125,7 +127,7 @@ def test_nominal_model_matrices():
 
 def test_nominal_model_is_the_plant_without_friction():
     # With k_friction = 0 (no friction), no disturbance: nu_dot = A nu + c + B u.
-    p0 = RobotParams(k_friction=0.0, alpha=1.7, beta=0.8)
+    p0 = paper_robot(k_friction=0.0, alpha=1.7, beta=0.8)
     nm = NominalModel.from_params(p0)
     rng = np.random.default_rng(3)
     for _ in range(5):
@@ -140,7 +142,7 @@ def test_nominal_model_is_the_plant_without_friction():
 def test_paper_eq11_form():
     # M_hat q_ddot + V_hat q_dot = u - u_f with M_hat = (1/alpha) J^-T M and
     # V_hat = (beta/alpha) J  (model.md section 2).
-    p = RobotParams(alpha=1.3, beta=0.7)
+    p = paper_robot(alpha=1.3, beta=0.7)
     rng = np.random.default_rng(4)
     xw = np.concatenate([rng.normal(size=3), rng.normal(scale=0.3, size=3)])
     u = rng.normal(scale=5, size=3)

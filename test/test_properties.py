@@ -111,6 +111,6 @@ def test_non_finite_input_is_refused_without_changing_state(values, z, z_d, bad,
         z_d[where - 3] = bad
     else:
         dt = bad
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="must be finite and dt > 0"):
         c.update(z, z_d, dt)
     assert _state(c) == before

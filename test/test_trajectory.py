@@ -70,7 +70,7 @@ def test_loop_repeats():
 
 
 def test_bad_profiles():
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=r"start times must increase strictly: \[1.0, 1.0\]"):
         Profile([(1.0, 0, 0, 0), (1.0, 0, 0, 0)], 5.0)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=r"duration must be > 0 s, got 0.0"):
         Profile([(0.0, 0, 0, 0)], 0.0)

@@ -33,7 +33,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-from .model import NominalModel, RobotParams
+from .model import NominalModel
 
 
 class ControlOutput(NamedTuple):
@@ -95,8 +95,7 @@ def switching_function(kind: str):
 class _BodyTwistController:
     """Nominal model, reference derivative, voltage limit: common to all laws."""
 
-    def __init__(self, model: NominalModel, voltage_limit: float = 24.0,
-                 max_reference_accel=(1.0, 1.0, 4.0)):
+    def __init__(self, model: NominalModel, voltage_limit: float, max_reference_accel):
         if not voltage_limit > 0.0:
             raise ValueError(f"voltage_limit must be > 0 V, got {voltage_limit}")
         self.model = model
@@ -200,9 +199,8 @@ class SlidingModeController(_BodyTwistController):
     adaptive : None for ISMC, else an :class:`AdaptiveGain`
     """
 
-    def __init__(self, model: NominalModel, rho, delta, gain, switching="sat",
-                 adaptive: "AdaptiveGain | None" = None, voltage_limit=24.0,
-                 max_reference_accel=(1.0, 1.0, 4.0)):
+    def __init__(self, model: NominalModel, rho, delta, gain, switching, adaptive,
+                 voltage_limit, max_reference_accel):
         self.rho = _check_vec("rho", rho)
         self.delta = _check_vec("delta", delta)
         if min(self.rho) <= 0.0 or min(self.delta) <= 0.0:
@@ -261,7 +259,7 @@ class AdaptiveGain:
     Both are clamped to ``[a_min_i, a_max_i]``.
     """
 
-    def __init__(self, rate, dead_zone, a_min, a_max, law="abs"):
+    def __init__(self, rate, dead_zone, a_min, a_max, law):
         if law not in ("abs", "plestan"):
             raise ValueError(f"unknown adaptation law {law!r}: use abs or plestan")
         self.rate = _check_vec("adaptation_rate", rate)
@@ -303,8 +301,7 @@ class PidController(_BodyTwistController):
     ``u_eq`` is reported as zeros, ``u_sw`` holds the feedback part.
     """
 
-    def __init__(self, model: NominalModel, kp, ki, kd=(0.0, 0.0, 0.0),
-                 voltage_limit=24.0, max_reference_accel=(1.0, 1.0, 4.0)):
+    def __init__(self, model: NominalModel, kp, ki, kd, voltage_limit, max_reference_accel):
         self.kp = _check_vec("pid_kp", kp)
         self.ki = _check_vec("pid_ki", ki)
         self.kd = _check_vec("pid_kd", kd)
@@ -346,10 +343,9 @@ def event_dt(t_ns: int, last_t_ns: int | None, resuming: bool, control_period: f
 
 def make_controller(values: dict):
     """Build the controller a validated ``controller_node`` parameter dict asks for."""
-    model = NominalModel.from_params(RobotParams(
-        mass=values["nominal_mass"], inertia=values["nominal_inertia"],
-        r_o=values["nominal_r_o"], alpha=values["nominal_alpha"],
-        beta=values["nominal_beta"]))
+    model = NominalModel.from_constants(
+        values["nominal_mass"], values["nominal_inertia"], values["nominal_r_o"],
+        values["nominal_alpha"], values["nominal_beta"])
     common = dict(voltage_limit=values["voltage_limit"],
                   max_reference_accel=values["max_reference_accel"])
     kind = values["controller"]

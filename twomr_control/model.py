@@ -18,7 +18,7 @@ Conventions
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -29,19 +29,20 @@ SQRT3_2 = math.sqrt(3.0) / 2.0
 class RobotParams:
     """Physical constants of the robot and its motors.
 
-    Defaults are the paper's Sect. 4 values; ``alpha``, ``beta`` and
-    ``k_friction`` are not given there and default to the published values
-    named in ``model.md`` section 5.
+    No defaults here: the values (the paper's Sect. 4, and the published
+    alpha, beta, k of ``model.md`` section 5) live in the parameter table,
+    :data:`twomr_control.params.PLANT`; build one with
+    :func:`twomr_sim.plant.robot_params` from validated ``plant_node`` values.
     """
 
-    mass: float = 9.5            #: m [kg]
-    inertia: float = 0.17        #: I, yaw moment of inertia [kg m^2]
-    r_o: float = 0.17            #: centre-to-wheel distance [m]
-    mu_max: float = 0.26         #: peak friction coefficient [-]
-    gravity: float = 9.8         #: g [m/s^2]
-    alpha: float = 1.0           #: motor force per volt [N/V] (eq. 7)
-    beta: float = 1.0            #: motor back-EMF damping [kg/s] (eq. 7)
-    k_friction: float = 1000.0   #: atan sharpness k [s/m] (eq. 10)
+    mass: float            #: m [kg]
+    inertia: float         #: I, yaw moment of inertia [kg m^2]
+    r_o: float             #: centre-to-wheel distance [m]
+    mu_max: float          #: peak friction coefficient [-]
+    gravity: float         #: g [m/s^2]
+    alpha: float           #: motor force per volt [N/V] (eq. 7)
+    beta: float            #: motor back-EMF damping [kg/s] (eq. 7)
+    k_friction: float      #: atan sharpness k [s/m] (eq. 10)
 
     @property
     def friction_scale(self) -> float:
@@ -55,15 +56,17 @@ class Disturbance:
 
     ``n_i(t) = amplitude * direction_i * cos(omega t + phase)`` for
     ``t_start <= t < t_end``, else 0.  The paper's ``n = 5 cos(t)`` on
-    15 s <= t < 25 s is ``amplitude=5, direction=(1, 1, 1)``.
+    15 s <= t < 25 s is ``amplitude=5, direction=(1, 1, 1)``, the
+    ``disturbance_*`` defaults of the parameter table (no defaults here:
+    :func:`twomr_sim.plant.disturbance` builds one from ``plant_node`` values).
     """
 
-    amplitude: float = 0.0                          #: [N]
-    omega: float = 1.0                              #: [rad/s]
-    phase: float = 0.0                              #: [rad]
-    t_start: float = 15.0                           #: [s]
-    t_end: float = 25.0                             #: [s]
-    direction: tuple = field(default=(1.0, 1.0, 1.0))  #: per wheel [-]
+    amplitude: float       #: [N]
+    omega: float           #: [rad/s]
+    phase: float           #: [rad]
+    t_start: float         #: [s]
+    t_end: float           #: [s]
+    direction: tuple       #: per wheel [-]
 
     def __call__(self, t: float) -> tuple:
         """Disturbance force on the three wheels at time ``t`` [N]."""
@@ -175,9 +178,12 @@ def make_body_rhs(p: RobotParams, disturbance: Disturbance | None = None):
     """
     inv_m, r_i, r_o = 1.0 / p.mass, p.r_o / p.inertia, p.r_o
     alpha, beta, k, fs = p.alpha, p.beta, p.k_friction, p.friction_scale
-    d = disturbance if disturbance is not None else Disturbance()
-    amp, om, ph, t_on, t_off = d.amplitude, d.omega, d.phase, d.t_start, d.t_end
-    d1, d2, d3 = (float(c) for c in d.direction)
+    if disturbance is None:                 # no disturbance: n = 0
+        amp, om, ph, t_on, t_off, d1, d2, d3 = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    else:
+        d = disturbance
+        amp, om, ph, t_on, t_off = d.amplitude, d.omega, d.phase, d.t_start, d.t_end
+        d1, d2, d3 = (float(c) for c in d.direction)
     atan, cos, sin = math.atan, math.cos, math.sin
     s3 = SQRT3_2
 
@@ -226,11 +232,18 @@ class NominalModel:
     B_hat_inv: np.ndarray
 
     @classmethod
-    def from_params(cls, p: RobotParams) -> "NominalModel":
-        Jb = body_jacobian(p.r_o)
-        M = np.diag([p.mass, p.mass, p.inertia])
-        M_inv = np.diag([1.0 / p.mass, 1.0 / p.mass, 1.0 / p.inertia])
-        A_hat = -p.beta * M_inv @ Jb.T @ Jb
-        B_hat = p.alpha * M_inv @ Jb.T
-        B_hat_inv = np.linalg.inv(Jb.T) @ M / p.alpha
+    def from_constants(cls, mass: float, inertia: float, r_o: float, alpha: float,
+                       beta: float) -> "NominalModel":
+        """The model from its five constants [kg, kg m^2, m, N/V, kg/s] (no friction)."""
+        Jb = body_jacobian(r_o)
+        M = np.diag([mass, mass, inertia])
+        M_inv = np.diag([1.0 / mass, 1.0 / mass, 1.0 / inertia])
+        A_hat = -beta * M_inv @ Jb.T @ Jb
+        B_hat = alpha * M_inv @ Jb.T
+        B_hat_inv = np.linalg.inv(Jb.T) @ M / alpha
         return cls(A_hat=A_hat, B_hat=B_hat, B_hat_inv=B_hat_inv)
+
+    @classmethod
+    def from_params(cls, p: RobotParams) -> "NominalModel":
+        """The model a controller that knows the robot ``p`` exactly would use."""
+        return cls.from_constants(p.mass, p.inertia, p.r_o, p.alpha, p.beta)

@@ -15,7 +15,6 @@ import math
 #: throughout; w_d = 0.2 rad/s on [10, 25) and [35, 50) s, else 0.
 PAPER_UTURN = ((0.0, 0.05, 0.0, 0.0), (10.0, 0.05, 0.0, 0.2), (25.0, 0.05, 0.0, 0.0),
                (35.0, 0.05, 0.0, 0.2))
-PAPER_UTURN_DURATION = 50.0  # [s]
 
 
 class Profile:
