@@ -13,7 +13,7 @@ STAMP  := $(VENV)/.twomr-installed
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export ROS_DOMAIN_ID ?= 57
 
-.PHONY: demo test test-fast bench lint docs venv clean
+.PHONY: demo test test-fast bench bench-dds lint docs venv clean
 
 venv: $(STAMP)
 
@@ -37,6 +37,9 @@ test-fast: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) bench/bench_sim.py
+
+bench-dds: $(STAMP)
+	$(PY) bench/bench_recorder.py --seconds 60
 
 lint: $(STAMP)
 	$(PY) -m flake8 twomr_control twomr_sim test bench setup.py

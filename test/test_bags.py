@@ -1,6 +1,7 @@
 """Bags: rerun, replay, report, recording without loss, compatibility, bad bags."""
 
 import json
+import math
 import shutil
 import signal
 import subprocess
@@ -98,6 +99,39 @@ def test_rerun_with_other_gains_reports_the_difference(lockstep_bag, tmp_path):
 
 
 # ----------------------------------------------------------------------- report
+
+def test_report_of_a_real_time_recording_covers_the_profile_time_it_ran(tmp_path):
+    """Real time: --duration is profile time; the report uses the complete rows and
+    compares the run with the ideal path over the profile time it covered."""
+    from twomr_control.config import load_scenario
+    from twomr_sim.simulator import ideal_path
+    d = next_domain()
+    bag, out = tmp_path / "rt", tmp_path / "report"
+    r = subprocess.run([TWOMR, "bringup", "--params", str(PAPER_CONFIG), "--duration", "4",
+                        "--record", str(bag)], env=ros_env(d), capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "4 s of the profile elapsed" in r.stderr
+    r = subprocess.run([TWOMR, "report", str(bag), "--out", str(out)], env=ros_env(d),
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    m = json.loads((out / "metrics.json").read_text())["aismc"]
+    t_a, t_b = m["profile_time_covered"]
+    assert 0.0 <= t_a < 0.1 and 4.0 <= t_b < 6.0       # start-up not counted
+    w = m["windows"]["friction"]                        # [2, 15): has rows in [2, 4]
+    assert w["samples"] > 0 and None not in (w["rms_e_vx"], w["max_e_w"], w["max_sigma_w"])
+    assert all(math.isfinite(c) for c in m["chattering_index"])
+    assert m["rows"] > 0 and m["incomplete_rows"] < m["rows"] // 10
+    # the ideal end is the reference integrated over [t_a, t_b] from the first pose
+    run = read_run(bag)[0]
+    _, _, end = ideal_path(load_scenario(PAPER_CONFIG), t_b, t_a,
+                           (run["x"][0], run["y"][0], run["theta"][0]))
+    assert (m["ideal_end"]["x"], m["ideal_end"]["y"]) == pytest.approx(end[:2], abs=1e-12)
+    assert m["final_distance_to_ideal_end"] < 0.05      # tracking, not the 50-s ideal
+    text = (out / "report.md").read_text()
+    friction_rows = [ln for ln in text.splitlines() if ln.startswith("| friction:")]
+    assert friction_rows and not any("n/a" in ln for ln in friction_rows), friction_rows
+
 
 def test_report_from_a_bag_and_from_a_bag_missing_topics(lockstep_bag, tmp_path):
     r = twomr("report", lockstep_bag, "--out", tmp_path / "rep")
@@ -285,47 +319,51 @@ def test_empty_float64_array_padding_is_read(tmp_path):
     assert run["t"].size == 5 and np.isfinite(run["u1"]).any()
 
 
-@pytest.mark.slow
-def test_no_message_lost_at_1khz_for_10_s(tmp_path):
+def test_recorder_writes_every_message_it_is_sent(tmp_path):
+    """Every message sent reaches the bag, once, in order, with its content.
+
+    Reliable QoS with histories deeper than the whole burst (publisher and
+    recorder both keep 1000) cannot drop a sample, so the count must match
+    exactly whatever the machine's load; how fast the recorder keeps up (1 kHz
+    for 60 s, CPU share) is a benchmark: bench/bench_recorder.py.
+    """
     from twomr_sim.ros.recorder import BagRecorder
     d = next_domain()
-    talker = subprocess.Popen([sys.executable, "-c", TALKER_1KHZ], env=ros_env(d),
+    talker = subprocess.Popen([sys.executable, "-c", TALKER], env=ros_env(d),
                               stdout=subprocess.PIPE, text=True)
     bag = tmp_path / "bag"
     with ros_node(d, "recorder") as (node, spin):
         rec = BagRecorder(node, bag, [("/odom", "nav_msgs/msg/Odometry")])
-        spin(60.0, until=lambda: talker.poll() is not None)
-        spin(1.0)
+        spin(90.0, until=lambda: talker.poll() is not None)
+        spin(90.0, until=lambda: rec.counts["/odom"] >= 600)
         rec.close()
     sent = int(talker.stdout.read().split()[-1])
-    assert sent == 10_000
-    assert rec.counts["/odom"] == sent
+    assert sent == 600 and rec.counts["/odom"] == sent
     from nav_msgs.msg import Odometry
-    stamps = [(m.header.stamp.sec, m.header.stamp.nanosec) for m in
+    stamps = [m.header.stamp.nanosec for m in
               (deserialize_message(raw, Odometry) for _, _, _, raw in raw_messages(bag))]
-    assert len(set(stamps)) == sent
+    assert stamps == [k * 1_000_000 for k in range(sent)]
 
 
-TALKER_1KHZ = """
+TALKER = """
 import time, rclpy
 from nav_msgs.msg import Odometry
+from rclpy.qos import QoSProfile
 rclpy.init()
-n = rclpy.create_node('talker_1khz')
-p = n.create_publisher(Odometry, '/odom', 10)
+n = rclpy.create_node('talker')
+p = n.create_publisher(Odometry, '/odom', QoSProfile(depth=1000))
 t0 = time.time()
 while p.get_subscription_count() == 0 and time.time() - t0 < 30:
     time.sleep(0.01)
 time.sleep(1.0)
 m = Odometry()
-start = time.perf_counter()
-for k in range(10000):
-    m.header.stamp.sec, m.header.stamp.nanosec = divmod(k * 1000000, 10**9)
+for k in range(600):
+    m.header.stamp.sec, m.header.stamp.nanosec = 0, k * 1000000
     p.publish(m)
-    due = start + (k + 1) * 0.001
-    while time.perf_counter() < due:
-        pass
-time.sleep(1.0)
-print('sent', 10000)
+    time.sleep(0.002)
+from rclpy.duration import Duration
+p.wait_for_all_acked(Duration(seconds=30.0))
+print('sent', 600)
 """
 
 

@@ -101,3 +101,68 @@ def test_console_script_help():
     r = subprocess.run([sys.executable, "-m", "twomr_sim.cli", "sim", "--help"],
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 0 and "--open-loop" in r.stdout and "--compare" in r.stdout
+
+
+def test_sim_runs_the_files_controller_unless_the_flag_says_otherwise(tmp_path):
+    cfg = tmp_path / "ismc.yaml"
+    text = PAPER_CONFIG.read_text().replace("controller: aismc", "controller: ismc")
+    assert "controller: ismc" in text
+    cfg.write_text(text)
+    args = ["sim", "--config", str(cfg), "--duration", "0.5"]
+    assert main([*args, "--out", str(tmp_path / "a")]) == 0
+    run = read_csv(tmp_path / "a" / "timeseries.csv")
+    # ISMC: sigma, but no adaptive gains
+    assert np.isnan(run["a_hat_w"]).all() and np.isfinite(run["sigma_w"]).all()
+    assert main([*args, "--controller", "aismc", "--out", str(tmp_path / "b")]) == 0
+    assert np.isfinite(read_csv(tmp_path / "b" / "timeseries.csv")["a_hat_w"]).all()
+
+
+def _one_line_exit_2(argv, capsys, *needles):
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    for n in needles:
+        assert n in err, err
+    return err
+
+
+def test_demo_checks_every_controller_before_starting_anything(tmp_path, capsys):
+    out = tmp_path / "demo"
+    _one_line_exit_2(["demo", "--controllers", "aismc,bogus", "--out", str(out)], capsys,
+                     "--controllers 'aismc,bogus'", "unknown controller 'bogus'",
+                     "aismc, ismc, pid")
+    assert not out.exists()                 # nothing started, nothing written
+    _one_line_exit_2(["demo", "--controllers", "aismc,aismc", "--out", str(out)], capsys,
+                     "named twice")
+    _one_line_exit_2(["sim", *SHORT, "--compare", "pid,nope", "--out", str(out)], capsys,
+                     "unknown controller 'nope'")
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("param,needles", [
+    ("controller_node.rho:=[1.0]", ("overrides: controller_node.rho = [1.0]",
+                                    "a list of 3 floats")),
+    # consistent alone, not with the default a_hat_initial [1, 1, 8]: the cross rule
+    ("controller_node.a_max:=[0.5, 0.5, 0.5]", ("a_hat_initial",
+                                                "a_min <= a_hat_initial <= a_max")),
+    ("plant_node.integration_step:=0.01", ("integration_step = 0.01", "<= step_period")),
+    ("nosuch_node.x:=1", ("unknown node 'nosuch_node'",)),
+    ("controller_node.bogus:=1.0", ("unknown parameter controller_node.bogus",)),
+    ("rho:=[1.0, 1.0, 1.0]", ("expected NODE.NAME:=VALUE",)),
+])
+def test_bringup_refuses_a_bad_override_before_any_node_starts(tmp_path, capsys, param,
+                                                               needles):
+    bag = tmp_path / "bag"
+    _one_line_exit_2(["bringup", "--params", str(PAPER_CONFIG), "--lockstep", "--record",
+                      str(bag), "--param", param], capsys, *needles)
+    assert not bag.exists()
+
+
+def test_bringup_override_reaches_the_node_command_lines():
+    from twomr_sim.system import node_commands, plan
+    p = plan(PAPER_CONFIG, lockstep=True, duration=3.0,
+             extra={"controller_node": {"rho": [2.0, 2.0, 2.0]}})
+    assert p.scenario.controller["rho"] == (2.0, 2.0, 2.0)
+    assert p.scenario.plant["stop_time"] == 3.0 and p.scenario.plant["lockstep"] is True
+    argv = node_commands(p)["controller_node"]
+    assert "rho:=[2.0, 2.0, 2.0]" in argv and "use_sim_time:=true" in argv

@@ -153,3 +153,174 @@ def test_paper_eq11_form():
     lhs = M_hat @ q_ddot + V_hat @ xw[3:]
     rhs = u - model.friction_voltage(J @ xw[3:], p)
     np.testing.assert_allclose(lhs, rhs, atol=1e-10)
+
+
+# ------------------------------------------------------------------------------------
+# Independent derivations: each check below is built from first principles (the wheel
+# geometry of model.md section 1 written out from angles, Newton's law for a circle,
+# the power balance), not from the model's own matrices, and is shown to fail on the
+# mistake it is for: the test applies that mistake to the model as a wrapper (a
+# mutant) and asserts that the check rejects it.
+
+from twomr_control.controllers import SlidingModeController  # noqa: E402
+from twomr_sim.integrator import rk4_step  # noqa: E402
+
+
+def _geometry(r_o):
+    """Wheel i at angle phi_i = 2 pi (i - 1) / 3, position P_i = r_o (cos, sin),
+    drive direction d_i = P_i turned +90 deg = (-sin, cos) (model.md section 1)."""
+    phis = [2 * math.pi * i / 3 for i in range(3)]
+    P = [(r_o * math.cos(p), r_o * math.sin(p)) for p in phis]
+    d = [(-math.sin(p), math.cos(p)) for p in phis]
+    return P, d
+
+
+def _rim_speeds(nu, r_o):
+    """Rim speed v_i = d_i . (velocity of the point P_i) = d_i . (v + w x P_i)."""
+    P, d = _geometry(r_o)
+    vx, vy, w = nu
+    return [di[0] * (vx - w * pi[1]) + di[1] * (vy + w * pi[0]) for pi, di in zip(P, d)]
+
+
+def _friction(v, p):
+    """Paper eq. 10 written out: (2 / (3 pi)) m g mu_max atan(k v)."""
+    return 2 / (3 * math.pi) * p.mass * p.gravity * p.mu_max * math.atan(p.k_friction * v)
+
+
+def _circle_voltages(p, v, w):
+    """Voltages that hold the body twist (v, 0, w) constant: a circle of radius v / w.
+
+    Newton for a circle: the centripetal force m v w points to the centre, which
+    is the body's +y (left) axis for w > 0, and no yaw torque is needed. Wheel
+    forces f_i push along d_i, with moment arm r_o about the centre:
+    sum f_i d_i = (0, m v w), sum f_i r_o = 0. Each motor then needs
+    alpha u_i = f_i + beta v_i + friction(v_i) (eq. 7, eq. 10).
+    """
+    _, d = _geometry(p.r_o)
+    A = np.array([[d[0][0], d[1][0], d[2][0]], [d[0][1], d[1][1], d[2][1]],
+                  [p.r_o, p.r_o, p.r_o]])
+    f = np.linalg.solve(A, [0.0, p.mass * v * w, 0.0])
+    vi = _rim_speeds((v, 0.0, w), p.r_o)
+    return [(f[i] + p.beta * vi[i] + _friction(vi[i], p)) / p.alpha for i in range(3)]
+
+
+def _circle_error(rhs, p, v=0.05, w=0.4, T=2.0, h=1e-3):
+    """Distance [m] after T s between the model driven by the circle voltages and the
+    closed-form circle x = (v/w) sin(w t), y = (v/w) (1 - cos(w t))."""
+    u = _circle_voltages(p, v, w)
+    x = (0.0, 0.0, 0.0, v, 0.0, w)
+    for k in range(int(round(T / h))):
+        x = tuple(rk4_step(rhs, k * h, x, u, h))
+    return math.hypot(x[0] - v / w * math.sin(w * T), x[1] - v / w * (1 - math.cos(w * T)))
+
+
+def _add_to_nu_dot(rhs, extra):
+    """A mutant: ``rhs`` with ``extra(x)`` added to the body acceleration."""
+    def f(t, x, u):
+        out = list(rhs(t, x, u))
+        for i, a in enumerate(extra(x, u)):
+            out[3 + i] += a
+        return tuple(out)
+    return f
+
+
+def _transport(x, sign):
+    return (sign * x[5] * x[4], -sign * x[5] * x[3], 0.0)
+
+
+def _body_rhs_numpy(p):
+    return lambda t, x, u: tuple(model.body_dynamics(t, np.array(x), u, p))
+
+
+def _world_rhs_as_body(p):
+    """world_dynamics (which has no transport term) seen in body coordinates."""
+    def f(t, x, u):
+        R = model.rotation(x[2])
+        xw = np.concatenate([x[:3], R @ np.array(x[3:])])
+        dw = model.world_dynamics(t, xw, u, p)
+        nu_dot = R.T @ dw[3:] + model.transport(x[3:])   # d/dt (R^T q_dot)
+        return tuple(np.concatenate([dw[:3], nu_dot]))
+    return f
+
+
+@pytest.mark.parametrize("form", ["fast", "numpy", "world"])
+def test_constant_twist_traces_the_closed_form_circle(form):
+    """Catches: a flipped or dropped transport term c(nu) in any of the three forms."""
+    p = paper_robot()
+    rhs = {"fast": model.make_body_rhs(p, None), "numpy": _body_rhs_numpy(p),
+           "world": _world_rhs_as_body(p)}[form]
+    assert _circle_error(rhs, p) < 1e-6
+    if form != "world":   # (the world form has no c(nu) of its own to mutate)
+        flipped = _add_to_nu_dot(rhs, lambda x, u: _transport(x, -2.0))
+        dropped = _add_to_nu_dot(rhs, lambda x, u: _transport(x, -1.0))
+        assert _circle_error(flipped, p) > 1e-3
+        assert _circle_error(dropped, p) > 1e-3
+
+
+def test_controller_equivalent_control_holds_the_circle():
+    """The controller's c(nu): with the nominal model equal to a frictionless plant,
+    on the circle (z = z_d, first step, so e = sigma = 0 and z_d_dot = 0) u_eq must
+    be exactly the voltages Newton asks for. Catches a flipped or dropped c(nu) in
+    eq. 17 (a mutant adds B_hat^-1 of the mistake and is rejected)."""
+    p = paper_robot(k_friction=0.0, alpha=1.4, beta=0.6)
+    nm = NominalModel.from_params(p)
+    c = SlidingModeController(nm, (4.0,) * 3, (0.05,) * 3, (1.0,) * 3, "sat", None, 1e3,
+                              (1.0,) * 3)
+    z = (0.05, 0.0, 0.4)
+    out = c.update(z, z, 0.005)
+    need = _circle_voltages(p, 0.05, 0.4)
+    np.testing.assert_allclose(out.u, need, atol=1e-12)
+    for sign in (-2.0, -1.0):   # flipped, dropped
+        wrong = np.array(out.u) + nm.B_hat_inv @ np.array(_transport((0, 0, 0, *z), -sign))
+        assert np.max(np.abs(wrong - need)) > 1e-3
+
+
+def _single_wheel_response(rhs, p, i, u=2.0):
+    x0 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    volts = [0.0, 0.0, 0.0]
+    volts[i] = u
+    return np.array(rhs(0.0, x0, volts)[3:])
+
+
+def test_each_wheel_pushes_along_its_own_drive_direction():
+    """From rest with friction off, u on wheel i alone accelerates the body by
+    (alpha u / m) d_i and turns it at alpha u r_o / I (torque arm r_o). Catches a
+    wrong wheel order (wheels swapped) and a mirrored layout."""
+    p = paper_robot(k_friction=0.0)
+    _, d = _geometry(p.r_o)
+    rhs = model.make_body_rhs(p, None)
+
+    def matches(f):
+        return all(np.allclose(_single_wheel_response(f, p, i), [
+            p.alpha * 2.0 / p.mass * d[i][0], p.alpha * 2.0 / p.mass * d[i][1],
+            p.alpha * 2.0 * p.r_o / p.inertia], atol=1e-12) for i in range(3))
+
+    assert matches(rhs) and matches(_body_rhs_numpy(p))
+    assert not matches(lambda t, x, u: rhs(t, x, (u[1], u[0], u[2])))     # 1 <-> 2
+    assert not matches(lambda t, x, u: rhs(t, x, (u[0], u[2], u[1])))     # mirrored
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_power_balance_friction_and_damping_take_energy(seed):
+    """E = m (vx^2 + vy^2) / 2 + I w^2 / 2; with u = 0 and n = 0 the wheels do the only
+    work: dE/dt = sum v_i (-beta v_i - friction(v_i)) < 0 (the transport term does
+    no work). Catches a friction (or damping) force with the wrong sign."""
+    p = paper_robot()
+    rng = np.random.default_rng(seed)
+    nu = rng.normal(scale=0.3, size=3)
+    x = (0.1, -0.2, 0.7, *nu)
+    vi = _rim_speeds(nu, p.r_o)
+    expected = sum(v * (-p.beta * v - _friction(v, p)) for v in vi)
+    assert expected < 0.0
+
+    def power(f):
+        a = f(0.0, x, (0.0, 0.0, 0.0))[3:]
+        return p.mass * (nu[0] * a[0] + nu[1] * a[1]) + p.inertia * nu[2] * a[2]
+
+    rhs = model.make_body_rhs(p, None)
+    assert power(rhs) == pytest.approx(expected, rel=1e-9)
+    assert power(_body_rhs_numpy(p)) == pytest.approx(expected, rel=1e-9)
+    Jb, M_inv = model.body_jacobian(p.r_o), np.diag([1 / p.mass, 1 / p.mass, 1 / p.inertia])
+    flipped = _add_to_nu_dot(rhs, lambda x, u: 2 * M_inv @ Jb.T @ model.friction(
+        Jb @ np.array(x[3:]), p))
+    assert power(flipped) != pytest.approx(expected, rel=1e-3)

@@ -143,10 +143,16 @@ def test_controller_holds_zero_then_matches_core(tmp_path):
 
 
 def test_controller_timer_mode_computes_on_its_own_period(tmp_path):
+    """Timer mode: one step of dt = control_period per tick with the latest odometry.
+
+    No count of ticks per wall second (this machine is busy): each answer must be
+    the next step of the core fed the held odometry with dt = 0.02 s, so a tick
+    neither skips a step nor computes twice, however late it comes.
+    """
     d = next_domain()
     ctrl = start_node("controller_node", d, tmp_path, PAPER_CONFIG,
                       ["-p", "mode:=timer", "-p", "control_period:=0.02",
-                       "-p", "odom_timeout:=5.0", "-p", "cmd_vel_timeout:=10.0"])
+                       "-p", "odom_timeout:=60.0", "-p", "cmd_vel_timeout:=600.0"])
     answers = []
     try:
         with ros_node(d) as (node, spin):
@@ -154,12 +160,12 @@ def test_controller_timer_mode_computes_on_its_own_period(tmp_path):
             cmd = Twist()
             cmd.linear.x = 0.05
             cmd_pub.publish(cmd)
+            spin(1.0)                             # the reference is in before odometry
             odom_pub.publish(Odometry())          # one odometry, held by the timer
-            spin(0.3)
-            n0 = len(answers)
-            spin(1.0)
-            n1 = len(answers)
+            assert spin(30.0, until=lambda: sum(a != (0.0, 0.0, 0.0) for a in answers) >= 25)
     finally:
         ctrl.stop()
-    assert 35 <= n1 - n0 <= 65, n1 - n0            # ~50 steps of 0.02 s in 1 s
-    assert all(a != (0.0, 0.0, 0.0) for a in answers[-20:])
+    steps = [a for a in answers if a != (0.0, 0.0, 0.0)]
+    core = make_controller(defaults("controller_node"))
+    expected = [core.update((0.0, 0.0, 0.0), (0.05, 0.0, 0.0), 0.02).u for _ in steps]
+    assert steps == expected

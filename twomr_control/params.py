@@ -278,6 +278,10 @@ TRAJECTORY = (
        "Timer mode: start the profile (t = 0) only once cmd_vel has a subscriber that "
        "follows it (recorders such as twomr_bringup and rosbag2_recorder do not count), so "
        "a controller started later does not miss its beginning.", change=FIXED),
+    _b("paused", False,
+       "Publish nothing while true; the profile's t = 0 is the first tick after it turns "
+       "false (with a follower on cmd_vel). twomr bringup --record in real time starts it "
+       "paused until the recorder is matched."),
     _b("publish_on_clock", False,
        "Lockstep: publish on /clock messages (the sample for the publish_period boundary "
        "each one crosses), with the profile on absolute sim time, instead of on a timer.",

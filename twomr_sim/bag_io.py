@@ -53,6 +53,27 @@ def custom_data(path) -> dict:
     return {str(k): str(v) for k, v in data.items()}
 
 
+#: A cmd_vel start this long before the first odometry is taken to be on another clock.
+SAME_CLOCK_NS = 3600 * 1_000_000_000
+
+
+def stored_scenario(path, meta: dict | None = None):
+    """The scenario a twomr bag was recorded with: its params file and overrides, or None.
+
+    Raises :class:`twomr_control.config.ConfigError` if they are stored but not
+    valid for this version of the package.
+    """
+    import json
+
+    from twomr_control.config import load_scenario
+    meta = custom_data(path) if meta is None else meta
+    if "twomr.params" not in meta:
+        return None
+    return load_scenario(f"{path}[metadata twomr.params]", meta["twomr.params"],
+                         overrides=json.loads(meta.get("twomr.overrides", "{}")),
+                         overrides_source=f"{path}[metadata twomr.overrides]")
+
+
 def load_messages(path, topics: dict | None = None) -> dict:
     """Every message of the topics a run needs, deserialized, keyed for joining."""
     names = dict(DEFAULT_TOPICS, **(topics or {}))
@@ -69,6 +90,7 @@ def load_messages(path, topics: dict | None = None) -> dict:
         wanted = {names["odom"], names["cmd_vel"], names["wheel_voltages"],
                   *state_topics.values()} & present
         odom, odom_rec, state, cmd, volts = {}, {}, {k: {} for k in state_topics}, [], []
+        cmd_start = None
         by_topic = {v: k for k, v in state_topics.items()}
         try:
             for topic, msgtype, t_rec, raw in bag.messages(wanted):
@@ -81,7 +103,10 @@ def load_messages(path, topics: dict | None = None) -> dict:
                 elif topic in by_topic:
                     state[by_topic[topic]][_stamp(msg)] = msg
                 elif topic == names["cmd_vel"]:
-                    tw = msg.twist if hasattr(msg, "twist") else msg
+                    stamped = hasattr(msg, "twist")
+                    tw = msg.twist if stamped else msg
+                    if not cmd:     # the profile's t = 0: its stamp, or its record time
+                        cmd_start = _stamp(msg) if stamped else t_rec
                     cmd.append((t_rec, (tw.linear.x, tw.linear.y, tw.angular.z)))
                 elif topic == names["wheel_voltages"]:
                     if len(msg.data) == 3:
@@ -97,6 +122,7 @@ def load_messages(path, topics: dict | None = None) -> dict:
         raise BagError(f"{path}: topic {names['odom']!r} holds no messages")
     return {"names": names, "present": present, "wanted": wanted, "odom": odom,
             "odom_rec": odom_rec, "state": state, "cmd": cmd, "volts": volts,
+            "cmd_start": cmd_start,
             "source": bag.note}
 
 
@@ -179,17 +205,29 @@ def read_run(path, topics: dict | None = None):
 
     ``info`` says which topics were used and found, and the controller kind
     if the bag has the state topics.  Raises :class:`BagError`.
+
+    Time ``t`` is the profile's time: 0 at the first ``cmd_vel`` (its stamp if
+    stamped, else its record time), and odometry from before it (nodes
+    starting up in real time) is left out; in lockstep that is the simulated
+    time itself.  Without ``cmd_vel``, or with one on a clock that does not
+    overlap the odometry's, ``t`` starts at the first odometry message.
     """
     b = load_messages(path, topics)
     odom, state, cmd, volts, odom_rec = b["odom"], b["state"], b["cmd"], b["volts"], \
         b["odom_rec"]
     wanted = b["wanted"]
     stamps = sorted(odom)
+    t0 = stamps[0]
+    start = b["cmd_start"]
+    # the same clock as the odometry's (not, say, sim time against wall time)
+    if start is not None and stamps[0] - SAME_CLOCK_NS <= start <= stamps[-1]:
+        t0 = start
+        stamps = [s for s in stamps if s >= start]
     info = {"bag": str(path), "topics_found": sorted(wanted), "rows": len(stamps),
+            "rows_before_profile": len(odom) - len(stamps),
             "storage": b["source"], "recovered": b["source"].startswith("recovered")}
     kind = controller_kind(state)
     info["controller"] = kind
-    t0 = stamps[0]
     run = {c: np.full(len(stamps), np.nan) for c in COLUMNS}
     for i, s in enumerate(stamps):
         m = odom[s]

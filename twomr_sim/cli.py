@@ -163,35 +163,32 @@ def safe_label(text: str) -> str:
 
 
 def cmd_report(args) -> int:
-    from .bag_io import BagError, custom_data, read_run
+    from .bag_io import BagError, read_run, stored_scenario
     runs, metrics, sources, notes = {}, {}, {}, []
     scenario, labels = None, (args.labels.split(",") if args.labels else [])
     if labels and len(labels) != len(args.bags):
         raise UsageError(f"--labels names {len(labels)} runs for {len(args.bags)} bags")
     topics = _topic_names(args)
+    given = load_scenario(args.config) if args.config else None     # checked first
     loaded = []
     for i, bag in enumerate(args.bags):
+        sc = None
         try:
             run, info = read_run(bag, topics)
-            meta = custom_data(bag)
+            sc = stored_scenario(bag)
         except BagError as exc:
             raise UsageError(str(exc)) from None
+        except ConfigError as exc:
+            notes.append(f"{bag}: its stored params are not usable ({exc})")
         if info["recovered"]:
             notes.append(f"{bag}: {info['storage']}")
         label = safe_label(labels[i] if labels else (info["controller"] or Path(bag).name))
         if label in runs:
             label = f"{label}-{i + 1}"
-        sc = None
-        if "twomr.params" in meta:
-            try:
-                sc = load_scenario(f"{bag}[metadata twomr.params]", meta["twomr.params"])
-            except ConfigError as exc:
-                notes.append(f"{bag}: its stored params are not usable ({exc})")
         scenario = scenario or sc
         runs[label] = run
         loaded.append((label, bag, info))
-    if args.config:
-        scenario = load_scenario(args.config)
+    scenario = given or scenario
     ideal, t_last = None, max(float(r["t"][-1]) for r in runs.values())
     if scenario is not None:
         ideal = ideal_path(scenario, t_last)
@@ -199,9 +196,15 @@ def cmd_report(args) -> int:
         notes.append("no scenario (params) in the bags and no --config: no ideal path")
     for label, bag, info in loaded:
         run = runs[label]
-        same_end = ideal is not None and abs(float(run["t"][-1]) - t_last) < 1e-9
-        metrics[label] = run_metrics.compute(run, ideal[2] if same_end else None)
-        sources[label] = f"bag {bag} ({info['rows']} steps; {info['source']})"
+        # the ideal over the profile time this run covered, from where it was then
+        t_a, t_b = max(float(run["t"][0]), 0.0), float(run["t"][-1])
+        end = None if scenario is None else ideal_path(
+            scenario, t_b, t_a, (float(run["x"][0]), float(run["y"][0]),
+                                 float(run["theta"][0])))[2]
+        metrics[label] = run_metrics.compute(run, end)
+        metrics[label]["profile_time_covered"] = [t_a, t_b]
+        sources[label] = (f"bag {bag} ({info['rows']} steps over profile time "
+                          f"[{t_a:.3f}, {t_b:.3f}] s; {info['source']})")
         missing = [c for c in ("vx_d", "e_vx", "sigma_vx", "u1")
                    if not np.isfinite(run[c]).any()]
         if missing:

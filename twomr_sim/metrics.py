@@ -2,6 +2,12 @@
 
 Pure module (numpy only).  A run is a dict of arrays keyed by
 :data:`twomr_sim.timeseries.COLUMNS`; windows are half-open ``[a, b)`` [s].
+
+Rows may be incomplete: a recorded run can end (or lose a message) with an
+odometry row whose controller answer was not recorded, so its error and
+voltage columns hold NaN.  Every metric uses the rows where its own columns
+are finite; one NaN never turns a window's figure into "n/a", and
+``incomplete_rows`` says how many rows lacked something.
 """
 
 from __future__ import annotations
@@ -44,19 +50,32 @@ def sample_periods(t) -> np.ndarray:
     return np.append(dt, dt[-1])
 
 
+#: The columns a complete row has besides the odometry (what the controller answered).
+CONTROL_COLUMNS = ("e_vx", "e_vy", "e_w", "u1", "u2", "u3")
+
+
+def incomplete_rows(run: dict) -> int:
+    """Rows where any of :data:`CONTROL_COLUMNS` is missing (NaN)."""
+    missing = np.zeros(run["t"].size, dtype=bool)
+    for c in CONTROL_COLUMNS:
+        missing |= ~np.isfinite(run[c])
+    return int(missing.sum())
+
+
 def chattering_index(run: dict, t_end: float | None = None) -> list:
     """Total variation of each wheel voltage divided by the run's length [V/s].
 
-    ``sum_k |u_i[k+1] - u_i[k]| / (t_last - t_first)`` over rows with
-    ``t < t_end`` (default: all rows).
+    ``sum_k |u_i[k+1] - u_i[k]| / (t_last - t_first)`` over the rows with
+    ``t < t_end`` (default: all rows) where ``u_i`` is known (rows without a
+    recorded answer are skipped, not counted as a jump).
     """
     t = run["t"]
     m = np.ones_like(t, dtype=bool) if t_end is None else t < t_end - 1e-9
-    tt = t[m]
-    span = float(tt[-1] - tt[0]) if tt.size > 1 else float("nan")
     out = []
     for w in ("u1", "u2", "u3"):
-        u = run[w][m]
+        ok = m & np.isfinite(run[w])
+        tt, u = t[ok], run[w][ok]
+        span = float(tt[-1] - tt[0]) if tt.size > 1 else 0.0
         out.append(float(np.sum(np.abs(np.diff(u)))) / span if span > 0 else float("nan"))
     return out
 
@@ -64,16 +83,16 @@ def chattering_index(run: dict, t_end: float | None = None) -> list:
 def window_metrics(run: dict, a: float, b: float) -> dict:
     """RMS, max |e|, IAE and max |sigma| per channel over ``[a, b)``."""
     m = window(run, a, b)
-    dt = sample_periods(run["t"])[m]
+    dt_all = sample_periods(run["t"])
     out = {"t_start": a, "t_end": b, "samples": int(m.sum())}
     for ch in CHANNELS:
-        e = run["e_" + ch][m]
-        s = run["sigma_" + ch][m]
+        ok = m & np.isfinite(run["e_" + ch])
+        e, dt = run["e_" + ch][ok], dt_all[ok]
+        s = run["sigma_" + ch][m & np.isfinite(run["sigma_" + ch])]
         out["rms_e_" + ch] = _finite_or_none(rms(e))
         out["max_e_" + ch] = _finite_or_none(np.max(np.abs(e))) if e.size else None
-        out["iae_" + ch] = _finite_or_none(np.sum(np.abs(e) * dt))
-        out["max_sigma_" + ch] = (_finite_or_none(np.max(np.abs(s)))
-                                  if s.size and np.isfinite(s).any() else None)
+        out["iae_" + ch] = _finite_or_none(np.sum(np.abs(e) * dt)) if e.size else None
+        out["max_sigma_" + ch] = _finite_or_none(np.max(np.abs(s))) if s.size else None
     return out
 
 
@@ -101,13 +120,20 @@ def compute(run: dict, ideal_end=None, windows=None, t_end=None) -> dict:
         res["ideal_end"] = {"x": ideal_end[0], "y": ideal_end[1], "theta": ideal_end[2]}
         res["final_distance_to_ideal_end"] = float(np.hypot(final[0] - ideal_end[0],
                                                             final[1] - ideal_end[1]))
+    res["rows"] = int(t.size)
+    res["incomplete_rows"] = incomplete_rows(run)
     res["chattering_index"] = chattering_index(run, t_end)
     m = t < t_end - 1e-9
-    dt = sample_periods(t)[m]
-    energy = [float(np.sum(run[w][m] ** 2 * dt)) for w in ("u1", "u2", "u3")]
+    dt = sample_periods(t)
+    energy = []
+    for w in ("u1", "u2", "u3"):
+        ok = m & np.isfinite(run[w])
+        energy.append(float(np.sum(run[w][ok] ** 2 * dt[ok])))
     res["control_energy"] = energy
     res["control_energy_total"] = float(sum(energy))
-    res["max_abs_voltage"] = float(np.max(np.abs(np.stack([run[w] for w in ("u1", "u2", "u3")]))))
+    volts = np.stack([run[w] for w in ("u1", "u2", "u3")])
+    res["max_abs_voltage"] = (float(np.max(np.abs(volts[np.isfinite(volts)])))
+                              if np.isfinite(volts).any() else None)
     if np.isfinite(run["a_hat_w"]).any():
         res["a_hat"] = {ch: {"initial": _finite_or_none(run["a_hat_" + ch][0]),
                              "final": _finite_or_none(run["a_hat_" + ch][-1]),

@@ -120,6 +120,8 @@ def draw_figures(runs: dict, out: Path, ideal_path=None, window=DISTURBANCE_WIND
 
 
 def _f(x, fmt="{:.4g}"):
+    if isinstance(x, str):
+        return x
     return "n/a" if x is None or (isinstance(x, float) and math.isnan(x)) else fmt.format(x)
 
 
@@ -144,6 +146,7 @@ def metrics_table(metrics: dict) -> str:
         add(f"chattering index u{i + 1} [V/s]", lambda m, i=i: m["chattering_index"][i])
     add("control energy [V^2 s]", lambda m: m["control_energy_total"])
     add("max |u| [V]", lambda m: m["max_abs_voltage"])
+    add("rows / without a controller answer", lambda m: f"{m['rows']} / {m['incomplete_rows']}")
     head = "| metric | " + " | ".join(labels) + " |\n|---|" + "---|" * len(labels) + "\n"
     return head + "\n".join(rows) + "\n"
 
@@ -160,6 +163,11 @@ def write_report(runs: dict, metrics: dict, out, title: str, ideal_path=None,
         lines += ["Runs:", ""] + [f"- **{k}**: {v}" for k, v in sources.items()] + [""]
     for n in notes or []:
         lines += [f"> {n}", ""]
+    for label, m in metrics.items():
+        if m.get("incomplete_rows"):
+            lines += [f"> {label}: {m['incomplete_rows']} of {m['rows']} rows have no recorded "
+                      "controller answer (e.g. the last odometry, recorded before its answer "
+                      "arrived); every metric uses the rows that have its data.", ""]
     lines += ["## Metrics", "", "Windows are half-open [a, b) s: friction [2, 15), "
               "disturbance [15, 25), late_disturbance [20, 25), after [25, 50).", "",
               metrics_table(metrics)]

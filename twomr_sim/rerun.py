@@ -110,23 +110,17 @@ def controller_values(bag, info: dict, params=None, controller=None) -> tuple:
     Raises :class:`twomr_control.config.ConfigError` (bad params) or
     :class:`BagError` (nothing stored and no ``params``).
     """
-    import json
-
     from twomr_control.config import load_scenario
 
-    from .bag_io import BagError, custom_data
+    from .bag_io import BagError, stored_scenario
     if params:
         values, source = load_scenario(params).controller, str(params)
     else:
-        meta = custom_data(bag)
-        if "twomr.params" not in meta:
+        scenario = stored_scenario(bag)
+        if scenario is None:
             raise BagError(f"{bag}: holds no params (not written by twomr bringup); "
                            "give --params FILE")
-        over = json.loads(meta.get("twomr.overrides", "{}"))
-        values = load_scenario(f"{bag}[metadata twomr.params]", meta["twomr.params"],
-                               overrides=over,
-                               overrides_source=f"{bag}[metadata twomr.overrides]").controller
-        source = "the params stored in the bag"
+        values, source = scenario.controller, "the params stored in the bag"
         if info["controller"]:
             values = dict(values, controller=info["controller"])
     if controller:

@@ -49,8 +49,8 @@ def _finite(*xs) -> bool:
 class ControllerNode(Node):
     """AISMC / ISMC / PI on ``odom`` and ``cmd_vel``, voltages on ``wheel_voltages``."""
 
-    def __init__(self, argv=None):
-        super().__init__("controller_node")
+    def __init__(self, argv=None, **node_options):
+        super().__init__("controller_node", **node_options)   # context=, parameter_overrides=
         self.params = NodeParameters(self, "controller_node", self._on_change, argv)
         v = self.params.values
         self.ctrl = make_controller(v)

@@ -30,8 +30,8 @@ OBSERVERS = ("twomr_bringup", "rosbag2_recorder")
 class TrajectoryNode(Node):
     """Publishes the profile of ``trajectory_node``'s parameters on ``cmd_vel``."""
 
-    def __init__(self, argv=None):
-        super().__init__("trajectory_node")
+    def __init__(self, argv=None, **node_options):
+        super().__init__("trajectory_node", **node_options)   # context=, parameter_overrides=
         self.params = NodeParameters(self, "trajectory_node", None, argv)
         v = self.params.values
         self.profile = trajectory.from_params(v)
@@ -55,6 +55,8 @@ class TrajectoryNode(Node):
             f"{'TwistStamped' if self.stamped else 'Twist'}")
 
     def _on_timer(self) -> None:
+        if self.params.values["paused"]:
+            return
         now = self.get_clock().now().nanoseconds
         if self.t0_ns is None:
             if self.params.values["wait_for_subscriber"] and not self._followed():
@@ -75,6 +77,8 @@ class TrajectoryNode(Node):
                    for info in self.get_subscriptions_info_by_topic(self.pub.topic_name))
 
     def _on_clock(self, msg: Clock) -> None:
+        if self.params.values["paused"]:
+            return
         t_ns = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
         index = t_ns // self.period_ns
         if index == self.last_index:

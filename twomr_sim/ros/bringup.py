@@ -121,8 +121,19 @@ class Bringup:
         if getattr(self, "spin_thread", None) is not None:
             self.spin_thread.join(timeout=30.0)
 
+    def _paused_until_matched(self) -> tuple:
+        """Nodes started paused while the recorder waits for their publishers.
+
+        The plant, so no step is lost; in real time the trajectory too, so the
+        profile does not run ahead of a plant that is not stepping yet (in
+        lockstep it follows /clock, which the paused plant does not advance).
+        """
+        if self.recorder is None:
+            return ()
+        return ("plant_node",) if self.lockstep else ("plant_node", "trajectory_node")
+
     def _unpause_when_matched(self, timeout=30.0):
-        """Wait until every recorded topic has its publisher, then unpause the plant.
+        """Wait until every recorded topic has its publisher, then unpause.
 
         DDS discovery between processes can take seconds; starting the
         simulation before the recorder sees every publisher would lose the
@@ -141,14 +152,14 @@ class Bringup:
         # The recorder has seen every writer; the writers learn of the recorder's
         # readers in the same endpoint exchange, a moment later: give it that moment.
         time.sleep(MATCH_SETTLE)
-        plant = f"{self.namespace}/plant_node" if self.namespace else "/plant_node"
-        client = AsyncParameterClient(self.node, plant)
-        while self.stop_reason is None and not client.wait_for_services(timeout_sec=0.5):
-            if time.monotonic() > deadline:
-                raise RuntimeError("plant_node's parameter service did not appear")
-        future = client.set_parameters([Parameter("paused", value=False)])
-        while self.stop_reason is None and not future.done():
-            time.sleep(0.01)
+        for name in self._paused_until_matched():     # the plant first: it must step
+            client = AsyncParameterClient(self.node, f"{self.namespace}/{name}")
+            while self.stop_reason is None and not client.wait_for_services(timeout_sec=0.5):
+                if time.monotonic() > deadline:
+                    raise RuntimeError(f"{name}'s parameter service did not appear")
+            future = client.set_parameters([Parameter("paused", value=False)])
+            while self.stop_reason is None and not future.done():
+                time.sleep(0.01)
 
     # ------------------------------------------------------------ processes
     def _on_signal(self, name: str):
@@ -188,7 +199,7 @@ class Bringup:
                 self._start_ros(ctx, node)
                 out = subprocess.DEVNULL if self.quiet else None
                 for name, argv in self.cmds.items():
-                    if self.recorder is not None and name == "plant_node":
+                    if name in self._paused_until_matched():
                         argv = argv + ["-p", "paused:=true"]   # until the recorder is matched
                     self.procs[name] = subprocess.Popen(argv, env=env, stdout=out, stderr=out,
                                                         stdin=subprocess.DEVNULL)

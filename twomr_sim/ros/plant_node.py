@@ -42,8 +42,8 @@ def _covariance(std3) -> list:
 class PlantNode(Node):
     """Integrates the plant one ``step_period`` at a time and publishes odometry."""
 
-    def __init__(self, argv=None):
-        super().__init__("plant_node")
+    def __init__(self, argv=None, **node_options):
+        super().__init__("plant_node", **node_options)   # context=, parameter_overrides=
         self.params = NodeParameters(self, "plant_node", self._on_change, argv)
         v = self.params.values
         self.plant = Plant(v)
