@@ -1,4 +1,6 @@
-"""ros2 launch twomr twomr.launch.py [params_file:=FILE] [lockstep:=true] [controller:=ismc]
+"""Start the three twomr nodes with one params file, as `twomr bringup` does.
+
+ros2 launch twomr twomr.launch.py [params_file:=FILE] [lockstep:=true] [controller:=ismc]
 
 Starts plant_node, trajectory_node and controller_node with one params file, as
 `twomr bringup` does (which is what to use where `ros2 launch` is not installed).

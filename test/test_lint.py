@@ -1,4 +1,4 @@
-"""Packaging and style: flake8 clean, package.xml and setup.py agree."""
+"""Packaging and style: flake8 and pep257 clean, package.xml and setup.py agree."""
 
 import subprocess
 import sys
@@ -17,6 +17,34 @@ def test_flake8_clean():
     r = subprocess.run([sys.executable, "-m", "flake8", *paths], cwd=ROOT,
                        capture_output=True, text=True)
     assert r.returncode == 0, r.stdout + r.stderr
+
+
+def test_docstrings_follow_pep257():
+    """ament_pep257 (package.xml's test_depend) on the source folders, with the ament
+    convention except one choice: the summary goes on the docstring's first line
+    (D212, as numpydoc and python-control write it) instead of the second (D213)."""
+    paths = [p for p in ("twomr_control", "twomr_sim", "launch") if (ROOT / p).exists()]
+    r = subprocess.run([sys.executable, "-m", "ament_pep257.main", *paths, "--add-ignore",
+                        "D213", "--add-select", "D212"], cwd=ROOT, capture_output=True,
+                       text=True)
+    assert r.returncode == 0 and "No problems found" in r.stdout, r.stdout[-4000:] + r.stderr
+
+
+def test_package_xml_declares_every_ros_package_the_code_imports():
+    import ast
+    root = ET.parse(ROOT / "package.xml").getroot()
+    deps = {e.text for e in root.findall("exec_depend")}
+    used = set()
+    for path in list((ROOT / "twomr_control").rglob("*.py")) + \
+            list((ROOT / "twomr_sim").rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
+                [node.module or ""] if isinstance(node, ast.ImportFrom) and not node.level \
+                else []
+            used |= {n.split(".")[0] for n in names}
+    ros = {n for n in used if n.startswith("rcl") or n.endswith("_msgs")
+           or n == "ament_index_python"}
+    assert ros and ros <= deps, f"not in package.xml exec_depend: {sorted(ros - deps)}"
 
 
 def test_package_xml_is_format_3_ament_python_with_runtime_deps():

@@ -79,7 +79,7 @@ def read_params_file(path, text: str | None = None) -> tuple:
 
 def load_scenario(path, text: str | None = None, overrides: dict | None = None,
                   overrides_source: str = "overrides") -> Scenario:
-    """Validated :class:`Scenario` from a parameters file (or its ``text``).
+    """Read and validate a parameters file (or its ``text``) into a :class:`Scenario`.
 
     Blocks may be named ``plant_node``, ``trajectory_node``,
     ``controller_node`` (optionally with a namespace, ``/ns/plant_node``) or

@@ -126,7 +126,7 @@ class _BodyTwistController:
 
     @staticmethod
     def _inputs(z, z_d, dt):
-        """Inputs as float 3-tuples; ValueError (state untouched) if not finite."""
+        """Return the inputs as float 3-tuples; ValueError (state untouched) if not finite."""
         if len(z) != 3 or len(z_d) != 3:
             raise ValueError(f"z and z_d must have 3 entries, got {len(z)} and {len(z_d)}")
         z0, z1, z2 = float(z[0]), float(z[1]), float(z[2])
@@ -197,6 +197,9 @@ class SlidingModeController(_BodyTwistController):
     switching : 'sat' | 'tanh' | 'sign'
     gain : G for ISMC, or ``a_hat(0)`` for AISMC [m/s^2, m/s^2, rad/s^2]
     adaptive : None for ISMC, else an :class:`AdaptiveGain`
+    voltage_limit : largest |u_i| [V], > 0
+    max_reference_accel : clip of the reference derivative [m/s^2, m/s^2, rad/s^2]
+
     """
 
     def __init__(self, model: NominalModel, rho, delta, gain, switching, adaptive,

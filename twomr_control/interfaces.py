@@ -1,5 +1,6 @@
-"""Every topic of the twomr system: the one table the docs, the recorder and the
-graph test read.  Pure module (standard library only).
+"""Every topic of the twomr system, in the one table the docs, recorder and tests read.
+
+Pure module (standard library only).
 
 Names are relative (resolved in the node's namespace) unless they start with
 ``/``; ``~/`` names are private to the controller node
@@ -87,7 +88,7 @@ def resolved(name: str, namespace: str = "/", node: str = "controller_node") -> 
 
 def expected_graph(namespace: str = "/", stamped_cmd_vel: bool = False,
                    lockstep: bool = False) -> dict:
-    """``{resolved name: type}`` the three nodes create (besides /rosout etc.)."""
+    """Return ``{resolved name: type}`` of what the three nodes create (not /rosout etc.)."""
     out = {}
     for t in TOPICS:
         if t.name == "/clock" and not lockstep:

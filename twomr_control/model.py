@@ -234,7 +234,7 @@ class NominalModel:
     @classmethod
     def from_constants(cls, mass: float, inertia: float, r_o: float, alpha: float,
                        beta: float) -> "NominalModel":
-        """The model from its five constants [kg, kg m^2, m, N/V, kg/s] (no friction)."""
+        """Build the model from its five constants [kg, kg m^2, m, N/V, kg/s] (no friction)."""
         Jb = body_jacobian(r_o)
         M = np.diag([mass, mass, inertia])
         M_inv = np.diag([1.0 / mass, 1.0 / mass, 1.0 / inertia])
@@ -245,5 +245,5 @@ class NominalModel:
 
     @classmethod
     def from_params(cls, p: RobotParams) -> "NominalModel":
-        """The model a controller that knows the robot ``p`` exactly would use."""
+        """Build the model a controller that knows the robot ``p`` exactly would use."""
         return cls.from_constants(p.mass, p.inertia, p.r_o, p.alpha, p.beta)

@@ -77,11 +77,11 @@ class ParamSpec:
 
     @property
     def read_only(self) -> bool:
-        """True if a run-time change is refused (the parameter is fixed at start-up)."""
+        """Tell whether a run-time change is refused (the parameter is fixed at start-up)."""
         return self.change == FIXED
 
     def change_text(self) -> str:
-        """What a run-time change does, in words (``--help``, descriptors, docs)."""
+        """Say what a run-time change does, in words (``--help``, descriptors, docs)."""
         text = CHANGES[self.change]
         if self.laws and not self.read_only:
             text += " (used by " + ", ".join(self.laws) + ")"
@@ -390,7 +390,7 @@ def defaults(node: str) -> dict:
 
 
 def check_consistency(node: str, values: dict) -> None:
-    """Checks that involve more than one parameter; raises :class:`ParamError`."""
+    """Check the rules that involve more than one parameter; raise :class:`ParamError`."""
     if node == "plant_node":
         if values["disturbance_t_end"] < values["disturbance_t_start"]:
             raise ParamError("disturbance_t_end", values["disturbance_t_end"],

@@ -32,6 +32,7 @@ class Profile:
         starting from rest at t = 0 (so a robot at rest is not asked for a step).
     loop : bool
         Repeat the profile with period ``duration`` instead of stopping.
+
     """
 
     def __init__(self, segments, duration: float, accel_limit=(0.0, 0.0, 0.0),
@@ -89,7 +90,7 @@ class Profile:
 
     @property
     def breakpoints(self) -> tuple:
-        """Times where the target changes [s], the final stop at ``duration`` included."""
+        """Return the times where the target changes [s], the stop at ``duration`` included."""
         return tuple(self._t)
 
     def derivative(self, t: float) -> tuple:

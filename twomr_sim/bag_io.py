@@ -37,7 +37,7 @@ def _stamp(msg) -> int:
 
 
 def custom_data(path) -> dict:
-    """The bag's ``custom_data`` from metadata.yaml (twomr stores its params there).
+    """Return the bag's ``custom_data`` from metadata.yaml (twomr stores its params there).
 
     Empty for a single-file bag or a bag without metadata.
     """
@@ -58,7 +58,7 @@ SAME_CLOCK_NS = 3600 * 1_000_000_000
 
 
 def stored_scenario(path, meta: dict | None = None):
-    """The scenario a twomr bag was recorded with: its params file and overrides, or None.
+    """Return the scenario a twomr bag was recorded with (params file, overrides), or None.
 
     Raises :class:`twomr_control.config.ConfigError` if they are stored but not
     valid for this version of the package.
@@ -189,7 +189,7 @@ class BagSource:
 
 
 def controller_kind(state: dict):
-    """The controller recorded in the bag's ~/status, or None."""
+    """Return the controller recorded in the bag's ~/status, or None."""
     if not state["status"]:
         return None
     return status_values(next(iter(state["status"].values()))).get("controller")

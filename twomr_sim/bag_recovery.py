@@ -94,7 +94,7 @@ def scan_mcap(path):
 
 
 def scan_sqlite3(path):
-    """Committed messages of a rosbag2 sqlite3 file."""
+    """Return the committed messages of a rosbag2 sqlite3 file."""
     con = sqlite3.connect(f"file:{path}?mode=ro", uri=True)
     try:
         topics = {tid: (name, typ) for tid, name, typ in
@@ -108,7 +108,7 @@ def scan_sqlite3(path):
 
 
 def storage_file(folder):
-    """The one storage file of an unfinished bag folder, or None."""
+    """Return the one storage file of an unfinished bag folder, or None."""
     folder = Path(folder)
     files = sorted(folder.glob("*.mcap")) + sorted(folder.glob("*.db3"))
     return files[0] if files else None

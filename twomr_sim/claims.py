@@ -25,7 +25,7 @@ class Claim(NamedTuple):
 
 
 def evaluate(aismc_run: dict, aismc_m: dict, ismc_m: dict) -> list:
-    """The six claims of the core issue, from metrics (see :mod:`.metrics`)."""
+    """Evaluate the six claims of the core issue from metrics (see :mod:`.metrics`)."""
     A, S = aismc_m["windows"], ismc_m["windows"]   # AISMC, (plain) ISMC
     out = []
     for ch in CHANNELS:

@@ -30,7 +30,7 @@ class UsageError(ValueError):
 
 
 def share_dir() -> Path:
-    """The package's share folder: the ament index on a ROS install, else the source tree."""
+    """Return the share folder: the ament index on a ROS install, else the source tree."""
     try:
         from ament_index_python.packages import get_package_share_directory
         return Path(get_package_share_directory(PACKAGE))
@@ -152,7 +152,7 @@ def cmd_bringup(args) -> int:
 
 
 def safe_label(text: str) -> str:
-    """A run label usable as one folder name inside --out.
+    """Make a run label usable as one folder name inside --out.
 
     Labels can come from a bag (the recorded controller kind), so nothing in
     them may lead a write outside the output folder: only letters, digits,
@@ -226,7 +226,7 @@ def cmd_report(args) -> int:
 
 
 def cmd_demo(args) -> int:
-    """The main job: the paper's U-turn through the three nodes, AISMC then ISMC."""
+    """Run the main job: the paper's U-turn through the three nodes, AISMC then ISMC."""
     from .ros.bringup import Bringup
     from .ros.recorder import RecordError
     from .system import plan

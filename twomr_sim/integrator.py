@@ -48,7 +48,7 @@ def rk4_step6(f, t: float, x: tuple, u, h: float) -> tuple:
 
 
 def substeps(period: float, step: float) -> int:
-    """Number of RK4 sub-steps so that each is at most ``step`` [s] long.
+    """Return the number of RK4 sub-steps so that each is at most ``step`` [s] long.
 
     ``period`` is the zero-order-hold (control) period [s].  A step that
     divides the period up to rounding gives exactly ``period / step``.

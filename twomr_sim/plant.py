@@ -54,7 +54,7 @@ class Plant:
         self.reset()
 
     def set_noise(self, twist_std, pose_std) -> None:
-        """Standard deviations of the odometry noise [m/s, m/s, rad/s], [m, m, rad]."""
+        """Set the standard deviations of the odometry noise [m/s, m/s, rad/s], [m, m, rad]."""
         self.twist_noise = tuple(twist_std)
         self.pose_noise = tuple(pose_std)
         self.noisy = any(self.twist_noise) or any(self.pose_noise)
@@ -71,12 +71,12 @@ class Plant:
 
     @property
     def t_ns(self) -> int:
-        """Simulated time [ns]."""
+        """Return the simulated time [ns]."""
         return self.k * self.period_ns
 
     @property
     def t(self) -> float:
-        """Simulated time [s]."""
+        """Return the simulated time [s]."""
         return self.k * self.period_ns / 1e9
 
     def step(self, u) -> None:

@@ -32,7 +32,7 @@ def _odom_twist(m):
 
 
 def steps_from_bag(path, topics=None):
-    """``(steps, info)``: ``[(stamp_ns, z, z_d or None, u_recorded)]`` in stamp order.
+    """Read ``(steps, info)``: ``[(stamp_ns, z, z_d or None, u_recorded)]`` in stamp order.
 
     ``z_d`` None marks a step where the node held 0 V; ``z`` None a hold that
     answered no odometry (the watchdog's), which only matters for the next

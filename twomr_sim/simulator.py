@@ -42,7 +42,7 @@ def reference_sampler(scenario: Scenario):
 
 def ideal_path(scenario: Scenario, t_end: float | None = None, t_start: float = 0.0,
                pose0=None):
-    """The reference integrated exactly: ``(xs, ys, end_pose)``.
+    """Integrate the reference exactly: ``(xs, ys, end_pose)``.
 
     Over profile time ``[t_start, t_end]`` [s] (default: the whole profile)
     from ``pose0`` (default: the plant's ``initial_pose``), with steps of at
@@ -64,9 +64,11 @@ def n_steps(duration: float, period: float) -> int:
 
 @contextlib.contextmanager
 def _no_gc():
-    """Pause the cyclic garbage collector: the loop makes no cycles, only
-    short tuples, and collecting them while 10^5 results are kept alive
-    would cost a third of the run time."""
+    """Pause the cyclic garbage collector while inside.
+
+    The loop makes no cycles, only short tuples, and collecting them while
+    10^5 results are kept alive would cost a third of the run time.
+    """
     was = gc.isenabled()
     gc.disable()
     try:

@@ -92,7 +92,7 @@ def plan(params, lockstep: bool = False, duration: float | None = None,
 
 
 def ros_arg_text(value) -> str:
-    """A parameter value as ``-p name:=TEXT`` needs it (ROS reads TEXT as YAML)."""
+    """Write a parameter value as ``-p name:=TEXT`` needs it (ROS reads TEXT as YAML)."""
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, (list, tuple)):
@@ -133,7 +133,7 @@ def node_commands(p: SystemPlan, namespace: str = "") -> dict:
 
 
 def bag_custom_data(p: SystemPlan) -> dict:
-    """What a bag stores about itself: params file, overrides, package version."""
+    """Return what a bag stores about itself: params file, overrides, package version."""
     from . import __version__
     return {"twomr.version": __version__, "twomr.params_file": p.params,
             "twomr.params": Path(p.params).read_text(),

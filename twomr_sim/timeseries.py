@@ -30,7 +30,7 @@ class InputFileError(ValueError):
 
 
 def empty_run(n: int) -> dict:
-    """A run of ``n`` rows, every cell NaN."""
+    """Return a run of ``n`` rows, every cell NaN."""
     return {c: np.full(n, np.nan) for c in COLUMNS}
 
 

@@ -150,7 +150,7 @@ class ControllerNode(Node):
             self._try_step()
 
     def _from_the_future(self, stamp_ns: int) -> bool:
-        """A stamp far ahead of the node clock (a broken or unsynchronized source).
+        """Tell whether a stamp is far ahead of the node clock (a broken or unsynced source).
 
         Accepting one would make every later, correct message look stale.
         """

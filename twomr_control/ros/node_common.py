@@ -57,7 +57,7 @@ def _py(value):
 
 
 def params_files_in(argv) -> list:
-    """The ``--params-file`` paths among the ROS arguments of ``argv``."""
+    """Return the ``--params-file`` paths among the ROS arguments of ``argv``."""
     out, ros = [], False
     for i, a in enumerate(argv):
         if a == "--ros-args":
@@ -242,7 +242,7 @@ def spin(node) -> None:
 
 
 def node_main(node_cls, name: str, description: str):
-    """The ``main(args=None)`` of a node executable: ``--help``, init, spin, shutdown."""
+    """Make the ``main(args=None)`` of a node executable: ``--help``, init, spin, shutdown."""
     def main(args=None):
         import rclpy
         argv = sys.argv if args is None else args

@@ -84,7 +84,7 @@ class Bringup:
             raise self.spin_error
 
     def _spin(self):
-        """The ROS thread: owns the recorder (sqlite3 objects stay in one thread)."""
+        """Spin the ROS thread, which owns the recorder (sqlite3 objects stay in one thread)."""
         try:
             if self.record is not None:
                 from .recorder import BagRecorder

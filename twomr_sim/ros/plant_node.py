@@ -147,7 +147,7 @@ class PlantNode(Node):
             self._publish()
 
     def _command(self) -> tuple:
-        """The voltages to hold for the next step, after the dead-man check."""
+        """Return the voltages to hold for the next step, after the dead-man check."""
         timeout_ns = int(self.params.values["input_timeout"] * 1e9)
         now = self._now_ns()
         fresh = self.u_good_ns is not None and now - self.u_good_ns <= timeout_ns
