@@ -12,8 +12,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 from twomr_control.config import ConfigError, load_scenario
 from twomr_control.params import CONTROLLERS
 
@@ -151,74 +149,20 @@ def cmd_bringup(args) -> int:
     return rc
 
 
-def safe_label(text: str) -> str:
-    """Make a run label usable as one folder name inside --out.
-
-    Labels can come from a bag (the recorded controller kind), so nothing in
-    them may lead a write outside the output folder: only letters, digits,
-    ``-``, ``_`` and ``.`` are kept, and no label is ``.`` or ``..``.
-    """
-    keep = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in str(text))[:64]
-    return keep if keep.strip(".") else "run"
-
-
 def cmd_report(args) -> int:
-    from .bag_io import BagError, read_run, stored_scenario
-    runs, metrics, sources, notes = {}, {}, {}, []
-    scenario, labels = None, (args.labels.split(",") if args.labels else [])
+    from .bag_io import BagError
+    from .bag_report import report_bags
+    labels = args.labels.split(",") if args.labels else None
     if labels and len(labels) != len(args.bags):
         raise UsageError(f"--labels names {len(labels)} runs for {len(args.bags)} bags")
-    topics = _topic_names(args)
-    given = load_scenario(args.config) if args.config else None     # checked first
-    loaded = []
-    for i, bag in enumerate(args.bags):
-        sc = None
-        try:
-            run, info = read_run(bag, topics)
-            sc = stored_scenario(bag)
-        except BagError as exc:
-            raise UsageError(str(exc)) from None
-        except ConfigError as exc:
-            notes.append(f"{bag}: its stored params are not usable ({exc})")
-        if info["recovered"]:
-            notes.append(f"{bag}: {info['storage']}")
-        label = safe_label(labels[i] if labels else (info["controller"] or Path(bag).name))
-        if label in runs:
-            label = f"{label}-{i + 1}"
-        scenario = scenario or sc
-        runs[label] = run
-        loaded.append((label, bag, info))
-    scenario = given or scenario
-    ideal, t_last = None, max(float(r["t"][-1]) for r in runs.values())
-    if scenario is not None:
-        ideal = ideal_path(scenario, t_last)
-    else:
-        notes.append("no scenario (params) in the bags and no --config: no ideal path")
-    for label, bag, info in loaded:
-        run = runs[label]
-        # the ideal over the profile time this run covered, from where it was then
-        t_a, t_b = max(float(run["t"][0]), 0.0), float(run["t"][-1])
-        end = None if scenario is None else ideal_path(
-            scenario, t_b, t_a, (float(run["x"][0]), float(run["y"][0]),
-                                 float(run["theta"][0])))[2]
-        metrics[label] = run_metrics.compute(run, end)
-        metrics[label]["profile_time_covered"] = [t_a, t_b]
-        sources[label] = (f"bag {bag} ({info['rows']} steps over profile time "
-                          f"[{t_a:.3f}, {t_b:.3f}] s; {info['source']})")
-        missing = [c for c in ("vx_d", "e_vx", "sigma_vx", "u1")
-                   if not np.isfinite(run[c]).any()]
-        if missing:
-            notes.append(f"{label}: no data for " + ", ".join(missing)
-                         + "; the figures that need them are skipped")
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    for label in runs:
-        (out / label).mkdir(exist_ok=True)
-        write_csv(runs[label], out / label / "timeseries.csv")
-    report = write_report(runs, metrics, out, "twomr report from bags: " + ", ".join(runs),
-                          (ideal[0], ideal[1]) if ideal else None, sources, notes)
-    for label in runs:
-        d = metrics[label].get("final_distance_to_ideal_end")
+    scenario = load_scenario(args.config) if args.config else None     # checked first
+    try:
+        report, metrics = report_bags(args.bags, args.out, _topic_names(args), labels,
+                                      scenario)
+    except BagError as exc:
+        raise UsageError(str(exc)) from None
+    for label, m in metrics.items():
+        d = m.get("final_distance_to_ideal_end")
         print(f"{label}: final distance to ideal end "
               f"{'n/a' if d is None else f'{d * 100:.2f} cm'}")
     print(f"report: {report}")

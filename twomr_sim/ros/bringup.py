@@ -117,9 +117,12 @@ class Bringup:
             self.profile_start = time.monotonic()
 
     def _stop_ros(self):
+        """Stop the ROS thread, then the executor (before the node and context go)."""
         self._spin_stop = True
         if getattr(self, "spin_thread", None) is not None:
             self.spin_thread.join(timeout=30.0)
+        if getattr(self, "executor", None) is not None and not self.spin_thread.is_alive():
+            self.executor.shutdown(timeout_sec=1.0)
 
     def _paused_until_matched(self) -> tuple:
         """Nodes started paused while the recorder waits for their publishers.

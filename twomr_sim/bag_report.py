@@ -1,0 +1,86 @@
+"""``twomr report``: metrics and the paper's figures from recorded bags.
+
+Pure of ROS (rosbags reads the bags): each bag becomes a run in profile time
+(:func:`twomr_sim.bag_io.read_run`), each run is compared with the ideal path
+over the profile time it covered, from its first pose, and the report, figures
+and one ``timeseries.csv`` per run are written into the output folder.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from twomr_control.config import ConfigError
+
+from . import metrics as run_metrics
+from .bag_io import read_run, stored_scenario
+from .report import write_report
+from .simulator import ideal_path
+from .timeseries import write_csv
+
+
+def safe_label(text: str) -> str:
+    """Make a run label usable as one folder name inside the output folder.
+
+    Labels can come from a bag (the recorded controller kind), so nothing in
+    them may lead a write outside the output folder: only letters, digits,
+    ``-``, ``_`` and ``.`` are kept, and no label is ``.`` or ``..``.
+    """
+    keep = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in str(text))[:64]
+    return keep if keep.strip(".") else "run"
+
+
+def report_bags(bags, out, topics=None, labels=None, scenario=None) -> tuple:
+    """Write the report of ``bags`` into ``out``; return ``(report.md path, metrics)``.
+
+    ``labels`` name the runs (default: the recorded controller, else the
+    folder name); ``scenario`` gives the ideal path (default: the one the
+    first bag stored).  Raises :class:`twomr_sim.bag_io.BagError`.
+    """
+    runs, metrics, sources, notes, loaded = {}, {}, {}, [], []
+    stored = None
+    for i, bag in enumerate(bags):
+        run, info = read_run(bag, topics)
+        try:
+            stored = stored or stored_scenario(bag)
+        except ConfigError as exc:
+            notes.append(f"{bag}: its stored params are not usable ({exc})")
+        if info["recovered"]:
+            notes.append(f"{bag}: {info['storage']}")
+        label = safe_label(labels[i] if labels else (info["controller"] or Path(bag).name))
+        if label in runs:
+            label = f"{label}-{i + 1}"
+        runs[label] = run
+        loaded.append((label, bag, info))
+    scenario = scenario or stored
+    ideal = None
+    if scenario is not None:
+        ideal = ideal_path(scenario, max(float(r["t"][-1]) for r in runs.values()))
+    else:
+        notes.append("no scenario (params) in the bags and no --config: no ideal path")
+    for label, bag, info in loaded:
+        run = runs[label]
+        # the ideal over the profile time this run covered, from where it was then
+        t_a, t_b = max(float(run["t"][0]), 0.0), float(run["t"][-1])
+        end = None if scenario is None else ideal_path(
+            scenario, t_b, t_a, (float(run["x"][0]), float(run["y"][0]),
+                                 float(run["theta"][0])))[2]
+        metrics[label] = run_metrics.compute(run, end)
+        metrics[label]["profile_time_covered"] = [t_a, t_b]
+        sources[label] = (f"bag {bag} ({info['rows']} steps over profile time "
+                          f"[{t_a:.3f}, {t_b:.3f}] s; {info['source']})")
+        missing = [c for c in ("vx_d", "e_vx", "sigma_vx", "u1")
+                   if not np.isfinite(run[c]).any()]
+        if missing:
+            notes.append(f"{label}: no data for " + ", ".join(missing)
+                         + "; the figures that need them are skipped")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    for label in runs:
+        (out / label).mkdir(exist_ok=True)
+        write_csv(runs[label], out / label / "timeseries.csv")
+    report = write_report(runs, metrics, out, "twomr report from bags: " + ", ".join(runs),
+                          (ideal[0], ideal[1]) if ideal else None, sources, notes)
+    return report, metrics
