@@ -239,7 +239,10 @@ def test_metadata_has_what_jazzy_ros2_bag_info_reads(lockstep_bag):
         assert {"name", "type", "serialization_format", "offered_qos_profiles",
                 "type_description_hash"} <= set(tm)
         assert tm["type_description_hash"].startswith("RIHS01_")
-        assert t["message_count"] == 2001, tm["name"]
+        if tm["name"] == "/diagnostics":   # 1 Hz per node on its own clock, not per step
+            assert 1 <= t["message_count"] <= 2 * 11 + 2 * 10, t["message_count"]
+        else:
+            assert t["message_count"] == 2001, tm["name"]
     assert m["custom_data"]["twomr.version"]
 
 
@@ -485,3 +488,21 @@ def test_report_writes_only_inside_out_whatever_the_bag_says(lockstep_bag, tmp_p
     assert r.returncode == 0, r.stderr
     assert not (tmp_path / "escaped").exists() and not (tmp_path / "deep" / "escaped").exists()
     assert (out / ".._.._escaped" / "timeseries.csv").is_file()
+
+
+def test_a_bag_with_two_robots_asks_which(tmp_path):
+    from nav_msgs.msg import Odometry
+    msgs = []
+    for k in range(4):
+        o = Odometry()
+        o.header.stamp.nanosec = k * 5_000_000
+        for ns in ("/robot1", "/robot2"):
+            msgs.append((f"{ns}/odom", "nav_msgs/msg/Odometry", 10 + k, serialize_message(o)))
+    bag = write_bag(tmp_path / "two", msgs)
+    r = twomr("report", bag, "--out", tmp_path / "r")
+    assert r.returncode == 2
+    assert "holds the odometry of several robots (/robot1/odom, /robot2/odom); choose one " \
+        "with --namespace '/robot1' or '/robot2'" in r.stderr
+    r = twomr("report", bag, "--out", tmp_path / "r", "--namespace", "/robot2")
+    assert r.returncode == 0, r.stderr
+    assert read_run(bag, {"namespace": "/robot1"})[1]["rows"] == 4

@@ -84,7 +84,8 @@ class ControllerTwin:
         # stamps a little in the past of the node clock (not "from the future")
         self.base = self.node.get_clock().now().nanoseconds - 10 ** 10
 
-    def step(self, k, z, z_d, with_reference=True):
+    def step(self, k, z, z_d, with_reference=True, seq=None):
+        """One control step; ``seq``: the odometry's publication sequence number."""
         from geometry_msgs.msg import TwistStamped
         stamp = self.base + k * 5_000_000
         if with_reference:
@@ -92,7 +93,8 @@ class ControllerTwin:
             m.header.stamp.sec, m.header.stamp.nanosec = divmod(stamp, 10 ** 9)
             m.twist.linear.x, m.twist.linear.y, m.twist.angular.z = z_d
             self.node._on_cmd_vel(m)
-        self.node._on_odom(odom_msg(stamp, *z))
+        info = None if seq is None else {"publication_sequence_number": seq}
+        self.node._on_odom(odom_msg(stamp, *z), info)
 
     def close(self):
         self.node.destroy_node()
@@ -132,7 +134,7 @@ CONTROLLER_CASES = {
     "max_reference_accel": ("aismc", {}, (0.01, 0.01, 0.01), _zero,
                             lambda k: (0.05 + 0.001 * k, 0.0, 0.2 + 0.001 * k)),
 }
-LIVE_CONTROLLER = ("odom_timeout", "cmd_vel_timeout")
+LIVE_CONTROLLER = ("odom_timeout", "cmd_vel_timeout", "extra_publisher_action")
 
 
 def test_every_run_time_controller_parameter_has_a_case():
@@ -194,6 +196,37 @@ def test_cmd_vel_timeout_change_holds_zero_on_the_next_step(ctx):
         assert twins[1].out[-1][0] == "status" and twins[1].out[-2] == \
             ("wheel_voltages", (0.0, 0.0, 0.0))
     finally:
+        for tw in twins:
+            tw.close()
+
+
+def _intruders(ctx, topic, msg_type, n=2):
+    """``n`` extra publishers on ``topic`` from a node of their own in this process."""
+    node = rclpy.create_node("intruder", context=ctx)
+    pubs = [node.create_publisher(msg_type, topic, 10) for _ in range(n)]
+    return node, pubs
+
+
+def test_controller_extra_publisher_action_hold_holds_zero_on_the_next_step(ctx):
+    from nav_msgs.msg import Odometry
+    twins = [ControllerTwin(ctx, {}) for _ in range(2)]
+    intruder, _ = _intruders(ctx, "/odom", Odometry)
+    try:
+        # two live publishers: their sequence numbers interleave (10, 1, 11, 2, ...)
+        for tw in twins:
+            assert tw.node.watch.check()["odom"] == ["/intruder", "/intruder"]
+            for k, seq in enumerate((10, 1, 11, 2)):
+                tw.step(k, _zero(k), _ref(k), seq=seq)
+        assert twins[0].node.holding is None and twins[1].node.holding is None   # warn
+        assert _set(twins[1].node, "extra_publisher_action", "hold").successful
+        for tw in twins:
+            tw.step(4, _zero(4), _ref(4), seq=12)
+        assert twins[0].node.holding is None
+        assert twins[1].node.holding.startswith("more than one publisher on /odom (2 "
+                                                "publishers: /intruder, /intruder)")
+        assert twins[1].out[-2] == ("wheel_voltages", (0.0, 0.0, 0.0))
+    finally:
+        intruder.destroy_node()
         for tw in twins:
             tw.close()
 
@@ -262,9 +295,11 @@ class PlantTwin:
         self.node.clock_pub = Capture("clock", self.out)
         self.node._publish()                # odometry k = 0 waits for its answer
 
-    def step(self, u):
+    def step(self, u, seq=None):
+        """Answer the waiting odometry with ``u``; ``seq``: publication sequence number."""
         from std_msgs.msg import Float64MultiArray
-        self.node._on_voltages(Float64MultiArray(data=list(u)))
+        info = None if seq is None else {"publication_sequence_number": seq}
+        self.node._on_voltages(Float64MultiArray(data=list(u)), info)
 
     def close(self):
         self.node.destroy_node()
@@ -285,6 +320,9 @@ PLANT_CASES = {
     "odom_twist_noise_std": ({}, (0.1, 0.1, 0.1), [U] * 3),
     "odom_pose_noise_std": ({}, (0.1, 0.1, 0.1), [U] * 3),
     "paused": ({}, True, [U] * 3),                  # no step, no odometry
+    # with two publishers on wheel_voltages (made by the test): hold applies 0 V, warn
+    # applies the command
+    "extra_publisher_action": ({"extra_publisher_action": "hold"}, "warn", [U] * 4),
 }
 
 
@@ -295,8 +333,14 @@ def test_every_run_time_plant_parameter_has_a_case():
 
 @pytest.mark.parametrize("name", sorted(PLANT_CASES))
 def test_plant_change_is_visible_in_the_next_odometry(ctx, name):
+    from std_msgs.msg import Float64MultiArray
     over, new, volts = PLANT_CASES[name]
     twins = [PlantTwin(ctx, over) for _ in range(2)]
+    intruder = None
+    if name == "extra_publisher_action":
+        intruder, _ = _intruders(ctx, "/wheel_voltages", Float64MultiArray)
+        for tw in twins:
+            assert tw.node.watch.check()
     try:
         for tw in twins:
             tw.step(U)                      # one good command first
@@ -304,11 +348,15 @@ def test_plant_change_is_visible_in_the_next_odometry(ctx, name):
         res = _set(twins[1].node, name, new)
         assert res.successful, res.reason
         n = len(twins[0].out)
-        for u in volts:
+        # (with intruders: the messages of two live publishers interleave)
+        seqs = [20, 1, 21, 2] if intruder is not None else [None] * len(volts)
+        for u, seq in zip(volts, seqs):
             for tw in twins:
-                tw.step(u)
+                tw.step(u, seq)
         assert twins[0].out[n:] != twins[1].out[n:], f"{name} := {new!r} changed nothing"
     finally:
+        if intruder is not None:
+            intruder.destroy_node()
         for tw in twins:
             tw.close()
 

@@ -219,22 +219,18 @@ def test_executables_help():
     assert "--lockstep" in r.stdout and "--record" in r.stdout
 
 
-def test_real_time_mode_steps_on_wall_clock_and_reports_late_ticks(tmp_path):
-    """Without lockstep: wall-clock stamps, one state per tick, a late tick reported.
+def test_real_time_mode_steps_on_wall_clock(tmp_path):
+    """Without lockstep: every state has a new wall-clock stamp and the robot follows.
 
-    No rate bound (this 2-core machine is busy; rates are in bench/): what is
-    tested is what the plant does. Every tick publishes one state with a new
-    wall-clock stamp, and a gap of more than 1.5 step periods between two
-    stamps means a tick came more than half a period late, which the plant
-    must have logged as a deadline miss. The robot follows the reference
-    forward.
+    No rate bound and no inference from gaps between received stamps (a reliable
+    keep-last-10 writer may drop samples for a slow reader on a busy machine): the
+    deadline-miss rule itself is tested with a controlled clock in
+    test_node_logic.py; rates are in bench/.
     """
     d = next_domain()
-    log = tmp_path / "bringup.log"
-    with open(log, "w") as fh:
-        b = subprocess.Popen([str(BIN / "twomr"), "bringup", "--params", str(PAPER_CONFIG),
-                              "--duration", "30"], env=ros_env(d), stdout=fh,
-                             stderr=subprocess.STDOUT)
+    b = subprocess.Popen([str(BIN / "twomr"), "bringup", "--params", str(PAPER_CONFIG),
+                          "--duration", "30"], env=ros_env(d), stdout=subprocess.DEVNULL,
+                         stderr=subprocess.DEVNULL)
     from nav_msgs.msg import Odometry
     got = []
     try:
@@ -247,13 +243,7 @@ def test_real_time_mode_steps_on_wall_clock_and_reports_late_ticks(tmp_path):
     finally:
         b.send_signal(signal.SIGINT)
         b.wait(30)
-    period = 0.005
-    gaps = np.diff(stamps)
-    assert (gaps > 0.0).all(), "odometry stamps must increase strictly"
+    assert (np.diff(stamps) > 0.0).all(), "odometry stamps must increase strictly"
     assert abs(stamps[-1] - t_wall) < 5.0                   # wall-clock stamps
-    text = log.read_text()
-    if (gaps > 1.5 * period).any():
-        assert "deadline misses so far" in text, \
-            f"{int((gaps > 1.5 * period).sum())} late ticks, none reported"
     ys = [m.pose.pose.position.y for m in got]
     assert max(abs(y) for y in ys) < 0.01                   # straight ahead on [0, 10) s

@@ -48,6 +48,16 @@ TOPICS = (
           ("controller_node", "trajectory_node"), "s", "one per step in lockstep only",
           "reliable, volatile, keep last 10 (subscribers: the rclpy clock QoS)",
           "Simulation time; published by the plant in lockstep mode only."),
+    Topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", "plant_node, controller_node",
+          (), "-", "every diagnostics_period (1 s) per node", RELIABLE,
+          "Where rqt_robot_monitor and diagnostic_aggregator look. One DiagnosticStatus per "
+          "message, name '<node>: plant' or '<node>: controller'. Plant keys: mode, "
+          "sim_time, deadline_misses, dead_man, ignored_inputs, extra_publishers, paused; "
+          "level ERROR while applying 0 V (dead-man, or a second wheel_voltages publisher "
+          "with extra_publisher_action hold), WARN on deadline misses or a second "
+          "publisher. Controller keys: controller, holding (the reason, or empty), "
+          "saturated, dropped, extra_publishers (on odom / cmd_vel); ERROR while holding "
+          "0 V, WARN while limited or with a second publisher."),
     Topic("~/reference", "geometry_msgs/msg/TwistStamped", "controller_node", (),
           "m/s, rad/s", "one per control step", RELIABLE,
           "The reference z_d the step used; header.stamp = stamp of the odometry it used."),

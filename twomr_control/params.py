@@ -243,6 +243,14 @@ PLANT = (
     _d("lockstep_resend_period", 0.5, "s",
        "Lockstep: wall time to wait for voltages before publishing the same odometry "
        "again (start-up, or a controller restart).", 0.01, 60.0, change=FIXED),
+    _s("extra_publisher_action", "hold",
+       "What to do while wheel_voltages has more than one publisher (two controllers, or "
+       "a second system on the domain): hold (apply 0 V while their messages interleave: "
+       "they would fight over the motors) or warn (log it and go on). Said once per "
+       "change, also on /diagnostics.",
+       ("hold", "warn")),
+    _d("diagnostics_period", 1.0, "s", "Period of the plant's status on /diagnostics.",
+       0.05, 60.0, change=FIXED),
     _s("odom_frame", "odom", "frame_id of the published odometry.", change=FIXED),
     _s("base_frame", "base_link", "child_frame_id of the published odometry.",
        change=FIXED),
@@ -368,6 +376,14 @@ CONTROLLER = (
     _d("cmd_vel_timeout", 0.5, "s",
        "A reference older than this (stamp, or arrival for Twist) makes it hold 0 V.",
        0.0, 600.0, low_open=True),
+    _s("extra_publisher_action", "warn",
+       "What to do while odom or cmd_vel has more than one publisher: warn (log it once "
+       "and go on: a second reference source is often a teleop on purpose) or hold "
+       "(0 V while the messages of several publishers interleave). Also reported on "
+       "/diagnostics.", ("warn", "hold")),
+    _d("diagnostics_period", 1.0, "s",
+       "Period of the controller's status on /diagnostics (~/status has every step).",
+       0.05, 60.0, change=FIXED),
     _b("publish_state", True, "Publish the ~/ state topics (reference, error, sigma, gain, "
        "u_eq, u_sw, u, status) every step.", change=FIXED),
 )

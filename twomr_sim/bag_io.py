@@ -25,11 +25,41 @@ class BagError(ValueError):
     """A bag that cannot be read as asked; ``str()`` names the file and the problem."""
 
 
-#: Default topic names of a bag written by ``twomr bringup --record``.
-DEFAULT_TOPICS = {
-    "odom": "/odom", "cmd_vel": "/cmd_vel", "wheel_voltages": "/wheel_voltages",
-    "state": "/controller_node",
-}
+#: Topic names of a bag written by ``twomr bringup --record``, relative to its namespace.
+RELATIVE_TOPICS = {"odom": "odom", "cmd_vel": "cmd_vel", "wheel_voltages": "wheel_voltages",
+                   "state": "controller_node"}
+ODOMETRY = "nav_msgs/msg/Odometry"
+
+
+def topic_names(path, present: dict, given: dict | None = None) -> dict:
+    """Find the topics of a run in a bag: ``{odom, cmd_vel, wheel_voltages, state}``.
+
+    ``given`` may name any of them (``--odom-topic`` ...) and a ``namespace``;
+    the rest come from the namespace: the one given, else the one twomr
+    bring-up stored in the bag (``twomr.namespace``), else the namespace of
+    the bag's one odometry topic named ``<ns>/odom``.  A bag holding several
+    robots' odometry and no namespace chosen raises :class:`BagError`
+    listing them.
+    """
+    given = {k: v for k, v in (given or {}).items() if v is not None}
+    ns = given.pop("namespace", None)
+    if ns is None:
+        ns = custom_data(path).get("twomr.namespace")
+    if ns is None and "odom" not in given:
+        odoms = sorted(t for t, typ in present.items() if typ == ODOMETRY)
+        ours = [t for t in odoms if t.endswith("/odom")]
+        if len(ours) > 1:
+            raise BagError(f"{path}: holds the odometry of several robots ("
+                           + ", ".join(ours) + "); choose one with --namespace "
+                           + " or ".join(repr(t[:-len("/odom")] or "/") for t in ours))
+        if ours:
+            ns = ours[0][:-len("/odom")]
+        elif len(odoms) == 1:          # a robot's own name for it, e.g. /odometry/filtered
+            given["odom"] = odoms[0]
+    ns = (ns or "").rstrip("/")
+    names = {k: f"{ns}/{rel}" for k, rel in RELATIVE_TOPICS.items()}
+    names.update(given)
+    return names
 
 
 def _stamp(msg) -> int:
@@ -75,13 +105,20 @@ def stored_scenario(path, meta: dict | None = None):
 
 
 def load_messages(path, topics: dict | None = None) -> dict:
-    """Every message of the topics a run needs, deserialized, keyed for joining."""
-    names = dict(DEFAULT_TOPICS, **(topics or {}))
+    """Every message of the topics a run needs, deserialized, keyed for joining.
+
+    ``topics``: what :func:`topic_names` takes as ``given``.
+    """
+    path = Path(path)
+    bag = BagSource(path)
+    try:
+        names = topic_names(path, bag.topics, topics)
+    except BagError:
+        bag.close()
+        raise
     st = names["state"].rstrip("/")
     state_topics = {k: f"{st}/{k}"
                     for k in ("reference", "error", "sigma", "gain", "u", "status")}
-    path = Path(path)
-    bag = BagSource(path)
     present, decode = set(bag.topics), bag.decode
     try:
         if names["odom"] not in present:

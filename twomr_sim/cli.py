@@ -127,19 +127,24 @@ def cmd_sim(args) -> int:
 
 
 def cmd_bringup(args) -> int:
-    from .ros.bringup import Bringup
+    from .ros.bringup import Bringup, ForeignSystemError
     from .ros.recorder import RecordError
     if args.duration is not None and not args.duration > 0:
         raise UsageError(f"--duration {args.duration}: accepted a time > 0 s")
     extra = param_overrides(args.param, args.controller)
     try:
+        if not args.stall_timeout > 0:
+            raise UsageError(f"--stall-timeout {args.stall_timeout}: accepted a time > 0 s")
         b = Bringup(args.params, lockstep=args.lockstep, duration=args.duration,
                     record=args.record, storage=args.storage, namespace=args.namespace,
-                    extra=extra)
+                    extra=extra, stall_timeout=args.stall_timeout)
     except (RecordError, FileNotFoundError) as exc:
         raise UsageError(str(exc)) from None
     try:
         rc = b.run()
+    except ForeignSystemError as exc:    # another system on the topics: nothing mixed
+        print(f"twomr bringup: error: {exc}", file=sys.stderr)
+        return 2
     except RuntimeError as exc:          # the recorder never saw a publisher, etc.
         print(f"twomr bringup: error: {exc}", file=sys.stderr)
         return 1
@@ -171,7 +176,7 @@ def cmd_report(args) -> int:
 
 def cmd_demo(args) -> int:
     """Run the main job: the paper's U-turn through the three nodes, AISMC then ISMC."""
-    from .ros.bringup import Bringup
+    from .ros.bringup import Bringup, ForeignSystemError
     from .ros.recorder import RecordError
     from .system import plan
     names = controller_list(args.controllers, "--controllers")   # all checked up front
@@ -194,6 +199,8 @@ def cmd_demo(args) -> int:
             raise UsageError(str(exc)) from None
         try:
             failed = b.run() != 0
+        except ForeignSystemError as exc:
+            raise UsageError(str(exc)) from None
         except RuntimeError as exc:
             print(f"demo: {exc}", file=sys.stderr)
             failed = True
@@ -258,18 +265,20 @@ def cmd_replay(args) -> int:
 
 def _add_topic_options(parser) -> None:
     """Topic names to read from a bag (robots often record under other names)."""
-    parser.add_argument("--odom-topic", default="/odom", help="(default: %(default)s)")
-    parser.add_argument("--cmd-vel-topic", default="/cmd_vel", help="(default: %(default)s)")
-    parser.add_argument("--voltage-topic", default="/wheel_voltages",
-                        help="(default: %(default)s)")
-    parser.add_argument("--state-ns", default="/controller_node",
-                        help="namespace of the controller's state topics "
-                        "(default: %(default)s)")
+    parser.add_argument("--namespace", help="the robot's namespace in the bag, e.g. /robot1 "
+                        "(default: the one bring-up stored in the bag, else the namespace of "
+                        "the bag's one <ns>/odom topic)")
+    parser.add_argument("--odom-topic", help="(default: <namespace>/odom)")
+    parser.add_argument("--cmd-vel-topic", help="(default: <namespace>/cmd_vel)")
+    parser.add_argument("--voltage-topic", help="(default: <namespace>/wheel_voltages)")
+    parser.add_argument("--state-ns", help="namespace of the controller's state topics "
+                        "(default: <namespace>/controller_node)")
 
 
 def _topic_names(args) -> dict:
     return {"odom": args.odom_topic, "cmd_vel": args.cmd_vel_topic,
-            "wheel_voltages": args.voltage_topic, "state": args.state_ns}
+            "wheel_voltages": args.voltage_topic, "state": args.state_ns,
+            "namespace": args.namespace}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -321,6 +330,10 @@ def build_parser() -> argparse.ArgumentParser:
                    "controller_node.rho:=[4.0,4.0,6.0] (repeatable; checked like the file "
                    "before any node starts)")
     b.add_argument("--namespace", default="", help="ROS namespace for all nodes, e.g. /robot1")
+    b.add_argument("--stall-timeout", type=float, default=5.0, metavar="SECONDS",
+                   help="lockstep: stop every node and exit 1, saying which message is "
+                   "missing from which node, when simulated time has not advanced for "
+                   "this long (wall time; default: %(default)g)")
     b.set_defaults(func=cmd_bringup)
     r = sub.add_parser(
         "report", help="metrics and paper-style figures from one or more bags",

@@ -132,9 +132,10 @@ def node_commands(p: SystemPlan, namespace: str = "") -> dict:
     return cmds
 
 
-def bag_custom_data(p: SystemPlan) -> dict:
-    """Return what a bag stores about itself: params file, overrides, package version."""
+def bag_custom_data(p: SystemPlan, namespace: str = "") -> dict:
+    """Return what a bag stores about itself: params, overrides, namespace, version."""
     from . import __version__
     return {"twomr.version": __version__, "twomr.params_file": p.params,
             "twomr.params": Path(p.params).read_text(),
-            "twomr.overrides": json.dumps(p.overrides, sort_keys=True)}
+            "twomr.overrides": json.dumps(p.overrides, sort_keys=True),
+            "twomr.namespace": namespace or "/"}

@@ -31,7 +31,8 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from ..controllers import event_dt, make_controller
 from ..params import REBUILD, RESET
-from .node_common import NodeParameters, ThrottledLog, node_main
+from .node_common import (Interleave, NodeParameters, PublisherWatch, ThrottledLog,
+                          diagnostic_array, node_main)
 
 ZERO3 = (0.0, 0.0, 0.0)
 #: Stamps more than this ahead of the node clock are dropped [ns].
@@ -71,9 +72,18 @@ class ControllerNode(Node):
         if self.publish_state:
             self._make_state_publishers()
         qos = qos_profile_sensor_data if v["odom_qos"] == "best_effort" else QoSProfile(depth=10)
-        self.create_subscription(Odometry, "odom", self._on_odom, qos)
-        self.create_subscription(TwistStamped if self.stamped else Twist, "cmd_vel",
-                                 self._on_cmd_vel, 10)
+        odom_sub = self.create_subscription(
+            Odometry, "odom", lambda msg, info: self._on_odom(msg, info), qos)
+        cmd_sub = self.create_subscription(
+            TwistStamped if self.stamped else Twist, "cmd_vel",
+            lambda msg, info: self._on_cmd_vel(msg, info), 10)
+        self.interleave = {"odom": Interleave(), "cmd_vel": Interleave()}
+        self.watch = PublisherWatch(self, {"odom": odom_sub.topic_name,
+                                           "cmd_vel": cmd_sub.topic_name})
+        self.last_saturated = False
+        self.diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.create_timer(v["diagnostics_period"], self._publish_diagnostics)
+        self.create_timer(PublisherWatch.PERIOD, self.watch.check)
         self.mode = v["mode"]
         period = v["control_period"]
         self.create_timer(period, self._on_timer if self.mode == "timer" else self._watchdog)
@@ -103,7 +113,8 @@ class ControllerNode(Node):
             f"{k} = {list(x) if isinstance(x, tuple) else x}" for k, x in changed.items()))
 
     # --------------------------------------------------------------- inputs
-    def _on_odom(self, msg: Odometry) -> None:
+    def _on_odom(self, msg: Odometry, info=None) -> None:
+        self.interleave["odom"].saw(info)
         tw = msg.twist.twist
         z = (tw.linear.x, tw.linear.y, tw.angular.z)
         stamp = _stamp_ns(msg.header)
@@ -131,7 +142,8 @@ class ControllerNode(Node):
         self.pending.append((stamp, z))
         self._try_step()
 
-    def _on_cmd_vel(self, msg) -> None:
+    def _on_cmd_vel(self, msg, info=None) -> None:
+        self.interleave["cmd_vel"].saw(info)
         tw = msg.twist if self.stamped else msg
         z_d = (tw.linear.x, tw.linear.y, tw.angular.z)
         if not _finite(*z_d):
@@ -208,6 +220,10 @@ class ControllerNode(Node):
         if ref is None:
             self._hold(t_ns, "no cmd_vel yet")
             return
+        if v["extra_publisher_action"] == "hold" and any(
+                self.interleave[k].active() for k in self.watch.extra):
+            self._hold(t_ns, "more than one publisher on " + self.watch.describe())
+            return
         age = (t_ns if self.stamped else self.get_clock().now().nanoseconds) - ref[0]
         if age > v["cmd_vel_timeout"] * 1e9:
             self._hold(t_ns, f"cmd_vel older than {v['cmd_vel_timeout']:g} s")
@@ -227,6 +243,7 @@ class ControllerNode(Node):
             self.holding = None
         self.last_stamp_ns = t_ns
         self.last_answer = out.u
+        self.last_saturated = out.saturated
         self._publish_voltages(out.u)
         if self.publish_state:
             self._publish_state(t_ns, ref[1], out)
@@ -298,6 +315,31 @@ class ControllerNode(Node):
         p["u"].publish(self._vec(stamp, out.u))
         self._publish_status(t_ns, out, None)
 
+    def _dropped(self) -> int:
+        """Messages dropped so far: stale, from the future, or not finite."""
+        return sum(n for k, n in self.log.counts.items()
+                   if k.endswith(("stale", "future", "nonfinite")))
+
+    def _publish_diagnostics(self) -> None:
+        """Status on /diagnostics, where rqt_robot_monitor and the aggregator look.
+
+        Keys: controller, holding (the reason, or empty), saturated (last step),
+        dropped, extra_publishers (empty, or who publishes on odom / cmd_vel).
+        """
+        extra = self.watch.describe()
+        if self.holding is not None:
+            level, message = DiagnosticStatus.ERROR, f"holding 0 V: {self.holding}"
+        elif extra:
+            level, message = DiagnosticStatus.WARN, "more than one publisher on an input"
+        elif self.last_saturated:
+            level, message = DiagnosticStatus.WARN, "voltage limited"
+        else:
+            level, message = DiagnosticStatus.OK, "ok"
+        self.diagnostics_pub.publish(diagnostic_array(self, "controller", level, message, {
+            "controller": self.params.values["controller"], "holding": self.holding or "",
+            "saturated": str(self.last_saturated).lower(), "dropped": self._dropped(),
+            "extra_publishers": extra}))
+
     def _publish_status(self, t_ns: int, out, holding) -> None:
         st = self.status
         if holding is not None:
@@ -311,9 +353,7 @@ class ControllerNode(Node):
                      KeyValue(key="scale", value=repr(float(scale))),
                      KeyValue(key="holding", value="true" if holding else "false"),
                      KeyValue(key="odom_stamp_ns", value=str(t_ns)),
-                     KeyValue(key="dropped", value=str(sum(
-                         n for k, n in self.log.counts.items()
-                         if k.endswith(("stale", "future", "nonfinite"))))),
+                     KeyValue(key="dropped", value=str(self._dropped())),
                      KeyValue(key="controller", value=self.params.values["controller"])]
         msg = DiagnosticArray(status=[st])
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t_ns, 1_000_000_000)

@@ -183,6 +183,86 @@ class NodeParameters:
             self.on_change(changed)
 
 
+class PublisherWatch:
+    """Topics that must have one publisher: who publishes when there are more.
+
+    ``topics`` maps a label to a resolved topic name.  :meth:`check` returns
+    ``{label: [publishing node, ...]}`` for every topic with more than one
+    publisher (a second controller, a teleop, another system on the domain)
+    and logs once per change, with the node names rclpy's graph gives (two
+    copies of one system have the same names: then the count says it).
+    """
+
+    #: How often the nodes look at the graph [s] (their own clock).
+    PERIOD = 0.5
+
+    def __init__(self, node, topics: dict):
+        self.node, self.topics = node, dict(topics)
+        self.extra = {}
+
+    def check(self) -> dict:
+        """Look at the graph now; log if the set of extra publishers changed."""
+        extra = {}
+        for label, topic in self.topics.items():
+            if self.node.count_publishers(topic) > 1:
+                extra[label] = sorted(
+                    f"{i.node_namespace.rstrip('/')}/{i.node_name}"
+                    for i in self.node.get_publishers_info_by_topic(topic))
+        if extra != self.extra:
+            log = self.node.get_logger()
+            if extra:
+                log.warning("more than one publisher: " + self.describe(extra))
+            else:
+                log.info("one publisher again on " + ", ".join(self.topics.values()))
+            self.extra = extra
+        return extra
+
+    def describe(self, extra: dict | None = None) -> str:
+        """``"topic (n publishers: /a, /b)"``, for logs and diagnostics."""
+        extra = self.extra if extra is None else extra
+        return "; ".join(f"{self.topics[k]} ({len(v)} publishers: {', '.join(v)})"
+                         for k, v in extra.items())
+
+
+class Interleave:
+    """Messages on one topic from more than one live publisher, seen in the messages.
+
+    Each publisher numbers its messages 1, 2, 3...; two publishing at once make the
+    numbers go back and forth.  The graph alone cannot tell a live second
+    publisher from the endpoint of a killed node that DDS has not removed yet
+    (its lease, ~20 s), so holding 0 V waits for this evidence.  ``saw(info)``
+    takes rclpy's message info; :meth:`active` is True if the numbering went
+    back at least twice within ``window`` seconds (one restart is one step back).
+    """
+
+    def __init__(self, window: float = 1.0):
+        self.window, self.last, self.backs = window, None, []
+
+    def saw(self, info) -> None:
+        seq = info.get("publication_sequence_number") if info else None
+        if seq is None:
+            return
+        if self.last is not None and seq <= self.last:
+            self.backs.append(time.monotonic())
+        self.last = seq
+
+    def active(self) -> bool:
+        now = time.monotonic()
+        self.backs = [t for t in self.backs if now - t <= self.window]
+        return len(self.backs) >= 2
+
+
+def diagnostic_array(node, name: str, level, message: str, values: dict):
+    """Build a ``DiagnosticArray`` with one status for ``/diagnostics``, stamped now."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    st = DiagnosticStatus(level=level, name=f"{node.get_fully_qualified_name()}: {name}",
+                          message=message, hardware_id=name,
+                          values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
+    msg = DiagnosticArray(status=[st])
+    msg.header.stamp = node.get_clock().now().to_msg()
+    return msg
+
+
 class ThrottledLog:
     """At most one log line per ``kind`` every ``period`` seconds (steady clock).
 

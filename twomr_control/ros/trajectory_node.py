@@ -22,8 +22,9 @@ from rosgraph_msgs.msg import Clock
 from .. import trajectory
 from .node_common import NodeParameters, node_main
 
-#: Nodes whose cmd_vel subscription does not start the profile: they record or
-#: watch, they do not follow it (twomr bringup and its recorder, ros2 bag record).
+#: Nodes (name prefixes) whose cmd_vel subscription does not start the profile: they
+#: record or watch, they do not follow it (twomr bringup and its recorder, whose node
+#: is twomr_bringup_<pid>, and ros2 bag record).
 OBSERVERS = ("twomr_bringup", "rosbag2_recorder")
 
 
@@ -73,7 +74,7 @@ class TrajectoryNode(Node):
         """
         if self.pub.get_subscription_count() == 0:
             return False
-        return any(info.node_name not in OBSERVERS and not info.node_name.startswith("_")
+        return any(not info.node_name.startswith(OBSERVERS + ("_",))
                    for info in self.get_subscriptions_info_by_topic(self.pub.topic_name))
 
     def _on_clock(self, msg: Clock) -> None:

@@ -17,6 +17,7 @@ counted.
 
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
 import sys
@@ -26,10 +27,30 @@ import time
 from twomr_control.interfaces import expected_graph, resolved
 
 from ..system import bag_custom_data, default_ros_env, node_commands, plan
+from .recorder import message_class
 from .session import private_node, stop_signals
 
 STOP_GRACE = 5.0      # [s] from SIGINT to SIGTERM, and again to SIGKILL
 MATCH_SETTLE = 1.0    # [s] after the recorder has matched every publisher
+#: [s] of discovery before the nodes start, to see another system on our topics
+FOREIGN_CHECK = 2.0
+#: [s] wall: lockstep must publish its first /clock within this after the nodes start
+START_TIMEOUT = 60.0
+#: Topics several systems share by design: never a sign of a foreign system.
+SHARED = ("/diagnostics",)
+
+
+class ForeignSystemError(RuntimeError):
+    """Another system publishes on this system's topics (or drives wheel_voltages)."""
+
+
+def process_state(pid: int) -> str:
+    """``R``, ``S``, ``T`` (stopped), ``Z``... from /proc, or ``?``."""
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0]
+    except (OSError, IndexError):
+        return "?"
 
 
 class Bringup:
@@ -41,8 +62,9 @@ class Bringup:
     """
 
     def __init__(self, params, lockstep=False, duration=None, record=None, storage="mcap",
-                 namespace="", extra=None, quiet=False):
+                 namespace="", extra=None, quiet=False, stall_timeout=5.0):
         self.plan = plan(params, lockstep, duration, extra)
+        self.stall_timeout = stall_timeout
         self.scenario = self.plan.scenario
         self.overrides = self.plan.overrides
         self.lockstep, self.duration = lockstep, duration
@@ -56,6 +78,9 @@ class Bringup:
         self.profile_start = None        # real time: monotonic time of the first cmd_vel
         self.recorder = None
         self.spin_error = None
+        self.arrivals = {}               # lockstep: topic -> monotonic time of the last one
+        self.clock_seen = None           # lockstep: monotonic time sim time last changed
+        self.node_name = f"twomr_bringup_{os.getpid()}"
         if record is not None:
             from .recorder import check_target
             check_target(record)                         # refuse before anything runs
@@ -67,6 +92,12 @@ class Bringup:
         if self.lockstep:
             from rosgraph_msgs.msg import Clock
             node.create_subscription(Clock, "/clock", self._on_clock, 10)
+            for key in ("odom", "wheel_voltages", "cmd_vel"):   # for a stall's diagnosis
+                name = resolved(key, self.namespace or "/")
+                node.create_subscription(
+                    message_class(self.topics[name]), name,
+                    lambda _raw, n=name: self.arrivals.__setitem__(n, time.monotonic()),
+                    10, raw=True)
         elif self.duration is not None:
             from geometry_msgs.msg import Twist, TwistStamped
             stamped = self.scenario.trajectory["stamped"]
@@ -88,12 +119,9 @@ class Bringup:
         try:
             if self.record is not None:
                 from .recorder import BagRecorder
-                ns = self.namespace or "/"
-                stamped = self.scenario.trajectory["stamped"]
-                topics = sorted(expected_graph(ns, stamped_cmd_vel=stamped,
-                                               lockstep=self.lockstep).items())
-                self.recorder = BagRecorder(self.node, self.record, topics, self.storage,
-                                            bag_custom_data(self.plan))
+                self.recorder = BagRecorder(self.node, self.record, sorted(self.topics.items()),
+                                            self.storage,
+                                            bag_custom_data(self.plan, self.namespace))
         except Exception as exc:
             self.spin_error = exc
             return
@@ -110,7 +138,78 @@ class Bringup:
                 self.recorder.close()
 
     def _on_clock(self, msg):
-        self.sim_time = msg.clock.sec + msg.clock.nanosec * 1e-9
+        t = msg.clock.sec + msg.clock.nanosec * 1e-9
+        if t != self.sim_time or self.clock_seen is None:
+            self.clock_seen = time.monotonic()
+        self.sim_time = t
+
+    # ------------------------------------------------------- other systems
+    def _ours(self, info) -> bool:
+        return info.node_name == self.node_name
+
+    def foreign_endpoints(self, started: bool) -> list:
+        """``[(topic, "publisher" | "subscriber", node)]`` of another system on our topics.
+
+        Before the nodes start, any publisher on our topics is foreign, and so is a
+        subscriber of wheel_voltages (our controller would drive someone's motors);
+        listeners (rqt, ros2 topic echo, recorders) are not. Once they run, a
+        second publisher of a topic that has one is.
+        """
+        found = []
+        for topic in self.topics:
+            if topic in SHARED:
+                continue
+            pubs = [i for i in self.node.get_publishers_info_by_topic(topic)
+                    if not self._ours(i)]
+            if (started and len(pubs) > 1) or (not started and pubs):
+                found += [(topic, "publisher", f"{i.node_namespace.rstrip('/')}/{i.node_name}")
+                          for i in pubs]
+            if not started and topic.endswith("/wheel_voltages"):
+                found += [(topic, "subscriber",
+                           f"{i.node_namespace.rstrip('/')}/{i.node_name}")
+                          for i in self.node.get_subscriptions_info_by_topic(topic)
+                          if not self._ours(i)]
+        return found
+
+    def _refuse_foreign(self, started: bool) -> None:
+        found = self.foreign_endpoints(started)
+        if found:
+            topic, kind, who = found[0]
+            more = f" (and {len(found) - 1} more endpoint(s))" if len(found) > 1 else ""
+            what = "another system is on this run's topics" if not started else \
+                "a second publisher appeared on this run's topics"
+            raise ForeignSystemError(
+                f"{what}: {kind} {who} on {topic}{more}; on one ROS_DOMAIN_ID "
+                "(now " + os.environ.get("ROS_DOMAIN_ID", "0") + ") give each system its "
+                "own --namespace or domain, or stop the other one")
+
+    # --------------------------------------------------------------- stalls
+    def _stalled(self) -> str | None:
+        """Lockstep: why simulated time stopped advancing, or None while it moves."""
+        now = time.monotonic()
+        if self.clock_seen is None:
+            if now - self.t_nodes < START_TIMEOUT:
+                return None
+            since, what = self.t_nodes, "lockstep did not start"
+        elif now - self.clock_seen < self.stall_timeout:
+            return None
+        else:
+            since, what = self.clock_seen, f"sim time stuck at {self.sim_time:.3f} s"
+        ages = {n.rsplit("/", 1)[1]: now - t for n, t in self.arrivals.items()}
+        stopped = [f"{name} is stopped (state T: SIGSTOP?)" for name, p in self.procs.items()
+                   if process_state(p.pid) == "T"]
+        odom, volts = ages.get("odom"), ages.get("wheel_voltages")
+        if odom is None:
+            missing = "no odometry from plant_node yet"
+        elif volts is None or volts > odom + 0.05:
+            missing = (f"no wheel_voltages from controller_node answering the odometry at "
+                       f"t = {self.sim_time:.3f} s")
+        else:
+            missing = "no odometry from plant_node after the last wheel_voltages"
+        heard = ", ".join(f"last {k} {v:.1f} s ago" for k, v in sorted(ages.items()))
+        return (f"stalled: {what} for {now - since:.1f} s wall: {missing}"
+                + (f"; {'; '.join(stopped)}" if stopped else "")
+                + (f" ({heard})" if heard else ""))
 
     def _on_cmd_vel(self, msg):
         if self.profile_start is None:
@@ -175,6 +274,7 @@ class Bringup:
                 return
             for p in alive:
                 p.send_signal(sig)
+                p.send_signal(signal.SIGCONT)      # a stopped (SIGSTOP) node must see it
             deadline = time.monotonic() + STOP_GRACE
             while time.monotonic() < deadline and any(p.poll() is None for p in alive):
                 time.sleep(0.02)
@@ -194,11 +294,20 @@ class Bringup:
     def run(self) -> int:
         """Start, wait, stop; returns 0, or 1 if a node died (its name is printed)."""
         self._spin_stop = False
+        self.failure = None
         env = default_ros_env()
         died = []
         t_start = time.monotonic()
-        with stop_signals(self._on_signal), private_node("twomr_bringup") as (ctx, node):
+        with stop_signals(self._on_signal), private_node(self.node_name) as (ctx, node):
             try:
+                # discovery first, before this node has a single endpoint that another
+                # run could see: is someone else on these topics?
+                self.node = node
+                self.topics = expected_graph(self.namespace or "/",
+                                             stamped_cmd_vel=self.scenario.trajectory["stamped"],
+                                             lockstep=self.lockstep)
+                time.sleep(FOREIGN_CHECK)
+                self._refuse_foreign(started=False)
                 self._start_ros(ctx, node)
                 out = subprocess.DEVNULL if self.quiet else None
                 for name, argv in self.cmds.items():
@@ -206,14 +315,23 @@ class Bringup:
                         argv = argv + ["-p", "paused:=true"]   # until the recorder is matched
                     self.procs[name] = subprocess.Popen(argv, env=env, stdout=out, stderr=out,
                                                         stdin=subprocess.DEVNULL)
+                self.t_nodes = time.monotonic()
                 if self.recorder is not None:
                     self._unpause_when_matched()
+                next_look = time.monotonic()
                 while self.stop_reason is None:
                     time.sleep(0.02)
                     for name, p in self.procs.items():
                         if p.poll() is not None:
                             died.append(f"{name} exited with status {p.returncode}")
                     done = "a node died" if died else self._done()
+                    if done is None and self.lockstep:
+                        done = self._stalled()
+                        if done is not None:
+                            self.failure = done
+                        if time.monotonic() >= next_look:   # a second system, mid-run
+                            next_look = time.monotonic() + 0.5
+                            self._refuse_foreign(started=True)
                     if done is not None:
                         self.stop_reason = self.stop_reason or done
                 if self.recorder is not None and not died:
@@ -222,6 +340,9 @@ class Bringup:
                 self._stop_children()
                 self._stop_ros()
         self.wall_time = time.monotonic() - t_start
+        if self.failure is not None:
+            print(f"twomr bringup: {self.failure}", file=sys.stderr)
+            return 1
         if not self.quiet:
             print(f"twomr bringup: stopped ({self.stop_reason}) after {self.wall_time:.1f} s",
                   file=sys.stderr)

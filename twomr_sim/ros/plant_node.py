@@ -19,7 +19,10 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 
-from twomr_control.ros.node_common import NodeParameters, ThrottledLog, node_main
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+
+from twomr_control.ros.node_common import (Interleave, NodeParameters, PublisherWatch,
+                                           ThrottledLog, diagnostic_array, node_main)
 
 from ..plant import Plant, disturbance
 
@@ -62,8 +65,13 @@ class PlantNode(Node):
         self._set_covariances()
         self.odom_pub = self.create_publisher(Odometry, "odom", 10)
         sub = self.create_subscription(Float64MultiArray, "wheel_voltages",
-                                       self._on_voltages, 10)
+                                       lambda msg, info: self._on_voltages(msg, info), 10)
         self.voltage_topic = sub.topic_name
+        self.watch = PublisherWatch(self, {"wheel_voltages": sub.topic_name})
+        self.interleave = Interleave()
+        self.create_timer(PublisherWatch.PERIOD, self.watch.check)
+        self.diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.create_timer(v["diagnostics_period"], self._publish_diagnostics)
         if self.lockstep:
             self.clock_pub = self.create_publisher(Clock, "/clock", 10)
             self.waiting_since = None     # wall time [s] odometry k went out unanswered
@@ -115,7 +123,8 @@ class PlantNode(Node):
             return f"beyond the voltage limit {self.limit:g} V: {list(d)}"
         return None
 
-    def _on_voltages(self, msg: Float64MultiArray) -> None:
+    def _on_voltages(self, msg: Float64MultiArray, info=None) -> None:
+        self.interleave.saw(info)
         problem = self._check(msg)
         if problem is None:
             self.u = (float(msg.data[0]), float(msg.data[1]), float(msg.data[2]))
@@ -147,7 +156,16 @@ class PlantNode(Node):
             self._publish()
 
     def _command(self) -> tuple:
-        """Return the voltages to hold for the next step, after the dead-man check."""
+        """Return the voltages to hold for the next step, after the dead-man check.
+
+        0 V also while wheel_voltages has more than one publisher, their messages
+        interleave (both are live, see :class:`Interleave`) and
+        ``extra_publisher_action`` is hold: two controllers would fight.
+        """
+        if self._fighting():
+            self.log("extra-publisher", "applying 0 V: more than one publisher on "
+                     + self.watch.describe())
+            return (0.0, 0.0, 0.0)
         timeout_ns = int(self.params.values["input_timeout"] * 1e9)
         now = self._now_ns()
         fresh = self.u_good_ns is not None and now - self.u_good_ns <= timeout_ns
@@ -199,6 +217,37 @@ class PlantNode(Node):
             self.log("resend", f"lockstep: no wheel_voltages for t = {self.plant.t:.3f} s "
                      f"after {resend:g} s; publishing that odometry again", "info")
             self._publish()
+
+    def _fighting(self) -> bool:
+        return bool(self.watch.extra) and self.interleave.active() and \
+            self.params.values["extra_publisher_action"] == "hold"
+
+    def _publish_diagnostics(self) -> None:
+        """Status on /diagnostics: deadline misses, dead-man, ignored inputs, publishers.
+
+        Keys: mode, sim_time, deadline_misses, dead_man, ignored_inputs,
+        extra_publishers (empty, or who publishes on wheel_voltages), paused.
+        """
+        extra = self.watch.describe()
+        holding = self._fighting()
+        if self.dead_man or holding:
+            level = DiagnosticStatus.ERROR
+            message = "applying 0 V: " + ("no valid wheel_voltages (dead-man)"
+                                          if self.dead_man else "more than one publisher")
+        elif extra or self.deadline_misses:
+            level = DiagnosticStatus.WARN
+            message = "more than one publisher on wheel_voltages" if extra else \
+                "deadline misses"
+        else:
+            level, message = DiagnosticStatus.OK, "ok"
+        ignored = sum(n for k, n in self.log.counts.items() if k not in (
+            "unsolicited", "resend", "deadline", "extra-publisher"))
+        self.diagnostics_pub.publish(diagnostic_array(self, "plant", level, message, {
+            "mode": "lockstep" if self.lockstep else "real time",
+            "sim_time": f"{self.plant.t:.3f}", "deadline_misses": self.deadline_misses,
+            "dead_man": str(self.dead_man).lower(), "ignored_inputs": ignored,
+            "extra_publishers": extra,
+            "paused": str(self.params.values["paused"]).lower()}))
 
     def _publish(self, stamp_ns: int | None = None) -> None:
         if self.lockstep:
