@@ -81,6 +81,9 @@ class Bringup:
         self.arrivals = {}               # lockstep: topic -> monotonic time of the last one
         self.clock_seen = None           # lockstep: monotonic time sim time last changed
         self.node_name = f"twomr_bringup_{os.getpid()}"
+        self.topics = expected_graph(self.namespace or "/",
+                                     stamped_cmd_vel=self.scenario.trajectory["stamped"],
+                                     lockstep=lockstep)
         if record is not None:
             from .recorder import check_target
             check_target(record)                         # refuse before anything runs
@@ -303,11 +306,12 @@ class Bringup:
                 # discovery first, before this node has a single endpoint that another
                 # run could see: is someone else on these topics?
                 self.node = node
-                self.topics = expected_graph(self.namespace or "/",
-                                             stamped_cmd_vel=self.scenario.trajectory["stamped"],
-                                             lockstep=self.lockstep)
-                time.sleep(FOREIGN_CHECK)
-                self._refuse_foreign(started=False)
+                end = time.monotonic() + FOREIGN_CHECK
+                while time.monotonic() < end and self.stop_reason is None:
+                    self._refuse_foreign(started=False)
+                    time.sleep(0.1)
+                if self.stop_reason is not None:     # Ctrl-C before anything started
+                    raise KeyboardInterrupt
                 self._start_ros(ctx, node)
                 out = subprocess.DEVNULL if self.quiet else None
                 for name, argv in self.cmds.items():
