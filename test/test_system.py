@@ -214,6 +214,16 @@ def test_executables_help():
         r = subprocess.run([str(BIN / name), "--help"], capture_output=True, text=True,
                            timeout=30)
         assert r.returncode == 0 and "parameters:" in r.stdout, name
+        # one notion of read-only: what the descriptor, the callback and the docs use
+        from twomr_control.params import NODES
+        text = " ".join(r.stdout.split())
+        for spec in NODES[name]:
+            assert f"{spec.name} ({spec.type}, default {spec.default!r}; run-time change: " \
+                f"{spec.change_text()})" in text, (name, spec.name)
+    r = subprocess.run([str(BIN / "trajectory_node"), "--help"], capture_output=True,
+                       text=True, timeout=30)
+    assert "profile (string, default 'paper_uturn'; run-time change: read-only" in \
+        " ".join(r.stdout.split())
     r = subprocess.run([sys.executable, "-m", "twomr_sim.cli", "bringup", "--help"],
                        capture_output=True, text=True, timeout=30)
     assert "--lockstep" in r.stdout and "--record" in r.stdout
