@@ -28,10 +28,9 @@ from twomr_control.interfaces import expected_graph, resolved
 
 from ..system import bag_custom_data, default_ros_env, node_commands, plan
 from .recorder import message_class
-from .session import private_node, stop_signals
+from .session import MATCH_SETTLE, private_node, stop_signals
 
 STOP_GRACE = 5.0      # [s] from SIGINT to SIGTERM, and again to SIGKILL
-MATCH_SETTLE = 1.0    # [s] after the recorder has matched every publisher
 #: [s] of discovery before the nodes start, to see another system on our topics
 FOREIGN_CHECK = 2.0
 #: [s] wall: lockstep must publish its first /clock within this after the nodes start

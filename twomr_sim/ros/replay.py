@@ -12,6 +12,7 @@ import time
 
 from ..bag_io import BagError, BagSource
 from .recorder import message_class
+from .session import MATCH_SETTLE
 
 
 def parse_remaps(items) -> dict:
@@ -65,6 +66,10 @@ def replay(node, bag, topics, rate=1.0, loop=False, start=None, end=None, clock=
     while time.monotonic() < deadline and not should_stop() and \
             any(p.get_subscription_count() == 0 for p in pubs.values()):
         time.sleep(0.05)
+    if any(p.get_subscription_count() > 0 for p in pubs.values()):
+        # our writers see the readers; the readers learn of our writers in the same
+        # exchange a moment later, and a volatile reader drops what came before that
+        time.sleep(MATCH_SETTLE)
     t_begin = bag.start_time + int((start or 0.0) * 1e9)
     t_stop = bag.start_time + int(end * 1e9) if end is not None else None
     sent = 0
