@@ -506,3 +506,9 @@ def test_a_bag_with_two_robots_asks_which(tmp_path):
     r = twomr("report", bag, "--out", tmp_path / "r", "--namespace", "/robot2")
     assert r.returncode == 0, r.stderr
     assert read_run(bag, {"namespace": "/robot1"})[1]["rows"] == 4
+    from twomr_sim.ros.replay import open_bag
+    src, topics = open_bag(bag, namespace="/robot2")
+    src.close()
+    assert topics == ["/robot2/odom"]
+    with pytest.raises(BagError, match="no topic under /robot3"):
+        open_bag(bag, namespace="/robot3")

@@ -254,8 +254,8 @@ def cmd_replay(args) -> int:
         raise UsageError(f"--rate {args.rate}: accepted a speed factor > 0")
     try:
         sent, topics, stopped = replay_bag(
-            args.bag, args.topics, args.remap or (), rate=args.rate, loop=args.loop,
-            start=args.start, end=args.end, clock=args.clock, wait=args.wait)
+            args.bag, args.topics, args.remap or (), args.namespace, rate=args.rate,
+            loop=args.loop, start=args.start, end=args.end, clock=args.clock, wait=args.wait)
     except (BagError, ValueError) as exc:
         raise UsageError(str(exc)) from None
     print(f"replay: {sent} messages from {args.bag} on " + ", ".join(topics)
@@ -356,6 +356,8 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--rate", type=float, default=1.0, help="speed factor (default: 1)")
     rp.add_argument("--loop", action="store_true", help="start again at the end")
     rp.add_argument("--topics", nargs="+", metavar="TOPIC", help="only these topics")
+    rp.add_argument("--namespace", help="only this robot's topics (and global ones such as "
+                    "/clock), for a bag that holds several robots")
     rp.add_argument("--remap", action="append", metavar="OLD:=NEW",
                     help="publish topic OLD as NEW (repeatable)")
     rp.add_argument("--start", type=float, help="start this many seconds into the bag")

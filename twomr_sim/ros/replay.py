@@ -25,9 +25,23 @@ def parse_remaps(items) -> dict:
     return out
 
 
-def open_bag(path, topics=None):
-    """``(bag, topics)``: the :class:`BagSource` and the topics to replay."""
+def open_bag(path, topics=None, namespace=None):
+    """``(bag, topics)``: the :class:`BagSource` and the topics to replay.
+
+    ``namespace`` keeps one robot's topics of a bag that holds several (those
+    under it, and global ones such as /clock that belong to no robot's namespace
+    in the bag).
+    """
     bag = BagSource(path)
+    if namespace and not topics:
+        ns = namespace.rstrip("/") + "/"
+        spaces = {t.rsplit("/", 1)[0] for t in bag.topics if t.count("/") > 1}
+        topics = [t for t in bag.topics if t.startswith(ns) or not any(
+            t.startswith(sp + "/") for sp in spaces)]
+        if not any(t.startswith(ns) for t in topics):
+            bag.close()
+            raise BagError(f"{path}: no topic under {namespace} (bag has: "
+                           + ", ".join(sorted(bag.topics)) + ")")
     if topics:
         missing = [t for t in topics if t not in bag.topics]
         if missing:
@@ -99,7 +113,7 @@ def replay(node, bag, topics, rate=1.0, loop=False, start=None, end=None, clock=
     return sent
 
 
-def replay_bag(path, topics=None, remaps=(), **options) -> tuple:
+def replay_bag(path, topics=None, remaps=(), namespace=None, **options) -> tuple:
     """``twomr replay``: open the bag, publish it from a node of its own; ``(sent, stopped)``.
 
     ``remaps``: ``OLD:=NEW`` strings; ``options`` go to :func:`replay`.
@@ -111,7 +125,7 @@ def replay_bag(path, topics=None, remaps=(), **options) -> tuple:
     from ..system import default_ros_env
     from .session import private_node, stop_signals
     remap = parse_remaps(remaps)
-    bag, names = open_bag(path, topics)
+    bag, names = open_bag(path, topics, namespace)
     os.environ.update(default_ros_env())
     stop = []
     try:
