@@ -173,9 +173,21 @@ class Bringup:
                           if not self._ours(i)]
         return found
 
-    def _refuse_foreign(self, started: bool) -> None:
+    def _refuse_foreign(self, started: bool, name_wait: float = 2.0) -> None:
+        """Raise :class:`ForeignSystemError` naming another system's endpoint, if any.
+
+        Discovery brings endpoints before their node names; when only unnamed
+        ones are seen, the graph is read again for up to ``name_wait`` seconds so
+        the message can name the other node.
+        """
         found = self.foreign_endpoints(started)
+        end = time.monotonic() + name_wait
+        while found and all("_NODE_NAME_UNKNOWN_" in f[2] for f in found) and \
+                time.monotonic() < end:
+            time.sleep(0.1)
+            found = self.foreign_endpoints(started) or found
         if found:
+            found.sort(key=lambda f: "_NODE_NAME_UNKNOWN_" in f[2])   # named ones first
             topic, kind, who = found[0]
             more = f" (and {len(found) - 1} more endpoint(s))" if len(found) > 1 else ""
             what = "another system is on this run's topics" if not started else \
