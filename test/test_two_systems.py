@@ -37,8 +37,8 @@ def test_a_second_lockstep_run_on_the_domain_is_refused_and_the_first_stays_exac
         assert b.returncode == 2, b.stderr[-2000:]
         lines = b.stderr.strip().splitlines()
         assert len(lines) == 1 and "another system is on this run's topics" in lines[0]
-        assert any(f"/{n} on /" in lines[0] for n in ("plant_node", "trajectory_node",
-                                                       "controller_node")), lines[0]
+        nodes = ("plant_node", "trajectory_node", "controller_node")
+        assert any(f"/{n} on /" in lines[0] for n in nodes), lines[0]
         assert refused_in < 15.0
         assert not bag_b.exists()            # refused before recording anything
         assert a.wait(120) == 0, a.stderr.read()[-2000:]
