@@ -183,6 +183,11 @@ class NodeParameters:
             self.on_change(changed)
 
 
+def endpoint_node(info) -> str:
+    """``/ns/name`` of the node behind a graph endpoint (``TopicEndpointInfo``)."""
+    return f"{info.node_namespace.rstrip('/')}/{info.node_name}"
+
+
 class PublisherWatch:
     """Topics that must have one publisher: who publishes when there are more.
 
@@ -206,8 +211,7 @@ class PublisherWatch:
         for label, topic in self.topics.items():
             if self.node.count_publishers(topic) > 1:
                 extra[label] = sorted(
-                    f"{i.node_namespace.rstrip('/')}/{i.node_name}"
-                    for i in self.node.get_publishers_info_by_topic(topic))
+                    endpoint_node(i) for i in self.node.get_publishers_info_by_topic(topic))
         if extra != self.extra:
             log = self.node.get_logger()
             if extra:

@@ -25,6 +25,7 @@ import threading
 import time
 
 from twomr_control.interfaces import expected_graph, resolved
+from twomr_control.ros.node_common import endpoint_node
 
 from ..system import bag_custom_data, default_ros_env, node_commands, plan
 from .recorder import message_class
@@ -164,11 +165,9 @@ class Bringup:
             pubs = [i for i in self.node.get_publishers_info_by_topic(topic)
                     if not self._ours(i)]
             if (started and len(pubs) > 1) or (not started and pubs):
-                found += [(topic, "publisher", f"{i.node_namespace.rstrip('/')}/{i.node_name}")
-                          for i in pubs]
+                found += [(topic, "publisher", endpoint_node(i)) for i in pubs]
             if not started and topic.endswith("/wheel_voltages"):
-                found += [(topic, "subscriber",
-                           f"{i.node_namespace.rstrip('/')}/{i.node_name}")
+                found += [(topic, "subscriber", endpoint_node(i))
                           for i in self.node.get_subscriptions_info_by_topic(topic)
                           if not self._ours(i)]
         return found
