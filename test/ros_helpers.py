@@ -143,6 +143,38 @@ def node_children(pid: int):
     return found
 
 
+def stop_bringup(p: subprocess.Popen, timeout: float = 30.0) -> None:
+    """Stop a ``twomr bringup`` a test started, and its nodes, whatever state it is in.
+
+    SIGINT lets bring-up stop its nodes itself; if it does not end in time, its
+    node processes are killed before it is, so none is left running on the
+    test's domain (a leaked node made later tests there see "another system").
+    """
+    if p.poll() is not None:
+        return
+    kids = list(child_processes(p.pid))
+    for k in kids:
+        if _alive(k):
+            os.kill(k, signal.SIGCONT)
+    p.send_signal(signal.SIGINT)
+    try:
+        p.wait(timeout)
+    except subprocess.TimeoutExpired:
+        for k in kids:
+            if _alive(k):
+                os.kill(k, signal.SIGKILL)
+        p.kill()
+        p.wait()
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+        return True
+    except OSError:
+        return False
+
+
 def wait_for(pred, timeout: float, step: float = 0.05) -> bool:
     end = time.monotonic() + timeout
     while time.monotonic() < end:

@@ -17,7 +17,7 @@ from twomr_control.trajectory import PAPER_UTURN, Profile, integrate_path
 
 from conftest import PAPER_CONFIG
 from ros_helpers import (BIN, child_processes, next_domain, node_children, ros_env, ros_node,
-                         start_node)
+                         start_node, stop_bringup)
 
 pytestmark = [pytest.mark.dds, pytest.mark.slow]
 LOSS = float(os.environ.get("TWOMR_TEST_LOSS", "0.10"))
@@ -141,8 +141,7 @@ def test_lockstep_soak(tmp_path):
                 fut = client.get_parameters(["use_sim_time"])
                 assert spin(5.0, until=fut.done), name
     finally:
-        b.terminate()
-        b.wait(30)
+        stop_bringup(b)
     assert gains and sigma_minus_e, "no controller state was received"
     growth = {n: (rss["end"][n] - rss["warm"][n]) / 1024 for n in rss["end"]}
     a = np.array(gains)

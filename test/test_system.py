@@ -15,7 +15,7 @@ from twomr_sim.simulator import simulate
 
 from conftest import PAPER_CONFIG
 from ros_helpers import (BIN, child_processes, next_domain, ros_env, ros_node, start_node,
-                         wait_for, write_params)
+                         stop_bringup, wait_for, write_params)
 
 pytestmark = pytest.mark.dds
 rclpy = pytest.importorskip("rclpy")
@@ -121,8 +121,7 @@ def test_graph_is_exactly_the_documented_interface(tmp_path):
             assert spin(15.0, until=lambda: names <= set(node.get_node_names())), \
                 node.get_node_names()
     finally:
-        bringup.send_signal(signal.SIGINT)
-        bringup.wait(30)
+        stop_bringup(bringup)
 
 
 def _children(pid):
@@ -251,8 +250,7 @@ def test_real_time_mode_steps_on_wall_clock(tmp_path):
             t_wall = time.time()
             stamps = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in got]
     finally:
-        b.send_signal(signal.SIGINT)
-        b.wait(30)
+        stop_bringup(b)
     assert (np.diff(stamps) > 0.0).all(), "odometry stamps must increase strictly"
     assert abs(stamps[-1] - t_wall) < 5.0                   # wall-clock stamps
     ys = [m.pose.pose.position.y for m in got]

@@ -10,7 +10,8 @@ import time
 import pytest
 
 from conftest import PAPER_CONFIG
-from ros_helpers import BIN, next_domain, node_children, ros_env, ros_node, start_node, wait_for
+from ros_helpers import (BIN, next_domain, node_children, ros_env, ros_node, start_node,
+                         stop_bringup, wait_for)
 
 pytestmark = pytest.mark.dds
 rclpy = pytest.importorskip("rclpy")
@@ -43,8 +44,7 @@ def test_a_second_lockstep_run_on_the_domain_is_refused_and_the_first_stays_exac
         assert not bag_b.exists()            # refused before recording anything
         assert a.wait(120) == 0, a.stderr.read()[-2000:]
     finally:
-        if a.poll() is None:
-            a.kill()
+        stop_bringup(a)
     # the first run was not touched: its voltages are the controller core's, exactly
     r = subprocess.run([TWOMR, "rerun", str(bag_a)], capture_output=True, text=True,
                        timeout=120)
@@ -68,8 +68,7 @@ def test_a_stalled_lockstep_run_stops_with_the_reason_and_keeps_its_bag(tmp_path
     finally:
         if ctrl is not None:
             subprocess.run(["kill", "-CONT", str(ctrl)])
-        if b.poll() is None:
-            b.kill()
+        stop_bringup(b)
     err = b.stderr.read()
     assert rc == 1, err[-2000:]
     assert "stalled: sim time stuck at" in err
