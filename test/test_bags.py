@@ -18,7 +18,7 @@ from twomr_sim.ros.recorder import RecordError, check_target
 
 from conftest import PAPER_CONFIG
 from ros_helpers import (BIN, child_processes, next_domain, node_children, ros_env, ros_node,
-                         start_node, write_params)
+                         start_node, wait_for, write_params)
 
 pytestmark = pytest.mark.dds
 rclpy = pytest.importorskip("rclpy")
@@ -375,11 +375,14 @@ print('sent', 600)
 def test_sigkilled_recorder_leaves_a_recoverable_bag(tmp_path, storage):
     d = next_domain()
     bag = tmp_path / "bag"
-    b = subprocess.Popen([TWOMR, "bringup", "--lockstep", "--params", str(PAPER_CONFIG),
-                          "--record", str(bag), "--storage", storage], env=ros_env(d),
-                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                         start_new_session=True)
-    time.sleep(9.0)
+    log = tmp_path / "bringup.log"
+    with open(log, "w") as fh:
+        b = subprocess.Popen([TWOMR, "bringup", "--lockstep", "--params", str(PAPER_CONFIG),
+                              "--record", str(bag), "--storage", storage], env=ros_env(d),
+                             stdout=fh, stderr=subprocess.STDOUT, start_new_session=True)
+    assert wait_for(lambda: bag.exists() or b.poll() is not None, 60.0), log.read_text()
+    assert b.poll() is None, log.read_text()[-3000:]
+    time.sleep(6.0)                              # recording for a few seconds
     kids = [str(k) for k in child_processes(b.pid)]
     b.send_signal(signal.SIGKILL)
     b.wait(10)

@@ -127,7 +127,9 @@ def test_lockstep_soak(tmp_path):
                 Clock, "/clock", lambda m: clock.__setitem__(0, m.clock.sec + 1e-9 *
                                                              m.clock.nanosec), 10)
             # one simulated minute of warm-up: ~30 s of wall time here
-            assert spin(120.0, until=lambda: clock[0] > 60.0), "the soak did not get going"
+            if not spin(120.0, until=lambda: clock[0] > 60.0):
+                stop_bringup(b)
+                pytest.fail("the soak did not get going: " + b.stderr.read()[-3000:])
             kids = node_children(b.pid)
             assert len(kids) == 3, f"bring-up's node processes: {child_processes(b.pid)}"
             rss["warm"] = {n: _rss_kb(p) for n, p in kids.items()}
