@@ -91,7 +91,7 @@ class Bringup:
     # ---------------------------------------------------------------- ROS side
     def _start_ros(self, ctx, node):
         from rclpy.executors import SingleThreadedExecutor
-        self.ctx, self.node = ctx, node
+        self.ctx = ctx                   # (self.node is set by run, before the look)
         if self.lockstep:
             from rosgraph_msgs.msg import Clock
             node.create_subscription(Clock, "/clock", self._on_clock, 10)
