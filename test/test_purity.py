@@ -21,9 +21,10 @@ ALLOWED = {
     # the math, the parameter table and the params-file reader
     "twomr_control": {"numpy", "yaml"},
     # plant, offline loop, metrics, figures, bags read with rosbags (not rclpy)
-    # + the optional batch helpers of twomr montecarlo (requirements/optional.txt)
+    # + the optional helpers (requirements/optional.txt): twomr montecarlo's batch
+    # scheduler and progress bar, the compiled plant stepper (twomr_sim/jit.py)
     "twomr_sim": {"numpy", "yaml", "matplotlib", "rosbags", "ament_index_python", "dask",
-                  "tqdm"},
+                  "tqdm", "numba"},
 }
 OURS = set(PACKAGES)
 

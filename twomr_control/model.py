@@ -19,6 +19,7 @@ Conventions
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -222,79 +223,99 @@ def _is_paper_layout(Jb: np.ndarray, r_o: float) -> bool:
     return bool(np.array_equal(Jb, body_jacobian(r_o)))
 
 
+def body_rhs_constants(p: RobotParams, disturbance: Disturbance | None = None):
+    """Return ``(rhs, c)``: the scalar right-hand side for ``p``'s layout and its constants.
+
+    ``rhs(c, t, x, u) -> tuple`` is :func:`rhs_paper` for the paper's layout
+    and :func:`rhs_layout` otherwise; ``c`` is the flat tuple of floats they
+    read (masses, motor, friction, disturbance, then the nine entries of
+    ``J_b``, which only :func:`rhs_layout` reads).  Plain functions of plain floats, so that the
+    optional compiled stepper (:mod:`twomr_sim.jit`) compiles these very
+    functions instead of a copy.
+    """
+    if disturbance is None:                 # no disturbance: n = 0
+        dist = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    else:
+        d = disturbance
+        dist = (float(d.amplitude), float(d.omega), float(d.phase), float(d.t_start),
+                float(d.t_end), *(float(v) for v in d.direction))
+    base = (1.0 / p.mass, 1.0 / p.inertia, float(p.alpha), float(p.beta),
+            float(p.k_friction), float(p.friction_scale), float(p.r_o),
+            p.r_o / p.inertia, *dist)
+    Jb = p.body_jacobian()
+    c = base + tuple(float(v) for row in Jb for v in row)
+    return (rhs_paper if _is_paper_layout(Jb, p.r_o) else rhs_layout), c
+
+
 def make_body_rhs(p: RobotParams, disturbance: Disturbance | None = None):
     """Fast scalar version of :func:`body_dynamics` for the integrator.
 
-    Returns ``f(t, x, u) -> tuple`` on plain float sequences; constants and
-    the disturbance are bound once here because a 3-vector through numpy
-    costs microseconds per operation, which would dominate a 1 kHz
-    simulation.  The paper's layout has its own unrolled form (its zeros
-    left out: a quarter fewer operations); any other layout uses the nine
-    entries of ``J_b``.  ``test_model`` checks both against
+    Returns ``f(t, x, u) -> tuple`` on plain float sequences: the function of
+    :func:`body_rhs_constants` with its constants bound, because a 3-vector
+    through numpy costs microseconds per operation, which would dominate a
+    1 kHz simulation.  ``test_model`` checks both layouts' forms against
     :func:`body_dynamics` and :func:`world_dynamics`.
     """
-    inv_m, inv_i = 1.0 / p.mass, 1.0 / p.inertia
-    alpha, beta, k, fs = p.alpha, p.beta, p.k_friction, p.friction_scale
-    if disturbance is None:                 # no disturbance: n = 0
-        amp, om, ph, t_on, t_off, d1, d2, d3 = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
-    else:
-        d = disturbance
-        amp, om, ph, t_on, t_off = d.amplitude, d.omega, d.phase, d.t_start, d.t_end
-        d1, d2, d3 = (float(c) for c in d.direction)
-    atan, cos, sin = math.atan, math.cos, math.sin
-    Jb = p.body_jacobian()
+    rhs, c = body_rhs_constants(p, disturbance)
+    return functools.partial(rhs, c)
 
-    if _is_paper_layout(Jb, p.r_o):
-        r_o, r_i, s3 = p.r_o, p.r_o / p.inertia, SQRT3_2
 
-        def rhs(t, x, u):
-            th, vx, vy, w = x[2], x[3], x[4], x[5]
-            rw = r_o * w
-            v1 = vy + rw                          # v = J_b nu
-            v2 = -s3 * vx - 0.5 * vy + rw
-            v3 = s3 * vx - 0.5 * vy + rw
-            f1 = alpha * u[0] - beta * v1 - fs * atan(k * v1)   # F - f
-            f2 = alpha * u[1] - beta * v2 - fs * atan(k * v2)
-            f3 = alpha * u[2] - beta * v3 - fs * atan(k * v3)
-            if amp != 0.0 and t_on <= t < t_off:  # + n(t)
-                n = amp * cos(om * t + ph)
-                f1 += n * d1
-                f2 += n * d2
-                f3 += n * d3
-            c, s = cos(th), sin(th)
-            return (c * vx - s * vy,              # q_dot = R3 nu
-                    s * vx + c * vy,
-                    w,
-                    s3 * (f3 - f2) * inv_m + w * vy,  # M^-1 J_b^T (...) + c(nu)
-                    (f1 - 0.5 * (f2 + f3)) * inv_m - w * vx,
-                    r_i * (f1 + f2 + f3))
+def rhs_paper(c, t, x, u):
+    """Body-form right-hand side for the paper's layout, on floats (model.md section 2).
 
-        return rhs
+    ``c`` from :func:`body_rhs_constants`.  The paper's ``J_b`` unrolled with
+    its zeros left out: a quarter fewer operations than :func:`rhs_layout`.
+    """
+    inv_m, _inv_i, alpha, beta, k, fs, r_o, r_i, amp, om, ph, t_on, t_off, d1, d2, d3 = c[:16]
+    th, vx, vy, w = x[2], x[3], x[4], x[5]
+    s3 = SQRT3_2
+    rw = r_o * w
+    v1 = vy + rw                          # v = J_b nu
+    v2 = -s3 * vx - 0.5 * vy + rw
+    v3 = s3 * vx - 0.5 * vy + rw
+    f1 = alpha * u[0] - beta * v1 - fs * math.atan(k * v1)   # F - f
+    f2 = alpha * u[1] - beta * v2 - fs * math.atan(k * v2)
+    f3 = alpha * u[2] - beta * v3 - fs * math.atan(k * v3)
+    if amp != 0.0 and t_on <= t < t_off:  # + n(t)
+        n = amp * math.cos(om * t + ph)
+        f1 += n * d1
+        f2 += n * d2
+        f3 += n * d3
+    co, si = math.cos(th), math.sin(th)
+    return (co * vx - si * vy,            # q_dot = R3 nu
+            si * vx + co * vy,
+            w,
+            s3 * (f3 - f2) * inv_m + w * vy,  # M^-1 J_b^T (...) + c(nu)
+            (f1 - 0.5 * (f2 + f3)) * inv_m - w * vx,
+            r_i * (f1 + f2 + f3))
 
-    (a1, b1, c1), (a2, b2, c2), (a3, b3, c3) = (tuple(float(v) for v in row) for row in Jb)
 
-    def rhs_general(t, x, u):
-        th, vx, vy, w = x[2], x[3], x[4], x[5]
-        v1 = a1 * vx + b1 * vy + c1 * w           # v = J_b nu
-        v2 = a2 * vx + b2 * vy + c2 * w
-        v3 = a3 * vx + b3 * vy + c3 * w
-        f1 = alpha * u[0] - beta * v1 - fs * atan(k * v1)   # F - f
-        f2 = alpha * u[1] - beta * v2 - fs * atan(k * v2)
-        f3 = alpha * u[2] - beta * v3 - fs * atan(k * v3)
-        if amp != 0.0 and t_on <= t < t_off:      # + n(t)
-            n = amp * cos(om * t + ph)
-            f1 += n * d1
-            f2 += n * d2
-            f3 += n * d3
-        c, s = cos(th), sin(th)
-        return (c * vx - s * vy,                  # q_dot = R3 nu
-                s * vx + c * vy,
-                w,
-                (a1 * f1 + a2 * f2 + a3 * f3) * inv_m + w * vy,   # M^-1 J_b^T (...) + c(nu)
-                (b1 * f1 + b2 * f2 + b3 * f3) * inv_m - w * vx,
-                (c1 * f1 + c2 * f2 + c3 * f3) * inv_i)
+def rhs_layout(c, t, x, u):
+    """Body-form right-hand side for any wheel layout, on floats (model.md section 2).
 
-    return rhs_general
+    ``c`` from :func:`body_rhs_constants`, ending with ``J_b`` row by row.
+    """
+    (inv_m, inv_i, alpha, beta, k, fs, _r_o, _r_i, amp, om, ph, t_on, t_off, d1, d2, d3,
+     a1, b1, c1, a2, b2, c2, a3, b3, c3) = c
+    th, vx, vy, w = x[2], x[3], x[4], x[5]
+    v1 = a1 * vx + b1 * vy + c1 * w           # v = J_b nu
+    v2 = a2 * vx + b2 * vy + c2 * w
+    v3 = a3 * vx + b3 * vy + c3 * w
+    f1 = alpha * u[0] - beta * v1 - fs * math.atan(k * v1)   # F - f
+    f2 = alpha * u[1] - beta * v2 - fs * math.atan(k * v2)
+    f3 = alpha * u[2] - beta * v3 - fs * math.atan(k * v3)
+    if amp != 0.0 and t_on <= t < t_off:      # + n(t)
+        n = amp * math.cos(om * t + ph)
+        f1 += n * d1
+        f2 += n * d2
+        f3 += n * d3
+    co, si = math.cos(th), math.sin(th)
+    return (co * vx - si * vy,                # q_dot = R3 nu
+            si * vx + co * vy,
+            w,
+            (a1 * f1 + a2 * f2 + a3 * f3) * inv_m + w * vy,   # M^-1 J_b^T (...) + c(nu)
+            (b1 * f1 + b2 * f2 + b3 * f3) * inv_m - w * vx,
+            (c1 * f1 + c2 * f2 + c3 * f3) * inv_i)
 
 
 # ----------------------------------------------------------- nominal model

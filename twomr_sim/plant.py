@@ -17,13 +17,15 @@ What a real base adds to the paper's perfect sensor, each off by default
 
 from __future__ import annotations
 
+import functools
 import math
 from collections import deque
 
 import numpy as np
 
-from twomr_control.model import Disturbance, RobotParams, make_body_rhs
+from twomr_control.model import Disturbance, RobotParams, body_rhs_constants
 
+from . import jit
 from .integrator import rk4_step6, substeps
 
 
@@ -86,7 +88,10 @@ class Plant:
 
     def set_disturbance(self, dist: Disturbance) -> None:
         """Change the disturbance (a run-time parameter of the plant node)."""
-        self.rhs = make_body_rhs(self.params, dist)
+        rhs, c = body_rhs_constants(self.params, dist)
+        self.rhs = functools.partial(rhs, c)
+        # the compiled RK4 loop when numba is there (twomr_sim.jit): the same numbers
+        self._advance = jit.stepper(rhs, c)
 
     def reset(self) -> None:
         """Back to ``t = 0`` at the initial state, the encoders at 0 counts."""
@@ -156,6 +161,8 @@ class Plant:
         t0 = self.k * self.period_ns / 1e9
         if self.count_length:
             x = self._step_counting(x, u, t0)
+        elif self._advance is not None:
+            x = self._advance(t0, x, (float(u[0]), float(u[1]), float(u[2])), h, self.n_sub)
         else:
             for i in range(self.n_sub):   # advance() inlined: this runs at 1 kHz and more
                 x = rk4_step6(f, t0 + i * h, x, u, h)
