@@ -13,15 +13,15 @@ STAMP  := $(VENV)/.twomr-installed
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export ROS_DOMAIN_ID ?= 57
 
-.PHONY: demo test test-fast bench bench-dds bench-montecarlo bench-lockstep lint docs venv clean
+.PHONY: demo test test-fast bench bench-sim bench-dds bench-montecarlo bench-lockstep lint docs venv clean
 
 venv: $(STAMP)
 
-$(STAMP): setup.py setup.cfg package.xml requirements/base.txt requirements/dev.txt requirements/ros-jazzy-pypi.txt requirements/optional.txt
+$(STAMP): setup.py setup.cfg package.xml requirements/base.txt requirements/dev.txt requirements/ros-jazzy-pypi.txt requirements/optional.txt requirements/bench.txt
 	@test -x $(PY) || python3 -m venv $(VENV)
 	$(PY) -m pip install --quiet --disable-pip-version-check "setuptools>=64" wheel \
 	    -r requirements/ros-jazzy-pypi.txt -r requirements/base.txt -r requirements/dev.txt \
-	    -r requirements/optional.txt
+	    -r requirements/optional.txt -r requirements/bench.txt
 	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .
 	@# setup.cfg puts executables in lib/twomr (where `ros2 run` looks); link them onto PATH.
 	@for f in $(VENV)/lib/twomr/*; do ln -sf "../lib/twomr/$$(basename $$f)" $(VENV)/bin/; done
@@ -37,17 +37,19 @@ test-fast: $(STAMP)
 	$(PY) -m pytest -m "not slow"
 
 bench: $(STAMP)
-	$(PY) bench/bench_sim.py
-	$(PY) bench/bench_montecarlo.py
+	$(PY) bench/run_all.py
+
+bench-sim: $(STAMP)
+	$(PY) bench/run_all.py --only sim
 
 bench-montecarlo: $(STAMP)
-	$(PY) bench/bench_montecarlo.py
+	$(PY) bench/run_all.py --only montecarlo
 
 bench-lockstep: $(STAMP)
-	$(PY) bench/bench_lockstep.py
+	$(PY) bench/run_all.py --only lockstep
 
 bench-dds: $(STAMP)
-	$(PY) bench/bench_recorder.py --seconds 60
+	$(PY) bench/run_all.py --only latency,realtime,recorder
 
 lint: $(STAMP)
 	$(PY) -m flake8 twomr_control twomr_sim test bench setup.py

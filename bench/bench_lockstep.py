@@ -25,7 +25,8 @@ ECHO = r"""
 import rclpy
 from nav_msgs.msg import Odometry
 from std_msgs.msg import Float64MultiArray
-rclpy.init()
+import sys
+rclpy.init(args=sys.argv)
 n = rclpy.create_node("bench_echo")
 pub = n.create_publisher(Float64MultiArray, "wheel_voltages", 10)
 out = Float64MultiArray()
@@ -134,8 +135,31 @@ def main(argv=None) -> int:
              + ", ".join(f"{x:.0f}" for x in rec) + f" | {r / b:.2f} | 0.45 |", ""]
     Path(args.out).write_text("\n".join(lines))
     print("\n".join(lines))
-    return 0
+    return {"bare": bare, "plain": plain, "record": rec}
+
+
+def section(argv=None) -> dict:
+    """Run :func:`main` and return its figures as a section of bench/run_all.py."""
+    import statistics
+    res = main(argv)
+    b, p, r = (statistics.median(res[k]) for k in ("bare", "plain", "record"))
+
+    def row(label, key, med):
+        return [label, f"{med:.0f}", ", ".join(f"{x:.0f}" for x in res[key]), f"{med / b:.2f}"]
+
+    table = [["case", "median rate [1/s]", "runs", "ratio to bare"],
+             row("bare round trip (Odometry out, Float64MultiArray back)", "bare", b),
+             row("lockstep paper run, no recording", "plain", p),
+             row("lockstep paper run, --record (every topic)", "record", r)]
+    goals = [{"goal": "lockstep >= 0.6x bare, no recording", "value": f"{p / b:.2f}x",
+              "met": p / b >= 0.6},
+             {"goal": "lockstep >= 0.45x bare, with --record", "value": f"{r / b:.2f}x",
+              "met": r / b >= 0.45}]
+    return {"title": "Lockstep against the bare DDS round trip", "table": table, "goals": goals,
+            "raw": res, "notes": ["where the time goes and what would close the gap: "
+                                  "twomr_msgs_docs/lockstep.md, section Speed"]}
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    main()
+    sys.exit(0)

@@ -72,8 +72,34 @@ def main(argv=None) -> int:
             scaling.append((n, w, s))
             print(f"N = {n:5d}, {w} worker(s): {s:.1f} s", flush=True)
     res["scaling"] = scaling
+    res["runs"] = args.runs
     _write(res, args, Path(args.out))
-    return 0
+    return res
+
+
+def section(argv=None) -> dict:
+    """Run :func:`main` and return its figures as a section of bench/run_all.py."""
+    res = main(argv)
+    n, single = res["runs"], res["single_run_s"]
+    table = [["case", "wall [s]", "x faster than single runs"],
+             ["one offline paper run (AISMC, 200 Hz, best of 3)", f"{single:.3f}", ""]]
+    table += [[f"{n} runs, {c}", f"{s:.1f}", f"{n * single / s:.0f}"]
+              for c, s in res["per_controller_s"].items()]
+    table.append([f"{n} runs x 3 controllers (one study)", f"{res['study_3_s']:.1f}", ""])
+    table += [[f"scaling: N = {k}, {w} worker(s)", f"{s:.1f}", ""] for k, w, s in res["scaling"]]
+    worst = max(res["per_controller_s"].values())
+    speed = n * single / res["per_controller_s"]["aismc"]
+    goals = [{"goal": f"{n} runs for one controller <= 30 s", "value": f"worst {worst:.1f} s",
+              "met": worst <= 30.0},
+             {"goal": f"{n} runs x 3 controllers <= 90 s", "value": f"{res['study_3_s']:.1f} s",
+              "met": res["study_3_s"] <= 90.0},
+             {"goal": ">= 16x faster than single runs one after another",
+              "value": f"{speed:.0f}x", "met": speed >= 16.0}]
+    out = Path(argv[argv.index("--out") + 1]) if argv and "--out" in argv else \
+        ROOT / "bench" / "montecarlo_results.md"
+    return {"title": "Monte-Carlo batch engine (twomr montecarlo)", "table": table,
+            "goals": goals, "raw": res,
+            "notes": [f"scaling plot: {out.with_suffix('.png').name}; details in {out.name}"]}
 
 
 def _write(res, args, out: Path) -> None:
@@ -115,4 +141,5 @@ def _write(res, args, out: Path) -> None:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    main()
+    sys.exit(0)

@@ -19,6 +19,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "bench"))
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 os.environ.setdefault("ROS_DOMAIN_ID", "58")
 
@@ -46,13 +47,11 @@ print('sent', n_msgs, 'in', round(time.perf_counter() - start, 3), 's')
 """
 
 
-def main():
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seconds", type=float, default=60.0, help="talker duration [s]")
-    args = ap.parse_args()
+def measure(seconds: float = 60.0) -> dict:
+    """Record a 1-kHz Odometry talker for ``seconds``; return a bench/run_all.py section."""
     from twomr_sim.ros.recorder import BagRecorder
     from twomr_sim.ros.session import private_node
-    n = int(args.seconds * 1000)
+    n = int(seconds * 1000)
     talker = subprocess.Popen([sys.executable, "-c", TALKER, str(n)], stdout=subprocess.PIPE,
                               text=True)
     with tempfile.TemporaryDirectory() as tmp, private_node("twomr_bench_rec") as (ctx, node):
@@ -71,9 +70,25 @@ def main():
         ex.shutdown()
     got = rec.counts["/odom"]
     cpu = (cpu1.ru_utime + cpu1.ru_stime) - (cpu0.ru_utime + cpu0.ru_stime)
-    print(f"talker: {talker.stdout.read().strip()}")
-    print(f"recorder: {got}/{n} messages ({n - got} lost, {100 * (n - got) / n:.2f} %), "
-          f"CPU {100 * cpu / (wall1 - wall0):.0f} % of one core over {wall1 - wall0:.1f} s")
+    share = 100 * cpu / (wall1 - wall0)
+    sent = talker.stdout.read().strip()
+    table = [["case", "sent", "recorded", "lost", "recorder CPU [% of one core]"],
+             [f"nav_msgs/Odometry at 1 kHz for {seconds:g} s", str(n), str(got), str(n - got),
+              f"{share:.0f}"]]
+    return {"title": "Bag recorder at 1 kHz", "table": table,
+            "goals": [{"goal": "no message lost", "value": f"{n - got} lost",
+                       "met": got == n}],
+            "notes": [f"talker: {sent}; CPU over {wall1 - wall0:.1f} s of wall time, "
+                      "including the 2 s drain after the talker ends"],
+            "raw": {"sent": n, "recorded": got, "cpu_share_pct": share}}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=60.0, help="talker duration [s]")
+    args = ap.parse_args(argv)
+    from run_all import print_section
+    print_section(measure(args.seconds))
     return 0
 
 
