@@ -60,6 +60,20 @@ def test_a_tick_more_than_half_a_period_late_is_a_reported_deadline_miss(plant):
     assert node.plant.k == 5                       # the first tick publishes the start
 
 
+def test_a_hiccup_is_one_miss_and_the_schedule_follows_the_timers_grid(plant):
+    # rcl's timer keeps its grid and skips the periods it missed: after a tick
+    # 13 ms late (the 10-ms slot served at 23 ms), it fires at 25, 30, 35 ms, on
+    # time.  Counting from the late tick instead would call each of them 3 ms late:
+    # a miss on every later tick of the run (60 s at 200 Hz once gave 11,985)
+    node, clock, sink = plant
+    t0 = clock.ns
+    for t_ms in (0, 5, 23, 25, 30, 35):
+        clock.ns = t0 + t_ms * 1_000_000
+        node._tick()
+    assert node.deadline_misses == 1
+    assert node.next_tick_ns == t0 + 40_000_000
+
+
 def test_after_a_long_stall_the_schedule_restarts_instead_of_catching_up(plant):
     node, clock, sink = plant
     period = 5_000_000

@@ -197,8 +197,12 @@ class PlantNode(Node):
             self.log("deadline", f"real time: tick {(now - self.next_tick_ns) / 1e6:.1f} ms "
                      f"late; {self.deadline_misses} deadline misses so far (the machine is "
                      "too busy for this step_period)")
-        self.next_tick_ns = now + period_ns if self.next_tick_ns is None or \
-            now - self.next_tick_ns > 10 * period_ns else self.next_tick_ns + period_ns
+        if self.next_tick_ns is None or now - self.next_tick_ns > 10 * period_ns:
+            self.next_tick_ns = now + period_ns      # start, or after a stall: a new schedule
+        else:
+            # rcl's timer keeps its grid and skips the slots it missed; so does the
+            # schedule here, or every tick after one hiccup would look late
+            self.next_tick_ns += (max(0, now - self.next_tick_ns) // period_ns + 1) * period_ns
         if self.ticked:
             self._advance()
         self.ticked = True
