@@ -20,6 +20,7 @@ from __future__ import annotations
 import os
 import signal
 import subprocess
+import struct
 import sys
 import threading
 import time
@@ -37,6 +38,8 @@ STOP_GRACE = 5.0      # [s] from SIGINT to SIGTERM, and again to SIGKILL
 FOREIGN_CHECK = 2.0
 #: [s] wall of a quiet /clock after which bring-up starts timing the other topics
 QUIET = 1.0
+#: lockstep without recording: how often bring-up looks at /clock [s]
+POLL = 0.05
 #: [s] wall: lockstep must publish its first /clock within this after the nodes start
 START_TIMEOUT = 60.0
 #: Topics several systems share by design: never a sign of a foreign system.
@@ -102,9 +105,17 @@ class Bringup:
     def _start_ros(self, ctx, node):
         from rclpy.executors import SingleThreadedExecutor
         self.ctx = ctx                   # (self.node is set by run, before the look)
-        if self.lockstep:
+        self._poll = None
+        if self.lockstep and self.record is None:
+            # sim time for the stall watch and the step rate, not for every step: the
+            # latest /clock only (depth 1), taken 20 times a second (_spin), so this
+            # process does not wake for each of the plant's steps
+            from rclpy.qos import QoSProfile
             from rosgraph_msgs.msg import Clock
-            node.create_subscription(Clock, "/clock", self._on_clock, 10)
+            node.create_subscription(Clock, "/clock", self._on_clock, QoSProfile(depth=1))
+            self._poll = POLL
+        if self.lockstep:
+            # (recording: the recorder's own /clock subscription tells the time, _spin)
             # the subscriptions that tell a stall's cause are made only once /clock has
             # been quiet for a while (_watch_arrivals): on every step they would cost
             # this process three callbacks, a fifth of the lockstep rate on two cores
@@ -130,9 +141,10 @@ class Bringup:
         try:
             if self.record is not None:
                 from .recorder import BagRecorder
+                taps = {"/clock": self._on_clock_cdr} if self.lockstep else None
                 self.recorder = BagRecorder(self.node, self.record, sorted(self.topics.items()),
                                             self.storage,
-                                            bag_custom_data(self.plan, self.namespace))
+                                            bag_custom_data(self.plan, self.namespace), taps)
         except Exception as exc:
             self.spin_error = exc
             return
@@ -140,7 +152,12 @@ class Bringup:
             self._ready.set()
         try:
             while self.ctx.ok() and not self._spin_stop:
-                self.executor.spin_once(timeout_sec=0.05)
+                if self._poll is None:
+                    self.executor.spin_once(timeout_sec=0.05)
+                else:
+                    for _ in range(10):    # what is there now, then sleep
+                        self.executor.spin_once(timeout_sec=0.0)
+                    time.sleep(self._poll)
                 if self.lockstep:
                     quiet = self._quiet()
                     if self._arrival_subs is None and quiet > QUIET:
@@ -176,7 +193,14 @@ class Bringup:
                 10, raw=True))
 
     def _on_clock(self, msg):
-        t = msg.clock.sec + msg.clock.nanosec * 1e-9
+        self._clock_at(msg.clock.sec, msg.clock.nanosec)
+
+    def _on_clock_cdr(self, data: bytes) -> None:
+        """The recorder's tap on /clock: ``builtin_interfaces/Time`` after the CDR header."""
+        self._clock_at(*struct.unpack_from("<iI" if data[1] == 1 else ">iI", data, 4))
+
+    def _clock_at(self, sec: int, nanosec: int) -> None:
+        t = sec + nanosec * 1e-9
         if t != self.sim_time or self.clock_seen is None:
             self.clock_seen = time.monotonic()
             if self.first_step is None and t > 0.0:

@@ -66,9 +66,12 @@ class BagRecorder:
 
     Call :meth:`close` once the node has stopped spinning; the bag is then
     finalized (metadata.yaml written).  ``counts`` holds messages per topic.
+    ``taps`` (``{name: f}``) are called with each recorded message's CDR bytes
+    of that topic, after it is written: bring-up reads sim time from /clock so,
+    without a second subscription.
     """
 
-    def __init__(self, node, path, topics, storage: str = "mcap", custom_data=None):
+    def __init__(self, node, path, topics, storage: str = "mcap", custom_data=None, taps=None):
         self.path = check_target(path)
         self.store = get_typestore(Stores.ROS2_JAZZY)
         self.writer = Writer(self.path, version=9, storage_plugin=STORAGE[storage])
@@ -82,7 +85,8 @@ class BagRecorder:
             conn = self.writer.add_connection(name, type_name, typestore=self.store)
             self.counts[name] = 0
             self._subs.append(node.create_subscription(
-                message_class(type_name), name, self._callback(conn, name),
+                message_class(type_name), name,
+                self._callback(conn, name, (taps or {}).get(name)),
                 QoSProfile(depth=1000), raw=True))
         self.closed = False
         self.flushes = 0
@@ -114,13 +118,15 @@ class BagRecorder:
     def all_matched(self) -> bool:
         return not self.unmatched()
 
-    def _callback(self, conn, name):
+    def _callback(self, conn, name, tap=None):
         write, now = self.writer.write, self.clock.now
 
         def on_message(data: bytes) -> None:
             if not self.closed:
                 write(conn, now().nanoseconds, data)
                 self.counts[name] += 1
+                if tap is not None:
+                    tap(data)
         return on_message
 
     def close(self) -> None:
