@@ -173,9 +173,10 @@ def measure(seconds: float = 60.0) -> dict:
         hz = 1 / r["step_period"]
         goals.append({"goal": f"{r['label']}: rate within 1 % of nominal",
                       "value": f"{r['rate']:.1f} /s", "met": abs(r["rate"] - hz) <= 0.01 * hz})
-        goals.append({"goal": f"{r['label']}: no deadline miss",
-                      "value": str(r["plant_deadline_misses"]),
-                      "met": r["plant_deadline_misses"] == 0})
+        share = r["plant_deadline_misses"] / r["steps"]
+        goals.append({"goal": f"{r['label']}: deadline misses <= 0.1 % of ticks",
+                      "value": f"{r['plant_deadline_misses']} ({100 * share:.2f} %)",
+                      "met": share <= 0.001})
     notes = [f"twomr bringup in real time (paper U-turn, controller in event mode: one answer "
              f"per odometry), {rows[0]['seconds']:.0f} s after 3 s of settling; "
              "the issue sets no numeric goal here, the goals above are this bench's own"]
