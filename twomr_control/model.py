@@ -229,9 +229,11 @@ def body_rhs_constants(p: RobotParams, disturbance: Disturbance | None = None):
     ``rhs(c, t, x, u) -> tuple`` is :func:`rhs_paper` for the paper's layout
     and :func:`rhs_layout` otherwise; ``c`` is the flat tuple of floats they
     read (masses, motor, friction, disturbance, then the nine entries of
-    ``J_b``, which only :func:`rhs_layout` reads).  Plain functions of plain floats, so that the
-    optional compiled stepper (:mod:`twomr_sim.jit`) compiles these very
-    functions instead of a copy.
+    ``J_b``, which only :func:`rhs_layout` reads).  Plain functions of plain
+    floats, so that the optional compiled stepper (:mod:`twomr_sim.jit`)
+    compiles these very functions instead of a copy.  The constants come
+    first (not python-control's last ``params``) so that
+    ``functools.partial`` binds them at C speed.
     """
     if disturbance is None:                 # no disturbance: n = 0
         dist = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
