@@ -55,7 +55,7 @@ def compute_times(n: int = 20000) -> list:
 def ping(samples: int, blocks: int, rate: float) -> dict:
     """Round-trip latencies [s] of controller_node and of the bare echo, interleaved."""
     import bench_lockstep
-    import rclpy
+    from twomr_sim.ros.session import private_node
     from geometry_msgs.msg import Twist
     from nav_msgs.msg import Odometry
     from rclpy.executors import SingleThreadedExecutor
@@ -65,68 +65,64 @@ def ping(samples: int, blocks: int, rate: float) -> dict:
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL),
              subprocess.Popen([sys.executable, "-c", bench_lockstep.ECHO, "--ros-args",
                                "-r", "odom:=echo_odom", "-r", "wheel_voltages:=echo_voltages"])]
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
     try:
-        node = rclpy.create_node("bench_latency_probe", context=ctx)
-        ex = SingleThreadedExecutor(context=ctx)
-        ex.add_node(node)
-        got = {"controller": [], "echo": []}
-        zero = {"controller": 0, "echo": 0}      # 0-V answers: a holding controller
-        clock = time.perf_counter
+        with private_node("bench_latency_probe") as (ctx, node):
+            ex = SingleThreadedExecutor(context=ctx)
+            ex.add_node(node)
+            got = {"controller": [], "echo": []}
+            zero = {"controller": 0, "echo": 0}      # 0-V answers: a holding controller
+            clock = time.perf_counter
 
-        def on_volts(m, name):
-            got[name].append(clock())
-            zero[name] += not any(m.data)
+            def on_volts(m, name):
+                got[name].append(clock())
+                zero[name] += not any(m.data)
 
-        targets = {}
-        for name, odom, volts in (("controller", "odom", "wheel_voltages"),
-                                  ("echo", "echo_odom", "echo_voltages")):
-            pub = node.create_publisher(Odometry, odom, 10)
-            node.create_subscription(Float64MultiArray, volts,
-                                     lambda m, name=name: on_volts(m, name), 10)
-            targets[name] = (pub, volts)
-        cmd = node.create_publisher(Twist, "cmd_vel", 10)
-        ref = Twist()
-        ref.linear.x = 0.05
-        node.create_timer(0.05, lambda: cmd.publish(ref))
-        deadline = time.monotonic() + 30.0
-        while time.monotonic() < deadline and not all(
-                pub.get_subscription_count() and node.count_publishers(volts)
-                for pub, volts in targets.values()):
-            ex.spin_once(timeout_sec=0.05)
-        for _ in range(20):
-            ex.spin_once(timeout_sec=0.05)
-        lat = {"controller": [], "echo": []}
-        lost = {"controller": 0, "echo": 0}
-        msg = Odometry()
-        warmup = 100
-        period = 1.0 / rate
-        due = clock()
-        for i in range(2 * (samples * blocks + warmup)):
-            name = "controller" if i % 2 == 0 else "echo"
-            pub = targets[name][0]
-            due += period / 2
-            while clock() < due:
-                ex.spin_once(timeout_sec=max(0.0, due - clock()))
-            before = len(got[name])
-            msg.header.stamp = node.get_clock().now().to_msg()
-            msg.twist.twist.linear.x = 0.05
-            t0 = clock()
-            pub.publish(msg)
-            end = t0 + 0.2
-            while len(got[name]) == before and clock() < end:
-                ex.spin_once(timeout_sec=0.01)
-            if i < 2 * warmup:
-                continue
-            if len(got[name]) == before:
-                lost[name] += 1
-            else:
-                lat[name].append(got[name][before] - t0)
-        node.destroy_node()
-        return {"latency": lat, "lost": lost, "zero_answers": zero}
+            targets = {}
+            for name, odom, volts in (("controller", "odom", "wheel_voltages"),
+                                      ("echo", "echo_odom", "echo_voltages")):
+                pub = node.create_publisher(Odometry, odom, 10)
+                node.create_subscription(Float64MultiArray, volts,
+                                         lambda m, name=name: on_volts(m, name), 10)
+                targets[name] = (pub, volts)
+            cmd = node.create_publisher(Twist, "cmd_vel", 10)
+            ref = Twist()
+            ref.linear.x = 0.05
+            node.create_timer(0.05, lambda: cmd.publish(ref))
+            deadline = time.monotonic() + 30.0
+            while time.monotonic() < deadline and not all(
+                    pub.get_subscription_count() and node.count_publishers(volts)
+                    for pub, volts in targets.values()):
+                ex.spin_once(timeout_sec=0.05)
+            for _ in range(20):
+                ex.spin_once(timeout_sec=0.05)
+            lat = {"controller": [], "echo": []}
+            lost = {"controller": 0, "echo": 0}
+            msg = Odometry()
+            warmup = 100
+            period = 1.0 / rate
+            due = clock()
+            for i in range(2 * (samples * blocks + warmup)):
+                name = "controller" if i % 2 == 0 else "echo"
+                pub = targets[name][0]
+                due += period / 2
+                while clock() < due:
+                    ex.spin_once(timeout_sec=max(0.0, due - clock()))
+                before = len(got[name])
+                msg.header.stamp = node.get_clock().now().to_msg()
+                msg.twist.twist.linear.x = 0.05
+                t0 = clock()
+                pub.publish(msg)
+                end = t0 + 0.2
+                while len(got[name]) == before and clock() < end:
+                    ex.spin_once(timeout_sec=0.01)
+                if i < 2 * warmup:
+                    continue
+                if len(got[name]) == before:
+                    lost[name] += 1
+                else:
+                    lat[name].append(got[name][before] - t0)
+            return {"latency": lat, "lost": lost, "zero_answers": zero}
     finally:
-        rclpy.try_shutdown(context=ctx)
         for p in procs:
             p.terminate()
         for p in procs:

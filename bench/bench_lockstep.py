@@ -52,41 +52,37 @@ def env(domain: int) -> dict:
 def bare_round_trips(domain: int, seconds: float) -> float:
     """Round trips per second between this process and an echo process."""
     os.environ.update(env(domain))
-    import rclpy
+    from twomr_sim.ros.session import private_node
     from nav_msgs.msg import Odometry
     from rclpy.executors import SingleThreadedExecutor
     from std_msgs.msg import Float64MultiArray
     echo = subprocess.Popen([sys.executable, "-c", ECHO], env=env(domain))
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
     try:
-        node = rclpy.create_node("bench_driver", context=ctx)
-        ex = SingleThreadedExecutor(context=ctx)
-        ex.add_node(node)
-        got = []
-        pub = node.create_publisher(Odometry, "odom", 10)
-        node.create_subscription(Float64MultiArray, "wheel_voltages",
-                                 lambda m: got.append(1), 10)
-        end = time.monotonic() + 20
-        while (pub.get_subscription_count() == 0 or not node.count_publishers(
-                "wheel_voltages")) and time.monotonic() < end:
-            ex.spin_once(timeout_sec=0.05)
-        for _ in range(20):
-            ex.spin_once(timeout_sec=0.05)
-        msg = Odometry()
-        n, t0 = 0, time.monotonic()
-        while time.monotonic() - t0 < seconds:
-            before = len(got)
-            msg.twist.twist.linear.x = float(n)
-            pub.publish(msg)
-            while len(got) == before:
-                ex.spin_once(timeout_sec=0.5)
-            n += 1
-        rate = n / (time.monotonic() - t0)
-        node.destroy_node()
-        return rate
+        with private_node("bench_driver") as (ctx, node):
+            ex = SingleThreadedExecutor(context=ctx)
+            ex.add_node(node)
+            got = []
+            pub = node.create_publisher(Odometry, "odom", 10)
+            node.create_subscription(Float64MultiArray, "wheel_voltages",
+                                     lambda m: got.append(1), 10)
+            end = time.monotonic() + 20
+            while (pub.get_subscription_count() == 0 or not node.count_publishers(
+                    "wheel_voltages")) and time.monotonic() < end:
+                ex.spin_once(timeout_sec=0.05)
+            for _ in range(20):
+                ex.spin_once(timeout_sec=0.05)
+            msg = Odometry()
+            n, t0 = 0, time.monotonic()
+            while time.monotonic() - t0 < seconds:
+                before = len(got)
+                msg.twist.twist.linear.x = float(n)
+                pub.publish(msg)
+                while len(got) == before:
+                    ex.spin_once(timeout_sec=0.5)
+                n += 1
+            rate = n / (time.monotonic() - t0)
+            return rate
     finally:
-        rclpy.try_shutdown(context=ctx)
         echo.terminate()
         echo.wait()
 

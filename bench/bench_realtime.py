@@ -55,11 +55,12 @@ CASES = [("200 Hz", 0.005, [], {}),
 def run_case(step_period: float, seconds: float, settle: float = 3.0, extra=(),
              env=None) -> dict:
     """One real-time bring-up with the plant at ``step_period`` [s]; the figures."""
-    import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from nav_msgs.msg import Odometry
     from rclpy.executors import SingleThreadedExecutor
     from geometry_msgs.msg import Vector3Stamped
+
+    from twomr_sim.ros.session import private_node
     total = settle + seconds + 1.0
     bringup = subprocess.Popen(
         [str(BIN / "twomr"), "bringup", "--params", str(ROOT / "config" / "paper_uturn.yaml"),
@@ -69,51 +70,47 @@ def run_case(step_period: float, seconds: float, settle: float = 3.0, extra=(),
          *(a for p in extra for a in ("-p", p))],
         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
         env=dict(os.environ, **(env or {})))
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
     odom, volts, misses = [], [], [0]
     clock = time.perf_counter
     try:
-        node = rclpy.create_node("bench_realtime_listener", context=ctx)
-        ex = SingleThreadedExecutor(context=ctx)
-        ex.add_node(node)
+        with private_node("bench_realtime_listener") as (ctx, node):
+            ex = SingleThreadedExecutor(context=ctx)
+            ex.add_node(node)
 
-        def on_odom(m):
-            odom.append((clock(), m.header.stamp.sec + m.header.stamp.nanosec * 1e-9))
+            def on_odom(m):
+                odom.append((clock(), m.header.stamp.sec + m.header.stamp.nanosec * 1e-9))
 
-        def on_diag(m):
-            for st in m.status:
-                if "plant_node" in st.name:
-                    for kv in st.values:
-                        if kv.key == "deadline_misses":
-                            misses[0] = int(kv.value)
+            def on_diag(m):
+                for st in m.status:
+                    if "plant_node" in st.name:
+                        for kv in st.values:
+                            if kv.key == "deadline_misses":
+                                misses[0] = int(kv.value)
 
-        node.create_subscription(Odometry, "/odom", on_odom, 50)
-        # the controller's ~/u (published with each voltage message): a reader of
-        # /wheel_voltages itself would be a second plant, which bring-up refuses
-        node.create_subscription(Vector3Stamped, "/controller_node/u",
-                                 lambda m: volts.append(clock()), 50)
-        node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 10)
-        end = time.monotonic() + 60.0
-        while not odom and time.monotonic() < end and bringup.poll() is None:
-            ex.spin_once(timeout_sec=0.05)
-        start = time.monotonic()
-        while time.monotonic() - start < settle:
-            ex.spin_once(timeout_sec=0.05)
-        if bringup.poll() is not None:
-            raise RuntimeError("twomr bringup ended early: " + bringup.stderr.read()[-2000:])
-        pids = _children(bringup.pid)
-        cpu0 = {k: _cpu_s(p) for k, p in pids.items()}
-        misses0, w0, i0 = misses[0], clock(), len(odom)
-        while clock() - w0 < seconds:
-            ex.spin_once(timeout_sec=0.05)
-        w1, i1 = clock(), len(odom)
-        cpu = {k: (_cpu_s(p) - cpu0[k]) / (w1 - w0) for k, p in pids.items()}
-        for _ in range(30):                        # the last diagnostics (1 s period)
-            ex.spin_once(timeout_sec=0.05)
-        node.destroy_node()
+            node.create_subscription(Odometry, "/odom", on_odom, 50)
+            # the controller's ~/u (published with each voltage message): a reader of
+            # /wheel_voltages itself would be a second plant, which bring-up refuses
+            node.create_subscription(Vector3Stamped, "/controller_node/u",
+                                     lambda m: volts.append(clock()), 50)
+            node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 10)
+            end = time.monotonic() + 60.0
+            while not odom and time.monotonic() < end and bringup.poll() is None:
+                ex.spin_once(timeout_sec=0.05)
+            start = time.monotonic()
+            while time.monotonic() - start < settle:
+                ex.spin_once(timeout_sec=0.05)
+            if bringup.poll() is not None:
+                raise RuntimeError("twomr bringup ended early: " + bringup.stderr.read()[-2000:])
+            pids = _children(bringup.pid)
+            cpu0 = {k: _cpu_s(p) for k, p in pids.items()}
+            misses0, w0, i0 = misses[0], clock(), len(odom)
+            while clock() - w0 < seconds:
+                ex.spin_once(timeout_sec=0.05)
+            w1, i1 = clock(), len(odom)
+            cpu = {k: (_cpu_s(p) - cpu0[k]) / (w1 - w0) for k, p in pids.items()}
+            for _ in range(30):                        # the last diagnostics (1 s period)
+                ex.spin_once(timeout_sec=0.05)
     finally:
-        rclpy.try_shutdown(context=ctx)
         bringup.terminate()
         try:
             bringup.wait(timeout=30)
