@@ -59,6 +59,32 @@ def test_batch_equals_single_runs(controller):
                     assert a == pytest.approx(e, rel=1e-9, abs=1e-12), (w, key)
 
 
+@pytest.mark.parametrize("controller,estimator", [
+    ("aismc", {"twist_filter": "observer", "twist_delay_steps": 2}),
+    ("ismc", {"twist_filter": "lowpass"}),
+    ("pid", {"twist_filter": "observer"})])
+def test_batch_with_a_twist_estimator_equals_single_runs(controller, estimator):
+    """The estimator objects run on the batch's arrays: each run as simulate() gives it."""
+    cov = dict(estimator, twist_filter_bandwidth=[10.0, 10.0, 10.0])
+    over = {"controller_node": cov, "trajectory_node": {"duration": 8.0}}
+    sc = load_scenario(PAPER_CONFIG, overrides=over)
+    table = {k: TABLE[k] for k in ("mass", "odom_twist_noise_std", "noise_seed")}
+    b = simulate_batch(sc, controller, table, 3)
+    for r in range(3):
+        plant = {k: (v[r].tolist() if v.ndim > 1 else v[r].item()) for k, v in table.items()}
+        run = simulate(load_scenario(PAPER_CONFIG, overrides=dict(over, plant_node=plant)),
+                       controller)
+        assert abs(run["x"][-1] - b["final_x"][r]) < 1e-9
+        assert abs(run["y"][-1] - b["final_y"][r]) < 1e-9
+        assert abs(run["theta"][-1] - b["final_theta"][r]) < 1e-9
+
+
+def test_what_the_batch_does_not_model_is_refused_by_name():
+    sc = load_scenario(PAPER_CONFIG, overrides={"plant_node": {"odom_delay_steps": 1}})
+    with pytest.raises(ValueError, match="does not model plant_node.odom_delay_steps"):
+        simulate_batch(sc, "aismc", {}, 2)
+
+
 def _ranges(tmp_path, text):
     f = tmp_path / "r.yaml"
     f.write_text(text)

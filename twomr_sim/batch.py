@@ -8,7 +8,8 @@ arithmetic operation for operation: :class:`twomr_sim.plant.Plant` (RK4
 sub-steps under a zero-order hold, :func:`twomr_control.model.make_body_rhs`),
 :class:`twomr_control.controllers.SlidingModeController` and
 :class:`~twomr_control.controllers.PidController` (voltage limit by one
-common factor, anti-windup, the adaptive law), and the noise stream of
+common factor, anti-windup, the adaptive law, the twist estimator of
+:mod:`twomr_control.estimators` run on the arrays as it is), and the noise stream of
 ``Plant.measure`` (six normals per reading from ``numpy.random.default_rng(
 noise_seed)``).  ``test_batch.py`` checks a batch against ``simulate`` run
 by run.  No time series are kept: the metrics the claims need are
@@ -41,14 +42,12 @@ NOISE_BLOCK = 64
 
 def unsupported(scenario) -> list:
     """List what in ``scenario`` the batch engine does not model (empty: all of it)."""
-    p, c = scenario.plant, scenario.controller
+    p = scenario.plant
     out = []
     for name, off in (("encoder_counts_per_rev", 0), ("odom_delay_steps", 0),
                       ("voltage_slew_rate", 0.0), ("voltage_dead_band", 0.0)):
         if p[name] != off:
             out.append(f"plant_node.{name} (= {p[name]})")
-    if c["twist_filter"] != "none":
-        out.append(f"controller_node.twist_filter (= {c['twist_filter']!r})")
     return out
 
 
@@ -179,6 +178,9 @@ class _Controllers:
         self.B = ref.b_inv
         self.lim = ref.voltage_limit
         self.ie = [np.zeros(n), np.zeros(n), np.zeros(n)]
+        # the twist estimator (twist_filter) is the single-run object itself: its
+        # update is per-channel arithmetic that runs unchanged on (N,) arrays
+        self.estimator, self.u_prev = ref.estimator, None
         if self.kind == "pid":
             self.kp, self.ki, self.kd = ref.kp, ref.ki, ref.kd
             self.zp = None
@@ -210,6 +212,17 @@ class _Controllers:
 
     def update(self, z, z_d, zdd, dt):
         """One step for all runs: ``(u, e, sigma, a_used)`` (sigma, a_used None for PID)."""
+        u, e, sigma, a_used = self._law(self._estimate(z, dt), z_d, zdd, dt)
+        self.u_prev = u
+        return u, e, sigma, a_used
+
+    def _estimate(self, z, dt):
+        """``z_hat`` as the single-run law gets it (``_BodyTwistController._estimate``)."""
+        if self.estimator is None:
+            return z
+        return self.estimator.update(z, self.u_prev, dt)
+
+    def _law(self, z, z_d, zdd, dt):
         vx, vy, w = z
         ie = self.ie
         if self.kind == "pid":
