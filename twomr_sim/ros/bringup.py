@@ -196,7 +196,7 @@ class Bringup:
         self._clock_at(msg.clock.sec, msg.clock.nanosec)
 
     def _on_clock_cdr(self, data: bytes) -> None:
-        """The recorder's tap on /clock: ``builtin_interfaces/Time`` after the CDR header."""
+        """Take sim time from the recorder's tap on /clock (``Time`` after the CDR header)."""
         self._clock_at(*struct.unpack_from("<iI" if data[1] == 1 else ">iI", data, 4))
 
     def _clock_at(self, sec: int, nanosec: int) -> None:
