@@ -79,10 +79,25 @@ def test_batch_with_a_twist_estimator_equals_single_runs(controller, estimator):
         assert abs(run["theta"][-1] - b["final_theta"][r]) < 1e-9
 
 
-def test_what_the_batch_does_not_model_is_refused_by_name():
-    sc = load_scenario(PAPER_CONFIG, overrides={"plant_node": {"odom_delay_steps": 1}})
-    with pytest.raises(ValueError, match="does not model plant_node.odom_delay_steps"):
-        simulate_batch(sc, "aismc", {}, 2)
+@pytest.mark.parametrize("controller", ["aismc", "pid"])
+def test_batch_with_encoders_delay_and_motor_driver_equals_single_runs(controller):
+    """The shipped real-base config (encoders, observer) plus a 2-period odometry delay,
+    slew limit and dead band: each run of the batch as simulate() gives it."""
+    kiwi = PAPER_CONFIG.parent / "kiwi_encoders.yaml"
+    plant = {"odom_delay_steps": 2, "voltage_slew_rate": 200.0, "voltage_dead_band": 0.3,
+             "odom_twist_noise_std": [0.002, 0.002, 0.01]}
+    over = {"plant_node": plant, "controller_node": {"twist_delay_steps": 2},
+            "trajectory_node": {"duration": 8.0}}
+    table = {"mass": np.array([9.5, 8.0, 11.0]), "noise_seed": np.array([4, 5, 6])}
+    b = simulate_batch(load_scenario(kiwi, overrides=over), controller, table, 3)
+    assert np.min(np.abs(b["final_x"])) > 0.3            # they drove: not a vacuous equality
+    for r in range(3):
+        one = dict(over, plant_node=dict(plant, mass=float(table["mass"][r]),
+                                         noise_seed=int(table["noise_seed"][r])))
+        run = simulate(load_scenario(kiwi, overrides=one), controller)
+        assert abs(run["x"][-1] - b["final_x"][r]) < 1e-9
+        assert abs(run["y"][-1] - b["final_y"][r]) < 1e-9
+        assert abs(run["theta"][-1] - b["final_theta"][r]) < 1e-9
 
 
 def _ranges(tmp_path, text):
@@ -175,14 +190,12 @@ def test_one_run_reproduces_with_twomr_sim(tmp_path):
 
 @pytest.mark.parametrize("args,message", [
     (["--ranges", "RANGES"], "low 2.0 > high 1.0"),
-    (["--config", "KIWI"], "does not model plant_node.encoder_counts_per_rev"),
     (["--controllers", "aismc,lqr"], "unknown controller 'lqr'"),
     (["--runs", "0"], "--runs 0"),
 ])
 def test_bad_arguments_exit_2_with_one_line(tmp_path, args, message):
     bad = _ranges(tmp_path, "plant_node:\n  alpha: {low: 2.0, high: 1.0}\n")
-    args = [str(bad) if a == "RANGES" else str(PAPER_CONFIG.parent / "kiwi_encoders.yaml")
-            if a == "KIWI" else a for a in args]
+    args = [str(bad) if a == "RANGES" else a for a in args]
     r = subprocess.run([str(BIN / "twomr"), "montecarlo", *args, "--out", str(tmp_path / "o")],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 2, r.stderr

@@ -9,9 +9,10 @@ sub-steps under a zero-order hold, :func:`twomr_control.model.make_body_rhs`),
 :class:`twomr_control.controllers.SlidingModeController` and
 :class:`~twomr_control.controllers.PidController` (voltage limit by one
 common factor, anti-windup, the adaptive law, the twist estimator of
-:mod:`twomr_control.estimators` run on the arrays as it is), and the noise stream of
+:mod:`twomr_control.estimators` run on the arrays as it is), the plant's
+encoders, odometry delay, slew limit and dead band, and the noise stream of
 ``Plant.measure`` (six normals per reading from ``numpy.random.default_rng(
-noise_seed)``).  ``test_batch.py`` checks a batch against ``simulate`` run
+noise_seed)``).  ``test_montecarlo.py`` checks a batch against ``simulate`` run
 by run.  No time series are kept: the metrics the claims need are
 accumulated as the runs go (:func:`run_metrics` gives them in the form
 :func:`twomr_sim.claims.evaluate` reads).
@@ -20,6 +21,7 @@ accumulated as the runs go (:func:`run_metrics` gives them in the form
 from __future__ import annotations
 
 import math
+from collections import deque
 
 import numpy as np
 
@@ -38,17 +40,6 @@ PERTURBABLE = ("mass", "inertia", "alpha", "beta", "mu_max", "k_friction",
 VECTOR = ("odom_twist_noise_std", "odom_pose_noise_std")
 #: Rows of the noise stream drawn per run at a time (its order does not depend on it).
 NOISE_BLOCK = 64
-
-
-def unsupported(scenario) -> list:
-    """List what in ``scenario`` the batch engine does not model (empty: all of it)."""
-    p = scenario.plant
-    out = []
-    for name, off in (("encoder_counts_per_rev", 0), ("odom_delay_steps", 0),
-                      ("voltage_slew_rate", 0.0), ("voltage_dead_band", 0.0)):
-        if p[name] != off:
-            out.append(f"plant_node.{name} (= {p[name]})")
-    return out
 
 
 class _Plants:
@@ -86,6 +77,20 @@ class _Plants:
         x0 = (*values["initial_pose"], *values["initial_twist"])
         self.x = tuple(np.full(n, float(v)) for v in x0)
         self.k_step = 0
+        # sensors and motor driver, as Plant.__init__ / reset state them
+        self.Jinv = tuple(tuple(float(v) for v in row) for row in np.linalg.inv(Jb))
+        cpr = values["encoder_counts_per_rev"]
+        self.count_length = (2.0 * math.pi * values["wheel_radius"]
+                             / (cpr * values["gear_ratio"])) if cpr else 0.0
+        self.delay_steps = values["odom_delay_steps"]
+        self.dead_band = values["voltage_dead_band"]
+        self.slew_step = values["voltage_slew_rate"] * self.T
+        self.sensor_model = bool(self.count_length or self.delay_steps)
+        self.travel = [np.zeros(n), np.zeros(n), np.zeros(n)]
+        self.counts = (np.zeros(n), np.zeros(n), np.zeros(n))
+        self.u_applied = (np.zeros(n), np.zeros(n), np.zeros(n))
+        first = self.x[3:] if not self.count_length else self.counts
+        self.history = deque([(self.x[:3], first)], maxlen=self.delay_steps + 1)
 
     def rhs(self, t, x, u):
         """:func:`twomr_control.model.make_body_rhs` over the batch (same operation order)."""
@@ -122,10 +127,20 @@ class _Plants:
                 (c1 * f1 + c2 * f2 + c3 * f3) * self.inv_i)
 
     def step(self, u) -> None:
-        """One control period: the RK4 sub-steps of :func:`rk4_step6`, then theta wrapped."""
+        """One control period: the RK4 sub-steps of :func:`rk4_step6`, then theta wrapped.
+
+        As :meth:`Plant.step`: the motor driver first (dead band, slew), the
+        encoders' rim travel by the trapezoidal rule over the sub-steps, and
+        the reading of this step appended to the delay line.
+        """
+        if self.dead_band or self.slew_step:
+            u = self._actuate(u)
         x, h = self.x, self.h
         h2, h6 = 0.5 * h, h / 6.0
         t0 = self.k_step * self.period_ns / 1e9
+        counting = bool(self.count_length)
+        if counting:
+            v0 = self._rim(x)
         for i in range(self.n_sub):
             t = t0 + i * h
             x0, x1, x2, x3, x4, x5 = x
@@ -138,6 +153,11 @@ class _Plants:
                                  x3 + h * c[3], x4 + h * c[4], x5 + h * c[5]), u)
             x = tuple(xj + h6 * (aj + 2.0 * (bj + cj) + dj)
                       for xj, aj, bj, cj, dj in zip(x, a, b, c, d))
+            if counting:
+                v1 = self._rim(x)
+                for j in (0, 1, 2):
+                    self.travel[j] += 0.5 * h * (v0[j] + v1[j])
+                v0 = v1
         th = x[2]
         out = (th < -math.pi) | (th > math.pi)
         if out.any():       # math.remainder(th, 2 pi): the IEEE remainder, round-half-even
@@ -147,6 +167,34 @@ class _Plants:
             x = (x[0], x[1], th, x[3], x[4], x[5])
         self.x = x
         self.k_step += 1
+        if self.sensor_model:
+            self.history.append((x[:3], self._encoder_twist(x)))
+
+    def _actuate(self, u):
+        """:meth:`Plant.actuate` over the batch: dead band, then the slew limit."""
+        db, slew = self.dead_band, self.slew_step
+        if db:
+            u = tuple(np.where((-db < ui) & (ui < db), 0.0, ui) for ui in u)
+        if slew:
+            u = tuple(p + np.minimum(np.maximum(ui - p, -slew), slew)
+                      for ui, p in zip(u, self.u_applied))
+        self.u_applied = u = tuple(u)
+        return u
+
+    def _rim(self, x):
+        J = self.J
+        return tuple(J[i][0] * x[3] + J[i][1] * x[4] + J[i][2] * x[5] for i in (0, 1, 2))
+
+    def _encoder_twist(self, x):
+        """:meth:`Plant._encoder_twist` over the batch: the twist from count differences."""
+        if not self.count_length:
+            return x[3:]
+        q = self.count_length
+        counts = tuple(np.floor(s / q) for s in self.travel)
+        v = tuple((c - c0) * q / self.T for c, c0 in zip(counts, self.counts))
+        self.counts = counts
+        Ji = self.Jinv
+        return tuple(Ji[i][0] * v[0] + Ji[i][1] * v[1] + Ji[i][2] * v[2] for i in (0, 1, 2))
 
     @property
     def t(self) -> float:
@@ -155,17 +203,18 @@ class _Plants:
     def measure(self):
         """``(pose, twist)`` as 3-tuples of (N,) arrays, with the runs' noise streams."""
         x = self.x
+        pose, twist = self.history[0] if self.sensor_model else (x[:3], x[3:])
         if not self.noisy:
-            return x[:3], x[3:]
+            return pose, twist
         if self.noise_row == NOISE_BLOCK:
             self.noise = np.stack([g.standard_normal((NOISE_BLOCK, 6)) for g in self.rngs],
                                   axis=1)         # (block, N, 6)
             self.noise_row = 0
         g = self.noise[self.noise_row]
         self.noise_row += 1
-        pn, tn = self.pn, self.tn
-        return ((x[0] + pn[:, 0] * g[:, 0], x[1] + pn[:, 1] * g[:, 1], x[2] + pn[:, 2] * g[:, 2]),
-                (x[3] + tn[:, 0] * g[:, 3], x[4] + tn[:, 1] * g[:, 4], x[5] + tn[:, 2] * g[:, 5]))
+        pn, tn, p, v = self.pn, self.tn, pose, twist
+        return ((p[0] + pn[:, 0] * g[:, 0], p[1] + pn[:, 1] * g[:, 1], p[2] + pn[:, 2] * g[:, 2]),
+                (v[0] + tn[:, 0] * g[:, 3], v[1] + tn[:, 1] * g[:, 4], v[2] + tn[:, 2] * g[:, 5]))
 
 
 class _Controllers:
@@ -295,9 +344,6 @@ def simulate_batch(scenario, controller: str, table: dict, n: int,
     (:func:`run_metrics` turns one run's into a metrics dict).
     ``progress(steps_done)`` is called every 500 steps.
     """
-    bad = unsupported(scenario)
-    if bad:
-        raise ValueError("the batch engine does not model " + ", ".join(bad))
     cvals = dict(scenario.controller, controller=controller)
     plants = _Plants(scenario.plant, table, n)
     ctrl = _Controllers(cvals, n)

@@ -333,11 +333,6 @@ def cmd_montecarlo(args) -> int:
         ranges = load_ranges(ranges_path)
     except RangesError as exc:
         raise UsageError(str(exc)) from None
-    from .batch import unsupported
-    bad = unsupported(scenario)
-    if bad:
-        raise UsageError(f"--config {args.config}: the batch engine does not model "
-                         + ", ".join(bad) + " (set them off with -p, or loop twomr sim)")
     if args.dask:
         try:
             import dask.distributed  # noqa: F401

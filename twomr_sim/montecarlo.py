@@ -23,7 +23,7 @@ import yaml
 from twomr_control.params import ParamError, spec_map
 
 from . import claims as paper_claims
-from .batch import PERTURBABLE, VECTOR, run_metrics, simulate_batch, unsupported
+from .batch import PERTURBABLE, VECTOR, run_metrics, simulate_batch
 from .simulator import ideal_path
 
 #: Parameters the ranges file may name (noise_seed is drawn per run, not ranged).
@@ -175,10 +175,6 @@ class _Progress:
 def run_study(scenario, controllers, table: dict, runs: int, workers: int = 1,
               dask_address: str | None = None, progress_stream=None) -> dict:
     """Simulate every run with every controller: ``{controller: [metrics per run]}``."""
-    bad = unsupported(scenario)
-    if bad:
-        raise ValueError("the batch engine does not model " + ", ".join(bad)
-                         + ": set them off for a Monte-Carlo study, or loop twomr sim")
     _, _, end = ideal_path(scenario)
     size = max(1, math.ceil(runs / max(1, workers)))
     jobs = [(scenario, c, sub, start, n, end) for c in controllers
