@@ -30,7 +30,7 @@ from twomr_control.model import SQRT3_2, body_jacobian
 
 from .integrator import substeps
 from .metrics import PAPER_WINDOWS
-from .plant import robot_params
+from .plant import count_length, robot_params
 from .simulator import n_steps, reference_sampler
 
 #: plant_node parameters a batch may vary per run (scalars, or 3-vectors).
@@ -79,9 +79,7 @@ class _Plants:
         self.k_step = 0
         # sensors and motor driver, as Plant.__init__ / reset state them
         self.Jinv = tuple(tuple(float(v) for v in row) for row in np.linalg.inv(Jb))
-        cpr = values["encoder_counts_per_rev"]
-        self.count_length = (2.0 * math.pi * values["wheel_radius"]
-                             / (cpr * values["gear_ratio"])) if cpr else 0.0
+        self.count_length = count_length(values)
         self.delay_steps = values["odom_delay_steps"]
         self.dead_band = values["voltage_dead_band"]
         self.slew_step = values["voltage_slew_rate"] * self.T

@@ -49,6 +49,12 @@ def disturbance(values: dict) -> Disturbance:
                        direction=tuple(values["disturbance_direction"]))
 
 
+def count_length(values: dict) -> float:
+    """Return the rim travel of one encoder count, 2 pi r_w / (N_rev gear) [m]; 0: none."""
+    cpr = values["encoder_counts_per_rev"]
+    return 2.0 * math.pi * values["wheel_radius"] / (cpr * values["gear_ratio"]) if cpr else 0.0
+
+
 class Plant:
     """TWOMR integrated with RK4 sub-steps under a held voltage.
 
@@ -69,10 +75,8 @@ class Plant:
         Jb = self.params.body_jacobian()
         self.Jb = tuple(tuple(float(v) for v in row) for row in Jb)
         self.Jb_inv = tuple(tuple(float(v) for v in row) for row in np.linalg.inv(Jb))
-        cpr = values["encoder_counts_per_rev"]
         #: rim travel of one encoder count [m] (0: no encoders)
-        self.count_length = (2.0 * math.pi * values["wheel_radius"]
-                             / (cpr * values["gear_ratio"])) if cpr else 0.0
+        self.count_length = count_length(values)
         self.delay_steps = values["odom_delay_steps"]
         self.dead_band = values["voltage_dead_band"]
         self.slew_step = values["voltage_slew_rate"] * self.period   # [V per period]
