@@ -50,7 +50,7 @@ def _section(name: str, quick: bool, scratch: Path) -> dict:
         return bench_latency.measure(samples=100 if quick else 2000, blocks=1 if quick else 3)
     if name == "lockstep":
         import bench_lockstep
-        return bench_lockstep.section(["--seconds", "1", "--duration", "0.5", "--repeat", "1",
+        return bench_lockstep.section(["--seconds", "1", "--duration", "2", "--repeat", "1",
                                        "--out", str(scratch / "lockstep_quick.md")]
                                       if quick else [])
     if name == "realtime":

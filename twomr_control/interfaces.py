@@ -46,7 +46,8 @@ TOPICS = (
           "controller_node.cmd_vel_stamped are true (lockstep always uses it)."),
     Topic("/clock", "rosgraph_msgs/msg/Clock", "plant_node",
           ("controller_node", "trajectory_node"), "s", "one per step in lockstep only",
-          "reliable, volatile, keep last 10 (subscribers: the rclpy clock QoS)",
+          "reliable, transient local, keep last 10 (a late reader gets the latest time; "
+          "subscribers: the rclpy clock QoS)",
           "Simulation time; published by the plant in lockstep mode only."),
     Topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", "plant_node, controller_node",
           (), "-", "every diagnostics_period (1 s) per node", RELIABLE,

@@ -110,9 +110,12 @@ class Bringup:
             # sim time for the stall watch and the step rate, not for every step: the
             # latest /clock only (depth 1), taken 20 times a second (_spin), so this
             # process does not wake for each of the plant's steps
-            from rclpy.qos import QoSProfile
+            from rclpy.qos import DurabilityPolicy, QoSProfile
             from rosgraph_msgs.msg import Clock
-            node.create_subscription(Clock, "/clock", self._on_clock, QoSProfile(depth=1))
+            # transient local, as the plant offers it: a late match (discovery on a
+            # busy machine can outlast a short run) still brings the final time
+            node.create_subscription(Clock, "/clock", self._on_clock, QoSProfile(
+                depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
             self._poll = POLL
         if self.lockstep:
             # (recording: the recorder's own /clock subscription tells the time, _spin)

@@ -16,6 +16,7 @@ import math
 
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 
@@ -73,7 +74,10 @@ class PlantNode(Node):
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_timer(v["diagnostics_period"], self._publish_diagnostics)
         if self.lockstep:
-            self.clock_pub = self.create_publisher(Clock, "/clock", 10)
+            # transient local: a reader that matches late (bring-up on a busy machine,
+            # after a short run has ended) still gets the latest time
+            self.clock_pub = self.create_publisher(
+                Clock, "/clock", QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL))
             self.clock_msg = Clock()
             self.waiting_since = None     # wall time [s] odometry k went out unanswered
             self.started = self.stopped = self.deferred = False
