@@ -97,9 +97,11 @@ def lockstep_rate(domain: int, duration: float, record: bool) -> float:
             args += ["--record", str(Path(tmp) / "bag")]
         r = subprocess.run(args, env=env(domain), capture_output=True, text=True, timeout=900)
     m = re.search(r"; (\d+) steps/s once stepping", r.stderr)
-    if r.returncode != 0 or not m:
+    if r.returncode != 0:
         raise RuntimeError(r.stderr[-2000:])
-    return float(m.group(1))
+    # no rate when bring-up saw only the final /clock (a run shorter than its look
+    # at /clock, or discovery that outlasted it: the --quick smoke test's tiny runs)
+    return float(m.group(1)) if m else float("nan")
 
 
 def main(argv=None) -> int:
