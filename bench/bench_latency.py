@@ -1,6 +1,6 @@
 """Benchmark: controller_node's compute time and end-to-end latency beside a bare echo.
 
-Goal (issue: performance): the end-to-end latency p50 from publishing an
+Goal (the project's speed goal): the end-to-end latency p50 from publishing an
 odometry message to receiving controller_node's voltages at most 1.3x that of a
 bare echo node (the same two message types, only the conversion).  Both run at
 once as separate processes on their own topics, and this process pings them in
@@ -36,7 +36,7 @@ def compute_times(n: int = 20000) -> list:
     """Seconds per ``update`` of the paper's AISMC over the paper run's inputs (at most ``n``)."""
     from twomr_control.config import load_scenario
     from twomr_control.controllers import make_controller
-    from twomr_sim.simulator import simulate
+    from twomr_sim.engine.simulator import simulate
     sc = load_scenario(ROOT / "config" / "paper_uturn.yaml")
     run = simulate(sc)
     ctrl = make_controller(dict(sc.controller))

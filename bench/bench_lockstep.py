@@ -1,6 +1,6 @@
 """Benchmark: lockstep over DDS against the bare DDS round trip (``make bench-lockstep``).
 
-Goal (issue: performance): the three nodes in lockstep at least 0.6x the rate of a
+Goal (the project's speed goal): the three nodes in lockstep at least 0.6x the rate of a
 bare round trip (two rclpy processes, Odometry out, Float64MultiArray back, nothing
 else) without recording, and at least 0.45x with ``--record`` of every topic, the
 ratios measured in the same run.  Start-up is taken out of the lockstep figures by

@@ -1,6 +1,6 @@
 """Benchmark: ``twomr montecarlo``'s batch engine (``make bench-montecarlo``).
 
-Goal (issue: performance): 1,000 paper runs for one controller in at most 30 s
+Goal (the project's speed goal): 1,000 paper runs for one controller in at most 30 s
 of wall time here, the 3-controller study in at most 90 s, and at least 16x
 faster than 1,000 single runs one after another.  Measures, in one run:
 single-run time (best of 3), the 1,000-run study per controller and for all
@@ -23,8 +23,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from twomr_control.config import load_scenario  # noqa: E402
-from twomr_sim.montecarlo import draw_table, load_ranges, run_study  # noqa: E402
-from twomr_sim.simulator import simulate  # noqa: E402
+from twomr_sim.analysis.montecarlo import draw_table, load_ranges, run_study  # noqa: E402
+from twomr_sim.engine.simulator import simulate  # noqa: E402
 
 
 def timed(fn):

@@ -176,7 +176,7 @@ def measure(seconds: float = 60.0) -> dict:
                       "met": share <= 0.001})
     notes = [f"twomr bringup in real time (paper U-turn, controller in event mode: one answer "
              f"per odometry), {rows[0]['seconds']:.0f} s after 3 s of settling; "
-             "the issue sets no numeric goal here, the goals above are this bench's own"]
+             "no project goal is set here: the goals above are this bench's own"]
     return {"title": "Real-time mode: plant and controller at 200 Hz and 1 kHz",
             "table": table, "goals": goals, "notes": notes, "raw": rows}
 

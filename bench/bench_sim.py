@@ -1,6 +1,6 @@
 """Benchmark: one offline paper run at 1 kHz, twomr beside scipy and python-control.
 
-Goals (issue: performance): twomr at least 20x faster than the faster peer, and
+Goals (the project's speed goals): twomr at least 20x faster than the faster peer, and
 at least 100x real time (a 50-s run in at most 0.5 s), plant and controller at
 1 kHz.  Every closed loop here is the same (twomr's control law and reference,
 the model of model.md), and each peer runs at a tolerance that ends within
@@ -28,8 +28,8 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "bench"))
 
 from twomr_control.config import load_scenario  # noqa: E402
-from twomr_sim import jit  # noqa: E402
-from twomr_sim.simulator import simulate  # noqa: E402
+from twomr_sim.engine import jit  # noqa: E402
+from twomr_sim.engine.simulator import simulate  # noqa: E402
 
 TOLERANCE = 1e-4            # [m] final position of every case against the reference
 #: (label, function name in peers, keyword arguments): tolerances found by trying

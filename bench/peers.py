@@ -23,8 +23,8 @@ import numpy as np
 
 from twomr_control import model
 from twomr_control.controllers import make_controller
-from twomr_sim.plant import disturbance, robot_params
-from twomr_sim.simulator import n_steps, reference_sampler
+from twomr_sim.engine.plant import disturbance, robot_params
+from twomr_sim.engine.simulator import n_steps, reference_sampler
 
 
 def _closed_loop_parts(scenario, controller):

@@ -1,6 +1,6 @@
 """Model-mismatch and sensor study: AISMC, ISMC and PI when the nominal model is wrong.
 
-Runs the paper's U-turn offline (twomr_sim.simulator, the code the nodes run) with
+Runs the paper's U-turn offline (twomr_sim.engine.simulator, the code the nodes run) with
 the plant's constants changed while the controller keeps its nominal model, with
 sensor noise, encoders and delay, and with the nominal model replaced by what
 ``twomr identify`` finds for the changed plant; for the paper's settings and the
@@ -23,8 +23,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from twomr_control.config import load_scenario  # noqa: E402
-from twomr_sim import claims, metrics  # noqa: E402
-from twomr_sim.simulator import ideal_path, simulate  # noqa: E402
+from twomr_sim.analysis import claims, metrics  # noqa: E402
+from twomr_sim.engine.simulator import ideal_path, simulate  # noqa: E402
 
 PAPER, KIWI = ROOT / "config" / "paper_uturn.yaml", ROOT / "config" / "kiwi_encoders.yaml"
 NO_ENC = {"encoder_counts_per_rev": 0}
@@ -47,8 +47,8 @@ COMBINED = CASES[-1][1]
 
 def identified_nominal() -> dict:
     """``nominal_*`` from twomr identify on an excitation of the combined-mismatch plant."""
-    from twomr_sim.identify import identify
-    from twomr_sim.plant import robot_params
+    from twomr_sim.commissioning.identify import identify
+    from twomr_sim.engine.plant import robot_params
     sc = load_scenario(PAPER, overrides={
         "plant_node": dict(COMBINED, disturbance_amplitude=0.0, encoder_counts_per_rev=64,
                            gear_ratio=50.0, wheel_radius=0.05),
@@ -60,8 +60,8 @@ def identified_nominal() -> dict:
     res = identify(r["t"][:-1], z, u, robot_params(sc.plant).body_jacobian(), 12.35, 9.8)
     out = {"nominal_mass": 12.35}
     for k in ("alpha", "inertia", "beta"):
-        if res[k]["identifiable"]:
-            out["nominal_" + k] = float(res[k]["value"])
+        if res.estimates[k].identifiable:
+            out["nominal_" + k] = float(res.estimates[k].value)
     return out
 
 

@@ -22,9 +22,9 @@ def paper_scenario():
 @pytest.fixture(scope="session")
 def paper_runs(paper_scenario):
     """AISMC, ISMC and PID runs of the paper's U-turn with their metrics."""
-    from twomr_sim import metrics
-    from twomr_sim.simulator import ideal_path
-    from twomr_sim.simulator import simulate
+    from twomr_sim.analysis import metrics
+    from twomr_sim.engine.simulator import ideal_path
+    from twomr_sim.engine.simulator import simulate
     _, _, end = ideal_path(paper_scenario)
     out = {}
     for name in ("aismc", "ismc", "pid"):

@@ -8,7 +8,7 @@ from dataclasses import replace
 
 from twomr_control.model import NominalModel
 from twomr_control.params import defaults
-from twomr_sim.plant import disturbance, robot_params
+from twomr_sim.engine.plant import disturbance, robot_params
 
 PLANT_DEFAULTS = defaults("plant_node")
 CONTROLLER_DEFAULTS = defaults("controller_node")

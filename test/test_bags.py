@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 import yaml
 
-from twomr_sim.bag_io import BagError, deserialize, read_run
+from twomr_sim.bags.reader import BagError, deserialize, read_run
 from twomr_sim.ros.recorder import RecordError, check_target
 
 from conftest import PAPER_CONFIG
@@ -104,7 +104,7 @@ def test_report_of_a_real_time_recording_covers_the_profile_time_it_ran(tmp_path
     """Real time: --duration is profile time; the report uses the complete rows and
     compares the run with the ideal path over the profile time it covered."""
     from twomr_control.config import load_scenario
-    from twomr_sim.simulator import ideal_path
+    from twomr_sim.engine.simulator import ideal_path
     d = next_domain()
     bag, out = tmp_path / "rt", tmp_path / "report"
     r = subprocess.run([TWOMR, "bringup", "--params", str(PAPER_CONFIG), "--duration", "4",
@@ -189,7 +189,7 @@ def test_replay_odom_and_cmd_vel_into_a_controller_reproduces_its_voltages(
 
 
 def read_run_u(bag):
-    from twomr_sim.bag_io import load_messages
+    from twomr_sim.bags.reader import load_messages
     u = load_messages(bag)["state"]["u"]
     return {s: (m.vector.x, m.vector.y, m.vector.z) for s, m in u.items()}
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from twomr_control.model import body_jacobian
-from twomr_sim import driver_check as dc
+from twomr_sim.commissioning import driver_check as dc
 
 from conftest import PAPER_CONFIG
 from ros_helpers import BIN, Proc, next_domain, ros_env, start_node

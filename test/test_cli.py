@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from twomr_sim.cli import main
-from twomr_sim.timeseries import COLUMNS, read_csv
+from twomr_sim.engine.timeseries import COLUMNS, read_csv
 
 from conftest import PAPER_CONFIG
 
@@ -92,15 +92,18 @@ def test_bad_config_exit_2_nothing_written(tmp_path, capsys, yaml_text, fragment
 def test_bad_arguments(tmp_path, capsys):
     assert main(["sim", *SHORT, "--compare", "aismc,foo", "--out", str(tmp_path / "x")]) == 2
     assert "accepted a comma-separated list" in capsys.readouterr().err
-    with pytest.raises(SystemExit) as exc:
-        main(["sim", "--controller", "foo", "--out", str(tmp_path)])
-    assert exc.value.code == 2
+    assert main(["sim", "--controller", "foo", "--out", str(tmp_path / "y")]) == 2
+    assert "unknown controller 'foo'" in capsys.readouterr().err
+    # argparse's own errors: one line, status 2
+    assert main(["sim", "--bogus", "--out", str(tmp_path / "z")]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "unrecognized arguments: --bogus" in err
 
 
 def test_console_script_help():
     r = subprocess.run([sys.executable, "-m", "twomr_sim.cli", "sim", "--help"],
                        capture_output=True, text=True, timeout=60)
-    assert r.returncode == 0 and "--open-loop" in r.stdout and "--compare" in r.stdout
+    assert r.returncode == 0 and "--open-loop" in r.stdout and "--controllers" in r.stdout
 
 
 def test_sim_runs_the_files_controller_unless_the_flag_says_otherwise(tmp_path):
@@ -159,7 +162,7 @@ def test_bringup_refuses_a_bad_override_before_any_node_starts(tmp_path, capsys,
 
 
 def test_bringup_override_reaches_the_node_command_lines():
-    from twomr_sim.system import node_commands, plan
+    from twomr_sim.system.plan import node_commands, plan
     p = plan(PAPER_CONFIG, lockstep=True, duration=3.0,
              extra={"controller_node": {"rho": [2.0, 2.0, 2.0]}})
     assert p.scenario.controller["rho"] == (2.0, 2.0, 2.0)

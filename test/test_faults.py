@@ -8,7 +8,8 @@ import time
 import numpy as np
 import pytest
 
-from twomr_control.params import BOOL, DOUBLE, DOUBLE_ARRAY, INTEGER, NODES, STRING
+from twomr_control.param_spec import BOOL, DOUBLE, DOUBLE_ARRAY, INTEGER, STRING
+from twomr_control.params import NODES
 
 from conftest import PAPER_CONFIG
 from ros_helpers import (BIN, controller_peer, next_domain, odom_msg, ros_env, ros_node,
@@ -241,8 +242,8 @@ def _burn(stop):
 
 @pytest.mark.slow
 def test_cpu_starvation_lockstep_unchanged_real_time_reports_misses(tmp_path, paper_scenario):
-    from twomr_sim.bag_io import read_run
-    from twomr_sim.simulator import simulate
+    from twomr_sim.bags.reader import read_run
+    from twomr_sim.engine.simulator import simulate
     stop = multiprocessing.Event()
     burners = [multiprocessing.Process(target=_burn, args=(stop,)) for _ in range(2)]
     for b in burners:

@@ -10,9 +10,10 @@ import yaml
 from twomr_control import trajectory
 from twomr_control.config import load_scenario
 from twomr_control.params import validate_node
-from twomr_sim.identify import NotIdentifiable, identify, params_yaml
-from twomr_sim.plant import robot_params
-from twomr_sim.simulator import simulate
+from twomr_sim.commissioning.identified_params import params_yaml
+from twomr_sim.commissioning.identify import NotIdentifiable, identify
+from twomr_sim.engine.plant import robot_params
+from twomr_sim.engine.simulator import simulate
 
 from conftest import PAPER_CONFIG
 from ros_helpers import BIN, next_domain, ros_env
@@ -55,10 +56,10 @@ def test_a_perfect_sensor_gives_every_constant_within_5_percent():
     t, z, u, J = _run({})
     res = identify(t, z, u, J, 9.5, 9.8)
     for k, v in TRUE.items():
-        assert res[k]["identifiable"], (k, res[k])
+        assert res.estimates[k].identifiable, (k, res.estimates[k])
         # measured here: alpha -0.3 %, beta +0.7 %, mu_max -0.3 %, inertia +0.2 %, k -2 %
-        assert res[k]["value"] == pytest.approx(v, rel=0.05), (k, res[k])
-    assert res["r2"] > 0.999
+        assert res.estimates[k].value == pytest.approx(v, rel=0.05), (k, res.estimates[k])
+    assert res.r2 > 0.999
 
 
 def test_encoders_and_noise_give_alpha_mu_max_and_inertia_within_5_percent():
@@ -68,11 +69,11 @@ def test_encoders_and_noise_give_alpha_mu_max_and_inertia_within_5_percent():
     t, z, u, J = _run(dict(ENCODERS, **NOISE))
     res = identify(t, z, u, J, 9.5, 9.8)
     for k in ("alpha", "mu_max", "inertia"):
-        assert res[k]["identifiable"]
-        assert res[k]["value"] == pytest.approx(TRUE[k], rel=0.05), (k, res[k])
-        lo, hi = res[k]["ci95"]
-        assert lo < res[k]["value"] < hi
-    assert not res["beta"]["identifiable"] and not res["k_friction"]["identifiable"]
+        assert res.estimates[k].identifiable
+        assert res.estimates[k].value == pytest.approx(TRUE[k], rel=0.05), (k, res.estimates[k])
+        lo, hi = res.estimates[k].ci95
+        assert lo < res.estimates[k].value < hi
+    assert not res.estimates["beta"].identifiable and not res.estimates["k_friction"].identifiable
     text = params_yaml(res, "test")
     assert "# beta: not identified" in text and "\n    beta:" not in text
 

@@ -1,4 +1,4 @@
-"""The optional compiled plant stepper (twomr_sim.jit) gives the pure path's numbers.
+"""The optional compiled plant stepper (twomr_sim.engine.jit) gives the pure path's numbers.
 
 Skipped where numba is not installed (it is optional: requirements/optional.txt,
 which ``make venv`` installs, so CI runs these).
@@ -9,9 +9,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from twomr_sim import jit
-from twomr_sim.plant import Plant
-from twomr_sim.simulator import simulate
+from twomr_sim.engine import jit
+from twomr_sim.engine.plant import Plant
+from twomr_sim.engine.simulator import simulate
 
 
 def _runs(scenario, monkeypatch, controller="aismc", duration=None):

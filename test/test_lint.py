@@ -115,7 +115,7 @@ def _launch_with_stand_ins(monkeypatch, arguments: dict):
 
 
 def test_launch_file_starts_what_bringup_starts(monkeypatch):
-    from twomr_sim.system import plan
+    from twomr_sim.system.plan import plan
     cfg = str(ROOT / "config" / "paper_uturn.yaml")
     nodes = _launch_with_stand_ins(monkeypatch, {"params_file": cfg, "lockstep": "true",
                                                  "controller": "ismc"})

@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from twomr_sim import metrics
-from twomr_sim.timeseries import COLUMNS
+from twomr_sim.analysis import metrics
+from twomr_sim.engine.timeseries import COLUMNS
 
 
 def _run(n=5, dt=0.5):

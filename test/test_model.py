@@ -163,7 +163,7 @@ def test_paper_eq11_form():
 # mutant) and asserts that the check rejects it.
 
 from twomr_control.controllers import SlidingModeController  # noqa: E402
-from twomr_sim.integrator import rk4_step  # noqa: E402
+from twomr_sim.engine.integrator import rk4_step  # noqa: E402
 
 
 def _geometry(r_o):

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from twomr_control.config import load_scenario
-from twomr_sim import metrics
-from twomr_sim.batch import run_metrics, simulate_batch
-from twomr_sim.montecarlo import RangesError, draw_table, load_ranges, run_study
-from twomr_sim.simulator import ideal_path, simulate
+from twomr_sim.analysis import metrics
+from twomr_sim.engine.batch import run_metrics, simulate_batch
+from twomr_sim.analysis.montecarlo import RangesError, draw_table, load_ranges, run_study
+from twomr_sim.engine.simulator import ideal_path, simulate
 
 from conftest import PAPER_CONFIG
 from ros_helpers import BIN
@@ -152,7 +152,7 @@ def test_dask_local_cluster_gives_the_same_results():
 
 def test_progress_is_a_bar_on_a_terminal_and_lines_otherwise():
     pytest.importorskip("tqdm")
-    from twomr_sim.montecarlo import _Progress
+    from twomr_sim.analysis.montecarlo import _Progress
 
     class Tty(io.StringIO):
         def isatty(self):
@@ -191,7 +191,7 @@ def test_one_run_reproduces_with_twomr_sim(tmp_path):
 @pytest.mark.parametrize("args,message", [
     (["--ranges", "RANGES"], "low 2.0 > high 1.0"),
     (["--controllers", "aismc,lqr"], "unknown controller 'lqr'"),
-    (["--runs", "0"], "--runs 0"),
+    (["--runs", "0"], "--runs: 0 is out of range; accepted an integer >= 1"),
 ])
 def test_bad_arguments_exit_2_with_one_line(tmp_path, args, message):
     bad = _ranges(tmp_path, "plant_node:\n  alpha: {low: 2.0, high: 1.0}\n")

@@ -10,7 +10,7 @@ import pytest
 
 from twomr_control.controllers import make_controller
 from twomr_control.params import defaults
-from twomr_sim.plant import Plant
+from twomr_sim.engine.plant import Plant
 
 from conftest import PAPER_CONFIG
 from ros_helpers import (controller_peer, next_domain, odom_msg, ros_node, start_node,

@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 from twomr_control.config import load_scenario
-from twomr_sim import claims, metrics
-from twomr_sim.simulator import ideal_path, simulate
+from twomr_sim.analysis import claims, metrics
+from twomr_sim.engine.simulator import ideal_path, simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 KIWI = ROOT / "config" / "kiwi_encoders.yaml"

@@ -7,7 +7,7 @@ metrics code cannot make a claim pass.
 import numpy as np
 import pytest
 
-from twomr_sim import claims
+from twomr_sim.analysis import claims
 
 
 def _rms(run, col, a, b):

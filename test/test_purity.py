@@ -22,7 +22,7 @@ ALLOWED = {
     "twomr_control": {"numpy", "yaml"},
     # plant, offline loop, metrics, figures, bags read with rosbags (not rclpy)
     # + the optional helpers (requirements/optional.txt): twomr montecarlo's batch
-    # scheduler and progress bar, the compiled plant stepper (twomr_sim/jit.py)
+    # scheduler and progress bar, the compiled plant stepper (twomr_sim/engine/jit.py)
     "twomr_sim": {"numpy", "yaml", "matplotlib", "rosbags", "ament_index_python", "dask",
                   "tqdm", "numba"},
 }
@@ -84,7 +84,7 @@ def test_a_ros_import_outside_ros_is_caught(tmp_path):
 
 def test_importing_every_module_outside_ros_loads_no_rclpy():
     mods = [".".join(p.relative_to(ROOT).with_suffix("").parts).replace(".__init__", "")
-            for _, p in PURE]
+            for _, p in PURE if p.name != "__main__.py"]     # (a script: it would run)
     code = ("import sys\n" + "".join(f"import {m}\n" for m in mods)
             + "bad = sorted(m for m in sys.modules if m.split('.')[0].startswith('rclpy') "
             "or m.split('.')[0].endswith('_msgs'))\n"

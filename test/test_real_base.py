@@ -13,7 +13,7 @@ from twomr_control import model
 from twomr_control.controllers import AdaptiveGain, make_controller
 from twomr_control.estimators import LowPass, TwistObserver
 from twomr_control.params import ParamError, defaults, validate_node
-from twomr_sim.plant import Plant
+from twomr_sim.engine.plant import Plant
 
 from model_helpers import paper_robot
 

@@ -14,7 +14,8 @@ import math
 
 import pytest
 
-from twomr_control.params import FIXED, NODES, spec_map
+from twomr_control.param_spec import FIXED
+from twomr_control.params import NODES, spec_map
 
 from ros_helpers import next_domain, odom_msg
 
@@ -80,7 +81,8 @@ class ControllerTwin:
             {"cmd_vel_stamped": True, **overrides}))
         self.out = []
         self.node.voltage_pub = Capture("wheel_voltages", self.out)
-        self.node.state_pubs = {k: Capture(k, self.out) for k in self.node.state_pubs}
+        topics = self.node.state_topics
+        topics.pubs = {k: Capture(k, self.out) for k in topics.pubs}
         # stamps a little in the past of the node clock (not "from the future")
         self.base = self.node.get_clock().now().nanoseconds - 10 ** 10
 

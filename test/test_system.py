@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from twomr_control.interfaces import ROS_INFRASTRUCTURE, expected_graph
-from twomr_sim import metrics
-from twomr_sim.bag_io import custom_data, read_run
-from twomr_sim.simulator import simulate
+from twomr_sim.analysis import metrics
+from twomr_sim.bags.reader import custom_data, read_run
+from twomr_sim.engine.simulator import simulate
 
 from conftest import PAPER_CONFIG
 from ros_helpers import (BIN, child_processes, next_domain, ros_env, ros_node, start_node,

@@ -75,7 +75,7 @@ def test_a_stalled_lockstep_run_stops_with_the_reason_and_keeps_its_bag(tmp_path
     assert "no wheel_voltages from controller_node answering the odometry" in err
     assert "controller_node is stopped" in err
     assert (bag / "metadata.yaml").exists()             # finalized
-    from twomr_sim.bag_io import read_run
+    from twomr_sim.bags.reader import read_run
     run, info = read_run(bag)
     assert not info["recovered"] and run["t"].size > 100
 
@@ -157,7 +157,7 @@ def test_a_namespaced_lockstep_bag_reports_and_reruns_without_topic_flags(tmp_pa
                         "/robot1", "--params", str(PAPER_CONFIG), "--record", str(bag)],
                        env=ros_env(d), capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr[-2000:]
-    from twomr_sim.bag_io import custom_data
+    from twomr_sim.bags.reader import custom_data
     assert custom_data(bag)["twomr.namespace"] == "/robot1"
     r = subprocess.run([TWOMR, "report", str(bag), "--out", str(out)], capture_output=True,
                        text=True, timeout=120)

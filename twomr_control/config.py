@@ -49,18 +49,26 @@ def node_name(block: str) -> str:
     return block if block in WILDCARDS else block.rstrip("/").split("/")[-1]
 
 
+def _read_text(path) -> str:
+    """Return the file's text as UTF-8; ConfigError if it cannot be read or is not text."""
+    try:
+        with open(path, encoding="utf-8") as fh:
+            return fh.read()
+    except OSError as exc:
+        raise ConfigError(path, 0, f"cannot read parameters file: {exc.strerror}") from None
+    except UnicodeDecodeError as exc:
+        line = exc.object[:exc.start].count(b"\n") + 1
+        raise ConfigError(path, line, f"not a text (UTF-8) file: byte "
+                          f"0x{exc.object[exc.start]:02x}") from None
+
+
 def read_params_file(path, text: str | None = None) -> tuple:
     """Parse ``path`` (or ``text``, named ``path`` in errors); returns ``(data, lines)``.
 
     Raises :class:`ConfigError`.
     """
     if text is None:
-        try:
-            with open(path) as fh:
-                text = fh.read()
-        except OSError as exc:
-            raise ConfigError(path, 0, f"cannot read parameters file: {exc.strerror}") \
-                from None
+        text = _read_text(path)
     try:
         data = yaml.safe_load(text)
         lines = _lines(yaml.compose(text))
@@ -77,20 +85,56 @@ def read_params_file(path, text: str | None = None) -> tuple:
     return data, lines
 
 
+def params_paths(path) -> tuple:
+    """``path`` or a sequence of them as a tuple of paths (one or more)."""
+    if isinstance(path, (list, tuple)):
+        if not path:
+            raise ValueError("no parameters file given")
+        return tuple(path)
+    return (path,)
+
+
 def load_scenario(path, text: str | None = None, overrides: dict | None = None,
                   overrides_source: str = "overrides") -> Scenario:
     """Read and validate a parameters file (or its ``text``) into a :class:`Scenario`.
 
-    Blocks may be named ``plant_node``, ``trajectory_node``,
-    ``controller_node`` (optionally with a namespace, ``/ns/plant_node``) or
-    ``/**``; a missing block or key keeps its default.  ``overrides``
-    (``{node: {name: value}}``, as bring-up or a launch file sets them on top
-    of the file) go through the same checks, and the cross-parameter rules
-    are checked on the result; their errors name ``overrides_source``.
+    ``path`` may be a sequence of files, read in order as ROS reads several
+    ``--params-file``: a key set by a later file replaces the earlier value
+    (``text`` is for a single path).  Blocks may be named ``plant_node``,
+    ``trajectory_node``, ``controller_node`` (optionally with a namespace,
+    ``/ns/plant_node``) or ``/**``; a missing block or key keeps its default.
+    ``overrides`` (``{node: {name: value}}``, as bring-up or a launch file sets
+    them on top of the files) go through the same checks, and the
+    cross-parameter rules are checked on the result; their errors name
+    ``overrides_source``.
     """
-    data, lines = read_params_file(path, text)
+    paths = params_paths(path)
+    if text is not None and len(paths) != 1:
+        raise ValueError("text is for a single parameters file")
     values = {n: defaults(n) for n in NODES}
     where = {}          # (node, key) -> (file, line) that set it, for consistency errors
+    for one in paths:
+        _apply_file(values, where, one, text)
+    for name, kv in (overrides or {}).items():
+        if name not in NODES:
+            raise ConfigError(overrides_source, 0, f"unknown node {name!r}: expected one of "
+                              + ", ".join(NODES))
+        for key, value in kv.items():
+            _set(values, name, key, value, overrides_source, 0)
+            where[(name, key)] = (overrides_source, 0)
+    for name in NODES:
+        try:
+            check_consistency(name, values[name])
+        except ParamError as exc:
+            src, kline = where.get((name, exc.key), where.get((name, None), (paths[0], 0)))
+            raise ConfigError(src, kline, str(exc), exc) from None
+    return Scenario(plant=values["plant_node"], trajectory=values["trajectory_node"],
+                    controller=values["controller_node"])
+
+
+def _apply_file(values: dict, where: dict, path, text: str | None) -> None:
+    """Validate one parameters file into ``values`` (its keys replace earlier ones)."""
+    data, lines = read_params_file(path, text)
     seen = {}
     for block, body in data.items():
         name = node_name(str(block))
@@ -115,21 +159,24 @@ def load_scenario(path, text: str | None = None, overrides: dict | None = None,
             _set(values, name, key, value, path, kline)
             where[(name, key)] = (path, kline)
         where.setdefault((name, None), (path, line))
-    for name, kv in (overrides or {}).items():
-        if name not in NODES:
-            raise ConfigError(overrides_source, 0, f"unknown node {name!r}: expected one of "
-                              + ", ".join(NODES))
-        for key, value in kv.items():
-            _set(values, name, key, value, overrides_source, 0)
-            where[(name, key)] = (overrides_source, 0)
-    for name in NODES:
-        try:
-            check_consistency(name, values[name])
-        except ParamError as exc:
-            src, kline = where.get((name, exc.key), where.get((name, None), (path, 0)))
-            raise ConfigError(src, kline, str(exc), exc) from None
-    return Scenario(plant=values["plant_node"], trajectory=values["trajectory_node"],
-                    controller=values["controller_node"])
+
+
+def merged_params_text(paths) -> str:
+    """One parameters file equal to ``paths`` read in order (a single file: its own text).
+
+    What a bag stores as the params it was recorded with.  Raises ConfigError.
+    """
+    paths = params_paths(paths)
+    if len(paths) == 1:
+        return _read_text(paths[0])
+    merged = {}
+    for one in paths:
+        data, _ = read_params_file(one)
+        for block, body in data.items():
+            merged.setdefault(node_name(str(block)), {"ros__parameters": {}})[
+                "ros__parameters"].update(body["ros__parameters"])
+    names = ", ".join(str(p) for p in paths)
+    return f"# merged in order from: {names}\n" + yaml.safe_dump(merged, sort_keys=False)
 
 
 def _set(values: dict, name: str, key: str, value, path, line) -> None:

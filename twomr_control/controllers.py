@@ -40,6 +40,7 @@ from typing import NamedTuple
 
 from .estimators import make_estimator
 from .model import NominalModel
+from .typed_params import typed
 
 
 class ControlOutput(NamedTuple):
@@ -167,10 +168,14 @@ class _BodyTwistController:
         self.u_prev = old.u_prev
         if self.estimator is not None and type(self.estimator) is type(old.estimator):
             self.estimator.copy_state(old.estimator)
-        if hasattr(self, "z_prev") and hasattr(old, "z_prev"):
-            self.z_prev = old.z_prev
-        if keep_gains and getattr(self, "adaptive", None) is not None:
-            self.a_hat = tuple(self.adaptive.clamp(i, a) for i, a in enumerate(old.a_hat))
+        self._carry_law_state(old, keep_gains)
+
+    def _carry_law_state(self, old, keep_gains: bool) -> None:
+        """Take over the state only this kind of law has (``old`` is of the same kind)."""
+
+    def switching_gain(self, out) -> tuple:
+        """Return the switching gain ``out`` was computed with: a_hat, G, or zeros (PI)."""
+        return (0.0, 0.0, 0.0)
 
     @staticmethod
     def _inputs(z, z_d, dt):
@@ -254,6 +259,14 @@ class SlidingModeController(_BodyTwistController):
         self.psi = switching_function(switching)
         self.adaptive = adaptive
         super().__init__(model, voltage_limit, max_reference_accel, estimator)
+
+    def _carry_law_state(self, old, keep_gains: bool) -> None:
+        if keep_gains and self.adaptive is not None:
+            self.a_hat = tuple(self.adaptive.clamp(i, a) for i, a in enumerate(old.a_hat))
+
+    def switching_gain(self, out) -> tuple:
+        """Return the switching gain of ``out``: a_hat (AISMC) or the fixed G (ISMC)."""
+        return out.a_hat if out.a_hat is not None else self.gain0
 
     def reset(self) -> None:
         super().reset()
@@ -368,6 +381,9 @@ class PidController(_BodyTwistController):
         super().reset()
         self.z_prev = None
 
+    def _carry_law_state(self, old, keep_gains: bool) -> None:
+        self.z_prev = old.z_prev
+
     def update(self, z, z_d, dt) -> ControlOutput:
         z, z_d, dt = self._inputs(z, z_d, dt)
         z = self._estimate(z, dt)
@@ -399,29 +415,30 @@ def event_dt(t_ns: int, last_t_ns: int | None, resuming: bool, control_period: f
     return (t_ns - last_t_ns) / 1e9
 
 
-def make_controller(values: dict):
-    """Build the controller a validated ``controller_node`` parameter dict asks for."""
-    model = NominalModel.from_constants(
-        values["nominal_mass"], values["nominal_inertia"], values["nominal_r_o"],
-        values["nominal_alpha"], values["nominal_beta"],
-        angles=values["nominal_wheel_angles"], distances=values["nominal_wheel_distances"],
-        signs=values["nominal_wheel_signs"])
-    estimator = make_estimator(values["twist_filter"], model, values["twist_filter_bandwidth"],
-                               values["twist_delay_steps"])
-    common = dict(voltage_limit=values["voltage_limit"],
-                  max_reference_accel=values["max_reference_accel"], estimator=estimator)
-    kind = values["controller"]
+def make_controller(values):
+    """Build the controller ``controller_node``'s parameters ask for.
+
+    ``values``: a :class:`~twomr_control.typed_params.ControllerParams`, or a
+    validated parameter dict (turned into one first).
+    """
+    p = typed("controller_node", values)
+    model = NominalModel.from_controller(p)
+    estimator = make_estimator(p.twist_filter, model, p.twist_filter_bandwidth,
+                               p.twist_delay_steps)
+    common = dict(voltage_limit=p.voltage_limit,
+                  max_reference_accel=p.max_reference_accel, estimator=estimator)
+    kind = p.controller
     if kind == "pid":
-        return PidController(model, values["pid_kp"], values["pid_ki"], values["pid_kd"],
+        return PidController(model, p.pid_kp, p.pid_ki, p.pid_kd,
                              **common)
     if kind == "ismc":
-        return SlidingModeController(model, values["rho"], values["delta"],
-                                     values["ismc_gain"], values["switching"], None, **common)
+        return SlidingModeController(model, p.rho, p.delta,
+                                     p.ismc_gain, p.switching, None, **common)
     if kind == "aismc":
-        law = AdaptiveGain(values["adaptation_rate"], values["adaptation_dead_zone"],
-                           values["a_min"], values["a_max"], values["adaptation_law"],
-                           values["adaptation_leakage"])
-        return SlidingModeController(model, values["rho"], values["delta"],
-                                     values["a_hat_initial"], values["switching"], law,
+        law = AdaptiveGain(p.adaptation_rate, p.adaptation_dead_zone,
+                           p.a_min, p.a_max, p.adaptation_law,
+                           p.adaptation_leakage)
+        return SlidingModeController(model, p.rho, p.delta,
+                                     p.a_hat_initial, p.switching, law,
                                      **common)
     raise ValueError(f"unknown controller {kind!r}: use aismc, ismc or pid")

@@ -1,7 +1,7 @@
 """TWOMR kinematics, dynamics and the controller's nominal model.
 
 Pure module: numpy and the standard library only.  It states the model of
-``shared/design/model.md`` (sections 1-3), which is the paper's model
+``twomr_msgs_docs/model.md`` (sections 1-3), which is the paper's model
 (Alakshendra et al. 2016, eqs. 1-13) written consistently.
 
 Conventions
@@ -35,7 +35,7 @@ class RobotParams:
     No defaults here: the values (the paper's Sect. 4, and the published
     alpha, beta, k of ``model.md`` section 5) live in the parameter table,
     :data:`twomr_control.params.PLANT`; build one with
-    :func:`twomr_sim.plant.robot_params` from validated ``plant_node`` values.
+    :func:`twomr_sim.engine.plant.robot_params` from validated ``plant_node`` values.
     """
 
     mass: float            #: m [kg]
@@ -58,7 +58,7 @@ class RobotParams:
     @property
     def friction_scale(self) -> float:
         """``(2 / (3 pi)) m g mu_max`` [N], the factor in front of atan (eq. 10)."""
-        return 2.0 / (3.0 * math.pi) * self.mass * self.gravity * self.mu_max
+        return friction_scale(self.mass, self.gravity, self.mu_max)
 
 
 @dataclass(frozen=True)
@@ -69,7 +69,7 @@ class Disturbance:
     ``t_start <= t < t_end``, else 0.  The paper's ``n = 5 cos(t)`` on
     15 s <= t < 25 s is ``amplitude=5, direction=(1, 1, 1)``, the
     ``disturbance_*`` defaults of the parameter table (no defaults here:
-    :func:`twomr_sim.plant.disturbance` builds one from ``plant_node`` values).
+    :func:`twomr_sim.engine.plant.disturbance` builds one from ``plant_node`` values).
     """
 
     amplitude: float       #: [N]
@@ -146,6 +146,18 @@ def body_jacobian(r_o: float, angles=PAPER_WHEEL_ANGLES, distances=(0.0, 0.0, 0.
     return np.array(wheel_rows(r_o, angles, distances, signs))
 
 
+def layout_jacobian(values: dict, prefix: str = "") -> np.ndarray:
+    """``J_b`` of the wheel layout in a node's parameter values.
+
+    ``prefix``: ``""`` for ``plant_node``'s ``r_o``, ``wheel_angles``,
+    ``wheel_distances``, ``wheel_signs``; ``"nominal_"`` for
+    ``controller_node``'s nominal layout.  The one place a parameter dict
+    becomes a Jacobian.
+    """
+    return body_jacobian(values[prefix + "r_o"], values[prefix + "wheel_angles"],
+                         values[prefix + "wheel_distances"], values[prefix + "wheel_signs"])
+
+
 def wheel_rows(r_o: float, angles, distances, signs) -> list:
     """Return the rows of :func:`body_jacobian` as plain lists (standard library only)."""
     rows = []
@@ -168,6 +180,14 @@ def body_twist(v, r_o: float, **layout) -> np.ndarray:
 
 
 # ------------------------------------------------------------------ forces
+
+def friction_scale(mass, gravity, mu_max):
+    """``f_s = (2 / (3 pi)) m g mu_max`` [N], the friction law's factor (eq. 10).
+
+    Works on floats and on numpy arrays alike (the batch passes one per run).
+    """
+    return 2.0 / (3.0 * math.pi) * mass * gravity * mu_max
+
 
 def friction(v, p: RobotParams) -> np.ndarray:
     """Wheel friction ``f_i = (2/(3 pi)) m g mu_max atan(k v_i)`` [N] (eq. 10)."""
@@ -230,7 +250,7 @@ def body_rhs_constants(p: RobotParams, disturbance: Disturbance | None = None):
     and :func:`rhs_layout` otherwise; ``c`` is the flat tuple of floats they
     read (masses, motor, friction, disturbance, then the nine entries of
     ``J_b``, which only :func:`rhs_layout` reads).  Plain functions of plain
-    floats, so that the optional compiled stepper (:mod:`twomr_sim.jit`)
+    floats, so that the optional compiled stepper (:mod:`twomr_sim.engine.jit`)
     compiles these very functions instead of a copy.  The constants come
     first (not python-control's last ``params``) so that
     ``functools.partial`` binds them at C speed.
@@ -339,6 +359,14 @@ class NominalModel:
     A_hat: np.ndarray
     B_hat: np.ndarray
     B_hat_inv: np.ndarray
+
+    @classmethod
+    def from_controller(cls, p) -> "NominalModel":
+        """Build the model from ``controller_node``'s ``nominal_*`` (a ControllerParams)."""
+        return cls.from_constants(
+            p.nominal_mass, p.nominal_inertia, p.nominal_r_o, p.nominal_alpha, p.nominal_beta,
+            angles=p.nominal_wheel_angles, distances=p.nominal_wheel_distances,
+            signs=p.nominal_wheel_signs)
 
     @classmethod
     def from_constants(cls, mass: float, inertia: float, r_o: float, alpha: float,

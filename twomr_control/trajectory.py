@@ -160,22 +160,24 @@ class Excitation:
         return tuple(self.scale[c] * g * self._raw(c, t) for c in range(3))
 
 
-def from_params(values: dict):
-    """Build the profile a validated ``trajectory_node`` parameter dict describes."""
-    kind = values["profile"]
+def from_params(values):
+    """Build the profile ``trajectory_node``'s parameters describe (struct or validated dict)."""
+    from .typed_params import typed
+    p = typed("trajectory_node", values)
+    kind = p.profile
     if kind == "excitation":
-        return Excitation(values["excitation_amplitude"], values["excitation_band"],
-                          values["excitation_tones"], values["duration"])
+        return Excitation(p.excitation_amplitude, p.excitation_band,
+                          p.excitation_tones, p.duration)
     if kind == "paper_uturn":
         segments = PAPER_UTURN
     elif kind == "constant":
-        segments = ((0.0, *values["constant_twist"]),)
+        segments = ((0.0, *p.constant_twist),)
     elif kind == "segments":
-        flat = values["segments"]
+        flat = p.segments
         segments = [flat[i:i + 4] for i in range(0, len(flat), 4)]
     else:
         raise ValueError(f"unknown profile {kind!r}: use paper_uturn, constant or segments")
-    return Profile(segments, values["duration"], values["accel_limit"], values["loop"])
+    return Profile(segments, p.duration, p.accel_limit, p.loop)
 
 
 def integrate_path(profile: Profile, t_end: float, step: float, pose0=(0.0, 0.0, 0.0),

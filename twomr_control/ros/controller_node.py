@@ -22,16 +22,16 @@ from __future__ import annotations
 import math
 from collections import deque
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import AccelStamped, Twist, TwistStamped, Vector3Stamped
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
-from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from ..controllers import event_dt, make_controller
-from ..params import REBUILD, RESET
+from ..param_spec import REBUILD, RESET
+from .controller_state import StateTopics
 from .node_common import (Interleave, NodeParameters, PublisherWatch, ThrottledLog,
                           diagnostic_array, node_main)
 
@@ -79,8 +79,8 @@ class ControllerNode(Node):
         self.voltage_msg.layout.dim = [MultiArrayDimension(label="wheel", size=3, stride=3)]
         self.voltage_pub = self.create_publisher(Float64MultiArray, "wheel_voltages", 10)
         self.publish_state = v["publish_state"]
-        if self.publish_state:
-            self._make_state_publishers()
+        #: the ~/ state topics (None when publish_state is false)
+        self.state_topics = StateTopics(self, v["controller"]) if self.publish_state else None
         qos = qos_profile_sensor_data if v["odom_qos"] == "best_effort" else QoSProfile(depth=10)
         odom_sub = self.create_subscription(
             Odometry, "odom", lambda msg, info: self._on_odom(msg, info), qos)
@@ -264,7 +264,8 @@ class ControllerNode(Node):
         self.last_saturated = out.saturated
         self._publish_voltages(out.u)
         if self.publish_state:
-            self._publish_state(t_ns, ref[1], out)
+            self.state_topics.publish_step(t_ns, ref[1], out, self.ctrl.switching_gain(out),
+                                           self._dropped(), self.params.values["controller"])
 
     def _hold(self, t_ns: int, reason: str, answers_odom: bool = True) -> None:
         """Publish 0 V (and say why, once per change of reason).
@@ -281,64 +282,13 @@ class ControllerNode(Node):
         self.ctrl.hold()
         self._publish_voltages(ZERO3)
         if self.publish_state:
-            self._publish_status(t_ns, None, reason)
+            self.state_topics.publish_status(t_ns, None, reason, self._dropped(),
+                                             self.params.values["controller"])
 
     # -------------------------------------------------------------- outputs
     def _publish_voltages(self, u) -> None:
         self.voltage_msg.data = [float(u[0]), float(u[1]), float(u[2])]
         self.voltage_pub.publish(self.voltage_msg)
-
-    def _make_state_publishers(self) -> None:
-        # no QoS-event handlers on the state topics: each would be one more entity in
-        # every executor round of every step (the main topics keep theirs)
-        quiet = PublisherEventCallbacks(use_default_callbacks=False)
-
-        def pub(kind, name):
-            return self.create_publisher(kind, name, 10, event_callbacks=quiet)
-        self.state_pubs = {
-            "reference": pub(TwistStamped, "~/reference"),
-            "error": pub(TwistStamped, "~/error"),
-            "sigma": pub(TwistStamped, "~/sigma"),
-            "gain": pub(AccelStamped, "~/gain"),
-            "u_eq": pub(Vector3Stamped, "~/u_eq"),
-            "u_sw": pub(Vector3Stamped, "~/u_sw"),
-            "u": pub(Vector3Stamped, "~/u"),
-            "status": pub(DiagnosticArray, "~/status"),
-        }
-        base = self.params.values["controller"]
-        self.status = DiagnosticStatus(name="twomr controller_node", hardware_id=base)
-
-    @staticmethod
-    def _twist(msg, stamp, frame, v3):
-        msg.header.stamp.sec, msg.header.stamp.nanosec = stamp
-        msg.header.frame_id = frame
-        lin, ang = (msg.twist.linear, msg.twist.angular) if hasattr(msg, "twist") else \
-            (msg.accel.linear, msg.accel.angular)
-        lin.x, lin.y, ang.z = v3
-        return msg
-
-    @staticmethod
-    def _vec(stamp, v3):
-        m = Vector3Stamped()
-        m.header.stamp.sec, m.header.stamp.nanosec = stamp
-        m.header.frame_id = "wheels"
-        m.vector.x, m.vector.y, m.vector.z = (float(x) for x in v3)
-        return m
-
-    def _publish_state(self, t_ns: int, z_d, out) -> None:
-        stamp = divmod(t_ns, 1_000_000_000)
-        p = self.state_pubs
-        p["reference"].publish(self._twist(TwistStamped(), stamp, "base_link", z_d))
-        p["error"].publish(self._twist(TwistStamped(), stamp, "base_link", out.e))
-        p["sigma"].publish(self._twist(TwistStamped(), stamp, "base_link",
-                                       out.sigma if out.sigma is not None else ZERO3))
-        gain = out.a_hat if out.a_hat is not None else (
-            tuple(self.ctrl.gain0) if hasattr(self.ctrl, "gain0") else ZERO3)
-        p["gain"].publish(self._twist(AccelStamped(), stamp, "base_link", gain))
-        p["u_eq"].publish(self._vec(stamp, out.u_eq))
-        p["u_sw"].publish(self._vec(stamp, out.u_sw))
-        p["u"].publish(self._vec(stamp, out.u))
-        self._publish_status(t_ns, out, None)
 
     def _dropped(self) -> int:
         """Messages dropped so far: stale, from the future, or not finite."""
@@ -364,25 +314,6 @@ class ControllerNode(Node):
             "controller": self.params.values["controller"], "holding": self.holding or "",
             "saturated": str(self.last_saturated).lower(), "dropped": self._dropped(),
             "extra_publishers": extra}))
-
-    def _publish_status(self, t_ns: int, out, holding) -> None:
-        st = self.status
-        if holding is not None:
-            st.level, st.message = DiagnosticStatus.ERROR, f"holding 0 V: {holding}"
-            saturated, scale = False, 1.0
-        else:
-            saturated, scale = out.saturated, out.scale
-            st.level = DiagnosticStatus.WARN if saturated else DiagnosticStatus.OK
-            st.message = "voltage limited" if saturated else "ok"
-        st.values = [KeyValue(key="saturated", value=str(saturated).lower()),
-                     KeyValue(key="scale", value=repr(float(scale))),
-                     KeyValue(key="holding", value="true" if holding else "false"),
-                     KeyValue(key="odom_stamp_ns", value=str(t_ns)),
-                     KeyValue(key="dropped", value=str(self._dropped())),
-                     KeyValue(key="controller", value=self.params.values["controller"])]
-        msg = DiagnosticArray(status=[st])
-        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t_ns, 1_000_000_000)
-        self.state_pubs["status"].publish(msg)
 
 
 DESCRIPTION = ("Kiwi-drive body-twist controller (AISMC, ISMC or PI): subscribes odom "

@@ -22,8 +22,8 @@ from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValu
 from rclpy.parameter import Parameter
 
 from .. import config as params_file
-from ..params import (BOOL, DOUBLE, DOUBLE_ARRAY, INTEGER, STRING, NODES, ParamError,
-                      check_consistency, spec_map)
+from ..param_spec import BOOL, DOUBLE, DOUBLE_ARRAY, INTEGER, STRING, ParamError
+from ..params import NODES, check_consistency, spec_map
 
 _ROS_TYPE = {DOUBLE: ParameterType.PARAMETER_DOUBLE,
              DOUBLE_ARRAY: ParameterType.PARAMETER_DOUBLE_ARRAY,

@@ -11,17 +11,17 @@ The sequence (wall time, commands re-sent every :data:`COMMAND_PERIOD`):
 5. 0 V.
 
 Ctrl-C at any point sends 0 V and ends.  The analysis is
-:mod:`twomr_sim.driver_check`; this module only sends, listens and keeps time.
+:mod:`twomr_sim.commissioning.driver_check`; this module only sends, listens and keeps time.
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
 
 import numpy as np
 
-from .. import driver_check as dc
+from ..commissioning import driver_check as dc
+from ..commissioning.driver_check import Options
 
 #: [s] between two voltage messages: well inside the contract's input_timeout (0.1 s).
 COMMAND_PERIOD = 0.02
@@ -29,24 +29,6 @@ COMMAND_PERIOD = 0.02
 
 class NothingAnswers(Exception):
     """No driver within the discovery timeout, or the bus is not free; exit 2."""
-
-
-@dataclass
-class Options:
-    """What to test and how hard (``twomr check-driver --help`` has the units)."""
-
-    odom_topic: str
-    voltage_topic: str
-    volts: float
-    pulse: float
-    rest: float
-    stream: float
-    discovery_timeout: float
-    dead_man_limit: float
-    period: float
-    frames: tuple
-    layout: dict
-    best_effort: bool = False
 
 
 class _Runner:
@@ -156,58 +138,7 @@ def _sequence(r: _Runner, opts: Options, should_stop) -> tuple:
     r.phase("dead-man silence", None, max(1.5, 3 * opts.dead_man_limit))
     if should_stop():
         return [], True
-    return analyse(r.samples, r.phases, opts, t_last), False
-
-
-def analyse(samples, phases, opts: Options, t_last_command: float) -> list:
-    """Judge the recorded samples (split out so it can be read on its own)."""
-    def during(name):
-        t0, t1 = phases[name]
-        return [s for s in samples if t0 <= s["rx"] < t1]
-
-    # stamps over the whole run: a driver may freeze only once it is commanded
-    checks = dc.stream_checks(during("stream") or samples[:3], opts.period, opts.frames,
-                              stamps_of=samples)
-    rest = np.array([s["twist"] for s in during("stream")] or [[0.0, 0.0, 0.0]])
-    floor = 10.0 * float(np.linalg.norm(rest.std(axis=0))) / np.sqrt(max(len(rest), 1)) + 1e-7
-    resp, moved = [], True
-    for i in range(3):
-        t0, t1 = phases[f"wheel {i + 1}"]
-        tw = dc.steady_twist(samples, t0, t1)
-        ok = tw is not None and float(np.linalg.norm(tw)) > floor
-        moved &= ok
-        resp.append(tw if tw is not None else np.zeros(3))
-        checks.append(dc.Check(f"wheel {i + 1} moves", ok, (
-            f"{opts.volts:g} V alone: twist [{tw[0]:.2e}, {tw[1]:.2e}, {tw[2]:.2e}]" if ok else
-            f"no measurable motion at {opts.volts:g} V (|twist| below {floor:.1e}): raise "
-            "--volts, or check that the driver applies the voltages")))
-    if moved:
-        R = dc.response_matrix(resp, opts.volts)
-        L = opts.layout
-        from twomr_control.model import body_jacobian
-        J = body_jacobian(L["r_o"], L["wheel_angles"], L["wheel_distances"], L["wheel_signs"])
-        d = dc.diagnose_wiring(R, J)
-        detail = "the base moves as the configured layout predicts" if d["ok"] else \
-            "; ".join(d["faults"]) + ". Likely fix: " + "; ".join(d["fixes"]) + (
-                " (the test cannot tell it from: " + " / ".join(d["alternatives"]) + ")"
-                if d["alternatives"] else "")
-        checks.append(dc.Check("wiring", d["ok"], detail))
-        dist = [x if x > 0 else L["r_o"] for x in L["wheel_distances"]]
-        checks.append(dc.layout_check(d["layout"], L["wheel_angles"], dist, L["wheel_signs"]))
-        for name, u in (("combination a", (opts.volts,) * 3),
-                        ("combination b", (opts.volts, -opts.volts, 0.0))):
-            t0, t1 = phases[name]
-            tw = dc.steady_twist(samples, t0, t1)
-            checks.append(dc.superposition_check(R, u, tw) if tw is not None else
-                          dc.Check(f"combination {list(u)} V", False, "no odometry"))
-    else:
-        checks.append(dc.Check("wiring", False, "not judged: a wheel did not move"))
-    t0, t1 = phases["dead-man push"]
-    moving = dc.steady_twist(samples, t0, t1)
-    checks.append(dc.dead_man_check(samples, t_last_command,
-                                    moving if moving is not None else np.zeros(3),
-                                    opts.dead_man_limit))
-    return checks
+    return dc.analyse(r.samples, r.phases, opts, t_last), False
 
 
 def check_driver(opts: Options) -> tuple:
@@ -216,7 +147,7 @@ def check_driver(opts: Options) -> tuple:
 
     from rclpy.executors import SingleThreadedExecutor
 
-    from ..system import default_ros_env
+    from ..system.plan import default_ros_env
     from .session import private_node, stop_signals
     os.environ.update(default_ros_env())
     stop = []

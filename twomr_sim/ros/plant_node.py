@@ -3,7 +3,7 @@
 In:  ``wheel_voltages`` (std_msgs/Float64MultiArray, 3 values [V]).
 Out: ``odom`` (nav_msgs/Odometry), and ``/clock`` in lockstep mode.
 
-The math is :class:`twomr_sim.plant.Plant`; this file only converts
+The math is :class:`twomr_sim.engine.plant.Plant`; this file only converts
 messages, keeps time and enforces the driver contract
 (``twomr_msgs_docs/driver_contract.md``): bad voltage messages are ignored
 and the last good command is held, until ``input_timeout`` passes without
@@ -25,7 +25,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from twomr_control.ros.node_common import (Interleave, NodeParameters, PublisherWatch,
                                            ThrottledLog, diagnostic_array, node_main)
 
-from ..plant import Plant, disturbance
+from ..engine.plant import Plant, disturbance
 
 #: Variance reported for the axes a planar base does not observe (z, roll, pitch).
 UNOBSERVED_VARIANCE = 1e6

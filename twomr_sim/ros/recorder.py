@@ -7,7 +7,7 @@ back in Jazzy's ``ros2 bag`` and with ``rosbags``.
 If the recorder is killed (SIGKILL) before it can close the bag, there is no
 ``metadata.yaml``; what was flushed is still there: with sqlite3 every
 message up to the last commit (each second), with mcap every finished
-1 MiB chunk.  :mod:`twomr_sim.bag_io` reads such a bag by scanning the
+1 MiB chunk.  :mod:`twomr_sim.bags.reader` reads such a bag by scanning the
 storage file (``twomr report`` says it recovered it).
 """
 

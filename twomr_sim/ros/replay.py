@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import time
 
-from ..bag_io import BagError, BagSource
+from ..bags.reader import BagError, BagSource
 from .recorder import message_class
 from .session import MATCH_SETTLE
 
@@ -122,7 +122,7 @@ def replay_bag(path, topics=None, remaps=(), namespace=None, **options) -> tuple
     """
     import os
 
-    from ..system import default_ros_env
+    from ..system.plan import default_ros_env
     from .session import private_node, stop_signals
     remap = parse_remaps(remaps)
     bag, names = open_bag(path, topics, namespace)

@@ -1,7 +1,7 @@
 """``twomr report``: metrics and the paper's figures from recorded bags.
 
 Pure of ROS (rosbags reads the bags): each bag becomes a run in profile time
-(:func:`twomr_sim.bag_io.read_run`), each run is compared with the ideal path
+(:func:`twomr_sim.bags.reader.read_run`), each run is compared with the ideal path
 over the profile time it covered, from its first pose, and the report, figures
 and one ``timeseries.csv`` per run are written into the output folder.
 """
@@ -14,11 +14,11 @@ import numpy as np
 
 from twomr_control.config import ConfigError
 
-from . import metrics as run_metrics
-from .bag_io import read_run, stored_scenario
-from .report import write_report
-from .simulator import ideal_path
-from .timeseries import write_csv
+from ..analysis import metrics as run_metrics
+from ..analysis.report import write_report
+from ..engine.simulator import ideal_path
+from ..engine.timeseries import write_csv
+from .reader import BagError, read_run, stored_scenario
 
 
 def safe_label(text: str) -> str:
@@ -32,17 +32,29 @@ def safe_label(text: str) -> str:
     return keep if keep.strip(".") else "run"
 
 
+def looked_for(info: dict) -> str:
+    """Which topics a bag was searched for, and which it has (for a message)."""
+    n = info["topics_looked_for"]
+    return (f"looked for cmd_vel {n['cmd_vel']!r}, wheel_voltages {n['wheel_voltages']!r}, "
+            f"controller state {n['state'].rstrip('/')}/...; the bag has "
+            + ", ".join(info["topics_present"]))
+
+
 def report_bags(bags, out, topics=None, labels=None, scenario=None) -> tuple:
     """Write the report of ``bags`` into ``out``; return ``(report.md path, metrics)``.
 
     ``labels`` name the runs (default: the recorded controller, else the
     folder name); ``scenario`` gives the ideal path (default: the one the
-    first bag stored).  Raises :class:`twomr_sim.bag_io.BagError`.
+    first bag stored).  Raises :class:`twomr_sim.bags.reader.BagError`.
     """
     runs, metrics, sources, notes, loaded = {}, {}, {}, [], []
     stored = None
     for i, bag in enumerate(bags):
         run, info = read_run(bag, topics)
+        if not any(np.isfinite(run[c]).any() for c in ("vx_d", "u1")):
+            raise BagError(f"{bag}: besides the odometry, none of the topics a report needs "
+                           f"({looked_for(info)}); name them with --cmd-vel-topic, "
+                           "--voltage-topic, --state-ns or --namespace")
         try:
             stored = stored or stored_scenario(bag)
         except ConfigError as exc:
@@ -59,7 +71,7 @@ def report_bags(bags, out, topics=None, labels=None, scenario=None) -> tuple:
     if scenario is not None:
         ideal = ideal_path(scenario, max(float(r["t"][-1]) for r in runs.values()))
     else:
-        notes.append("no scenario (params) in the bags and no --config: no ideal path")
+        notes.append("no scenario (params) in the bags and no --params: no ideal path")
     for label, bag, info in loaded:
         run = runs[label]
         # the ideal over the profile time this run covered, from where it was then
@@ -75,7 +87,8 @@ def report_bags(bags, out, topics=None, labels=None, scenario=None) -> tuple:
                    if not np.isfinite(run[c]).any()]
         if missing:
             notes.append(f"{label}: no data for " + ", ".join(missing)
-                         + "; the figures that need them are skipped")
+                         + "; the figures that need them are skipped (" + looked_for(info)
+                         + ")")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     for label in runs:

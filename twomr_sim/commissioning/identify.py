@@ -1,6 +1,9 @@
 """``twomr identify``: the plant's constants from a recorded excitation, by regression.
 
-Pure module (numpy; bags through :mod:`twomr_sim.bag_io`).  The body-frame
+Pure module (numpy): the regression only; the samples come from a bag
+through :mod:`twomr_sim.bags.samples`, the params file it leads to is
+:mod:`twomr_sim.commissioning.identified_params`, the table and the figure
+:mod:`twomr_sim.analysis.identification_report`.  The body-frame
 dynamics (model.md section 2) in wheel coordinates, with ``G = J_b^-T``:
 
     m G[:, :2] [vx_dot - w vy, vy_dot + w vx] + I G[:, 2] w_dot
@@ -23,8 +26,12 @@ stays within the 1-sigma rise of the minimum.  Derivation and validation:
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
+
+from twomr_control.model import friction_scale
 
 #: Relative standard error above which a constant is "not identifiable" [-].
 MAX_REL_SE = 0.2
@@ -33,8 +40,44 @@ MAX_REL_SE = 0.2
 MAX_REL_SE_BETA = 0.05
 
 
+#: What users call the regression's unknowns (``f_s`` is reported as mu_max).
+PUBLIC_NAMES = {"alpha": "alpha", "beta": "beta", "f_s": "mu_max", "inertia": "inertia"}
+
+
 class NotIdentifiable(ValueError):
     """The data cannot fix the named constants (no excitation, too short, ...)."""
+
+
+class Estimate(NamedTuple):
+    """One identified constant: value, 95 % interval, relative standard error, verdict."""
+
+    value: float
+    ci95: tuple
+    rel_se: float
+    identifiable: bool
+
+
+@dataclass(frozen=True)
+class Identification:
+    """What :func:`identify` found.
+
+    ``estimates``: ``{name: Estimate}`` for alpha [N/V], beta [kg/s], mu_max
+    [-], the inertia [kg m^2] (unless it was given) and k_friction [s/m];
+    ``fixed``: the given constants (mass, and the inertia if known); the
+    fit's quality: ``r2`` [-], ``rows``, ``condition`` (of the scaled
+    regressor), ``residuals`` and ``fitted`` [N s] per row, ``k_profile``
+    (``(k, rss)`` of the scan) and ``speed_resolution`` [m/s] of the data.
+    """
+
+    estimates: dict
+    fixed: dict
+    r2: float
+    rows: int
+    condition: float
+    residuals: np.ndarray
+    fitted: np.ndarray
+    k_profile: tuple
+    speed_resolution: float
 
 
 def _windows(n: int, width: int) -> list:
@@ -116,7 +159,8 @@ def _solve(y, Phi):
 def _fit(t, z, u, J, mass, k, window, inertia, ends, z_atan, v_min):
     y, Phi, names = regression(t, z, u, J, mass, k, window, inertia, ends, z_atan, v_min)
     if len(y) < 4 * len(names):
-        raise NotIdentifiable(f"{', '.join(names)}: only {len(y)} usable rows (windows of "
+        raise NotIdentifiable(f"{', '.join(PUBLIC_NAMES[n] for n in names)}: only {len(y)} "
+                              f"usable rows (windows of "
                               f"{window:g} s with every wheel faster than {v_min:g} m/s); "
                               "record longer or faster")
     theta, resid, A, scale = _solve(y, Phi)
@@ -148,8 +192,7 @@ def identify(t, z, u, J, mass: float, gravity: float, inertia=None, window: floa
     ``f_s (pi/2 - 1/(k v))`` of the friction law, which is why it, and ``beta``
     (whose ``beta v`` competes with that tail), are the weakly determined ones.
 
-    Returns ``{name: {"value", "ci95", "identifiable", "rel_se"}, "r2", "rows",
-    "residuals", "fitted", "k_profile", "condition", "speed_resolution"}``.
+    Returns an :class:`Identification`.
     Raises :class:`NotIdentifiable` naming alpha, mu_max or the inertia when
     the data cannot fix them (beta and k_friction are then reported, and
     flagged, instead: they are often weakly excited).
@@ -181,154 +224,46 @@ def identify(t, z, u, J, mass: float, gravity: float, inertia=None, window: floa
     except np.linalg.LinAlgError:
         cov = np.full((p, p), np.inf)
     se = np.sqrt(np.maximum(np.diag(cov), 0.0))
-    fs_to_mu = 1.0 / (2.0 / (3.0 * math.pi) * mass * gravity)
-    out = {}
+    fs_to_mu = 1.0 / friction_scale(mass, gravity, 1.0)
+    est = {}
     for name, val, err in zip(names, theta, se):
         if name == "f_s":
-            name, val, err = "mu_max", val * fs_to_mu, err * fs_to_mu
+            val, err = val * fs_to_mu, err * fs_to_mu
+        name = PUBLIC_NAMES[name]
         rel = float(err / abs(val)) if val != 0 and math.isfinite(err) else math.inf
         limit = MAX_REL_SE if name != "beta" else MAX_REL_SE_BETA
         ci = (float(val - 1.96 * err), float(val + 1.96 * err))
-        out[name] = {"value": float(val), "ci95": ci, "rel_se": rel,
-                     "identifiable": bool(rel <= limit and val > 0 and cond < 1e8)}
-    bad = [k for k in ("alpha", "mu_max", "inertia") if k in out and not out[k]["identifiable"]]
+        est[name] = Estimate(float(val), ci, rel, bool(rel <= limit and val > 0 and cond < 1e8))
+    bad = [k for k in ("alpha", "mu_max", "inertia") if k in est and not est[k].identifiable]
     if bad:
-        raise NotIdentifiable(
-            ", ".join(bad) + ": the data does not fix them (relative standard error "
-            + ", ".join(f"{k} {out[k]['rel_se']:.0%}" for k in bad)
-            + f"; condition number {cond:.1e}): record an excitation that accelerates and "
-            "reverses every wheel (trajectory profile 'excitation', twomr excite)")
+        raise NotIdentifiable(", ".join(bad) + ": the data does not fix them ("
+                              + "; ".join(_why(k, est[k], cond) for k in bad)
+                              + "): record an excitation that accelerates and reverses every "
+                              "wheel (trajectory profile 'excitation', twomr excite)")
     # k: where the residual stays within about 2 sigma of its minimum (one parameter)
     s2k = rss[j] / max(n - p - 1, 1)
     inside = ks[rss <= rss[j] + 4.0 * s2k]
     k_lo, k_hi = float(inside.min()), float(inside.max())
-    res_v = speed_resolution(z, J)
     k_ok = bool(k_lo > ks[0] and k_hi < ks[-1] and k_hi / k_lo < 1.5)
-    out["k_friction"] = {"value": k_best, "ci95": (k_lo, k_hi), "identifiable": bool(k_ok),
-                         "rel_se": (k_hi - k_lo) / (4 * k_best)}
+    est["k_friction"] = Estimate(k_best, (k_lo, k_hi), (k_hi - k_lo) / (4 * k_best), k_ok)
     ss_tot = float(np.sum((y - y.mean()) ** 2))
-    out["r2"] = 1.0 - float(np.sum(resid ** 2)) / ss_tot if ss_tot > 0 else float("nan")
-    out["rows"] = int(n)
-    out["residuals"] = resid
-    out["fitted"] = y - resid
-    out["k_profile"] = (ks, rss)
-    out["condition"] = cond
-    out["speed_resolution"] = res_v
-    out["fixed"] = {"mass": mass, **({"inertia": inertia} if inertia is not None else {})}
-    return out
+    return Identification(
+        estimates=est,
+        fixed={"mass": mass, **({"inertia": inertia} if inertia is not None else {})},
+        r2=1.0 - float(np.sum(resid ** 2)) / ss_tot if ss_tot > 0 else float("nan"),
+        rows=int(n), condition=cond, residuals=resid, fitted=y - resid,
+        k_profile=(ks, rss), speed_resolution=speed_resolution(z, J))
 
 
-# ------------------------------------------------------------------ from a bag
-
-def samples_from_bag(path, topics=None) -> tuple:
-    """``(t, z, u)`` from a bag's odometry and the voltages applied after each sample.
-
-    With the controller's ``~/u`` (stamped with the odometry it answered) the
-    pairing is exact; otherwise each interval gets the last wheel_voltages
-    recorded before the next odometry message was.
-    """
-    from .bag_io import load_messages, vector3
-    b = load_messages(path, topics)
-    odom = b["odom"]
-    stamps = sorted(odom)
-    if len(stamps) < 10:
-        raise NotIdentifiable(f"{path}: only {len(stamps)} odometry messages")
-    t = np.array(stamps, dtype=float) / 1e9
-    z = np.array([(odom[s].twist.twist.linear.x, odom[s].twist.twist.linear.y,
-                   odom[s].twist.twist.angular.z) for s in stamps])
-    state_u = b["state"]["u"]
-    if state_u:
-        u = np.array([vector3(state_u[s]) if s in state_u else (np.nan,) * 3
-                      for s in stamps])
-    else:
-        rec = [b["odom_rec"][s] for s in stamps]
-        vt = [tr for tr, _ in b["volts"]]
-        import bisect
-        u = []
-        for j in range(len(stamps)):
-            nxt = rec[j + 1] if j + 1 < len(rec) else math.inf
-            i = bisect.bisect_left(vt, nxt) - 1
-            u.append(b["volts"][i][1] if i >= 0 else (np.nan,) * 3)
-        u = np.array(u, dtype=float)
-    ok = np.all(np.isfinite(u), axis=1)
-    if not ok.any():
-        raise NotIdentifiable(f"{path}: no wheel_voltages to pair with the odometry")
-    first, last = int(np.argmax(ok)), len(ok) - int(np.argmax(ok[::-1]))
-    t, z, u = t[first:last], z[first:last], u[first:last]
-    u = np.where(np.isfinite(u), u, 0.0)
-    return t, z, u
+def _why(name: str, e: Estimate, cond: float) -> str:
+    """Why one constant is not identified: its sign, its error, or the conditioning."""
+    if not e.value > 0:
+        return f"{name} estimated as {e.value:.3g}, not positive"
+    limit = MAX_REL_SE if name != "beta" else MAX_REL_SE_BETA
+    if e.rel_se > limit:
+        return f"{name}: relative standard error {e.rel_se:.0%} > {limit:.0%}"
+    return f"{name}: the regression is ill-conditioned (condition number {cond:.1e})"
 
 
-#: Estimated constant -> (plant_node name, controller_node name or None).
-YAML_NAMES = {"inertia": ("inertia", "nominal_inertia"), "alpha": ("alpha", "nominal_alpha"),
-              "beta": ("beta", "nominal_beta"), "mu_max": ("mu_max", None),
-              "k_friction": ("k_friction", None)}
-
-
-def params_yaml(res: dict, source: str) -> str:
-    """Write a params file with a ``plant_node`` and a ``controller_node`` block of the estimates.
-
-    Constants the data did not fix are left out (as comments with their
-    estimate and interval): the user's values stay in force.
-    """
-    mass = res["fixed"]["mass"]
-    head = [f"# twomr identify {source}: estimates with 95 % intervals, R^2 = {res['r2']:.4f} "
-            f"over {res['rows']} rows.",
-            f"# Fixed (given): mass {mass:g} kg"
-            + (f", inertia {res['fixed']['inertia']:g} kg m^2" if "inertia" in res["fixed"]
-               else "") + ". Load it after your own params file (--params-file both).",
-            "# Constants the data could not fix are commented out: keep your values for them."]
-    plant, ctrl = [f"    mass: {mass!r}"], [f"    nominal_mass: {mass!r}"]
-    if "inertia" in res["fixed"]:
-        plant.append(f"    inertia: {res['fixed']['inertia']!r}")
-        ctrl.append(f"    nominal_inertia: {res['fixed']['inertia']!r}")
-    for key, (pname, cname) in YAML_NAMES.items():
-        if key not in res:
-            continue
-        e = res[key]
-        lo, hi = e["ci95"]
-        note = f"95 % CI [{lo:.4g}, {hi:.4g}]"
-        val = float(f"{e['value']:.6g}")
-        if e["identifiable"]:
-            plant.append(f"    {pname}: {val!r}    # {note}")
-            if cname:
-                ctrl.append(f"    {cname}: {val!r}")
-        else:
-            plant.append(f"    # {pname}: not identified from this data (estimate {val:.4g}, "
-                         f"{note})")
-            if cname:
-                ctrl.append(f"    # {cname}: not identified (see plant_node)")
-    return "\n".join(head + ["", "plant_node:", "  ros__parameters:", *plant, "",
-                             "controller_node:", "  ros__parameters:", *ctrl]) + "\n"
-
-
-def summary_table(res: dict, truth: dict | None = None) -> str:
-    """Tabulate the estimates in markdown (what ``twomr identify`` prints)."""
-    lines = ["| constant | estimate | 95 % interval | identified |", "|---|---|---|---|"]
-    for key in YAML_NAMES:
-        if key in res:
-            e = res[key]
-            lines.append(f"| {key} | {e['value']:.4g} | [{e['ci95'][0]:.4g}, {e['ci95'][1]:.4g}]"
-                         f" | {'yes' if e['identifiable'] else 'no'} |")
-    lines.append(f"\nR^2 = {res['r2']:.4f} over {res['rows']} rows; condition number "
-                 f"{res['condition']:.3g}; speed resolution of the data "
-                 f"{res['speed_resolution'] * 1e3:.2f} mm/s")
-    return "\n".join(lines)
-
-
-def residual_plot(res: dict, path) -> None:
-    """Residuals against fitted values, and their histogram, into ``path`` (PNG)."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4))
-    a.plot(res["fitted"], res["residuals"], ".", ms=2)
-    a.axhline(0.0, color="k", lw=0.5)
-    a.set_xlabel("fitted momentum change per wheel [N s]")
-    a.set_ylabel("residual [N s]")
-    a.set_title(f"twomr identify: R^2 = {res['r2']:.4f}")
-    b.hist(res["residuals"], bins=50)
-    b.set_xlabel("residual [N s]")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+__all__ = ["Estimate", "Identification", "MAX_REL_SE", "MAX_REL_SE_BETA", "NotIdentifiable",
+           "identify", "regression", "smooth", "speed_resolution"]

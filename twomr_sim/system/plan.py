@@ -18,7 +18,7 @@ from typing import NamedTuple
 
 import yaml
 
-from twomr_control.config import ConfigError, load_scenario
+from twomr_control.config import ConfigError, load_scenario, merged_params_text, params_paths
 from twomr_control.params import NODES, Scenario
 
 #: Where override errors are said to come from (ConfigError's "file").
@@ -65,7 +65,7 @@ def parse_param_override(text: str) -> tuple:
 class SystemPlan(NamedTuple):
     """A validated bring-up: the scenario as the nodes will see it, and the overrides."""
 
-    params: str          #: the params file
+    params: tuple        #: the params files, in the order they are read
     scenario: Scenario   #: params file + overrides, validated
     overrides: dict      #: ``{node: {name: value}}`` set on top of the params file
     lockstep: bool
@@ -74,7 +74,9 @@ class SystemPlan(NamedTuple):
 
 def plan(params, lockstep: bool = False, duration: float | None = None,
          extra: dict | None = None) -> SystemPlan:
-    """Validate the params file with the overrides bring-up adds; raises ConfigError.
+    """Validate the params file(s) with the overrides bring-up adds; raises ConfigError.
+
+    ``params``: one file or a sequence of them, read in order (later keys win).
 
     ``extra``: user overrides ``{node: {name: value}}`` (``--controller``,
     ``--param``, the launch file's arguments).  In lockstep ``duration`` [s]
@@ -90,7 +92,8 @@ def plan(params, lockstep: bool = False, duration: float | None = None,
                               + ", ".join(NODES))
         over[node].update(kv)
     scenario = load_scenario(params, overrides=over, overrides_source=OVERRIDES_SOURCE)
-    return SystemPlan(str(params), scenario, over, lockstep, duration)
+    return SystemPlan(tuple(str(f) for f in params_paths(params)), scenario, over, lockstep,
+                      duration)
 
 
 def ros_arg_text(value) -> str:
@@ -125,7 +128,9 @@ def node_commands(p: SystemPlan, namespace: str = "") -> dict:
     """``{node: argv}`` for the three nodes: the params file, then the overrides."""
     cmds = {}
     for node in NODES:
-        argv = [executable(node), "--ros-args", "--params-file", p.params]
+        argv = [executable(node), "--ros-args"]
+        for f in p.params:
+            argv += ["--params-file", f]
         if namespace:
             argv += ["-r", f"__ns:={namespace}"]
         for k, v in p.overrides[node].items():
@@ -136,8 +141,8 @@ def node_commands(p: SystemPlan, namespace: str = "") -> dict:
 
 def bag_custom_data(p: SystemPlan, namespace: str = "") -> dict:
     """Return what a bag stores about itself: params, overrides, namespace, version."""
-    from . import __version__
-    return {"twomr.version": __version__, "twomr.params_file": p.params,
-            "twomr.params": Path(p.params).read_text(),
+    from .. import __version__
+    return {"twomr.version": __version__, "twomr.params_file": ", ".join(p.params),
+            "twomr.params": merged_params_text(p.params),
             "twomr.overrides": json.dumps(p.overrides, sort_keys=True),
             "twomr.namespace": namespace or "/"}

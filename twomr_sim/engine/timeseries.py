@@ -8,6 +8,7 @@ arrays keyed by :data:`COLUMNS` (NaN where a column does not apply, e.g.
 from __future__ import annotations
 
 import csv
+import io
 import math
 
 import numpy as np
@@ -67,41 +68,45 @@ def read_voltage_csv(path):
     not increase strictly.
     """
     try:
-        fh = open(path, newline="")
+        with open(path, newline="", encoding="utf-8") as fh:
+            text = fh.read()
     except OSError as exc:
         raise InputFileError(path, 0, f"cannot open voltage file: {exc.strerror}") from None
-    with fh:
-        reader = csv.reader(fh)
-        header = next(reader, None)
-        if header is None:
-            raise InputFileError(path, 1, "empty file; expected header t,u1,u2,u3")
-        header = [h.strip() for h in header]
-        missing = [c for c in ("t", "u1", "u2", "u3") if c not in header]
-        if missing:
-            raise InputFileError(path, 1, "missing column(s) " + ", ".join(missing)
-                                 + f" in header {','.join(header)}; expected t,u1,u2,u3")
-        idx = [header.index(c) for c in ("t", "u1", "u2", "u3")]
-        ts, us = [], []
-        for lineno, row in enumerate(reader, start=2):
-            if not row or all(not c.strip() for c in row):
-                continue
-            vals = []
-            for name, j in zip(("t", "u1", "u2", "u3"), idx):
-                cell = row[j].strip() if j < len(row) else ""
-                try:
-                    v = float(cell)
-                except ValueError:
-                    raise InputFileError(path, lineno, f"column {name}: {cell!r} is not a "
-                                         "number") from None
-                if not math.isfinite(v):
-                    raise InputFileError(path, lineno, f"column {name}: {cell!r} is not "
-                                         "finite")
-                vals.append(v)
-            if ts and vals[0] <= ts[-1]:
-                raise InputFileError(path, lineno, f"t = {vals[0]:g} does not increase "
-                                     f"(previous t = {ts[-1]:g})")
-            ts.append(vals[0])
-            us.append(vals[1:])
+    except UnicodeDecodeError as exc:
+        line = exc.object[:exc.start].count(b"\n") + 1
+        raise InputFileError(path, line, f"not a text (UTF-8) file: byte 0x"
+                             f"{exc.object[exc.start]:02x}") from None
+    reader = csv.reader(io.StringIO(text, newline=""))
+    header = next(reader, None)
+    if header is None:
+        raise InputFileError(path, 1, "empty file; expected header t,u1,u2,u3")
+    header = [h.strip() for h in header]
+    missing = [c for c in ("t", "u1", "u2", "u3") if c not in header]
+    if missing:
+        raise InputFileError(path, 1, "missing column(s) " + ", ".join(missing)
+                             + f" in header {','.join(header)}; expected t,u1,u2,u3")
+    idx = [header.index(c) for c in ("t", "u1", "u2", "u3")]
+    ts, us = [], []
+    for lineno, row in enumerate(reader, start=2):
+        if not row or all(not c.strip() for c in row):
+            continue
+        vals = []
+        for name, j in zip(("t", "u1", "u2", "u3"), idx):
+            cell = row[j].strip() if j < len(row) else ""
+            try:
+                v = float(cell)
+            except ValueError:
+                raise InputFileError(path, lineno, f"column {name}: {cell!r} is not a "
+                                     "number") from None
+            if not math.isfinite(v):
+                raise InputFileError(path, lineno, f"column {name}: {cell!r} is not "
+                                     "finite")
+            vals.append(v)
+        if ts and vals[0] <= ts[-1]:
+            raise InputFileError(path, lineno, f"t = {vals[0]:g} does not increase "
+                                 f"(previous t = {ts[-1]:g})")
+        ts.append(vals[0])
+        us.append(vals[1:])
     if not ts:
         raise InputFileError(path, 2, "no data rows")
     return np.array(ts), np.array(us)

@@ -85,7 +85,7 @@ def _to_run(rows) -> dict:
 
 def simulate(scenario: Scenario, controller: str | None = None,
              duration: float | None = None) -> dict:
-    """Closed-loop run; returns a run dict (see :mod:`twomr_sim.timeseries`).
+    """Closed-loop run; returns a run dict (see :mod:`twomr_sim.engine.timeseries`).
 
     ``controller`` overrides ``controller_node.controller``; ``duration``
     [s] overrides ``trajectory_node.duration``.  Rows ``k = 0..N`` at

@@ -16,14 +16,14 @@ before it, compared with the first wheel_voltages recorded after it.
 
 from __future__ import annotations
 
-import bisect
 import math
 
 import numpy as np
 
 from twomr_control.controllers import event_dt, make_controller
 
-from .bag_io import load_messages, twist3, vector3, controller_kind, status_values
+from .pairing import reference_rows, voltage_rows
+from .reader import load_messages, twist3, vector3, controller_kind, status_values
 
 
 def _odom_twist(m):
@@ -56,16 +56,14 @@ def steps_from_bag(path, topics=None):
                 steps.append((s, z, twist3(state["reference"][s]), vector3(state["u"][s])))
     else:
         mode = "approximate: cmd_vel and wheel_voltages matched by record time"
-        cmd_t = [t for t, _ in b["cmd"]]
-        volt_t = [t for t, _ in b["volts"]]
-        for s in sorted(odom):
-            t_rec = b["odom_rec"][s]
-            i = bisect.bisect_right(cmd_t, t_rec) - 1
-            j = bisect.bisect_left(volt_t, t_rec)
-            if j >= len(volt_t):
-                break
-            steps.append((s, _odom_twist(odom[s]), b["cmd"][i][1] if i >= 0 else None,
-                          b["volts"][j][1]))
+        stamps = sorted(odom)
+        rec = [b["odom_rec"][s] for s in stamps]
+        ref = reference_rows(rec, [t for t, _ in b["cmd"]])
+        volt, answers = voltage_rows(rec, [t for t, _ in b["volts"]])
+        for k, s in enumerate(stamps):
+            if answers[k]:          # an odometry with no answer of its own is skipped
+                steps.append((s, _odom_twist(odom[s]), b["cmd"][ref[k]][1] if ref[k] >= 0
+                              else None, b["volts"][volt[k]][1]))
     info = {"mode": mode, "controller": controller_kind(state), "steps": len(steps)}
     return steps, info
 
@@ -112,11 +110,12 @@ def controller_values(bag, info: dict, params=None, controller=None) -> tuple:
     Raises :class:`twomr_control.config.ConfigError` (bad params) or
     :class:`BagError` (nothing stored and no ``params``).
     """
-    from twomr_control.config import load_scenario
+    from twomr_control.config import load_scenario, params_paths
 
-    from .bag_io import BagError, stored_scenario
+    from .reader import BagError, stored_scenario
     if params:
-        values, source = load_scenario(params).controller, str(params)
+        values = load_scenario(params).controller
+        source = " + ".join(str(p) for p in params_paths(params))
     else:
         scenario = stored_scenario(bag)
         if scenario is None:

@@ -4,7 +4,7 @@ Pure module (numpy).  A batch is ``N`` runs of one scenario that differ in the
 plant's constants, disturbance and sensor noise (the controller keeps its
 nominal model: the robustness the paper's claims are about).  Every state is
 an array over the batch axis, and every step repeats the single-run code's
-arithmetic operation for operation: :class:`twomr_sim.plant.Plant` (RK4
+arithmetic operation for operation: :class:`twomr_sim.engine.plant.Plant` (RK4
 sub-steps under a zero-order hold, :func:`twomr_control.model.make_body_rhs`),
 :class:`twomr_control.controllers.SlidingModeController` and
 :class:`~twomr_control.controllers.PidController` (voltage limit by one
@@ -15,7 +15,7 @@ encoders, odometry delay, slew limit and dead band, and the noise stream of
 noise_seed)``).  ``test_montecarlo.py`` checks a batch against ``simulate`` run
 by run.  No time series are kept: the metrics the claims need are
 accumulated as the runs go (:func:`run_metrics` gives them in the form
-:func:`twomr_sim.claims.evaluate` reads).
+:func:`twomr_sim.analysis.claims.evaluate` reads).
 """
 
 from __future__ import annotations
@@ -26,10 +26,11 @@ from collections import deque
 import numpy as np
 
 from twomr_control.controllers import make_controller, reference_derivative
-from twomr_control.model import SQRT3_2, body_jacobian
+from twomr_control.model import SQRT3_2, body_jacobian, friction_scale
+from twomr_control.typed_params import typed
 
 from .integrator import substeps
-from .metrics import PAPER_WINDOWS
+from ..analysis.metrics import PAPER_WINDOWS, covers
 from .plant import count_length, robot_params
 from .simulator import n_steps, reference_sampler
 
@@ -45,44 +46,44 @@ NOISE_BLOCK = 64
 class _Plants:
     """N plants of one scenario with per-run constants; state as six (N,) arrays."""
 
-    def __init__(self, values: dict, table: dict, n: int):
+    def __init__(self, values, table: dict, n: int):
         self.n = n
-        col = {k: np.broadcast_to(np.asarray(table.get(k, values[k]), float),
+        c = typed("plant_node", values)
+        col = {k: np.broadcast_to(np.asarray(table.get(k, getattr(c, k)), float),
                                   (n, 3) if k in VECTOR else (n,)).copy()
                for k in PERTURBABLE if k != "noise_seed"}
-        self.T = float(values["step_period"])
+        self.T = float(c.step_period)
         self.period_ns = int(round(self.T * 1e9))
-        self.n_sub = substeps(self.T, values["integration_step"])
+        self.n_sub = substeps(self.T, c.integration_step)
         self.h = self.T / self.n_sub
-        p = robot_params(values)
+        p = robot_params(c)
         mass, inertia = col["mass"], col["inertia"]
         self.inv_m, self.inv_i = 1.0 / mass, 1.0 / inertia
         self.r_i = p.r_o / inertia
         self.alpha, self.beta, self.k = col["alpha"], col["beta"], col["k_friction"]
-        # friction_scale as RobotParams computes it: 2 / (3 pi) * m * g * mu_max
-        self.fs = 2.0 / (3.0 * math.pi) * mass * p.gravity * col["mu_max"]
+        self.fs = friction_scale(mass, p.gravity, col["mu_max"])
         self.amp, self.om, self.ph = (col["disturbance_amplitude"], col["disturbance_omega"],
                                       col["disturbance_phase"])
-        self.t_on, self.t_off = values["disturbance_t_start"], values["disturbance_t_end"]
-        self.d = tuple(float(c) for c in values["disturbance_direction"])
+        self.t_on, self.t_off = c.disturbance_t_start, c.disturbance_t_end
+        self.d = tuple(float(x) for x in c.disturbance_direction)
         Jb = p.body_jacobian()
         self.paper = bool(np.array_equal(Jb, body_jacobian(p.r_o)))
         self.J = tuple(tuple(float(v) for v in row) for row in Jb)
         self.r_o = p.r_o
         self.pn, self.tn = col["odom_pose_noise_std"], col["odom_twist_noise_std"]
         self.noisy = bool(np.any(self.pn) or np.any(self.tn))
-        seeds = np.asarray(table.get("noise_seed", np.full(n, values["noise_seed"])), int)
+        seeds = np.asarray(table.get("noise_seed", np.full(n, c.noise_seed)), int)
         self.rngs = [np.random.default_rng(int(s)) for s in seeds] if self.noisy else None
         self.noise, self.noise_row = None, NOISE_BLOCK
-        x0 = (*values["initial_pose"], *values["initial_twist"])
+        x0 = (*c.initial_pose, *c.initial_twist)
         self.x = tuple(np.full(n, float(v)) for v in x0)
         self.k_step = 0
         # sensors and motor driver, as Plant.__init__ / reset state them
         self.Jinv = tuple(tuple(float(v) for v in row) for row in np.linalg.inv(Jb))
-        self.count_length = count_length(values)
-        self.delay_steps = values["odom_delay_steps"]
-        self.dead_band = values["voltage_dead_band"]
-        self.slew_step = values["voltage_slew_rate"] * self.T
+        self.count_length = count_length(c)
+        self.delay_steps = c.odom_delay_steps
+        self.dead_band = c.voltage_dead_band
+        self.slew_step = c.voltage_slew_rate * self.T
         self.sensor_model = bool(self.count_length or self.delay_steps)
         self.travel = [np.zeros(n), np.zeros(n), np.zeros(n)]
         self.counts = (np.zeros(n), np.zeros(n), np.zeros(n))
@@ -218,9 +219,9 @@ class _Plants:
 class _Controllers:
     """N copies of one control law (same gains and nominal model), state per run."""
 
-    def __init__(self, values: dict, n: int):
+    def __init__(self, values, n: int):
         ref = make_controller(values)          # the single-run object: its constants
-        self.kind = values["controller"]
+        self.kind = typed("controller_node", values).controller
         self.A = ref.a_mat
         self.B = ref.b_inv
         self.lim = ref.voltage_limit
@@ -390,18 +391,19 @@ def simulate_batch(scenario, controller: str, table: dict, n: int,
     span = (t_last - t_first) if t_last is not None and t_last > t_first else math.nan
     out = {"final_x": pose[0], "final_y": pose[1], "final_theta": pose[2],
            "chattering": [x / span for x in tv], "a_hat_w_max": a_max_run,
-           "windows": acc, "n": n, "controller": controller}
+           "windows": acc, "n": n, "controller": controller, "t_rows": (0.0, N * T, T)}
     if ideal_end is not None:
         out["final_distance"] = np.hypot(pose[0] - ideal_end[0], pose[1] - ideal_end[1])
     return out
 
 
 def run_metrics(batch: dict, r: int) -> dict:
-    """Run ``r``'s metrics in the form :func:`twomr_sim.claims.evaluate` reads."""
+    """Run ``r``'s metrics in the form :func:`twomr_sim.analysis.claims.evaluate` reads."""
     chs = ("vx", "vy", "w")
     windows = {}
+    t_first, t_last, period = batch["t_rows"]
     for name, w in batch["windows"].items():
-        m = {}
+        m = {"samples": w["count"], "covered": covers(t_first, t_last, period, *w["ab"])}
         for i, ch in enumerate(chs):
             m["rms_e_" + ch] = float(np.sqrt(w["sum2"][i][r] / w["count"])) if w["count"] \
                 else None

@@ -1,6 +1,6 @@
 """Paper-style figures (Figs. 2-8) and ``report.md`` for one or more runs.
 
-Runs come as ``{label: run}`` dicts (see :mod:`twomr_sim.timeseries`),
+Runs come as ``{label: run}`` dicts (see :mod:`twomr_sim.engine.timeseries`),
 whatever made them: the offline simulator, or a recorded bag.
 """
 
@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from . import claims as paper_claims
-from .timeseries import CHANNELS
+from ..engine.timeseries import CHANNELS
 
 DISTURBANCE_WINDOW = (15.0, 25.0)
 FIGURES = {
@@ -86,9 +86,13 @@ def draw_figures(runs: dict, out: Path, ideal_path=None, window=DISTURBANCE_WIND
         ("fig7_adaptive_gains.png", ["a_hat_vx", "a_hat_vy", "a_hat_w"],
          ["a_hat_vx [m/s^2]", "a_hat_vy [m/s^2]", "a_hat_w [rad/s^2]"]),
     ]
+    # the last row is the final state: the voltage computed from it is never applied
+    # (metrics leave it out of chattering, energy and max |u| too)
+    applied = {label: {k: v[:-1] for k, v in run.items()} for label, run in runs.items()}
     for name, cols, ylabels in specs:
         if want(name, cols):
-            _time_figure(plt, runs, cols, ylabels, FIGURES[name], out / name, window)
+            _time_figure(plt, applied if cols[0] == "u1" else runs, cols, ylabels,
+                         FIGURES[name], out / name, window)
             notes[name] = FIGURES[name]
     name = "fig8_xy_path.png"
     if want(name, ["x", "y"]):
@@ -175,8 +179,10 @@ def write_report(runs: dict, metrics: dict, out, title: str, ideal_path=None,
         lines += ["## The paper's claims", "", "| claim | statement | value | bound | holds |",
                   "|---|---|---|---|---|"]
         for c in paper_claims.evaluate(metrics["aismc"], metrics["ismc"]):
-            lines.append(f"| {c.name} | {c.statement} | {c.value:.4g} | {c.bound:.4g} | "
-                         f"{'yes' if c.holds else '**no**'} |")
+            value = "n/a" if c.value is None else f"{c.value:.4g}"
+            bound = "n/a" if c.bound is None else f"{c.bound:.4g}"
+            holds = c.note if c.holds is None else "yes" if c.holds else "**no**"
+            lines.append(f"| {c.name} | {c.statement} | {value} | {bound} | {holds} |")
         lines.append("")
     lines += ["## Figures", ""]
     for name, note in fig_notes.items():

@@ -1,13 +1,14 @@
 """Read a rosbag2 bag (mcap or sqlite3) into a run dict, with ``rosbags`` (no rclpy).
 
-A *run* has one row per control step (see :mod:`twomr_sim.timeseries`).
+A *run* has one row per control step (see :mod:`twomr_sim.engine.timeseries`).
 Rows are the odometry messages, keyed by their header stamps; the
 controller's state topics (``controller_node/reference``, ``/error`` ...)
 carry the stamp of the odometry they answer, so they are joined on it,
 whatever order the recorder happened to receive them in.  A bag without the
 state topics (``ros2 bag record`` on a robot with another controller) still
 gives a run: the reference comes from ``cmd_vel`` and the voltages from
-``wheel_voltages``, each held from its arrival (record time) on.
+``wheel_voltages``, paired with the odometry by record time as
+:mod:`twomr_sim.bags.pairing` states.
 """
 
 from __future__ import annotations
@@ -18,7 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .timeseries import COLUMNS
+from ..engine.timeseries import COLUMNS
+from .pairing import reference_rows, voltage_rows
 
 
 class BagError(ValueError):
@@ -182,7 +184,7 @@ class BagSource:
         if not path.exists():
             raise BagError(f"{path}: no such bag (file or folder)")
         if path.is_dir() and not (path / "metadata.yaml").exists():
-            from .bag_recovery import scan
+            from .recovery import scan
             try:
                 f, self._msgs = scan(path)
             except (ValueError, OSError, sqlite3.DatabaseError) as exc:
@@ -261,6 +263,7 @@ def read_run(path, topics: dict | None = None):
         t0 = start
         stamps = [s for s in stamps if s >= start]
     info = {"bag": str(path), "topics_found": sorted(wanted), "rows": len(stamps),
+            "topics_looked_for": dict(b["names"]), "topics_present": sorted(b["present"]),
             "rows_before_profile": len(odom) - len(stamps),
             "storage": b["source"], "recovered": b["source"].startswith("recovered")}
     kind = controller_kind(state)
@@ -284,9 +287,10 @@ def read_run(path, topics: dict | None = None):
             _fill(run, stamps, state["gain"], ("a_hat_vx", "a_hat_vy", "a_hat_w"), accel3)
         _fill(run, stamps, state["u"], ("u1", "u2", "u3"), vector3)
     else:
-        info["source"] = "cmd_vel and wheel_voltages, held from their record times"
-        _hold(run, odom_rec, cmd, ("vx_d", "vy_d", "w_d"))
-        _hold(run, odom_rec, volts, ("u1", "u2", "u3"))
+        info["source"] = "cmd_vel and wheel_voltages, paired by record time"
+        rec = np.array([odom_rec.get(s, np.nan) for s in stamps], dtype=float)
+        _hold(run, rec, cmd, ("vx_d", "vy_d", "w_d"), reference_rows)
+        _hold(run, rec, volts, ("u1", "u2", "u3"), lambda o, v: voltage_rows(o, v)[0])
         for ch in ("vx", "vy", "w"):
             run["e_" + ch] = run[ch + "_d"] - run[ch]
     return run, info
@@ -330,14 +334,13 @@ def _fill(run, stamps, msgs: dict, cols, get):
                 run[c][i] = v
 
 
-def _hold(run, odom_rec, series, cols):
-    """Zero-order hold of ``[(record time, 3-tuple)]`` onto the odometry rows."""
-    if not series or not odom_rec:
+def _hold(run, rec_times, series, cols, rows) -> None:
+    """Put ``[(record time, 3-tuple)]`` onto the odometry rows by ``rows(odom, times)``."""
+    if not series or not len(rec_times):
         return
     times = np.array([t for t, _ in series])
     vals = np.array([v for _, v in series], dtype=float)
-    rec = np.array([odom_rec.get(s, np.nan) for s in sorted(odom_rec)], dtype=float)
-    idx = np.searchsorted(times, rec, side="right") - 1
+    idx = rows(rec_times, times)
     ok = idx >= 0
     for j, c in enumerate(cols):
         run[c][ok] = vals[idx[ok], j]

@@ -5,7 +5,7 @@ The plant's RK4 sub-steps are most of an offline run's time in pure Python
 them).  When `numba <https://numba.pydata.org>`_ is installed, :func:`stepper`
 compiles :func:`twomr_control.model.rhs_paper` / ``rhs_layout`` themselves
 (not a copy) into one RK4 loop, about 1 us per step.  The operations and
-their order are those of :func:`twomr_sim.integrator.rk4_step6`, and numba
+their order are those of :func:`twomr_sim.engine.integrator.rk4_step6`, and numba
 compiles without fast-math, so the results are bit-for-bit those of the pure
 path (``test_jit`` holds it on the paper run and a general layout).
 

@@ -1,7 +1,7 @@
 """Metrics of a run: per-window tracking errors, sliding variables, chattering.
 
 Pure module (numpy only).  A run is a dict of arrays keyed by
-:data:`twomr_sim.timeseries.COLUMNS`; windows are half-open ``[a, b)`` [s].
+:data:`twomr_sim.engine.timeseries.COLUMNS`; windows are half-open ``[a, b)`` [s].
 
 Rows may be incomplete: a recorded run can end (or lose a message) with an
 odometry row whose controller answer was not recorded, so its error and
@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .timeseries import CHANNELS
+from ..engine.timeseries import CHANNELS
 
 #: The windows the paper's claims speak of [s].
 PAPER_WINDOWS = {
@@ -23,6 +23,19 @@ PAPER_WINDOWS = {
     "late_disturbance": (20.0, 25.0),
     "after": (25.0, 50.0),
 }
+
+
+#: Fewest rows a window must hold for a claim on it to be judged [-].
+MIN_WINDOW_SAMPLES = 10
+
+
+def covers(t_first: float, t_last: float, period: float, a: float, b: float) -> bool:
+    """Tell whether rows from ``t_first`` to ``t_last`` [s], one per ``period``, span ``[a, b)``.
+
+    The one rule for "the run covers this window", for single runs and the
+    batch alike: the rows start by ``a`` and reach the window's last period.
+    """
+    return t_first <= a + 1e-9 and t_last >= b - period - 1e-9
 
 
 def _finite_or_none(x):
@@ -81,10 +94,17 @@ def chattering_index(run: dict, t_end: float | None = None) -> list:
 
 
 def window_metrics(run: dict, a: float, b: float) -> dict:
-    """RMS, max |e|, IAE and max |sigma| per channel over ``[a, b)``; first and max a_hat_w."""
+    """RMS, max |e|, IAE and max |sigma| per channel over ``[a, b)``; first and max a_hat_w.
+
+    ``samples`` counts the rows in the window and ``covered`` says whether the
+    run spans all of it (:func:`covers`).
+    """
     m = window(run, a, b)
-    dt_all = sample_periods(run["t"])
-    out = {"t_start": a, "t_end": b, "samples": int(m.sum())}
+    t = run["t"]
+    dt_all = sample_periods(t)
+    period = float(np.median(np.diff(t))) if t.size > 1 else 0.0
+    out = {"t_start": a, "t_end": b, "samples": int(m.sum()),
+           "covered": bool(t.size and covers(float(t[0]), float(t[-1]), period, a, b))}
     for ch in CHANNELS:
         ok = m & np.isfinite(run["e_" + ch])
         e, dt = run["e_" + ch][ok], dt_all[ok]
@@ -110,8 +130,9 @@ def compute(run: dict, ideal_end=None, windows=None, t_end=None) -> dict:
     """All metrics of a run as a JSON-ready dict.
 
     ``ideal_end``: ``(x, y, theta)`` at the end of the reference-integrated
-    path; ``t_end``: end of the run for chattering and energy [s] (the last
-    row, the final state, is excluded from those).
+    path; ``t_end``: end of the run for chattering, energy and the largest
+    voltage [s] (the last row, the final state, is excluded from those: the
+    voltage computed from it is never applied).
     """
     windows = PAPER_WINDOWS if windows is None else windows
     t = run["t"]
@@ -135,7 +156,7 @@ def compute(run: dict, ideal_end=None, windows=None, t_end=None) -> dict:
         energy.append(float(np.sum(run[w][ok] ** 2 * dt[ok])))
     res["control_energy"] = energy
     res["control_energy_total"] = float(sum(energy))
-    volts = np.stack([run[w] for w in ("u1", "u2", "u3")])
+    volts = np.stack([run[w][m] for w in ("u1", "u2", "u3")])     # the applied ones
     res["max_abs_voltage"] = (float(np.max(np.abs(volts[np.isfinite(volts)])))
                               if np.isfinite(volts).any() else None)
     if np.isfinite(run["a_hat_w"]).any():

@@ -24,35 +24,39 @@ from collections import deque
 import numpy as np
 
 from twomr_control.model import Disturbance, RobotParams, body_rhs_constants
+from twomr_control.typed_params import typed
 
 from . import jit
 from .integrator import rk4_step6, substeps
 
 
-def robot_params(values: dict) -> RobotParams:
-    """:class:`RobotParams` from validated ``plant_node`` parameters."""
-    return RobotParams(mass=values["mass"], inertia=values["inertia"], r_o=values["r_o"],
-                       mu_max=values["mu_max"], gravity=values["gravity"],
-                       alpha=values["alpha"], beta=values["beta"],
-                       k_friction=values["k_friction"],
-                       wheel_angles=tuple(values["wheel_angles"]),
-                       wheel_distances=tuple(values["wheel_distances"]),
-                       wheel_signs=tuple(values["wheel_signs"]))
+def robot_params(values) -> RobotParams:
+    """:class:`RobotParams` from ``plant_node``'s parameters (struct or validated dict)."""
+    p = typed("plant_node", values)
+    return RobotParams(mass=p.mass, inertia=p.inertia, r_o=p.r_o,
+                       mu_max=p.mu_max, gravity=p.gravity,
+                       alpha=p.alpha, beta=p.beta,
+                       k_friction=p.k_friction,
+                       wheel_angles=tuple(p.wheel_angles),
+                       wheel_distances=tuple(p.wheel_distances),
+                       wheel_signs=tuple(p.wheel_signs))
 
 
-def disturbance(values: dict) -> Disturbance:
-    """:class:`Disturbance` from validated ``plant_node`` parameters."""
-    return Disturbance(amplitude=values["disturbance_amplitude"],
-                       omega=values["disturbance_omega"], phase=values["disturbance_phase"],
-                       t_start=values["disturbance_t_start"],
-                       t_end=values["disturbance_t_end"],
-                       direction=tuple(values["disturbance_direction"]))
+def disturbance(values) -> Disturbance:
+    """:class:`Disturbance` from ``plant_node``'s parameters (struct or validated dict)."""
+    p = typed("plant_node", values)
+    return Disturbance(amplitude=p.disturbance_amplitude,
+                       omega=p.disturbance_omega, phase=p.disturbance_phase,
+                       t_start=p.disturbance_t_start,
+                       t_end=p.disturbance_t_end,
+                       direction=tuple(p.disturbance_direction))
 
 
-def count_length(values: dict) -> float:
+def count_length(values) -> float:
     """Return the rim travel of one encoder count, 2 pi r_w / (N_rev gear) [m]; 0: none."""
-    cpr = values["encoder_counts_per_rev"]
-    return 2.0 * math.pi * values["wheel_radius"] / (cpr * values["gear_ratio"]) if cpr else 0.0
+    p = typed("plant_node", values)
+    cpr = p.encoder_counts_per_rev
+    return 2.0 * math.pi * p.wheel_radius / (cpr * p.gear_ratio) if cpr else 0.0
 
 
 class Plant:
@@ -63,25 +67,26 @@ class Plant:
     of ``step_period`` (``t = k * step_period``, counted in nanoseconds: no drift).
     """
 
-    def __init__(self, values: dict):
-        self.values = dict(values)
-        self.params = robot_params(values)
-        self.period = float(values["step_period"])
+    def __init__(self, values):
+        #: the ``plant_node`` parameters (a PlantParams; a validated dict is turned into one)
+        self.config = c = typed("plant_node", values)
+        self.params = robot_params(c)
+        self.period = float(c.step_period)
         # time is counted in whole nanoseconds, as ROS stamps are, so that
         # t = k * period_ns / 1e9 is bit-identical here and over DDS
         self.period_ns = int(round(self.period * 1e9))
-        self.n_sub = substeps(self.period, values["integration_step"])
+        self.n_sub = substeps(self.period, c.integration_step)
         self.h = self.period / self.n_sub           # RK4 sub-step [s]
         Jb = self.params.body_jacobian()
         self.Jb = tuple(tuple(float(v) for v in row) for row in Jb)
         self.Jb_inv = tuple(tuple(float(v) for v in row) for row in np.linalg.inv(Jb))
         #: rim travel of one encoder count [m] (0: no encoders)
-        self.count_length = count_length(values)
-        self.delay_steps = values["odom_delay_steps"]
-        self.dead_band = values["voltage_dead_band"]
-        self.slew_step = values["voltage_slew_rate"] * self.period   # [V per period]
-        self.set_noise(values["odom_twist_noise_std"], values["odom_pose_noise_std"])
-        self.set_disturbance(disturbance(values))
+        self.count_length = count_length(c)
+        self.delay_steps = c.odom_delay_steps
+        self.dead_band = c.voltage_dead_band
+        self.slew_step = c.voltage_slew_rate * self.period   # [V per period]
+        self.set_noise(c.odom_twist_noise_std, c.odom_pose_noise_std)
+        self.set_disturbance(disturbance(c))
         self.reset()
 
     def set_noise(self, twist_std, pose_std) -> None:
@@ -94,17 +99,17 @@ class Plant:
         """Change the disturbance (a run-time parameter of the plant node)."""
         rhs, c = body_rhs_constants(self.params, dist)
         self.rhs = functools.partial(rhs, c)
-        # the compiled RK4 loop when numba is there (twomr_sim.jit): the same numbers
+        # the compiled RK4 loop when numba is there (twomr_sim.engine.jit): the same numbers
         self._advance = jit.stepper(rhs, c)
 
     def reset(self) -> None:
         """Back to ``t = 0`` at the initial state, the encoders at 0 counts."""
         self.k = 0
-        self.x = tuple(float(v) for v in (*self.values["initial_pose"],
-                                          *self.values["initial_twist"]))
+        self.x = tuple(float(v) for v in (*self.config.initial_pose,
+                                          *self.config.initial_twist))
         # numpy's PCG64 stream, six normals per reading (pose, then twist, whichever
         # stds are 0): the batch engine draws the same stream in blocks per run
-        self.rng = np.random.default_rng(self.values["noise_seed"])
+        self.rng = np.random.default_rng(self.config.noise_seed)
         self.travel = [0.0, 0.0, 0.0]        # rim travel of each wheel [m]
         self.counts = (0, 0, 0)              # encoder counts at the last step
         self.u_applied = (0.0, 0.0, 0.0)     # what the motor driver applies [V]

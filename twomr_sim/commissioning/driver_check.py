@@ -29,9 +29,12 @@ from __future__ import annotations
 
 import itertools
 import math
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
+
+from twomr_control.model import layout_jacobian
 
 
 class Check(NamedTuple):
@@ -296,3 +299,88 @@ def format_table(checks) -> str:
     lines = [f"{'check':<{w}}  result  detail", f"{'-' * w}  ------  ------"]
     lines += [f"{c.name:<{w}}  {'pass' if c.ok else 'FAIL':<6}  {c.detail}" for c in checks]
     return "\n".join(lines)
+
+
+@dataclass
+class Options:
+    """What to test and how hard (``twomr check-driver --help`` has the units)."""
+
+    odom_topic: str
+    voltage_topic: str
+    volts: float
+    pulse: float
+    rest: float
+    stream: float
+    discovery_timeout: float
+    dead_man_limit: float
+    period: float
+    frames: tuple
+    layout: dict
+    best_effort: bool = False
+
+
+def options_from(controller: dict, odom_topic: str, voltage_topic: str, volts: float,
+                 pulse: float, discovery_timeout: float, dead_man_limit: float,
+                 frames: tuple) -> "Options":
+    """Make the test protocol for a base configured by ``controller`` (its node values).
+
+    Rests are half a push (at least 0.3 s), the odometry stream is watched
+    for 2 s at rest; the layout is the controller's nominal one.
+    """
+    return Options(odom_topic=odom_topic, voltage_topic=voltage_topic, volts=volts,
+                   pulse=pulse, rest=max(0.3, pulse / 2), stream=2.0,
+                   discovery_timeout=discovery_timeout, dead_man_limit=dead_man_limit,
+                   period=controller["control_period"], frames=tuple(frames),
+                   layout={k: controller["nominal_" + k] for k in
+                           ("r_o", "wheel_angles", "wheel_distances", "wheel_signs")},
+                   best_effort=controller["odom_qos"] == "best_effort")
+
+
+def analyse(samples, phases, opts: Options, t_last_command: float) -> list:
+    """Judge the samples recorded over the test's ``phases``: the table's checks."""
+    def during(name):
+        t0, t1 = phases[name]
+        return [s for s in samples if t0 <= s["rx"] < t1]
+
+    # stamps over the whole run: a driver may freeze only once it is commanded
+    checks = stream_checks(during("stream") or samples[:3], opts.period, opts.frames,
+                           stamps_of=samples)
+    rest = np.array([s["twist"] for s in during("stream")] or [[0.0, 0.0, 0.0]])
+    floor = 10.0 * float(np.linalg.norm(rest.std(axis=0))) / np.sqrt(max(len(rest), 1)) + 1e-7
+    resp, moved = [], True
+    for i in range(3):
+        t0, t1 = phases[f"wheel {i + 1}"]
+        tw = steady_twist(samples, t0, t1)
+        ok = tw is not None and float(np.linalg.norm(tw)) > floor
+        moved &= ok
+        resp.append(tw if tw is not None else np.zeros(3))
+        checks.append(Check(f"wheel {i + 1} moves", ok, (
+            f"{opts.volts:g} V alone: twist [{tw[0]:.2e}, {tw[1]:.2e}, {tw[2]:.2e}]" if ok else
+            f"no measurable motion at {opts.volts:g} V (|twist| below {floor:.1e}): raise "
+            "--volts, or check that the driver applies the voltages")))
+    if moved:
+        R = response_matrix(resp, opts.volts)
+        L = opts.layout
+        J = layout_jacobian(L)
+        d = diagnose_wiring(R, J)
+        detail = "the base moves as the configured layout predicts" if d["ok"] else \
+            "; ".join(d["faults"]) + ". Likely fix: " + "; ".join(d["fixes"]) + (
+                " (the test cannot tell it from: " + " / ".join(d["alternatives"]) + ")"
+                if d["alternatives"] else "")
+        checks.append(Check("wiring", d["ok"], detail))
+        dist = [x if x > 0 else L["r_o"] for x in L["wheel_distances"]]
+        checks.append(layout_check(d["layout"], L["wheel_angles"], dist, L["wheel_signs"]))
+        for name, u in (("combination a", (opts.volts,) * 3),
+                        ("combination b", (opts.volts, -opts.volts, 0.0))):
+            t0, t1 = phases[name]
+            tw = steady_twist(samples, t0, t1)
+            checks.append(superposition_check(R, u, tw) if tw is not None else
+                          Check(f"combination {list(u)} V", False, "no odometry"))
+    else:
+        checks.append(Check("wiring", False, "not judged: a wheel did not move"))
+    t0, t1 = phases["dead-man push"]
+    moving = steady_twist(samples, t0, t1)
+    checks.append(dead_man_check(samples, t_last_command,
+                                 moving if moving is not None else np.zeros(3),
+                                 opts.dead_man_limit))
+    return checks

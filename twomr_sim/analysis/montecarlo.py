@@ -4,7 +4,7 @@ Pure module (numpy; multiprocessing, and Dask or tqdm when asked for and
 installed).  Reads the perturbation ranges (``config/montecarlo.yaml``),
 draws one table of plant constants per study (the same plants for every
 controller, so the controllers are compared on the same robots), splits the
-runs into chunks simulated by :func:`twomr_sim.batch.simulate_batch` in
+runs into chunks simulated by :func:`twomr_sim.engine.batch.simulate_batch` in
 worker processes or on a Dask cluster, and writes ``runs.csv``,
 ``summary.md`` and the plots.
 """
@@ -23,8 +23,8 @@ import yaml
 from twomr_control.params import ParamError, spec_map
 
 from . import claims as paper_claims
-from .batch import PERTURBABLE, VECTOR, run_metrics, simulate_batch
-from .simulator import ideal_path
+from ..engine.batch import PERTURBABLE, VECTOR, run_metrics, simulate_batch
+from ..engine.simulator import ideal_path
 
 #: Parameters the ranges file may name (noise_seed is drawn per run, not ranged).
 RANGED = tuple(p for p in PERTURBABLE if p != "noise_seed")
@@ -172,6 +172,16 @@ class _Progress:
             self.bar.close()
 
 
+#: How long to wait for a Dask scheduler before giving up [s].
+DASK_CONNECT_TIMEOUT = 10
+
+
+def _leave_ctrl_c_to_parent() -> None:
+    """Pool worker start-up: ignore SIGINT; the parent stops the pool (no worker traceback)."""
+    import signal
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def run_study(scenario, controllers, table: dict, runs: int, workers: int = 1,
               dask_address: str | None = None, progress_stream=None) -> dict:
     """Simulate every run with every controller: ``{controller: [metrics per run]}``."""
@@ -190,7 +200,7 @@ def run_study(scenario, controllers, table: dict, runs: int, workers: int = 1,
     try:
         if dask_address:
             from dask.distributed import Client, as_completed
-            with Client(dask_address) as client:
+            with Client(dask_address, timeout=DASK_CONNECT_TIMEOUT) as client:
                 for fut in as_completed(client.map(_job, jobs, pure=False)):
                     take(fut.result())
         elif workers <= 1 or len(jobs) == 1:
@@ -198,7 +208,8 @@ def run_study(scenario, controllers, table: dict, runs: int, workers: int = 1,
                 take(_job(j))
         else:
             import multiprocessing as mp
-            with mp.get_context("spawn").Pool(min(workers, len(jobs))) as pool:
+            with mp.get_context("spawn").Pool(min(workers, len(jobs)),
+                                              initializer=_leave_ctrl_c_to_parent) as pool:
                 for res in pool.imap_unordered(_job, jobs):
                     take(res)
     finally:
@@ -235,6 +246,17 @@ def evaluate_claims(results: dict) -> list | None:
     return [paper_claims.evaluate(a, i) for a, i in zip(results["aismc"], results["ismc"])]
 
 
+def all_judged_hold(claims: list) -> bool:
+    """Tell whether every claim that was judged holds (those not covered are left out)."""
+    return all(c.holds for c in claims if c.holds is not None)
+
+
+def _rate(verdicts: list) -> float | None:
+    """Share of True among the judged verdicts (None where none was judged)."""
+    judged = [v for v in verdicts if v is not None]
+    return float(np.mean(judged)) if judged else None
+
+
 def write_outputs(out: Path, results: dict, table: dict, runs: int, header: dict) -> dict:
     """``runs.csv``, ``summary.md``, ``study.json`` and the plots; returns the summary."""
     out.mkdir(parents=True, exist_ok=True)
@@ -249,7 +271,7 @@ def write_outputs(out: Path, results: dict, table: dict, runs: int, header: dict
                 f = _row_figures(m)
                 ok = ""
                 if per_run_claims is not None and c == "aismc":
-                    ok = str(all(x.holds for x in per_run_claims[r])).lower()
+                    ok = str(all_judged_hold(per_run_claims[r])).lower()
                 w.writerow([r, c, *[_param_text(k, table[k][r]) for k in params],
                             *["" if f[k] is None else repr(f[k]) for k in FIGURES], ok])
     summary = {"header": header, "controllers": {}}
@@ -259,9 +281,11 @@ def write_outputs(out: Path, results: dict, table: dict, runs: int, header: dict
                                      for k, v in figs.items() if np.isfinite(v).any()}
     if per_run_claims is not None:
         names = [x.name for x in per_run_claims[0]]
-        summary["claims"] = {n: float(np.mean([rc[i].holds for rc in per_run_claims]))
+        summary["claims"] = {n: _rate([rc[i].holds for rc in per_run_claims])
                              for i, n in enumerate(names)}
-        summary["claims_all"] = float(np.mean([all(x.holds for x in rc)
+        summary["claims_not_judged"] = {x.name: x.note for x in per_run_claims[0]
+                                        if x.holds is None}
+        summary["claims_all"] = float(np.mean([all_judged_hold(rc)
                                                for rc in per_run_claims]))
     (out / "study.json").write_text(json.dumps(summary, indent=2) + "\n")
     (out / "summary.md").write_text(_summary_md(summary, runs))
@@ -275,7 +299,7 @@ def _summary_md(s: dict, runs: int) -> str:
              f"Config `{h['config']}`, ranges `{h['ranges']}`, seed {h['seed']}, "
              f"{h['wall_time_s']:.1f} s wall ({h['workers']} workers"
              + (f", Dask {h['dask']}" if h.get("dask") else "") + "). Reproduce any row of "
-             "`runs.csv` with `twomr sim --config CONFIG -p plant_node.NAME:=VALUE ...` "
+             "`runs.csv` with `twomr sim --params PARAMS -p plant_node.NAME:=VALUE ...` "
              "(its plant_node columns).", "",
              "## Error figures (percentiles 5 / 50 / 95)", "",
              "| controller | " + " | ".join(FIGURES) + " |",
@@ -289,7 +313,9 @@ def _summary_md(s: dict, runs: int) -> str:
     if "claims" in s:
         lines += ["", "## The paper's claims: share of runs where each holds (AISMC vs ISMC "
                   "on the same plant)", "", "| claim | success rate |", "|---|---|"]
-        lines += [f"| {n} | {100 * v:.1f} % |" for n, v in s["claims"].items()]
+        lines += [f"| {n} | " + ("not judged: " + s["claims_not_judged"].get(n, "")
+                                 if v is None else f"{100 * v:.1f} %") + " |"
+                  for n, v in s["claims"].items()]
         lines += [f"| all | {100 * s['claims_all']:.1f} % |"]
     lines += ["", "Figures: `final_distance_hist.png`, `rms_e_w_disturbance_hist.png`, "
               "`final_distance_vs_<parameter>.png`.", ""]

@@ -1,0 +1,249 @@
+"""Every input answered: bad arguments to every command exit 2 with one line, nothing written.
+
+A table of odd but plausible inputs (NaN, inf, negative, huge, empty,
+missing, unwritable, not UTF-8, the wrong kind of file) per command.  Each
+case runs the command line in-process (``twomr_sim.cli.main``): an uncaught
+exception (a traceback) fails the test as it is, the exit status must be 2,
+stderr one line naming the bad value, and the folder the command was run in
+must hold the same files afterwards.  None of these cases starts a node.
+"""
+
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from hypothesis import HealthCheck, given, settings, strategies as st
+
+from twomr_control.config import load_scenario
+from twomr_sim.analysis import claims, metrics
+from twomr_sim.bags.pairing import reference_rows, voltage_rows
+from twomr_sim.cli import main
+from twomr_sim.cli.common import MARKER, staged_folder
+
+from conftest import PAPER_CONFIG
+
+
+def _tree(root: Path) -> dict:
+    return {str(p.relative_to(root)): p.stat().st_mtime_ns for p in root.rglob("*")}
+
+
+@pytest.fixture
+def workdir(tmp_path, monkeypatch):
+    """A folder with a few input files, made the current directory."""
+    (tmp_path / "latin1.yaml").write_bytes(
+        b"plant_node:\n  ros__parameters:\n    mass: 9.5 # \xe9\n")
+    (tmp_path / "latin1.csv").write_bytes(b"t,u1,u2,u3\n0,0,0,0 \xe9\n")
+    (tmp_path / "volts100.csv").write_text("t,u1,u2,u3\n0,100,0,0\n1,0,0,0\n")
+    (tmp_path / "a_file").write_text("not a folder\n")
+    (tmp_path / "bag").mkdir()                   # exists; never read (checks come first)
+    monkeypatch.chdir(tmp_path)
+    return tmp_path
+
+
+SIM = ["sim", "--duration", "0.2"]
+#: (argv, fragments the one stderr line must hold)
+CASES = [
+    (SIM + ["--out", "o", "--duration", "nan"], ["--duration", "'nan' is not finite"]),
+    (SIM + ["--out", "o", "--duration", "inf"], ["--duration", "'inf' is not finite"]),
+    (SIM + ["--out", "o", "--duration", "-1"], ["--duration", "-1 is out of range"]),
+    (["sim", "--out", "o", "--duration", "1e9"], ["duration 1e+09 s", "at most 2,000,000"]),
+    (SIM + ["--out", ""], ["--out", "an empty path"]),
+    (SIM + ["--out", "a_file"], ["--out a_file", "not a folder"]),
+    (SIM + ["--out", "a_file/sub"], ["--out a_file/sub", "is a file"]),
+    (SIM + ["--out", "o", "--params", "latin1.yaml"], ["latin1.yaml:3", "not a text (UTF-8)"]),
+    (SIM + ["--out", "o", "--params", "nope.yaml"], ["nope.yaml", "cannot read"]),
+    (SIM + ["--out", "o", "--controllers", "aismc,lqr"], ["unknown controller 'lqr'"]),
+    (SIM + ["--out", "o", "-p", "plant_node.mass:=.nan"], ["plant_node.mass = nan"]),
+    (SIM + ["--out", "o", "--open-loop", "latin1.csv"], ["latin1.csv:2", "not a text"]),
+    (SIM + ["--out", "o", "--open-loop", "volts100.csv"], ["100 V", "voltage_limit (24 V)"]),
+    (["montecarlo", "--out", "o", "--seed", "-1"], ["--seed", "-1 is out of range"]),
+    (["montecarlo", "--out", "o", "--runs", "nan"], ["--runs", "'nan' is not an integer"]),
+    (["montecarlo", "--out", "o", "--workers", "0"], ["--workers", "0 is out of range"]),
+    (["rerun", "bag", "--tolerance", "nan"], ["--tolerance", "'nan' is not finite"]),
+    (["rerun", "bag", "--tolerance", "-1"], ["--tolerance", "-1 is out of range"]),
+    (["rerun", "missing_bag"], ["missing_bag: no such bag"]),
+    (["replay", "bag", "--start", "3", "--end", "1"], ["--start 3 --end 1", "end after"]),
+    (["replay", "bag", "--rate", "0"], ["--rate", "0 is out of range"]),
+    (["identify", "bag", "--mass", "9.5", "--out", "i.yaml", "--window", "inf"],
+     ["--window", "'inf' is not finite"]),
+    (["identify", "bag", "--mass", "inf", "--out", "i.yaml"], ["--mass", "not finite"]),
+    (["identify", "bag", "--mass", "0", "--out", "i.yaml"], ["--mass", "0 is out of range"]),
+    (["identify", "bag", "--mass", "9.5", "--out", "i.txt"], ["i.txt", ".yaml"]),
+    (["report", "missing_bag", "--out", "o"], ["missing_bag: no such bag"]),
+    (["report", "bag", "bag", "--out", "o", "--labels", "a"], ["--labels names 1 runs"]),
+    (["bringup", "--namespace", "bad name"], ["--namespace", "not a ROS namespace"]),
+    (["bringup", "--namespace", "/9lives"], ["--namespace", "not a ROS namespace"]),
+    (["bringup", "--duration", "inf"], ["--duration", "not finite"]),
+    (["bringup", "--stall-timeout", "0"], ["--stall-timeout", "0 is out of range"]),
+    (["bringup", "--controllers", "aismc,ismc"], ["runs one controller"]),
+    (["excite", "--record", "e", "--duration", "3"], ["--duration", "3 is out of range"]),
+    (["demo", "--controllers", "aismc,bogus", "--out", "d"], ["unknown controller 'bogus'"]),
+    (["check-driver", "--volts", "nan"], ["--volts", "not finite"]),
+    (["check-driver", "--volts", "30"], ["--volts 30.0", "voltage_limit"]),
+]
+
+
+@pytest.mark.parametrize("argv,fragments", CASES, ids=[" ".join(c[0]) for c in CASES])
+def test_bad_input_exits_2_with_one_line_and_writes_nothing(workdir, capsys, argv, fragments):
+    before = _tree(workdir)
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1, err
+    for f in fragments:
+        assert f in err, err
+    assert _tree(workdir) == before
+
+
+def test_an_existing_out_is_refused_and_replaced_only_with_force(workdir, capsys):
+    args = ["sim", "--params", str(PAPER_CONFIG), "--duration", "0.2", "--out", "run"]
+    assert main(args) == 0
+    (workdir / "run" / "old_plot.png").write_text("from a previous study")
+    assert main(args) == 2 and "exists; choose a new one, or --force" in capsys.readouterr().err
+    assert main(args + ["--force"]) == 0
+    assert not (workdir / "run" / "old_plot.png").exists()     # only the new results
+    assert (workdir / "run" / "timeseries.csv").is_file()
+    (workdir / "mine").mkdir()
+    (workdir / "mine" / "thesis.tex").write_text("not ours")
+    assert main(args[:-1] + ["mine", "--force"]) == 2
+    assert "not a twomr output folder" in capsys.readouterr().err
+    assert (workdir / "mine" / "thesis.tex").is_file()
+
+
+def test_a_failed_write_leaves_neither_a_half_folder_nor_a_temporary_one(workdir):
+    out = workdir / "study"
+    with pytest.raises(RuntimeError):
+        with staged_folder(out) as tmp:
+            (tmp / "runs.csv").write_text("half")
+            raise RuntimeError("disk full")
+    assert not out.exists()
+    assert [p.name for p in workdir.iterdir() if p.name.startswith(".study")] == []
+    with staged_folder(out) as tmp:
+        (tmp / "runs.csv").write_text("whole")
+    assert (out / "runs.csv").read_text() == "whole" and (out / MARKER).is_file()
+
+
+def test_several_params_files_merge_in_order_as_ros_does(tmp_path, capsys):
+    """The identified-file workflow: the robot's file, then what identify wrote."""
+    robot = tmp_path / "robot.yaml"
+    robot.write_text(yaml.safe_dump({
+        "plant_node": {"ros__parameters": {"mass": 12.0, "alpha": 1.1}},
+        "controller_node": {"ros__parameters": {"controller": "pid"}}}))
+    ident = tmp_path / "identified.yaml"
+    ident.write_text(yaml.safe_dump({
+        "plant_node": {"ros__parameters": {"alpha": 1.3}},
+        "controller_node": {"ros__parameters": {"nominal_alpha": 1.3, "nominal_mass": 12.0}}}))
+    sc = load_scenario([PAPER_CONFIG, robot, ident])
+    assert sc.plant["mass"] == 12.0 and sc.plant["alpha"] == 1.3     # later file wins
+    assert sc.controller["nominal_alpha"] == 1.3 and sc.controller["controller"] == "pid"
+    assert sc.plant["r_o"] == load_scenario(PAPER_CONFIG).plant["r_o"]
+    out = tmp_path / "sim"
+    assert main(["sim", "--params", str(PAPER_CONFIG), "--params", str(robot), "--params",
+                 str(ident), "--duration", "0.2", "--out", str(out)]) == 0
+    assert "pid: final distance" in capsys.readouterr().out     # the robot file's controller
+    from twomr_sim.system.plan import node_commands, plan
+    argv = node_commands(plan([robot, ident]))["plant_node"]
+    assert argv[argv.index("--params-file") + 1] == str(robot)
+    assert argv.count("--params-file") == 2 and argv[-1] == str(ident)
+
+
+def test_config_is_a_hidden_alias_of_params(tmp_path, capsys):
+    out = tmp_path / "a"
+    assert main(["sim", "--config", str(PAPER_CONFIG), "--duration", "0.2", "--out",
+                 str(out)]) == 0
+    assert main(["sim", "--help"]) == 0
+    text = capsys.readouterr().out
+    assert "--params" in text and "--config" not in text and "--compare" not in text
+
+
+def test_a_short_run_reports_claims_it_cannot_judge_as_not_covered(tmp_path):
+    """5 s covers the friction window's start but not the disturbance: no TypeError, no
+    verdict on a window the run never reached, and the report is written."""
+    out = tmp_path / "short"
+    assert main(["sim", "--params", str(PAPER_CONFIG), "--controllers", "aismc,ismc",
+                 "--duration", "5", "--out", str(out)]) == 0
+    text = (out / "report.md").read_text()
+    assert "not covered: the run does not span [15, 25) s" in text
+    assert "not covered: the run does not span [2, 15) s" in text
+
+
+def test_a_window_with_one_sample_is_not_judged():
+    t = np.arange(0.0, 20.0 + 1e-9, 0.005)
+    run = {c: np.zeros_like(t) for c in ("x", "y", "theta", "u1", "u2", "u3")}
+    run["t"] = t
+    for ch in ("vx", "vy", "w"):
+        run["e_" + ch] = np.full_like(t, 0.01)
+        run["sigma_" + ch] = np.full_like(t, 0.01)
+        run["a_hat_" + ch] = np.ones_like(t)
+    m = metrics.compute(run, (0.0, 0.0, 0.0))
+    assert m["windows"]["late_disturbance"]["samples"] == 1         # t = 20 s only
+    assert not m["windows"]["late_disturbance"]["covered"]
+    verdicts = {c.name: c for c in claims.evaluate(m, m)}
+    assert verdicts["3"].holds is None and "not covered" in verdicts["3"].verdict
+    sparse = dict(m["windows"]["friction"], samples=3)
+    assert "too few samples: 3" in claims._unjudged([sparse])
+
+
+def test_max_voltage_leaves_out_the_answer_to_the_final_state():
+    t = np.arange(0.0, 1.0 + 1e-9, 0.005)
+    run = {c: np.zeros_like(t) for c in ("x", "y", "theta", "e_vx", "e_vy", "e_w", "sigma_vx",
+                                         "sigma_vy", "sigma_w", "a_hat_vx", "a_hat_vy",
+                                         "a_hat_w", "u1", "u2", "u3")}
+    run["t"] = t
+    run["u1"][:] = 2.0
+    run["u1"][-1] = 22.0                  # computed from the last odometry, never applied
+    assert metrics.compute(run)["max_abs_voltage"] == 2.0
+
+
+def test_the_pairing_rule_on_a_hand_made_sequence():
+    """odom at 0, 10, 20, 30; answers at 11 (late), 12 (second), none for 20, 31."""
+    odom = [0, 10, 20, 30]
+    idx, answers = voltage_rows(odom, [3, 11, 12, 31])
+    assert list(idx) == [0, 2, 2, 3]
+    assert list(answers) == [True, True, False, True]
+    idx, answers = voltage_rows(odom, [])
+    assert list(idx) == [-1, -1, -1, -1] and not answers.any()
+    assert list(reference_rows(odom, [5, 10, 25])) == [-1, 1, 1, 2]
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.lists(st.floats(0, 100, allow_nan=False), min_size=1, max_size=20),
+       st.lists(st.floats(0, 100, allow_nan=False), max_size=20))
+def test_the_paired_voltage_is_the_last_before_the_next_odometry(odom, volts):
+    odom, volts = sorted(set(odom)), sorted(volts)
+    idx, answers = voltage_rows(odom, volts)
+    for k, i in enumerate(idx):
+        nxt = odom[k + 1] if k + 1 < len(odom) else math.inf
+        before = [j for j, v in enumerate(volts) if v < nxt]
+        assert i == (before[-1] if before else -1)
+        assert answers[k] == (i >= 0 and volts[i] >= odom[k])
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=8)))
+def test_any_duration_text_is_accepted_or_refused_in_one_line(tmp_path_factory, value):
+    """Property: ``--duration X`` never raises; a refusal is one line with status 2."""
+    from twomr_sim.cli.common import Parser, positive
+    p = Parser(prog="twomr sim")
+    p.add_argument("--duration", type=positive("s"))
+    text = str(value)
+    try:
+        ns = p.parse_args(["--duration", text])
+    except SystemExit as exc:
+        assert exc.code == 2
+        return
+    assert math.isfinite(ns.duration) and ns.duration > 0
+
+
+def test_an_unwritable_out_is_refused_before_any_work(workdir, capsys):
+    """The probe is a real write (access() says yes to root everywhere)."""
+    if os.geteuid() == 0:
+        target = "/proc/twomr-out"               # not writable, even for root
+    else:
+        (workdir / "ro").mkdir(mode=0o500)
+        target = "ro/out"
+    assert main(["sim", "--duration", "0.2", "--out", target]) == 2
+    err = capsys.readouterr().err
+    assert "cannot write in" in err and len(err.strip().splitlines()) == 1

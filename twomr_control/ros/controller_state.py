@@ -1,0 +1,88 @@
+"""The controller's ``~/`` state topics: reference, error, sigma, gain, u_eq, u_sw, u, status.
+
+One message on each per control step, stamped with the odometry it
+answers (so a bag joins them on that stamp); ``~/status`` also when the
+node holds 0 V.  No QoS-event handlers on these topics: each would be one
+more entity in every executor round of every step.
+"""
+
+from __future__ import annotations
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import AccelStamped, TwistStamped, Vector3Stamped
+from rclpy.event_handler import PublisherEventCallbacks
+
+ZERO3 = (0.0, 0.0, 0.0)
+
+
+def _twist(msg, stamp, frame, v3):
+    msg.header.stamp.sec, msg.header.stamp.nanosec = stamp
+    msg.header.frame_id = frame
+    lin, ang = (msg.twist.linear, msg.twist.angular) if hasattr(msg, "twist") else \
+        (msg.accel.linear, msg.accel.angular)
+    lin.x, lin.y, ang.z = v3
+    return msg
+
+
+def _vec(stamp, v3):
+    m = Vector3Stamped()
+    m.header.stamp.sec, m.header.stamp.nanosec = stamp
+    m.header.frame_id = "wheels"
+    m.vector.x, m.vector.y, m.vector.z = (float(x) for x in v3)
+    return m
+
+
+class StateTopics:
+    """The publishers of the ``~/`` topics of one controller node."""
+
+    def __init__(self, node, controller: str):
+        quiet = PublisherEventCallbacks(use_default_callbacks=False)
+
+        def pub(kind, name):
+            return node.create_publisher(kind, name, 10, event_callbacks=quiet)
+        #: topic label -> publisher
+        self.pubs = {
+            "reference": pub(TwistStamped, "~/reference"),
+            "error": pub(TwistStamped, "~/error"),
+            "sigma": pub(TwistStamped, "~/sigma"),
+            "gain": pub(AccelStamped, "~/gain"),
+            "u_eq": pub(Vector3Stamped, "~/u_eq"),
+            "u_sw": pub(Vector3Stamped, "~/u_sw"),
+            "u": pub(Vector3Stamped, "~/u"),
+            "status": pub(DiagnosticArray, "~/status"),
+        }
+        self.status = DiagnosticStatus(name="twomr controller_node", hardware_id=controller)
+
+    def publish_step(self, t_ns: int, z_d, out, gain, dropped: int, controller: str) -> None:
+        """Publish one step's state: ``out`` (a ControlOutput) and the ``gain`` it used."""
+        stamp = divmod(t_ns, 1_000_000_000)
+        p = self.pubs
+        p["reference"].publish(_twist(TwistStamped(), stamp, "base_link", z_d))
+        p["error"].publish(_twist(TwistStamped(), stamp, "base_link", out.e))
+        p["sigma"].publish(_twist(TwistStamped(), stamp, "base_link",
+                                  out.sigma if out.sigma is not None else ZERO3))
+        p["gain"].publish(_twist(AccelStamped(), stamp, "base_link", gain))
+        p["u_eq"].publish(_vec(stamp, out.u_eq))
+        p["u_sw"].publish(_vec(stamp, out.u_sw))
+        p["u"].publish(_vec(stamp, out.u))
+        self.publish_status(t_ns, out, None, dropped, controller)
+
+    def publish_status(self, t_ns: int, out, holding, dropped: int, controller: str) -> None:
+        """Publish ``~/status``: saturation and scale of ``out``, or why the node holds."""
+        st = self.status
+        if holding is not None:
+            st.level, st.message = DiagnosticStatus.ERROR, f"holding 0 V: {holding}"
+            saturated, scale = False, 1.0
+        else:
+            saturated, scale = out.saturated, out.scale
+            st.level = DiagnosticStatus.WARN if saturated else DiagnosticStatus.OK
+            st.message = "voltage limited" if saturated else "ok"
+        st.values = [KeyValue(key="saturated", value=str(saturated).lower()),
+                     KeyValue(key="scale", value=repr(float(scale))),
+                     KeyValue(key="holding", value="true" if holding else "false"),
+                     KeyValue(key="odom_stamp_ns", value=str(t_ns)),
+                     KeyValue(key="dropped", value=str(dropped)),
+                     KeyValue(key="controller", value=controller)]
+        msg = DiagnosticArray(status=[st])
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t_ns, 1_000_000_000)
+        self.pubs["status"].publish(msg)

@@ -1,0 +1,74 @@
+"""``twomr check-driver``: test a running base driver against the driver contract."""
+
+from __future__ import annotations
+
+import sys
+
+from twomr_control.config import load_scenario
+
+from ..commissioning.driver_check import format_table, options_from
+from . import common
+
+NAME = "check-driver"
+HELP = "test a running base driver against the driver contract"
+DESCRIPTION = (
+    "Connect to whatever runs on odom / wheel_voltages (a real driver, or plant_node in real "
+    "time) and check twomr_msgs_docs/driver_contract.md: odometry rate, stamps, jitter, "
+    "frames, finite values; small voltages on each wheel alone and in combinations must move "
+    "the base as the configured layout predicts (a swapped, inverted or differently placed "
+    "wheel is named, with the fix); the base must stop when commands stop.  Stop any "
+    "controller first.  Ctrl-C sends 0 V.  Exit 0 pass, 1 a check failed, 2 nothing "
+    "answers.  Takes about 12 s.")
+
+
+def add_arguments(parser) -> None:
+    """Declare ``twomr check-driver``'s options."""
+    common.add_params(parser, what="params file whose controller_node block gives the layout "
+                      "(nominal_wheel_*), control_period and odom_qos")
+    common.add_namespace(parser, "the robot's namespace, e.g. /robot1")
+    parser.add_argument("--odom-topic", help="(default: <namespace>/odom)")
+    parser.add_argument("--voltage-topic", help="(default: <namespace>/wheel_voltages)")
+    parser.add_argument("--volts", type=common.positive("V"), default=4.0,
+                        help="test voltage on each pushed wheel [V] (default: %(default)s; at "
+                        "most controller_node.voltage_limit)")
+    parser.add_argument("--pulse", type=common.number(float, 0.1, 60.0, low_open=True,
+                                                      unit="s"), default=0.8,
+                        help="length of each push [s] (default: %(default)s)")
+    parser.add_argument("--discovery-timeout", type=common.positive("s", 600.0), default=5.0,
+                        help="wait this long for the driver [s] (default: %(default)s)")
+    parser.add_argument("--dead-man-limit", type=common.positive("s", 60.0), default=0.3,
+                        help="the base must stop this soon after the last command [s] "
+                        "(default: %(default)s: the contract's 0.1 s input_timeout plus "
+                        "braking)")
+    parser.add_argument("--odom-frame", default="odom", help="expected header.frame_id")
+    parser.add_argument("--base-frame", default="base_link", help="expected child_frame_id")
+
+
+def run(args) -> int:
+    """Check the protocol against the params, run it, print the table."""
+    from ..ros.check_driver import NothingAnswers, check_driver
+    files = common.params_of(args)
+    c = load_scenario(files).controller
+    if args.volts > c["voltage_limit"]:
+        raise common.UsageError(f"--volts {args.volts}: above controller_node.voltage_limit "
+                                f"({c['voltage_limit']:g} V) of {common.params_label(files)}")
+    ns = args.namespace or ""
+    opts = options_from(c, args.odom_topic or (f"{ns}/odom" if ns else "odom"),
+                        args.voltage_topic or (f"{ns}/wheel_voltages" if ns else
+                                               "wheel_voltages"),
+                        args.volts, args.pulse, args.discovery_timeout, args.dead_man_limit,
+                        (args.odom_frame, args.base_frame))
+    try:
+        checks, stopped = check_driver(opts)
+    except NothingAnswers as exc:
+        print(f"twomr check-driver: {exc}", file=sys.stderr)
+        return 2
+    if stopped:
+        print("check-driver: stopped; sent 0 V", file=sys.stderr)
+        return 130
+    print(f"check-driver: {opts.odom_topic} / {opts.voltage_topic}, test voltage "
+          f"{opts.volts:g} V, layout of {common.params_label(files)}")
+    print(format_table(checks))
+    failed = [ch.name for ch in checks if not ch.ok]
+    print("result: " + ("PASS" if not failed else "FAIL (" + ", ".join(failed) + ")"))
+    return 1 if failed else 0

@@ -1,0 +1,338 @@
+"""What every ``twomr`` verb shares: options declared once, input checks, errors, outputs.
+
+A verb module (ros2cli's shape) has ``NAME``, ``HELP``, ``DESCRIPTION``,
+``add_arguments(parser)`` and ``run(args) -> int``.  Options that several
+verbs take are declared here, once: ``--params`` (repeatable, read in order
+as ROS reads several ``--params-file``; ``--config`` is its old name, kept
+hidden), ``-p NODE.NAME:=VALUE``, ``--controllers``, ``--storage``,
+``--namespace``, ``--out`` and the bag topic names.  Numbers are checked by
+their argparse ``type`` (finite, in range, a stated maximum), so a bad one
+is refused before any work.
+
+Exit statuses, mapped in one place (:func:`twomr_sim.cli.main`): 0 success,
+2 bad input (:class:`UsageError`, a bad params or input file), 1 a run that
+failed (:class:`RunFailed`, an OS error while writing), 130 Ctrl-C.  Each
+error is one line on stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import shutil
+import sys
+import tempfile
+from contextlib import contextmanager
+from pathlib import Path
+
+from twomr_control.params import CONTROLLERS, NODES
+
+PACKAGE = "twomr"
+#: The longest run ``twomr sim`` keeps in memory, in control periods [-] (about
+#: 22 floats each: 2e6 rows are ~350 MB, plus the figures).
+MAX_ROWS = 2_000_000
+#: The file that marks a folder as a twomr command's output (``--force`` replaces only those).
+MARKER = ".twomr-output"
+#: The longest real-time or lockstep run a command accepts [s] (one day).
+MAX_DURATION = 86_400.0
+
+
+class UsageError(ValueError):
+    """Bad command-line input; exit status 2, nothing done."""
+
+
+class RunFailed(RuntimeError):
+    """A run that could not finish (a node died, a service is unreachable); exit status 1."""
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse with one-line errors: ``twomr VERB: error: ... (see twomr VERB --help)``."""
+
+    def error(self, message):
+        """Print the problem in one line and exit 2 (argparse prints the usage too)."""
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+# ------------------------------------------------------------------ numbers
+
+def number(kind=float, low=None, high=None, low_open=False, unit=""):
+    """Make an argparse ``type``: a finite ``kind`` in ``[low, high]`` (``(low, high]``)."""
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"{text!r} is not {'an integer' if kind is int else 'a number'}") from None
+        if isinstance(value, float) and not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"{text!r} is not finite; accepted {accepted}")
+        if (low is not None and (value < low or (low_open and value == low))) or \
+                (high is not None and value > high):
+            raise argparse.ArgumentTypeError(f"{text} is out of range; accepted {accepted}")
+        return value
+    what = "an integer" if kind is int else "a number"
+    bounds = ([] if low is None else [f"{'>' if low_open else '>='} {low:g}"]) + \
+        ([] if high is None else [f"<= {high:g}"])
+    accepted = what + "".join(" " + b for b in bounds[:1]) + \
+        "".join(" and " + b for b in bounds[1:]) + (f" [{unit}]" if unit else "")
+    parse.__name__ = kind.__name__      # argparse names the type in some messages
+    return parse
+
+
+def positive(unit="", high=None, kind=float):
+    """Make an argparse ``type``: a finite number > 0 (at most ``high``)."""
+    return number(kind, 0, high, low_open=True, unit=unit)
+
+
+#: A duration a command runs for [s]: > 0, at most :data:`MAX_DURATION`.
+duration = positive("s", MAX_DURATION)
+
+
+def name_list(text: str, option: str, choices=CONTROLLERS) -> list:
+    """``"aismc,ismc"`` -> ``["aismc", "ismc"]``; UsageError naming a bad or repeated name."""
+    names = [c.strip() for c in (text or "").split(",") if c.strip()]
+    bad = [c for c in names if c not in choices]
+    if bad or not names:
+        raise UsageError(f"{option} {text!r}: "
+                         + (f"unknown controller {bad[0]!r}; " if bad else "")
+                         + "accepted a comma-separated list of " + ", ".join(choices))
+    if len(set(names)) != len(names):
+        raise UsageError(f"{option} {text!r}: a controller is named twice")
+    return names
+
+
+def one_controller(args) -> str | None:
+    """Return the one controller a verb that runs one law was given (None: the file's)."""
+    if not args.controllers:
+        return None
+    names = name_list(args.controllers, "--controllers")
+    if len(names) != 1:
+        raise UsageError(f"--controllers {args.controllers!r}: this command runs one "
+                         "controller; name one of " + ", ".join(CONTROLLERS))
+    return names[0]
+
+
+# ------------------------------------------------------------- options
+
+def share_dir() -> Path:
+    """Return the share folder: the ament index on a ROS install, else the source tree."""
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        return Path(get_package_share_directory(PACKAGE))
+    except Exception:  # not installed with colcon: use the checkout
+        return Path(__file__).resolve().parents[2]
+
+
+def default_config() -> Path:
+    """Return the paper's scenario, the default ``--params``."""
+    return share_dir() / "config" / "paper_uturn.yaml"
+
+
+def add_params(parser, default=True, what="ROS 2 parameters file") -> None:
+    """``--params FILE`` (repeatable, read in order; hidden alias ``--config``)."""
+    text = (f"{what}; repeat it to read several in order, later keys winning, as "
+            "--ros-args --params-file does (default: "
+            + (f"{default_config()})" if default else "the one stored in the bag)"))
+    parser.add_argument("--params", action="append", metavar="FILE", help=text)
+    parser.add_argument("--config", action="append", dest="params", help=argparse.SUPPRESS)
+    parser.set_defaults(params_default=default)
+
+
+def params_of(args) -> list | None:
+    """Return the ``--params`` files in order; none given: the default (paper's or None)."""
+    if args.params:
+        return list(args.params)
+    return [str(default_config())] if args.params_default else None
+
+
+def params_label(files) -> str:
+    """How a report names the params files: ``a.yaml`` or ``a.yaml + b.yaml``."""
+    return " + ".join(str(f) for f in files)
+
+
+def add_overrides(parser, example="controller_node.rho:=[4.0,4.0,6.0]") -> None:
+    """``-p/--param NODE.NAME:=VALUE`` (repeatable)."""
+    parser.add_argument("--param", "-p", action="append", metavar="NODE.NAME:=VALUE",
+                        help=f"override one parameter on top of the params files, e.g. "
+                        f"{example} (repeatable; checked like the file, before any work)")
+
+
+def overrides_of(args, controller=None) -> dict | None:
+    """``-p`` items (and a controller) as ``{node: {name: value}}``; UsageError if malformed."""
+    from ..system.plan import parse_param_override
+    extra = {}
+    for item in getattr(args, "param", None) or ():
+        try:
+            node, name, value = parse_param_override(item)
+        except ValueError as exc:
+            raise UsageError(str(exc)) from None
+        extra.setdefault(node, {})[name] = value
+    if controller:
+        extra.setdefault("controller_node", {})["controller"] = controller
+    return extra or None
+
+
+def add_controllers(parser, default=None, one=False) -> None:
+    """Declare ``--controllers LIST`` (hidden aliases ``--controller``, ``--compare``)."""
+    text = ("the controller to run: " + ", ".join(CONTROLLERS) if one else
+            "comma-separated controllers to run, in order, e.g. aismc,ismc,pid")
+    text += " (default: " + (default if default else "the file's controller_node.controller") \
+        + ")"
+    parser.add_argument("--controllers", metavar="LIST", default=default, help=text)
+    for alias in ("--controller", "--compare"):
+        parser.add_argument(alias, dest="controllers", help=argparse.SUPPRESS)
+
+
+def add_storage(parser) -> None:
+    """``--storage mcap|sqlite3``."""
+    parser.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap",
+                        help="bag storage (default: %(default)s)")
+
+
+def namespace(text: str) -> str:
+    """Parse a ROS namespace, ``""`` or ``/a/b`` (argparse ``type``; adds a leading slash)."""
+    if text in ("", "/"):
+        return ""
+    ns = text if text.startswith("/") else "/" + text
+    parts = ns.rstrip("/").split("/")[1:]
+    for part in parts:
+        if not part or not (part[0].isalpha() or part[0] == "_") or \
+                not all(c.isalnum() or c == "_" for c in part):
+            raise argparse.ArgumentTypeError(
+                f"{text!r} is not a ROS namespace: accepted /name[/name...] with letters, "
+                "digits and _ (a name does not start with a digit)")
+    return ns.rstrip("/")
+
+
+def add_namespace(parser, text="ROS namespace of the robot, e.g. /robot1") -> None:
+    """``--namespace NS``."""
+    parser.add_argument("--namespace", type=namespace, default=None, help=text)
+
+
+def add_out(parser, what="output folder", required=True) -> None:
+    """``--out`` (``--force`` replaces an existing folder)."""
+    parser.add_argument("--out", required=required, type=non_empty,
+                        help=f"{what} (new; an existing one is refused unless --force)")
+    parser.add_argument("--force", action="store_true",
+                        help="replace an existing --out (its old content is removed once "
+                        "the new one is complete)")
+
+
+def non_empty(text: str) -> str:
+    """Refuse an empty path (argparse ``type``)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("an empty path; name a folder or file")
+    return text
+
+
+def add_topic_options(parser) -> None:
+    """Topic names to read from a bag (robots often record under other names)."""
+    add_namespace(parser, "the robot's namespace in the bag, e.g. /robot1 (default: the one "
+                  "bring-up stored in the bag, else the namespace of the bag's one <ns>/odom "
+                  "topic)")
+    parser.add_argument("--odom-topic", help="(default: <namespace>/odom)")
+    parser.add_argument("--cmd-vel-topic", help="(default: <namespace>/cmd_vel)")
+    parser.add_argument("--voltage-topic", help="(default: <namespace>/wheel_voltages)")
+    parser.add_argument("--state-ns", help="namespace of the controller's state topics "
+                        "(default: <namespace>/controller_node)")
+
+
+def topic_names(args) -> dict:
+    """Return the bag topic options as the bag reader takes them."""
+    return {"odom": args.odom_topic, "cmd_vel": args.cmd_vel_topic,
+            "wheel_voltages": args.voltage_topic, "state": args.state_ns,
+            "namespace": args.namespace}
+
+
+def existing_path(text: str, what="file") -> Path:
+    """Return ``text`` as a Path; a UsageError unless it exists."""
+    p = Path(text)
+    if not p.exists():
+        raise UsageError(f"{text}: no such {what}")
+    return p
+
+
+# ------------------------------------------------------------- outputs
+
+def check_out(path, force: bool, kind="folder") -> Path:
+    """Refuse an output that cannot be written, before any work; returns it as a Path.
+
+    An existing folder (or file) is refused unless ``force``; its parent must
+    be a folder this process can write (created later if missing, when an
+    ancestor is writable).
+    """
+    out = Path(path)
+    if out.exists():
+        if kind == "folder" and not out.is_dir():
+            raise UsageError(f"--out {out}: exists and is not a folder")
+        if kind == "file" and out.is_dir():
+            raise UsageError(f"--out {out}: is a folder; name a file")
+        if not force:
+            raise UsageError(f"--out {out}: exists; choose a new one, or --force to "
+                             "replace it")
+        if kind == "folder" and any(out.iterdir()) and not (out / MARKER).is_file():
+            raise UsageError(f"--out {out}: not a twomr output folder (no {MARKER}); "
+                             "--force replaces only those")
+    anc = out.absolute().parent
+    while not anc.exists():
+        anc = anc.parent
+    if not anc.is_dir():
+        raise UsageError(f"--out {out}: {anc} is a file, not a folder")
+    try:                         # a real probe: access() says yes to root everywhere
+        tempfile.TemporaryDirectory(dir=anc, prefix=".twomr-probe-").cleanup()
+    except OSError as exc:
+        raise UsageError(f"--out {out}: cannot write in {anc} ({exc.strerror})") from None
+    return out
+
+
+@contextmanager
+def staged_folder(out: Path):
+    """Write into a temporary folder beside ``out``, renamed to ``out`` on success.
+
+    On an error or Ctrl-C the temporary folder is removed and ``out`` is as it
+    was; an existing ``out`` (``--force``) is replaced only at the end.
+    """
+    out = Path(out)
+    out.absolute().parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.absolute().parent))
+    try:
+        (tmp / MARKER).write_text("written by the twomr command line\n")
+        yield tmp
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    if out.exists():
+        old = tmp.with_name(tmp.name + ".old")
+        out.rename(old)
+        tmp.rename(out)
+        shutil.rmtree(old, ignore_errors=True)
+    else:
+        tmp.rename(out)
+
+
+def staged_file(out: Path, text: str) -> None:
+    """Write ``text`` to ``out`` through a temporary file in the same folder (atomic)."""
+    out = Path(out)
+    out.absolute().parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", dir=out.absolute().parent)
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write(text)
+        os.replace(tmp, out)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def error(command: str, message) -> None:
+    """Print one error line for ``twomr COMMAND``."""
+    text = " ".join(str(message).split("\n"))
+    print(f"twomr {command}: error: {text}", file=sys.stderr)
+
+
+__all__ = ["MARKER", "MAX_DURATION", "MAX_ROWS", "NODES", "Parser", "RunFailed", "UsageError",
+           "add_controllers", "add_namespace", "add_out", "add_overrides", "add_params",
+           "add_storage", "add_topic_options", "check_out", "default_config", "duration",
+           "error", "existing_path", "name_list", "namespace", "number", "one_controller",
+           "overrides_of", "params_label", "params_of", "positive", "share_dir",
+           "staged_file", "staged_folder", "topic_names"]

@@ -1,0 +1,73 @@
+"""``twomr demo``: the main job, the paper's U-turn through the three nodes, bags and report."""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+from twomr_control.config import load_scenario
+
+from ..bags.report import report_bags
+from ..system.plan import plan
+from . import common
+from .system_run import run_system
+
+NAME = "demo"
+HELP = "the main job: paper U-turn over ROS (AISMC, ISMC), bags and report"
+DESCRIPTION = ("Run the paper's U-turn through the three ROS nodes in lockstep, once per "
+               "controller, record each run to a bag, and write the paper-style report "
+               "computed from the bags.  Prints the output folder at the end.")
+
+
+def add_arguments(parser) -> None:
+    """Declare ``twomr demo``'s options."""
+    common.add_params(parser)
+    common.add_controllers(parser, default="aismc,ismc")
+    parser.add_argument("--out", type=common.non_empty,
+                        help="new output folder (default: out/demo-<date>-<time>)")
+    common.add_storage(parser)
+    parser.add_argument("--verbose", action="store_true", help="show the nodes' logs")
+
+
+def run(args) -> int:
+    """Check every run's plan, then run, record and report them one by one."""
+    names = common.name_list(args.controllers, "--controllers")   # all checked up front
+    files = common.params_of(args)
+    out = Path(args.out or time.strftime("out/demo-%Y%m%d-%H%M%S"))
+    if out.exists():
+        raise common.UsageError(f"--out {out}: exists; the demo never overwrites a run")
+    common.check_out(out, force=False)
+    duration = load_scenario(files).trajectory["duration"]
+    for ctrl in names:
+        plan(files, True, duration, {"controller_node": {"controller": ctrl}})
+    bags = []
+    for ctrl in names:
+        bag = out / "bags" / ctrl
+        print(f"demo: {ctrl} through plant_node, trajectory_node and controller_node "
+              f"in lockstep, {duration:g} s simulated, recording {bag}", flush=True)
+        rc, b = run_system("demo", quiet=not args.verbose, params=files, lockstep=True,
+                           duration=duration, record=bag, storage=args.storage,
+                           extra={"controller_node": {"controller": ctrl}})
+        if rc == 2:
+            return 2
+        if rc == 130:
+            raise KeyboardInterrupt
+        if rc != 0:
+            print(f"demo: the {ctrl} run failed; run with --verbose to see the node logs",
+                  file=sys.stderr)
+            return 1
+        print(f"demo: {ctrl}: {duration:g} s simulated in {b.wall_time:.1f} s wall "
+              f"({duration / b.wall_time:.1f}x real time, start-up included), "
+              f"{sum(b.recorder.counts.values())} messages recorded", flush=True)
+        bags.append(str(bag))
+    report_dir = out / "report"
+    with common.staged_folder(report_dir) as tmp:
+        _, metrics = report_bags(bags, tmp, None, None, None)
+    for label, m in metrics.items():
+        d = m.get("final_distance_to_ideal_end")
+        print(f"{label}: final distance to ideal end "
+              f"{'n/a' if d is None else f'{d * 100:.2f} cm'}")
+    print(f"report: {report_dir / 'report.md'}")
+    print(f"demo output: {out.resolve()} (report: {(report_dir / 'report.md').resolve()})")
+    return 0

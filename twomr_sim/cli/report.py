@@ -1,0 +1,49 @@
+"""``twomr report``: metrics and paper-style figures from one or more bags."""
+
+from __future__ import annotations
+
+from twomr_control.config import load_scenario
+
+from ..bags.reader import BagError
+from ..bags.report import report_bags
+from . import common
+
+NAME = "report"
+HELP = "metrics and paper-style figures from one or more bags"
+DESCRIPTION = ("Read bags (mcap or sqlite3; written by twomr bringup --record or by ros2 bag "
+               "record with the same topics), overlay them and write report.md, metrics.json, "
+               "figures and one timeseries.csv per bag into --out.")
+
+
+def add_arguments(parser) -> None:
+    """Declare ``twomr report``'s options."""
+    parser.add_argument("bags", nargs="+", metavar="BAG")
+    common.add_out(parser)
+    parser.add_argument("--labels", help="comma-separated names for the runs "
+                        "(default: the controller recorded in each bag, else its folder name)")
+    common.add_params(parser, default=False, what="params file for the ideal path")
+    common.add_topic_options(parser)
+
+
+def run(args) -> int:
+    """Check the inputs, read the bags, write the report into a new --out."""
+    labels = args.labels.split(",") if args.labels else None
+    if labels and len(labels) != len(args.bags):
+        raise common.UsageError(f"--labels names {len(labels)} runs for {len(args.bags)} bags")
+    for bag in args.bags:
+        common.existing_path(bag, "bag")
+    files = common.params_of(args)
+    scenario = load_scenario(files) if files else None     # checked first
+    out = common.check_out(args.out, args.force)
+    try:
+        with common.staged_folder(out) as tmp:
+            report, metrics = report_bags(args.bags, tmp, common.topic_names(args), labels,
+                                          scenario)
+    except BagError as exc:
+        raise common.UsageError(str(exc)) from None
+    for label, m in metrics.items():
+        d = m.get("final_distance_to_ideal_end")
+        print(f"{label}: final distance to ideal end "
+              f"{'n/a' if d is None else f'{d * 100:.2f} cm'}")
+    print(f"report: {out / report.name}")
+    return 0

@@ -1,0 +1,64 @@
+"""``twomr rerun``: recompute a bag's voltages with the controller core and compare."""
+
+from __future__ import annotations
+
+import json
+import sys
+
+from ..bags.reader import BagError
+from ..bags.rerun import compare, controller_values, rerun, steps_from_bag
+from . import common
+
+NAME = "rerun"
+HELP = "recompute a bag's voltages with the controller core and compare"
+DESCRIPTION = ("Feed the bag's odometry and references into the controller core offline (no "
+               "DDS), with the params stored in the bag or --params, and compare the voltages "
+               "with the recorded ones.  Exit status 1 beyond --tolerance.")
+
+
+def add_arguments(parser) -> None:
+    """Declare ``twomr rerun``'s options."""
+    parser.add_argument("bag", metavar="BAG")
+    common.add_params(parser, default=False, what="params file (use it to try other gains "
+                      "on recorded data)")
+    common.add_controllers(parser, one=True)
+    parser.add_argument("--tolerance", type=common.number(float, 0.0, 1e3, unit="V"),
+                        default=1e-9,
+                        help="largest accepted |difference| per wheel [V] (default: "
+                        "%(default)g)")
+    parser.add_argument("--out", type=common.non_empty,
+                        help="also write the comparison as JSON to this new file")
+    parser.add_argument("--force", action="store_true", help="replace an existing --out")
+    common.add_topic_options(parser)
+
+
+def run(args) -> int:
+    """Check the inputs, rerun the core over the bag, compare, write --out last."""
+    common.existing_path(args.bag, "bag")
+    controller = common.one_controller(args)
+    out = common.check_out(args.out, args.force, kind="file") if args.out else None
+    try:
+        steps, info = steps_from_bag(args.bag, common.topic_names(args))
+        if not steps:
+            raise common.UsageError(f"{args.bag}: no control steps to rerun (no odometry "
+                                    "with answers)")
+        values, source = controller_values(args.bag, info, common.params_of(args), controller)
+    except BagError as exc:
+        raise common.UsageError(str(exc)) from None
+    u_new, u_rec = rerun(steps, values)
+    res = compare(u_new, u_rec)
+    print(f"rerun of {args.bag}: {info['steps']} steps, {values['controller']} with "
+          f"{source} ({info['mode']})")
+    for i in range(3):
+        print(f"  u{i + 1}: max |diff| {res['max_abs_diff'][i]:.3e} V, "
+              f"RMS diff {res['rms_diff'][i]:.3e} V")
+    worst = max(res["max_abs_diff"])
+    if out is not None:
+        common.staged_file(out, json.dumps({**res, **info, "tolerance": args.tolerance},
+                                           indent=2) + "\n")
+    if not worst <= args.tolerance:
+        print(f"rerun: differs from the recorded voltages by up to {worst:.3e} V "
+              f"(tolerance {args.tolerance:g} V)", file=sys.stderr)
+        return 1
+    print(f"rerun: equal to the recorded voltages within {args.tolerance:g} V")
+    return 0

@@ -1,0 +1,70 @@
+"""The node processes of a bring-up: start them, notice a death, stop them all.
+
+Pure module (standard library): each node is its own process running the
+installed executable, as ``ros2 run`` starts it.  Stopping sends SIGINT,
+then SIGTERM, then SIGKILL, each after :data:`STOP_GRACE` seconds, and
+SIGCONT with each so that a stopped (SIGSTOP) node sees the signal.
+"""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import time
+
+STOP_GRACE = 5.0      # [s] from SIGINT to SIGTERM, and again to SIGKILL
+
+
+def process_state(pid: int) -> str:
+    """``R``, ``S``, ``T`` (stopped), ``Z``... from /proc, or ``?``."""
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0]
+    except (OSError, IndexError):
+        return "?"
+
+
+class NodeProcesses:
+    """The running nodes, by name."""
+
+    def __init__(self, env: dict, quiet: bool):
+        self.env, self.quiet = env, quiet
+        self.procs = {}            #: node name -> subprocess.Popen
+        self.started_at = None     #: monotonic time the last node was started [s]
+
+    def start(self, commands: dict) -> None:
+        """Start ``{name: argv}``, output to this terminal unless quiet."""
+        out = subprocess.DEVNULL if self.quiet else None
+        for name, argv in commands.items():
+            self.procs[name] = subprocess.Popen(argv, env=self.env, stdout=out, stderr=out,
+                                                stdin=subprocess.DEVNULL)
+        self.started_at = time.monotonic()
+
+    def any_exited(self) -> bool:
+        """Tell whether a node has exited."""
+        return any(p.poll() is not None for p in self.procs.values())
+
+    def deaths(self) -> list:
+        """``"<name> exited with status N"`` for each node that has exited."""
+        return [f"{name} exited with status {p.returncode}" for name, p in self.procs.items()
+                if p.poll() is not None]
+
+    def held(self) -> list:
+        """Return the nodes the kernel holds stopped (state T: SIGSTOP)."""
+        return [name for name, p in self.procs.items() if process_state(p.pid) == "T"]
+
+    def stop(self) -> None:
+        """Stop every node still running: SIGINT, then SIGTERM, then SIGKILL."""
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
+            alive = [p for p in self.procs.values() if p.poll() is None]
+            if not alive:
+                return
+            for p in alive:
+                p.send_signal(sig)
+                p.send_signal(signal.SIGCONT)      # a stopped (SIGSTOP) node must see it
+            deadline = time.monotonic() + STOP_GRACE
+            while time.monotonic() < deadline and any(p.poll() is None for p in alive):
+                time.sleep(0.02)
+
+
+__all__ = ["NodeProcesses", "STOP_GRACE", "process_state"]
