@@ -5,7 +5,7 @@
 # the noise-robust AISMC of twomr_msgs_docs/control_design.md: an observer on the
 # twist, a boundary layer wide enough that the noise left does not set the
 # voltages, and room above the gains the U-turn needs.
-# Run:  twomr sim --config config/kiwi_encoders.yaml --compare aismc,ismc,pid
+# Run:  twomr sim --params config/kiwi_encoders.yaml --controllers aismc,ismc,pid
 #       twomr bringup --params config/kiwi_encoders.yaml --lockstep --record out/kiwi
 
 plant_node:

@@ -1,6 +1,6 @@
 # The paper's U-turn scenario (Alakshendra et al. 2016, Sect. 4), one block per node.
 # The same file is read by `ros2 run twomr <node> --ros-args --params-file ...`,
-# by `twomr bringup --params` and by the offline simulator `twomr sim --config`.
+# by `twomr bringup --params` and by the offline simulator `twomr sim --params`.
 # Units are SI; every parameter is described in twomr_msgs_docs/parameters.md.
 # ROS 2 parameter files are typed: write floats with a decimal point (10.0, not 10).
 

@@ -387,7 +387,16 @@ def test_sigkilled_recorder_leaves_a_recoverable_bag(tmp_path, storage):
                              stdout=fh, stderr=subprocess.STDOUT, start_new_session=True)
     assert wait_for(lambda: bag.exists() or b.poll() is not None, 60.0), log.read_text()
     assert b.poll() is None, log.read_text()[-3000:]
-    time.sleep(6.0)                              # recording for a few seconds
+    # recording until something is on disk to recover: a finished 1-MiB chunk for mcap
+    # (a fixed wait is too short when lockstep runs slowly on a busy machine)
+    need = 1.2 * 2 ** 20 if storage == "mcap" else 200_000
+
+    suffix = "mcap" if storage == "mcap" else "db3"
+
+    def on_disk():
+        return sum(f.stat().st_size for f in bag.glob(f"*.{suffix}"))
+    assert wait_for(lambda: on_disk() >= need or b.poll() is not None, 120.0), on_disk()
+    assert b.poll() is None, log.read_text()[-3000:]
     kids = [str(k) for k in child_processes(b.pid)]
     b.send_signal(signal.SIGKILL)
     b.wait(10)
@@ -467,14 +476,19 @@ def test_record_target_checks(tmp_path, monkeypatch):
 def test_a_node_crash_still_leaves_a_complete_bag(tmp_path):
     d = next_domain()
     bag = tmp_path / "bag"
-    b = subprocess.Popen([TWOMR, "bringup", "--lockstep", "--params", str(PAPER_CONFIG),
-                          "--record", str(bag)], env=ros_env(d), stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True)
-    time.sleep(8.0)
+    log = tmp_path / "bringup.log"
+    with open(log, "w") as fh:
+        b = subprocess.Popen([TWOMR, "bringup", "--lockstep", "--params", str(PAPER_CONFIG),
+                              "--record", str(bag)], env=ros_env(d), stdout=fh,
+                             stderr=subprocess.STDOUT, text=True)
+    # kill the plant once the loop runs (the nodes' logs say so), not after a fixed wait
+    # that a slow start-up can outlast
+    assert wait_for(lambda: "controlling" in log.read_text() or b.poll() is not None, 120.0)
+    time.sleep(2.0)
     plant = node_children(b.pid)["plant_node"]
     subprocess.run(["kill", "-9", str(plant)])
     assert b.wait(30) == 1
-    assert "plant_node exited with status -9" in b.stderr.read()
+    assert "plant_node exited with status -9" in log.read_text()
     assert (bag / "metadata.yaml").exists()
     run, info = read_run(bag)
     assert not info["recovered"] and run["t"].size > 100

@@ -247,3 +247,102 @@ def test_an_unwritable_out_is_refused_before_any_work(workdir, capsys):
     assert main(["sim", "--duration", "0.2", "--out", target]) == 2
     err = capsys.readouterr().err
     assert "cannot write in" in err and len(err.strip().splitlines()) == 1
+
+
+def test_a_storage_error_in_the_middle_of_a_bag_becomes_one_bag_error(tmp_path):
+    """rosbags raises ReaderError (or struct / overflow errors) on a record it cannot
+    read mid-bag; every reader of BagSource.messages (replay included) gets a BagError."""
+    from twomr_sim.bags.reader import BagError, BagSource
+
+    class Conn:
+        topic, msgtype = "/odom", "nav_msgs/msg/Odometry"
+
+    def records():
+        yield Conn, 1, b"\x00"
+        raise OverflowError("cannot fit 'int' into an index-sized integer")
+    src = BagSource.__new__(BagSource)
+    src.path = tmp_path / "bag"
+    it = src._checked(records())
+    assert next(it)[0] == "/odom"
+    with pytest.raises(BagError, match=r"bag: unreadable data after 1 messages .*index-sized"):
+        next(it)
+
+
+@pytest.mark.dds
+@pytest.mark.parametrize("argv", [["excite", "--duration", "10"], ["bringup", "--driver"]])
+def test_a_run_against_a_real_base_with_no_driver_exits_2_at_once(tmp_path, argv):
+    """No driver publishes odom: one line, exit 2 (as check-driver), and no bag left."""
+    import subprocess
+    from ros_helpers import BIN, next_domain, ros_env
+    bag = tmp_path / "bag"
+    r = subprocess.run([str(BIN / "twomr"), *argv, "--record", str(bag)], capture_output=True,
+                       text=True, timeout=120, env=ros_env(next_domain()))
+    assert r.returncode == 2, r.stderr
+    assert "no driver: nothing publishes /odom" in r.stderr, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert not bag.exists()
+
+
+@pytest.mark.dds
+@pytest.mark.slow
+def test_bringup_driver_records_the_base_it_drives(tmp_path):
+    """The driver contract's recipe: a driver up (here plant_node in real time), then
+    twomr bringup --driver --record: trajectory and controller only, the driver's odometry
+    and the controller's answers in one bag that twomr report reads."""
+    import subprocess
+    from ros_helpers import BIN, next_domain, ros_env, start_node
+    from twomr_sim.bags.reader import read_run
+    d = next_domain()
+    driver = start_node("plant_node", d, tmp_path, params=PAPER_CONFIG)
+    try:
+        bag = tmp_path / "bag"
+        r = subprocess.run([str(BIN / "twomr"), "bringup", "--driver", "--duration", "3",
+                            "--record", str(bag)], capture_output=True, text=True,
+                           timeout=180, env=ros_env(d))
+        assert r.returncode == 0, r.stderr[-3000:]
+        assert driver.alive(), driver.log()[-2000:]
+    finally:
+        driver.stop()
+    run, info = read_run(bag)
+    assert info["rows"] > 100 and info["controller"] == "aismc"
+    assert np.isfinite(run["u1"]).sum() > 100 and run["x"][-1] > 0.05
+
+
+def test_ctrl_c_during_a_study_exits_130_in_one_line_and_writes_nothing(tmp_path):
+    """Ctrl-C reaches the whole process group, pool workers included: no traceback from
+    any of them, status 130, and no --out folder (nor its temporary)."""
+    import signal
+    import subprocess
+    import time
+    from ros_helpers import BIN, wait_for
+    out = tmp_path / "mc"
+    log = tmp_path / "mc.log"
+    with open(log, "w") as fh:
+        p = subprocess.Popen([str(BIN / "twomr"), "montecarlo", "--runs", "400", "--workers",
+                              "2", "--out", str(out)], stdout=fh, stderr=subprocess.STDOUT,
+                             start_new_session=True)
+    try:
+        from ros_helpers import child_processes
+        # the pool is up once the command has worker children
+        assert wait_for(lambda: len(child_processes(p.pid)) >= 2 or p.poll() is not None,
+                        120.0)
+        time.sleep(1.0)
+        os.killpg(p.pid, signal.SIGINT)
+        assert p.wait(60) == 130, log.read_text()
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+    text = log.read_text()
+    assert "Traceback" not in text and "KeyboardInterrupt" not in text, text
+    assert "interrupted" in text and len(text.strip().splitlines()) == 1, text
+    assert list(tmp_path.glob("*mc*")) == [log]
+
+
+def test_an_unreachable_dask_scheduler_is_one_line_exit_1(tmp_path, capsys):
+    pytest.importorskip("dask.distributed")
+    out = tmp_path / "mc"
+    assert main(["montecarlo", "--runs", "2", "--controllers", "pid", "--dask",
+                 "tcp://127.0.0.1:1", "--out", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert "--dask tcp://127.0.0.1:1: cannot reach the scheduler" in err
+    assert len(err.strip().splitlines()) == 1 and not out.exists()

@@ -49,17 +49,34 @@ def node_name(block: str) -> str:
     return block if block in WILDCARDS else block.rstrip("/").split("/")[-1]
 
 
-def _read_text(path) -> str:
-    """Return the file's text as UTF-8; ConfigError if it cannot be read or is not text."""
+class TextFileError(ValueError):
+    """A file that cannot be read as UTF-8 text: ``line`` (0: none) and ``reason``."""
+
+    def __init__(self, line: int, reason: str):
+        self.line, self.reason = line, reason
+        super().__init__(reason)
+
+
+def read_utf8(path) -> str:
+    """Return a file's text as UTF-8; TextFileError saying why (and where) it cannot be."""
     try:
         with open(path, encoding="utf-8") as fh:
             return fh.read()
     except OSError as exc:
-        raise ConfigError(path, 0, f"cannot read parameters file: {exc.strerror}") from None
+        raise TextFileError(0, f"cannot read it: {exc.strerror}") from None
     except UnicodeDecodeError as exc:
         line = exc.object[:exc.start].count(b"\n") + 1
-        raise ConfigError(path, line, f"not a text (UTF-8) file: byte "
-                          f"0x{exc.object[exc.start]:02x}") from None
+        raise TextFileError(line, "not a text (UTF-8) file: byte "
+                            f"0x{exc.object[exc.start]:02x}") from None
+
+
+def _read_text(path) -> str:
+    """Return a parameters file's text; ConfigError if it cannot be read or is not text."""
+    try:
+        return read_utf8(path)
+    except TextFileError as exc:
+        reason = exc.reason.replace("cannot read it", "cannot read parameters file")
+        raise ConfigError(path, exc.line, reason) from None
 
 
 def read_params_file(path, text: str | None = None) -> tuple:

@@ -176,10 +176,22 @@ class _Progress:
 DASK_CONNECT_TIMEOUT = 10
 
 
-def _leave_ctrl_c_to_parent() -> None:
-    """Pool worker start-up: ignore SIGINT; the parent stops the pool (no worker traceback)."""
+def _pool(n: int):
+    """A spawn pool of ``n`` workers that leave Ctrl-C to this process.
+
+    A terminal's Ctrl-C reaches the whole process group; a worker still
+    importing numpy would print a KeyboardInterrupt traceback.  The workers
+    are started with SIGINT ignored (inherited across exec, and Python keeps
+    an ignored SIGINT ignored); the parent stops the pool on its own
+    KeyboardInterrupt.
+    """
+    import multiprocessing as mp
     import signal
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        return mp.get_context("spawn").Pool(n)
+    finally:
+        signal.signal(signal.SIGINT, old)
 
 
 def run_study(scenario, controllers, table: dict, runs: int, workers: int = 1,
@@ -207,9 +219,7 @@ def run_study(scenario, controllers, table: dict, runs: int, workers: int = 1,
             for j in jobs:
                 take(_job(j))
         else:
-            import multiprocessing as mp
-            with mp.get_context("spawn").Pool(min(workers, len(jobs)),
-                                              initializer=_leave_ctrl_c_to_parent) as pool:
+            with _pool(min(workers, len(jobs))) as pool:
                 for res in pool.imap_unordered(_job, jobs):
                     take(res)
     finally:

@@ -177,7 +177,7 @@ class BagSource:
     def __init__(self, path):
         from rosbags.highlevel import AnyReader
         from rosbags.typesys import Stores, get_typestore
-        path = Path(path)
+        self.path = path = Path(path)
         store = get_typestore(Stores.ROS2_JAZZY)
         self.decode = store.deserialize_cdr
         self._reader = None
@@ -219,8 +219,18 @@ class BagSource:
             return (m for m in self._msgs if m[0] in wanted
                     and (start is None or m[2] >= start) and (stop is None or m[2] < stop))
         conns = [c for c in self._reader.connections if c.topic in wanted]
-        return ((c.topic, c.msgtype, t, raw) for c, t, raw in
-                self._reader.messages(connections=conns, start=start, stop=stop))
+        return self._checked(self._reader.messages(connections=conns, start=start, stop=stop))
+
+    def _checked(self, records):
+        """Yield ``(topic, type, t, raw)``; a storage error mid-bag becomes a BagError."""
+        n = 0
+        try:
+            for c, t, raw in records:
+                n += 1
+                yield c.topic, c.msgtype, t, raw
+        except Exception as exc:     # rosbags ReaderError, struct and overflow errors...
+            raise BagError(f"{self.path}: unreadable data after {n} messages (truncated or "
+                           f"corrupted storage file?): {exc}") from None
 
     def close(self) -> None:
         if self._reader is not None:

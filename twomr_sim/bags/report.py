@@ -18,7 +18,7 @@ from ..analysis import metrics as run_metrics
 from ..analysis.report import write_report
 from ..engine.simulator import ideal_path
 from ..engine.timeseries import write_csv
-from .reader import BagError, read_run, stored_scenario
+from .reader import read_run, stored_scenario
 
 
 def safe_label(text: str) -> str:
@@ -51,10 +51,6 @@ def report_bags(bags, out, topics=None, labels=None, scenario=None) -> tuple:
     stored = None
     for i, bag in enumerate(bags):
         run, info = read_run(bag, topics)
-        if not any(np.isfinite(run[c]).any() for c in ("vx_d", "u1")):
-            raise BagError(f"{bag}: besides the odometry, none of the topics a report needs "
-                           f"({looked_for(info)}); name them with --cmd-vel-topic, "
-                           "--voltage-topic, --state-ns or --namespace")
         try:
             stored = stored or stored_scenario(bag)
         except ConfigError as exc:
@@ -89,6 +85,7 @@ def report_bags(bags, out, topics=None, labels=None, scenario=None) -> tuple:
             notes.append(f"{label}: no data for " + ", ".join(missing)
                          + "; the figures that need them are skipped (" + looked_for(info)
                          + ")")
+            metrics[label]["missing_data"] = {"columns": missing, "topics": looked_for(info)}
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     for label in runs:

@@ -14,6 +14,8 @@ import sys
 from twomr_control.config import ConfigError
 
 from ..bags.reader import BagError
+from ..commissioning.driver_check import NothingAnswers
+from ..commissioning.identify import NotIdentifiable
 from ..engine.timeseries import InputFileError
 from . import (bringup, check_driver, common, demo, excite, identify, montecarlo, replay,
                report, rerun, sim)
@@ -46,6 +48,12 @@ def main(argv=None) -> int:
         return args.func(args)
     except (ConfigError, InputFileError, BagError, common.UsageError) as exc:
         common.error(args.command, exc)
+        return 2
+    except NotIdentifiable as exc:    # the data cannot fix the constants: it says which
+        print(f"twomr {args.command}: not identifiable: {exc}", file=sys.stderr)
+        return 2
+    except NothingAnswers as exc:     # no driver (check-driver), as bad input: nothing sent
+        print(f"twomr {args.command}: {exc}", file=sys.stderr)
         return 2
     except common.RunFailed as exc:
         common.error(args.command, exc)

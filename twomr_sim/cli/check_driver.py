@@ -46,7 +46,7 @@ def add_arguments(parser) -> None:
 
 def run(args) -> int:
     """Check the protocol against the params, run it, print the table."""
-    from ..ros.check_driver import NothingAnswers, check_driver
+    from ..ros.check_driver import check_driver
     files = common.params_of(args)
     c = load_scenario(files).controller
     if args.volts > c["voltage_limit"]:
@@ -58,11 +58,7 @@ def run(args) -> int:
                                                "wheel_voltages"),
                         args.volts, args.pulse, args.discovery_timeout, args.dead_man_limit,
                         (args.odom_frame, args.base_frame))
-    try:
-        checks, stopped = check_driver(opts)
-    except NothingAnswers as exc:
-        print(f"twomr check-driver: {exc}", file=sys.stderr)
-        return 2
+    checks, stopped = check_driver(opts)        # NothingAnswers: exit 2 (cli.main)
     if stopped:
         print("check-driver: stopped; sent 0 V", file=sys.stderr)
         return 130

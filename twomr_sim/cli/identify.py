@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 from twomr_control.config import load_scenario
@@ -12,7 +11,7 @@ from ..analysis.identification_report import residual_plot, summary_table
 from ..bags.reader import BagError, stored_scenario
 from ..bags.samples import samples_from_bag
 from ..commissioning.identified_params import params_yaml
-from ..commissioning.identify import NotIdentifiable, identify
+from ..commissioning.identify import identify
 from . import common
 
 NAME = "identify"
@@ -71,9 +70,6 @@ def run(args) -> int:
                        inertia=args.inertia, window=args.window, v_min=args.min_wheel_speed)
     except BagError as exc:
         raise common.UsageError(str(exc)) from None
-    except NotIdentifiable as exc:
-        print(f"twomr identify: not identifiable: {exc}", file=sys.stderr)
-        return 2
     common.staged_file(out, params_yaml(res, str(args.bag)))
     residual_plot(res, plot)
     print(summary_table(res))

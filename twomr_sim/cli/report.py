@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import sys
+
 from twomr_control.config import load_scenario
 
 from ..bags.reader import BagError
@@ -42,6 +44,11 @@ def run(args) -> int:
     except BagError as exc:
         raise common.UsageError(str(exc)) from None
     for label, m in metrics.items():
+        if "missing_data" in m:              # a bag of another tool: say what was missing
+            print(f"twomr report: warning: {label}: no data for "
+                  + ", ".join(m["missing_data"]["columns"]) + " ("
+                  + m["missing_data"]["topics"] + "); name the topics with --cmd-vel-topic, "
+                  "--voltage-topic, --state-ns or --namespace", file=sys.stderr)
         d = m.get("final_distance_to_ideal_end")
         print(f"{label}: final distance to ideal end "
               f"{'n/a' if d is None else f'{d * 100:.2f} cm'}")

@@ -37,6 +37,10 @@ import numpy as np
 from twomr_control.model import layout_jacobian
 
 
+class NothingAnswers(RuntimeError):
+    """No driver within the discovery timeout, or the bus is not free; exit 2."""
+
+
 class Check(NamedTuple):
     """One line of the pass/fail table."""
 

@@ -13,6 +13,8 @@ import math
 
 import numpy as np
 
+from twomr_control.config import TextFileError, read_utf8
+
 #: Column order of ``timeseries.csv``; SI units: s, m, rad, m/s, rad/s, V.
 COLUMNS = ("t", "x", "y", "theta", "vx", "vy", "w", "vx_d", "vy_d", "w_d",
            "e_vx", "e_vy", "e_w", "sigma_vx", "sigma_vy", "sigma_w",
@@ -68,14 +70,10 @@ def read_voltage_csv(path):
     not increase strictly.
     """
     try:
-        with open(path, newline="", encoding="utf-8") as fh:
-            text = fh.read()
-    except OSError as exc:
-        raise InputFileError(path, 0, f"cannot open voltage file: {exc.strerror}") from None
-    except UnicodeDecodeError as exc:
-        line = exc.object[:exc.start].count(b"\n") + 1
-        raise InputFileError(path, line, f"not a text (UTF-8) file: byte 0x"
-                             f"{exc.object[exc.start]:02x}") from None
+        text = read_utf8(path)
+    except TextFileError as exc:
+        reason = exc.reason.replace("cannot read it", "cannot open voltage file")
+        raise InputFileError(path, exc.line, reason) from None
     reader = csv.reader(io.StringIO(text, newline=""))
     header = next(reader, None)
     if header is None:

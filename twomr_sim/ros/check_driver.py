@@ -21,14 +21,10 @@ import time
 import numpy as np
 
 from ..commissioning import driver_check as dc
-from ..commissioning.driver_check import Options
+from ..commissioning.driver_check import NothingAnswers, Options
 
 #: [s] between two voltage messages: well inside the contract's input_timeout (0.1 s).
 COMMAND_PERIOD = 0.02
-
-
-class NothingAnswers(Exception):
-    """No driver within the discovery timeout, or the bus is not free; exit 2."""
 
 
 class _Runner:

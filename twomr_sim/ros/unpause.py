@@ -43,10 +43,14 @@ def unpause_when_matched(node, recorder, processes, paused: tuple, namespace: st
     for name in paused:     # the plant first: it must step
         client = AsyncParameterClient(node, f"{namespace}/{name}")
         while going() and not client.wait_for_services(timeout_sec=0.5):
+            if processes.any_exited():
+                return
             if time.monotonic() > deadline:
                 raise RuntimeError(f"{name}'s parameter service did not appear")
         future = client.set_parameters([Parameter("paused", value=False)])
         while going() and not future.done():
+            if processes.any_exited():   # a node died before answering: no answer comes
+                return
             time.sleep(0.01)
 
 

@@ -78,7 +78,7 @@ def plan(params, lockstep: bool = False, duration: float | None = None,
 
     ``params``: one file or a sequence of them, read in order (later keys win).
 
-    ``extra``: user overrides ``{node: {name: value}}`` (``--controller``,
+    ``extra``: user overrides ``{node: {name: value}}`` (``--controllers``,
     ``--param``, the launch file's arguments).  In lockstep ``duration`` [s]
     becomes the plant's ``stop_time``.
     """
