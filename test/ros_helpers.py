@@ -184,6 +184,16 @@ def wait_for(pred, timeout: float, step: float = 0.05) -> bool:
     return pred()
 
 
+def wait_until_controlling(log: Path, proc, timeout: float = 120.0) -> bool:
+    """Wait until a bring-up's log (its nodes' output) says the loop runs, or it exited.
+
+    For tests that act on a running loop: a fixed sleep is outlasted by a slow
+    start-up on a busy machine (discovery, the recorder's match, the unpause).
+    """
+    return wait_for(lambda: "controlling" in Path(log).read_text() or proc.poll() is not None,
+                    timeout)
+
+
 def write_params(path: Path, blocks: dict) -> Path:
     """A params file from ``{node: {key: value}}`` (values already YAML text)."""
     lines = []

@@ -15,7 +15,7 @@ from twomr_sim.engine.simulator import simulate
 
 from conftest import PAPER_CONFIG
 from ros_helpers import (BIN, child_processes, next_domain, ros_env, ros_node, start_node,
-                         stop_bringup, wait_for, write_params)
+                         stop_bringup, wait_for, wait_until_controlling, write_params)
 
 pytestmark = pytest.mark.dds
 rclpy = pytest.importorskip("rclpy")
@@ -165,11 +165,14 @@ def test_bag_finalized_on_sigterm_and_never_overwritten(tmp_path):
     bag = tmp_path / "bag"
     argv = [str(BIN / "twomr"), "bringup", "--lockstep", "--params", str(PAPER_CONFIG),
             "--record", str(bag), "--storage", "sqlite3"]
-    b = subprocess.Popen(argv, env=ros_env(d), stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True)
-    time.sleep(8.0)
+    log = tmp_path / "bringup.log"
+    with open(log, "w") as fh:
+        b = subprocess.Popen(argv, env=ros_env(d), stdout=fh, stderr=subprocess.STDOUT,
+                             text=True)
+    assert wait_until_controlling(log, b), log.read_text()[-2000:]
+    time.sleep(1.0)                        # a second of stepping
     b.send_signal(signal.SIGTERM)
-    assert b.wait(30) == 0
+    assert b.wait(30) == 0, log.read_text()[-2000:]
     run, info = read_run(bag)
     assert run["t"].size > 50 and info["controller"] == "aismc"
     meta = custom_data(bag)

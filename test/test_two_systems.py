@@ -11,7 +11,7 @@ import pytest
 
 from conftest import PAPER_CONFIG
 from ros_helpers import (BIN, next_domain, node_children, ros_env, ros_node, start_node,
-                         stop_bringup, wait_for)
+                         stop_bringup, wait_for, wait_until_controlling)
 
 pytestmark = pytest.mark.dds
 rclpy = pytest.importorskip("rclpy")
@@ -54,14 +54,15 @@ def test_a_second_lockstep_run_on_the_domain_is_refused_and_the_first_stays_exac
 def test_a_stalled_lockstep_run_stops_with_the_reason_and_keeps_its_bag(tmp_path):
     d = next_domain()
     bag = tmp_path / "bag"
-    b = subprocess.Popen([TWOMR, "bringup", "--lockstep", "--params", str(PAPER_CONFIG),
-                          "--record", str(bag), "--stall-timeout", "3"], env=ros_env(d),
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    log = tmp_path / "bringup.log"
+    with open(log, "w") as fh:
+        b = subprocess.Popen([TWOMR, "bringup", "--lockstep", "--params", str(PAPER_CONFIG),
+                              "--record", str(bag), "--stall-timeout", "3"], env=ros_env(d),
+                             stdout=fh, stderr=subprocess.STDOUT, text=True)
     ctrl = None
     try:
-        assert wait_for(lambda: bag.exists() and "controller_node" in node_children(b.pid),
-                        30.0)
-        time.sleep(4.0)                                 # well into the run
+        assert wait_until_controlling(log, b), log.read_text()[-2000:]
+        time.sleep(2.0)                                 # well into the run
         ctrl = node_children(b.pid)["controller_node"]
         subprocess.run(["kill", "-STOP", str(ctrl)])
         rc = b.wait(60)
@@ -69,7 +70,7 @@ def test_a_stalled_lockstep_run_stops_with_the_reason_and_keeps_its_bag(tmp_path
         if ctrl is not None:
             subprocess.run(["kill", "-CONT", str(ctrl)])
         stop_bringup(b)
-    err = b.stderr.read()
+    err = log.read_text()
     assert rc == 1, err[-2000:]
     assert "stalled: sim time stuck at" in err
     assert "no wheel_voltages from controller_node answering the odometry" in err
