@@ -39,7 +39,7 @@ import math
 from typing import NamedTuple
 
 from .estimators import make_estimator
-from .model import NominalModel
+from .model import NominalModel, friction_scale, friction_volts, layout_jacobian
 from .typed_params import typed
 
 
@@ -47,10 +47,11 @@ class ControlOutput(NamedTuple):
     """Everything one control step computed; ``u`` is what is applied [V].
 
     ``sigma`` is None for PID; ``a_hat`` is None for ISMC and PID.
-    ``u_eq`` and ``u_sw`` are the equivalent and switching (PID: feedback)
-    parts before limiting; ``scale`` is the common limiting factor (1 = not
-    limited); ``z_hat`` is the twist the law used (the measurement itself
-    without an estimator).
+    ``u_eq`` and ``u_sw`` are the equivalent (with the friction term ``u_f``
+    when it is compensated) and switching (PID: feedback) parts before
+    limiting; ``scale`` is the common limiting factor (1 = not limited);
+    ``z_hat`` is the twist the law used (the measurement itself without an
+    estimator).
     """
 
     u: tuple
@@ -117,11 +118,35 @@ def reference_derivative(z_d, prev, dt: float, limit) -> tuple:
     return tuple(out)
 
 
+class FrictionCompensation:
+    """The nominal friction in volts, added to a law's output (eq. 11's ``u_f``).
+
+    ``u_f = (f_s_hat / alpha_hat) atan(k_hat v)`` per wheel, on the rim speeds
+    ``v = J_b z_d`` (``source`` "reference": what the reference asks for, no
+    measurement noise) or ``v = J_b z_hat`` ("measured").  ``control_design.md``
+    derives it and says why reference is the default choice.
+    """
+
+    def __init__(self, source: str, scale: float, k: float, jacobian):
+        if source not in ("reference", "measured"):
+            raise ValueError(f"friction compensation {source!r}: use reference or measured")
+        self.source, self.scale, self.k = source, float(scale), float(k)
+        self.J = tuple(tuple(float(x) for x in row) for row in jacobian)
+
+    def volts(self, z, z_d, atan=math.atan) -> tuple:
+        """Return ``u_f`` [V] for the estimated twist ``z`` and the reference ``z_d``."""
+        v, J = (z_d if self.source == "reference" else z), self.J
+        rim = (J[0][0] * v[0] + J[0][1] * v[1] + J[0][2] * v[2],
+               J[1][0] * v[0] + J[1][1] * v[1] + J[1][2] * v[2],
+               J[2][0] * v[0] + J[2][1] * v[1] + J[2][2] * v[2])
+        return friction_volts(rim, self.scale, self.k, atan)
+
+
 class _BodyTwistController:
     """Nominal model, reference derivative, voltage limit: common to all laws."""
 
     def __init__(self, model: NominalModel, voltage_limit: float, max_reference_accel,
-                 estimator=None):
+                 estimator=None, friction=None):
         if not voltage_limit > 0.0:
             raise ValueError(f"voltage_limit must be > 0 V, got {voltage_limit}")
         self.model = model
@@ -130,6 +155,8 @@ class _BodyTwistController:
         self.b_inv = tuple(tuple(float(x) for x in row) for row in model.B_hat_inv)
         self.voltage_limit = float(voltage_limit)
         self.max_reference_accel = tuple(float(a) for a in max_reference_accel)
+        #: :class:`FrictionCompensation`, or None (the paper's laws)
+        self.friction = friction
         self.reset()
 
     def reset(self) -> None:
@@ -249,7 +276,7 @@ class SlidingModeController(_BodyTwistController):
     """
 
     def __init__(self, model: NominalModel, rho, delta, gain, switching, adaptive,
-                 voltage_limit, max_reference_accel, estimator=None):
+                 voltage_limit, max_reference_accel, estimator=None, friction=None):
         self.rho = _check_vec("rho", rho)
         self.delta = _check_vec("delta", delta)
         if min(self.rho) <= 0.0 or min(self.delta) <= 0.0:
@@ -258,7 +285,7 @@ class SlidingModeController(_BodyTwistController):
         self.switching = switching
         self.psi = switching_function(switching)
         self.adaptive = adaptive
-        super().__init__(model, voltage_limit, max_reference_accel, estimator)
+        super().__init__(model, voltage_limit, max_reference_accel, estimator, friction)
 
     def _carry_law_state(self, old, keep_gains: bool) -> None:
         if keep_gains and self.adaptive is not None:
@@ -293,6 +320,9 @@ class SlidingModeController(_BodyTwistController):
         acc_sw = (k[0] * psi(sigma[0] / d[0]), k[1] * psi(sigma[1] / d[1]),
                   k[2] * psi(sigma[2] / d[2]))
         u_eq = self._to_volts(acc_eq)
+        if self.friction is not None:                    # eq. 11: + u_f, known friction
+            uf = self.friction.volts(z, z_d)
+            u_eq = (u_eq[0] + uf[0], u_eq[1] + uf[1], u_eq[2] + uf[2])
         u_sw = self._to_volts(acc_sw)
         u, saturated, scale = self._limit(
             (u_eq[0] + u_sw[0], u_eq[1] + u_sw[1], u_eq[2] + u_sw[2]))
@@ -367,15 +397,16 @@ class PidController(_BodyTwistController):
     feed-forward: what a practitioner tunes per axis on a kiwi base when no
     model is trusted.  The derivative acts on the measured twist (estimated
     by backward difference) so reference steps cause no derivative kick.
-    ``u_eq`` is reported as zeros, ``u_sw`` holds the feedback part.
+    ``u_eq`` holds the friction feed-forward ``u_f`` (zeros without
+    friction_compensation), ``u_sw`` the feedback part.
     """
 
     def __init__(self, model: NominalModel, kp, ki, kd, voltage_limit, max_reference_accel,
-                 estimator=None):
+                 estimator=None, friction=None):
         self.kp = _check_vec("pid_kp", kp)
         self.ki = _check_vec("pid_ki", ki)
         self.kd = _check_vec("pid_kd", kd)
-        super().__init__(model, voltage_limit, max_reference_accel, estimator)
+        super().__init__(model, voltage_limit, max_reference_accel, estimator, friction)
 
     def reset(self) -> None:
         super().reset()
@@ -393,13 +424,15 @@ class PidController(_BodyTwistController):
         acc = [self.kp[i] * e[i] + self.ki[i] * self.integral_e[i]
                - self.kd[i] * (z[i] - zp[i]) / dt for i in (0, 1, 2)]
         u_fb = self._to_volts(acc)
-        u, saturated, scale = self._limit(u_fb)
+        u_ff = (0.0, 0.0, 0.0) if self.friction is None else self.friction.volts(z, z_d)
+        u, saturated, scale = self._limit(
+            u_fb if self.friction is None else
+            (u_ff[0] + u_fb[0], u_ff[1] + u_fb[1], u_ff[2] + u_fb[2]))
         if not saturated:
             for i in range(3):
                 self.integral_e[i] += e[i] * dt
         self.z_d_prev, self.z_prev, self.u_prev = z_d, z, u
-        return ControlOutput(u, e, None, None, (0.0, 0.0, 0.0), u_fb, z_d_dot,
-                             saturated, scale, z)
+        return ControlOutput(u, e, None, None, u_ff, u_fb, z_d_dot, saturated, scale, z)
 
 
 def event_dt(t_ns: int, last_t_ns: int | None, resuming: bool, control_period: float) -> float:
@@ -415,6 +448,16 @@ def event_dt(t_ns: int, last_t_ns: int | None, resuming: bool, control_period: f
     return (t_ns - last_t_ns) / 1e9
 
 
+def make_friction_compensation(p):
+    """Eq. 11's ``u_f`` from ``controller_node``'s parameters, or None when it is off."""
+    if p.friction_compensation == "none":
+        return None
+    scale = friction_scale(p.nominal_mass, p.nominal_gravity, p.nominal_mu_max) / \
+        p.nominal_alpha
+    return FrictionCompensation(p.friction_compensation, scale, p.nominal_k_friction,
+                                layout_jacobian(p, "nominal_"))
+
+
 def make_controller(values):
     """Build the controller ``controller_node``'s parameters ask for.
 
@@ -426,7 +469,8 @@ def make_controller(values):
     estimator = make_estimator(p.twist_filter, model, p.twist_filter_bandwidth,
                                p.twist_delay_steps)
     common = dict(voltage_limit=p.voltage_limit,
-                  max_reference_accel=p.max_reference_accel, estimator=estimator)
+                  max_reference_accel=p.max_reference_accel, estimator=estimator,
+                  friction=make_friction_compensation(p))
     kind = p.controller
     if kind == "pid":
         return PidController(model, p.pid_kp, p.pid_ki, p.pid_kd,

@@ -146,16 +146,18 @@ def body_jacobian(r_o: float, angles=PAPER_WHEEL_ANGLES, distances=(0.0, 0.0, 0.
     return np.array(wheel_rows(r_o, angles, distances, signs))
 
 
-def layout_jacobian(values: dict, prefix: str = "") -> np.ndarray:
-    """``J_b`` of the wheel layout in a node's parameter values.
+def layout_jacobian(values, prefix: str = "") -> np.ndarray:
+    """``J_b`` of the wheel layout in a node's parameter values (a dict or a typed struct).
 
     ``prefix``: ``""`` for ``plant_node``'s ``r_o``, ``wheel_angles``,
     ``wheel_distances``, ``wheel_signs``; ``"nominal_"`` for
-    ``controller_node``'s nominal layout.  The one place a parameter dict
-    becomes a Jacobian.
+    ``controller_node``'s nominal layout.  The one place parameter values
+    become a Jacobian.
     """
-    return body_jacobian(values[prefix + "r_o"], values[prefix + "wheel_angles"],
-                         values[prefix + "wheel_distances"], values[prefix + "wheel_signs"])
+    get = values.__getitem__ if isinstance(values, dict) else \
+        (lambda name: getattr(values, name))
+    return body_jacobian(get(prefix + "r_o"), get(prefix + "wheel_angles"),
+                         get(prefix + "wheel_distances"), get(prefix + "wheel_signs"))
 
 
 def wheel_rows(r_o: float, angles, distances, signs) -> list:
@@ -202,6 +204,16 @@ def motor_force(u, v, p: RobotParams) -> np.ndarray:
 def friction_voltage(v, p: RobotParams) -> np.ndarray:
     """Friction expressed in volts, ``u_f = f / alpha`` [V] (eq. 11)."""
     return friction(v, p) / p.alpha
+
+
+def friction_volts(v, scale: float, k: float, atan=math.atan) -> tuple:
+    """Return the friction law in volts on three rim speeds, ``scale * atan(k v_i)`` [V] (eq. 11).
+
+    ``scale = f_s / alpha`` [V] (:func:`friction_scale` over alpha), ``k`` [s/m].
+    ``v``: three floats, or three arrays with ``atan=np.arctan`` (the batch); the
+    float form is what the control laws compensate with, step by step.
+    """
+    return (scale * atan(k * v[0]), scale * atan(k * v[1]), scale * atan(k * v[2]))
 
 
 # ---------------------------------------------------------------- dynamics

@@ -221,6 +221,18 @@ CONTROLLER = (
     _d("nominal_beta", 1.0, "kg/s", "Motor damping in the nominal model.", 0.0, 1e4,
        **_PHYSICAL),
     *_geometry("nominal_", " in the nominal model"),
+    _s("friction_compensation", "none",
+       "Add the nominal wheel friction in volts, u_f = f_hat(v) / alpha_hat (eq. 11), to "
+       "the law's output: none (the paper's laws), reference (v = J_b z_d: the wheel "
+       "speeds the reference asks for, free of measurement noise), or measured "
+       "(v = J_b z_hat). See control_design.md.", ("none", "reference", "measured"),
+       change=REBUILD),
+    _d("nominal_mu_max", 0.26, "-", "Peak wheel friction coefficient in the nominal model "
+       "(eq. 10); used by friction_compensation.", 0.0, 5.0, **_PHYSICAL),
+    _d("nominal_k_friction", 1000.0, "s/m", "Sharpness k of the nominal atan friction law "
+       "(eq. 10); used by friction_compensation.", 0.0, 1e7, **_PHYSICAL),
+    _d("nominal_gravity", 9.8, "m/s^2", "Gravitational acceleration in the nominal "
+       "friction (eq. 10); used by friction_compensation.", 0.0, 100.0, **_PHYSICAL),
     _v3("rho", (4.0, 4.0, 8.0), "1/s", "Integral gain of the sliding surface (eq. 15).",
         1e-9, 1e4, **_SMC),
     _v3("delta", (0.05, 0.05, 0.6), "m/s, m/s, rad/s",

@@ -177,7 +177,7 @@ DASK_CONNECT_TIMEOUT = 10
 
 
 def _pool(n: int):
-    """A spawn pool of ``n`` workers that leave Ctrl-C to this process.
+    """Start a spawn pool of ``n`` workers that leave Ctrl-C to this process.
 
     A terminal's Ctrl-C reaches the whole process group; a worker still
     importing numpy would print a KeyboardInterrupt traceback.  The workers

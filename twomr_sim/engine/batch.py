@@ -229,6 +229,11 @@ class _Controllers:
         # the twist estimator (twist_filter) is the single-run object itself: its
         # update is per-channel arithmetic that runs unchanged on (N,) arrays
         self.estimator, self.u_prev = ref.estimator, None
+        # friction compensation (eq. 11's u_f): the single-run object, its formula on the
+        # reference (floats, the same for every run) or on the (N,) estimated twists
+        self.friction = ref.friction
+        self._atan = np.arctan if ref.friction is not None and \
+            ref.friction.source == "measured" else math.atan
         if self.kind == "pid":
             self.kp, self.ki, self.kd = ref.kp, ref.ki, ref.kd
             self.zp = None
@@ -278,7 +283,11 @@ class _Controllers:
             zp = self.zp if self.zp is not None else z
             acc = [self.kp[i] * e[i] + self.ki[i] * ie[i] - self.kd[i] * (z[i] - zp[i]) / dt
                    for i in (0, 1, 2)]
-            u, sat = self._limit(self._volts(*acc))
+            u_fb = self._volts(*acc)
+            if self.friction is not None:
+                uf = self.friction.volts(z, z_d, self._atan)
+                u_fb = (uf[0] + u_fb[0], uf[1] + u_fb[1], uf[2] + u_fb[2])
+            u, sat = self._limit(u_fb)
             keep = ~sat
             for i in (0, 1, 2):
                 ie[i] = np.where(keep, ie[i] + e[i] * dt, ie[i])
@@ -293,6 +302,9 @@ class _Controllers:
         acc_sw = (k[0] * self._psi(sigma[0] / d[0]), k[1] * self._psi(sigma[1] / d[1]),
                   k[2] * self._psi(sigma[2] / d[2]))
         u_eq = self._volts(*acc_eq)
+        if self.friction is not None:
+            uf = self.friction.volts(z, z_d, self._atan)
+            u_eq = (u_eq[0] + uf[0], u_eq[1] + uf[1], u_eq[2] + uf[2])
         u_sw = self._volts(*acc_sw)
         u, sat = self._limit((u_eq[0] + u_sw[0], u_eq[1] + u_sw[1], u_eq[2] + u_sw[2]))
         keep = ~sat
