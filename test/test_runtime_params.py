@@ -113,6 +113,8 @@ def _ref(k):
 CONTROLLER_CASES = {
     # name: (law, overrides of both twins, new value, z(k), z_d(k)); hand reasons:
     "rho": ("aismc", {}, (8.0, 8.0, 16.0), _zero, _ref),            # u_eq has rho e
+    # the reference's wheel speeds are not zero: u_f = f_s/alpha atan(k J z_d) appears
+    "friction_compensation": ("pid", {}, "reference", _zero, _ref),
     "delta": ("aismc", {}, (0.01, 0.01, 0.1), _zero, _ref),         # sat(sigma/delta)
     "switching": ("aismc", {}, "tanh", _zero, _ref),                # |sigma/delta| < 1
     "ismc_gain": ("ismc", {}, (3.0, 3.0, 24.0), _zero, _ref),       # G sat(.)
