@@ -57,13 +57,17 @@ class TextFileError(ValueError):
         super().__init__(reason)
 
 
-def read_utf8(path) -> str:
-    """Return a file's text as UTF-8; TextFileError saying why (and where) it cannot be."""
+def read_utf8(path, cannot: str = "cannot read it") -> str:
+    """Return a file's text as UTF-8; TextFileError saying why (and where) it cannot be.
+
+    ``cannot`` starts the reason when the file cannot be opened (the caller's
+    words for it, e.g. "cannot read parameters file").
+    """
     try:
         with open(path, encoding="utf-8") as fh:
             return fh.read()
     except OSError as exc:
-        raise TextFileError(0, f"cannot read it: {exc.strerror}") from None
+        raise TextFileError(0, f"{cannot}: {exc.strerror}") from None
     except UnicodeDecodeError as exc:
         line = exc.object[:exc.start].count(b"\n") + 1
         raise TextFileError(line, "not a text (UTF-8) file: byte "
@@ -73,10 +77,9 @@ def read_utf8(path) -> str:
 def _read_text(path) -> str:
     """Return a parameters file's text; ConfigError if it cannot be read or is not text."""
     try:
-        return read_utf8(path)
+        return read_utf8(path, "cannot read parameters file")
     except TextFileError as exc:
-        reason = exc.reason.replace("cannot read it", "cannot read parameters file")
-        raise ConfigError(path, exc.line, reason) from None
+        raise ConfigError(path, exc.line, exc.reason) from None
 
 
 def read_params_file(path, text: str | None = None) -> tuple:

@@ -70,10 +70,9 @@ def read_voltage_csv(path):
     not increase strictly.
     """
     try:
-        text = read_utf8(path)
+        text = read_utf8(path, "cannot open voltage file")
     except TextFileError as exc:
-        reason = exc.reason.replace("cannot read it", "cannot open voltage file")
-        raise InputFileError(path, exc.line, reason) from None
+        raise InputFileError(path, exc.line, exc.reason) from None
     reader = csv.reader(io.StringIO(text, newline=""))
     header = next(reader, None)
     if header is None:
