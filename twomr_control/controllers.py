@@ -133,13 +133,13 @@ class FrictionCompensation:
         self.source, self.scale, self.k = source, float(scale), float(k)
         self.J = tuple(tuple(float(x) for x in row) for row in jacobian)
 
-    def volts(self, z, z_d, atan=math.atan) -> tuple:
+    def volts(self, z, z_d) -> tuple:
         """Return ``u_f`` [V] for the estimated twist ``z`` and the reference ``z_d``."""
         v, J = (z_d if self.source == "reference" else z), self.J
         rim = (J[0][0] * v[0] + J[0][1] * v[1] + J[0][2] * v[2],
                J[1][0] * v[0] + J[1][1] * v[1] + J[1][2] * v[2],
                J[2][0] * v[0] + J[2][1] * v[1] + J[2][2] * v[2])
-        return friction_volts(rim, self.scale, self.k, atan)
+        return friction_volts(rim, self.scale, self.k)
 
 
 class _BodyTwistController:
@@ -424,10 +424,11 @@ class PidController(_BodyTwistController):
         acc = [self.kp[i] * e[i] + self.ki[i] * self.integral_e[i]
                - self.kd[i] * (z[i] - zp[i]) / dt for i in (0, 1, 2)]
         u_fb = self._to_volts(acc)
-        u_ff = (0.0, 0.0, 0.0) if self.friction is None else self.friction.volts(z, z_d)
-        u, saturated, scale = self._limit(
-            u_fb if self.friction is None else
-            (u_ff[0] + u_fb[0], u_ff[1] + u_fb[1], u_ff[2] + u_fb[2]))
+        u_ff, u_in = (0.0, 0.0, 0.0), u_fb
+        if self.friction is not None:
+            u_ff = self.friction.volts(z, z_d)
+            u_in = (u_ff[0] + u_fb[0], u_ff[1] + u_fb[1], u_ff[2] + u_fb[2])
+        u, saturated, scale = self._limit(u_in)
         if not saturated:
             for i in range(3):
                 self.integral_e[i] += e[i] * dt

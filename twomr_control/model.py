@@ -206,13 +206,14 @@ def friction_voltage(v, p: RobotParams) -> np.ndarray:
     return friction(v, p) / p.alpha
 
 
-def friction_volts(v, scale: float, k: float, atan=math.atan) -> tuple:
+def friction_volts(v, scale: float, k: float) -> tuple:
     """Return the friction law in volts on three rim speeds, ``scale * atan(k v_i)`` [V] (eq. 11).
 
     ``scale = f_s / alpha`` [V] (:func:`friction_scale` over alpha), ``k`` [s/m].
-    ``v``: three floats, or three arrays with ``atan=np.arctan`` (the batch); the
-    float form is what the control laws compensate with, step by step.
+    ``v``: three floats (a law's step: ``math.atan``) or three arrays (the batch
+    on measured speeds: ``np.arctan``).
     """
+    atan = math.atan if isinstance(v[0], float) else np.arctan
     return (scale * atan(k * v[0]), scale * atan(k * v[1]), scale * atan(k * v[2]))
 
 

@@ -232,8 +232,6 @@ class _Controllers:
         # friction compensation (eq. 11's u_f): the single-run object, its formula on the
         # reference (floats, the same for every run) or on the (N,) estimated twists
         self.friction = ref.friction
-        self._atan = np.arctan if ref.friction is not None and \
-            ref.friction.source == "measured" else math.atan
         if self.kind == "pid":
             self.kp, self.ki, self.kd = ref.kp, ref.ki, ref.kd
             self.zp = None
@@ -285,7 +283,7 @@ class _Controllers:
                    for i in (0, 1, 2)]
             u_fb = self._volts(*acc)
             if self.friction is not None:
-                uf = self.friction.volts(z, z_d, self._atan)
+                uf = self.friction.volts(z, z_d)
                 u_fb = (uf[0] + u_fb[0], uf[1] + u_fb[1], uf[2] + u_fb[2])
             u, sat = self._limit(u_fb)
             keep = ~sat
@@ -303,7 +301,7 @@ class _Controllers:
                   k[2] * self._psi(sigma[2] / d[2]))
         u_eq = self._volts(*acc_eq)
         if self.friction is not None:
-            uf = self.friction.volts(z, z_d, self._atan)
+            uf = self.friction.volts(z, z_d)
             u_eq = (u_eq[0] + uf[0], u_eq[1] + uf[1], u_eq[2] + uf[2])
         u_sw = self._volts(*acc_sw)
         u, sat = self._limit((u_eq[0] + u_sw[0], u_eq[1] + u_sw[1], u_eq[2] + u_sw[2]))
