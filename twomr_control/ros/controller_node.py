@@ -31,11 +31,10 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from ..controllers import event_dt, make_controller
 from ..param_spec import REBUILD, RESET
-from .controller_state import StateTopics
+from .controller_state import ZERO3, StateTopics
 from .node_common import (Interleave, NodeParameters, PublisherWatch, ThrottledLog,
                           diagnostic_array, node_main)
 
-ZERO3 = (0.0, 0.0, 0.0)
 #: Stamps more than this ahead of the node clock are dropped [ns].
 FUTURE_TOLERANCE_NS = 1_000_000_000
 
@@ -265,7 +264,7 @@ class ControllerNode(Node):
         self._publish_voltages(out.u)
         if self.publish_state:
             self.state_topics.publish_step(t_ns, ref[1], out, self.ctrl.switching_gain(out),
-                                           self._dropped(), self.params.values["controller"])
+                                           self._dropped())
 
     def _hold(self, t_ns: int, reason: str, answers_odom: bool = True) -> None:
         """Publish 0 V (and say why, once per change of reason).
@@ -282,8 +281,7 @@ class ControllerNode(Node):
         self.ctrl.hold()
         self._publish_voltages(ZERO3)
         if self.publish_state:
-            self.state_topics.publish_status(t_ns, None, reason, self._dropped(),
-                                             self.params.values["controller"])
+            self.state_topics.publish_status(t_ns, None, reason, self._dropped())
 
     # -------------------------------------------------------------- outputs
     def _publish_voltages(self, u) -> None:

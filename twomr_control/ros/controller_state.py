@@ -51,9 +51,10 @@ class StateTopics:
             "u": pub(Vector3Stamped, "~/u"),
             "status": pub(DiagnosticArray, "~/status"),
         }
+        self.controller = controller    #: the law (read-only: fixed for the node's life)
         self.status = DiagnosticStatus(name="twomr controller_node", hardware_id=controller)
 
-    def publish_step(self, t_ns: int, z_d, out, gain, dropped: int, controller: str) -> None:
+    def publish_step(self, t_ns: int, z_d, out, gain, dropped: int) -> None:
         """Publish one step's state: ``out`` (a ControlOutput) and the ``gain`` it used."""
         stamp = divmod(t_ns, 1_000_000_000)
         p = self.pubs
@@ -65,9 +66,9 @@ class StateTopics:
         p["u_eq"].publish(_vec(stamp, out.u_eq))
         p["u_sw"].publish(_vec(stamp, out.u_sw))
         p["u"].publish(_vec(stamp, out.u))
-        self.publish_status(t_ns, out, None, dropped, controller)
+        self.publish_status(t_ns, out, None, dropped)
 
-    def publish_status(self, t_ns: int, out, holding, dropped: int, controller: str) -> None:
+    def publish_status(self, t_ns: int, out, holding, dropped: int) -> None:
         """Publish ``~/status``: saturation and scale of ``out``, or why the node holds."""
         st = self.status
         if holding is not None:
@@ -82,7 +83,7 @@ class StateTopics:
                      KeyValue(key="holding", value="true" if holding else "false"),
                      KeyValue(key="odom_stamp_ns", value=str(t_ns)),
                      KeyValue(key="dropped", value=str(dropped)),
-                     KeyValue(key="controller", value=controller)]
+                     KeyValue(key="controller", value=self.controller)]
         msg = DiagnosticArray(status=[st])
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t_ns, 1_000_000_000)
         self.pubs["status"].publish(msg)

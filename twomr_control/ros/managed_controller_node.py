@@ -23,7 +23,8 @@ from __future__ import annotations
 
 from rclpy.lifecycle import LifecycleNode, State, TransitionCallbackReturn
 
-from .controller_node import ZERO3, ControllerNode
+from .controller_node import ControllerNode
+from .controller_state import ZERO3
 from .node_common import help_and_exit_if_asked, spin
 
 
