@@ -88,10 +88,9 @@ def evaluate(aismc_m: dict, ismc_m: dict) -> list:
     out.append(_claim("3", "[20, 25) s: AISMC max |sigma_w| <= ISMC / 5",
                       [A["late_disturbance"], S["late_disturbance"]], late))
     chat = max(aismc_m["chattering_index"])
-    out.append(Claim("4", "AISMC chattering index <= 20 V/s on every wheel (max shown)",
-                     chat, 20.0, chat <= 20.0) if math.isfinite(chat) else
-               Claim("4", "AISMC chattering index <= 20 V/s on every wheel (max shown)",
-                     None, None, None, "too few samples: no voltage change to measure"))
+    s4 = "AISMC chattering index <= 20 V/s on every wheel (max shown)"
+    out.append(Claim("4", s4, chat, 20.0, chat <= 20.0) if math.isfinite(chat) else
+               Claim("4", s4, None, None, None, "too few samples: no voltage change to measure"))
 
     def gain_rise():
         a15, peak = A["disturbance"]["a_hat_w_first"], A["disturbance"]["a_hat_w_max"]

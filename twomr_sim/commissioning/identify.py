@@ -231,7 +231,7 @@ def identify(t, z, u, J, mass: float, gravity: float, inertia=None, window: floa
             val, err = val * fs_to_mu, err * fs_to_mu
         name = PUBLIC_NAMES[name]
         rel = float(err / abs(val)) if val != 0 and math.isfinite(err) else math.inf
-        limit = MAX_REL_SE if name != "beta" else MAX_REL_SE_BETA
+        limit = _max_rel_se(name)
         ci = (float(val - 1.96 * err), float(val + 1.96 * err))
         est[name] = Estimate(float(val), ci, rel, bool(rel <= limit and val > 0 and cond < 1e8))
     bad = [k for k in ("alpha", "mu_max", "inertia") if k in est and not est[k].identifiable]
@@ -255,11 +255,16 @@ def identify(t, z, u, J, mass: float, gravity: float, inertia=None, window: floa
         k_profile=(ks, rss), speed_resolution=speed_resolution(z, J))
 
 
+def _max_rel_se(name: str) -> float:
+    """Return the relative standard error above which ``name`` is not identified [-]."""
+    return MAX_REL_SE_BETA if name == "beta" else MAX_REL_SE
+
+
 def _why(name: str, e: Estimate, cond: float) -> str:
     """Why one constant is not identified: its sign, its error, or the conditioning."""
     if not e.value > 0:
         return f"{name} estimated as {e.value:.3g}, not positive"
-    limit = MAX_REL_SE if name != "beta" else MAX_REL_SE_BETA
+    limit = _max_rel_se(name)
     if e.rel_se > limit:
         return f"{name}: relative standard error {e.rel_se:.0%} > {limit:.0%}"
     return f"{name}: the regression is ill-conditioned (condition number {cond:.1e})"
