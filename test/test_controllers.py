@@ -167,3 +167,21 @@ def test_make_controller_kinds():
     assert outs["pid"].sigma is None and outs["pid"].u_eq == (0.0, 0.0, 0.0)
     np.testing.assert_allclose(NM.B_hat @ np.array(outs["pid"].u), [20 * 0.05, 0, 40 * 0.2],
                                atol=1e-12)
+
+
+def test_state_extremes_keep_the_gain_range_and_the_largest_integral_term():
+    from twomr_control.controllers import ControlOutput
+    from twomr_control.extremes import StateExtremes
+    ex = StateExtremes()
+    assert ex.as_values()["steps"] == 0 and ex.as_values()["gain_max"] == ""
+
+    def out(e, sigma):
+        z = (0.0, 0.0, 0.0)
+        return ControlOutput(z, e, sigma, None, z, z, z, False, 1.0, z)
+    ex.add((1.0, 2.0, 8.0), out((0.1, 0.0, 0.0), (0.3, -0.5, 0.0)))
+    ex.add((3.0, 1.0, 9.0), out((0.0, 0.2, 0.0), (0.1, 0.0, 0.4)))
+    ex.add((2.0, 1.5, 7.0), out((0.0, 0.0, 0.0), None))          # PI: no sigma
+    assert ex.gain_min == (1.0, 1.0, 7.0) and ex.gain_max == (3.0, 2.0, 9.0)
+    assert ex.integral_term_max == pytest.approx((0.2, 0.5, 0.4))
+    v = ex.as_values()
+    assert v["steps"] == 3 and v["gain_max"] == "[3.0, 2.0, 9.0]"

@@ -4,6 +4,7 @@ Both are slow.  The soak runs TWOMR_SOAK_MINUTES simulated minutes (10 by
 default, which CI runs; 60 for the full hour).
 """
 
+import json
 import math
 import os
 import random
@@ -23,10 +24,10 @@ pytestmark = [pytest.mark.dds, pytest.mark.slow]
 LOSS = float(os.environ.get("TWOMR_TEST_LOSS", "0.10"))
 rclpy = pytest.importorskip("rclpy")
 
-from geometry_msgs.msg import AccelStamped, Twist, TwistStamped  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from geometry_msgs.msg import Twist  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
 from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
-from rosgraph_msgs.msg import Clock  # noqa: E402
 
 
 def test_paper_run_in_real_time_with_10_percent_odometry_lost(tmp_path):
@@ -90,7 +91,21 @@ def _rss_kb(pid):
     return 0
 
 
+def _extremes(msg):
+    """The controller's status in a /diagnostics message as a dict, or None."""
+    for st in msg.status:
+        if st.name.endswith(": controller"):
+            return {kv.key: kv.value for kv in st.values}
+    return None
+
+
 def test_lockstep_soak(tmp_path):
+    """Memory, the adaptive gain and the integral term over a long lockstep run.
+
+    Every step counts: the controller's /diagnostics report the extremes of a_hat and
+    of the integral term since start (twomr_control.extremes), so this test listens at
+    1 Hz instead of to every 200-Hz state message (which cost a third of the run).
+    """
     minutes = float(os.environ.get("TWOMR_SOAK_MINUTES", "10"))
     d = next_domain()
     params = tmp_path / "soak.yaml"
@@ -99,42 +114,24 @@ def test_lockstep_soak(tmp_path):
     b = subprocess.Popen([str(BIN / "twomr"), "bringup", "--lockstep", "--params",
                           str(params), "--duration", str(60.0 * minutes)], env=ros_env(d),
                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    gains, sigma_minus_e, clock = [], [], [0.0]
+    last = {}
     rss = {}
     try:
         with ros_node(d) as (node, spin):
-            node.create_subscription(
-                AccelStamped, "controller_node/gain",
-                lambda m: gains.append((m.accel.linear.x, m.accel.linear.y,
-                                        m.accel.angular.z)), 10)
-            errs = {}
-
-            def err(m):
-                errs[m.header.stamp.sec * 10**9 + m.header.stamp.nanosec] = m.twist
-
-            def sig(m):
-                k = m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
-                e = errs.pop(k, None)
-                if e is not None:   # sigma - e = rho * integral(e)
-                    sigma_minus_e.append((m.twist.linear.x - e.linear.x,
-                                          m.twist.linear.y - e.linear.y,
-                                          m.twist.angular.z - e.angular.z))
-            node.create_subscription(TwistStamped, "controller_node/error", err, 10)
-            node.create_subscription(TwistStamped, "controller_node/sigma", sig, 10)
-            # progress from /clock itself, so a slow match of the state topics
-            # cannot make the run look stalled
-            node.create_subscription(
-                Clock, "/clock", lambda m: clock.__setitem__(0, m.clock.sec + 1e-9 *
-                                                             m.clock.nanosec), 10)
+            def diag(m):
+                ex = _extremes(m)
+                if ex is not None:
+                    last.update(ex, t=m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec)
+            node.create_subscription(DiagnosticArray, "/diagnostics", diag, 10)
             # one simulated minute of warm-up: ~30 s of wall time here
-            if not spin(120.0, until=lambda: clock[0] > 60.0):
+            if not spin(120.0, until=lambda: last.get("t", 0.0) > 60.0):
                 stop_bringup(b)
                 pytest.fail("the soak did not get going: " + b.stderr.read()[-3000:])
             kids = node_children(b.pid)
             assert len(kids) == 3, f"bring-up's node processes: {child_processes(b.pid)}"
             rss["warm"] = {n: _rss_kb(p) for n, p in kids.items()}
             end = 60.0 * minutes
-            assert spin(60.0 * minutes + 120.0, until=lambda: clock[0] >= end - 1.0)
+            assert spin(60.0 * minutes + 120.0, until=lambda: last["t"] >= end - 1.5)
             rss["end"] = {n: _rss_kb(p) for n, p in kids.items()}
             # every node still answers parameter requests
             for name in kids:
@@ -144,14 +141,16 @@ def test_lockstep_soak(tmp_path):
                 assert spin(5.0, until=fut.done), name
     finally:
         stop_bringup(b)
-    assert gains and sigma_minus_e, "no controller state was received"
     growth = {n: (rss["end"][n] - rss["warm"][n]) / 1024 for n in rss["end"]}
-    a = np.array(gains)
-    integ = np.array(sigma_minus_e) / np.array([4.0, 4.0, 8.0])
+    lo, hi, term = (np.array(json.loads(last[k]))
+                    for k in ("gain_min", "gain_max", "integral_term_max"))
+    integ = term / np.array([4.0, 4.0, 8.0])          # |int e| = |sigma - e| / rho
+    steps = int(last["steps"])
     print(f"soak {minutes:g} sim min: RSS growth after warm-up [MB] "
           + ", ".join(f"{n} {g:+.2f}" for n, g in growth.items())
-          + f"; a_hat max {a.max(axis=0).round(2).tolist()}; |int e| max "
-          f"{np.abs(integ).max(axis=0).round(4).tolist()} ({len(a)} samples)")
+          + f"; a_hat in [{lo.round(2).tolist()}, {hi.round(2).tolist()}]; |int e| max "
+          f"{integ.round(4).tolist()} over {steps} steps")
+    assert steps >= 0.99 * last["t"] / 0.005 - 1, (steps, last["t"])   # it controlled throughout
     assert all(g < 5.0 for g in growth.values()), growth
-    assert np.all(a <= np.array([5.0, 5.0, 60.0]) + 1e-12) and np.all(a >= 0.1 - 1e-12)
+    assert np.all(hi <= np.array([5.0, 5.0, 60.0]) + 1e-12) and np.all(lo >= 0.1 - 1e-12)
     assert np.abs(integ).max() < 1.0          # the integral does not drift

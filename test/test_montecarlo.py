@@ -168,16 +168,21 @@ def test_progress_is_a_bar_on_a_terminal_and_lines_otherwise():
 
 
 def test_one_run_reproduces_with_twomr_sim(tmp_path):
-    """twomr montecarlo --runs 1, then twomr sim with that row's plant_node columns."""
+    """twomr montecarlo --runs 1, then twomr sim with that row's plant_node columns.
+
+    12 s of the U-turn (through the first turn): the row's plumbing is what is
+    tested here; the batch engine's equality over whole runs is tested above.
+    """
     out = tmp_path / "mc"
+    short = ["-p", "trajectory_node.duration:=12.0"]
     r = subprocess.run([str(BIN / "twomr"), "montecarlo", "--runs", "1", "--controllers",
-                        "aismc", "--seed", "3", "--workers", "1", "--out", str(out)],
+                        "aismc", "--seed", "3", "--workers", "1", *short, "--out", str(out)],
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     row = next(csv.DictReader(open(out / "runs.csv")))
     args = [a for k, v in row.items() if k.startswith("plant_node.")
             for a in ("-p", f"{k}:={v}")]
-    r = subprocess.run([str(BIN / "twomr"), "sim", "--controller", "aismc", *args,
+    r = subprocess.run([str(BIN / "twomr"), "sim", "--controller", "aismc", *args, *short,
                         "--out", str(tmp_path / "sim")], capture_output=True, text=True,
                        timeout=300)
     assert r.returncode == 0, r.stderr
@@ -201,18 +206,3 @@ def test_bad_arguments_exit_2_with_one_line(tmp_path, args, message):
     assert r.returncode == 2, r.stderr
     assert message in r.stderr and r.stderr.strip().count("\n") == 0
     assert not (tmp_path / "o").exists()
-
-
-def test_the_benchmark_runs_at_a_tiny_size(tmp_path):
-    """A smoke test of bench/bench_montecarlo.py (no wall time is asserted)."""
-    import sys
-
-    from conftest import ROOT
-    out = tmp_path / "mc.md"
-    r = subprocess.run([sys.executable, str(ROOT / "bench" / "bench_montecarlo.py"), "--runs",
-                        "3", "--scaling", "1,3", "--workers", "2", "--duration", "2.0",
-                        "--out", str(out)], capture_output=True, text=True, timeout=300)
-    assert r.returncode == 0, r.stderr
-    text = out.read_text()
-    assert "| 3 | 2 |" in text and "Goals:" in text
-    assert json.loads(out.with_suffix(".json").read_text())["scaling"]

@@ -137,7 +137,8 @@ def test_second_publishers_on_the_inputs_are_reported_by_name_and_on_diagnostics
     p_kv, c_kv = ({kv.key: kv.value for kv in st.values} for st in (p_st, c_st))
     assert set(p_kv) == {"mode", "sim_time", "deadline_misses", "dead_man", "ignored_inputs",
                          "extra_publishers", "paused"}
-    assert set(c_kv) == {"controller", "holding", "saturated", "dropped", "extra_publishers"}
+    assert set(c_kv) == {"controller", "holding", "saturated", "dropped", "extra_publishers",
+                         "steps", "gain_min", "gain_max", "integral_term_max"}
     # the controller (holding 0 V: no cmd_vel from a trajectory) publishes there too
     assert "/wheel_voltages (3 publishers: /controller_node, /intruder_one, " \
         "/intruder_two)" in p_kv["extra_publishers"]

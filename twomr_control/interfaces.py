@@ -57,7 +57,9 @@ TOPICS = (
           "level ERROR while applying 0 V (dead-man, or a second wheel_voltages publisher "
           "with extra_publisher_action hold), WARN on deadline misses or a second "
           "publisher. Controller keys: controller, holding (the reason, or empty), "
-          "saturated, dropped, extra_publishers (on odom / cmd_vel); ERROR while holding "
+          "saturated, dropped, extra_publishers (on odom / cmd_vel), and since start: steps "
+          "(control steps), gain_min / gain_max (a_hat or G per channel) and integral_term_max "
+          "(largest |sigma - e| = rho |int e|); ERROR while holding "
           "0 V, WARN while limited or with a second publisher."),
     Topic("~/reference", "geometry_msgs/msg/TwistStamped", "controller_node", (),
           "m/s, rad/s", "one per control step", RELIABLE,

@@ -30,6 +30,7 @@ from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from ..controllers import event_dt, make_controller
+from ..extremes import StateExtremes
 from ..param_spec import REBUILD, RESET
 from .controller_state import ZERO3, StateTopics
 from .node_common import (Interleave, NodeParameters, PublisherWatch, ThrottledLog,
@@ -80,6 +81,8 @@ class ControllerNode(Node):
         self.publish_state = v["publish_state"]
         #: the ~/ state topics (None when publish_state is false)
         self.state_topics = StateTopics(self, v["controller"]) if self.publish_state else None
+        #: the law's extremes since start, reported on /diagnostics
+        self.extremes = StateExtremes()
         qos = qos_profile_sensor_data if v["odom_qos"] == "best_effort" else QoSProfile(depth=10)
         odom_sub = self.create_subscription(
             Odometry, "odom", lambda msg, info: self._on_odom(msg, info), qos)
@@ -262,9 +265,10 @@ class ControllerNode(Node):
         self.last_answer = out.u
         self.last_saturated = out.saturated
         self._publish_voltages(out.u)
+        gain = self.ctrl.switching_gain(out)
+        self.extremes.add(gain, out)
         if self.publish_state:
-            self.state_topics.publish_step(t_ns, ref[1], out, self.ctrl.switching_gain(out),
-                                           self._dropped())
+            self.state_topics.publish_step(t_ns, ref[1], out, gain, self._dropped())
 
     def _hold(self, t_ns: int, reason: str, answers_odom: bool = True) -> None:
         """Publish 0 V (and say why, once per change of reason).
@@ -297,7 +301,9 @@ class ControllerNode(Node):
         """Status on /diagnostics, where rqt_robot_monitor and the aggregator look.
 
         Keys: controller, holding (the reason, or empty), saturated (last step),
-        dropped, extra_publishers (empty, or who publishes on odom / cmd_vel).
+        dropped, extra_publishers (empty, or who publishes on odom / cmd_vel), and
+        since start (:class:`~twomr_control.extremes.StateExtremes`): steps,
+        gain_min, gain_max, integral_term_max.
         """
         extra = self.watch.describe()
         if self.holding is not None:
@@ -311,7 +317,7 @@ class ControllerNode(Node):
         self.diagnostics_pub.publish(diagnostic_array(self, "controller", level, message, {
             "controller": self.params.values["controller"], "holding": self.holding or "",
             "saturated": str(self.last_saturated).lower(), "dropped": self._dropped(),
-            "extra_publishers": extra}))
+            "extra_publishers": extra, **self.extremes.as_values()}))
 
 
 DESCRIPTION = ("Kiwi-drive body-twist controller (AISMC, ISMC or PI): subscribes odom "
