@@ -1,22 +1,119 @@
-"""What ``twomr identify`` shows: the table of estimates and the residual figure."""
+"""What ``twomr identify`` shows and writes: the estimates, the validation, their figures.
+
+``summary_table`` is what it prints; ``report_markdown`` (``NAME.md``) and
+``report_json`` (``NAME.json``, read by tools such as a tuner) are written
+beside the params file; ``residual_plot`` and ``validation_plot`` are the
+figures.  Numbers only come from the
+:class:`~twomr_sim.commissioning.identify.Identification` and the
+:class:`~twomr_sim.commissioning.validation.Validation` given.
+"""
 
 from __future__ import annotations
 
+import json
+import math
+
+import numpy as np
+
 from ..commissioning.identified_params import ORDER
+from ..commissioning.identify import MAX_K_RATIO, MAX_REL_SE, MAX_REL_SE_BETA
+
+#: Units of the estimates (as in the parameter table).
+UNITS = {"inertia": "kg m^2", "alpha": "N/V", "beta": "kg/s", "mu_max": "-",
+         "k_friction": "s/m", "twist_lag": "s"}
+CHANNELS = ("vx", "vy", "w")
+
+
+def _rows(res) -> list:
+    return [k for k in ORDER + ("twist_lag",) if k in res.estimates]
 
 
 def summary_table(res) -> str:
     """Tabulate an Identification's estimates in markdown (what ``twomr identify`` prints)."""
     lines = ["| constant | estimate | 95 % interval | identified |", "|---|---|---|---|"]
-    for key in ORDER:
-        if key in res.estimates:
-            e = res.estimates[key]
-            lines.append(f"| {key} | {e.value:.4g} | [{e.ci95[0]:.4g}, {e.ci95[1]:.4g}]"
-                         f" | {'yes' if e.identifiable else 'no'} |")
+    for key in _rows(res):
+        e = res.estimates[key]
+        lines.append(f"| {key} [{UNITS[key]}] | {e.value:.4g} | [{e.ci95[0]:.4g}, "
+                     f"{e.ci95[1]:.4g}] | {'yes' if e.identifiable else 'no'} |")
+    noise = ", ".join(f"{s:.3g}" for s in res.twist_noise_std)
     lines.append(f"\nR^2 = {res.r2:.4f} over {res.rows} rows; condition number "
                  f"{res.condition:.3g}; speed resolution of the data "
-                 f"{res.speed_resolution * 1e3:.2f} mm/s")
+                 f"{res.speed_resolution * 1e3:.2f} mm/s; twist noise [{noise}]")
     return "\n".join(lines)
+
+
+def validation_table(v) -> str:
+    """Tabulate the held-out fit and the residual tests per channel in markdown."""
+    lines = ["| channel | fit [%] | autocorrelation outside 99 % bound | "
+             "cross-correlation with u1, u2, u3 outside (max abs) |", "|---|---|---|---|"]
+    for c, name in enumerate(CHANNELS):
+        cross = ", ".join(f"{100 * v.outside_cross[c, i]:.0f} % "
+                          f"({np.max(np.abs(v.crosscorr[c, i])):.3f})" for i in range(3))
+        lines.append(f"| {name} | {v.fit_percent[c]:.1f} | {100 * v.outside_auto[c]:.0f} % "
+                     f"| {cross} |")
+    lines.append(f"\n{len(v.t)} held-out samples ({v.t[-1] - v.t[0]:.1f} s); 99 % bound of a "
+                 f"white sequence {v.bound:.3f}; lags up to {v.autocorr.shape[1] - 1} samples")
+    return "\n".join(lines)
+
+
+def report_markdown(res, validation, source: str, files: dict) -> str:
+    """``NAME.md``: the estimates, the fit's numbers, the validation and how to read them."""
+    names = list(res.regressors)
+    corr = ["| | " + " | ".join(names) + " |", "|---" * (len(names) + 1) + "|"]
+    for i, n in enumerate(names):
+        corr.append(f"| {n} | " + " | ".join(f"{res.correlation[i, j]:+.2f}"
+                                             for j in range(len(names))) + " |")
+    fixed = ", ".join(f"{k} {v:g}" for k, v in res.fixed.items())
+    parts = [
+        f"# twomr identify: {source}", "",
+        f"Given: {fixed}. Files: " + ", ".join(f"{k} `{v}`" for k, v in files.items()) + ".",
+        "", "## Estimates", "", summary_table(res), "",
+        f"Identified: relative standard error at most {MAX_REL_SE:.0%} "
+        f"(beta {MAX_REL_SE_BETA:.0%}, its interval taken over k's), k_friction's interval "
+        f"narrower than a factor {MAX_K_RATIO:g}. A constant not identified is commented "
+        "out in the params file, so your value stays in force.", "",
+        "## Correlation of the estimates", "", *corr, "",
+        f"Condition number of the scaled regressor: {res.condition:.3g}.", ""]
+    if validation is None:
+        parts += ["## Validation", "", "None: run with `--holdout FRACTION` (> 0) to check the "
+                  "model on data it was not fitted to.", ""]
+    else:
+        parts += ["## Validation on held-out data", "",
+                  "The identified model, driven by the recorded voltages from the measured "
+                  "twist at the start of the held-out part, simulated over it:", "",
+                  validation_table(validation), "",
+                  "Fit: 100 (1 - |z - z_sim| / |z - mean z|). A simulation error is rarely "
+                  "white (slow model errors add up); a fit near 100 % and cross-correlations "
+                  "with the voltages inside the bound are what a nominal model needs.", ""]
+    return "\n".join(parts)
+
+
+def _finite(x):
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def report_json(res, validation, source: str) -> str:
+    """``NAME.json``: every number of the report, for tools (units as in :data:`UNITS`)."""
+    doc = {
+        "source": source,
+        "fixed": {k: float(v) for k, v in res.fixed.items()},
+        "estimates": {k: {"value": _finite(e.value), "ci95": [_finite(x) for x in e.ci95],
+                          "rel_se": _finite(e.rel_se), "identified": bool(e.identifiable),
+                          "unit": UNITS[k]}
+                      for k, e in res.estimates.items()},
+        "fit": {"r2": _finite(res.r2), "rows": res.rows, "condition": _finite(res.condition),
+                "regressors": list(res.regressors),
+                "correlation": [[_finite(x) for x in row] for row in res.correlation]},
+        "data": {"period": res.period, "speed_resolution": res.speed_resolution,
+                 "twist_noise_std": list(res.twist_noise_std)},
+        "validation": None if validation is None else {
+            "samples": int(len(validation.t)), "fit_percent": list(validation.fit_percent),
+            "bound99": validation.bound, "outside_auto": list(validation.outside_auto),
+            "outside_cross": validation.outside_cross.tolist(),
+            "max_abs_cross": np.max(np.abs(validation.crosscorr), axis=2).tolist()},
+    }
+    return json.dumps(doc, indent=2) + "\n"
 
 
 def residual_plot(res, path) -> None:
@@ -33,8 +130,40 @@ def residual_plot(res, path) -> None:
     b.hist(res.residuals, bins=50)
     b.set_xlabel("residual [N s]")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, format="png")
     plt.close(fig)
 
 
-__all__ = ["residual_plot", "summary_table"]
+def validation_plot(v, path) -> None:
+    """Measured against simulated twist, and the residual correlations, into ``path`` (PNG)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(3, 3, figsize=(13, 8))
+    lags = np.arange(v.autocorr.shape[1])
+    both = np.arange(-lags[-1], lags[-1] + 1)
+    for c, name in enumerate(CHANNELS):
+        a = ax[c, 0]
+        a.plot(v.t, v.z[:, c], lw=0.6, label="measured")
+        a.plot(v.t, v.z_sim[:, c], lw=0.8, label="identified model")
+        a.set_ylabel(f"{name} [{'rad/s' if name == 'w' else 'm/s'}]")
+        a.set_title(f"{name}: fit {v.fit_percent[c]:.1f} %", fontsize=9)
+        ax[c, 1].stem(lags, v.autocorr[c], basefmt=" ")
+        ax[c, 1].set_title(f"residual autocorrelation ({name})", fontsize=9)
+        for i in range(3):
+            ax[c, 2].plot(both, v.crosscorr[c, i], lw=0.8, label=f"u{i + 1}")
+        ax[c, 2].set_title(f"cross-correlation with the voltages ({name})", fontsize=9)
+        for a in ax[c, 1:]:
+            a.axhspan(-v.bound, v.bound, color="0.85", zorder=0)
+    ax[0, 0].legend(fontsize=8)
+    ax[0, 2].legend(fontsize=8)
+    ax[2, 0].set_xlabel("t [s]")
+    ax[2, 1].set_xlabel("lag [samples]")
+    ax[2, 2].set_xlabel("lag [samples] (positive: the voltage leads)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100, format="png")
+    plt.close(fig)
+
+
+__all__ = ["CHANNELS", "UNITS", "report_json", "report_markdown", "residual_plot",
+           "summary_table", "validation_plot", "validation_table"]

@@ -324,6 +324,30 @@ def staged_file(out: Path, text: str) -> None:
         raise
 
 
+def staged_files(writers: dict) -> None:
+    """Write several files together: ``{path: write(tmp_path)}``, all or none.
+
+    Each writer fills a temporary file in its target's folder; only when
+    every one succeeded are they renamed onto their targets.
+    """
+    tmps = {}
+    try:
+        for out, write in writers.items():
+            out = Path(out)
+            out.absolute().parent.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=out.suffix,
+                                       dir=out.absolute().parent)
+            os.close(fd)
+            tmps[out] = Path(tmp)
+            write(tmps[out])
+        for out, tmp in tmps.items():
+            os.replace(tmp, out)
+    except BaseException:
+        for tmp in tmps.values():
+            tmp.unlink(missing_ok=True)
+        raise
+
+
 def error(command: str, message) -> None:
     """Print one error line for ``twomr COMMAND``."""
     text = " ".join(str(message).split("\n"))
@@ -335,4 +359,4 @@ __all__ = ["MARKER", "MAX_DURATION", "MAX_ROWS", "NODES", "Parser", "RunFailed",
            "add_storage", "add_topic_options", "check_out", "default_config", "duration",
            "error", "existing_path", "name_list", "namespace", "number", "one_controller",
            "overrides_of", "params_label", "params_of", "positive", "share_dir",
-           "staged_file", "staged_folder", "topic_names"]
+           "staged_file", "staged_files", "staged_folder", "topic_names"]

@@ -39,6 +39,11 @@ def params_yaml(res, source: str) -> str:
             + ". Read it after your own params file: twomr ... --params robot.yaml --params "
             "this.yaml, or --ros-args --params-file robot.yaml --params-file this.yaml.",
             "# Constants the data could not fix are commented out: keep your values for them."]
+    lag = res.estimates.get("twist_lag")
+    if lag is not None:
+        periods = lag.value / res.period
+        head.append(f"# Measured twist lag: {1e3 * lag.value:.3g} ms ({periods:.2f} periods); "
+                    "encoder odometry is half a period late, any more is transport delay.")
     plant, ctrl = [], []
     for name, value in (("mass", mass), ("inertia", inertia)):
         if value is not None:
