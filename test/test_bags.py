@@ -388,8 +388,10 @@ def test_sigkilled_recorder_leaves_a_recoverable_bag(tmp_path, storage):
     assert wait_for(lambda: bag.exists() or b.poll() is not None, 60.0), log.read_text()
     assert b.poll() is None, log.read_text()[-3000:]
     # recording until something is on disk to recover: a finished 1-MiB chunk for mcap
-    # (a fixed wait is too short when lockstep runs slowly on a busy machine)
-    need = 1.2 * 2 ** 20 if storage == "mcap" else 200_000
+    # (a fixed wait is too short when lockstep runs slowly on a busy machine); for
+    # sqlite3 about 200 steps (12 messages a step, ~200 bytes each): at 200 kB the
+    # recovered run held 88-110 odometry rows, as many as the test asks for
+    need = 1.2 * 2 ** 20 if storage == "mcap" else 500_000
 
     suffix = "mcap" if storage == "mcap" else "db3"
 
