@@ -144,10 +144,11 @@ def run_case(step_period: float, seconds: float, settle: float = 3.0, extra=(),
             "steps": len(window), "cpu": cpu}
 
 
-def measure(seconds: float = 60.0) -> dict:
-    """Every case of :data:`CASES`; return a bench/run_all.py section."""
+def measure(seconds: float = 60.0, first_only: bool = False) -> dict:
+    """Every case of :data:`CASES` (or the first); return a bench/run_all.py section."""
     import importlib.util
-    cases = [c for c in CASES if "TWOMR_JIT" not in c[3] or importlib.util.find_spec("numba")]
+    cases = [c for c in CASES[:1 if first_only else None]
+             if "TWOMR_JIT" not in c[3] or importlib.util.find_spec("numba")]
     rows = []
     for label, period, extra, env in cases:
         rows.append(dict(run_case(period, seconds, extra=extra, env=env), label=label))

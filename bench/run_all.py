@@ -55,7 +55,7 @@ def _section(name: str, quick: bool, scratch: Path) -> dict:
                                       if quick else [])
     if name == "realtime":
         import bench_realtime
-        return bench_realtime.measure(seconds=2.0 if quick else 60.0)
+        return bench_realtime.measure(seconds=2.0 if quick else 60.0, first_only=quick)
     if name == "recorder":
         import bench_recorder
         return bench_recorder.measure(seconds=1.0 if quick else 60.0)
