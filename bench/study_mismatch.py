@@ -46,20 +46,32 @@ COMBINED = CASES[-1][1]
 
 
 def identified_nominal() -> dict:
-    """``nominal_*`` from twomr identify on an excitation of the combined-mismatch plant."""
+    """``nominal_*`` from twomr identify on the combined-mismatch plant's excitation.
+
+    What a user does: ``twomr excite``'s default excitation (sized for 0.7 m/s on the
+    fastest wheel, 120 s) with the kiwi encoders and noise [0.003, 0.003, 0.03], fitted
+    on the first 75 % (identify's default holdout); every constant it identifies.
+    """
+    from twomr_control.model import layout_jacobian
+    from twomr_sim.commissioning.excitation import size_excitation
     from twomr_sim.commissioning.identify import identify
-    from twomr_sim.engine.plant import robot_params
-    sc = load_scenario(PAPER, overrides={
-        "plant_node": dict(COMBINED, disturbance_amplitude=0.0, encoder_counts_per_rev=64,
-                           gear_ratio=50.0, wheel_radius=0.05),
-        "trajectory_node": {"profile": "excitation", "duration": 90.0,
-                            "excitation_amplitude": [0.3, 0.3, 1.5]}})
+    plant = dict(COMBINED, disturbance_amplitude=0.0,
+                 odom_twist_noise_std=[0.003, 0.003, 0.03])
+    base = load_scenario(KIWI, overrides={"plant_node": plant})
+    tr = base.trajectory
+    amp = size_excitation(0.7, layout_jacobian(base.controller, "nominal_"),
+                          tr["excitation_band"], tr["excitation_tones"], 120.0)
+    sc = load_scenario(KIWI, overrides={
+        "plant_node": plant,
+        "trajectory_node": {"profile": "excitation", "duration": 120.0,
+                            "excitation_amplitude": list(amp)}})
     r = simulate(sc, "aismc")
-    z = np.column_stack([r["vx"], r["vy"], r["w"]])[:-1]
-    u = np.column_stack([r["u1"], r["u2"], r["u3"]])[:-1]
-    res = identify(r["t"][:-1], z, u, robot_params(sc.plant).body_jacobian(), 12.35, 9.8)
-    out = {"nominal_mass": 12.35}
-    for k in ("alpha", "inertia", "beta"):
+    n = int(0.75 * (len(r["t"]) - 1))
+    z = np.column_stack([r["vx"], r["vy"], r["w"]])[:n]
+    u = np.column_stack([r["u1"], r["u2"], r["u3"]])[:n]
+    res = identify(r["t"][:n], z, u, layout_jacobian(sc.plant), COMBINED["mass"], 9.8)
+    out = {"nominal_mass": COMBINED["mass"]}
+    for k in ("alpha", "inertia", "beta", "mu_max", "k_friction"):
         if res.estimates[k].identifiable:
             out["nominal_" + k] = float(res.estimates[k].value)
     return out
@@ -109,11 +121,13 @@ def main(argv=None) -> int:
     jobs = [(cfg, label, plant, {}) for cfg in (PAPER, KIWI) for label, plant in CASES]
     jobs += [(cfg, "same, nominal from twomr identify", COMBINED, ident)
              for cfg in (PAPER, KIWI)]
+    jobs += [(cfg, "same, identified + friction compensation (reference)", COMBINED,
+              dict(ident, friction_compensation="reference")) for cfg in (PAPER, KIWI)]
     with Pool(args.workers) as pool:
         rows = pool.map(one, jobs)
     rows.sort(key=lambda r: (r["config"] != "paper_uturn",))
     text = table(rows)
-    text += ("\n\nIdentified nominal values used in the last rows: "
+    text += ("\n\nIdentified nominal values used in the last two rows of each half: "
              + ", ".join(f"{k} {v:.4g}" for k, v in ident.items()) + "\n")
     print(text)
     if args.out:
