@@ -230,6 +230,12 @@ def test_excite_then_identify_over_dds(tmp_path):
     assert "## Validation on held-out data" in report and "| vx |" in report
     for png in ("identified_residuals.png", "identified_validation.png"):
         assert (tmp_path / "id" / png).stat().st_size > 1000
+    # a held-out part too short to validate on: one line, exit 2, nothing written
+    r = subprocess.run([str(BIN / "twomr"), "identify", str(bag), "--mass", "9.5",
+                        "--holdout", "0.001", "--out", str(tmp_path / "short" / "i.yaml")],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 2 and "--holdout 0.001 leaves" in r.stderr, r.stderr
+    assert not (tmp_path / "short").exists()
     # the same tool on a run at constant speed
     flat = tmp_path / "flat"
     r = subprocess.run([str(BIN / "twomr"), "bringup", "--lockstep", "--duration", "8",

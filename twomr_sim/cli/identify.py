@@ -114,6 +114,8 @@ def run(args) -> int:
     if val is not None:
         writers[files["validation"]] = lambda f: validation_plot(val, f)
     common.staged_files(writers)
+    if val is None:           # --force over an earlier run's figure of a validation not made
+        files["validation"].unlink(missing_ok=True)
     print(summary_table(res))
     if val is not None:
         print(f"\nvalidation on the last {args.holdout:.0%} of the bag:\n"
