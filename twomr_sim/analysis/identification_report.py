@@ -15,13 +15,17 @@ import math
 
 import numpy as np
 
+from twomr_control.params import spec_map
+
 from ..commissioning.identified_params import ORDER
 from ..commissioning.identify import MAX_K_RATIO, MAX_REL_SE, MAX_REL_SE_BETA
 
-#: Units of the estimates (as in the parameter table).
-UNITS = {"inertia": "kg m^2", "alpha": "N/V", "beta": "kg/s", "mu_max": "-",
-         "k_friction": "s/m", "twist_lag": "s"}
 CHANNELS = ("vx", "vy", "w")
+
+
+def unit(name: str) -> str:
+    """Return an estimate's unit: the parameter table's, or seconds for the twist lag."""
+    return "s" if name == "twist_lag" else spec_map("plant_node")[name].unit
 
 
 def _rows(res) -> list:
@@ -33,7 +37,7 @@ def summary_table(res) -> str:
     lines = ["| constant | estimate | 95 % interval | identified |", "|---|---|---|---|"]
     for key in _rows(res):
         e = res.estimates[key]
-        lines.append(f"| {key} [{UNITS[key]}] | {e.value:.4g} | [{e.ci95[0]:.4g}, "
+        lines.append(f"| {key} [{unit(key)}] | {e.value:.4g} | [{e.ci95[0]:.4g}, "
                      f"{e.ci95[1]:.4g}] | {'yes' if e.identifiable else 'no'} |")
     noise = ", ".join(f"{s:.3g}" for s in res.twist_noise_std)
     lines.append(f"\nR^2 = {res.r2:.4f} over {res.rows} rows; condition number "
@@ -94,13 +98,13 @@ def _finite(x):
 
 
 def report_json(res, validation, source: str) -> str:
-    """``NAME.json``: every number of the report, for tools (units as in :data:`UNITS`)."""
+    """``NAME.json``: every number of the report, for tools (units from :func:`unit`)."""
     doc = {
         "source": source,
         "fixed": {k: float(v) for k, v in res.fixed.items()},
         "estimates": {k: {"value": _finite(e.value), "ci95": [_finite(x) for x in e.ci95],
                           "rel_se": _finite(e.rel_se), "identified": bool(e.identifiable),
-                          "unit": UNITS[k]}
+                          "unit": unit(k)}
                       for k, e in res.estimates.items()},
         "fit": {"r2": _finite(res.r2), "rows": res.rows, "condition": _finite(res.condition),
                 "regressors": list(res.regressors),
@@ -165,5 +169,5 @@ def validation_plot(v, path) -> None:
     plt.close(fig)
 
 
-__all__ = ["CHANNELS", "UNITS", "report_json", "report_markdown", "residual_plot",
-           "summary_table", "validation_plot", "validation_table"]
+__all__ = ["CHANNELS", "report_json", "report_markdown", "residual_plot",
+           "summary_table", "unit", "validation_plot", "validation_table"]
