@@ -187,8 +187,8 @@ class _Rows:
         Iu = smooth(np.vstack([np.zeros((1, 3)), np.cumsum(u[:-1] * dt[:, None], axis=0)]),
                     width_smooth)                 # the voltage is held over each period
         vx, vy, w = z[:, 0], z[:, 1], z[:, 2]
-        Iwvy = self._integral(np.column_stack([w * vy, w * vx]))
-        Iwvy, Iwvx = Iwvy[:, 0], Iwvy[:, 1]
+        Iwv = self._integral(np.column_stack([w * vy, w * vx]))
+        Iwvy, Iwvx = Iwv[:, 0], Iwv[:, 1]
         dz = ends[b] - ends[a]
         X = dz[:, 0] - (Iwvy[b] - Iwvy[a])        # integral of the translational acceleration
         Y = dz[:, 1] + (Iwvx[b] - Iwvx[a])
@@ -307,7 +307,7 @@ def identify(t, z, u, J, mass: float, gravity: float, inertia=None, window: floa
         cov = np.full((p, p), np.inf)
     k_lo, k_hi = _interval(ks, rss, s2)
     est = _estimates(names, theta, cov, cond, friction_scale(mass, gravity, 1.0),
-                     _profile_interval(rows, ks, 1, 3.84 * s2 + float(rss.min())))
+                     _profile_interval(rows, k_prof, 1, 3.84 * s2 + float(rss.min())))
     bad = [k for k in ("alpha", "mu_max", "inertia") if k in est and not est[k].identifiable]
     if bad:
         raise NotIdentifiable(", ".join(bad) + ": the data does not fix them ("
@@ -317,10 +317,11 @@ def identify(t, z, u, J, mass: float, gravity: float, inertia=None, window: floa
     k_ok = bool(k_lo > ks[0] and k_hi < ks[-1] and k_hi / k_lo < MAX_K_RATIO)
     est["k_friction"] = Estimate(k_best, (k_lo, k_hi), (k_hi - k_lo) / (4 * k_best), k_ok)
     lag_lo, lag_hi = _interval(*lag_prof, s2)
+    grid = lag_prof[0]
+    # a lag cannot be negative: an interval reaching the grid's 0 is bounded there
+    lag_ok = bool(lag_hi < grid[-1] and (lag_lo > grid[0] or lag == grid[0]))
     est["twist_lag"] = Estimate(lag * T, (lag_lo * T, lag_hi * T),
-                                (lag_hi - lag_lo) * T / (4 * max(lag * T, T)),
-                                bool(lag_lo > lag_prof[0][0] or lag == lag_prof[0][0])
-                                and lag_hi < lag_prof[0][-1])
+                                (lag_hi - lag_lo) * T / (4 * max(lag * T, T)), lag_ok)
     sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
     ss_tot = float(np.sum((y - y.mean()) ** 2))
     return Identification(
@@ -337,20 +338,22 @@ def identify(t, z, u, J, mass: float, gravity: float, inertia=None, window: floa
         period=T)
 
 
-def _profile_interval(rows: _Rows, ks, j: int, level: float) -> tuple:
+def _profile_interval(rows: _Rows, k_profile, j: int, level: float) -> tuple:
     """Profile interval of coefficient ``j`` with ``k`` free: where ``min_k RSS <= level``.
 
     At a fixed ``k`` the residual of the least squares with coefficient ``j``
     held at ``c`` is ``RSS_k + (c - c_k)^2 / C_jj`` (``C = (Phi^T Phi)^-1``),
     so the profile over ``k`` is the union of those parabolas' intervals.
+    ``k_profile`` is the scan's ``(k, RSS_k)``: only the ``k`` whose residual
+    is under ``level`` contribute, so only they are solved again.
     """
     lo, hi = math.inf, -math.inf
-    for k in ks:
-        y, Phi = rows.at(k)
-        theta, resid, A, scale = _solve(y, Phi)
-        room = level - float(np.sum(resid ** 2))
+    ks, rss = k_profile
+    for k, r in zip(ks, rss):
+        room = level - float(r)
         if room <= 0.0:
             continue
+        theta, _, A, scale = _solve(*rows.at(k))
         try:
             c_jj = float(np.linalg.inv(A.T @ A)[j, j]) / scale[j] ** 2
         except np.linalg.LinAlgError:
