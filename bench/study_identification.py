@@ -22,8 +22,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from twomr_control.config import load_scenario  # noqa: E402
-from twomr_control.model import layout_jacobian  # noqa: E402
-from twomr_sim.commissioning.excitation import size_excitation  # noqa: E402
+from twomr_sim.commissioning.excitation import size_for  # noqa: E402
 from twomr_sim.commissioning.identify import NotIdentifiable, identify  # noqa: E402
 from twomr_sim.commissioning.validation import identified_model, validate  # noqa: E402
 from twomr_sim.engine.plant import robot_params  # noqa: E402
@@ -48,9 +47,7 @@ HOLDOUT = 0.25
 def one(plant: dict, seed: int) -> dict:
     """Excite, identify on the first 75 %, validate on the rest; errors in per cent."""
     sc = load_scenario(KIWI, overrides={"plant_node": dict(ROBOT, noise_seed=seed, **plant)})
-    tr = sc.trajectory
-    amp = size_excitation(0.7, layout_jacobian(sc.controller, "nominal_"),
-                          tr["excitation_band"], tr["excitation_tones"], 120.0)
+    amp = size_for(sc, 0.7, 120.0)
     sc = load_scenario(KIWI, overrides={
         "plant_node": dict(ROBOT, noise_seed=seed, **plant),
         "trajectory_node": {"profile": "excitation", "duration": 120.0,

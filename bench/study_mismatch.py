@@ -53,14 +53,11 @@ def identified_nominal() -> dict:
     on the first 75 % (identify's default holdout); every constant it identifies.
     """
     from twomr_control.model import layout_jacobian
-    from twomr_sim.commissioning.excitation import size_excitation
+    from twomr_sim.commissioning.excitation import size_for
     from twomr_sim.commissioning.identify import identify
     plant = dict(COMBINED, disturbance_amplitude=0.0,
                  odom_twist_noise_std=[0.003, 0.003, 0.03])
-    base = load_scenario(KIWI, overrides={"plant_node": plant})
-    tr = base.trajectory
-    amp = size_excitation(0.7, layout_jacobian(base.controller, "nominal_"),
-                          tr["excitation_band"], tr["excitation_tones"], 120.0)
+    amp = size_for(load_scenario(KIWI, overrides={"plant_node": plant}), 0.7, 120.0)
     sc = load_scenario(KIWI, overrides={
         "plant_node": plant,
         "trajectory_node": {"profile": "excitation", "duration": 120.0,

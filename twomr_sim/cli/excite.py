@@ -6,7 +6,7 @@ from twomr_control import trajectory
 from twomr_control.config import load_scenario
 from twomr_control.model import layout_jacobian
 
-from ..commissioning.excitation import path_extent, peak_wheel_speed, size_excitation
+from ..commissioning.excitation import path_extent, peak_wheel_speed, size_for
 from . import common
 from .system_run import run_system
 
@@ -55,8 +55,7 @@ def _size(args, extra: dict) -> None:
     J = layout_jacobian(sc.controller, "nominal_")
     tr = sc.trajectory
     if "excitation_amplitude" not in traj:
-        traj["excitation_amplitude"] = list(size_excitation(
-            args.wheel_speed, J, tr["excitation_band"], tr["excitation_tones"], args.duration))
+        traj["excitation_amplitude"] = list(size_for(sc, args.wheel_speed, args.duration))
         tr = load_scenario(common.params_of(args), overrides=extra).trajectory
     profile = trajectory.from_params(tr)
     extent = path_extent(profile, args.duration)

@@ -43,6 +43,19 @@ def size_excitation(wheel_speed: float, J, band, tones: int, duration: float) ->
     return tuple(float(f"{wheel_speed / peak * s:.4g}") for s in shape)
 
 
+def size_for(scenario, wheel_speed: float, duration: float) -> tuple:
+    """:func:`size_excitation` for a loaded scenario: its controller's layout, its band.
+
+    The layout is ``controller_node``'s ``nominal_wheel_*`` (what a real base
+    has: the driver replaces ``plant_node``); band and tones are
+    ``trajectory_node``'s.
+    """
+    from twomr_control.model import layout_jacobian
+    tr = scenario.trajectory
+    return size_excitation(wheel_speed, layout_jacobian(scenario.controller, "nominal_"),
+                           tr["excitation_band"], tr["excitation_tones"], duration)
+
+
 def path_extent(profile, duration: float) -> float:
     """Largest distance [m] of the reference path from its start (body twist integrated)."""
     z = _twists(profile, duration)
@@ -58,4 +71,4 @@ def peak_wheel_speed(profile, duration: float, J) -> float:
     return float(np.max(np.abs(_twists(profile, duration) @ np.asarray(J, float).T)))
 
 
-__all__ = ["GRID", "path_extent", "peak_wheel_speed", "size_excitation"]
+__all__ = ["GRID", "path_extent", "peak_wheel_speed", "size_excitation", "size_for"]
