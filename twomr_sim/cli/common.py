@@ -312,16 +312,7 @@ def staged_folder(out: Path):
 
 def staged_file(out: Path, text: str) -> None:
     """Write ``text`` to ``out`` through a temporary file in the same folder (atomic)."""
-    out = Path(out)
-    out.absolute().parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", dir=out.absolute().parent)
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    staged_files({out: lambda tmp: tmp.write_text(text)})
 
 
 def staged_files(writers: dict) -> None:
