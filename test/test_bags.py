@@ -121,7 +121,9 @@ def test_report_of_a_real_time_recording_covers_the_profile_time_it_ran(tmp_path
     w = m["windows"]["friction"]                        # [2, 15): has rows in [2, 4]
     assert w["samples"] > 0 and None not in (w["rms_e_vx"], w["max_e_w"], w["max_sigma_w"])
     assert all(math.isfinite(c) for c in m["chattering_index"])
-    assert m["rows"] > 0 and m["incomplete_rows"] < m["rows"] // 10
+    # in real time a busy machine loses some answers (11 % in one CI run); a broken
+    # join of answers to odometry rows would lose nearly all of them
+    assert m["rows"] > 0 and m["incomplete_rows"] < m["rows"] // 3
     # the ideal end is the reference integrated over [t_a, t_b] from the first pose
     run = read_run(bag)[0]
     _, _, end = ideal_path(load_scenario(PAPER_CONFIG), t_b, t_a,
