@@ -17,7 +17,7 @@ from twomr_control.controllers import make_controller, make_friction_compensatio
 from twomr_control.params import defaults, validate_node
 from twomr_control.typed_params import typed
 from twomr_sim.analysis import metrics
-from twomr_sim.engine.batch import simulate_batch
+from twomr_sim.engine.batch import simulate_batch, study_step
 from twomr_sim.engine.plant import robot_params
 from twomr_sim.engine.simulator import ideal_path, simulate
 
@@ -99,11 +99,30 @@ def test_the_batch_compensates_as_the_single_run_law(controller, source):
     over = {"controller_node": {"friction_compensation": source},
             "trajectory_node": {"duration": 8.0}}
     table = {"mu_max": np.array([0.26, 0.34, 0.2]), "mass": np.array([9.5, 10.5, 8.5])}
-    b = simulate_batch(load_scenario(PAPER_CONFIG, overrides=over), controller, table, 3)
+    sc = load_scenario(PAPER_CONFIG, overrides=over)
+    b = simulate_batch(sc, controller, table, 3)
     for r in range(3):
-        plant = {"mu_max": float(table["mu_max"][r]), "mass": float(table["mass"][r])}
+        plant = {"mu_max": float(table["mu_max"][r]), "mass": float(table["mass"][r]),
+                 "integration_step": study_step(sc.plant, table, 3)}   # the batch's
         run = simulate(load_scenario(PAPER_CONFIG, overrides=dict(over, plant_node=plant)),
                        controller)
         assert abs(run["x"][-1] - b["final_x"][r]) < 1e-9
         assert abs(run["y"][-1] - b["final_y"][r]) < 1e-9
         assert abs(run["theta"][-1] - b["final_theta"][r]) < 1e-9
+
+
+@pytest.mark.parametrize("controller", ["aismc", "pid"])
+def test_the_observer_does_not_take_the_friction_term_for_an_acceleration(controller):
+    """The observer predicts with ``u - u_f`` (controllers.model_input): at the turn's
+    reference step u_f jumps by volts per wheel, and fed the whole ``u`` the estimate of a
+    frictionless model overshot (|e_w| 0.66 rad/s for a 0.2 rad/s step, the law turned
+    the robot backwards to -0.15 rad/s) on this robot with twice the friction."""
+    robot = {"mass": 12.35, "inertia": 0.119, "alpha": 1.3, "mu_max": 0.52}
+    nominal = {f"nominal_{k}": v for k, v in robot.items()}
+    sc = load_scenario(PAPER_CONFIG.parent / "kiwi_encoders.yaml", overrides={
+        "plant_node": robot, "trajectory_node": {"duration": 11.0},
+        "controller_node": dict(nominal, friction_compensation="reference")})
+    r = simulate(sc, controller)
+    turn = (r["t"] >= 10.0) & (r["t"] < 11.0)
+    assert np.abs(r["e_w"][turn]).max() <= 0.2 + 0.02
+    assert r["w"][turn].min() > -0.02

@@ -11,7 +11,7 @@ import pytest
 
 from twomr_control.config import load_scenario
 from twomr_sim.analysis import metrics
-from twomr_sim.engine.batch import run_metrics, simulate_batch
+from twomr_sim.engine.batch import run_metrics, simulate_batch, study_step
 from twomr_sim.analysis.montecarlo import RangesError, draw_table, load_ranges, run_study
 from twomr_sim.engine.simulator import ideal_path, simulate
 
@@ -28,7 +28,9 @@ TABLE = {"mass": np.array([9.5, 11.0, 8.2]), "alpha": np.array([1.0, 1.25, 0.85]
 
 
 def _single(r, controller):
+    """Run ``r`` of TABLE alone, with the RK4 step the batch's stiffest run needs."""
     over = {k: (v[r].tolist() if v.ndim > 1 else v[r].item()) for k, v in TABLE.items()}
+    over["integration_step"] = study_step(load_scenario(PAPER_CONFIG).plant, TABLE, 3)
     sc = load_scenario(PAPER_CONFIG, overrides={"plant_node": over,
                                                 "trajectory_node": {"duration": DURATION}})
     run = simulate(sc, controller)
@@ -72,6 +74,7 @@ def test_batch_with_a_twist_estimator_equals_single_runs(controller, estimator):
     b = simulate_batch(sc, controller, table, 3)
     for r in range(3):
         plant = {k: (v[r].tolist() if v.ndim > 1 else v[r].item()) for k, v in table.items()}
+        plant["integration_step"] = study_step(sc.plant, table, 3)
         run = simulate(load_scenario(PAPER_CONFIG, overrides=dict(over, plant_node=plant)),
                        controller)
         assert abs(run["x"][-1] - b["final_x"][r]) < 1e-9
@@ -89,11 +92,13 @@ def test_batch_with_encoders_delay_and_motor_driver_equals_single_runs(controlle
     over = {"plant_node": plant, "controller_node": {"twist_delay_steps": 2},
             "trajectory_node": {"duration": 8.0}}
     table = {"mass": np.array([9.5, 8.0, 11.0]), "noise_seed": np.array([4, 5, 6])}
-    b = simulate_batch(load_scenario(kiwi, overrides=over), controller, table, 3)
+    sc = load_scenario(kiwi, overrides=over)
+    b = simulate_batch(sc, controller, table, 3)
     assert np.min(np.abs(b["final_x"])) > 0.3            # they drove: not a vacuous equality
     for r in range(3):
         one = dict(over, plant_node=dict(plant, mass=float(table["mass"][r]),
-                                         noise_seed=int(table["noise_seed"][r])))
+                                         noise_seed=int(table["noise_seed"][r]),
+                                         integration_step=study_step(sc.plant, table, 3)))
         run = simulate(load_scenario(kiwi, overrides=one), controller)
         assert abs(run["x"][-1] - b["final_x"][r]) < 1e-9
         assert abs(run["y"][-1] - b["final_y"][r]) < 1e-9

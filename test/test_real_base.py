@@ -15,7 +15,10 @@ from twomr_control.estimators import LowPass, TwistObserver
 from twomr_control.params import ParamError, defaults, validate_node
 from twomr_sim.engine.plant import Plant
 
+from conftest import PAPER_CONFIG
 from model_helpers import paper_robot
+
+KIWI = PAPER_CONFIG.parent / "kiwi_encoders.yaml"
 
 PLANT = defaults("plant_node")
 
@@ -297,3 +300,38 @@ def test_estimator_state_carries_over_a_gain_change_and_restarts_on_hold():
 def test_paper_robot_replace_of_r_o_moves_the_wheels():
     p = replace(paper_robot(), r_o=0.3)
     assert p.body_jacobian()[0, 2] == 0.3
+
+
+# ------------------------------------------------ the friction's stiffness and the RK4 step
+
+#: The mismatch study's combined robot: twice the friction, less inertia.
+STIFF = {"mass": 12.35, "inertia": 0.119, "alpha": 1.3, "mu_max": 0.52}
+
+
+def test_the_paper_robot_keeps_its_step_and_a_stiffer_one_gets_a_shorter_one():
+    assert Plant(validate_node("plant_node", {})).n_sub == 5              # 1 ms stands
+    stiff = Plant(validate_node("plant_node", STIFF))
+    assert stiff.h <= model.stable_step(stiff.params) < 0.3e-3 and stiff.n_sub == 19
+    free = Plant(validate_node("plant_node", {"mu_max": 0.0, "beta": 0.0}))
+    assert free.n_sub == 5                                                 # no friction
+
+
+def _encoder_heading_drift(monkeypatch, shorten: bool) -> float:
+    """Heading [rad] the stiff robot's encoders miss over 10 s of the U-turn's straight."""
+    import twomr_sim.engine.plant as plant_module
+    from twomr_control.config import load_scenario
+    from twomr_sim.engine.simulator import simulate
+    if not shorten:
+        monkeypatch.setattr(plant_module, "stable_step", lambda p: math.inf)
+    nominal = {f"nominal_{k}": v for k, v in STIFF.items()}
+    sc = load_scenario(KIWI, overrides={"plant_node": STIFF, "controller_node": dict(
+        nominal, friction_compensation="reference"), "trajectory_node": {"duration": 10.0}})
+    r = simulate(sc, "aismc")
+    return abs((r["theta"][-1] - r["theta"][0]) - np.sum(r["w"][:-1]) * 0.005)
+
+
+def test_a_stiff_friction_is_integrated_without_a_numerical_drift(monkeypatch):
+    """With a 1-ms RK4 step the stuck wheels' friction of this robot oscillates numerically
+    and the robot turns by what its (exact) encoders do not see: 25 mrad in 10 s here."""
+    assert _encoder_heading_drift(monkeypatch, shorten=True) < 2e-3
+    assert _encoder_heading_drift(monkeypatch, shorten=False) > 10e-3

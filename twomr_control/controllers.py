@@ -118,6 +118,21 @@ def reference_derivative(z_d, prev, dt: float, limit) -> tuple:
     return tuple(out)
 
 
+def model_input(u, u_f) -> tuple:
+    """Return the voltage the nominal model sees: ``u`` less the friction term ``u_f``.
+
+    The nominal model (eq. 17) has no friction, and ``u_f`` (eq. 11) is there to
+    cancel the friction the plant has, so what accelerates the model is
+    ``u - u_f``.  The observer predicts with this; fed the whole ``u`` it would
+    predict the acceleration of a frictionless robot pushed by the friction
+    term (at a step of the reference several volts per wheel), and the law
+    would act on that transient of its estimate instead of on the robot.
+    """
+    if u_f is None:
+        return u
+    return (u[0] - u_f[0], u[1] - u_f[1], u[2] - u_f[2])
+
+
 class FrictionCompensation:
     """The nominal friction in volts, added to a law's output (eq. 11's ``u_f``).
 
@@ -319,7 +334,7 @@ class SlidingModeController(_BodyTwistController):
         # eqs. 18 / 20: K psi(sigma / delta), K = G (ISMC) or a_hat (AISMC)
         acc_sw = (k[0] * psi(sigma[0] / d[0]), k[1] * psi(sigma[1] / d[1]),
                   k[2] * psi(sigma[2] / d[2]))
-        u_eq = self._to_volts(acc_eq)
+        u_eq, uf = self._to_volts(acc_eq), None
         if self.friction is not None:                    # eq. 11: + u_f, known friction
             uf = self.friction.volts(z, z_d)
             u_eq = (u_eq[0] + uf[0], u_eq[1] + uf[1], u_eq[2] + uf[2])
@@ -333,7 +348,7 @@ class SlidingModeController(_BodyTwistController):
             ie[2] += e[2] * dt
             if self.adaptive is not None:
                 self.a_hat = self.adaptive.step(k, sigma, dt)
-        self.z_d_prev, self.u_prev = z_d, u
+        self.z_d_prev, self.u_prev = z_d, model_input(u, uf)
         return ControlOutput(u, e, sigma, a_used, u_eq, u_sw, zdd, saturated, scale, z)
 
 
@@ -424,16 +439,17 @@ class PidController(_BodyTwistController):
         acc = [self.kp[i] * e[i] + self.ki[i] * self.integral_e[i]
                - self.kd[i] * (z[i] - zp[i]) / dt for i in (0, 1, 2)]
         u_fb = self._to_volts(acc)
-        u_ff, u_in = (0.0, 0.0, 0.0), u_fb
+        uf, u_in = None, u_fb
         if self.friction is not None:
-            u_ff = self.friction.volts(z, z_d)
-            u_in = (u_ff[0] + u_fb[0], u_ff[1] + u_fb[1], u_ff[2] + u_fb[2])
+            uf = self.friction.volts(z, z_d)
+            u_in = (uf[0] + u_fb[0], uf[1] + u_fb[1], uf[2] + u_fb[2])
         u, saturated, scale = self._limit(u_in)
         if not saturated:
             for i in range(3):
                 self.integral_e[i] += e[i] * dt
-        self.z_d_prev, self.z_prev, self.u_prev = z_d, z, u
-        return ControlOutput(u, e, None, None, u_ff, u_fb, z_d_dot, saturated, scale, z)
+        self.z_d_prev, self.z_prev, self.u_prev = z_d, z, model_input(u, uf)
+        return ControlOutput(u, e, None, None, uf or (0.0, 0.0, 0.0), u_fb, z_d_dot,
+                             saturated, scale, z)
 
 
 def event_dt(t_ns: int, last_t_ns: int | None, resuming: bool, control_period: float) -> float:

@@ -217,6 +217,52 @@ def friction_volts(v, scale: float, k: float) -> tuple:
     return (scale * atan(k * v[0]), scale * atan(k * v[1]), scale * atan(k * v[2]))
 
 
+#: Largest ``|lambda h|`` on the negative real axis for which classical RK4 is
+#: stable, less a margin (the exact bound is 2.785) [-].
+RK4_STABLE_REAL = 2.7
+
+
+def friction_rate(mass, inertia, jacobian, scale, k, beta=0.0):
+    """Fastest decay rate of the wheel speeds at rest [1/s] (eqs. 7, 9, 10).
+
+    Near ``v = 0`` friction and back-EMF act as a damper of slope
+    ``f_s k + beta`` [N s/m] on every wheel, and the rim speeds ``v = J_b nu``
+    then obey ``v_dot = -(f_s k + beta) J_b M^-1 J_b^T v``: the rate is that
+    slope times the largest eigenvalue of ``J_b M^-1 J_b^T``
+    (``M = diag(m, m, I)``).  About 2.6e3 1/s for the paper's robot; it grows
+    with mu_max and k and as the inertia shrinks.  ``mass``, ``inertia``,
+    ``scale`` (:func:`friction_scale`) and ``k`` may be (N,) arrays (one per
+    run); the result then is too.
+    """
+    J = np.asarray(jacobian, dtype=float)
+    m, i = np.broadcast_arrays(np.asarray(mass, float), np.asarray(inertia, float))
+    m_inv = np.zeros(m.shape + (3, 3))
+    m_inv[..., 0, 0] = m_inv[..., 1, 1] = 1.0 / m
+    m_inv[..., 2, 2] = 1.0 / i
+    top = np.linalg.eigvalsh(J @ m_inv @ J.T)[..., -1]
+    rate = (np.asarray(scale, float) * np.asarray(k, float) + beta) * top
+    return float(rate) if np.ndim(rate) == 0 else rate
+
+
+def stable_step(p: RobotParams) -> float:
+    """Longest RK4 step [s] at which the friction at rest is integrated stably.
+
+    ``RK4_STABLE_REAL / friction_rate``: 1.03 ms for the paper's robot, so its
+    1 ms step stands; a robot with twice the friction and less inertia needs
+    0.28 ms, and with a longer step RK4 turns the stuck wheels' friction into a
+    numerical oscillation that moves the robot (its heading drifts by tens of
+    mrad over the U-turn).  The plant and the batch shorten ``integration_step``
+    to this when it is longer.
+    """
+    return step_limit(friction_rate(p.mass, p.inertia, p.body_jacobian(),
+                                    p.friction_scale, p.k_friction, p.beta))
+
+
+def step_limit(rate: float) -> float:
+    """``RK4_STABLE_REAL / rate`` [s] for a decay rate [1/s]; no limit (inf) at rate 0."""
+    return RK4_STABLE_REAL / rate if rate > 0.0 else math.inf
+
+
 # ---------------------------------------------------------------- dynamics
 
 def world_dynamics(t, x, u, p: RobotParams, n=(0.0, 0.0, 0.0)) -> np.ndarray:

@@ -89,7 +89,9 @@ PLANT = (
        "Control period: the plant holds each voltage command this long (zero-order hold) "
        "and publishes odometry once per period.", 1e-4, 1.0, change=FIXED),
     _d("integration_step", 0.001, "s",
-       "Largest RK4 sub-step inside one step_period.", 1e-5, 0.1, change=FIXED),
+       "Largest RK4 sub-step inside one step_period; the plant shortens it where the "
+       "friction at rest is too stiff for it (twomr_control.model.stable_step: 1.03 ms for "
+       "the paper's robot).", 1e-5, 0.1, change=FIXED),
     _d("voltage_limit", 24.0, "V", "Largest |voltage| the motor driver accepts per wheel.",
        0.1, 1000.0, change=FIXED),
     _d("input_timeout", 0.1, "s",

@@ -15,6 +15,7 @@ import csv
 import json
 import math
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +24,7 @@ import yaml
 from twomr_control.params import ParamError, spec_map
 
 from . import claims as paper_claims
-from ..engine.batch import PERTURBABLE, VECTOR, run_metrics, simulate_batch
+from ..engine.batch import PERTURBABLE, VECTOR, run_metrics, simulate_batch, study_step
 from ..engine.simulator import ideal_path
 
 #: Parameters the ranges file may name (noise_seed is drawn per run, not ranged).
@@ -194,9 +195,22 @@ def _pool(n: int):
         signal.signal(signal.SIGINT, old)
 
 
+def with_study_step(scenario, table: dict, runs: int):
+    """``scenario`` with the RK4 step the stiffest run of ``table`` needs (or itself)."""
+    step = study_step(scenario.plant, table, runs)
+    if step >= scenario.plant["integration_step"]:
+        return scenario
+    return replace(scenario, plant=dict(scenario.plant, integration_step=step))
+
+
 def run_study(scenario, controllers, table: dict, runs: int, workers: int = 1,
               dask_address: str | None = None, progress_stream=None) -> dict:
-    """Simulate every run with every controller: ``{controller: [metrics per run]}``."""
+    """Simulate every run with every controller: ``{controller: [metrics per run]}``.
+
+    Every chunk integrates with the step the stiffest run of the whole table
+    needs (:func:`~twomr_sim.engine.batch.study_step`), whatever the split.
+    """
+    scenario = with_study_step(scenario, table, runs)
     _, _, end = ideal_path(scenario)
     size = max(1, math.ceil(runs / max(1, workers)))
     jobs = [(scenario, c, sub, start, n, end) for c in controllers
@@ -272,10 +286,12 @@ def write_outputs(out: Path, results: dict, table: dict, runs: int, header: dict
     out.mkdir(parents=True, exist_ok=True)
     per_run_claims = evaluate_claims(results)
     params = [k for k in table]                 # ranged parameters, then noise_seed
+    # a shortened RK4 step (with_study_step) is part of every run, so of its row
+    step = [] if header.get("integration_step") is None else [header["integration_step"]]
     with open(out / "runs.csv", "w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(["run", "controller", *[f"plant_node.{k}" for k in params], *FIGURES,
-                    "claims_ok"])
+        w.writerow(["run", "controller", *[f"plant_node.{k}" for k in params],
+                    *["plant_node.integration_step"] * len(step), *FIGURES, "claims_ok"])
         for c, rows in results.items():
             for r, m in enumerate(rows):
                 f = _row_figures(m)
@@ -283,6 +299,7 @@ def write_outputs(out: Path, results: dict, table: dict, runs: int, header: dict
                 if per_run_claims is not None and c == "aismc":
                     ok = str(all_judged_hold(per_run_claims[r])).lower()
                 w.writerow([r, c, *[_param_text(k, table[k][r]) for k in params],
+                            *[repr(float(h)) for h in step],
                             *["" if f[k] is None else repr(f[k]) for k in FIGURES], ok])
     summary = {"header": header, "controllers": {}}
     for c, rows in results.items():
@@ -310,7 +327,10 @@ def _summary_md(s: dict, runs: int) -> str:
              f"{h['wall_time_s']:.1f} s wall ({h['workers']} workers"
              + (f", Dask {h['dask']}" if h.get("dask") else "") + "). Reproduce any row of "
              "`runs.csv` with `twomr sim --params PARAMS -p plant_node.NAME:=VALUE ...` "
-             "(its plant_node columns).", "",
+             "(its plant_node columns)"
+             + (f"; every run is integrated with RK4 steps of {1e3 * h['integration_step']:.3g}"
+                " ms, which the stiffest run's friction needs" if h.get("integration_step")
+                else "") + ".", "",
              "## Error figures (percentiles 5 / 50 / 95)", "",
              "| controller | " + " | ".join(FIGURES) + " |",
              "|---|" + "---|" * len(FIGURES)]

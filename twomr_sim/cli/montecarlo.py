@@ -7,7 +7,8 @@ import time
 
 from twomr_control.config import load_scenario
 
-from ..analysis.montecarlo import RangesError, draw_table, load_ranges, run_study, write_outputs
+from ..analysis.montecarlo import (RangesError, draw_table, load_ranges, run_study,
+                                   with_study_step, write_outputs)
 from . import common
 
 NAME = "montecarlo"
@@ -60,9 +61,12 @@ def run(args) -> int:
                                     "requirements/optional.txt") from None
     workers = args.workers or os.cpu_count() or 1
     table = draw_table(ranges, args.runs, args.seed)
+    stepped = with_study_step(scenario, table, args.runs)
+    step = stepped.plant["integration_step"]
+    shortened = step < scenario.plant["integration_step"]
     t0 = time.perf_counter()
     try:
-        results = run_study(scenario, names, table, args.runs, workers, args.dask)
+        results = run_study(stepped, names, table, args.runs, workers, args.dask)
     except OSError as exc:
         if not args.dask:
             raise
@@ -73,7 +77,8 @@ def run(args) -> int:
         summary = write_outputs(tmp, results, table, args.runs, {
             "config": common.params_label(files), "ranges": ranges_path, "seed": args.seed,
             "workers": workers, "dask": args.dask, "wall_time_s": wall,
-            "controllers": names, "runs": args.runs})
+            "controllers": names, "runs": args.runs,
+            "integration_step": step if shortened else None})
     for c in names:
         d = summary["controllers"][c]["final_distance"]
         print(f"{c}: final distance p5/p50/p95 {100 * d[5]:.2f} / {100 * d[50]:.2f} / "

@@ -24,7 +24,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from twomr_control.model import RobotParams, make_body_rhs
+from twomr_control.model import RobotParams, make_body_rhs, stable_step
 
 from ..engine.integrator import advance, substeps
 from .identify import delayed
@@ -34,7 +34,8 @@ MAX_LAG = 25
 #: Two-sided 99 % quantile of the standard normal: the bound of a white sequence's
 #: correlation is Z99 / sqrt(N) [-].
 Z99 = 2.5758
-#: Longest RK4 sub-step of the simulation [s] (the friction's stiff knee, as the plant).
+#: Longest RK4 sub-step of the simulation [s], shortened as the plant shortens it
+#: for a stiff friction (:func:`twomr_control.model.stable_step`).
 SIM_STEP = 0.001
 
 
@@ -86,10 +87,11 @@ def simulate_twist(p: RobotParams, t, u, nu0, lag: float = 0.0) -> np.ndarray:
     x = (0.0, 0.0, 0.0, *(float(v) for v in nu0))
     out = np.empty((len(t), 3))
     out[0] = x[3:]
+    step = min(SIM_STEP, stable_step(p))
     for j in range(len(t) - 1):
         T = float(t[j + 1] - t[j])
         x = advance(rhs, float(t[j]), x, tuple(float(v) for v in u[j]), T,
-                    substeps(T, SIM_STEP))
+                    substeps(T, step))
         out[j + 1] = x[3:]
     if lag > 0.0:       # what a late sensor shows at t_j is the twist at t_j - lag
         out = np.column_stack([np.interp(t - lag, t, out[:, c]) for c in range(3)])

@@ -25,8 +25,9 @@ from collections import deque
 
 import numpy as np
 
-from twomr_control.controllers import make_controller, reference_derivative
-from twomr_control.model import SQRT3_2, body_jacobian, friction_scale
+from twomr_control.controllers import make_controller, model_input, reference_derivative
+from twomr_control.model import (SQRT3_2, body_jacobian, friction_rate, friction_scale,
+                                 step_limit)
 from twomr_control.typed_params import typed
 
 from .integrator import substeps
@@ -54,14 +55,16 @@ class _Plants:
                for k in PERTURBABLE if k != "noise_seed"}
         self.T = float(c.step_period)
         self.period_ns = int(round(self.T * 1e9))
-        self.n_sub = substeps(self.T, c.integration_step)
-        self.h = self.T / self.n_sub
         p = robot_params(c)
         mass, inertia = col["mass"], col["inertia"]
         self.inv_m, self.inv_i = 1.0 / mass, 1.0 / inertia
         self.r_i = p.r_o / inertia
         self.alpha, self.beta, self.k = col["alpha"], col["beta"], col["k_friction"]
         self.fs = friction_scale(mass, p.gravity, col["mu_max"])
+        # the plant's rule (model.stable_step) for the stiffest run: all runs share h
+        self.n_sub = substeps(self.T, min(c.integration_step, step_limit(float(np.max(
+            friction_rate(mass, inertia, p.body_jacobian(), self.fs, self.k, self.beta))))))
+        self.h = self.T / self.n_sub
         self.amp, self.om, self.ph = (col["disturbance_amplitude"], col["disturbance_omega"],
                                       col["disturbance_phase"])
         self.t_on, self.t_off = c.disturbance_t_start, c.disturbance_t_end
@@ -216,6 +219,19 @@ class _Plants:
                 (v[0] + tn[:, 0] * g[:, 3], v[1] + tn[:, 1] * g[:, 4], v[2] + tn[:, 2] * g[:, 5]))
 
 
+def study_step(plant_values, table: dict, n: int) -> float:
+    """Return the RK4 step [s] that a batch of the runs of ``table`` is integrated with.
+
+    ``integration_step``, or shorter for the stiffest run's friction
+    (:func:`twomr_control.model.stable_step`).  A study sets it once for all its
+    chunks (``plant_node.integration_step``), so its results do not depend on how
+    the runs are split between workers, and a run is reproduced by ``twomr sim``
+    with that step.
+    """
+    plants = _Plants(plant_values, table, n)
+    return min(typed("plant_node", plant_values).integration_step, plants.h)
+
+
 class _Controllers:
     """N copies of one control law (same gains and nominal model), state per run."""
 
@@ -263,8 +279,8 @@ class _Controllers:
 
     def update(self, z, z_d, zdd, dt):
         """One step for all runs: ``(u, e, sigma, a_used)`` (sigma, a_used None for PID)."""
-        u, e, sigma, a_used = self._law(self._estimate(z, dt), z_d, zdd, dt)
-        self.u_prev = u
+        u, e, sigma, a_used, uf = self._law(self._estimate(z, dt), z_d, zdd, dt)
+        self.u_prev = model_input(u, uf)
         return u, e, sigma, a_used
 
     def _estimate(self, z, dt):
@@ -281,7 +297,7 @@ class _Controllers:
             zp = self.zp if self.zp is not None else z
             acc = [self.kp[i] * e[i] + self.ki[i] * ie[i] - self.kd[i] * (z[i] - zp[i]) / dt
                    for i in (0, 1, 2)]
-            u_fb = self._volts(*acc)
+            u_fb, uf = self._volts(*acc), None
             if self.friction is not None:
                 uf = self.friction.volts(z, z_d)
                 u_fb = (uf[0] + u_fb[0], uf[1] + u_fb[1], uf[2] + u_fb[2])
@@ -290,7 +306,7 @@ class _Controllers:
             for i in (0, 1, 2):
                 ie[i] = np.where(keep, ie[i] + e[i] * dt, ie[i])
             self.zp = z
-            return u, e, None, None
+            return u, e, None, None, uf
         rho, d, A, k = self.rho, self.delta, self.A, self.a_hat
         e = (z_d[0] - vx, z_d[1] - vy, z_d[2] - w)
         sigma = (e[0] + rho[0] * ie[0], e[1] + rho[1] * ie[1], e[2] + rho[2] * ie[2])
@@ -299,7 +315,7 @@ class _Controllers:
                   zdd[2] - (A[2][2] * w + A[2][0] * vx + A[2][1] * vy) + rho[2] * e[2])
         acc_sw = (k[0] * self._psi(sigma[0] / d[0]), k[1] * self._psi(sigma[1] / d[1]),
                   k[2] * self._psi(sigma[2] / d[2]))
-        u_eq = self._volts(*acc_eq)
+        u_eq, uf = self._volts(*acc_eq), None
         if self.friction is not None:
             uf = self.friction.volts(z, z_d)
             u_eq = (u_eq[0] + uf[0], u_eq[1] + uf[1], u_eq[2] + uf[2])
@@ -326,7 +342,7 @@ class _Controllers:
             self.a_hat = new
         else:
             a_used = None
-        return u, e, sigma, a_used
+        return u, e, sigma, a_used, uf
 
 
 def _reference(scenario, steps: int, T: float) -> tuple:

@@ -23,7 +23,7 @@ from collections import deque
 
 import numpy as np
 
-from twomr_control.model import Disturbance, RobotParams, body_rhs_constants
+from twomr_control.model import Disturbance, RobotParams, body_rhs_constants, stable_step
 from twomr_control.typed_params import typed
 
 from . import jit
@@ -75,7 +75,8 @@ class Plant:
         # time is counted in whole nanoseconds, as ROS stamps are, so that
         # t = k * period_ns / 1e9 is bit-identical here and over DDS
         self.period_ns = int(round(self.period * 1e9))
-        self.n_sub = substeps(self.period, c.integration_step)
+        # integration_step, or shorter where the friction is too stiff for it
+        self.n_sub = substeps(self.period, min(c.integration_step, stable_step(self.params)))
         self.h = self.period / self.n_sub           # RK4 sub-step [s]
         Jb = self.params.body_jacobian()
         self.Jb = tuple(tuple(float(v) for v in row) for row in Jb)
