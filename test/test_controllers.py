@@ -185,3 +185,48 @@ def test_state_extremes_keep_the_gain_range_and_the_largest_integral_term():
     assert ex.integral_term_max == pytest.approx((0.2, 0.5, 0.4))
     v = ex.as_values()
     assert v["steps"] == 3 and v["gain_max"] == "[3.0, 2.0, 9.0]"
+
+
+def _estimated(kind, **kw):
+    from twomr_control.estimators import LowPass, TwistObserver
+    est = LowPass((5.0, 5.0, 5.0)) if kind == "lowpass" else TwistObserver(
+        NM.A_hat.tolist(), NM.B_hat.tolist(), (10.0, 10.0, 10.0))
+    return SlidingModeController(NM, (4.0, 4.0, 8.0), (0.05, 0.05, 0.6), (0.0, 0.0, 0.0),
+                                 "sat", None, 24.0, (1.0, 1.0, 4.0), estimator=est, **kw)
+
+
+def test_integral_error_measurement_sums_the_measured_twists_error():
+    """The integral is sum (z_d - z) dt of the measurement, whatever the estimate did."""
+    z_d, dt = (0.05, 0.0, 0.2), 0.005
+    zs = [(0.001 * k, -0.0005 * k, 0.003 * k) for k in range(40)]
+    meas, est = _estimated("lowpass", integral_error="measurement"), _estimated("lowpass")
+    for z in zs:
+        meas.update(z, z_d, dt)
+        est.update(z, z_d, dt)
+    want = [sum(z_d[i] - z[i] for z in zs) * dt for i in range(3)]
+    np.testing.assert_allclose(meas.integral_e, want, rtol=1e-12)
+    assert abs(est.integral_e[2] - want[2]) > 1e-3          # the lowpass estimate trails
+    with pytest.raises(ValueError, match="integral_error"):
+        _estimated("lowpass", integral_error="pose")
+
+
+def test_disturbance_compensation_subtracts_the_observers_estimate():
+    """u_eq differs from the uncompensated law's by exactly B_hat^-1 d_hat."""
+    z_d, dt = (0.05, 0.0, 0.2), 0.005
+    comp, plain = _estimated("observer", disturbance_compensation=True), _estimated("observer")
+    for k in range(30):
+        z = (0.002 * k, 0.0, 0.004 * k)        # not what the nominal model predicts
+        a, b = comp.update(z, z_d, dt), plain.update(z, z_d, dt)
+        d_hat = comp.estimator.d_hat           # the estimate this step's u_eq used
+        if k < 29:
+            plain.estimator.copy_state(comp.estimator)   # same estimate on both laws
+            plain.u_prev = comp.u_prev
+    np.testing.assert_allclose(np.array(b.u_eq) - np.array(a.u_eq), NM.B_hat_inv @ d_hat,
+                               atol=1e-12)
+    assert np.abs(d_hat).max() > 0.1
+    from twomr_control.estimators import LowPass
+    with pytest.raises(ValueError, match="observer"):
+        SlidingModeController(NM, (4.0, 4.0, 8.0), (0.05, 0.05, 0.6), (0.0, 0.0, 0.0),
+                              "sat", None, 24.0, (1.0, 1.0, 4.0),
+                              estimator=LowPass((5.0, 5.0, 5.0)),
+                              disturbance_compensation=True)

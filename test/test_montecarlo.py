@@ -63,8 +63,10 @@ def test_batch_equals_single_runs(controller):
 
 @pytest.mark.parametrize("controller,estimator", [
     ("aismc", {"twist_filter": "observer", "twist_delay_steps": 2}),
-    ("ismc", {"twist_filter": "lowpass"}),
-    ("pid", {"twist_filter": "observer"})])
+    ("aismc", {"twist_filter": "observer", "integral_error": "measurement",
+               "disturbance_compensation": "observer", "friction_compensation": "reference"}),
+    ("ismc", {"twist_filter": "lowpass", "integral_error": "measurement"}),
+    ("pid", {"twist_filter": "observer", "integral_error": "measurement"})])
 def test_batch_with_a_twist_estimator_equals_single_runs(controller, estimator):
     """The estimator objects run on the batch's arrays: each run as simulate() gives it."""
     cov = dict(estimator, twist_filter_bandwidth=[10.0, 10.0, 10.0])

@@ -51,6 +51,7 @@ def controller_values(draw):
     v["nominal_wheel_signs"] = draw(st.tuples(*[st.sampled_from((1.0, -1.0))] * 3))
     if v["twist_filter"] != "observer":
         v["twist_delay_steps"] = 0
+        v["disturbance_compensation"] = "none"
     try:
         check_consistency("controller_node", v)
     except ParamError:

@@ -266,6 +266,12 @@ def test_delay_without_the_observer_is_refused():
         validate_node("controller_node", {"twist_delay_steps": 2})
 
 
+def test_disturbance_compensation_without_the_observer_is_refused():
+    with pytest.raises(ParamError, match="disturbance_compensation.*observer"):
+        validate_node("controller_node", {"disturbance_compensation": "observer",
+                                          "twist_filter": "lowpass"})
+
+
 # ---------------------------------------------------------- adaptive leakage
 
 def test_leakage_pulls_a_hat_back_to_a_min():

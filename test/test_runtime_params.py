@@ -140,6 +140,12 @@ CONTROLLER_CASES = {
     "twist_filter": ("aismc", {}, "observer", lambda k: (0.001 * k, 0.0, 0.002 * k), _ref),
     "twist_filter_bandwidth": ("aismc", {"twist_filter": "lowpass"}, (5.0, 5.0, 5.0),
                                lambda k: (0.001 * k, 0.0, 0.002 * k), _ref),
+    # a lowpass estimate trails a moving twist, so the two errors' integrals part
+    "integral_error": ("aismc", {"twist_filter": "lowpass"}, "measurement",
+                       lambda k: (0.001 * k, 0.0, 0.002 * k), _ref),
+    # the observer's d_hat of a twist that moves unlike the model is not zero
+    "disturbance_compensation": ("aismc", {"twist_filter": "observer"}, "observer",
+                                 lambda k: (0.001 * k, 0.0, 0.002 * k), _ref),
     "voltage_limit": ("aismc", {}, 0.1, _zero, _ref),               # saturates
     # a ramping reference: (z_d[k] - z_d[k-1]) / dt = 0.2 / s^2, clipped to 0.01
     "max_reference_accel": ("aismc", {}, (0.01, 0.01, 0.01), _zero,

@@ -161,7 +161,11 @@ class _BodyTwistController:
     """Nominal model, reference derivative, voltage limit: common to all laws."""
 
     def __init__(self, model: NominalModel, voltage_limit: float, max_reference_accel,
-                 estimator=None, friction=None):
+                 estimator=None, friction=None, integral_error: str = "estimate"):
+        if integral_error not in ("estimate", "measurement"):
+            raise ValueError(f"integral_error {integral_error!r}: use estimate or measurement")
+        #: True: the integral sums the measured twist's error (``integral_error``)
+        self.integrate_measured = integral_error == "measurement" and estimator is not None
         if not voltage_limit > 0.0:
             raise ValueError(f"voltage_limit must be > 0 V, got {voltage_limit}")
         self.model = model
@@ -235,6 +239,12 @@ class _BodyTwistController:
                              f"z_d = {(r0, r1, r2)}, dt = {dt}")
         return (z0, z1, z2), (r0, r1, r2), dt
 
+    def _integrated_error(self, e, z_measured, z_d) -> tuple:
+        """Return the error the integral sums: ``e`` (the estimate's) or the measurement's."""
+        if not self.integrate_measured:
+            return e
+        return (z_d[0] - z_measured[0], z_d[1] - z_measured[1], z_d[2] - z_measured[2])
+
     def _reference_derivative(self, z_d, dt) -> tuple:
         return reference_derivative(z_d, self.z_d_prev, dt, self.max_reference_accel)
 
@@ -287,11 +297,17 @@ class SlidingModeController(_BodyTwistController):
     voltage_limit : largest |u_i| [V], > 0
     max_reference_accel : clip of the reference derivative [m/s^2, m/s^2, rad/s^2]
     estimator : None (use ``z`` as measured) or a :mod:`twomr_control.estimators` object
+    friction : None or a :class:`FrictionCompensation` (eq. 11's ``u_f``)
+    integral_error : 'estimate' (the paper's) or 'measurement': the integral in sigma
+        sums ``z_d - z`` of the measured twist instead of the estimate's
+    disturbance_compensation : subtract the observer's ``d_hat`` in the equivalent
+        control, ``u_eq = B_hat^-1 [... - d_hat]`` (needs the observer)
 
     """
 
     def __init__(self, model: NominalModel, rho, delta, gain, switching, adaptive,
-                 voltage_limit, max_reference_accel, estimator=None, friction=None):
+                 voltage_limit, max_reference_accel, estimator=None, friction=None,
+                 integral_error: str = "estimate", disturbance_compensation: bool = False):
         self.rho = _check_vec("rho", rho)
         self.delta = _check_vec("delta", delta)
         if min(self.rho) <= 0.0 or min(self.delta) <= 0.0:
@@ -300,7 +316,13 @@ class SlidingModeController(_BodyTwistController):
         self.switching = switching
         self.psi = switching_function(switching)
         self.adaptive = adaptive
-        super().__init__(model, voltage_limit, max_reference_accel, estimator, friction)
+        if disturbance_compensation and not hasattr(estimator, "d_hat"):
+            raise ValueError("disturbance_compensation needs the observer (twist_filter "
+                             "observer): d_hat is its estimate")
+        #: subtract the observer's d_hat in the equivalent control (disturbance_compensation)
+        self.compensate_disturbance = bool(disturbance_compensation)
+        super().__init__(model, voltage_limit, max_reference_accel, estimator, friction,
+                         integral_error)
 
     def _carry_law_state(self, old, keep_gains: bool) -> None:
         if keep_gains and self.adaptive is not None:
@@ -319,7 +341,7 @@ class SlidingModeController(_BodyTwistController):
     def update(self, z, z_d, dt) -> ControlOutput:
         """One control step; refuses non-finite input without changing state."""
         z, z_d, dt = self._inputs(z, z_d, dt)
-        z = self._estimate(z, dt)
+        z_measured, z = z, self._estimate(z, dt)
         zdd = self._reference_derivative(z_d, dt)
         vx, vy, w = z
         rho, ie, A, d, k, psi = (self.rho, self.integral_e, self.a_mat, self.delta,
@@ -331,6 +353,9 @@ class SlidingModeController(_BodyTwistController):
         acc_eq = (zdd[0] - (A[0][0] * vx + A[0][1] * vy + A[0][2] * w) - w * vy + rho[0] * e[0],
                   zdd[1] - (A[1][1] * vy + A[1][0] * vx + A[1][2] * w) + w * vx + rho[1] * e[1],
                   zdd[2] - (A[2][2] * w + A[2][0] * vx + A[2][1] * vy) + rho[2] * e[2])
+        if self.compensate_disturbance:          # the lumped unknown the observer estimates
+            dh = self.estimator.d_hat
+            acc_eq = (acc_eq[0] - dh[0], acc_eq[1] - dh[1], acc_eq[2] - dh[2])
         # eqs. 18 / 20: K psi(sigma / delta), K = G (ISMC) or a_hat (AISMC)
         acc_sw = (k[0] * psi(sigma[0] / d[0]), k[1] * psi(sigma[1] / d[1]),
                   k[2] * psi(sigma[2] / d[2]))
@@ -343,9 +368,10 @@ class SlidingModeController(_BodyTwistController):
             (u_eq[0] + u_sw[0], u_eq[1] + u_sw[1], u_eq[2] + u_sw[2]))
         a_used = k if self.adaptive is not None else None
         if not saturated:                                         # anti-windup
-            ie[0] += e[0] * dt
-            ie[1] += e[1] * dt
-            ie[2] += e[2] * dt
+            ei = self._integrated_error(e, z_measured, z_d)
+            ie[0] += ei[0] * dt
+            ie[1] += ei[1] * dt
+            ie[2] += ei[2] * dt
             if self.adaptive is not None:
                 self.a_hat = self.adaptive.step(k, sigma, dt)
         self.z_d_prev, self.u_prev = z_d, model_input(u, uf)
@@ -417,11 +443,12 @@ class PidController(_BodyTwistController):
     """
 
     def __init__(self, model: NominalModel, kp, ki, kd, voltage_limit, max_reference_accel,
-                 estimator=None, friction=None):
+                 estimator=None, friction=None, integral_error: str = "estimate"):
         self.kp = _check_vec("pid_kp", kp)
         self.ki = _check_vec("pid_ki", ki)
         self.kd = _check_vec("pid_kd", kd)
-        super().__init__(model, voltage_limit, max_reference_accel, estimator, friction)
+        super().__init__(model, voltage_limit, max_reference_accel, estimator, friction,
+                         integral_error)
 
     def reset(self) -> None:
         super().reset()
@@ -432,7 +459,7 @@ class PidController(_BodyTwistController):
 
     def update(self, z, z_d, dt) -> ControlOutput:
         z, z_d, dt = self._inputs(z, z_d, dt)
-        z = self._estimate(z, dt)
+        z_measured, z = z, self._estimate(z, dt)
         z_d_dot = self._reference_derivative(z_d, dt)
         e = tuple(z_d[i] - z[i] for i in range(3))
         zp = self.z_prev if self.z_prev is not None else z
@@ -445,8 +472,9 @@ class PidController(_BodyTwistController):
             u_in = (uf[0] + u_fb[0], uf[1] + u_fb[1], uf[2] + u_fb[2])
         u, saturated, scale = self._limit(u_in)
         if not saturated:
+            ei = self._integrated_error(e, z_measured, z_d)
             for i in range(3):
-                self.integral_e[i] += e[i] * dt
+                self.integral_e[i] += ei[i] * dt
         self.z_d_prev, self.z_prev, self.u_prev = z_d, z, model_input(u, uf)
         return ControlOutput(u, e, None, None, uf or (0.0, 0.0, 0.0), u_fb, z_d_dot,
                              saturated, scale, z)
@@ -487,19 +515,20 @@ def make_controller(values):
                                p.twist_delay_steps)
     common = dict(voltage_limit=p.voltage_limit,
                   max_reference_accel=p.max_reference_accel, estimator=estimator,
-                  friction=make_friction_compensation(p))
+                  friction=make_friction_compensation(p), integral_error=p.integral_error)
+    smc = dict(common, disturbance_compensation=p.disturbance_compensation == "observer")
     kind = p.controller
     if kind == "pid":
         return PidController(model, p.pid_kp, p.pid_ki, p.pid_kd,
                              **common)
     if kind == "ismc":
         return SlidingModeController(model, p.rho, p.delta,
-                                     p.ismc_gain, p.switching, None, **common)
+                                     p.ismc_gain, p.switching, None, **smc)
     if kind == "aismc":
         law = AdaptiveGain(p.adaptation_rate, p.adaptation_dead_zone,
                            p.a_min, p.a_max, p.adaptation_law,
                            p.adaptation_leakage)
         return SlidingModeController(model, p.rho, p.delta,
                                      p.a_hat_initial, p.switching, law,
-                                     **common)
+                                     **smc)
     raise ValueError(f"unknown controller {kind!r}: use aismc, ismc or pid")

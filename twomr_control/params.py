@@ -279,6 +279,19 @@ CONTROLLER = (
         "Bandwidth of twist_filter per channel: the low-pass corner, or the observer's "
         "double pole. Lower rejects more noise and adds more lag.", 0.1, 1e5,
         change=REBUILD),
+    _s("integral_error", "estimate",
+       "What the integral of the error in sigma (eq. 15; PI's integral) sums: the error of "
+       "the twist estimate (estimate, the paper's; the same as measurement without a "
+       "twist_filter) or of the measured twist (measurement: the sum of the odometry's "
+       "twist, so the heading and travel it counted, without the estimator's lag; an "
+       "observer's estimate trails a changing disturbance and that offset stays in its "
+       "integral). See control_design.md.", ("estimate", "measurement"), change=REBUILD),
+    _s("disturbance_compensation", "none",
+       "Sliding mode laws: subtract the observer's estimate d_hat of the lumped unknown "
+       "acceleration (friction and model errors left, the disturbance) in the equivalent "
+       "control (observer), so the switching term covers only what the observer has not "
+       "caught up with; none is the paper's law. Needs twist_filter observer.",
+       ("none", "observer"), change=REBUILD),
     ParamSpec("twist_delay_steps", INTEGER, 0, "control_period",
               "How many control periods the odometry twist lags (known transport or driver "
               "delay); the observer predicts across them with the applied voltages. Needs "
@@ -379,6 +392,10 @@ def check_consistency(node: str, values: dict) -> None:
             if not lo <= a0 <= hi:
                 raise ParamError("a_hat_initial", values["a_hat_initial"],
                                  "a_min <= a_hat_initial <= a_max elementwise", node)
+        if values["disturbance_compensation"] != "none" and values["twist_filter"] != "observer":
+            raise ParamError("disturbance_compensation", values["disturbance_compensation"],
+                             "none unless twist_filter is 'observer' (d_hat is the "
+                             f"observer's; twist_filter is {values['twist_filter']!r})", node)
         if values["twist_delay_steps"] and values["twist_filter"] != "observer":
             raise ParamError("twist_delay_steps", values["twist_delay_steps"],
                              "0 unless twist_filter is 'observer' (only the observer can "

@@ -248,6 +248,8 @@ class _Controllers:
         # friction compensation (eq. 11's u_f): the single-run object, its formula on the
         # reference (floats, the same for every run) or on the (N,) estimated twists
         self.friction = ref.friction
+        self.integrate_measured = ref.integrate_measured
+        self.compensate_disturbance = getattr(ref, "compensate_disturbance", False)
         if self.kind == "pid":
             self.kp, self.ki, self.kd = ref.kp, ref.ki, ref.kd
             self.zp = None
@@ -279,7 +281,7 @@ class _Controllers:
 
     def update(self, z, z_d, zdd, dt):
         """One step for all runs: ``(u, e, sigma, a_used)`` (sigma, a_used None for PID)."""
-        u, e, sigma, a_used, uf = self._law(self._estimate(z, dt), z_d, zdd, dt)
+        u, e, sigma, a_used, uf = self._law(self._estimate(z, dt), z, z_d, zdd, dt)
         self.u_prev = model_input(u, uf)
         return u, e, sigma, a_used
 
@@ -289,7 +291,13 @@ class _Controllers:
             return z
         return self.estimator.update(z, self.u_prev, dt)
 
-    def _law(self, z, z_d, zdd, dt):
+    def _integrated_error(self, e, z_measured, z_d):
+        """Return the error the integral sums (``_BodyTwistController._integrated_error``)."""
+        if not self.integrate_measured:
+            return e
+        return (z_d[0] - z_measured[0], z_d[1] - z_measured[1], z_d[2] - z_measured[2])
+
+    def _law(self, z, z_measured, z_d, zdd, dt):
         vx, vy, w = z
         ie = self.ie
         if self.kind == "pid":
@@ -303,8 +311,9 @@ class _Controllers:
                 u_fb = (uf[0] + u_fb[0], uf[1] + u_fb[1], uf[2] + u_fb[2])
             u, sat = self._limit(u_fb)
             keep = ~sat
+            ei = self._integrated_error(e, z_measured, z_d)
             for i in (0, 1, 2):
-                ie[i] = np.where(keep, ie[i] + e[i] * dt, ie[i])
+                ie[i] = np.where(keep, ie[i] + ei[i] * dt, ie[i])
             self.zp = z
             return u, e, None, None, uf
         rho, d, A, k = self.rho, self.delta, self.A, self.a_hat
@@ -313,6 +322,9 @@ class _Controllers:
         acc_eq = (zdd[0] - (A[0][0] * vx + A[0][1] * vy + A[0][2] * w) - w * vy + rho[0] * e[0],
                   zdd[1] - (A[1][1] * vy + A[1][0] * vx + A[1][2] * w) + w * vx + rho[1] * e[1],
                   zdd[2] - (A[2][2] * w + A[2][0] * vx + A[2][1] * vy) + rho[2] * e[2])
+        if self.compensate_disturbance:
+            dh = self.estimator.d_hat
+            acc_eq = (acc_eq[0] - dh[0], acc_eq[1] - dh[1], acc_eq[2] - dh[2])
         acc_sw = (k[0] * self._psi(sigma[0] / d[0]), k[1] * self._psi(sigma[1] / d[1]),
                   k[2] * self._psi(sigma[2] / d[2]))
         u_eq, uf = self._volts(*acc_eq), None
@@ -322,8 +334,9 @@ class _Controllers:
         u_sw = self._volts(*acc_sw)
         u, sat = self._limit((u_eq[0] + u_sw[0], u_eq[1] + u_sw[1], u_eq[2] + u_sw[2]))
         keep = ~sat
+        ei = self._integrated_error(e, z_measured, z_d)
         for i in (0, 1, 2):
-            ie[i] = np.where(keep, ie[i] + e[i] * dt, ie[i])
+            ie[i] = np.where(keep, ie[i] + ei[i] * dt, ie[i])
         a_used = k
         if self.adaptive is not None:
             law = self.adaptive
