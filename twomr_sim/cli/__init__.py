@@ -17,12 +17,12 @@ from ..bags.reader import BagError
 from ..commissioning.driver_check import NothingAnswers
 from ..commissioning.identify import NotIdentifiable
 from ..engine.timeseries import InputFileError
-from . import (bringup, check_driver, common, demo, excite, identify, montecarlo, replay,
-               report, rerun, sim)
+from . import (bringup, check_driver, commission, common, demo, excite, identify, montecarlo,
+               replay, report, rerun, sim, tune)
 
 #: The verbs, in the order of ``twomr --help``.
 VERBS = (sim, bringup, report, replay, rerun, demo, check_driver, montecarlo, excite,
-         identify)
+         identify, tune, commission)
 
 
 def build_parser() -> common.Parser:

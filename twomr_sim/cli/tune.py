@@ -1,0 +1,134 @@
+"""``twomr tune``: controller settings from an identification, verified by Monte-Carlo."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from twomr_control.config import load_scenario
+
+from ..bags.reader import BagError, load_messages
+from ..commissioning import tuner, tuning, verification
+from . import common
+
+NAME = "tune"
+HELP = "derive the controller's settings from twomr identify's results, and verify them"
+DESCRIPTION = (
+    "Read what twomr identify wrote (ID.yaml and the ID.json beside it: the estimates, "
+    "their 95 %% intervals, the twist's noise and lag) and derive every controller "
+    "setting from it: the nominal model and its friction compensation, the observer, "
+    "rho, delta and the dead zone from the noise, a_max, a_hat(0) and the adaptation rate "
+    "from the uncertainty and the disturbance bound, ISMC's G and PI's gains "
+    "(control_design.md section 8). Then a Monte-Carlo verifies them: the base robot with "
+    "every identified constant drawn in its interval and its own noise seed, AISMC, ISMC "
+    "and PI; it tries the layer delta narrower and wider and keeps the one with the "
+    "smallest 95th percentile of the final distance whose chattering stays at PI's. "
+    "Writes TUNED.yaml, a complete params file with every choice's reason as a comment "
+    "and the verification in its header. Exit 1 when the predicted percentiles miss "
+    "--spec (the file is still written, and says so).")
+
+
+def add_arguments(parser) -> None:
+    """Declare ``twomr tune``'s options."""
+    parser.add_argument("--identified", required=True, metavar="ID.yaml",
+                        help="the params file twomr identify wrote (ID.json must be beside it)")
+    common.add_params(parser, what="params file of the base: the robot (plant_node: its "
+                      "sensor, delay, disturbance), the reference and the controller to start "
+                      "from")
+    parser.add_argument("--out", required=True, type=common.non_empty,
+                        help="tuned params file to write, e.g. out/tuned.yaml (new, unless "
+                        "--force)")
+    parser.add_argument("--force", action="store_true", help="replace an existing --out")
+    parser.add_argument("--noise-from", metavar="BAG",
+                        help="a bag of the base at rest: its odometry's twist noise replaces "
+                        "the identification's residual noise")
+    parser.add_argument("--disturbance", type=common.number(float, 0.0, 1e4, unit="N"),
+                        help="largest matched disturbance per wheel the base must reject [N] "
+                        "(default: the base's plant_node.disturbance_amplitude)")
+    parser.add_argument("--verify-runs", type=common.number(int, 0, 10_000, unit="runs"),
+                        default=8, help="Monte-Carlo runs per law and candidate; 0: no "
+                        "verification (default: %(default)s)")
+    parser.add_argument("--seed", type=common.number(int, 0, 2**31 - 1, unit="-"), default=1,
+                        help="seed of the Monte-Carlo draw (default: %(default)s)")
+    parser.add_argument("--spec", default=verification.DEFAULT_SPEC,
+                        help="bounds on the predicted percentiles of AISMC, comma-separated "
+                        "FIGURE_p50<=V or FIGURE_p95<=V with FIGURE final_distance [m], "
+                        "chattering [V/s] or a_hat_ratio [-] (default: %(default)s)")
+    parser.add_argument("--workers", type=common.number(int, 1, 256, unit="processes"),
+                        help="processes for the verification (default: the CPU count)")
+
+
+def read_identified(path: str) -> tuning.Identified:
+    """Read the :class:`~twomr_sim.commissioning.tuning.Identified` of ``path``'s JSON."""
+    yaml_path = common.existing_path(path, "file")
+    js = Path(yaml_path).with_suffix(".json")
+    if not js.is_file():
+        raise common.UsageError(f"--identified {path}: no {js.name} beside it (twomr identify "
+                                "writes both)")
+    try:
+        return tuning.Identified.from_json(json.loads(js.read_text()))
+    except (ValueError, KeyError, TypeError) as exc:
+        raise common.UsageError(f"{js}: not twomr identify's JSON ({exc!r})") from None
+
+
+def standstill_noise(bag: str) -> tuple:
+    """Return the standard deviation of a bag's odometry twist [m/s, m/s, rad/s]."""
+    try:
+        common.existing_path(bag, "bag")
+    except common.UsageError as exc:
+        raise common.UsageError(f"--noise-from {exc}") from None
+    try:
+        odom = load_messages(bag)["odom"]
+    except BagError as exc:
+        raise common.UsageError(f"--noise-from {bag}: {exc}") from None
+    if len(odom) < 100:
+        raise common.UsageError(f"--noise-from {bag}: {len(odom)} odometry messages; at least "
+                                "100 are needed")
+    z = np.array([(m.twist.twist.linear.x, m.twist.twist.linear.y, m.twist.twist.angular.z)
+                  for m in odom.values()])
+    return tuple(float(s) for s in np.std(z, axis=0))
+
+
+def run(args) -> int:
+    """Check every input, derive, verify, then write the tuned params file."""
+    out = Path(args.out)
+    if out.suffix not in (".yaml", ".yml"):
+        raise common.UsageError(f"--out {out}: expected a .yaml file name")
+    common.check_out(out, args.force, kind="file")
+    try:
+        spec = verification.parse_spec(args.spec)
+    except ValueError as exc:
+        raise common.UsageError(f"--spec: {exc}") from None
+    ident = read_identified(args.identified)
+    files = common.params_of(args)
+    base = load_scenario(files)
+    try:                         # the identified constants against the table's ranges
+        load_scenario(files, overrides={"plant_node": {k: v for k, v in ident.values.items()}},
+                      overrides_source=f"--identified {args.identified}")
+    except Exception as exc:
+        raise common.UsageError(str(exc)) from None
+    if args.noise_from:
+        ident = tuning.Identified(ident.values, ident.intervals,
+                                  standstill_noise(args.noise_from), ident.lag, ident.period)
+    force = base.plant["disturbance_amplitude"] if args.disturbance is None else args.disturbance
+    workers = args.workers or os.cpu_count() or 1
+    result = tuner.tune(ident, files, force, args.verify_runs, args.seed, spec, workers)
+    header = [f"twomr tune --identified {args.identified} --params "
+              f"{common.params_label(files)}: the base with the controller derived from the "
+              "identification (control_design.md section 8).",
+              f"Disturbance bound {force:g} N per wheel; twist noise "
+              f"{[round(s, 5) for s in ident.noise]}; spec {args.spec}.", *result.notes]
+    if result.misses:
+        header.append("MISSES THE SPEC: " + "; ".join(result.misses))
+    blocks = tuner.tuned_blocks(files, ident, result.choices)
+    choices, missed = result.choices, result.misses
+    common.staged_file(out, tuning.tuned_yaml(blocks, choices, header))
+    print("\n".join(result.notes))
+    print(f"wrote {out}")
+    if missed:
+        print("twomr tune: the predicted figures miss the spec: " + "; ".join(missed))
+        return 1
+    return 0

@@ -1,0 +1,76 @@
+"""The commissioning loop on a simulated robot: excite, identify, tune, verify, final run.
+
+Pure module (numpy).  What ``twomr commission --simulate`` runs, and what a
+user does on a real base with the driver in place of the plant
+(identification.md, "Commissioning a base"): the excitation of
+``twomr excite`` (sized by :func:`~twomr_sim.commissioning.excitation.size_for`,
+disturbance off), ``twomr identify`` on its first part and a validation on
+the rest, ``twomr tune``, then the U-turn with the stock and the tuned
+settings.  Every step is the offline simulation the nodes equal in lockstep.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from twomr_control.config import load_scenario
+from twomr_control.model import layout_jacobian
+
+from ..analysis import claims as paper_claims
+from ..analysis import metrics
+from ..analysis.identification_report import report_json
+from ..engine.plant import robot_params
+from ..engine.simulator import ideal_path, simulate
+from .excitation import size_for
+from .identify import identify
+from .tuning import Identified
+from .validation import identified_model, validate
+
+#: The excitation's fastest wheel [m/s] and length [s] (twomr excite's defaults).
+WHEEL_SPEED, DURATION = 0.7, 120.0
+#: Share of the excitation kept out of the fit to validate on (twomr identify's default).
+HOLDOUT = 0.25
+
+
+def excite(files, duration: float = DURATION):
+    """Run the sized excitation on the robot of ``files``: ``(scenario, run)``."""
+    quiet = {"disturbance_amplitude": 0.0}
+    amp = size_for(load_scenario(files, overrides={"plant_node": quiet}), WHEEL_SPEED,
+                   duration)
+    sc = load_scenario(files, overrides={"plant_node": quiet, "trajectory_node": {
+        "profile": "excitation", "duration": duration, "excitation_amplitude": list(amp)}})
+    return sc, simulate(sc)
+
+
+def identify_run(sc, run, mass: float, holdout: float = HOLDOUT):
+    """Identify on the run's first part, validate on the rest: ``(res, validation)``."""
+    t = run["t"]
+    z = np.column_stack([run["vx"], run["vy"], run["w"]])
+    u = np.column_stack([run["u1"], run["u2"], run["u3"]])
+    n = int((1.0 - holdout) * (len(t) - 1))
+    res = identify(t[:n], z[:n], u[:n], layout_jacobian(sc.plant), mass,
+                   sc.plant["gravity"])
+    val = validate(identified_model(res, robot_params(sc.plant)), t[n:], z[n:], u[n:],
+                   res.estimates["twist_lag"].value)
+    return res, val
+
+
+def as_identified(res, val, source: str) -> Identified:
+    """Return what ``twomr tune`` reads from identify's JSON, for this identification."""
+    return Identified.from_json(json.loads(report_json(res, val, source)))
+
+
+def final_runs(files) -> dict:
+    """Run the U-turn of ``files`` with AISMC, ISMC and PI: ``{law: metrics}``, claims."""
+    sc = load_scenario(files)
+    _, _, end = ideal_path(sc)
+    out = {law: metrics.compute(simulate(sc, law), ideal_end=end)
+           for law in ("aismc", "ismc", "pid")}
+    out["claims"] = paper_claims.evaluate(out["aismc"], out["ismc"])
+    return out
+
+
+__all__ = ["DURATION", "HOLDOUT", "WHEEL_SPEED", "as_identified", "excite", "final_runs",
+           "identify_run"]

@@ -1,0 +1,117 @@
+"""The tuning step: derive the settings, verify them by Monte-Carlo, keep the best layer.
+
+Pure module (numpy, the standard library).  :func:`tune` is what ``twomr tune``
+and ``twomr commission`` run: :func:`~twomr_sim.commissioning.tuning.derive`
+for a few layer widths (:data:`DELTA_SCALES`), each verified on the same
+draw of plants (:mod:`~twomr_sim.commissioning.verification`); it keeps the
+width with the smallest 95th percentile of the final distance among those
+whose AISMC chatters no more than PI (the median), and raises ``a_max`` when
+the clamp, not the need, set ``a_hat``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from twomr_control.config import load_scenario
+
+from ..analysis import claims as paper_claims
+from . import tuning, verification
+
+#: The layer widths tried, as multiples of the derived one [-].
+DELTA_SCALES = (0.5, 0.7, 1.0)
+#: ``a_hat / a_max`` above which the clamp is raised (the goal: below 0.8) [-].
+A_HAT_ROOM = 0.8
+
+
+@dataclass(frozen=True)
+class TuneResult:
+    """What :func:`tune` found.
+
+    ``choices`` the settings (:class:`~twomr_sim.commissioning.tuning.Choice`),
+    ``notes`` the verification as lines of text, ``stats`` its per-law
+    percentiles, ``misses`` the spec's bounds it breaks.
+    """
+
+    choices: list
+    notes: list
+    stats: dict
+    misses: list
+
+
+def checked(files, choices):
+    """Load the base params with the choices, checked by the parameter table."""
+    return load_scenario(files, overrides={"controller_node": tuning.as_overrides(choices)},
+                         overrides_source="the tuned settings")
+
+
+def tuned_blocks(files, ident, choices) -> dict:
+    """Return the tuned file's blocks: the base, its plant with the identified constants."""
+    sc = checked(files, choices)
+    return dict(sc.by_node(), plant_node=dict(sc.plant, **{
+        k: v for k, v in ident.values.items() if k in sc.plant}))
+
+
+def tune(ident, files, force: float, runs: int, seed: int, spec: list, workers: int = 1,
+         log=print) -> TuneResult:
+    """Derive and verify; ``runs`` 0 derives only (``force`` [N]: the disturbance bound)."""
+    base = load_scenario(files)
+
+    def derive(scale):
+        return tuning.derive(ident, base.controller, base.plant, force, scale)
+
+    choices = derive(1.0)
+    checked(files, choices)
+    if not runs:
+        return TuneResult(choices, ["verification skipped (--verify-runs 0)"], {}, [])
+    plants = verification.draw_plants({k: v for k, v in ident.intervals.items()
+                                       if k != "mass"}, runs, seed)
+    sc = checked(files, choices)
+    world = replace(sc, plant=dict(sc.plant, **{k: v for k, v in ident.values.items()
+                                                if k in sc.plant}))
+
+    def aismc(cand):
+        rows = verification.run_laws(replace(world, controller=checked(files, cand).controller),
+                                     ("aismc",), plants, workers)["aismc"]
+        return rows, verification.percentiles(rows)
+
+    others = verification.run_laws(world, ("pid", "ismc"), plants, workers)
+    pid = verification.percentiles(others["pid"])
+    best = None
+    for scale in DELTA_SCALES:
+        cand = derive(scale)
+        rows, st = aismc(cand)
+        calm = st["chattering"][95] <= pid["chattering"][50]
+        log(f"  delta x {scale:g}: AISMC final distance p50/p95 "
+            f"{100 * st['final_distance'][50]:.2f} / {100 * st['final_distance'][95]:.2f} cm, "
+            f"chattering p95 {st['chattering'][95]:.1f} V/s (PI p50 {pid['chattering'][50]:.1f})")
+        key = (not calm, st["final_distance"][95])
+        if best is None or key < best[0]:
+            best = (key, scale, cand, rows, st)
+    _, scale, choices, rows, st = best
+    ratio = st["a_hat_ratio"][95]
+    if ratio > A_HAT_ROOM:
+        a_max = list(tuning.as_overrides(choices)["a_max"])
+        a_max[2] = round(a_max[2] * ratio / 0.7, 4)
+        choices = tuning.with_value(choices, "a_max", a_max, f"yaw raised x {ratio / 0.7:.3g}: "
+                                    f"a_hat_w reached {ratio:.2f} a_max_w in the verification")
+        rows, st = aismc(choices)
+    held = [all(c.holds is not False for c in paper_claims.evaluate(a["metrics"], i["metrics"]))
+            for a, i in zip(rows, others["ismc"])]
+    stats = {"aismc": st, "ismc": verification.percentiles(others["ismc"]), "pid": pid}
+    notes = [f"Verified by {len(plants)} runs per law (seed {seed}; identified constants "
+             "uniform in their 95 % intervals): final distance p50 / p95 [cm], chattering "
+             "p50 / p95 [V/s]:"]
+    for law, s in stats.items():
+        notes.append(f"  {law}: {100 * s['final_distance'][50]:.2f} / "
+                     f"{100 * s['final_distance'][95]:.2f} cm, {s['chattering'][50]:.1f} / "
+                     f"{s['chattering'][95]:.1f} V/s")
+    notes.append(f"AISMC a_hat_w / a_max_w p95 {st['a_hat_ratio'][95]:.2f}; delta x {scale:g} of "
+                 f"the derived layer; the paper's claims all hold in {100 * np.mean(held):.0f} "
+                 "% of the runs.")
+    return TuneResult(choices, notes, stats, verification.misses(st, spec))
+
+
+__all__ = ["A_HAT_ROOM", "DELTA_SCALES", "TuneResult", "checked", "tune", "tuned_blocks"]

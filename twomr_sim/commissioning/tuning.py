@@ -1,0 +1,285 @@
+"""Controller settings derived from an identified model, the measured noise and a bound.
+
+Pure module (numpy).  ``twomr tune`` reads what ``twomr identify`` wrote (its
+JSON: estimates, 95 % intervals, the twist's noise and lag) and derives every
+setting of ``controller_node`` from it, each with the reason it is written
+with (control_design.md section 8 states the rules):
+
+* the nominal model is the identified one, and the friction it identified is
+  compensated on the reference's wheel speeds (eq. 11);
+* the observer (bandwidth 10 rad/s, section 3) predicts across the measured
+  transport delay; the integral sums the measured twist's error and the
+  observer's ``d_hat`` is fed forward (section 7);
+* the switching term must cover ``D``, the acceleration the model does not
+  know: the friction within its interval and the disturbance bound given,
+  each through ``M^-1 J_b^T`` into the three channels;
+* ``delta`` keeps the law's gain on the estimate's noise inside the layer,
+  ``D / delta + rho``, at most the PI baseline's ``Kp`` (so AISMC chatters no
+  more than PI), and its dead zone ``delta / 2`` above four times the noise
+  the observer leaves; the adaptation reaches ``D`` within ``T_ADAPT`` at the
+  dead zone; ``a_max`` leaves room over ``D``; ISMC's ``G`` is ``D``;
+* PI keeps its ``Kp`` (the noise it accepts) with ``Ki = Kp^2 / 4``, the
+  critically damped pair on the nominal model.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from twomr_control.estimators import TwistObserver
+from twomr_control.model import layout_jacobian
+
+#: Observer bandwidth [rad/s]: below it the disturbance gets through too slowly, above
+#: it the noise on the voltages grows (control_design.md sections 3 and 7).
+BANDWIDTH = 10.0
+#: ``rho`` as a multiple of the observer bandwidth, translation and yaw [-].
+RHO_RATIO = (0.4, 0.4, 1.2)
+#: Time in which ``a_hat`` climbs to the bound ``D`` while ``|sigma|`` sits at the
+#: dead zone [s] (ten control periods at 200 Hz).
+T_ADAPT = 0.05
+#: ``a_max`` over the bound ``D`` [-] (the goal a_hat < 0.8 a_max, with room).
+A_MAX_RATIO = 1.5
+#: Dead zone at least this many standard deviations of the estimate's noise [-].
+NOISE_SIGMAS = 6.0
+#: The constants twomr identify estimates, with the controller's nominal name.
+NOMINAL = {"inertia": "nominal_inertia", "alpha": "nominal_alpha", "beta": "nominal_beta",
+           "mu_max": "nominal_mu_max", "k_friction": "nominal_k_friction"}
+
+
+@dataclass(frozen=True)
+class Choice:
+    """One setting: ``controller_node`` parameter ``name`` = ``value``, and why."""
+
+    name: str
+    value: object
+    reason: str
+
+
+@dataclass(frozen=True)
+class Identified:
+    """What ``twomr identify``'s JSON says, in the units of the parameter table.
+
+    ``values`` and ``intervals`` hold the identified constants (and the
+    given mass); ``noise`` the twist's noise [m/s, m/s, rad/s], ``lag`` its
+    measured lag [s], ``period`` the data's sample period [s].
+    """
+
+    values: dict
+    intervals: dict
+    noise: tuple
+    lag: float
+    period: float
+
+    @classmethod
+    def from_json(cls, doc: dict) -> "Identified":
+        """Read the JSON ``twomr identify`` writes; KeyError/ValueError if it is not one."""
+        values = {"mass": float(doc["fixed"]["mass"])}
+        if "inertia" in doc["fixed"]:
+            values["inertia"] = float(doc["fixed"]["inertia"])
+        intervals = {}
+        lag = 0.0
+        for name, e in doc["estimates"].items():
+            if name == "twist_lag":
+                lag = float(e["value"] or 0.0)
+                continue
+            if e.get("identified") and e.get("value") is not None:
+                values[name] = float(e["value"])
+                lo, hi = e["ci95"]
+                intervals[name] = (float(lo), float(hi))
+        noise = tuple(float(s) for s in doc["data"]["twist_noise_std"])
+        if len(noise) != 3 or not all(math.isfinite(s) and s >= 0.0 for s in noise):
+            raise ValueError(f"data.twist_noise_std must be 3 values >= 0, got {noise}")
+        return cls(values, intervals, noise, lag, float(doc["data"]["period"]))
+
+
+def observer_noise_gain(A_hat, B_hat, bandwidth, dt: float, n: int = 4000,
+                        seed: int = 0) -> np.ndarray:
+    """Return the observer estimate's standard deviation per unit of white noise.
+
+    Measured on the observer itself (:class:`~twomr_control.estimators.TwistObserver`)
+    fed ``n`` samples of unit white noise at rest: about 0.25 at 10 rad/s and 200 Hz.
+    """
+    obs = TwistObserver(A_hat, B_hat, bandwidth)
+    rng = np.random.default_rng(seed)
+    out = np.array([obs.update(tuple(z), (0.0, 0.0, 0.0), dt)
+                    for z in rng.standard_normal((n, 3))])
+    return np.std(out[n // 10:], axis=0)
+
+
+def wheel_to_body(mass: float, inertia: float, J) -> np.ndarray:
+    """``M^-1 J_b^T``: body accelerations [m/s^2, m/s^2, rad/s^2] per wheel force [N]."""
+    return np.diag([1.0 / mass, 1.0 / mass, 1.0 / inertia]) @ np.asarray(J, float).T
+
+
+def uncertainty(ident: Identified, plant: dict, disturbance_force: float) -> tuple:
+    """Return ``(D_friction, D_disturbance)``, per channel [m/s^2, m/s^2, rad/s^2].
+
+    ``D_friction``: what the friction can differ from the compensated one, every
+    wheel at the edge of ``mu_max``'s interval (all of it when mu_max was not
+    identified: nothing is compensated then).  ``D_disturbance``: the matched
+    disturbance ``disturbance_force`` [N] per wheel along ``plant``'s
+    ``disturbance_direction``.
+    """
+    m = ident.values["mass"]
+    inertia = ident.values.get("inertia", plant["inertia"])
+    g = plant["gravity"]
+    W = wheel_to_body(m, inertia, layout_jacobian(plant))
+    if "mu_max" in ident.intervals:
+        lo, hi = ident.intervals["mu_max"]
+        d_mu = 0.5 * (hi - lo)
+    else:
+        d_mu = plant["mu_max"]
+    d_force = m * g * d_mu / 3.0          # (2 / (3 pi)) m g d_mu * (pi / 2), saturated atan
+    d_fric = np.abs(W) @ np.full(3, d_force)      # each wheel's error of either sign
+    d_dist = np.abs(W @ (abs(disturbance_force) * np.asarray(plant["disturbance_direction"])))
+    return d_fric, d_dist
+
+
+def _vec(x) -> list:
+    return [float(f"{v:.4g}") for v in x]
+
+
+def derive(ident: Identified, controller: dict, plant: dict, disturbance_force: float,
+           delta_scale: float = 1.0) -> list:
+    """Every ``controller_node`` setting of the tuned file, as :class:`Choice` objects.
+
+    ``controller`` and ``plant`` are the base params' validated blocks (the
+    layout, the limits and the PI baseline's ``Kp`` come from them);
+    ``disturbance_force`` [N per wheel] is the largest disturbance the base must
+    reject; ``delta_scale`` widens or narrows the layer (the verification's search).
+    """
+    out = []
+    v = ident.values
+
+    def add(name, value, reason):
+        out.append(Choice(name, value, reason))
+
+    add("nominal_mass", v["mass"], "the mass given to twomr identify (weighed)")
+    for key, name in NOMINAL.items():
+        if key in v:
+            lo, hi = ident.intervals.get(key, (v[key], v[key]))
+            add(name, float(f"{v[key]:.6g}"), f"identified, 95 % interval [{lo:.4g}, {hi:.4g}]")
+    mu_known = "mu_max" in v
+    add("friction_compensation", "reference" if mu_known else "none",
+        "the identified friction, on the reference's wheel speeds (eq. 11; noise-free)"
+        if mu_known else "mu_max was not identified: nothing to compensate")
+    model_plant = dict(plant, mass=v["mass"], inertia=v.get("inertia", plant["inertia"]),
+                       alpha=v.get("alpha", controller["nominal_alpha"]),
+                       beta=v.get("beta", controller["nominal_beta"]))
+    W = wheel_to_body(model_plant["mass"], model_plant["inertia"], layout_jacobian(plant))
+    J = layout_jacobian(plant)
+    A_hat = -model_plant["beta"] * W @ J
+    B_hat = model_plant["alpha"] * W
+    T = ident.period
+    delay = max(0, int(round(ident.lag / T - 0.5)))       # encoder odometry: half a period
+    omega = BANDWIDTH
+    if delay:
+        omega = min(omega, 1.0 / (4.0 * delay * T))
+    add("twist_filter", "observer", "extended-state observer on the identified model "
+        "(control_design.md section 3)")
+    add("twist_filter_bandwidth", [omega] * 3, f"{BANDWIDTH:g} rad/s (section 3)"
+        + (f", at most 1 / (4 x the {delay}-period delay)" if delay else ""))
+    add("twist_delay_steps", delay, f"measured twist lag {1e3 * ident.lag:.3g} ms = "
+        f"{ident.lag / T:.2f} periods; half a period is the encoders' own")
+    add("integral_error", "measurement", "the observer's lag leaves no offset in the "
+        "integral (section 7)")
+    add("disturbance_compensation", "observer", "the observer's d_hat fed forward; the "
+        "switching term covers only its lag (section 7)")
+    rho = [omega * r for r in RHO_RATIO]
+    add("rho", _vec(rho), f"{RHO_RATIO[0]:g} x the observer bandwidth in translation, "
+        f"{RHO_RATIO[2]:g} x in yaw, where the disturbance acts (section 7)")
+    d_fric, d_dist = uncertainty(ident, plant, disturbance_force)
+    D = d_fric + d_dist
+    gain = observer_noise_gain(A_hat.tolist(), B_hat.tolist(), [omega] * 3, T)
+    noise_hat = gain * np.asarray(ident.noise)
+    kp = np.asarray(controller["pid_kp"], float)
+    a0 = np.maximum(d_fric, 0.05 * D)
+    a_max = np.maximum(A_MAX_RATIO * D, 2.0 * a0)
+    room = np.maximum(kp - np.asarray(rho), np.asarray(rho))
+    delta = np.maximum(a_max / room * delta_scale, 2.0 * NOISE_SIGMAS * noise_hat)
+    add("delta", _vec(delta), f"a_max / (Kp_PI - rho): at its largest gain the law's gain "
+        f"on the estimate's noise is no more than PI's; at least {2 * NOISE_SIGMAS:g} x the "
+        f"estimate's noise {_vec(noise_hat)}"
+        + (f"; x {delta_scale:g} (verification)" if delta_scale != 1.0 else ""))
+    eps = delta / 2.0
+    add("adaptation_dead_zone", _vec(eps), "delta / 2 (section 4)")
+    add("adaptation_law", "abs", "the law of eq. 21's Lyapunov function")
+    add("a_hat_initial", _vec(a0), "the friction's uncertainty: what the switching term "
+        "meets from the start")
+    add("a_min", _vec(0.1 * a0), "a tenth of a_hat(0)")
+    add("a_max", _vec(a_max), f"{A_MAX_RATIO:g} x D, D = {_vec(D)} the acceleration the "
+        f"model does not know (friction {_vec(d_fric)} + disturbance {_vec(d_dist)}); room: "
+        "a_hat < 0.8 a_max")
+    add("adaptation_rate", _vec(D / (eps * T_ADAPT)), f"a_hat climbs to D within {T_ADAPT:g} s "
+        "while |sigma| sits at the dead zone")
+    add("adaptation_leakage", [0.0, 0.0, 0.0], "none: the paper's law")
+    add("ismc_gain", _vec(a0), "the friction's uncertainty, not the disturbance: ISMC "
+        "without the knowledge of G that AISMC adapts (the paper's comparison)")
+    add("pid_kp", _vec(kp), "the base's Kp: the noise-to-volts gain it accepts")
+    add("pid_ki", _vec(kp ** 2 / 4.0), "Kp^2 / 4: critically damped on the nominal model")
+    return out
+
+
+def with_value(choices: list, name: str, value, reason: str) -> list:
+    """``choices`` with ``name`` set to ``value`` (reason appended), order kept."""
+    return [Choice(c.name, value, f"{c.reason}; {reason}") if c.name == name else c
+            for c in choices]
+
+
+def as_overrides(choices: list) -> dict:
+    """``{name: value}`` of the choices, as ``controller_node`` overrides."""
+    return {c.name: c.value for c in choices}
+
+
+def tuned_yaml(blocks: dict, choices: list, header: list) -> str:
+    """Write a complete params file: ``blocks`` with the tuned choices, each with its reason.
+
+    ``blocks``: ``{node: {name: value}}`` (a validated scenario's
+    ``by_node()``); the ``controller_node`` block lists the choices first,
+    each under its reason, then the rest as ``blocks`` has them.  ``header``:
+    comment lines (without ``#``).
+    """
+    lines = [f"# {h}" for h in header]
+    tuned = {c.name for c in choices}
+    for node, values in blocks.items():
+        lines += ["", f"{node}:", "  ros__parameters:"]
+        if node == "controller_node":
+            for c in choices:
+                lines += [f"    # {c.reason}", f"    {c.name}: {_yaml_value(c.value)}"]
+            lines.append("    # the rest as in the base params")
+        for name, value in values.items():
+            if node != "controller_node" or name not in tuned:
+                lines.append(f"    {name}: {_yaml_value(value)}")
+    return "\n".join(lines) + "\n"
+
+
+def _float_text(x: float) -> str:
+    """Format a float so that YAML reads it back as one: always with a decimal point."""
+    t = repr(float(x))
+    if "e" in t and "." not in t.split("e")[0]:
+        m, e = t.split("e")
+        t = f"{m}.0e{e}"
+    return t
+
+
+def _yaml_value(v) -> str:
+    if isinstance(v, str):
+        return "'" + v.replace("'", "''") + "'"          # never read back as a bool
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return _float_text(v)
+    items = list(v)
+    if items and all(isinstance(x, str) for x in items):
+        return "[" + ", ".join(_yaml_value(x) for x in items) + "]"
+    return "[" + ", ".join(_float_text(x) for x in items) + "]"
+
+
+__all__ = ["A_MAX_RATIO", "BANDWIDTH", "Choice", "Identified", "NOISE_SIGMAS", "RHO_RATIO",
+           "T_ADAPT", "as_overrides", "derive", "observer_noise_gain", "tuned_yaml",
+           "uncertainty", "wheel_to_body", "with_value"]

@@ -1,0 +1,118 @@
+"""Verifying tuned settings: a Monte-Carlo over the identified intervals and the noise.
+
+Pure module (numpy and the standard library's multiprocessing).  Each run is
+the base robot (its sensor, delay, disturbance) with every identified
+constant drawn uniformly within its 95 % interval and its own noise seed,
+simulated offline (:func:`twomr_sim.engine.simulator.simulate`, what the
+nodes do in lockstep); the figures are the final distance to the ideal end
+[m], the largest wheel's chattering [V/s] and, for AISMC, the yaw gain's
+largest ``a_hat_w / a_max_w`` [-] (the channel the disturbance bound sizes;
+in translation the bound is the friction's small uncertainty, and the
+``abs`` law's gain, which only grows, ends at its clamp after any transient).
+A spec is a list of bounds on their percentiles (:func:`parse_spec`).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass, replace
+from multiprocessing import get_context
+
+import numpy as np
+
+from ..analysis import metrics
+from ..engine.simulator import ideal_path, simulate
+
+#: Figures a spec can bound, with their unit.
+FIGURES = {"final_distance": "m", "chattering": "V/s", "a_hat_ratio": "-"}
+#: The default spec: the paper's final-distance goal at the 95th percentile.
+DEFAULT_SPEC = "final_distance_p95<=0.02"
+_ITEM = re.compile(r"^\s*([a-z_]+)_p(50|95)\s*<=\s*([0-9.eE+-]+)\s*$")
+
+
+@dataclass(frozen=True)
+class Bound:
+    """``figure``'s ``percentile`` must be at most ``limit`` (in the figure's unit)."""
+
+    figure: str
+    percentile: int
+    limit: float
+
+    def text(self) -> str:
+        return f"{self.figure}_p{self.percentile}<={self.limit:g}"
+
+
+def parse_spec(text: str) -> list:
+    """``"final_distance_p95<=0.01,chattering_p95<=20"`` as :class:`Bound` objects.
+
+    ValueError naming the item for anything else (figures: :data:`FIGURES`).
+    """
+    out = []
+    for item in text.split(","):
+        m = _ITEM.match(item)
+        if not m or m.group(1) not in FIGURES:
+            raise ValueError(f"spec item {item.strip()!r}: expected FIGURE_p50<=VALUE or "
+                             f"FIGURE_p95<=VALUE with FIGURE one of {', '.join(FIGURES)}")
+        limit = float(m.group(3))
+        if not (math.isfinite(limit) and limit >= 0.0):
+            raise ValueError(f"spec item {item.strip()!r}: the bound must be finite and >= 0")
+        out.append(Bound(m.group(1), int(m.group(2)), limit))
+    return out
+
+
+def draw_plants(intervals: dict, runs: int, seed: int) -> list:
+    """Draw plant overrides: each identified constant uniform in its interval, a seed."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(runs):
+        over = {k: float(rng.uniform(lo, hi)) for k, (lo, hi) in sorted(intervals.items())}
+        over["noise_seed"] = int(rng.integers(0, 2**31 - 1))
+        out.append(over)
+    return out
+
+
+def _one(job) -> dict:
+    scenario, law, plant = job
+    sc = replace(scenario, plant=dict(scenario.plant, **plant))
+    _, _, end = ideal_path(sc)
+    run = simulate(sc, law)
+    m = metrics.compute(run, ideal_end=end)
+    ratio = math.nan
+    if law == "aismc" and sc.controller["a_max"][2] > 0.0:
+        ratio = float(np.nanmax(run["a_hat_w"])) / sc.controller["a_max"][2]
+    return {"final_distance": m["final_distance_to_ideal_end"],
+            "chattering": max(m["chattering_index"]), "a_hat_ratio": ratio, "metrics": m}
+
+
+def run_laws(scenario, laws, plants: list, workers: int = 1) -> dict:
+    """``{law: [figures per run]}`` for the plants of :func:`draw_plants` (checked scenario)."""
+    jobs = [(scenario, law, p) for law in laws for p in plants]
+    if workers > 1 and len(jobs) > 1:
+        with get_context("spawn").Pool(min(workers, len(jobs))) as pool:
+            rows = pool.map(_one, jobs)
+    else:
+        rows = [_one(j) for j in jobs]
+    n = len(plants)
+    return {law: rows[i * n:(i + 1) * n] for i, law in enumerate(laws)}
+
+
+def percentiles(rows: list) -> dict:
+    """``{figure: {50: p50, 95: p95}}`` over the runs (NaN-free figures only)."""
+    out = {}
+    for f in FIGURES:
+        x = np.array([r[f] for r in rows], dtype=float)
+        x = x[np.isfinite(x)]
+        if x.size:
+            out[f] = {50: float(np.percentile(x, 50)), 95: float(np.percentile(x, 95))}
+    return out
+
+
+def misses(stats: dict, spec: list) -> list:
+    """Return the bounds of ``spec`` that AISMC's percentiles ``stats`` break, as text."""
+    return [f"{b.text()} (got {stats[b.figure][b.percentile]:.4g} {FIGURES[b.figure]})"
+            for b in spec if b.figure in stats and stats[b.figure][b.percentile] > b.limit]
+
+
+__all__ = ["Bound", "DEFAULT_SPEC", "FIGURES", "draw_plants", "misses", "parse_spec",
+           "percentiles", "run_laws"]
