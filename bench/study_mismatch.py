@@ -4,7 +4,9 @@ Runs the paper's U-turn offline (twomr_sim.engine.simulator, the code the nodes 
 the plant's constants changed while the controller keeps its nominal model, with
 sensor noise, encoders and delay, and with the nominal model replaced by what
 ``twomr identify`` finds for the changed plant; for the paper's settings and the
-noise-robust ones (config/kiwi_encoders.yaml's controller).  Prints a markdown table
+noise-robust ones (config/kiwi_encoders.yaml's controller); and the commissioning goal's
+robot (the combined case on the encoders with twist noise) with the stock, the
+identified and the tuned controller of ``twomr commission``'s loop.  Prints a markdown table
 (and with --out writes it) for twomr_msgs_docs/mismatch_study.md.
 
     .venv/bin/python bench/study_mismatch.py [--out FILE] [--workers 2]
@@ -27,6 +29,7 @@ from twomr_sim.analysis import claims, metrics  # noqa: E402
 from twomr_sim.engine.simulator import ideal_path, simulate  # noqa: E402
 
 PAPER, KIWI = ROOT / "config" / "paper_uturn.yaml", ROOT / "config" / "kiwi_encoders.yaml"
+HEAVY = ROOT / "config" / "kiwi_heavy.yaml"
 NO_ENC = {"encoder_counts_per_rev": 0}
 #: (label, plant overrides) on top of a config's plant (kiwi: encoders off unless said)
 CASES = [
@@ -74,9 +77,32 @@ def identified_nominal() -> dict:
     return out
 
 
+#: The commissioning goal's robot: the combined mismatch on the kiwi encoders with twist
+#: noise (config/kiwi_heavy.yaml over kiwi_encoders.yaml), and the same at higher noise.
+GOAL_NOISE = {"low": [0.003, 0.003, 0.03], "high": [0.008, 0.008, 0.07]}
+
+
+def tuned_controller(noise) -> dict:
+    """The controller block ``twomr commission --simulate`` tunes for the goal robot."""
+    import tempfile
+    from twomr_sim.commissioning import loop, tuner, verification
+    with tempfile.TemporaryDirectory() as d:
+        extra = Path(d) / "noise.yaml"
+        extra.write_text("plant_node:\n  ros__parameters:\n    odom_twist_noise_std: "
+                         f"{list(noise)}\n")
+        files = [str(KIWI), str(HEAVY), str(extra)]
+        sc, run = loop.excite(files)
+        res, val = loop.identify_run(sc, run, sc.plant["mass"])
+        ident = loop.as_identified(res, val, "study")
+        result = tuner.tune(ident, files, 5.0, 8, 1,
+                            verification.parse_spec(verification.DEFAULT_SPEC), 2,
+                            log=lambda *a: None)
+        return dict(tuner.checked(files, result.choices).controller)
+
+
 def one(job):
     cfg, label, plant, ctrl = job
-    base = {} if cfg == PAPER else NO_ENC
+    base = {} if cfg == PAPER or label.startswith("goal") else NO_ENC
     sc = load_scenario(cfg, overrides={"plant_node": {**base, **plant},
                                        "controller_node": ctrl})
     _, _, end = ideal_path(sc)
@@ -120,6 +146,14 @@ def main(argv=None) -> int:
              for cfg in (PAPER, KIWI)]
     jobs += [(cfg, "same, identified + friction compensation (reference)", COMBINED,
               dict(ident, friction_compensation="reference")) for cfg in (PAPER, KIWI)]
+    for level, noise in GOAL_NOISE.items():
+        goal = dict(COMBINED, odom_twist_noise_std=noise)
+        tag = f"goal: combined, kiwi encoders, noise {noise}"
+        jobs += [(KIWI, f"{tag}, stock", goal, {}),
+                 (KIWI, f"{tag}, identified + friction compensation", goal,
+                  dict(ident, friction_compensation="reference")),
+                 (KIWI, f"{tag}, tuned (twomr commission loop)", goal,
+                  tuned_controller(noise))]
     with Pool(args.workers) as pool:
         rows = pool.map(one, jobs)
     rows.sort(key=lambda r: (r["config"] != "paper_uturn",))

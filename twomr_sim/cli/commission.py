@@ -9,9 +9,9 @@ from twomr_control.config import load_scenario
 
 from ..analysis.identification_report import (report_json, report_markdown, residual_plot,
                                               summary_table, validation_plot)
-from ..commissioning import loop, tuner, tuning, verification
+from ..commissioning import loop, tuner, tuning
 from ..commissioning.identified_params import params_yaml
-from . import common
+from . import common, tune
 
 NAME = "commission"
 HELP = "excite, identify, tune, verify and run a simulated robot, with a report"
@@ -36,16 +36,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--duration", type=common.number(float, 10.0, 3600.0, unit="s"),
                         default=loop.DURATION,
                         help="length of the excitation [s] (default: %(default)s)")
-    parser.add_argument("--verify-runs", type=common.number(int, 0, 10_000, unit="runs"),
-                        default=8, help="Monte-Carlo runs per law and candidate (default: "
-                        "%(default)s)")
-    parser.add_argument("--seed", type=common.number(int, 0, 2**31 - 1, unit="-"), default=1,
-                        help="seed of the Monte-Carlo draw (default: %(default)s)")
-    parser.add_argument("--spec", default=verification.DEFAULT_SPEC,
-                        help="bounds on AISMC's predicted percentiles, as twomr tune's "
-                        "(default: %(default)s)")
-    parser.add_argument("--workers", type=common.number(int, 1, 256, unit="processes"),
-                        help="processes for the verification (default: the CPU count)")
+    tune.add_verification_options(parser)
     common.add_out(parser)
 
 
@@ -55,10 +46,7 @@ def run(args) -> int:
         raise common.UsageError("only --simulate is a single command; on a real base run "
                                 "twomr excite, twomr identify and twomr tune in turn "
                                 "(identification.md, \"Commissioning a base\")")
-    try:
-        spec = verification.parse_spec(args.spec)
-    except ValueError as exc:
-        raise common.UsageError(f"--spec: {exc}") from None
+    spec = tune.parse_spec(args.spec)
     files = common.params_of(args)
     base = load_scenario(files)
     out = common.check_out(args.out, args.force)

@@ -24,8 +24,9 @@ DESCRIPTION = (
     "from the uncertainty and the disturbance bound, ISMC's G and PI's gains "
     "(control_design.md section 8). Then a Monte-Carlo verifies them: the base robot with "
     "every identified constant drawn in its interval and its own noise seed, AISMC, ISMC "
-    "and PI; it tries the layer delta narrower and wider and keeps the one with the "
-    "smallest 95th percentile of the final distance whose chattering stays at PI's. "
+    "and PI; it tries the layer delta at 0.5, 0.7 and 1 x the derived one and keeps the one "
+    "with the smallest 95th percentile of the final distance whose chattering stays at "
+    "PI's. "
     "Writes TUNED.yaml, a complete params file with every choice's reason as a comment "
     "and the verification in its header. Exit 1 when the predicted percentiles miss "
     "--spec (the file is still written, and says so).")
@@ -48,6 +49,11 @@ def add_arguments(parser) -> None:
     parser.add_argument("--disturbance", type=common.number(float, 0.0, 1e4, unit="N"),
                         help="largest matched disturbance per wheel the base must reject [N] "
                         "(default: the base's plant_node.disturbance_amplitude)")
+    add_verification_options(parser)
+
+
+def add_verification_options(parser) -> None:
+    """``--verify-runs``, ``--seed``, ``--spec``, ``--workers`` (tune and commission)."""
     parser.add_argument("--verify-runs", type=common.number(int, 0, 10_000, unit="runs"),
                         default=8, help="Monte-Carlo runs per law and candidate; 0: no "
                         "verification (default: %(default)s)")
@@ -56,9 +62,18 @@ def add_arguments(parser) -> None:
     parser.add_argument("--spec", default=verification.DEFAULT_SPEC,
                         help="bounds on the predicted percentiles of AISMC, comma-separated "
                         "FIGURE_p50<=V or FIGURE_p95<=V with FIGURE final_distance [m], "
-                        "chattering [V/s] or a_hat_ratio [-] (default: %(default)s)")
+                        "chattering [V/s] or a_hat_ratio (a_hat_w / a_max_w) [-] "
+                        "(default: %(default)s)")
     parser.add_argument("--workers", type=common.number(int, 1, 256, unit="processes"),
                         help="processes for the verification (default: the CPU count)")
+
+
+def parse_spec(text: str) -> list:
+    """``--spec`` as bounds, or UsageError naming the bad item."""
+    try:
+        return verification.parse_spec(text)
+    except ValueError as exc:
+        raise common.UsageError(f"--spec: {exc}") from None
 
 
 def read_identified(path: str) -> tuning.Identified:
@@ -98,10 +113,7 @@ def run(args) -> int:
     if out.suffix not in (".yaml", ".yml"):
         raise common.UsageError(f"--out {out}: expected a .yaml file name")
     common.check_out(out, args.force, kind="file")
-    try:
-        spec = verification.parse_spec(args.spec)
-    except ValueError as exc:
-        raise common.UsageError(f"--spec: {exc}") from None
+    spec = parse_spec(args.spec)
     ident = read_identified(args.identified)
     files = common.params_of(args)
     base = load_scenario(files)
