@@ -80,7 +80,8 @@ def run(args) -> int:
         tuned = tmp / "tuned.yaml"
         tuned.write_text(tuning.tuned_yaml(blocks, result.choices, header))
         print("4/4 the U-turn with the stock and the tuned settings")
-        runs = {"stock": loop.final_runs(files), "tuned": loop.final_runs([str(tuned)])}
+        runs = {"stock": loop.final_runs(files, workers),
+                "tuned": loop.final_runs([str(tuned)], workers)}
         summary = _summary(runs)
         (tmp / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
         (tmp / "summary.md").write_text(_summary_md(summary, files, result))

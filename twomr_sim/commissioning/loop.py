@@ -19,14 +19,14 @@ from twomr_control.config import load_scenario
 from twomr_control.model import layout_jacobian
 
 from ..analysis import claims as paper_claims
-from ..analysis import metrics
 from ..analysis.identification_report import report_json
 from ..engine.plant import robot_params
-from ..engine.simulator import ideal_path, simulate
+from ..engine.simulator import simulate
 from .excitation import size_for
 from .identify import identify
 from .tuning import Identified
 from .validation import identified_model, validate
+from .verification import run_laws
 
 #: The excitation's fastest wheel [m/s] and length [s] (twomr excite's defaults).
 WHEEL_SPEED, DURATION = 0.7, 120.0
@@ -62,12 +62,11 @@ def as_identified(res, val, source: str) -> Identified:
     return Identified.from_json(json.loads(report_json(res, val, source)))
 
 
-def final_runs(files) -> dict:
+def final_runs(files, workers: int = 1) -> dict:
     """Run the U-turn of ``files`` with AISMC, ISMC and PI: ``{law: metrics}``, claims."""
-    sc = load_scenario(files)
-    _, _, end = ideal_path(sc)
-    out = {law: metrics.compute(simulate(sc, law), ideal_end=end)
-           for law in ("aismc", "ismc", "pid")}
+    laws = ("aismc", "ismc", "pid")
+    rows = run_laws(load_scenario(files), laws, [{}], workers)
+    out = {law: rows[law][0]["metrics"] for law in laws}
     out["claims"] = paper_claims.evaluate(out["aismc"], out["ismc"])
     return out
 

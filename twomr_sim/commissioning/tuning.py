@@ -114,27 +114,29 @@ def wheel_to_body(mass: float, inertia: float, J) -> np.ndarray:
     return np.diag([1.0 / mass, 1.0 / mass, 1.0 / inertia]) @ np.asarray(J, float).T
 
 
-def uncertainty(ident: Identified, plant: dict, disturbance_force: float) -> tuple:
+def uncertainty(ident: Identified, controller: dict, direction,
+                disturbance_force: float) -> tuple:
     """Return ``(D_friction, D_disturbance)``, per channel [m/s^2, m/s^2, rad/s^2].
 
     ``D_friction``: what the friction can differ from the compensated one, every
     wheel at the edge of ``mu_max``'s interval (all of it when mu_max was not
     identified: nothing is compensated then).  ``D_disturbance``: the matched
-    disturbance ``disturbance_force`` [N] per wheel along ``plant``'s
-    ``disturbance_direction``.
+    disturbance ``disturbance_force`` [N] per wheel along ``direction``.  The
+    layout, gravity and (unless identified) inertia are ``controller``'s nominal
+    ones: on a real base there is no plant_node.
     """
     m = ident.values["mass"]
-    inertia = ident.values.get("inertia", plant["inertia"])
-    g = plant["gravity"]
-    W = wheel_to_body(m, inertia, layout_jacobian(plant))
+    inertia = ident.values.get("inertia", controller["nominal_inertia"])
+    g = controller["nominal_gravity"]
+    W = wheel_to_body(m, inertia, layout_jacobian(controller, "nominal_"))
     if "mu_max" in ident.intervals:
         lo, hi = ident.intervals["mu_max"]
         d_mu = 0.5 * (hi - lo)
     else:
-        d_mu = plant["mu_max"]
+        d_mu = controller["nominal_mu_max"]
     d_force = m * g * d_mu / 3.0          # (2 / (3 pi)) m g d_mu * (pi / 2), saturated atan
     d_fric = np.abs(W) @ np.full(3, d_force)      # each wheel's error of either sign
-    d_dist = np.abs(W @ (abs(disturbance_force) * np.asarray(plant["disturbance_direction"])))
+    d_dist = np.abs(W @ (abs(disturbance_force) * np.asarray(direction, float)))
     return d_fric, d_dist
 
 
@@ -147,7 +149,8 @@ def derive(ident: Identified, controller: dict, plant: dict, disturbance_force: 
     """Every ``controller_node`` setting of the tuned file, as :class:`Choice` objects.
 
     ``controller`` and ``plant`` are the base params' validated blocks (the
-    layout, the limits and the PI baseline's ``Kp`` come from them);
+    controller's nominal layout, limits and PI baseline's ``Kp``; the plant's
+    ``disturbance_direction``);
     ``disturbance_force`` [N per wheel] is the largest disturbance the base must
     reject; ``delta_scale`` widens or narrows the layer (the verification's search).
     """
@@ -166,13 +169,10 @@ def derive(ident: Identified, controller: dict, plant: dict, disturbance_force: 
     add("friction_compensation", "reference" if mu_known else "none",
         "the identified friction, on the reference's wheel speeds (eq. 11; noise-free)"
         if mu_known else "mu_max was not identified: nothing to compensate")
-    model_plant = dict(plant, mass=v["mass"], inertia=v.get("inertia", plant["inertia"]),
-                       alpha=v.get("alpha", controller["nominal_alpha"]),
-                       beta=v.get("beta", controller["nominal_beta"]))
-    W = wheel_to_body(model_plant["mass"], model_plant["inertia"], layout_jacobian(plant))
-    J = layout_jacobian(plant)
-    A_hat = -model_plant["beta"] * W @ J
-    B_hat = model_plant["alpha"] * W
+    J = layout_jacobian(controller, "nominal_")
+    W = wheel_to_body(v["mass"], v.get("inertia", controller["nominal_inertia"]), J)
+    A_hat = -v.get("beta", controller["nominal_beta"]) * W @ J
+    B_hat = v.get("alpha", controller["nominal_alpha"]) * W
     T = ident.period
     delay = max(0, int(round(ident.lag / T - 0.5)))       # encoder odometry: half a period
     omega = BANDWIDTH
@@ -191,7 +191,8 @@ def derive(ident: Identified, controller: dict, plant: dict, disturbance_force: 
     rho = [omega * r for r in RHO_RATIO]
     add("rho", _vec(rho), f"{RHO_RATIO[0]:g} x the observer bandwidth in translation, "
         f"{RHO_RATIO[2]:g} x in yaw, where the disturbance acts (section 7)")
-    d_fric, d_dist = uncertainty(ident, plant, disturbance_force)
+    d_fric, d_dist = uncertainty(ident, controller, plant["disturbance_direction"],
+                                 disturbance_force)
     D = d_fric + d_dist
     gain = observer_noise_gain(A_hat.tolist(), B_hat.tolist(), [omega] * 3, T)
     noise_hat = gain * np.asarray(ident.noise)
@@ -207,8 +208,8 @@ def derive(ident: Identified, controller: dict, plant: dict, disturbance_force: 
     eps = delta / 2.0
     add("adaptation_dead_zone", _vec(eps), "delta / 2 (section 4)")
     add("adaptation_law", "abs", "the law of eq. 21's Lyapunov function")
-    add("a_hat_initial", _vec(a0), "the friction's uncertainty: what the switching term "
-        "meets from the start")
+    add("a_hat_initial", _vec(a0), "the friction's uncertainty (at least 5 % of D): what "
+        "the switching term meets from the start")
     add("a_min", _vec(0.1 * a0), "a tenth of a_hat(0)")
     add("a_max", _vec(a_max), f"{A_MAX_RATIO:g} x D, D = {_vec(D)} the acceleration the "
         f"model does not know (friction {_vec(d_fric)} + disturbance {_vec(d_dist)}); room: "
