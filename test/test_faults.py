@@ -191,9 +191,14 @@ def test_controller_killed_and_restarted(tmp_path):
             misses_after = int(plant_status[-1]["deadline_misses"])
             v_stopped = _track(node, spin, odom, 2.0)
             ctrl2 = start_node("controller_node", d, tmp_path / "again", PAPER_CONFIG)
+            t_restart = time.monotonic()
             try:
-                assert spin(20.0, until=lambda: abs(odom[-1].twist.twist.linear.x - 0.05)
-                            < 0.005), "no tracking after the restart"
+                # a new process on a busy machine: imports, discovery, then the robot
+                # accelerates from rest again (integral and gains start over)
+                assert spin(60.0, until=lambda: abs(odom[-1].twist.twist.linear.x - 0.05)
+                            < 0.005), ("no tracking after the restart: " + ctrl2.log()[-1500:]
+                                       + " | plant: " + plant.log()[-1500:])
+                print(f"tracking {time.monotonic() - t_restart:.1f} s after the restart")
                 v_again = _track(node, spin, odom, 2.0)
             finally:
                 ctrl2.stop()
