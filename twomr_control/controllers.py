@@ -133,6 +133,17 @@ def model_input(u, u_f) -> tuple:
     return (u[0] - u_f[0], u[1] - u_f[1], u[2] - u_f[2])
 
 
+def integrated_error(measured: bool, e, z_measured, z_d) -> tuple:
+    """Return the error the integral sums: ``e`` (the estimate's) or the measurement's.
+
+    ``measured`` is ``integral_error == "measurement"``; floats or (N,) arrays (the
+    batch twin calls this same function).
+    """
+    if not measured:
+        return e
+    return (z_d[0] - z_measured[0], z_d[1] - z_measured[1], z_d[2] - z_measured[2])
+
+
 class FrictionCompensation:
     """The nominal friction in volts, added to a law's output (eq. 11's ``u_f``).
 
@@ -240,10 +251,7 @@ class _BodyTwistController:
         return (z0, z1, z2), (r0, r1, r2), dt
 
     def _integrated_error(self, e, z_measured, z_d) -> tuple:
-        """Return the error the integral sums: ``e`` (the estimate's) or the measurement's."""
-        if not self.integrate_measured:
-            return e
-        return (z_d[0] - z_measured[0], z_d[1] - z_measured[1], z_d[2] - z_measured[2])
+        return integrated_error(self.integrate_measured, e, z_measured, z_d)
 
     def _reference_derivative(self, z_d, dt) -> tuple:
         return reference_derivative(z_d, self.z_d_prev, dt, self.max_reference_accel)

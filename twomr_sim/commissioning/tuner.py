@@ -63,12 +63,11 @@ def tune(ident, files, force: float, runs: int, seed: int, spec: list, workers: 
         return tuning.derive(ident, base.controller, base.plant, force, scale)
 
     choices = derive(1.0)
-    checked(files, choices)
+    sc = checked(files, choices)
     if not runs:
         return TuneResult(choices, ["verification skipped (--verify-runs 0)"], {}, [])
     plants = verification.draw_plants({k: v for k, v in ident.intervals.items()
                                        if k != "mass"}, runs, seed)
-    sc = checked(files, choices)
     world = replace(sc, plant=dict(sc.plant, **{k: v for k, v in ident.values.items()
                                                 if k in sc.plant}))
 

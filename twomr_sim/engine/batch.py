@@ -25,7 +25,8 @@ from collections import deque
 
 import numpy as np
 
-from twomr_control.controllers import make_controller, model_input, reference_derivative
+from twomr_control.controllers import (integrated_error, make_controller, model_input,
+                                       reference_derivative)
 from twomr_control.model import (SQRT3_2, body_jacobian, friction_rate, friction_scale,
                                  step_limit)
 from twomr_control.typed_params import typed
@@ -291,12 +292,6 @@ class _Controllers:
             return z
         return self.estimator.update(z, self.u_prev, dt)
 
-    def _integrated_error(self, e, z_measured, z_d):
-        """Return the error the integral sums (``_BodyTwistController._integrated_error``)."""
-        if not self.integrate_measured:
-            return e
-        return (z_d[0] - z_measured[0], z_d[1] - z_measured[1], z_d[2] - z_measured[2])
-
     def _law(self, z, z_measured, z_d, zdd, dt):
         vx, vy, w = z
         ie = self.ie
@@ -311,7 +306,7 @@ class _Controllers:
                 u_fb = (uf[0] + u_fb[0], uf[1] + u_fb[1], uf[2] + u_fb[2])
             u, sat = self._limit(u_fb)
             keep = ~sat
-            ei = self._integrated_error(e, z_measured, z_d)
+            ei = integrated_error(self.integrate_measured, e, z_measured, z_d)
             for i in (0, 1, 2):
                 ie[i] = np.where(keep, ie[i] + ei[i] * dt, ie[i])
             self.zp = z
@@ -334,7 +329,7 @@ class _Controllers:
         u_sw = self._volts(*acc_sw)
         u, sat = self._limit((u_eq[0] + u_sw[0], u_eq[1] + u_sw[1], u_eq[2] + u_sw[2]))
         keep = ~sat
-        ei = self._integrated_error(e, z_measured, z_d)
+        ei = integrated_error(self.integrate_measured, e, z_measured, z_d)
         for i in (0, 1, 2):
             ie[i] = np.where(keep, ie[i] + ei[i] * dt, ie[i])
         a_used = k
