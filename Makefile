@@ -17,11 +17,14 @@ export ROS_DOMAIN_ID ?= 57
 
 venv: $(STAMP)
 
-$(STAMP): setup.py setup.cfg package.xml requirements/base.txt requirements/dev.txt requirements/ros-jazzy-pypi.txt requirements/optional.txt requirements/bench.txt
+$(STAMP): setup.py setup.cfg package.xml requirements/base.txt requirements/dev.txt requirements/ros-jazzy-pypi.txt requirements/optional.txt requirements/bench.txt \
+        requirements/ros-msg-build.txt requirements/build_tf2_msgs.sh requirements/tf2_msgs/msg/TFMessage.msg
 	@test -x $(PY) || python3 -m venv $(VENV)
 	$(PY) -m pip install --quiet --disable-pip-version-check "setuptools>=64" wheel \
 	    -r requirements/ros-jazzy-pypi.txt -r requirements/base.txt -r requirements/dev.txt \
 	    -r requirements/optional.txt -r requirements/bench.txt
+	@# PyPI has no tf2_msgs wheel: build it into the venv unless it imports already
+	bash requirements/build_tf2_msgs.sh $(VENV)
 	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .
 	@# setup.cfg puts executables in lib/twomr (where `ros2 run` looks); link them onto PATH.
 	@for f in $(VENV)/lib/twomr/*; do ln -sf "../lib/twomr/$$(basename $$f)" $(VENV)/bin/; done

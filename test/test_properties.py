@@ -26,7 +26,9 @@ def value_strategy(spec):
     if spec.type == DOUBLE:
         return _number(spec)
     if spec.type == DOUBLE_ARRAY:
-        return st.tuples(_number(spec), _number(spec), _number(spec))
+        return st.tuples(*[_number(spec)] * (spec.length or 3))
+    if spec.type == "string[]":
+        return st.just(spec.default)
     if spec.type == STRING:
         return st.sampled_from(spec.choices) if spec.choices else st.just(spec.default)
     if spec.type == BOOL:
@@ -49,6 +51,8 @@ def controller_values(draw):
     v["a_min"], v["a_hat_initial"], v["a_max"] = tuple(lo), tuple(a0), tuple(hi)
     # the layout rules: drive signs +-1, and a layout that is not (nearly) singular
     v["nominal_wheel_signs"] = draw(st.tuples(*[st.sampled_from((1.0, -1.0))] * 3))
+    if v["measurement"] != "joint_states":
+        v["publish_tf"] = False
     if v["twist_filter"] != "observer":
         v["twist_delay_steps"] = 0
         v["disturbance_compensation"] = "none"

@@ -150,6 +150,17 @@ CONTROLLER_CASES = {
     # a ramping reference: (z_d[k] - z_d[k-1]) / dt = 0.2 / s^2, clipped to 0.01
     "max_reference_accel": ("aismc", {}, (0.01, 0.01, 0.01), _zero,
                             lambda k: (0.05 + 0.001 * k, 0.0, 0.2 + 0.001 * k)),
+    # reference limits: the request (0.05, 0, 0.2) is above the new bound
+    "max_velocity": ("pid", {}, (0.01, 0.01, 0.05), _zero, _ref),
+    "max_acceleration": ("aismc", {}, (0.01, 0.01, 0.01), _zero, _ref),
+    # both twins limit already (a loose bound they never reach), so the limited
+    # reference follows a shrinking request until braking is bounded
+    "max_deceleration": ("aismc", {"max_acceleration": (100.0, 100.0, 100.0)},
+                         (0.01, 0.01, 0.01), _zero,
+                         lambda k: (0.05 - 0.002 * k, 0.0, 0.2 - 0.01 * k)),
+    # a request that speeds up faster and faster: its acceleration changes
+    "max_jerk": ("aismc", {"max_acceleration": (100.0, 100.0, 100.0)}, (0.01, 0.01, 0.01),
+                 _zero, lambda k: (0.05 + 0.0005 * k * k, 0.0, 0.2 + 0.001 * k * k)),
 }
 LIVE_CONTROLLER = ("odom_timeout", "cmd_vel_timeout", "extra_publisher_action")
 
@@ -273,6 +284,8 @@ def _another_value(spec):
         return d + 1
     if spec.type == "double":
         return d * 0.5 if d > 0 else (spec.high if spec.high is not None else 1.0)
+    if spec.type == "string[]":
+        return tuple(x + "_x" for x in d)
     return tuple(x * 0.5 if x else 0.5 for x in d)
 
 

@@ -40,6 +40,7 @@ from typing import NamedTuple
 
 from .estimators import make_estimator
 from .model import NominalModel, friction_scale, friction_volts, layout_jacobian
+from .reference_limits import ReferenceLimiter
 from .typed_params import typed
 
 
@@ -51,7 +52,8 @@ class ControlOutput(NamedTuple):
     when it is compensated) and switching (PID: feedback) parts before
     limiting; ``scale`` is the common limiting factor (1 = not limited);
     ``z_hat`` is the twist the law used (the measurement itself without an
-    estimator).
+    estimator); ``z_d`` the reference it tracked (the request, or with
+    reference limits the limited reference).
     """
 
     u: tuple
@@ -64,6 +66,7 @@ class ControlOutput(NamedTuple):
     saturated: bool
     scale: float
     z_hat: tuple
+    z_d: tuple | None = None
 
 
 _isfinite = math.isfinite
@@ -172,7 +175,10 @@ class _BodyTwistController:
     """Nominal model, reference derivative, voltage limit: common to all laws."""
 
     def __init__(self, model: NominalModel, voltage_limit: float, max_reference_accel,
-                 estimator=None, friction=None, integral_error: str = "estimate"):
+                 estimator=None, friction=None, integral_error: str = "estimate",
+                 limiter=None):
+        #: :class:`~twomr_control.reference_limits.ReferenceLimiter`, or None (no limits)
+        self.limiter = limiter if limiter is not None and limiter.enabled else None
         if integral_error not in ("estimate", "measurement"):
             raise ValueError(f"integral_error {integral_error!r}: use estimate or measurement")
         #: True: the integral sums the measured twist's error (``integral_error``)
@@ -196,16 +202,37 @@ class _BodyTwistController:
         self.u_prev = None
         if self.estimator is not None:
             self.estimator.reset()
+        if self.limiter is not None:
+            self.limiter.reset()
 
     def hold(self) -> None:
         """Say the robot got 0 V instead of an output (the node held).
 
         The estimator restarts from the next measurement, since it did not
-        see what happened meanwhile; integral and gains are kept.
+        see what happened meanwhile; integral and gains are kept.  The limited
+        reference goes back to rest, as the commands did.
         """
         self.u_prev = None
         if self.estimator is not None:
             self.estimator.reset()
+        if self.limiter is not None:
+            self.limiter.reset()
+            self.z_d_prev = None
+
+    def _limited_reference(self, z_d, dt):
+        """Return ``(z_d, state)``: the reference after the limits, and the limiter's new state.
+
+        Without limits the request itself (and None); the caller commits the
+        state with :meth:`_commit_reference` once the step cannot fail.
+        """
+        if self.limiter is None:
+            return z_d, None
+        state = self.limiter.next(z_d, dt)
+        return state[0], state
+
+    def _commit_reference(self, state) -> None:
+        if state is not None:
+            self.limiter.z, self.limiter.a = state
 
     def _estimate(self, z, dt) -> tuple:
         """``z_hat``: the estimator's twist, or ``z`` itself without one."""
@@ -223,6 +250,8 @@ class _BodyTwistController:
         self.integral_e = list(old.integral_e)
         self.z_d_prev = old.z_d_prev
         self.u_prev = old.u_prev
+        if self.limiter is not None and old.limiter is not None:
+            self.limiter.z, self.limiter.a = old.limiter.z, old.limiter.a
         if self.estimator is not None and type(self.estimator) is type(old.estimator):
             self.estimator.copy_state(old.estimator)
         self._carry_law_state(old, keep_gains)
@@ -315,7 +344,8 @@ class SlidingModeController(_BodyTwistController):
 
     def __init__(self, model: NominalModel, rho, delta, gain, switching, adaptive,
                  voltage_limit, max_reference_accel, estimator=None, friction=None,
-                 integral_error: str = "estimate", disturbance_compensation: bool = False):
+                 integral_error: str = "estimate", disturbance_compensation: bool = False,
+                 limiter=None):
         self.rho = _check_vec("rho", rho)
         self.delta = _check_vec("delta", delta)
         if min(self.rho) <= 0.0 or min(self.delta) <= 0.0:
@@ -330,7 +360,7 @@ class SlidingModeController(_BodyTwistController):
         #: subtract the observer's d_hat in the equivalent control (disturbance_compensation)
         self.compensate_disturbance = bool(disturbance_compensation)
         super().__init__(model, voltage_limit, max_reference_accel, estimator, friction,
-                         integral_error)
+                         integral_error, limiter)
 
     def _carry_law_state(self, old, keep_gains: bool) -> None:
         if keep_gains and self.adaptive is not None:
@@ -349,6 +379,7 @@ class SlidingModeController(_BodyTwistController):
     def update(self, z, z_d, dt) -> ControlOutput:
         """One control step; refuses non-finite input without changing state."""
         z, z_d, dt = self._inputs(z, z_d, dt)
+        z_d, ref_state = self._limited_reference(z_d, dt)
         z_measured, z = z, self._estimate(z, dt)
         zdd = self._reference_derivative(z_d, dt)
         vx, vy, w = z
@@ -383,7 +414,8 @@ class SlidingModeController(_BodyTwistController):
             if self.adaptive is not None:
                 self.a_hat = self.adaptive.step(k, sigma, dt)
         self.z_d_prev, self.u_prev = z_d, model_input(u, uf)
-        return ControlOutput(u, e, sigma, a_used, u_eq, u_sw, zdd, saturated, scale, z)
+        self._commit_reference(ref_state)
+        return ControlOutput(u, e, sigma, a_used, u_eq, u_sw, zdd, saturated, scale, z, z_d)
 
 
 class AdaptiveGain:
@@ -451,12 +483,13 @@ class PidController(_BodyTwistController):
     """
 
     def __init__(self, model: NominalModel, kp, ki, kd, voltage_limit, max_reference_accel,
-                 estimator=None, friction=None, integral_error: str = "estimate"):
+                 estimator=None, friction=None, integral_error: str = "estimate",
+                 limiter=None):
         self.kp = _check_vec("pid_kp", kp)
         self.ki = _check_vec("pid_ki", ki)
         self.kd = _check_vec("pid_kd", kd)
         super().__init__(model, voltage_limit, max_reference_accel, estimator, friction,
-                         integral_error)
+                         integral_error, limiter)
 
     def reset(self) -> None:
         super().reset()
@@ -467,6 +500,7 @@ class PidController(_BodyTwistController):
 
     def update(self, z, z_d, dt) -> ControlOutput:
         z, z_d, dt = self._inputs(z, z_d, dt)
+        z_d, ref_state = self._limited_reference(z_d, dt)
         z_measured, z = z, self._estimate(z, dt)
         z_d_dot = self._reference_derivative(z_d, dt)
         e = tuple(z_d[i] - z[i] for i in range(3))
@@ -484,8 +518,9 @@ class PidController(_BodyTwistController):
             for i in range(3):
                 self.integral_e[i] += ei[i] * dt
         self.z_d_prev, self.z_prev, self.u_prev = z_d, z, model_input(u, uf)
+        self._commit_reference(ref_state)
         return ControlOutput(u, e, None, None, uf or (0.0, 0.0, 0.0), u_fb, z_d_dot,
-                             saturated, scale, z)
+                             saturated, scale, z, z_d)
 
 
 def event_dt(t_ns: int, last_t_ns: int | None, resuming: bool, control_period: float) -> float:
@@ -511,6 +546,13 @@ def make_friction_compensation(p):
                                 layout_jacobian(p, "nominal_"))
 
 
+def make_reference_limiter(p):
+    """Return the reference limits of ``controller_node``'s parameters (None when all are 0)."""
+    limiter = ReferenceLimiter(p.max_velocity, p.max_acceleration, p.max_deceleration,
+                               p.max_jerk)
+    return limiter if limiter.enabled else None
+
+
 def make_controller(values):
     """Build the controller ``controller_node``'s parameters ask for.
 
@@ -523,7 +565,8 @@ def make_controller(values):
                                p.twist_delay_steps)
     common = dict(voltage_limit=p.voltage_limit,
                   max_reference_accel=p.max_reference_accel, estimator=estimator,
-                  friction=make_friction_compensation(p), integral_error=p.integral_error)
+                  friction=make_friction_compensation(p), integral_error=p.integral_error,
+                  limiter=make_reference_limiter(p))
     smc = dict(common, disturbance_compensation=p.disturbance_compensation == "observer")
     kind = p.controller
     if kind == "pid":

@@ -25,7 +25,7 @@ def _cell(text) -> str:
 def _default(spec) -> str:
     v = spec.default
     if isinstance(v, tuple):
-        return "[" + ", ".join(f"{x:g}" for x in v) + "]"
+        return "[" + ", ".join(x if isinstance(x, str) else f"{x:g}" for x in v) + "]"
     if isinstance(v, bool):
         return str(v).lower()
     if isinstance(v, float):

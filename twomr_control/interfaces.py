@@ -44,6 +44,29 @@ TOPICS = (
           "Desired body twist: linear.x = vx_d, linear.y = vy_d, angular.z = w_d. "
           "geometry_msgs/msg/TwistStamped instead when trajectory_node.stamped and "
           "controller_node.cmd_vel_stamped are true (lockstep always uses it)."),
+    Topic("joint_states", "sensor_msgs/msg/JointState", "plant_node", ("controller_node",),
+          "rad, rad/s", "with every odom message (plant_node.publish_joint_states)",
+          RELIABLE,
+          "One joint per wheel as ros2_control's joint_state_broadcaster publishes them: name "
+          "= wheel_joint_names (wheels 1, 2, 3), position [rad] (the encoder counts with "
+          "encoders, else the true travel), velocity [rad/s] (J_b of odom's twist / "
+          "wheel_radius, positive along the wheel's drive direction), effort empty. "
+          "controller_node subscribes to it instead of odom with measurement joint_states."),
+    Topic("/tf", "tf2_msgs/msg/TFMessage", "plant_node", (),
+          "m, rad", "with every odom message (plant_node.publish_tf)",
+          "reliable, volatile, keep last 100",
+          "odom -> base_link (REP 105) from the same pose as odom, same stamp. With "
+          "measurement joint_states and publish_tf, controller_node publishes the transform "
+          "of its wheel odometry instead (switch the plant's off)."),
+    Topic("ground_truth/odom", "nav_msgs/msg/Odometry", "plant_node", (),
+          "m, rad, m/s, rad/s", "with every odom message (plant_node.publish_ground_truth)",
+          RELIABLE,
+          "The simulated robot's true pose and body twist (no noise, encoders or delay), "
+          "stamped as the odom message it goes with; twomr report compares the two paths."),
+    Topic("robot_description", "std_msgs/msg/String", "plant_node", (), "-",
+          "once at start (plant_node.publish_robot_description)",
+          "reliable, transient local, keep last 1 (as robot_state_publisher)",
+          "The base's URDF (twomr urdf): body link, three continuous wheel joints."),
     Topic("/clock", "rosgraph_msgs/msg/Clock", "plant_node",
           ("controller_node", "trajectory_node"), "s", "one per step in lockstep only",
           "reliable, transient local, keep last 10 (a late reader gets the latest time; "
@@ -100,16 +123,23 @@ def resolved(name: str, namespace: str = "/", node: str = "controller_node") -> 
 
 
 def expected_graph(namespace: str = "/", stamped_cmd_vel: bool = False,
-                   lockstep: bool = False) -> dict:
-    """Return ``{resolved name: type}`` of what the three nodes create (not /rosout etc.)."""
+                   lockstep: bool = False, description: bool = False,
+                   commands_topic: str = "wheel_voltages") -> dict:
+    """Return ``{resolved name: type}`` of what the three nodes create (not /rosout etc.).
+
+    The default system's: ``/clock`` with ``lockstep``, ``robot_description``
+    with ``description`` (plant_node.publish_robot_description), the voltages
+    on ``commands_topic`` (the nodes' parameter of that name).
+    """
     out = {}
     for t in TOPICS:
-        if t.name == "/clock" and not lockstep:
+        if (t.name == "/clock" and not lockstep) or (
+                t.name == "robot_description" and not description):
             continue
         typ = t.type
         if t.name == "cmd_vel" and stamped_cmd_vel:
             typ = "geometry_msgs/msg/TwistStamped"
-        out[resolved(t.name, namespace)] = typ
+        out[resolved(commands_topic if t.name == "wheel_voltages" else t.name, namespace)] = typ
     return out
 
 

@@ -11,8 +11,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-DOUBLE, DOUBLE_ARRAY, STRING, BOOL, INTEGER = (
-    "double", "double[]", "string", "bool", "integer")
+DOUBLE, DOUBLE_ARRAY, STRING, BOOL, INTEGER, STRING_ARRAY = (
+    "double", "double[]", "string", "bool", "integer", "string[]")
 
 # What a run-time change of a parameter does: the one notion the nodes' declaration
 # (read-only or not), their set-parameters callback, --help and the docs all read.
@@ -101,8 +101,11 @@ class ParamSpec:
             lo = "-inf" if self.low is None else _fmt(self.low)
             hi = "inf" if self.high is None else _fmt(self.high)
             parts.append(f"{'(' if self.low_open else '['}{lo}, {hi}]")
-        kind = {DOUBLE: "a float", INTEGER: "an integer",
-                DOUBLE_ARRAY: "a list of floats", STRING: "a string"}[self.type]
+        kind = {DOUBLE: "a float", INTEGER: "an integer", DOUBLE_ARRAY: "a list of floats",
+                STRING: "a string", STRING_ARRAY: "a list of strings"}[self.type]
+        if self.type == STRING_ARRAY:
+            return kind if self.length is None else \
+                f"a list of {self.length} different, non-empty strings"
         if self.length is not None:
             kind = f"a list of {self.length} floats"
         elif self.multiple_of is not None:
@@ -137,6 +140,12 @@ class ParamSpec:
                     if isinstance(value, int) and not isinstance(value, bool) else err
             self._check_range(value, err)
             return value
+        if self.type == STRING_ARRAY:
+            if not isinstance(value, (list, tuple)) or not all(
+                    isinstance(v, str) and v for v in value) or len(set(value)) != len(value) \
+                    or (self.length is not None and len(value) != self.length):
+                raise err
+            return tuple(value)
         # DOUBLE_ARRAY
         if not isinstance(value, (list, tuple)) or not all(
                 isinstance(v, float) for v in value):
@@ -165,4 +174,4 @@ def _fmt(x: float) -> str:
 
 
 __all__ = ["BOOL", "CHANGES", "DOUBLE", "DOUBLE_ARRAY", "FIXED", "INTEGER", "LIVE", "REBUILD",
-           "RESET", "STRING", "ParamError", "ParamSpec"]
+           "RESET", "STRING", "STRING_ARRAY", "ParamError", "ParamSpec"]

@@ -14,7 +14,7 @@ import math
 from dataclasses import dataclass, field
 
 from .param_spec import (BOOL, DOUBLE, DOUBLE_ARRAY, FIXED, INTEGER, REBUILD, RESET,
-                         STRING, ParamError, ParamSpec)
+                         STRING, STRING_ARRAY, ParamError, ParamSpec)
 
 
 def _d(name, default, unit, desc, low=None, high=None, **kw):
@@ -32,6 +32,24 @@ def _s(name, default, desc, choices=(), **kw):
 
 def _b(name, default, desc, **kw):
     return ParamSpec(name, BOOL, default, "", desc, **kw)
+
+
+#: ros2_control's usual names of the three wheel joints (wheel 1, 2, 3 of model.md).
+WHEEL_JOINTS = ("wheel_1_joint", "wheel_2_joint", "wheel_3_joint")
+
+
+def _joint_names(what: str) -> ParamSpec:
+    return ParamSpec("wheel_joint_names", STRING_ARRAY, WHEEL_JOINTS, "",
+                     f"Names of the joints of wheels 1, 2, 3 on joint_states{what}.",
+                     length=3, change=FIXED)
+
+
+def _covariance_diagonal(name: str, default, what: str) -> ParamSpec:
+    return ParamSpec(name, DOUBLE_ARRAY, tuple(default), "m^2, rad^2 or (m/s)^2, (rad/s)^2",
+                     f"Diagonal (x, y, z, roll, pitch, yaw) of the {what} covariance of the "
+                     "wheel odometry the controller publishes (measurement joint_states); "
+                     "the axes a planar base does not observe get a large value.",
+                     0.0, 1e9, length=6, change=FIXED)
 
 
 def _geometry(prefix: str, what: str) -> tuple:
@@ -114,8 +132,8 @@ PLANT = (
     _d("gear_ratio", 1.0, "-",
        "Encoder-shaft revolutions per wheel revolution (the gearbox ratio for an encoder "
        "on the motor shaft, 1 for one on the wheel).", 1e-3, 1e5, change=FIXED),
-    _d("wheel_radius", 0.05, "m", "Wheel radius, used by the encoders only (the dynamics "
-       "work with rim speeds).", 1e-3, 1.0, change=FIXED),
+    _d("wheel_radius", 0.05, "m", "Wheel radius, used by the encoders, joint_states and the "
+       "robot description (the dynamics work with rim speeds).", 1e-3, 1.0, change=FIXED),
     ParamSpec("odom_delay_steps", INTEGER, 0, "step_period",
               "Measurement delay: the odometry published at step k is the one measured at "
               "step k - this (stamped k, as a driver that stamps on publishing does). "
@@ -149,6 +167,32 @@ PLANT = (
     _s("odom_frame", "odom", "frame_id of the published odometry.", change=FIXED),
     _s("base_frame", "base_link", "child_frame_id of the published odometry.",
        change=FIXED),
+    _s("commands_topic", "wheel_voltages",
+       "Topic the plant takes its voltages on (std_msgs/Float64MultiArray, 3 values [V]); "
+       "/wheel_voltage_controller/commands makes it a stand-in for a ros2_control base "
+       "with a forward_command_controller of that name.", change=FIXED),
+    _b("publish_odom", True,
+       "Publish odom; false makes the plant a stand-in for a ros2_control base, which "
+       "reports joint_states only (the controller with measurement joint_states then "
+       "publishes the wheel odometry on odom).", change=FIXED),
+    _b("publish_tf", True,
+       "Publish odom_frame -> base_frame on /tf (tf2_msgs/TFMessage, REP 105) with every "
+       "odometry message, from the same pose; false where another node (a localization "
+       "filter) publishes that transform.", change=FIXED),
+    _b("publish_joint_states", True,
+       "Publish joint_states (sensor_msgs/JointState) with every odometry message, as "
+       "ros2_control's joint_state_broadcaster does: per wheel joint the position [rad] "
+       "(the encoder counts with encoders, else the true rim travel / wheel_radius) and "
+       "the velocity [rad/s] (J_b of the published twist / wheel_radius).",
+       change=FIXED),
+    _joint_names(""),
+    _b("publish_ground_truth", True,
+       "Publish the true state (no noise, delay or encoders) on ground_truth/odom "
+       "(nav_msgs/Odometry) with every odometry message, to tell odometry error from "
+       "control error.", change=FIXED),
+    _b("publish_robot_description", False,
+       "Publish the base's URDF (twomr urdf) on robot_description (std_msgs/String, "
+       "transient local, as robot_state_publisher does) once at start.", change=FIXED),
 )
 
 # -------------------------------------------------------------- trajectory
@@ -302,6 +346,46 @@ CONTROLLER = (
     _v3("max_reference_accel", (1.0, 1.0, 4.0), "m/s^2, m/s^2, rad/s^2",
         "Clip of the reference derivative estimate (z_d[k] - z_d[k-1]) / dt used as "
         "feed-forward; a step in the reference then adds at most this.", 0.0, 1e5, **_SMC),
+    _v3("max_velocity", (0.0, 0.0, 0.0), "m/s, m/s, rad/s",
+        "Reference limits: largest |z_d| per axis; a larger cmd_vel is scaled down as a "
+        "whole (direction kept). 0 = no limit.", 0.0, 1e3, change=REBUILD),
+    _v3("max_acceleration", (0.0, 0.0, 0.0), "m/s^2, m/s^2, rad/s^2",
+        "Reference limits: largest rate of change of the reference while |z_d| grows, one "
+        "scale on the whole twist; the law's feed-forward is the limited reference's "
+        "derivative. 0 = no limit.", 0.0, 1e4, change=REBUILD),
+    _v3("max_deceleration", (0.0, 0.0, 0.0), "m/s^2, m/s^2, rad/s^2",
+        "Reference limits: the same while |z_d| shrinks (braking). 0 = no limit.",
+        0.0, 1e4, change=REBUILD),
+    _v3("max_jerk", (0.0, 0.0, 0.0), "m/s^3, m/s^3, rad/s^3",
+        "Reference limits: largest change of the reference's acceleration per axis; the "
+        "acceleration ramps down ahead of the target, max_velocity and zero crossings. "
+        "0 = no limit.", 0.0, 1e6, change=REBUILD),
+    _s("measurement", "odom",
+       "Where the measured twist comes from: odom (nav_msgs/Odometry's body twist, the "
+       "paper's) or joint_states (sensor_msgs/JointState of the three wheel joints, as a "
+       "ros2_control base's joint_state_broadcaster publishes them: the twist by least "
+       "squares from the wheel velocities over the nominal layout and "
+       "nominal_wheel_radius; the controller then publishes that wheel odometry on odom).",
+       ("odom", "joint_states"), change=FIXED),
+    _joint_names(" (measurement joint_states); matched by name, in any order"),
+    _d("nominal_wheel_radius", 0.05, "m",
+       "Wheel radius of the wheel odometry (measurement joint_states).", 1e-3, 1.0,
+       change=FIXED),
+    _s("commands_topic", "wheel_voltages",
+       "Topic of the voltages (std_msgs/Float64MultiArray, 3 values [V]); a ros2_control "
+       "forward_command_controller named wheel_voltage_controller takes them on "
+       "/wheel_voltage_controller/commands.", change=FIXED),
+    _s("odom_frame", "odom", "frame_id of the wheel odometry (measurement joint_states).",
+       change=FIXED),
+    _s("base_frame", "base_link",
+       "child_frame_id of the wheel odometry (measurement joint_states).", change=FIXED),
+    _b("publish_tf", False,
+       "Measurement joint_states: publish odom_frame -> base_frame of the wheel odometry "
+       "on /tf (on where nothing else does: plant_node publishes its own).", change=FIXED),
+    _covariance_diagonal("pose_covariance_diagonal", (1e-3, 1e-3, 1e6, 1e6, 1e6, 1e-2),
+                         "pose"),
+    _covariance_diagonal("twist_covariance_diagonal", (1e-4, 1e-4, 1e6, 1e6, 1e6, 1e-3),
+                         "twist"),
     _s("mode", "event", "When to compute: on every odometry message (event) or on a "
        "timer of control_period with the latest odometry (timer).", ("event", "timer"),
        change=FIXED),
@@ -380,6 +464,12 @@ def check_consistency(node: str, values: dict) -> None:
         if values["disturbance_t_end"] < values["disturbance_t_start"]:
             raise ParamError("disturbance_t_end", values["disturbance_t_end"],
                              f">= disturbance_t_start ({values['disturbance_t_start']:g})", node)
+        if not values["publish_odom"] and not values["publish_joint_states"]:
+            raise ParamError("publish_odom", False, "true unless publish_joint_states is "
+                             "true (a base must report its motion somewhere)", node)
+        if not values["commands_topic"] or values["commands_topic"].endswith("/"):
+            raise ParamError("commands_topic", values["commands_topic"],
+                             "a topic name (e.g. wheel_voltages)", node)
         if values["integration_step"] > values["step_period"]:
             raise ParamError("integration_step", values["integration_step"],
                              f"<= step_period ({values['step_period']:g})", node)
@@ -396,6 +486,13 @@ def check_consistency(node: str, values: dict) -> None:
             raise ParamError("disturbance_compensation", values["disturbance_compensation"],
                              "none unless twist_filter is 'observer' (d_hat is the "
                              f"observer's; twist_filter is {values['twist_filter']!r})", node)
+        if values["publish_tf"] and values["measurement"] != "joint_states":
+            raise ParamError("publish_tf", True, "false unless measurement is "
+                             "'joint_states' (only then has the controller a pose of its "
+                             "own to publish)", node)
+        if not values["commands_topic"] or values["commands_topic"].endswith("/"):
+            raise ParamError("commands_topic", values["commands_topic"],
+                             "a topic name (e.g. wheel_voltages)", node)
         if values["twist_delay_steps"] and values["twist_filter"] != "observer":
             raise ParamError("twist_delay_steps", values["twist_delay_steps"],
                              "0 unless twist_filter is 'observer' (only the observer can "

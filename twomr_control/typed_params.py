@@ -21,11 +21,12 @@ from __future__ import annotations
 
 import dataclasses
 
-from .param_spec import BOOL, DOUBLE, DOUBLE_ARRAY, INTEGER, STRING
+from .param_spec import BOOL, DOUBLE, DOUBLE_ARRAY, INTEGER, STRING, STRING_ARRAY
 from .params import NODES, defaults
 
 #: Python type of each parameter kind of the table.
-PY_TYPES = {DOUBLE: float, DOUBLE_ARRAY: tuple, STRING: str, BOOL: bool, INTEGER: int}
+PY_TYPES = {DOUBLE: float, DOUBLE_ARRAY: tuple, STRING: str, BOOL: bool, INTEGER: int,
+            STRING_ARRAY: tuple}
 
 
 def _class_name(node: str) -> str:

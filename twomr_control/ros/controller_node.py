@@ -1,10 +1,14 @@
 """``controller_node``: AISMC / ISMC / PI on the body twist, over ROS topics.
 
 In:  ``odom`` (nav_msgs/Odometry; the body twist ``twist.twist`` is the
-     measured ``z``), ``cmd_vel`` (geometry_msgs/Twist or TwistStamped: ``z_d``).
-Out: ``wheel_voltages`` (std_msgs/Float64MultiArray, 3 values [V]) and the
-     controller's state on ``~/reference``, ``~/error``, ``~/sigma``,
-     ``~/gain``, ``~/u_eq``, ``~/u_sw``, ``~/u``, ``~/status``.
+     measured ``z``), or with ``measurement: joint_states`` the wheels'
+     ``joint_states`` (sensor_msgs/JointState, a ros2_control base's),
+     ``cmd_vel`` (geometry_msgs/Twist or TwistStamped: ``z_d``).
+Out: ``wheel_voltages`` (std_msgs/Float64MultiArray, 3 values [V]; the topic
+     is ``commands_topic``) and the controller's state on ``~/reference``,
+     ``~/error``, ``~/sigma``, ``~/gain``, ``~/u_eq``, ``~/u_sw``, ``~/u``,
+     ``~/status``; with ``measurement: joint_states`` its wheel odometry on
+     ``odom`` and, with ``publish_tf``, ``/tf``.
 
 The math is :func:`twomr_control.controllers.make_controller`; this node
 converts messages, decides *when* to compute and what to do without data:
@@ -23,18 +27,21 @@ import math
 from collections import deque
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import Twist, TwistStamped
+from geometry_msgs.msg import TransformStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from ..controllers import event_dt, make_controller
 from ..extremes import StateExtremes
+from ..model import layout_jacobian
 from ..param_spec import REBUILD, RESET
 from .controller_state import ZERO3, StateTopics
 from .node_common import (Interleave, NodeParameters, PublisherWatch, ThrottledLog,
                           diagnostic_array, node_main)
+from ..wheel_odometry import WheelOdometry
 
 #: Stamps more than this ahead of the node clock are dropped [ns].
 FUTURE_TOLERANCE_NS = 1_000_000_000
@@ -46,6 +53,14 @@ def _stamp_ns(header) -> int:
 
 def _finite(*xs) -> bool:
     return all(math.isfinite(x) for x in xs)
+
+
+def _diagonal(d6) -> list:
+    """6x6 row-major covariance with diagonal ``d6``."""
+    c = [0.0] * 36
+    for i, x in enumerate(d6):
+        c[7 * i] = float(x)
+    return c
 
 
 class ControllerNode(Node):
@@ -77,20 +92,28 @@ class ControllerNode(Node):
         self.holding = "no odometry yet"    # why the output is 0 V, or None
         self.voltage_msg = Float64MultiArray()
         self.voltage_msg.layout.dim = [MultiArrayDimension(label="wheel", size=3, stride=3)]
-        self.voltage_pub = self.create_publisher(Float64MultiArray, "wheel_voltages", 10)
+        self.voltage_pub = self.create_publisher(Float64MultiArray, v["commands_topic"], 10)
         self.publish_state = v["publish_state"]
         #: the ~/ state topics (None when publish_state is false)
         self.state_topics = StateTopics(self, v["controller"]) if self.publish_state else None
         #: the law's extremes since start, reported on /diagnostics
         self.extremes = StateExtremes()
         qos = qos_profile_sensor_data if v["odom_qos"] == "best_effort" else QoSProfile(depth=10)
-        odom_sub = self.create_subscription(
-            Odometry, "odom", lambda msg, info: self._on_odom(msg, info), qos)
+        #: "odom" or "joint_states": the measurement's topic, and its key in the logs
+        self.source = v["measurement"]
+        if self.source == "joint_states":
+            self._setup_wheel_odometry(v)
+            meas_sub = self.create_subscription(
+                JointState, "joint_states", lambda msg, info: self._on_joint_states(msg, info),
+                qos)
+        else:
+            meas_sub = self.create_subscription(
+                Odometry, "odom", lambda msg, info: self._on_odom(msg, info), qos)
         cmd_sub = self.create_subscription(
             TwistStamped if self.stamped else Twist, "cmd_vel",
             lambda msg, info: self._on_cmd_vel(msg, info), 10)
-        self.interleave = {"odom": Interleave(), "cmd_vel": Interleave()}
-        self.watch = PublisherWatch(self, {"odom": odom_sub.topic_name,
+        self.interleave = {self.source: Interleave(), "cmd_vel": Interleave()}
+        self.watch = PublisherWatch(self, {self.source: meas_sub.topic_name,
                                            "cmd_vel": cmd_sub.topic_name})
         self.last_saturated = False
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
@@ -105,11 +128,30 @@ class ControllerNode(Node):
             # timer per step would cost an executor round per lockstep step
             self.create_timer(max(period, v["odom_timeout"] / 2.5), self._watchdog)
         self.get_logger().info(
-            f"controller_node: {v['controller']}, {self.mode} mode, cmd_vel as "
+            f"controller_node: {v['controller']}, {self.mode} mode, measuring on "
+            f"{self.source}, commands on {self.voltage_pub.topic_name}, cmd_vel as "
             f"{'TwistStamped' if self.stamped else 'Twist'}, odom QoS {v['odom_qos']}, "
             f"voltage limit {v['voltage_limit']:g} V"
             + (f", waiting for the reference of each {v['reference_sync_period']:g} s period"
                if self.sync_ns else ""))
+
+    def _setup_wheel_odometry(self, v) -> None:
+        """Wheel odometry from joint_states, published on odom (and /tf)."""
+        self.joint_names = tuple(v["wheel_joint_names"])
+        self.wheel_odometry = WheelOdometry(layout_jacobian(v, "nominal_"),
+                                            v["nominal_wheel_radius"])
+        self.wheel_odom_msg = m = Odometry()
+        m.header.frame_id, m.child_frame_id = v["odom_frame"], v["base_frame"]
+        m.pose.covariance = _diagonal(v["pose_covariance_diagonal"])
+        m.twist.covariance = _diagonal(v["twist_covariance_diagonal"])
+        self.wheel_odom_pub = self.create_publisher(Odometry, "odom", 10)
+        self.tf_msg = None
+        if v["publish_tf"]:
+            from tf2_msgs.msg import TFMessage     # only this mode needs it
+            t = TransformStamped()
+            t.header.frame_id, t.child_frame_id = v["odom_frame"], v["base_frame"]
+            self.tf_msg = TFMessage(transforms=[t])
+            self.tf_pub = self.create_publisher(TFMessage, "/tf", 100)
 
     # ------------------------------------------------------------ parameters
     def _on_change(self, changed: dict) -> None:
@@ -138,9 +180,54 @@ class ControllerNode(Node):
         if not _finite(*z):
             self.log("odom-nonfinite", f"ignoring odometry with a non-finite twist {z}")
             return
+        self._on_measurement(stamp, z)
+
+    def _on_joint_states(self, msg: JointState, info=None) -> None:
+        """Wheel speeds to the body twist (wheel odometry), then as an odometry message.
+
+        A message that lacks a wheel joint, has velocities that do not match its
+        names, a non-finite velocity, or a stamp older than the last reading is
+        ignored (logged, counted as dropped): it never moves the robot.
+        """
+        self.interleave["joint_states"].saw(info)
+        names, vel = list(msg.name), msg.velocity
+        if len(vel) != len(names):
+            self.log("joints-length", f"ignoring joint_states with {len(names)} names and "
+                     f"{len(vel)} velocities (every joint needs its velocity)")
+            return
+        try:
+            omega = tuple(float(vel[names.index(n)]) for n in self.joint_names)
+        except ValueError:
+            missing = [n for n in self.joint_names if n not in names]
+            self.log("joints-missing", f"ignoring joint_states without the wheel joints "
+                     f"{missing} (has {names}; parameter wheel_joint_names)")
+            return
+        if not _finite(*omega):
+            self.log("joints-nonfinite", f"ignoring joint_states with a non-finite wheel "
+                     f"velocity {omega}")
+            return
+        stamp = _stamp_ns(msg.header)
+        odo = self.wheel_odometry
+        if odo.last_t_ns is not None and stamp < odo.last_t_ns:
+            self.log("joints-stale", f"dropping joint_states stamped {stamp / 1e9:.3f} s, "
+                     f"older than the last one ({odo.last_t_ns / 1e9:.3f} s)")
+            return
         if self._from_the_future(stamp):
-            self.log("odom-future", f"dropping odometry stamped {stamp / 1e9:.3f} s, more "
-                     f"than {FUTURE_TOLERANCE_NS / 1e9:g} s ahead of this node's clock")
+            self._on_measurement(stamp, omega)       # (logs and drops it)
+            return
+        if stamp == odo.last_t_ns:
+            z = odo.twist                            # a resend: the same reading
+        else:
+            z = odo.update(stamp, omega)
+            self._publish_wheel_odometry(msg.header.stamp)
+        self._on_measurement(stamp, z)
+
+    def _on_measurement(self, stamp: int, z) -> None:
+        """Take a finite measured twist ``z`` stamped ``stamp`` [ns] from odom or joint_states."""
+        src = "odom" if self.source == "odom" else "joints"
+        if self._from_the_future(stamp):
+            self.log(f"{src}-future", f"dropping {self.source} stamped {stamp / 1e9:.3f} s, "
+                     f"more than {FUTURE_TOLERANCE_NS / 1e9:g} s ahead of this node's clock")
             return
         self.last_odom_rx_ns = self.get_clock().now().nanoseconds
         if self.mode == "timer":
@@ -148,8 +235,8 @@ class ControllerNode(Node):
             return
         if self.last_stamp_ns is not None:
             if stamp < self.last_stamp_ns:
-                self.log("odom-stale", f"dropping odometry stamped {stamp / 1e9:.3f} s, older "
-                         f"than the last one used ({self.last_stamp_ns / 1e9:.3f} s)")
+                self.log(f"{src}-stale", f"dropping {self.source} stamped {stamp / 1e9:.3f} s, "
+                         f"older than the last one used ({self.last_stamp_ns / 1e9:.3f} s)")
                 return
             if stamp == self.last_stamp_ns and self.last_answer is not None:
                 self._publish_voltages(self.last_answer)   # a resend: same answer
@@ -268,7 +355,7 @@ class ControllerNode(Node):
         gain = self.ctrl.switching_gain(out)
         self.extremes.add(gain, out)
         if self.publish_state:
-            self.state_topics.publish_step(t_ns, ref[1], out, gain, self._dropped())
+            self.state_topics.publish_step(t_ns, out.z_d, out, gain, self._dropped())
 
     def _hold(self, t_ns: int, reason: str, answers_odom: bool = True) -> None:
         """Publish 0 V (and say why, once per change of reason).
@@ -292,10 +379,27 @@ class ControllerNode(Node):
         self.voltage_msg.data = [float(u[0]), float(u[1]), float(u[2])]
         self.voltage_pub.publish(self.voltage_msg)
 
+    def _publish_wheel_odometry(self, stamp) -> None:
+        """Publish the wheel odometry on odom (and /tf), stamped as its reading."""
+        (x, y, th), (vx, vy, w) = self.wheel_odometry.pose, self.wheel_odometry.twist
+        m = self.wheel_odom_msg
+        m.header.stamp = stamp
+        m.pose.pose.position.x, m.pose.pose.position.y = x, y
+        m.pose.pose.orientation.z = math.sin(0.5 * th)
+        m.pose.pose.orientation.w = math.cos(0.5 * th)
+        m.twist.twist.linear.x, m.twist.twist.linear.y, m.twist.twist.angular.z = vx, vy, w
+        self.wheel_odom_pub.publish(m)
+        if self.tf_msg is not None:
+            t = self.tf_msg.transforms[0]
+            t.header.stamp = stamp
+            t.transform.translation.x, t.transform.translation.y = x, y
+            t.transform.rotation = m.pose.pose.orientation
+            self.tf_pub.publish(self.tf_msg)
+
     def _dropped(self) -> int:
-        """Messages dropped so far: stale, from the future, or not finite."""
+        """Messages dropped so far: stale, from the future, not finite, or not our joints."""
         return sum(n for k, n in self.log.counts.items()
-                   if k.endswith(("stale", "future", "nonfinite")))
+                   if k.endswith(("stale", "future", "nonfinite", "missing", "length")))
 
     def _publish_diagnostics(self) -> None:
         """Status on /diagnostics, where rqt_robot_monitor and the aggregator look.
@@ -321,7 +425,8 @@ class ControllerNode(Node):
 
 
 DESCRIPTION = ("Kiwi-drive body-twist controller (AISMC, ISMC or PI): subscribes odom "
-               "(nav_msgs/Odometry) and cmd_vel (geometry_msgs/Twist, or TwistStamped), "
+               "(nav_msgs/Odometry; or joint_states, sensor_msgs/JointState, with "
+               "measurement:=joint_states) and cmd_vel (geometry_msgs/Twist, or TwistStamped), "
                "publishes wheel_voltages (std_msgs/Float64MultiArray, 3 values [V]) and its "
                "state on ~/reference, ~/error, ~/sigma, ~/gain, ~/u_eq, ~/u_sw, ~/u, "
                "~/status.")

@@ -22,13 +22,14 @@ from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValu
 from rclpy.parameter import Parameter
 
 from .. import config as params_file
-from ..param_spec import BOOL, DOUBLE, DOUBLE_ARRAY, INTEGER, STRING, ParamError
+from ..param_spec import BOOL, DOUBLE, DOUBLE_ARRAY, INTEGER, STRING, STRING_ARRAY, ParamError
 from ..params import NODES, check_consistency, spec_map
 
 _ROS_TYPE = {DOUBLE: ParameterType.PARAMETER_DOUBLE,
              DOUBLE_ARRAY: ParameterType.PARAMETER_DOUBLE_ARRAY,
              STRING: ParameterType.PARAMETER_STRING, BOOL: ParameterType.PARAMETER_BOOL,
-             INTEGER: ParameterType.PARAMETER_INTEGER}
+             INTEGER: ParameterType.PARAMETER_INTEGER,
+             STRING_ARRAY: ParameterType.PARAMETER_STRING_ARRAY}
 
 
 def descriptor(spec) -> ParameterDescriptor:

@@ -18,11 +18,11 @@ from ..commissioning.driver_check import NothingAnswers
 from ..commissioning.identify import NotIdentifiable
 from ..engine.timeseries import InputFileError
 from . import (bringup, check_driver, commission, common, demo, excite, identify, montecarlo,
-               replay, report, rerun, sim, tune)
+               replay, report, rerun, sim, tune, urdf)
 
 #: The verbs, in the order of ``twomr --help``.
 VERBS = (sim, bringup, report, replay, rerun, demo, check_driver, montecarlo, excite,
-         identify, tune, commission)
+         identify, tune, commission, urdf)
 
 
 def build_parser() -> common.Parser:

@@ -25,7 +25,8 @@ from collections import deque
 
 import numpy as np
 
-from twomr_control.controllers import (integrated_error, make_controller, model_input,
+from twomr_control.controllers import (integrated_error, make_controller,
+                                       make_reference_limiter, model_input,
                                        reference_derivative)
 from twomr_control.model import (SQRT3_2, body_jacobian, friction_rate, friction_scale,
                                  step_limit)
@@ -354,12 +355,20 @@ class _Controllers:
 
 
 def _reference(scenario, steps: int, T: float) -> tuple:
-    """``z_d`` and the clipped derivative the controller uses, per step (all runs alike)."""
+    """``z_d`` and the clipped derivative the controller uses, per step (all runs alike).
+
+    With reference limits ``z_d`` is the limited reference, by the limiter
+    the single-run law uses (it depends on the requests and ``dt`` only, and
+    a batch run never holds).
+    """
     z_d_at = reference_sampler(scenario)
     lim = scenario.controller["max_reference_accel"]
+    limiter = make_reference_limiter(typed("controller_node", scenario.controller))
     zs, zdds, prev = [], [], None
     for kk in range(steps + 1):
         z = tuple(float(v) for v in z_d_at(kk * int(round(T * 1e9)) / 1e9))
+        if limiter is not None:
+            z = limiter.step(z, T)
         zs.append(z)
         zdds.append(reference_derivative(z, prev, T, lim))
         prev = z

@@ -107,7 +107,7 @@ def simulate(scenario: Scenario, controller: str | None = None,
             t = plant.t
             z_d = z_d_at(t)
             out = ctrl.update(twist, z_d, T)
-            append((t, *pose, *twist, *z_d, *out.e,
+            append((t, *pose, *twist, *out.z_d, *out.e,
                     *(out.sigma if out.sigma is not None else _NAN3),
                     *(out.a_hat if out.a_hat is not None else _NAN3), *out.u))
             if k < N:

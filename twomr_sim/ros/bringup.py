@@ -29,6 +29,7 @@ import threading
 import time
 from dataclasses import dataclass
 
+from twomr_control.config import ConfigError
 from twomr_control.interfaces import expected_graph, resolved
 from twomr_control.params import NODES
 from twomr_control.ros.node_common import OBSERVER_NODES, endpoint_node
@@ -158,9 +159,20 @@ class Bringup:
                      if n in self.nodes}
         self.record, self.storage = record, storage
         self.node_name = f"twomr_bringup_{os.getpid()}"
+        commands = self.scenario.controller["commands_topic"]
+        if "plant_node" in self.nodes and self.scenario.plant["commands_topic"] != commands:
+            raise ConfigError(" + ".join(self.plan.params), 0,
+                              f"plant_node.commands_topic "
+                              f"{self.scenario.plant['commands_topic']!r} and "
+                              f"controller_node.commands_topic {commands!r} differ: the plant "
+                              "would never hear the controller")
+        #: the voltages' topic, resolved
+        self.commands_name = resolved(commands, self.namespace or "/")
         self.topics = expected_graph(self.namespace or "/",
                                      stamped_cmd_vel=self.scenario.trajectory["stamped"],
-                                     lockstep=lockstep)
+                                     lockstep=lockstep,
+                                     description=self.scenario.plant["publish_robot_description"],
+                                     commands_topic=commands)
         if record is not None:
             from .recorder import check_target
             check_target(record)                         # refuse before anything runs
@@ -254,7 +266,8 @@ class Bringup:
         if self._arrival_subs is None and quiet > QUIET:
             self._arrival_subs = []
             for key in ("odom", "wheel_voltages", "cmd_vel"):
-                name = resolved(key, self.namespace or "/")
+                name = self.commands_name if key == "wheel_voltages" else \
+                    resolved(key, self.namespace or "/")
                 self._arrival_subs.append(self.node.create_subscription(
                     message_class(self.topics[name]), name,
                     lambda _raw, n=name: self.clock.arrived(n), 10, raw=True))

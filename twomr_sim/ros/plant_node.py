@@ -1,7 +1,11 @@
 """``plant_node``: the simulated TWOMR base, behind the interface of a real driver.
 
 In:  ``wheel_voltages`` (std_msgs/Float64MultiArray, 3 values [V]).
-Out: ``odom`` (nav_msgs/Odometry), and ``/clock`` in lockstep mode.
+Out: ``odom`` (nav_msgs/Odometry), and ``/clock`` in lockstep mode; with
+     each odometry message (each switched by a parameter) ``joint_states``
+     (sensor_msgs/JointState, as ros2_control's joint_state_broadcaster),
+     ``/tf`` (odom -> base_link) and ``ground_truth/odom`` (the true state);
+     once, ``robot_description`` (the URDF, transient local).
 
 The math is :class:`twomr_sim.engine.plant.Plant`; this file only converts
 messages, keeps time and enforces the driver contract
@@ -14,16 +18,21 @@ from __future__ import annotations
 
 import math
 
+from geometry_msgs.msg import TransformStamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile
 from rosgraph_msgs.msg import Clock
-from std_msgs.msg import Float64MultiArray
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, String
+from tf2_msgs.msg import TFMessage
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 
+from twomr_control.description import urdf
 from twomr_control.ros.node_common import (Interleave, NodeParameters, PublisherWatch,
                                            ThrottledLog, diagnostic_array, node_main)
+from twomr_control.wheel_odometry import wheel_joint_speeds
 
 from ..engine.plant import Plant, disturbance
 
@@ -64,8 +73,11 @@ class PlantNode(Node):
         self.odom_msg.header.frame_id = v["odom_frame"]
         self.odom_msg.child_frame_id = v["base_frame"]
         self._set_covariances()
-        self.odom_pub = self.create_publisher(Odometry, "odom", 10)
-        sub = self.create_subscription(Float64MultiArray, "wheel_voltages",
+        self.publish_odom = v["publish_odom"]
+        self.odom_pub = self.create_publisher(Odometry, "odom", 10) if self.publish_odom \
+            else None
+        self._create_base_topics(v)
+        sub = self.create_subscription(Float64MultiArray, v["commands_topic"],
                                        lambda msg, info: self._on_voltages(msg, info), 10)
         self.voltage_topic = sub.topic_name
         self.watch = PublisherWatch(self, {"wheel_voltages": sub.topic_name})
@@ -90,6 +102,28 @@ class PlantNode(Node):
             f"plant_node: {mode}, step_period {self.plant.period:g} s, "
             f"{self.plant.n_sub} RK4 sub-steps, voltage limit {self.limit:g} V, "
             f"input timeout {v['input_timeout']:g} s")
+
+    def _create_base_topics(self, v) -> None:
+        """Create what a ROS base has beside odom: joint_states, /tf, ground truth, URDF."""
+        self.joint_msg = self.joint_pub = self.tf_msg = self.tf_pub = self.truth_msg = None
+        self.joint_positions = [0.0, 0.0, 0.0]      # [rad], without encoders
+        if v["publish_joint_states"]:
+            self.joint_msg = JointState(name=list(v["wheel_joint_names"]))
+            self.joint_pub = self.create_publisher(JointState, "joint_states", 10)
+        if v["publish_tf"]:
+            t = TransformStamped()
+            t.header.frame_id, t.child_frame_id = v["odom_frame"], v["base_frame"]
+            self.tf_msg = TFMessage(transforms=[t])
+            self.tf_pub = self.create_publisher(TFMessage, "/tf", 100)
+        if v["publish_ground_truth"]:
+            self.truth_msg = Odometry()
+            self.truth_msg.header.frame_id = v["odom_frame"]
+            self.truth_msg.child_frame_id = v["base_frame"]
+            self.truth_pub = self.create_publisher(Odometry, "ground_truth/odom", 10)
+        if v["publish_robot_description"]:
+            latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+            self.description_pub = self.create_publisher(String, "robot_description", latched)
+            self.description_pub.publish(String(data=urdf(v)))
 
     # ------------------------------------------------------------ parameters
     def _on_change(self, changed: dict) -> None:
@@ -183,7 +217,16 @@ class PlantNode(Node):
 
     # ------------------------------------------------------------------ time
     def _advance(self) -> None:
+        before = self.plant.x
         self.plant.step(self._command())
+        if self.joint_msg is not None and not self.plant.count_length:
+            # the wheels' true travel over the period, trapezoidal rule [rad]
+            w0 = wheel_joint_speeds(before[3:], self.plant.Jb, self.plant.config.wheel_radius)
+            w1 = wheel_joint_speeds(self.plant.x[3:], self.plant.Jb,
+                                    self.plant.config.wheel_radius)
+            h = 0.5 * self.plant.period
+            for i in (0, 1, 2):
+                self.joint_positions[i] += h * (w0[i] + w1[i])
 
     def _tick(self) -> None:
         """Real-time mode: one step per timer period (the first publishes the start).
@@ -215,11 +258,13 @@ class PlantNode(Node):
     def _lockstep_watchdog(self) -> None:
         now = self.get_clock().now().nanoseconds / 1e9
         if not self.started:
-            if (not self.params.values["paused"] and self.odom_pub.get_subscription_count() > 0
+            measured = (self.publish_odom and self.odom_pub.get_subscription_count() > 0) or (
+                self.joint_pub is not None and self.joint_pub.get_subscription_count() > 0)
+            if (not self.params.values["paused"] and measured
                     and self.count_publishers(self.voltage_topic) > 0):
                 self.started = True
-                self.get_logger().info("lockstep: odometry has a subscriber and "
-                                       "wheel_voltages a publisher; starting at t = 0")
+                self.get_logger().info("lockstep: odometry (or joint_states) has a subscriber "
+                                       "and wheel_voltages a publisher; starting at t = 0")
                 self._publish()
             return
         resend = self.params.values["lockstep_resend_period"]
@@ -270,19 +315,55 @@ class PlantNode(Node):
         m.pose.pose.orientation.z = math.sin(0.5 * th)
         m.pose.pose.orientation.w = math.cos(0.5 * th)
         m.twist.twist.linear.x, m.twist.twist.linear.y, m.twist.twist.angular.z = vx, vy, w
-        self.odom_pub.publish(m)
+        if self.publish_odom:
+            self.odom_pub.publish(m)
+        if self.joint_msg is not None:
+            self._publish_joints(m.header.stamp, (vx, vy, w))
         if self.lockstep:
             # /clock after the odometry: the controller's step (the critical path) can
             # start while the trajectory node prepares the next period's reference
             clock = self.clock_msg
             clock.clock.sec, clock.clock.nanosec = divmod(stamp_ns, 1_000_000_000)
             self.clock_pub.publish(clock)
+        if self.tf_msg is not None:
+            t = self.tf_msg.transforms[0]
+            t.header.stamp = m.header.stamp
+            t.transform.translation.x, t.transform.translation.y = x, y
+            t.transform.rotation = m.pose.pose.orientation
+            self.tf_pub.publish(self.tf_msg)
+        if self.truth_msg is not None:
+            self._publish_truth(m.header.stamp)
+
+    def _publish_joints(self, stamp, twist) -> None:
+        """Publish joint_states as joint_state_broadcaster does: position, velocity."""
+        c, j = self.plant.config, self.joint_msg
+        j.header.stamp = stamp
+        if self.plant.count_length:
+            per_count = self.plant.count_length / c.wheel_radius    # [rad]
+            j.position = [n * per_count for n in self.plant.counts]
+        else:
+            j.position = list(self.joint_positions)
+        j.velocity = list(wheel_joint_speeds(twist, self.plant.Jb, c.wheel_radius))
+        self.joint_pub.publish(j)
+
+    def _publish_truth(self, stamp) -> None:
+        """Publish the true pose and body twist on ground_truth/odom."""
+        x, y, th, vx, vy, w = self.plant.x
+        g = self.truth_msg
+        g.header.stamp = stamp
+        g.pose.pose.position.x, g.pose.pose.position.y = x, y
+        g.pose.pose.orientation.z = math.sin(0.5 * th)
+        g.pose.pose.orientation.w = math.cos(0.5 * th)
+        g.twist.twist.linear.x, g.twist.twist.linear.y, g.twist.twist.angular.z = vx, vy, w
+        self.truth_pub.publish(g)
 
 
 DESCRIPTION = ("Simulated kiwi-drive base: integrates the TWOMR dynamics (motors, friction, "
                "disturbance) under the wheel voltages it receives and publishes odometry. "
                "Subscribes wheel_voltages (std_msgs/Float64MultiArray, 3 values [V]); "
-               "publishes odom (nav_msgs/Odometry) and, with lockstep:=true, /clock.")
+               "publishes odom (nav_msgs/Odometry), joint_states (sensor_msgs/JointState), "
+               "/tf (odom -> base_link), ground_truth/odom, optionally robot_description, "
+               "and, with lockstep:=true, /clock.")
 
 
 main = node_main(PlantNode, "plant_node", DESCRIPTION)

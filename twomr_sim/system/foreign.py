@@ -13,7 +13,7 @@ import os
 from typing import NamedTuple
 
 #: Topics several systems share by design: never a sign of a foreign system.
-SHARED = ("/diagnostics",)
+SHARED = ("/diagnostics", "/tf")
 #: How ROS names an endpoint whose node name discovery has not brought yet.
 UNKNOWN = "_NODE_NAME_UNKNOWN_"
 
