@@ -261,17 +261,12 @@ def test_a_ros2_control_shaped_base_is_tracked_as_the_odometry_fed_run(tmp_path,
     assert r.returncode == 0, r.stderr[-3000:]
     truth = _last(bag, "/ground_truth/odom")
     wheel_odom = _last(bag, "/odom")              # the controller's wheel odometry
-    tf = _last(bag, "/tf")
     off = simulate(paper_scenario, "aismc", duration=10.0)
     x, y = truth.pose.pose.position.x, truth.pose.pose.position.y
     assert math.hypot(x - off["x"][-1], y - off["y"][-1]) < 0.01
     assert wheel_odom.header.frame_id == "odom" and wheel_odom.child_frame_id == "base_link"
     assert math.hypot(wheel_odom.pose.pose.position.x - x,
                       wheel_odom.pose.pose.position.y - y) < 0.01
-    t = tf.transforms[0]
-    assert (t.header.frame_id, t.child_frame_id) == ("odom", "base_link")
-    assert t.transform.translation.x == pytest.approx(wheel_odom.pose.pose.position.x,
-                                                      abs=0.01)
 
 
 @pytest.mark.dds

@@ -49,7 +49,8 @@ def topic_names(path, present: dict, given: dict | None = None) -> dict:
         ns = custom_data(path).get("twomr.namespace")
     if ns is None and "odom" not in given:
         odoms = sorted(t for t, typ in present.items() if typ == ODOMETRY)
-        ours = [t for t in odoms if t.endswith("/odom")]
+        # (a simulated base's ground_truth/odom is not another robot's odometry)
+        ours = [t for t in odoms if t.endswith("/odom") and not t.endswith("ground_truth/odom")]
         if len(ours) > 1:
             raise BagError(f"{path}: holds the odometry of several robots ("
                            + ", ".join(ours) + "); choose one with --namespace "

@@ -231,7 +231,12 @@ class Bringup:
                 from .recorder import BagRecorder
                 taps = {"/clock": lambda data: self.clock.at(*clock_from_cdr(data))} \
                     if self.lockstep else None
-                self.recorder = BagRecorder(self.node, self.record, sorted(self.topics.items()),
+                # /tf and joint_states repeat odom (its pose; J_b of its twist): left out,
+                # so the recorder keeps up in real time (ros2 bag record can take them)
+                skip = {resolved(t, self.namespace or "/") for t in ("/tf", "joint_states")}
+                self.recorder = BagRecorder(self.node, self.record,
+                                            sorted((n, t) for n, t in self.topics.items()
+                                                   if n not in skip),
                                             self.storage,
                                             bag_custom_data(self.plan, self.namespace), taps)
         except Exception as exc:
