@@ -127,6 +127,26 @@ def test_check_driver_passes_the_simulated_plant(tmp_path):
                    for line in r.stdout.splitlines()), (name, r.stdout)
 
 
+def test_check_driver_checks_a_ros2_control_base_on_joint_states(tmp_path):
+    """plant_node as a ros2_control base (joint_states only, commands on the forward
+    controller's topic): the same pushes, judged through the wheel odometry."""
+    cmds = "/wheel_voltage_controller/commands"
+    params = tmp_path / "ctrl.yaml"
+    params.write_text("controller_node:\n  ros__parameters:\n    measurement: joint_states\n"
+                      f"    commands_topic: {cmds}\n")
+    # the base reports wheel 1's joint under wheel 2's name and back: the first command
+    # moves what joint_states calls wheel 2 (a mix-up of the controllers YAML's joints)
+    r = _check(tmp_path, ["-p", "publish_odom:=false", "-p", f"commands_topic:={cmds}",
+                          "-p", "wheel_joint_names:=[wheel_2_joint, wheel_1_joint, "
+                          "wheel_3_joint]"],
+               tool_args=["--params", str(PAPER_CONFIG), "--params", str(params)])
+    assert r.returncode == 1, r.stdout + r.stderr
+    assert "wheels 1 and 2 swapped" in _failed_line(r.stdout, "wiring")
+    for name in ("odometry rate", "stamps increase", "wheel joints", "dead-man"):
+        assert any(line.startswith(name) and " pass " in line
+                   for line in r.stdout.splitlines()), (name, r.stdout)
+
+
 def test_check_driver_says_when_nothing_answers(tmp_path):
     d = next_domain()
     r = subprocess.run([str(BIN / "twomr"), "check-driver", "--discovery-timeout", "1"],

@@ -397,3 +397,34 @@ def test_bad_joint_states_never_move_the_robot_and_good_ones_in_any_order_do(tmp
     for phrase in ("without the wheel joints", "velocities", "non-finite wheel velocity",
                    "ahead of this node's clock", "older than the last one"):
         assert phrase in log, (phrase, log[-3000:])
+
+
+@pytest.mark.dds
+def test_report_tells_odometry_error_from_control_error_with_ground_truth(tmp_path):
+    """Pose noise on odom: the report's ground truth says how far the odometry is off
+    and how far the true robot ends from the ideal end (what the noise did not move)."""
+    import json
+    import subprocess
+    from ros_helpers import BIN, ros_env
+    bag, out = tmp_path / "bag", tmp_path / "report"
+    d = next_domain()
+    r = subprocess.run([str(BIN / "twomr"), "bringup", "--lockstep", "--duration", "3.0",
+                        "--record", str(bag), "-p",
+                        "plant_node.odom_pose_noise_std:=[0.01,0.01,0.0]"],
+                       env=ros_env(d), capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-3000:]
+    r = subprocess.run([str(BIN / "twomr"), "report", str(bag), "--out", str(out)],
+                       env=ros_env(d), capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    m = json.loads((out / "metrics.json").read_text())["aismc"]
+    truth = m["ground_truth"]
+    assert 0.01 < truth["max_odometry_error"] < 0.1         # the 1-cm pose noise
+    # the controller sees the twist only: the true robot ends where the noise-free run does
+    from twomr_sim.engine.simulator import ideal_path, simulate
+    t_a, t_b = m["profile_time_covered"]
+    sc = load_scenario("config/paper_uturn.yaml")
+    off = simulate(sc, "aismc", duration=t_b)
+    end = ideal_path(sc, t_b, t_a, (0.0, 0.0, 0.0))[2]
+    want = math.hypot(off["x"][-1] - end[0], off["y"][-1] - end[1])
+    assert truth["final_distance_to_ideal_end"] == pytest.approx(want, abs=1e-4)
+    assert "ground truth in the bag" in (out / "report.md").read_text()

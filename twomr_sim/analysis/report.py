@@ -102,6 +102,9 @@ def draw_figures(runs: dict, out: Path, ideal_path=None, window=DISTURBANCE_WIND
             ax.plot(ideal_path[0][-1], ideal_path[1][-1], "kx", ms=9, label="ideal end")
         for label, run in runs.items():
             line, = ax.plot(run["x"], run["y"], lw=1.2, label=label)
+            if "x_true" in run and np.isfinite(run["x_true"]).any():
+                ax.plot(run["x_true"], run["y_true"], ":", color=line.get_color(), lw=1.2,
+                        label=f"{label} true (ground truth)")
             ax.plot(run["x"][0], run["y"][0], "o", color=line.get_color(), ms=6)
             ax.plot(run["x"][-1], run["y"][-1], "s", color=line.get_color(), ms=6,
                     label=f"{label} stop")

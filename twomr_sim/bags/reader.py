@@ -29,8 +29,10 @@ class BagError(ValueError):
 
 #: Topic names of a bag written by ``twomr bringup --record``, relative to its namespace.
 RELATIVE_TOPICS = {"odom": "odom", "cmd_vel": "cmd_vel", "wheel_voltages": "wheel_voltages",
-                   "state": "controller_node"}
+                   "state": "controller_node", "ground_truth": "ground_truth/odom"}
 ODOMETRY = "nav_msgs/msg/Odometry"
+#: Columns a run from a bag with ``ground_truth/odom`` has beside :data:`COLUMNS`.
+TRUTH_COLUMNS = ("x_true", "y_true", "theta_true")
 
 
 def topic_names(path, present: dict, given: dict | None = None) -> dict:
@@ -128,8 +130,9 @@ def load_messages(path, topics: dict | None = None) -> dict:
             raise BagError(f"{path}: no odometry topic {names['odom']!r} (topics: "
                            + ", ".join(sorted(present)) + ")")
         wanted = {names["odom"], names["cmd_vel"], names["wheel_voltages"],
-                  *state_topics.values()} & present
+                  names["ground_truth"], *state_topics.values()} & present
         odom, odom_rec, state, cmd, volts = {}, {}, {k: {} for k in state_topics}, [], []
+        truth = {}
         cmd_start = None
         by_topic = {v: k for k, v in state_topics.items()}
         try:
@@ -142,6 +145,8 @@ def load_messages(path, topics: dict | None = None) -> dict:
                     odom_rec[_stamp(msg)] = t_rec
                 elif topic in by_topic:
                     state[by_topic[topic]][_stamp(msg)] = msg
+                elif topic == names["ground_truth"]:
+                    truth[_stamp(msg)] = msg
                 elif topic == names["cmd_vel"]:
                     stamped = hasattr(msg, "twist")
                     tw = msg.twist if stamped else msg
@@ -161,7 +166,7 @@ def load_messages(path, topics: dict | None = None) -> dict:
     if not odom:
         raise BagError(f"{path}: topic {names['odom']!r} holds no messages")
     return {"names": names, "present": present, "wanted": wanted, "odom": odom,
-            "odom_rec": odom_rec, "state": state, "cmd": cmd, "volts": volts,
+            "odom_rec": odom_rec, "state": state, "cmd": cmd, "volts": volts, "truth": truth,
             "cmd_start": cmd_start,
             "source": bag.note}
 
@@ -288,6 +293,16 @@ def read_run(path, topics: dict | None = None):
         run["theta"][i] = math.atan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y * q.y + q.z * q.z))
         run["vx"][i], run["vy"][i], run["w"][i] = tw.linear.x, tw.linear.y, tw.angular.z
     info["t0_ns"] = t0
+    info["ground_truth"] = bool(b["truth"])
+    if b["truth"]:                  # a simulated base's true pose, joined on the stamps
+        for c in TRUTH_COLUMNS:
+            run[c] = np.full(len(stamps), np.nan)
+        for i, s in enumerate(stamps):
+            m = b["truth"].get(s)
+            if m is not None:
+                p, q = m.pose.pose.position, m.pose.pose.orientation
+                run["x_true"][i], run["y_true"][i] = p.x, p.y
+                run["theta_true"][i] = 2.0 * math.atan2(q.z, q.w)
     if state["reference"]:
         info["source"] = "controller state topics (joined on odometry stamps)"
         _fill(run, stamps, state["reference"], ("vx_d", "vy_d", "w_d"), twist3)

@@ -40,6 +40,26 @@ def looked_for(info: dict) -> str:
             + ", ".join(info["topics_present"]))
 
 
+def truth_metrics(run, scenario, t_a: float, t_b: float) -> dict | None:
+    """Odometry error and control error from a run's ground-truth columns (or None).
+
+    ``final_odometry_error`` / ``max_odometry_error``: distance [m] of the
+    measured pose from the true one at the end and at worst;
+    ``final_distance_to_ideal_end``: the true end's distance [m] from the
+    ideal end integrated over ``[t_a, t_b]`` from the true first pose.
+    """
+    ok = np.isfinite(run["x_true"])
+    if not ok.any():
+        return None
+    gap = np.hypot(run["x"][ok] - run["x_true"][ok], run["y"][ok] - run["y_true"][ok])
+    i0, i1 = np.flatnonzero(ok)[[0, -1]]
+    end = ideal_path(scenario, t_b, t_a, (float(run["x_true"][i0]), float(run["y_true"][i0]),
+                                          float(run["theta_true"][i0])))[2]
+    return {"final_odometry_error": float(gap[-1]), "max_odometry_error": float(gap.max()),
+            "final_distance_to_ideal_end": float(np.hypot(run["x_true"][i1] - end[0],
+                                                          run["y_true"][i1] - end[1]))}
+
+
 def report_bags(bags, out, topics=None, labels=None, scenario=None) -> tuple:
     """Write the report of ``bags`` into ``out``; return ``(report.md path, metrics)``.
 
@@ -77,6 +97,17 @@ def report_bags(bags, out, topics=None, labels=None, scenario=None) -> tuple:
                                  float(run["theta"][0])))[2]
         metrics[label] = run_metrics.compute(run, end)
         metrics[label]["profile_time_covered"] = [t_a, t_b]
+        if info["ground_truth"] and scenario is not None:
+            truth = truth_metrics(run, scenario, t_a, t_b)
+            if truth is not None:
+                metrics[label]["ground_truth"] = truth
+                notes.append(
+                    f"{label}: ground truth in the bag: the odometry ends "
+                    f"{100 * truth['final_odometry_error']:.2f} cm from the true pose (at most "
+                    f"{100 * truth['max_odometry_error']:.2f} cm on the way); the true robot "
+                    f"ends {100 * truth['final_distance_to_ideal_end']:.2f} cm from the ideal "
+                    "end (control error), the odometry says "
+                    f"{100 * metrics[label]['final_distance_to_ideal_end']:.2f} cm")
         sources[label] = (f"bag {bag} ({info['rows']} steps over profile time "
                           f"[{t_a:.3f}, {t_b:.3f}] s; {info['source']})")
         missing = [c for c in ("vx_d", "e_vx", "sigma_vx", "u1")

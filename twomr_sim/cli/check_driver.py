@@ -13,12 +13,14 @@ NAME = "check-driver"
 HELP = "test a running base driver against the driver contract"
 DESCRIPTION = (
     "Connect to whatever runs on odom / wheel_voltages (a real driver, or plant_node in real "
-    "time) and check twomr_msgs_docs/driver_contract.md: odometry rate, stamps, jitter, "
-    "frames, finite values; small voltages on each wheel alone and in combinations must move "
-    "the base as the configured layout predicts (a swapped, inverted or differently placed "
-    "wheel is named, with the fix); the base must stop when commands stop.  Stop any "
-    "controller first.  Ctrl-C sends 0 V.  Exit 0 pass, 1 a check failed, 2 nothing "
-    "answers.  Takes about 12 s.")
+    "time; with controller_node.measurement joint_states a ros2_control base's "
+    "joint_states and commands_topic) and check twomr_msgs_docs/driver_contract.md: "
+    "odometry rate, stamps, jitter, frames (or wheel joints), finite values; small voltages "
+    "on each wheel alone and in combinations must move the base as the configured layout "
+    "predicts (a swapped, inverted or differently placed wheel is named, with the fix; on "
+    "joint_states: a command that moves another joint than its own); the base must stop "
+    "when commands stop.  Stop any controller first.  Ctrl-C sends 0 V.  Exit 0 pass, 1 a "
+    "check failed, 2 nothing answers.  Takes about 12 s.")
 
 
 def add_arguments(parser) -> None:
@@ -26,8 +28,12 @@ def add_arguments(parser) -> None:
     common.add_params(parser, what="params file whose controller_node block gives the layout "
                       "(nominal_wheel_*), control_period and odom_qos")
     common.add_namespace(parser, "the robot's namespace, e.g. /robot1")
-    parser.add_argument("--odom-topic", help="(default: <namespace>/odom)")
-    parser.add_argument("--voltage-topic", help="(default: <namespace>/wheel_voltages)")
+    parser.add_argument("--odom-topic", help="the base's odometry (default: <namespace>/odom; "
+                        "with controller_node.measurement joint_states the base's "
+                        "<namespace>/joint_states, read as the controller reads it)")
+    parser.add_argument("--voltage-topic", help="(default: controller_node.commands_topic "
+                        "under <namespace>: wheel_voltages, or e.g. "
+                        "/wheel_voltage_controller/commands)")
     parser.add_argument("--volts", type=common.positive("V"), default=4.0,
                         help="test voltage on each pushed wheel [V] (default: %(default)s; at "
                         "most controller_node.voltage_limit)")
@@ -53,9 +59,12 @@ def run(args) -> int:
         raise common.UsageError(f"--volts {args.volts}: above controller_node.voltage_limit "
                                 f"({c['voltage_limit']:g} V) of {common.params_label(files)}")
     ns = args.namespace or ""
-    opts = options_from(c, args.odom_topic or (f"{ns}/odom" if ns else "odom"),
-                        args.voltage_topic or (f"{ns}/wheel_voltages" if ns else
-                                               "wheel_voltages"),
+
+    def under_ns(name):
+        return name if name.startswith("/") or not ns else f"{ns}/{name}"
+    measured = "joint_states" if c["measurement"] == "joint_states" else "odom"
+    opts = options_from(c, args.odom_topic or under_ns(measured),
+                        args.voltage_topic or under_ns(c["commands_topic"]),
                         args.volts, args.pulse, args.discovery_timeout, args.dead_man_limit,
                         (args.odom_frame, args.base_frame))
     checks, stopped = check_driver(opts)        # NothingAnswers: exit 2 (cli.main)

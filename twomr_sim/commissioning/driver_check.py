@@ -61,6 +61,15 @@ def stamp_check(samples) -> Check:
                  "repeated stamps: the controller drops them)")
 
 
+#: ``Options.measurement`` of a ros2_control base (and the "frame" of its samples).
+JOINT_STATES = "joint_states"
+
+
+def joint_key(names) -> str:
+    """Return how a joint_states sample's names are compared: sorted, comma-separated."""
+    return ",".join(sorted(names))
+
+
 def stream_checks(samples, period: float, frames=("odom", "base_link"),
                   max_interval_periods: float = 5.0, min_rate_fraction: float = 0.8,
                   stamps_of=None) -> list:
@@ -94,10 +103,15 @@ def stream_checks(samples, period: float, frames=("odom", "base_link"),
                          f"(limit p99 <= {limit * 1e3:.0f} ms)"))
     seen = sorted({(s["frame"], s["child"]) for s in samples})
     ok = seen == [tuple(frames)]
-    out.append(Check("frame ids", ok, f"frame_id {frames[0]!r}, child_frame_id "
-                     f"{frames[1]!r}" if ok else "got " + ", ".join(
-                         f"frame_id {a!r} / child_frame_id {b!r}" for a, b in seen)
-                     + f" (contract: {frames[0]!r} / {frames[1]!r}, REP 105)"))
+    if frames[0] == JOINT_STATES:         # a ros2_control base: its joints, not frames
+        out.append(Check("wheel joints", ok, f"joint_states has {frames[1]}" if ok else
+                         "got joints " + " / ".join(repr(b) for _, b in seen)
+                         + f" (wheel_joint_names: {frames[1]}, each with a velocity)"))
+    else:
+        out.append(Check("frame ids", ok, f"frame_id {frames[0]!r}, child_frame_id "
+                         f"{frames[1]!r}" if ok else "got " + ", ".join(
+                             f"frame_id {a!r} / child_frame_id {b!r}" for a, b in seen)
+                         + f" (contract: {frames[0]!r} / {frames[1]!r}, REP 105)"))
     nonfinite = sum(1 for s in samples
                     if not all(math.isfinite(v) for v in (*s["twist"], *s["pose"])))
     out.append(Check("finite values", nonfinite == 0, "all finite" if not nonfinite else
@@ -321,6 +335,10 @@ class Options:
     frames: tuple
     layout: dict
     best_effort: bool = False
+    #: "odom", or "joint_states" for a ros2_control base (odom_topic is then its joint_states)
+    measurement: str = "odom"
+    joint_names: tuple = ()
+    wheel_radius: float = 0.05
 
 
 def options_from(controller: dict, odom_topic: str, voltage_topic: str, volts: float,
@@ -331,10 +349,16 @@ def options_from(controller: dict, odom_topic: str, voltage_topic: str, volts: f
     Rests are half a push (at least 0.3 s), the odometry stream is watched
     for 2 s at rest; the layout is the controller's nominal one.
     """
+    joints = controller["measurement"] == JOINT_STATES
+    if joints:                 # the "frames" a joint_states sample is judged by
+        frames = (JOINT_STATES, joint_key(controller["wheel_joint_names"]))
     return Options(odom_topic=odom_topic, voltage_topic=voltage_topic, volts=volts,
                    pulse=pulse, rest=max(0.3, pulse / 2), stream=2.0,
                    discovery_timeout=discovery_timeout, dead_man_limit=dead_man_limit,
                    period=controller["control_period"], frames=tuple(frames),
+                   measurement=controller["measurement"],
+                   joint_names=tuple(controller["wheel_joint_names"]),
+                   wheel_radius=controller["nominal_wheel_radius"],
                    layout={k: controller["nominal_" + k] for k in
                            ("r_o", "wheel_angles", "wheel_distances", "wheel_signs")},
                    best_effort=controller["odom_qos"] == "best_effort")

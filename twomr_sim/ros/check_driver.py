@@ -35,7 +35,14 @@ class _Runner:
         self.node, self.executor, self.opts, self.should_stop = node, executor, opts, should_stop
         self.samples = []
         qos = qos_profile_sensor_data if opts.best_effort else QoSProfile(depth=50)
-        node.create_subscription(Odometry, opts.odom_topic, self._on_odom, qos)
+        if opts.measurement == dc.JOINT_STATES:
+            from sensor_msgs.msg import JointState
+            from twomr_control.model import layout_jacobian
+            from twomr_control.wheel_odometry import WheelOdometry
+            self.odometry = WheelOdometry(layout_jacobian(opts.layout), opts.wheel_radius)
+            node.create_subscription(JointState, opts.odom_topic, self._on_joints, qos)
+        else:
+            node.create_subscription(Odometry, opts.odom_topic, self._on_odom, qos)
         self.msg_type = Float64MultiArray
         self.pub = None
         self.phases = {}
@@ -48,6 +55,22 @@ class _Runner:
                              "frame": m.header.frame_id, "child": m.child_frame_id,
                              "twist": (tw.linear.x, tw.linear.y, tw.angular.z),
                              "pose": (p.position.x, p.position.y, float(yaw))})
+
+    def _on_joints(self, m) -> None:
+        """A ros2_control base's reading: the twist and pose of its wheel odometry."""
+        names, vel = list(m.name), m.velocity
+        stamp = m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
+        if len(vel) == len(names) and all(n in names for n in self.opts.joint_names):
+            omega = [float(vel[names.index(n)]) for n in self.opts.joint_names]
+            twist = self.odometry.update(stamp, omega) if all(
+                np.isfinite(omega)) else (float("nan"),) * 3
+            key = dc.joint_key(self.opts.joint_names)
+        else:                         # named in the table's "wheel joints" row
+            twist, key = (float("nan"),) * 3, dc.joint_key(names) + " (velocities missing)" \
+                if len(vel) != len(names) else dc.joint_key(names)
+        self.samples.append({"rx": time.monotonic(), "stamp": stamp, "frame": dc.JOINT_STATES,
+                             "child": key, "twist": tuple(twist),
+                             "pose": self.odometry.pose})
 
     def spin_for(self, seconds: float) -> None:
         end = time.monotonic() + seconds
