@@ -57,7 +57,7 @@ class _Runner:
                              "pose": (p.position.x, p.position.y, float(yaw))})
 
     def _on_joints(self, m) -> None:
-        """A ros2_control base's reading: the twist and pose of its wheel odometry."""
+        """Take a ros2_control base's reading: the twist and pose of its wheel odometry."""
         names, vel = list(m.name), m.velocity
         stamp = m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
         if len(vel) == len(names) and all(n in names for n in self.opts.joint_names):
