@@ -4,6 +4,7 @@ workers and Dask give the same table."""
 import csv
 import io
 import json
+import shlex
 import subprocess
 
 import numpy as np
@@ -199,7 +200,19 @@ def test_one_run_reproduces_with_twomr_sim(tmp_path):
     assert float(row["final_distance"]) == pytest.approx(m["final_distance_to_ideal_end"],
                                                          abs=1e-9)
     assert float(row["chattering_max"]) == pytest.approx(max(m["chattering_index"]), rel=1e-9)
-    assert (out / "summary.md").exists() and (out / "final_distance_hist.png").exists()
+    assert (out / "summary.md").exists() and (out / "final_distance_ecdf.png").exists()
+    # the worst case's command (run 0 of 1) is such a row too, written out whole
+    study = json.loads((out / "study.json").read_text())
+    worst = study["worst"]["aismc"]["final_distance"]
+    argv = shlex.split(worst["command"])
+    assert argv[:2] == ["twomr", "sim"] and "trajectory_node.duration:=12.0" in argv
+    argv[argv.index("--out") + 1] = str(tmp_path / "worst")
+    r = subprocess.run([str(BIN / "twomr"), *argv[1:]], capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 0, r.stderr
+    m = json.loads((tmp_path / "worst" / "metrics.json").read_text())
+    assert worst["final_distance"] == pytest.approx(m["final_distance_to_ideal_end"], abs=1e-9)
+    assert "## Worst cases" in (out / "summary.md").read_text()
 
 
 @pytest.mark.parametrize("args,message", [
@@ -215,3 +228,33 @@ def test_bad_arguments_exit_2_with_one_line(tmp_path, args, message):
     assert r.returncode == 2, r.stderr
     assert message in r.stderr and r.stderr.strip().count("\n") == 0
     assert not (tmp_path / "o").exists()
+
+
+def test_margin_brackets_the_factor_and_says_when_the_nominal_plant_fails(tmp_path):
+    """A small study (PI, mass and alpha ranges, 6 s of the U-turn): the margin is a
+    bracket of factors with the failure rates at both ends; an impossible spec is 0."""
+    ranges = _ranges(tmp_path, "plant_node:\n  mass: {low: 6.0, high: 13.0}\n"
+                               "  alpha: {low: 0.6, high: 1.4}\n")
+    common = ["montecarlo", "--margin", "--runs", "12", "--workers", "1", "--controllers",
+              "pid", "--ranges", str(ranges), "-p", "trajectory_node.duration:=6.0",
+              "--margin-steps", "1"]
+    r = subprocess.run([str(BIN / "twomr"), *common, "--spec", "final_distance<=0.03",
+                        "--out", str(tmp_path / "m")], capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 0, r.stderr
+    m = json.loads((tmp_path / "m" / "margin.json").read_text())["controllers"]["pid"]
+    levels = {lv["factor"]: lv for lv in m["levels"]}
+    assert not m["nominal_fails"] and levels[0.0]["failures"] == 0
+    if m["margin"] is not None:        # the bracket: passes at its low end, fails at its high
+        lo, hi = m["margin"]
+        assert levels[lo]["fail_rate"] <= 0.05 < levels[hi]["fail_rate"]
+    assert "margin" in (tmp_path / "m" / "margin.md").read_text()
+    r = subprocess.run([str(BIN / "twomr"), *common, "--spec", "final_distance<=0.00001",
+                        "--out", str(tmp_path / "z")], capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert "margin 0: the nominal plant already fails" in r.stdout
+    r = subprocess.run([str(BIN / "twomr"), *common, "--spec", "distance<=1",
+                        "--out", str(tmp_path / "bad")], capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and not (tmp_path / "bad").exists()

@@ -24,6 +24,7 @@ import yaml
 from twomr_control.params import ParamError, spec_map
 
 from . import claims as paper_claims
+from . import study_analysis as sa
 from ..engine.batch import PERTURBABLE, VECTOR, run_metrics, simulate_batch, study_step
 from ..engine.simulator import ideal_path
 
@@ -245,6 +246,11 @@ def run_study(scenario, controllers, table: dict, runs: int, workers: int = 1,
 
 FIGURES = ("final_distance", "rms_e_w_disturbance", "max_sigma_w_late", "chattering_max",
            "a_hat_w_max")
+#: Unit of each figure (summary.md, the plots).
+FIGURE_UNITS = {"final_distance": "m", "rms_e_w_disturbance": "rad/s",
+                "max_sigma_w_late": "rad/s", "chattering_max": "V/s", "a_hat_w_max": "rad/s^2"}
+#: Figures the sensitivity ranking is computed for.
+RANKED = ("final_distance", "rms_e_w_disturbance", "chattering_max")
 
 
 def _row_figures(m: dict) -> dict:
@@ -253,6 +259,11 @@ def _row_figures(m: dict) -> dict:
             "max_sigma_w_late": m["windows"]["late_disturbance"]["max_sigma_w"],
             "chattering_max": max(m["chattering_index"]),
             "a_hat_w_max": m.get("a_hat_w_max")}
+
+
+def figures_of(rows: list) -> dict:
+    """Return ``{figure: array over the runs}`` of one controller's result rows."""
+    return {k: np.array([_row_figures(m)[k] for m in rows], dtype=float) for k in FIGURES}
 
 
 def _param_text(key, value) -> str:
@@ -301,11 +312,20 @@ def write_outputs(out: Path, results: dict, table: dict, runs: int, header: dict
                 w.writerow([r, c, *[_param_text(k, table[k][r]) for k in params],
                             *[repr(float(h)) for h in step],
                             *["" if f[k] is None else repr(f[k]) for k in FIGURES], ok])
-    summary = {"header": header, "controllers": {}}
+    summary = {"header": header, "controllers": {}, "intervals": {}, "worst": {},
+               "sensitivity": {}}
+    columns = sa.parameter_columns(table)
     for c, rows in results.items():
         figs = {k: np.array([_row_figures(m)[k] for m in rows], dtype=float) for k in FIGURES}
-        summary["controllers"][c] = {k: {p: float(np.nanpercentile(v, p)) for p in (5, 50, 95)}
-                                     for k, v in figs.items() if np.isfinite(v).any()}
+        boot = {k: sa.bootstrap_percentiles(v, seed=header.get("seed", 0))
+                for k, v in figs.items() if np.isfinite(v).any()}
+        summary["controllers"][c] = {k: {p: e for p, (e, _, _) in b.items()}
+                                     for k, b in boot.items()}
+        summary["intervals"][c] = {k: {p: [lo, hi] for p, (_, lo, hi) in b.items()}
+                                   for k, b in boot.items()}
+        summary["worst"][c] = _worst(c, figs["final_distance"], table, header, step, r_claims=(
+            None if per_run_claims is None or c != "aismc" else per_run_claims))
+        summary["sensitivity"][c] = {k: sa.rank_regression(columns, figs[k]) for k in RANKED}
     if per_run_claims is not None:
         names = [x.name for x in per_run_claims[0]]
         summary["claims"] = {n: _rate([rc[i].holds for rc in per_run_claims])
@@ -316,8 +336,33 @@ def write_outputs(out: Path, results: dict, table: dict, runs: int, header: dict
                                                for rc in per_run_claims]))
     (out / "study.json").write_text(json.dumps(summary, indent=2) + "\n")
     (out / "summary.md").write_text(_summary_md(summary, runs))
-    _plots(out, results, table)
+    _plots(out, results, table, summary["sensitivity"])
     return summary
+
+
+def _worst(controller, final_distance, table, header, step, r_claims=None) -> dict | None:
+    """Return the run with the largest final distance (and the one breaking most claims)."""
+    def row(r, why):
+        values = {k: (table[k][r].tolist() if hasattr(table[k][r], "tolist") else table[k][r])
+                  for k in table}
+        if step:
+            values["integration_step"] = step[0]
+        return {"run": r, "why": why, "final_distance": float(final_distance[r]),
+                "plant_node": values,
+                "command": sa.sim_command(header.get("config_files") or
+                                          [header.get("config", "PARAMS")], controller, values,
+                                          f"out/worst_{controller}_run{r}",
+                                          header.get("overrides") or ())}
+    r = sa.worst_run(final_distance)
+    if r is None:
+        return None
+    out = {"final_distance": row(r, "largest final distance")}
+    if r_claims is not None:
+        broken = [sum(1 for x in rc if x.holds is False) for rc in r_claims]
+        rb = int(np.argmax(broken))
+        out["claims"] = dict(row(rb, f"breaks {broken[rb]} of the paper's claims"),
+                             claims_broken=[x.name for x in r_claims[rb] if x.holds is False])
+    return out
 
 
 def _summary_md(s: dict, runs: int) -> str:
@@ -332,13 +377,17 @@ def _summary_md(s: dict, runs: int) -> str:
                 " ms, which the stiffest run's friction needs" if h.get("integration_step")
                 else "") + ".", "",
              "## Error figures (percentiles 5 / 50 / 95)", "",
-             "| controller | " + " | ".join(FIGURES) + " |",
+             "The median's 95 % bootstrap interval in brackets (1,000 resamples of the runs): "
+             "two studies differ where their intervals do not overlap.", "",
+             "| controller | " + " | ".join(f"{k} [{FIGURE_UNITS[k]}]" for k in FIGURES) + " |",
              "|---|" + "---|" * len(FIGURES)]
     for c, figs in s["controllers"].items():
         cells = []
         for k in FIGURES:
             v = figs.get(k)
-            cells.append("" if v is None else f"{v[5]:.4g} / {v[50]:.4g} / {v[95]:.4g}")
+            ci = s.get("intervals", {}).get(c, {}).get(k, {}).get(50)
+            cells.append("" if v is None else f"{v[5]:.4g} / {v[50]:.4g} / {v[95]:.4g}"
+                         + (f" [{ci[0]:.3g}, {ci[1]:.3g}]" if ci else ""))
         lines.append(f"| {c} | " + " | ".join(cells) + " |")
     if "claims" in s:
         lines += ["", "## The paper's claims: share of runs where each holds (AISMC vs ISMC "
@@ -347,26 +396,80 @@ def _summary_md(s: dict, runs: int) -> str:
                                  if v is None else f"{100 * v:.1f} %") + " |"
                   for n, v in s["claims"].items()]
         lines += [f"| all | {100 * s['claims_all']:.1f} % |"]
-    lines += ["", "Figures: `final_distance_hist.png`, `rms_e_w_disturbance_hist.png`, "
-              "`final_distance_vs_<parameter>.png`.", ""]
+        never = [n for n, v in s["claims"].items() if v == 0.0]
+        if never:
+            lines += ["", "Claim " + ", ".join(never) + " holds in no run, so all of them "
+                      "together hold in none."
+                      + (" The ranges add twist noise (`odom_twist_noise_std`), while the "
+                         "paper's claims are for a perfect twist: on a noisy one the paper's "
+                         "AISMC chatters (claim 4 bounds its chattering index at 20 V/s; "
+                         "control_design.md section 1). Leave the noise out of the ranges, or "
+                         "study a config with the noise-robust settings "
+                         "(config/kiwi_encoders.yaml), to see the other claims together."
+                         if "4" in never and s["header"].get("noisy") else "")]
+    lines += _worst_md(s) + _sensitivity_md(s)
+    lines += ["", "Figures: `final_distance_ecdf.png`, `rms_e_w_disturbance_ecdf.png` (share of "
+              "runs at or below each value, log scale: laws an order of magnitude apart fit "
+              "one plot), `final_distance_vs_<parameter>.png`, `sensitivity.png`.", ""]
     return "\n".join(lines)
 
 
-def _plots(out: Path, results: dict, table: dict) -> None:
+def _worst_md(s: dict) -> list:
+    lines = ["", "## Worst cases", "",
+             "Per controller, the run with the largest final distance (and, for AISMC, the "
+             "one that breaks most of the paper's claims); the command runs it alone.", ""]
+    for c, w in s.get("worst", {}).items():
+        if not w:
+            continue
+        for key, r in w.items():
+            broken = r.get("claims_broken")
+            lines += [f"- **{c}**, run {r['run']} ({r['why']}"
+                      + (": " + ", ".join(broken) if broken else "") + "): final distance "
+                      f"{100 * r['final_distance']:.2f} cm", "", "  ```sh",
+                      f"  {r['command']}", "  ```"]
+    return lines
+
+
+def _sensitivity_md(s: dict) -> list:
+    lines = ["", "## What matters most (rank regression)", "",
+             "Standardized rank regression coefficients (SRRC) of each perturbed parameter: "
+             "+1 / -1 when the figure's rank follows the parameter's alone, up or down; 0 "
+             "when it does not move it. R^2 is the share of the figure's rank variation the "
+             "parameters explain together (low: interactions or noise dominate). The three "
+             "largest per figure:", "",
+             "| controller | figure | R^2 | largest SRRC |", "|---|---|---|---|"]
+    for c, figs in s.get("sensitivity", {}).items():
+        for k, r in figs.items():
+            if r is None:
+                lines.append(f"| {c} | {k} | | too few runs |")
+                continue
+            top = ", ".join(f"{n} {v:+.2f}" for n, v in list(r["srrc"].items())[:3])
+            lines.append(f"| {c} | {k} | {r['r2']:.2f} | {top} |")
+    return lines
+
+
+def _plots(out: Path, results: dict, table: dict, sensitivity: dict | None = None) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    units = spec_map("plant_node")
     for key, label in (("final_distance", "final distance to the ideal end [m]"),
                        ("rms_e_w_disturbance", "RMS e_w in the disturbance [rad/s]")):
         fig, ax = plt.subplots(figsize=(7, 4))
         for c, rows in results.items():
-            v = np.array([_row_figures(m)[key] for m in rows], dtype=float)
-            ax.hist(v[np.isfinite(v)], bins=40, alpha=0.5, label=c)
+            v = np.sort(np.array([_row_figures(m)[key] for m in rows], dtype=float))
+            v = v[np.isfinite(v) & (v > 0)]
+            if v.size:
+                ax.step(v, np.arange(1, v.size + 1) / v.size, where="post", label=c)
+        ax.set_xscale("log")
         ax.set_xlabel(label)
-        ax.set_ylabel("runs")
+        ax.set_ylabel("share of runs at or below")
+        ax.set_ylim(0.0, 1.02)
+        ax.grid(True, which="both", lw=0.3)
+        ax.set_title(label.split(" [")[0].capitalize() + ": distribution over the runs")
         ax.legend()
         fig.tight_layout()
-        fig.savefig(out / f"{key}_hist.png", dpi=100)
+        fig.savefig(out / f"{key}_ecdf.png", dpi=100)
         plt.close(fig)
     for k, v in table.items():
         if k == "noise_seed" or k in VECTOR:
@@ -374,10 +477,30 @@ def _plots(out: Path, results: dict, table: dict) -> None:
         fig, ax = plt.subplots(figsize=(7, 4))
         for c, rows in results.items():
             ax.plot(v, [_row_figures(m)["final_distance"] for m in rows], ".", ms=3, label=c)
-        ax.set_xlabel(f"plant_node.{k}")
+        unit = units[k].unit if k in units else ""
+        ax.set_xlabel(f"plant_node.{k}" + (f" [{unit}]" if unit else ""))
         ax.set_ylabel("final distance [m]")
         ax.set_yscale("log")
+        ax.set_title(f"Final distance against {k} (every other parameter drawn too)")
         ax.legend()
         fig.tight_layout()
         fig.savefig(out / f"final_distance_vs_{k}.png", dpi=100)
+        plt.close(fig)
+    ranked = {c: r["final_distance"] for c, r in (sensitivity or {}).items()
+              if r.get("final_distance")}
+    if ranked:
+        names = list(next(iter(ranked.values()))["srrc"])
+        fig, ax = plt.subplots(figsize=(7, 0.9 + 0.32 * len(names) * len(ranked)))
+        h = 0.8 / len(ranked)
+        for j, (c, r) in enumerate(ranked.items()):
+            ax.barh(np.arange(len(names)) + j * h, [r["srrc"].get(n, 0.0) for n in names],
+                    height=h, label=f"{c} (R^2 {r['r2']:.2f})")
+        ax.set_yticks(np.arange(len(names)) + 0.4 - h / 2, names)
+        ax.invert_yaxis()
+        ax.axvline(0.0, color="k", lw=0.6)
+        ax.set_xlabel("SRRC on the final distance (rank regression, -1 to 1)")
+        ax.set_title("What moves the final distance most")
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        fig.savefig(out / "sensitivity.png", dpi=100)
         plt.close(fig)

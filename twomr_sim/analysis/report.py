@@ -38,19 +38,54 @@ def _has(run, col) -> bool:
     return col in run and np.isfinite(run[col]).any()
 
 
-def _shade(ax, window):
+def _shade(ax, window, first: bool):
     if window is not None:
-        ax.axvspan(*window, color="0.9", zorder=0, label="_disturbance")
+        ax.axvspan(*window, color="0.9", zorder=0,
+                   label="disturbance on" if first else "_disturbance")
 
 
-def _time_figure(plt, runs, cols, ylabels, title, path, window):
+def guides_from(controller: dict) -> dict:
+    """Return the lines the figures draw from ``controller_node``'s parameters.
+
+    ``delta`` (the boundary layer, on the sigma plots), ``dead_zone`` (AISMC's
+    adaptation dead zone, on them too), ``a_max`` (the gain clamp) and
+    ``ismc_gain`` (ISMC's fixed G, on the gain plot), each per channel.
+    """
+    return {"delta": tuple(controller["delta"]),
+            "dead_zone": tuple(controller["adaptation_dead_zone"]),
+            "a_max": tuple(controller["a_max"]), "ismc_gain": tuple(controller["ismc_gain"])}
+
+
+#: Per figure column: ``[(guide key, line style, legend label, drawn if this law ran)]``.
+_GUIDES = {"sigma": [("delta", "--", "+-delta (boundary layer)", None),
+                     ("dead_zone", ":", "+-eps (AISMC dead zone)", "aismc")],
+           "a_hat": [("a_max", "--", "a_max (clamp)", "aismc"),
+                     ("ismc_gain", "-.", "ISMC G", "ismc")]}
+
+
+def _draw_guides(ax, col, guides, runs) -> None:
+    kind = col.rsplit("_", 1)[0]
+    if not guides or kind not in _GUIDES:
+        return
+    i = ("vx", "vy", "w").index(col.rsplit("_", 1)[1])
+    for key, style, label, law in _GUIDES[kind]:
+        if law is not None and law not in runs:
+            continue
+        v = guides[key][i]
+        ax.axhline(v, color="0.35", ls=style, lw=0.8, label=label)
+        if kind == "sigma":
+            ax.axhline(-v, color="0.35", ls=style, lw=0.8, label="_" + label)
+
+
+def _time_figure(plt, runs, cols, ylabels, title, path, window, guides=None):
     fig, axes = plt.subplots(len(cols), 1, sharex=True, figsize=(8, 2.6 * len(cols)),
                              squeeze=False)
-    for ax, col, yl in zip(axes[:, 0], cols, ylabels):
-        _shade(ax, window)
+    for k, (ax, col, yl) in enumerate(zip(axes[:, 0], cols, ylabels)):
+        _shade(ax, window, k == 0)
         for label, run in runs.items():
             if _has(run, col):
                 ax.plot(run["t"], run[col], lw=1.0, label=label)
+        _draw_guides(ax, col, guides, runs)
         ax.set_ylabel(yl)
         ax.grid(True, lw=0.3)
     axes[0, 0].set_title(title)
@@ -61,10 +96,13 @@ def _time_figure(plt, runs, cols, ylabels, title, path, window):
     plt.close(fig)
 
 
-def draw_figures(runs: dict, out: Path, ideal_path=None, window=DISTURBANCE_WINDOW) -> dict:
+def draw_figures(runs: dict, out: Path, ideal_path=None, window=DISTURBANCE_WINDOW,
+                 guides: dict | None = None) -> dict:
     """Write the Figs. 2-8 PNGs into ``out``; returns ``{file: note}``.
 
     A figure whose columns no run has is skipped, and its note says why.
+    ``guides`` (:func:`guides_from`) adds the boundary layer and dead zone to
+    the sigma plots and the gain clamp and ISMC's G to the gain plot.
     """
     plt = _plt()
     out = Path(out)
@@ -92,7 +130,7 @@ def draw_figures(runs: dict, out: Path, ideal_path=None, window=DISTURBANCE_WIND
     for name, cols, ylabels in specs:
         if want(name, cols):
             _time_figure(plt, applied if cols[0] == "u1" else runs, cols, ylabels,
-                         FIGURES[name], out / name, window)
+                         FIGURES[name], out / name, window, guides)
             notes[name] = FIGURES[name]
     name = "fig8_xy_path.png"
     if want(name, ["x", "y"]):
@@ -108,7 +146,8 @@ def draw_figures(runs: dict, out: Path, ideal_path=None, window=DISTURBANCE_WIND
             ax.plot(run["x"][0], run["y"][0], "o", color=line.get_color(), ms=6)
             ax.plot(run["x"][-1], run["y"][-1], "s", color=line.get_color(), ms=6,
                     label=f"{label} stop")
-            if window is not None:
+            if window is not None and label == next(iter(runs)):
+                # (the first run's times only: the runs pass close by, labels would overlap)
                 for tw in window:
                     i = int(np.searchsorted(run["t"], tw))
                     if i < run["t"].size:
@@ -159,11 +198,12 @@ def metrics_table(metrics: dict) -> str:
 
 
 def write_report(runs: dict, metrics: dict, out, title: str, ideal_path=None,
-                 sources: dict | None = None, notes: list | None = None) -> Path:
+                 sources: dict | None = None, notes: list | None = None,
+                 guides: dict | None = None) -> Path:
     """Figures, ``metrics.json`` and ``report.md`` for ``runs`` into ``out``."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    fig_notes = draw_figures(runs, out, ideal_path)
+    fig_notes = draw_figures(runs, out, ideal_path, guides=guides)
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
     lines = [f"# {title}", ""]
     if sources:

@@ -16,7 +16,7 @@ from .report import write_report
 
 
 def write_run_outputs(out, runs: dict, walls: dict, ideal, t_end: float, source: str,
-                      title: str) -> tuple:
+                      title: str, guides: dict | None = None) -> tuple:
     """Metrics and files of closed-loop ``runs`` (``{controller: run}``) into ``out``.
 
     ``walls``: wall time of each run [s]; ``ideal``: ``(xs, ys, end)`` of the
@@ -40,7 +40,7 @@ def write_run_outputs(out, runs: dict, walls: dict, ideal, t_end: float, source:
             (out / name).mkdir(exist_ok=True)
             write_csv(runs[name], out / name / "timeseries.csv")
             _write_json(out / name / "metrics.json", metrics[name])
-    report = write_report(runs, metrics, out, title, (xs, ys), sources)
+    report = write_report(runs, metrics, out, title, (xs, ys), sources, guides=guides)
     if len(names) == 1:  # single run: metrics.json holds that run's metrics
         _write_json(out / "metrics.json", metrics[names[0]])
     return metrics, report

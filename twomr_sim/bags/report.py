@@ -15,7 +15,7 @@ import numpy as np
 from twomr_control.config import ConfigError
 
 from ..analysis import metrics as run_metrics
-from ..analysis.report import write_report
+from ..analysis.report import guides_from, write_report
 from ..engine.simulator import ideal_path
 from ..engine.timeseries import write_csv
 from .reader import read_run, stored_scenario
@@ -123,5 +123,6 @@ def report_bags(bags, out, topics=None, labels=None, scenario=None) -> tuple:
         (out / label).mkdir(exist_ok=True)
         write_csv(runs[label], out / label / "timeseries.csv")
     report = write_report(runs, metrics, out, "twomr report from bags: " + ", ".join(runs),
-                          (ideal[0], ideal[1]) if ideal else None, sources, notes)
+                          (ideal[0], ideal[1]) if ideal else None, sources, notes,
+                          guides=None if scenario is None else guides_from(scenario.controller))
     return report, metrics

@@ -7,8 +7,10 @@ import time
 
 from twomr_control.config import load_scenario
 
-from ..analysis.montecarlo import (RangesError, draw_table, load_ranges, run_study,
-                                   with_study_step, write_outputs)
+from ..analysis import margin as mg
+from ..analysis.montecarlo import (RangesError, all_judged_hold, draw_table, evaluate_claims,
+                                   figures_of, load_ranges, run_study, with_study_step,
+                                   write_outputs)
 from . import common
 
 NAME = "montecarlo"
@@ -18,7 +20,10 @@ DESCRIPTION = (
     "them with each controller in vectorized batches (numpy over the runs; the same "
     "arithmetic as twomr sim), split over --workers processes or a Dask cluster, and write "
     "runs.csv (one row per run and controller, reproducible with twomr sim -p), summary.md "
-    "(claim success rates, percentiles) and plots to --out.")
+    "(claim success rates, percentiles with bootstrap intervals, the worst case with the "
+    "command that reruns it, a rank-regression ranking of the parameters) and plots to --out. "
+    "With --margin: scale all ranges about the nominal plant and find by bisection the "
+    "factor at which more than 5 %% of the runs fail --spec, per controller (margin.md).")
 #: Most runs one study accepts [-] (memory grows with runs x controllers x periods).
 MAX_RUNS = 100_000
 
@@ -38,6 +43,18 @@ def add_arguments(parser) -> None:
     parser.add_argument("--dask", metavar="ADDRESS",
                         help="send the chunks to this Dask scheduler, e.g. tcp://host:8786")
     common.add_overrides(parser, "plant_node.odom_twist_noise_std:=[0.003,0.003,0.03]")
+    parser.add_argument("--margin", action="store_true",
+                        help="find the robustness margin: the factor on all ranges (about the "
+                        "nominal plant, the same draw at every factor) at which more than 5 %% "
+                        "of the runs fail --spec, by bisection; writes margin.md / margin.json")
+    parser.add_argument("--spec", default=mg.DEFAULT_SPEC,
+                        help="--margin's requirement per run: comma-separated 'claims' (the "
+                        "paper's, AISMC against ISMC: ISMC runs too) and FIGURE<=NUMBER with "
+                        "FIGURE one of " + ", ".join(mg.SPEC_FIGURES) + " (SI units; "
+                        "default: %(default)s)")
+    parser.add_argument("--margin-steps", type=common.number(int, 1, 20), default=5,
+                        help="--margin's bisection steps after the bracket is found (default: "
+                        "%(default)s: the bracket is 1/32 of the first one)")
     common.add_out(parser)
 
 
@@ -60,6 +77,12 @@ def run(args) -> int:
             raise common.UsageError("--dask needs dask.distributed: pip install -r "
                                     "requirements/optional.txt") from None
     workers = args.workers or os.cpu_count() or 1
+    if args.margin:
+        try:
+            spec = mg.parse_spec(args.spec)
+        except mg.SpecError as exc:
+            raise common.UsageError(str(exc)) from None
+        return _margin(args, names, files, scenario, out, ranges, spec, workers)
     table = draw_table(ranges, args.runs, args.seed)
     stepped = with_study_step(scenario, table, args.runs)
     step = stepped.plant["integration_step"]
@@ -75,7 +98,11 @@ def run(args) -> int:
     wall = time.perf_counter() - t0
     with common.staged_folder(out) as tmp:
         summary = write_outputs(tmp, results, table, args.runs, {
-            "config": common.params_label(files), "ranges": ranges_path, "seed": args.seed,
+            "config": common.params_label(files), "config_files": [str(f) for f in files],
+            "overrides": list(args.param or ()),
+            "noisy": "odom_twist_noise_std" in table or any(
+                scenario.plant["odom_twist_noise_std"]),
+            "ranges": ranges_path, "seed": args.seed,
             "workers": workers, "dask": args.dask, "wall_time_s": wall,
             "controllers": names, "runs": args.runs,
             "integration_step": step if shortened else None})
@@ -88,3 +115,79 @@ def run(args) -> int:
     print(f"{args.runs} runs x {len(names)} controllers in {wall:.1f} s wall; "
           f"wrote {out}/runs.csv, summary.md and plots")
     return 0
+
+
+def _margin(args, names, files, scenario, out, ranges, spec, workers) -> int:
+    """Run ``--margin``: per controller the bisection of the range factor."""
+    import json
+
+    from twomr_control.params import spec_map
+    table = draw_table(ranges, args.runs, args.seed)
+    specs = spec_map("plant_node")
+    nominal = {k: scenario.plant[k] for k in table if k != "noise_seed"}
+    limits = {k: (-float("inf") if specs[k].low is None else specs[k].low,
+                  float("inf") if specs[k].high is None else specs[k].high) for k in nominal}
+    t0 = time.perf_counter()
+    found = {}
+    for c in names:
+        laws = [c] + (["ismc"] if spec["claims"] and c == "aismc" else [])
+
+        def fail_rate_at(factor, c=c, laws=laws):
+            t = mg.scaled_table(table, nominal, factor, limits)
+            results = run_study(with_study_step(scenario, t, args.runs), laws, t, args.runs,
+                                workers, args.dask)
+            claims = evaluate_claims(results) if c == "aismc" else None
+            held = None if claims is None else [all_judged_hold(rc) for rc in claims]
+            ok = mg.run_passes(figures_of(results[c]), spec, held)
+            print(f"{c}: factor {factor:.4g}: {int((~ok).sum())} of {args.runs} runs fail "
+                  f"{args.spec}")
+            return int((~ok).sum()), args.runs
+        found[c] = mg.find_margin(fail_rate_at, args.margin_steps)
+    wall = time.perf_counter() - t0
+    text = _margin_md(found, args, files, wall)
+    with common.staged_folder(out) as tmp:
+        (tmp / "margin.json").write_text(json.dumps(
+            {"spec": args.spec, "runs": args.runs, "seed": args.seed,
+             "max_fail_rate": mg.MAX_FAIL_RATE, "wall_time_s": wall,
+             "config": common.params_label(files), "controllers": found}, indent=2) + "\n")
+        (tmp / "margin.md").write_text(text)
+    for c, f in found.items():
+        print(_margin_line(c, f))
+    print(f"wrote {out}/margin.md ({wall:.1f} s wall)")
+    return 0
+
+
+def _margin_line(c: str, f: dict) -> str:
+    if f["nominal_fails"]:
+        lv = f["levels"][0]
+        return (f"{c}: margin 0: the nominal plant already fails the spec in "
+                f"{100 * lv['fail_rate']:.1f} % of the runs (its noise seeds)")
+    if f["beyond"]:
+        return f"{c}: margin beyond {mg.MAX_FACTOR:g} x the ranges (it never failed)"
+    lo, hi = f["margin"]
+    at = {lv["factor"]: lv for lv in f["levels"]}
+
+    def rate(x):
+        lv = at[x]
+        a, b = lv["interval"]
+        return f"{100 * lv['fail_rate']:.1f} % [{100 * a:.1f}, {100 * b:.1f}]"
+    return (f"{c}: margin between {lo:.4g} and {hi:.4g} x the ranges (failing runs "
+            f"{rate(lo)} at {lo:.4g}, {rate(hi)} at {hi:.4g}; 95 % Wilson intervals)")
+
+
+def _margin_md(found: dict, args, files, wall: float) -> str:
+    lines = [f"# twomr montecarlo --margin: {args.runs} runs per level", "",
+             f"Config `{common.params_label(files)}`, seed {args.seed}, spec `{args.spec}`; "
+             f"a factor fails when more than {100 * mg.MAX_FAIL_RATE:g} % of its runs fail the "
+             "spec. The ranges are scaled about the nominal plant (factor 0: the params "
+             "file's robot, 1: the ranges as written), the same draw at every factor. "
+             f"{wall:.1f} s wall.", ""]
+    lines += [f"- {_margin_line(c, f)}" for c, f in found.items()]
+    lines += ["", "| controller | factor | failing runs | 95 % interval |", "|---|---|---|---|"]
+    for c, f in found.items():
+        for lv in sorted(f["levels"], key=lambda x: x["factor"]):
+            a, b = lv["interval"]
+            lines.append(f"| {c} | {lv['factor']:.4g} | {lv['failures']} / {lv['runs']} | "
+                         f"{100 * a:.1f} - {100 * b:.1f} % |")
+    lines.append("")
+    return "\n".join(lines)

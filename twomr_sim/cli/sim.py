@@ -6,6 +6,7 @@ import time
 
 from twomr_control.config import load_scenario
 
+from ..analysis.report import guides_from
 from ..analysis.run_outputs import write_open_loop_outputs, write_run_outputs
 from ..engine.simulator import ideal_path, simulate, simulate_open_loop
 from ..engine.timeseries import read_voltage_csv
@@ -66,7 +67,7 @@ def run(args) -> int:
         metrics, report = write_run_outputs(
             tmp, runs, walls, path, t_end,
             f"offline simulation of {common.params_label(files)}",
-            "twomr offline simulation: " + ", ".join(names))
+            "twomr offline simulation: " + ", ".join(names), guides_from(scenario.controller))
     for name in names:
         d = metrics[name].get("final_distance_to_ideal_end")
         print(f"{name}: final distance to ideal end "

@@ -1,0 +1,153 @@
+"""The robustness margin of a Monte-Carlo study: how far the ranges can grow.
+
+Pure module (numpy).
+
+The ranges are scaled about the nominal plant by a factor ``f`` (0: every
+run is the params file's robot; 1: the ranges as written; 2: twice as wide,
+clipped to each parameter's accepted range), always from the same draw, so
+the runs at two factors are the same robots moved further out.  A run
+passes the requirement (``--spec``) when every item holds for it; a factor
+passes when at most :data:`MAX_FAIL_RATE` of its runs fail.  The margin is
+where the factor first fails, found by bisection between the last passing
+and the first failing factor, and given as that bracket together with the
+failure rates measured at both ends and their 95 % Wilson intervals (the
+Monte-Carlo error of a rate near 5 %).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+
+import numpy as np
+
+__all__ = ["MAX_FAIL_RATE", "DEFAULT_SPEC", "SpecError", "parse_spec", "run_passes",
+           "scaled_table", "wilson_interval", "find_margin"]
+
+#: A factor fails when more than this share of its runs fails the spec.
+MAX_FAIL_RATE = 0.05
+#: The paper's claims and a final distance of at most 2 cm.
+DEFAULT_SPEC = "claims,final_distance<=0.02"
+#: The per-run figures a spec may bound (montecarlo.FIGURES), with their units.
+SPEC_FIGURES = {"final_distance": "m", "rms_e_w_disturbance": "rad/s",
+                "max_sigma_w_late": "rad/s", "chattering_max": "V/s", "a_hat_w_max": "rad/s^2"}
+#: Largest factor tried when the ranges as written still pass.
+MAX_FACTOR = 16.0
+
+_ITEM = re.compile(r"^\s*([a-z_0-9]+)\s*<=\s*([-+0-9.eE]+)\s*$")
+
+
+class SpecError(ValueError):
+    """A requirement that cannot be parsed; ``str()`` says what is accepted."""
+
+
+def parse_spec(text: str) -> dict:
+    """Return ``{"bounds": {figure: bound}, "claims": bool}`` of a ``--spec`` text.
+
+    Items are comma-separated: ``claims`` (every claim of the paper that is
+    judged on the run holds: AISMC against ISMC on the same plant) or
+    ``FIGURE<=NUMBER`` with a figure of :data:`SPEC_FIGURES`.
+    """
+    bounds, claims = {}, False
+    items = [i for i in str(text).split(",") if i.strip()]
+    if not items:
+        raise SpecError(f"--spec {text!r}: empty; accepted items 'claims' and FIGURE<=NUMBER "
+                        "with FIGURE one of " + ", ".join(SPEC_FIGURES))
+    for item in items:
+        if item.strip() == "claims":
+            claims = True
+            continue
+        m = _ITEM.match(item)
+        if not m or m.group(1) not in SPEC_FIGURES:
+            raise SpecError(f"--spec item {item.strip()!r}: accepted 'claims' or FIGURE<=NUMBER "
+                            "with FIGURE one of " + ", ".join(SPEC_FIGURES))
+        try:
+            bound = float(m.group(2))
+        except ValueError:
+            raise SpecError(f"--spec item {item.strip()!r}: {m.group(2)!r} is not a "
+                            "number") from None
+        if not math.isfinite(bound):
+            raise SpecError(f"--spec item {item.strip()!r}: the bound must be finite")
+        bounds[m.group(1)] = bound
+    return {"bounds": bounds, "claims": claims}
+
+
+def run_passes(figures: dict, spec: dict, claims_hold=None) -> np.ndarray:
+    """Return one bool per run: every bound of ``spec`` holds (a NaN figure fails it).
+
+    ``figures``: ``{figure: array per run}``; ``claims_hold``: per run, whether
+    every judged claim holds (None: the spec's ``claims`` does not apply, as
+    for ISMC and PI, or without ISMC to compare with).
+    """
+    n = len(next(iter(figures.values())))
+    ok = np.ones(n, dtype=bool)
+    for k, bound in spec["bounds"].items():
+        v = np.asarray(figures[k], dtype=float)
+        ok &= np.isfinite(v) & (v <= bound)
+    if spec["claims"] and claims_hold is not None:
+        ok &= np.asarray(claims_hold, dtype=bool)
+    return ok
+
+
+def scaled_table(table: dict, nominal: dict, factor: float, limits: dict) -> dict:
+    """Return the draw ``table`` moved to ``nominal + factor (table - nominal)``.
+
+    ``nominal``: the params file's value of each parameter; ``limits``:
+    ``{name: (low, high)}`` the parameter's accepted range, to which the
+    scaled values are clipped.  ``noise_seed`` is kept.
+    """
+    out = {}
+    for k, v in table.items():
+        if k == "noise_seed":
+            out[k] = v
+            continue
+        nom = np.asarray(nominal[k], dtype=float)
+        lo, hi = limits[k]
+        out[k] = np.clip(nom + factor * (np.asarray(v, dtype=float) - nom), lo, hi)
+    return out
+
+
+def wilson_interval(failures: int, runs: int, z: float = 1.96) -> tuple:
+    """Return the 95 % Wilson score interval of a failure rate ``failures / runs``."""
+    if runs <= 0:
+        return (0.0, 1.0)
+    p = failures / runs
+    d = 1.0 + z * z / runs
+    c = (p + z * z / (2 * runs)) / d
+    h = z * math.sqrt(p * (1.0 - p) / runs + z * z / (4 * runs * runs)) / d
+    return (max(0.0, c - h), min(1.0, c + h))
+
+
+def find_margin(fail_rate_at, steps: int = 6, max_factor: float = MAX_FACTOR) -> dict:
+    """Bisect the factor at which the failure rate first exceeds :data:`MAX_FAIL_RATE`.
+
+    ``fail_rate_at(factor) -> (failures, runs)`` runs the study at one
+    factor.  Returns ``{"margin": (low, high) | None, "levels": [...],
+    "nominal_fails": bool, "beyond": bool}``: the bracket of passing / failing
+    factors after ``steps`` bisections, every level tried, whether the nominal
+    plant already fails (margin 0), and whether even ``max_factor`` passes.
+    """
+    levels = []
+
+    def rate(f):
+        failures, runs = fail_rate_at(f)
+        levels.append({"factor": f, "failures": failures, "runs": runs,
+                       "fail_rate": failures / runs,
+                       "interval": wilson_interval(failures, runs)})
+        return failures / runs > MAX_FAIL_RATE
+
+    if rate(0.0):
+        return {"margin": (0.0, 0.0), "levels": levels, "nominal_fails": True, "beyond": False}
+    lo, hi = 0.0, 1.0
+    while not rate(hi):
+        lo = hi
+        if hi >= max_factor:
+            return {"margin": None, "levels": levels, "nominal_fails": False, "beyond": True}
+        hi = min(2.0 * hi, max_factor)
+    for _ in range(steps):
+        mid = 0.5 * (lo + hi)
+        if rate(mid):
+            hi = mid
+        else:
+            lo = mid
+    return {"margin": (lo, hi), "levels": levels, "nominal_fails": False, "beyond": False}
