@@ -428,3 +428,19 @@ def test_report_tells_odometry_error_from_control_error_with_ground_truth(tmp_pa
     want = math.hypot(off["x"][-1] - end[0], off["y"][-1] - end[1])
     assert truth["final_distance_to_ideal_end"] == pytest.approx(want, abs=1e-4)
     assert "ground truth in the bag" in (out / "report.md").read_text()
+
+
+def test_a_driver_base_may_publish_joint_states_ground_truth_and_tf():
+    """bringup --driver: what a base publishes beside odom is its own, not another
+    system's; without --driver a second plant on joint_states is foreign."""
+    from twomr_control.interfaces import expected_graph
+    from twomr_sim.system.foreign import Endpoint, foreign_endpoints
+    topics = expected_graph("/", description=True)
+    base = {"/odom", "/joint_states", "/ground_truth/odom", "/robot_description", "/tf"}
+
+    def pubs(topic):
+        return [Endpoint("/plant_node", False, False)] if topic in base else []
+    assert foreign_endpoints(topics, pubs, lambda t: [], False, True) == []
+    found = foreign_endpoints(topics, pubs, lambda t: [], False, False)
+    assert ("/joint_states", "publisher", "/plant_node") in found
+    assert not any(t == "/tf" for t, _, _ in found)            # /tf is shared by design

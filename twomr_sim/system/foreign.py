@@ -14,6 +14,8 @@ from typing import NamedTuple
 
 #: Topics several systems share by design: never a sign of a foreign system.
 SHARED = ("/diagnostics", "/tf")
+#: What a base publishes (a real driver, or a simulator in its place) in driver mode.
+BASE_TOPICS = ("/odom", "/joint_states", "/robot_description")
 #: How ROS names an endpoint whose node name discovery has not brought yet.
 UNKNOWN = "_NODE_NAME_UNKNOWN_"
 
@@ -39,12 +41,13 @@ def foreign_endpoints(topics, publishers, subscribers, started: bool,
     """``[(topic, "publisher" | "subscriber", node)]`` of another system on ``topics``.
 
     ``publishers(topic)`` / ``subscribers(topic)`` list :class:`Endpoint`;
-    ``driver``: the plant's place is taken by a real driver (its odometry and
-    its reading of wheel_voltages are expected).
+    ``driver``: the plant's place is taken by a real driver (its odometry,
+    joint_states, ground truth and description, and its reading of
+    wheel_voltages are expected).
     """
     found = []
     for topic in topics:
-        if topic in SHARED or (driver and topic.endswith("/odom")):
+        if topic in SHARED or (driver and topic.endswith(BASE_TOPICS)):
             continue
         pubs = [e for e in publishers(topic) if not e.ours]
         if (started and len(pubs) > 1) or (not started and pubs):
