@@ -27,7 +27,7 @@ import math
 from collections import deque
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import TransformStamped, Twist, TwistStamped
+from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
@@ -38,6 +38,7 @@ from ..controllers import event_dt, make_controller
 from ..extremes import StateExtremes
 from ..model import layout_jacobian
 from ..param_spec import REBUILD, RESET
+from .base_messages import odom_transform, set_planar_odometry, set_transform_from
 from .controller_state import ZERO3, StateTopics
 from .node_common import (Interleave, NodeParameters, PublisherWatch, ThrottledLog,
                           diagnostic_array, node_main)
@@ -147,11 +148,8 @@ class ControllerNode(Node):
         self.wheel_odom_pub = self.create_publisher(Odometry, "odom", 10)
         self.tf_msg = None
         if v["publish_tf"]:
-            from tf2_msgs.msg import TFMessage     # only this mode needs it
-            t = TransformStamped()
-            t.header.frame_id, t.child_frame_id = v["odom_frame"], v["base_frame"]
-            self.tf_msg = TFMessage(transforms=[t])
-            self.tf_pub = self.create_publisher(TFMessage, "/tf", 100)
+            self.tf_msg = odom_transform(v["odom_frame"], v["base_frame"])
+            self.tf_pub = self.create_publisher(type(self.tf_msg), "/tf", 100)
 
     # ------------------------------------------------------------ parameters
     def _on_change(self, changed: dict) -> None:
@@ -381,19 +379,11 @@ class ControllerNode(Node):
 
     def _publish_wheel_odometry(self, stamp) -> None:
         """Publish the wheel odometry on odom (and /tf), stamped as its reading."""
-        (x, y, th), (vx, vy, w) = self.wheel_odometry.pose, self.wheel_odometry.twist
         m = self.wheel_odom_msg
-        m.header.stamp = stamp
-        m.pose.pose.position.x, m.pose.pose.position.y = x, y
-        m.pose.pose.orientation.z = math.sin(0.5 * th)
-        m.pose.pose.orientation.w = math.cos(0.5 * th)
-        m.twist.twist.linear.x, m.twist.twist.linear.y, m.twist.twist.angular.z = vx, vy, w
+        set_planar_odometry(m, stamp, self.wheel_odometry.pose, self.wheel_odometry.twist)
         self.wheel_odom_pub.publish(m)
         if self.tf_msg is not None:
-            t = self.tf_msg.transforms[0]
-            t.header.stamp = stamp
-            t.transform.translation.x, t.transform.translation.y = x, y
-            t.transform.rotation = m.pose.pose.orientation
+            set_transform_from(self.tf_msg, m)
             self.tf_pub.publish(self.tf_msg)
 
     def _dropped(self) -> int:

@@ -18,18 +18,18 @@ from __future__ import annotations
 
 import math
 
-from geometry_msgs.msg import TransformStamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
-from tf2_msgs.msg import TFMessage
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 
 from twomr_control.description import urdf
+from twomr_control.ros.base_messages import (odom_transform, set_planar_odometry,
+                                             set_transform_from)
 from twomr_control.ros.node_common import (Interleave, NodeParameters, PublisherWatch,
                                            ThrottledLog, diagnostic_array, node_main)
 from twomr_control.wheel_odometry import wheel_joint_speeds
@@ -111,10 +111,8 @@ class PlantNode(Node):
             self.joint_msg = JointState(name=list(v["wheel_joint_names"]))
             self.joint_pub = self.create_publisher(JointState, "joint_states", 10)
         if v["publish_tf"]:
-            t = TransformStamped()
-            t.header.frame_id, t.child_frame_id = v["odom_frame"], v["base_frame"]
-            self.tf_msg = TFMessage(transforms=[t])
-            self.tf_pub = self.create_publisher(TFMessage, "/tf", 100)
+            self.tf_msg = odom_transform(v["odom_frame"], v["base_frame"])
+            self.tf_pub = self.create_publisher(type(self.tf_msg), "/tf", 100)
         if v["publish_ground_truth"]:
             self.truth_msg = Odometry()
             self.truth_msg.header.frame_id = v["odom_frame"]
@@ -308,17 +306,14 @@ class PlantNode(Node):
         if self.lockstep:
             stamp_ns = self.plant.t_ns
             self.waiting_since = self.get_clock().now().nanoseconds / 1e9
-        (x, y, th), (vx, vy, w) = self.plant.measure()
+        pose, twist = self.plant.measure()
         m = self.odom_msg
         m.header.stamp.sec, m.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
-        m.pose.pose.position.x, m.pose.pose.position.y = x, y
-        m.pose.pose.orientation.z = math.sin(0.5 * th)
-        m.pose.pose.orientation.w = math.cos(0.5 * th)
-        m.twist.twist.linear.x, m.twist.twist.linear.y, m.twist.twist.angular.z = vx, vy, w
+        set_planar_odometry(m, m.header.stamp, pose, twist)
         if self.publish_odom:
             self.odom_pub.publish(m)
         if self.joint_msg is not None:
-            self._publish_joints(m.header.stamp, (vx, vy, w))
+            self._publish_joints(m.header.stamp, twist)
         if self.lockstep:
             # /clock after the odometry: the controller's step (the critical path) can
             # start while the trajectory node prepares the next period's reference
@@ -326,13 +321,12 @@ class PlantNode(Node):
             clock.clock.sec, clock.clock.nanosec = divmod(stamp_ns, 1_000_000_000)
             self.clock_pub.publish(clock)
         if self.tf_msg is not None:
-            t = self.tf_msg.transforms[0]
-            t.header.stamp = m.header.stamp
-            t.transform.translation.x, t.transform.translation.y = x, y
-            t.transform.rotation = m.pose.pose.orientation
+            set_transform_from(self.tf_msg, m)
             self.tf_pub.publish(self.tf_msg)
         if self.truth_msg is not None:
-            self._publish_truth(m.header.stamp)
+            x = self.plant.x
+            set_planar_odometry(self.truth_msg, m.header.stamp, x[:3], x[3:])
+            self.truth_pub.publish(self.truth_msg)
 
     def _publish_joints(self, stamp, twist) -> None:
         """Publish joint_states as joint_state_broadcaster does: position, velocity."""
@@ -345,17 +339,6 @@ class PlantNode(Node):
             j.position = list(self.joint_positions)
         j.velocity = list(wheel_joint_speeds(twist, self.plant.Jb, c.wheel_radius))
         self.joint_pub.publish(j)
-
-    def _publish_truth(self, stamp) -> None:
-        """Publish the true pose and body twist on ground_truth/odom."""
-        x, y, th, vx, vy, w = self.plant.x
-        g = self.truth_msg
-        g.header.stamp = stamp
-        g.pose.pose.position.x, g.pose.pose.position.y = x, y
-        g.pose.pose.orientation.z = math.sin(0.5 * th)
-        g.pose.pose.orientation.w = math.cos(0.5 * th)
-        g.twist.twist.linear.x, g.twist.twist.linear.y, g.twist.twist.angular.z = vx, vy, w
-        self.truth_pub.publish(g)
 
 
 DESCRIPTION = ("Simulated kiwi-drive base: integrates the TWOMR dynamics (motors, friction, "

@@ -1,0 +1,42 @@
+"""The messages a planar base publishes: odometry and its odom -> base_link transform.
+
+Both nodes fill them the same way: plant_node for its odometry, ground truth
+and /tf, controller_node for the wheel odometry of a ros2_control base.
+"""
+
+from __future__ import annotations
+
+import math
+
+
+def set_planar_odometry(msg, stamp, pose, twist) -> None:
+    """Fill a nav_msgs/Odometry: ``pose`` ``[x, y, theta]`` in its frame, body ``twist``.
+
+    The yaw becomes the quaternion ``(0, 0, sin(theta / 2), cos(theta / 2))``;
+    ``stamp`` is a builtin_interfaces/Time.
+    """
+    x, y, th = pose
+    msg.header.stamp = stamp
+    msg.pose.pose.position.x, msg.pose.pose.position.y = x, y
+    msg.pose.pose.orientation.z = math.sin(0.5 * th)
+    msg.pose.pose.orientation.w = math.cos(0.5 * th)
+    t = msg.twist.twist
+    t.linear.x, t.linear.y, t.angular.z = twist
+
+
+def odom_transform(frame: str, child: str):
+    """Return a tf2_msgs/TFMessage with one transform ``frame`` -> ``child`` to fill."""
+    from geometry_msgs.msg import TransformStamped
+    from tf2_msgs.msg import TFMessage      # built into the venv where PyPI has none
+    t = TransformStamped()
+    t.header.frame_id, t.child_frame_id = frame, child
+    return TFMessage(transforms=[t])
+
+
+def set_transform_from(tf_msg, odom) -> None:
+    """Set ``tf_msg``'s transform to the pose and stamp of the Odometry ``odom``."""
+    t = tf_msg.transforms[0]
+    t.header.stamp = odom.header.stamp
+    p = odom.pose.pose
+    t.transform.translation.x, t.transform.translation.y = p.position.x, p.position.y
+    t.transform.rotation = p.orientation
