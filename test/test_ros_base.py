@@ -444,3 +444,26 @@ def test_a_driver_base_may_publish_joint_states_ground_truth_and_tf():
     found = foreign_endpoints(topics, pubs, lambda t: [], False, False)
     assert ("/joint_states", "publisher", "/plant_node") in found
     assert not any(t == "/tf" for t, _, _ in found)            # /tf is shared by design
+
+
+@pytest.mark.dds
+def test_rerun_of_a_limited_run_takes_the_recorded_reference_as_it_is(tmp_path):
+    """Lockstep with reference limits: ~/reference is the limited reference, and
+    twomr rerun reproduces the voltages from it without limiting it twice."""
+    import subprocess
+    from ros_helpers import BIN, ros_env
+    bag = tmp_path / "bag"
+    d = next_domain()
+    r = subprocess.run([str(BIN / "twomr"), "bringup", "--lockstep", "--duration", "3.0",
+                        "--record", str(bag), "-p",
+                        "controller_node.max_acceleration:=[0.05,0.05,0.2]",
+                        "-p", "controller_node.max_jerk:=[0.2,0.2,1.0]"],
+                       env=ros_env(d), capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-3000:]
+    ref = _last(bag, "/controller_node/reference")
+    assert 0.0 < ref.twist.linear.x < 0.05 * 3.0 + 1e-9       # ramped, not the step
+    r = subprocess.run([str(BIN / "twomr"), "rerun", str(bag)], env=ros_env(d),
+                       capture_output=True, text=True, timeout=120)
+    # (limited twice, the jerk ramps of the recorded reference come out 7.8 V apart)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "equal to the recorded voltages" in r.stdout, r.stdout

@@ -64,12 +64,26 @@ def steps_from_bag(path, topics=None):
             if answers[k]:          # an odometry with no answer of its own is skipped
                 steps.append((s, _odom_twist(odom[s]), b["cmd"][ref[k]][1] if ref[k] >= 0
                               else None, b["volts"][volt[k]][1]))
-    info = {"mode": mode, "controller": controller_kind(state), "steps": len(steps)}
+    info = {"mode": mode, "controller": controller_kind(state), "steps": len(steps),
+            "limited_reference": bool(state["reference"])}
     return steps, info
 
 
-def rerun(steps, controller_values: dict):
-    """Recompute the voltages of ``steps``; returns ``(u_new, u_recorded)`` arrays (n, 3)."""
+#: The reference limits (controller_node), which the recorded ~/reference has been through.
+LIMITS = ("max_velocity", "max_acceleration", "max_deceleration", "max_jerk")
+
+
+def rerun(steps, controller_values: dict, limited: bool = False):
+    """Recompute the voltages of ``steps``; returns ``(u_new, u_recorded)`` arrays (n, 3).
+
+    ``limited``: the steps' references are the recorded ``~/reference``, the
+    reference the law used after any reference limits, so they are taken as
+    they are (the limits are not applied twice; to try other limits, replay
+    the bag's cmd_vel into a controller instead).  References from cmd_vel
+    go through the limits of ``controller_values``.
+    """
+    if limited:
+        controller_values = dict(controller_values, **{k: (0.0, 0.0, 0.0) for k in LIMITS})
     ctrl = make_controller(controller_values)
     period = controller_values["control_period"]
     last, holding = None, True          # the node starts out holding ("no odometry yet")

@@ -45,7 +45,7 @@ def run(args) -> int:
         values, source = controller_values(args.bag, info, common.params_of(args), controller)
     except BagError as exc:
         raise common.UsageError(str(exc)) from None
-    u_new, u_rec = rerun(steps, values)
+    u_new, u_rec = rerun(steps, values, limited=info["limited_reference"])
     res = compare(u_new, u_rec)
     print(f"rerun of {args.bag}: {info['steps']} steps, {values['controller']} with "
           f"{source} ({info['mode']})")
