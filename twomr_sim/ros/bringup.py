@@ -43,8 +43,9 @@ from .recorder import message_class
 from .session import private_node, stop_signals
 from .unpause import unpause_when_matched
 
-#: [s] of discovery before the nodes start, to see another system on our topics
-FOREIGN_CHECK = 2.0
+#: [s] of discovery before the nodes start, to see another system on our topics (2 s
+#: missed a second system in lockstep at full speed once: its 2 cores were busy)
+FOREIGN_CHECK = 3.0
 #: [s] wall of a quiet /clock after which bring-up starts timing the other topics
 QUIET = 1.0
 #: lockstep without recording: how often bring-up looks at /clock [s]
