@@ -21,6 +21,8 @@ import re
 
 import numpy as np
 
+from .montecarlo import FIGURE_UNITS
+
 __all__ = ["MAX_FAIL_RATE", "DEFAULT_SPEC", "SpecError", "parse_spec", "run_passes",
            "scaled_table", "wilson_interval", "find_margin"]
 
@@ -28,9 +30,8 @@ __all__ = ["MAX_FAIL_RATE", "DEFAULT_SPEC", "SpecError", "parse_spec", "run_pass
 MAX_FAIL_RATE = 0.05
 #: The paper's claims and a final distance of at most 2 cm.
 DEFAULT_SPEC = "claims,final_distance<=0.02"
-#: The per-run figures a spec may bound (montecarlo.FIGURES), with their units.
-SPEC_FIGURES = {"final_distance": "m", "rms_e_w_disturbance": "rad/s",
-                "max_sigma_w_late": "rad/s", "chattering_max": "V/s", "a_hat_w_max": "rad/s^2"}
+#: The per-run figures a spec may bound, with their units (the study's own table).
+SPEC_FIGURES = FIGURE_UNITS
 #: Largest factor tried when the ranges as written still pass.
 MAX_FACTOR = 16.0
 

@@ -316,7 +316,7 @@ def write_outputs(out: Path, results: dict, table: dict, runs: int, header: dict
                "sensitivity": {}}
     columns = sa.parameter_columns(table)
     for c, rows in results.items():
-        figs = {k: np.array([_row_figures(m)[k] for m in rows], dtype=float) for k in FIGURES}
+        figs = figures_of(rows)
         boot = {k: sa.bootstrap_percentiles(v, seed=header.get("seed", 0))
                 for k, v in figs.items() if np.isfinite(v).any()}
         summary["controllers"][c] = {k: {p: e for p, (e, _, _) in b.items()}
