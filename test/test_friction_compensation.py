@@ -17,7 +17,7 @@ from twomr_control.controllers import make_controller, make_friction_compensatio
 from twomr_control.params import defaults, validate_node
 from twomr_control.typed_params import typed
 from twomr_sim.analysis import metrics
-from twomr_sim.engine.batch import simulate_batch, study_step
+from twomr_sim.engine.batch import simulate_batch
 from twomr_sim.engine.plant import robot_params
 from twomr_sim.engine.simulator import ideal_path, simulate
 
@@ -100,10 +100,9 @@ def test_the_batch_compensates_as_the_single_run_law(controller, source):
             "trajectory_node": {"duration": 8.0}}
     table = {"mu_max": np.array([0.26, 0.34, 0.2]), "mass": np.array([9.5, 10.5, 8.5])}
     sc = load_scenario(PAPER_CONFIG, overrides=over)
-    b = simulate_batch(sc, controller, table, 3)
+    b = simulate_batch(sc, controller, table, 3, engine="numpy")
     for r in range(3):
-        plant = {"mu_max": float(table["mu_max"][r]), "mass": float(table["mass"][r]),
-                 "integration_step": study_step(sc.plant, table, 3)}   # the batch's
+        plant = {"mu_max": float(table["mu_max"][r]), "mass": float(table["mass"][r])}
         run = simulate(load_scenario(PAPER_CONFIG, overrides=dict(over, plant_node=plant)),
                        controller)
         assert abs(run["x"][-1] - b["final_x"][r]) < 1e-9

@@ -313,24 +313,32 @@ def test_bringup_driver_records_the_base_it_drives(tmp_path):
     assert np.isfinite(run["u1"]).sum() > 100 and run["x"][-1] > 0.05
 
 
-def test_ctrl_c_during_a_study_exits_130_in_one_line_and_writes_nothing(tmp_path):
-    """Ctrl-C reaches the whole process group, pool workers included: no traceback from
-    any of them, status 130, and no --out folder (nor its temporary)."""
+@pytest.mark.parametrize("engine", ["numpy", "numba"])
+def test_ctrl_c_during_a_study_exits_130_in_one_line_and_writes_nothing(tmp_path, engine):
+    """Ctrl-C reaches the whole process group, pool workers included (numpy) or the
+    kernel's threads (numba): no traceback from any of them, status 130, and no --out
+    folder (nor its temporary)."""
     import signal
     import subprocess
     import time
     from ros_helpers import BIN, wait_for
+    from twomr_sim.engine import batch_jit
+    if engine == "numba" and not batch_jit.available():
+        pytest.skip("numba is not installed")
     out = tmp_path / "mc"
     log = tmp_path / "mc.log"
     with open(log, "w") as fh:
         p = subprocess.Popen([str(BIN / "twomr"), "montecarlo", "--runs", "400", "--workers",
-                              "2", "--out", str(out)], stdout=fh, stderr=subprocess.STDOUT,
-                             start_new_session=True)
+                              "2", "--engine", engine, "--out", str(out)], stdout=fh,
+                             stderr=subprocess.STDOUT, start_new_session=True)
     try:
         from ros_helpers import child_processes
-        # the pool is up once the command has worker children
-        assert wait_for(lambda: len(child_processes(p.pid)) >= 2 or p.poll() is not None,
-                        120.0)
+        if engine == "numpy":     # the pool is up once the command has worker children
+            assert wait_for(lambda: len(child_processes(p.pid)) >= 2 or p.poll() is not None,
+                            120.0)
+        else:                     # the kernel is loaded and running (a 400-run study: > 30 s)
+            time.sleep(5.0)
+        assert p.poll() is None, log.read_text()
         time.sleep(1.0)
         os.killpg(p.pid, signal.SIGINT)
         assert p.wait(60) == 130, log.read_text()

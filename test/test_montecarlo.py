@@ -12,7 +12,8 @@ import pytest
 
 from twomr_control.config import load_scenario
 from twomr_sim.analysis import metrics
-from twomr_sim.engine.batch import run_metrics, simulate_batch, study_step
+from twomr_sim.engine import batch_jit
+from twomr_sim.engine.batch import run_metrics, simulate_batch
 from twomr_sim.analysis.montecarlo import RangesError, draw_table, load_ranges, run_study
 from twomr_sim.engine.simulator import ideal_path, simulate
 
@@ -20,10 +21,11 @@ from conftest import PAPER_CONFIG
 from ros_helpers import BIN
 
 DURATION = 26.0                    # covers the disturbance window [15, 25) s
-# within the paper's RK4 step (model.stable_step): test_friction_compensation checks the
-# batch against single runs where the stiffest run shortens the step for all
+# run 1's friction needs a shorter RK4 step than the paper's (model.stable_step): 9
+# sub-steps per period against 5, in the batch as simulate() chooses them
 TABLE = {"mass": np.array([9.5, 11.0, 8.2]), "alpha": np.array([1.0, 1.25, 0.85]),
-         "mu_max": np.array([0.26, 0.28, 0.21]), "inertia": np.array([0.17, 0.21, 0.14]),
+         "mu_max": np.array([0.26, 0.34, 0.21]), "inertia": np.array([0.17, 0.21, 0.14]),
+         "k_friction": np.array([1000.0, 1500.0, 1000.0]),
          "disturbance_amplitude": np.array([5.0, 7.0, 3.5]),
          "odom_twist_noise_std": np.array([[0.0, 0.0, 0.0], [0.001, 0.001, 0.01],
                                            [0.0005, 0.0, 0.002]]),
@@ -31,9 +33,8 @@ TABLE = {"mass": np.array([9.5, 11.0, 8.2]), "alpha": np.array([1.0, 1.25, 0.85]
 
 
 def _single(r, controller):
-    """Run ``r`` of TABLE alone, with the RK4 step the batch's stiffest run needs."""
+    """Run ``r`` of TABLE alone (simulate() picks its RK4 step as the batch does)."""
     over = {k: (v[r].tolist() if v.ndim > 1 else v[r].item()) for k, v in TABLE.items()}
-    over["integration_step"] = study_step(load_scenario(PAPER_CONFIG).plant, TABLE, 3)
     sc = load_scenario(PAPER_CONFIG, overrides={"plant_node": over,
                                                 "trajectory_node": {"duration": DURATION}})
     run = simulate(sc, controller)
@@ -41,13 +42,21 @@ def _single(r, controller):
     return run, metrics.compute(run, ideal_end=end, t_end=DURATION)
 
 
-@pytest.mark.parametrize("controller", ["aismc", "ismc", "pid"])
-def test_batch_equals_single_runs(controller):
-    """Three perturbed plants (one with no noise, two with different noise) at once, then
-    each alone through simulate(): the same final pose within 1e-9 m, the same metrics."""
+NUMBA = pytest.mark.skipif(not batch_jit.available(), reason="numba is not installed")
+
+
+@pytest.mark.parametrize("controller,engine", [
+    ("aismc", "numpy"), pytest.param("aismc", "numba", marks=NUMBA),
+    pytest.param("ismc", "numba", marks=NUMBA), pytest.param("pid", "numba", marks=NUMBA)])
+def test_batch_equals_single_runs(controller, engine):
+    """Three perturbed plants (one with no noise, two with different noise, each with its
+    own RK4 step) at once, then each alone through simulate(): the same final pose within
+    1e-9 m, the same metrics; the compiled twin for the three laws (test_batch_jit holds
+    the numpy batch equal to it option by option), the numpy batch for AISMC."""
     sc = load_scenario(PAPER_CONFIG, overrides={"trajectory_node": {"duration": DURATION}})
     _, _, end = ideal_path(sc)
-    b = simulate_batch(sc, controller, TABLE, 3, ideal_end=end, t_end=DURATION)
+    b = simulate_batch(sc, controller, TABLE, 3, ideal_end=end, t_end=DURATION,
+                       engine=engine)
     for r in range(3):
         run, m = _single(r, controller)
         assert abs(run["x"][-1] - b["final_x"][r]) < 1e-9
@@ -71,15 +80,15 @@ def test_batch_equals_single_runs(controller):
     ("ismc", {"twist_filter": "lowpass", "integral_error": "measurement"}),
     ("pid", {"twist_filter": "observer", "integral_error": "measurement"})])
 def test_batch_with_a_twist_estimator_equals_single_runs(controller, estimator):
-    """The estimator objects run on the batch's arrays: each run as simulate() gives it."""
+    """The estimator objects run on the batch's arrays: each run as simulate() gives it
+    (the numpy batch here; test_batch_jit holds the compiled one equal to it)."""
     cov = dict(estimator, twist_filter_bandwidth=[10.0, 10.0, 10.0])
     over = {"controller_node": cov, "trajectory_node": {"duration": 8.0}}
     sc = load_scenario(PAPER_CONFIG, overrides=over)
     table = {k: TABLE[k] for k in ("mass", "odom_twist_noise_std", "noise_seed")}
-    b = simulate_batch(sc, controller, table, 3)
+    b = simulate_batch(sc, controller, table, 3, engine="numpy")
     for r in range(3):
         plant = {k: (v[r].tolist() if v.ndim > 1 else v[r].item()) for k, v in table.items()}
-        plant["integration_step"] = study_step(sc.plant, table, 3)
         run = simulate(load_scenario(PAPER_CONFIG, overrides=dict(over, plant_node=plant)),
                        controller)
         assert abs(run["x"][-1] - b["final_x"][r]) < 1e-9
@@ -98,12 +107,11 @@ def test_batch_with_encoders_delay_and_motor_driver_equals_single_runs(controlle
             "trajectory_node": {"duration": 8.0}}
     table = {"mass": np.array([9.5, 8.0, 11.0]), "noise_seed": np.array([4, 5, 6])}
     sc = load_scenario(kiwi, overrides=over)
-    b = simulate_batch(sc, controller, table, 3)
+    b = simulate_batch(sc, controller, table, 3, engine="numpy")
     assert np.min(np.abs(b["final_x"])) > 0.3            # they drove: not a vacuous equality
     for r in range(3):
         one = dict(over, plant_node=dict(plant, mass=float(table["mass"][r]),
-                                         noise_seed=int(table["noise_seed"][r]),
-                                         integration_step=study_step(sc.plant, table, 3)))
+                                         noise_seed=int(table["noise_seed"][r])))
         run = simulate(load_scenario(kiwi, overrides=one), controller)
         assert abs(run["x"][-1] - b["final_x"][r]) < 1e-9
         assert abs(run["y"][-1] - b["final_y"][r]) < 1e-9
@@ -140,11 +148,15 @@ def test_the_draw_is_deterministic_and_inside_the_ranges():
     assert len(set(a["noise_seed"].tolist())) == 200
 
 
-def test_workers_and_one_process_give_the_same_results():
-    sc = load_scenario(PAPER_CONFIG, overrides={"trajectory_node": {"duration": 16.0}})
+@pytest.mark.parametrize("engine", ["numpy", pytest.param("numba", marks=NUMBA)])
+def test_workers_and_one_process_give_the_same_results(engine):
+    """Two worker processes (numpy) or threads (numba) against one: the same table."""
+    sc = load_scenario(PAPER_CONFIG, overrides={"trajectory_node": {"duration": 6.0}})
     table = {k: v for k, v in TABLE.items()}
-    one = run_study(sc, ["aismc"], table, 3, workers=1, progress_stream=io.StringIO())
-    two = run_study(sc, ["aismc"], table, 3, workers=2, progress_stream=io.StringIO())
+    one = run_study(sc, ["aismc"], table, 3, workers=1, progress_stream=io.StringIO(),
+                    engine=engine)
+    two = run_study(sc, ["aismc"], table, 3, workers=2, progress_stream=io.StringIO(),
+                    engine=engine)
     assert [m["final_pose"] for m in one["aismc"]] == [m["final_pose"] for m in two["aismc"]]
 
 

@@ -223,7 +223,7 @@ def test_observer_error_decays_with_its_double_pole_and_finds_the_disturbance():
     # after 200 steps a double pole leaves about 200 lambda^200 (~2e-7) of the start
     assert abs(obs.d_hat[2] - d[2]) < 400 * lam ** 400 * abs(d[2]) + 1e-9
     # the gains put both eigenvalues at lambda (yaw channel, f = 1 + A_ww dt)
-    l1, l2 = obs._gains(dt)
+    l1, l2 = obs.gains(dt)
     f = 1.0 + m.A_hat[2, 2] * dt
     E = (np.eye(2) - np.array([[l1[2]], [l2[2]]]) @ np.array([[1.0, 0.0]])) @ \
         np.array([[f, dt], [0.0, 1.0]])

@@ -116,7 +116,8 @@ class TwistObserver:
         self.nu_hat, self.d_hat = other.nu_hat, other.d_hat
         self.u_hist = deque(other.u_hist, maxlen=self.delay_steps + 1)
 
-    def _gains(self, dt: float) -> tuple:
+    def gains(self, dt: float) -> tuple:
+        """Return ``(l1, l2)``, the correction gains for period ``dt`` [s] (cached)."""
         if self._gains_dt != dt:
             l1, l2 = [], []
             for i in (0, 1, 2):
@@ -151,7 +152,7 @@ class TwistObserver:
             # the measurement is delay_steps old: the voltage that moved the
             # estimate to its instant is the oldest of the history
             u_then = hist[0] if len(hist) > self.delay_steps else (0.0, 0.0, 0.0)
-            l1, l2 = self._gains(dt)
+            l1, l2 = self.gains(dt)
             nu_p = self._predict(self.nu_hat, u_then, dt)
             y = (z[0] - nu_p[0], z[1] - nu_p[1], z[2] - nu_p[2])
             self.nu_hat = (nu_p[0] + l1[0] * y[0], nu_p[1] + l1[1] * y[1],

@@ -3,9 +3,10 @@
 Pure module (numpy; multiprocessing, and Dask or tqdm when asked for and
 installed).  Reads the perturbation ranges (``config/montecarlo.yaml``),
 draws one table of plant constants per study (the same plants for every
-controller, so the controllers are compared on the same robots), splits the
-runs into chunks simulated by :func:`twomr_sim.engine.batch.simulate_batch` in
-worker processes or on a Dask cluster, and writes ``runs.csv``,
+controller, so the controllers are compared on the same robots), simulates
+them by :func:`twomr_sim.engine.batch.simulate_batch` (the compiled engine on
+threads, or the numpy one in chunks in worker processes, or chunks on a Dask
+cluster), and writes ``runs.csv``,
 ``summary.md`` and the plots.
 """
 
@@ -15,7 +16,6 @@ import csv
 import json
 import math
 import sys
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -25,7 +25,8 @@ from twomr_control.params import ParamError, spec_map
 
 from . import claims as paper_claims
 from . import study_analysis as sa
-from ..engine.batch import PERTURBABLE, VECTOR, run_metrics, simulate_batch, study_step
+from ..engine import batch_jit
+from ..engine.batch import PERTURBABLE, VECTOR, run_metrics, simulate_batch
 from ..engine.simulator import ideal_path
 
 #: Parameters the ranges file may name (noise_seed is drawn per run, not ranged).
@@ -129,9 +130,9 @@ def draw_table(ranges: dict, runs: int, seed: int) -> dict:
 
 def _job(args):
     """Simulate one chunk: ``(controller, start, per-run results)`` (a worker's or Dask's)."""
-    scenario, controller, table, start, n, ideal_end = args
+    scenario, controller, table, start, n, ideal_end, engine = args
     b = simulate_batch(scenario, controller, table, n, ideal_end=ideal_end,
-                       t_end=scenario.trajectory["duration"])
+                       t_end=scenario.trajectory["duration"], engine=engine)
     rows = [run_metrics(b, r) for r in range(n)]
     for r, m in enumerate(rows):
         m["final_pose"] = (float(b["final_x"][r]), float(b["final_y"][r]),
@@ -196,25 +197,24 @@ def _pool(n: int):
         signal.signal(signal.SIGINT, old)
 
 
-def with_study_step(scenario, table: dict, runs: int):
-    """``scenario`` with the RK4 step the stiffest run of ``table`` needs (or itself)."""
-    step = study_step(scenario.plant, table, runs)
-    if step >= scenario.plant["integration_step"]:
-        return scenario
-    return replace(scenario, plant=dict(scenario.plant, integration_step=step))
-
-
 def run_study(scenario, controllers, table: dict, runs: int, workers: int = 1,
-              dask_address: str | None = None, progress_stream=None) -> dict:
+              dask_address: str | None = None, progress_stream=None,
+              engine: str | None = None) -> dict:
     """Simulate every run with every controller: ``{controller: [metrics per run]}``.
 
-    Every chunk integrates with the step the stiffest run of the whole table
-    needs (:func:`~twomr_sim.engine.batch.study_step`), whatever the split.
+    ``engine``: ``numba`` or ``numpy`` (None: :func:`twomr_sim.engine.batch_jit.engine`).
+    The compiled engine runs each controller's runs in this process on
+    ``workers`` threads; the numpy one splits them into ``workers`` chunks in a
+    process pool; Dask gets ``workers`` chunks either way.  Each run is
+    integrated with its own RK4 step, so the results do not depend on the split.
     """
-    scenario = with_study_step(scenario, table, runs)
+    engine = engine or batch_jit.engine()
     _, _, end = ideal_path(scenario)
-    size = max(1, math.ceil(runs / max(1, workers)))
-    jobs = [(scenario, c, sub, start, n, end) for c in controllers
+    threaded = engine == "numba" and not dask_address
+    if threaded:
+        batch_jit.set_threads(workers)
+    size = runs if threaded else max(1, math.ceil(runs / max(1, workers)))
+    jobs = [(scenario, c, sub, start, n, end, engine) for c in controllers
             for start, n, sub in chunks(table, runs, size)]
     results = {c: [None] * runs for c in controllers}
     prog = _Progress(runs * len(controllers), progress_stream)
@@ -230,7 +230,7 @@ def run_study(scenario, controllers, table: dict, runs: int, workers: int = 1,
             with Client(dask_address, timeout=DASK_CONNECT_TIMEOUT) as client:
                 for fut in as_completed(client.map(_job, jobs, pure=False)):
                     take(fut.result())
-        elif workers <= 1 or len(jobs) == 1:
+        elif threaded or workers <= 1 or len(jobs) == 1:
             for j in jobs:
                 take(_job(j))
         else:
@@ -297,12 +297,10 @@ def write_outputs(out: Path, results: dict, table: dict, runs: int, header: dict
     out.mkdir(parents=True, exist_ok=True)
     per_run_claims = evaluate_claims(results)
     params = [k for k in table]                 # ranged parameters, then noise_seed
-    # a shortened RK4 step (with_study_step) is part of every run, so of its row
-    step = [] if header.get("integration_step") is None else [header["integration_step"]]
     with open(out / "runs.csv", "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["run", "controller", *[f"plant_node.{k}" for k in params],
-                    *["plant_node.integration_step"] * len(step), *FIGURES, "claims_ok"])
+                    *FIGURES, "claims_ok"])
         for c, rows in results.items():
             for r, m in enumerate(rows):
                 f = _row_figures(m)
@@ -310,7 +308,6 @@ def write_outputs(out: Path, results: dict, table: dict, runs: int, header: dict
                 if per_run_claims is not None and c == "aismc":
                     ok = str(all_judged_hold(per_run_claims[r])).lower()
                 w.writerow([r, c, *[_param_text(k, table[k][r]) for k in params],
-                            *[repr(float(h)) for h in step],
                             *["" if f[k] is None else repr(f[k]) for k in FIGURES], ok])
     summary = {"header": header, "controllers": {}, "intervals": {}, "worst": {},
                "sensitivity": {}}
@@ -323,7 +320,7 @@ def write_outputs(out: Path, results: dict, table: dict, runs: int, header: dict
                                      for k, b in boot.items()}
         summary["intervals"][c] = {k: {p: [lo, hi] for p, (_, lo, hi) in b.items()}
                                    for k, b in boot.items()}
-        summary["worst"][c] = _worst(c, figs["final_distance"], table, header, step, r_claims=(
+        summary["worst"][c] = _worst(c, figs["final_distance"], table, header, r_claims=(
             None if per_run_claims is None or c != "aismc" else per_run_claims))
         summary["sensitivity"][c] = {k: sa.rank_regression(columns, figs[k]) for k in RANKED}
     if per_run_claims is not None:
@@ -340,13 +337,11 @@ def write_outputs(out: Path, results: dict, table: dict, runs: int, header: dict
     return summary
 
 
-def _worst(controller, final_distance, table, header, step, r_claims=None) -> dict | None:
+def _worst(controller, final_distance, table, header, r_claims=None) -> dict | None:
     """Return the run with the largest final distance (and the one breaking most claims)."""
     def row(r, why):
         values = {k: (table[k][r].tolist() if hasattr(table[k][r], "tolist") else table[k][r])
                   for k in table}
-        if step:
-            values["integration_step"] = step[0]
         return {"run": r, "why": why, "final_distance": float(final_distance[r]),
                 "plant_node": values,
                 "command": sa.sim_command(header.get("config_files") or
@@ -369,13 +364,12 @@ def _summary_md(s: dict, runs: int) -> str:
     h = s["header"]
     lines = [f"# twomr montecarlo: {runs} runs per controller", "",
              f"Config `{h['config']}`, ranges `{h['ranges']}`, seed {h['seed']}, "
-             f"{h['wall_time_s']:.1f} s wall ({h['workers']} workers"
+             f"{h['wall_time_s']:.1f} s wall ({h.get('engine', 'numpy')} engine, "
+             f"{h['workers']} workers"
              + (f", Dask {h['dask']}" if h.get("dask") else "") + "). Reproduce any row of "
              "`runs.csv` with `twomr sim --params PARAMS -p plant_node.NAME:=VALUE ...` "
-             "(its plant_node columns)"
-             + (f"; every run is integrated with RK4 steps of {1e3 * h['integration_step']:.3g}"
-                " ms, which the stiffest run's friction needs" if h.get("integration_step")
-                else "") + ".", "",
+             "(its plant_node columns): each run is integrated with the RK4 step its own "
+             "friction needs, as `twomr sim` does.", "",
              "## Error figures (percentiles 5 / 50 / 95)", "",
              "The median's 95 % bootstrap interval in brackets (1,000 resamples of the runs): "
              "two studies differ where their intervals do not overlap.", "",

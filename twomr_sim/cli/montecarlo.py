@@ -9,16 +9,17 @@ from twomr_control.config import load_scenario
 
 from ..analysis import margin as mg
 from ..analysis.montecarlo import (RangesError, all_judged_hold, draw_table, evaluate_claims,
-                                   figures_of, load_ranges, run_study, with_study_step,
-                                   write_outputs)
+                                   figures_of, load_ranges, run_study, write_outputs)
+from ..engine import batch_jit
 from . import common
 
 NAME = "montecarlo"
 HELP = "robustness study: many perturbed plants, simulated in batches"
 DESCRIPTION = (
     "Draw N plants from the ranges file (the controller keeps its nominal model), simulate "
-    "them with each controller in vectorized batches (numpy over the runs; the same "
-    "arithmetic as twomr sim), split over --workers processes or a Dask cluster, and write "
+    "them with each controller in batches (a compiled kernel on --workers threads when numba "
+    "is installed, else numpy over the runs in --workers processes, or a Dask cluster; the "
+    "same arithmetic as twomr sim either way), and write "
     "runs.csv (one row per run and controller, reproducible with twomr sim -p), summary.md "
     "(claim success rates, percentiles with bootstrap intervals, the worst case with the "
     "command that reruns it, a rank-regression ranking of the parameters) and plots to --out. "
@@ -39,7 +40,12 @@ def add_arguments(parser) -> None:
     parser.add_argument("--ranges", help="perturbation ranges (default: the package's "
                         "config/montecarlo.yaml)")
     parser.add_argument("--workers", type=common.number(int, 1, 1024),
-                        help="worker processes (default: all cores)")
+                        help="threads (numba engine) or worker processes (numpy engine) "
+                        "(default: all cores)")
+    parser.add_argument("--engine", choices=("auto", "numba", "numpy"),
+                        help="batch engine: numba (compiled, cached after the first run on "
+                        "a machine), numpy, or auto: numba when installed (default: "
+                        f"{batch_jit.ENV} or auto); the same numbers to 1e-9 m")
     parser.add_argument("--dask", metavar="ADDRESS",
                         help="send the chunks to this Dask scheduler, e.g. tcp://host:8786")
     common.add_overrides(parser, "plant_node.odom_twist_noise_std:=[0.003,0.003,0.03]")
@@ -77,19 +83,18 @@ def run(args) -> int:
             raise common.UsageError("--dask needs dask.distributed: pip install -r "
                                     "requirements/optional.txt") from None
     workers = args.workers or os.cpu_count() or 1
+    engine = _engine(args.engine)
     if args.margin:
         try:
             spec = mg.parse_spec(args.spec)
         except mg.SpecError as exc:
             raise common.UsageError(str(exc)) from None
-        return _margin(args, names, files, scenario, out, ranges, spec, workers)
+        return _margin(args, names, files, scenario, out, ranges, spec, workers, engine)
     table = draw_table(ranges, args.runs, args.seed)
-    stepped = with_study_step(scenario, table, args.runs)
-    step = stepped.plant["integration_step"]
-    shortened = step < scenario.plant["integration_step"]
     t0 = time.perf_counter()
     try:
-        results = run_study(stepped, names, table, args.runs, workers, args.dask)
+        results = run_study(scenario, names, table, args.runs, workers, args.dask,
+                            engine=engine)
     except OSError as exc:
         if not args.dask:
             raise
@@ -103,9 +108,8 @@ def run(args) -> int:
             "noisy": "odom_twist_noise_std" in table or any(
                 scenario.plant["odom_twist_noise_std"]),
             "ranges": ranges_path, "seed": args.seed,
-            "workers": workers, "dask": args.dask, "wall_time_s": wall,
-            "controllers": names, "runs": args.runs,
-            "integration_step": step if shortened else None})
+            "workers": workers, "dask": args.dask, "engine": engine, "wall_time_s": wall,
+            "controllers": names, "runs": args.runs})
     for c in names:
         d = summary["controllers"][c]["final_distance"]
         print(f"{c}: final distance p5/p50/p95 {100 * d[5]:.2f} / {100 * d[50]:.2f} / "
@@ -117,7 +121,15 @@ def run(args) -> int:
     return 0
 
 
-def _margin(args, names, files, scenario, out, ranges, spec, workers) -> int:
+def _engine(asked: str | None) -> str:
+    """Return --engine (or TWOMR_BATCH_ENGINE) as numba or numpy; UsageError if it can't be."""
+    try:
+        return batch_jit.engine(asked)
+    except ValueError as exc:
+        raise common.UsageError(str(exc)) from None
+
+
+def _margin(args, names, files, scenario, out, ranges, spec, workers, engine) -> int:
     """Run ``--margin``: per controller the bisection of the range factor."""
     import json
 
@@ -134,8 +146,8 @@ def _margin(args, names, files, scenario, out, ranges, spec, workers) -> int:
 
         def fail_rate_at(factor, c=c, laws=laws):
             t = mg.scaled_table(table, nominal, factor, limits)
-            results = run_study(with_study_step(scenario, t, args.runs), laws, t, args.runs,
-                                workers, args.dask)
+            results = run_study(scenario, laws, t, args.runs, workers, args.dask,
+                                engine=engine)
             claims = evaluate_claims(results) if c == "aismc" else None
             held = None if claims is None else [all_judged_hold(rc) for rc in claims]
             ok = mg.run_passes(figures_of(results[c]), spec, held)

@@ -3,8 +3,10 @@
 Pure module (numpy and the standard library's multiprocessing).  Each run is
 the base robot (its sensor, delay, disturbance) with every identified
 constant drawn uniformly within its 95 % interval and its own noise seed,
-simulated offline (:func:`twomr_sim.engine.simulator.simulate`, what the
-nodes do in lockstep); the figures are the final distance to the ideal end
+simulated offline: in one compiled batch when numba is installed
+(:func:`twomr_sim.engine.batch.simulate_batch`, equal to single runs), else
+run by run (:func:`twomr_sim.engine.simulator.simulate`, what the nodes do in
+lockstep); the figures are the final distance to the ideal end
 [m], the largest wheel's chattering [V/s] and, for AISMC, the yaw gain's
 largest ``a_hat_w / a_max_w`` [-] (the channel the disturbance bound sizes;
 in translation the bound is the friction's small uncertainty, and the
@@ -22,6 +24,8 @@ from multiprocessing import get_context
 import numpy as np
 
 from ..analysis import metrics
+from ..engine import batch_jit
+from ..engine.batch import PERTURBABLE, run_metrics, simulate_batch
 from ..engine.simulator import ideal_path, simulate
 
 #: Figures a spec can bound, with their unit.
@@ -85,8 +89,39 @@ def _one(job) -> dict:
             "chattering": max(m["chattering_index"]), "a_hat_ratio": ratio, "metrics": m}
 
 
+def _batch(scenario, law, plants: list, workers: int) -> list:
+    """Run the plants of one law in one batch (:func:`~twomr_sim.engine.batch.simulate_batch`).
+
+    The batch equals single runs to 1e-9 m (test_montecarlo, test_batch_jit); its
+    metrics are those the paper's claims read (:func:`~twomr_sim.engine.batch.run_metrics`).
+    """
+    _, _, end = ideal_path(scenario)
+    table = {k: np.array([p[k] for p in plants]) for k in plants[0]}
+    batch_jit.set_threads(workers)
+    b = simulate_batch(scenario, law, table, len(plants), ideal_end=end)
+    a_max = scenario.controller["a_max"][2]
+    rows = []
+    for r in range(len(plants)):
+        m = run_metrics(b, r)
+        ratio = math.nan
+        if law == "aismc" and a_max > 0.0:
+            ratio = float(b["a_hat_w_max"][r]) / a_max
+        rows.append({"final_distance": m["final_distance_to_ideal_end"],
+                     "chattering": max(m["chattering_index"]), "a_hat_ratio": ratio,
+                     "metrics": m})
+    return rows
+
+
 def run_laws(scenario, laws, plants: list, workers: int = 1) -> dict:
-    """``{law: [figures per run]}`` for the plants of :func:`draw_plants` (checked scenario)."""
+    """``{law: [figures per run]}`` for the plants of :func:`draw_plants` (checked scenario).
+
+    Many plants that differ only in constants a batch can vary go through the
+    compiled batch (numba installed); otherwise single runs, in ``workers``
+    processes.
+    """
+    if (len(plants) > 1 and batch_jit.engine() == "numba"
+            and all(set(p) == set(plants[0]) <= set(PERTURBABLE) for p in plants)):
+        return {law: _batch(scenario, law, plants, workers) for law in laws}
     jobs = [(scenario, law, p) for law in laws for p in plants]
     if workers > 1 and len(jobs) > 1:
         with get_context("spawn").Pool(min(workers, len(jobs))) as pool:

@@ -46,7 +46,7 @@ VECTOR = ("odom_twist_noise_std", "odom_pose_noise_std")
 NOISE_BLOCK = 64
 
 
-class _Plants:
+class BatchPlants:
     """N plants of one scenario with per-run constants; state as six (N,) arrays."""
 
     def __init__(self, values, table: dict, n: int):
@@ -63,10 +63,16 @@ class _Plants:
         self.r_i = p.r_o / inertia
         self.alpha, self.beta, self.k = col["alpha"], col["beta"], col["k_friction"]
         self.fs = friction_scale(mass, p.gravity, col["mu_max"])
-        # the plant's rule (model.stable_step) for the stiffest run: all runs share h
-        self.n_sub = substeps(self.T, min(c.integration_step, step_limit(float(np.max(
-            friction_rate(mass, inertia, p.body_jacobian(), self.fs, self.k, self.beta))))))
-        self.h = self.T / self.n_sub
+        # every run its own RK4 step, by the plant's rule (Plant: model.stable_step), so a
+        # run is a single `twomr sim` of its constants, whatever the batch around it
+        rate = np.broadcast_to(friction_rate(mass, inertia, p.body_jacobian(), self.fs,
+                                             self.k, self.beta), (n,))
+        self.n_sub = np.array([substeps(self.T, min(c.integration_step, step_limit(float(r))))
+                               for r in rate], dtype=np.int64)
+        self.uniform = bool(np.all(self.n_sub == self.n_sub[0]))
+        # one step for all (a float: the fast path) or (N,) steps, each run frozen
+        # once its own sub-steps are done
+        self.h = self.T / float(self.n_sub[0]) if self.uniform else self.T / self.n_sub
         self.amp, self.om, self.ph = (col["disturbance_amplitude"], col["disturbance_omega"],
                                       col["disturbance_phase"])
         self.t_on, self.t_off = c.disturbance_t_start, c.disturbance_t_end
@@ -114,11 +120,19 @@ class _Plants:
         f1 = alpha * u[0] - beta * v1 - fs * np.arctan(k * v1)
         f2 = alpha * u[1] - beta * v2 - fs * np.arctan(k * v2)
         f3 = alpha * u[2] - beta * v3 - fs * np.arctan(k * v3)
-        if self.t_on <= t < self.t_off:
-            n = self.amp * np.cos(self.om * t + self.ph)
-            f1 = f1 + n * self.d[0]
-            f2 = f2 + n * self.d[1]
-            f3 = f3 + n * self.d[2]
+        if np.ndim(t) == 0:
+            if self.t_on <= t < self.t_off:
+                n = self.amp * np.cos(self.om * t + self.ph)
+                f1 = f1 + n * self.d[0]
+                f2 = f2 + n * self.d[1]
+                f3 = f3 + n * self.d[2]
+        else:                    # per-run sub-step times: the disturbance where it is on
+            on = (self.t_on <= t) & (t < self.t_off)
+            if on.any():
+                n = self.amp * np.cos(self.om * t + self.ph)
+                f1 = np.where(on, f1 + n * self.d[0], f1)
+                f2 = np.where(on, f2 + n * self.d[1], f2)
+                f3 = np.where(on, f3 + n * self.d[2], f3)
         c, s = np.cos(th), np.sin(th)
         if self.paper:
             return (c * vx - s * vy, s * vx + c * vy, w,
@@ -145,7 +159,7 @@ class _Plants:
         counting = bool(self.count_length)
         if counting:
             v0 = self._rim(x)
-        for i in range(self.n_sub):
+        for i in range(int(self.n_sub.max())):
             t = t0 + i * h
             x0, x1, x2, x3, x4, x5 = x
             a = self.rhs(t, x, u)
@@ -155,12 +169,16 @@ class _Plants:
                                   x3 + h2 * b[3], x4 + h2 * b[4], x5 + h2 * b[5]), u)
             d = self.rhs(t + h, (x0 + h * c[0], x1 + h * c[1], x2 + h * c[2],
                                  x3 + h * c[3], x4 + h * c[4], x5 + h * c[5]), u)
-            x = tuple(xj + h6 * (aj + 2.0 * (bj + cj) + dj)
-                      for xj, aj, bj, cj, dj in zip(x, a, b, c, d))
+            new = tuple(xj + h6 * (aj + 2.0 * (bj + cj) + dj)
+                        for xj, aj, bj, cj, dj in zip(x, a, b, c, d))
+            live = None if self.uniform else i < self.n_sub
+            x = new if live is None else tuple(np.where(live, xn, xo)
+                                               for xn, xo in zip(new, x))
             if counting:
                 v1 = self._rim(x)
                 for j in (0, 1, 2):
-                    self.travel[j] += 0.5 * h * (v0[j] + v1[j])
+                    step = 0.5 * h * (v0[j] + v1[j])
+                    self.travel[j] += step if live is None else np.where(live, step, 0.0)
                 v0 = v1
         th = x[2]
         out = (th < -math.pi) | (th > math.pi)
@@ -221,20 +239,7 @@ class _Plants:
                 (v[0] + tn[:, 0] * g[:, 3], v[1] + tn[:, 1] * g[:, 4], v[2] + tn[:, 2] * g[:, 5]))
 
 
-def study_step(plant_values, table: dict, n: int) -> float:
-    """Return the RK4 step [s] that a batch of the runs of ``table`` is integrated with.
-
-    ``integration_step``, or shorter for the stiffest run's friction
-    (:func:`twomr_control.model.stable_step`).  A study sets it once for all its
-    chunks (``plant_node.integration_step``), so its results do not depend on how
-    the runs are split between workers, and a run is reproduced by ``twomr sim``
-    with that step.
-    """
-    plants = _Plants(plant_values, table, n)
-    return min(typed("plant_node", plant_values).integration_step, plants.h)
-
-
-class _Controllers:
+class BatchControllers:
     """N copies of one control law (same gains and nominal model), state per run."""
 
     def __init__(self, values, n: int):
@@ -354,7 +359,7 @@ class _Controllers:
         return u, e, sigma, a_used, uf
 
 
-def _reference(scenario, steps: int, T: float) -> tuple:
+def batch_reference(scenario, steps: int, T: float) -> tuple:
     """``z_d`` and the clipped derivative the controller uses, per step (all runs alike).
 
     With reference limits ``z_d`` is the limited reference, by the limiter
@@ -375,27 +380,50 @@ def _reference(scenario, steps: int, T: float) -> tuple:
     return zs, zdds
 
 
+def window_masks(steps: int, period_ns: int, t_end: float) -> tuple:
+    """Which steps each metric window and the chattering sum take (all runs alike).
+
+    Returns ``(names, in_window, chattering)``: the :data:`PAPER_WINDOWS` names,
+    a ``(windows, steps + 1)`` boolean array (``a - 1e-9 <= t < b - 1e-9``, as
+    the metrics of a single run) and a ``(steps + 1,)`` one (``t < t_end - 1e-9``:
+    the profile's time).  Both engines read these.
+    """
+    t = np.array([kk * period_ns / 1e9 for kk in range(steps + 1)])
+    names = tuple(PAPER_WINDOWS)
+    inwin = np.array([(t >= a - 1e-9) & (t < b - 1e-9)
+                      for a, b in (PAPER_WINDOWS[k] for k in names)]).reshape(len(names), -1)
+    return names, inwin, t < t_end - 1e-9
+
+
 def simulate_batch(scenario, controller: str, table: dict, n: int,
                    duration: float | None = None, ideal_end=None, t_end: float | None = None,
-                   progress=None) -> dict:
+                   progress=None, engine: str | None = None) -> dict:
     """Run ``n`` closed loops of ``scenario`` with the plant constants of ``table``.
 
     ``table``: ``{plant parameter: (n,) or (n, 3) values}`` for names in
     :data:`PERTURBABLE` (others as in the scenario).  Returns per-run arrays:
     ``final_x``, ``final_y``, ``final_theta``, and the accumulated metrics
     (:func:`run_metrics` turns one run's into a metrics dict).
-    ``progress(steps_done)`` is called every 500 steps.
+    ``progress(steps_done)`` is called every 500 steps.  ``engine``: ``numba``
+    (the compiled twin, :mod:`twomr_sim.engine.batch_jit`), ``numpy`` (this
+    module's arrays) or None for :func:`twomr_sim.engine.batch_jit.engine`'s
+    choice; both give the same numbers.
     """
+    from . import batch_jit
+    if (engine or batch_jit.engine()) == "numba":
+        return batch_jit.simulate_batch_jit(scenario, controller, table, n, duration,
+                                            ideal_end, t_end, progress)
     cvals = dict(scenario.controller, controller=controller)
-    plants = _Plants(scenario.plant, table, n)
-    ctrl = _Controllers(cvals, n)
+    plants = BatchPlants(scenario.plant, table, n)
+    ctrl = BatchControllers(cvals, n)
     T = plants.T
     N = n_steps(duration if duration is not None else scenario.trajectory["duration"], T)
     t_end = N * T if t_end is None else t_end
-    zs, zdds = _reference(scenario, N, T)
+    zs, zdds = batch_reference(scenario, N, T)
+    names, inwin, chat = window_masks(N, plants.period_ns, t_end)
     acc = {name: {"sum2": [np.zeros(n) for _ in range(3)], "count": 0,
                   "smax": [np.zeros(n) for _ in range(3)], "a_first": None,
-                  "a_max": None, "ab": ab} for name, ab in PAPER_WINDOWS.items()}
+                  "a_max": None, "ab": PAPER_WINDOWS[name]} for name in names}
     tv = [np.zeros(n) for _ in range(3)]
     u_prev, t_first, t_last = None, None, None
     a_max_run = None
@@ -403,9 +431,8 @@ def simulate_batch(scenario, controller: str, table: dict, n: int,
         pose, twist = plants.measure()
         t = plants.t
         u, e, sigma, a_used = ctrl.update(twist, zs[kk], zdds[kk], T)
-        for w in acc.values():
-            a, b = w["ab"]
-            if not (t >= a - 1e-9 and t < b - 1e-9):
+        for wi, w in enumerate(acc.values()):
+            if not inwin[wi, kk]:
                 continue
             w["count"] += 1
             for i in (0, 1, 2):
@@ -420,7 +447,7 @@ def simulate_batch(scenario, controller: str, table: dict, n: int,
         if a_used is not None:
             a_max_run = a_used[2].copy() if a_max_run is None else \
                 np.maximum(a_max_run, a_used[2])
-        if t < t_end - 1e-9:                  # chattering over the profile, as metrics do
+        if chat[kk]:                          # chattering over the profile, as metrics do
             if u_prev is not None:
                 for i in (0, 1, 2):
                     tv[i] += np.abs(u[i] - u_prev[i])

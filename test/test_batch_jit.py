@@ -1,0 +1,120 @@
+"""The compiled batch (batch_jit) against the numpy batch: the same numbers, option by option.
+
+test_montecarlo holds both against single runs (simulate) on the paper's robot; here
+every option the batch has is switched on somewhere, on short runs, and every output
+of the two engines is compared: final poses, the window metrics, chattering, a_hat.
+"""
+
+import numpy as np
+import pytest
+
+from twomr_control.config import load_scenario
+from twomr_sim.engine import batch_jit
+from twomr_sim.engine.batch import simulate_batch
+
+from conftest import PAPER_CONFIG
+
+pytestmark = pytest.mark.skipif(not batch_jit.available(), reason="numba is not installed")
+
+KIWI = PAPER_CONFIG.parent / "kiwi_encoders.yaml"
+#: Four plants: stiffer friction in run 1 (its own RK4 step), noise of three kinds.
+TABLE = {"mass": np.array([9.5, 10.5, 8.2, 9.0]), "alpha": np.array([1.0, 1.2, 0.9, 1.05]),
+         "mu_max": np.array([0.26, 0.34, 0.21, 0.3]),
+         "k_friction": np.array([1000.0, 1600.0, 800.0, 1200.0]),
+         "disturbance_amplitude": np.array([5.0, 7.0, 3.5, 6.0]),
+         "odom_twist_noise_std": np.array([[0.0, 0.0, 0.0], [0.001, 0.001, 0.01],
+                                           [0.0005, 0.0, 0.002], [0.002, 0.002, 0.02]]),
+         "odom_pose_noise_std": np.array([[0.0, 0.0, 0.0], [0.001, 0.001, 0.002],
+                                          [0.0, 0.0, 0.0], [0.0005, 0.0005, 0.001]]),
+         "noise_seed": np.array([0, 11, 12345, 7])}
+EARLY = {"disturbance_t_start": 1.0, "disturbance_t_end": 3.0}     # on within the runs
+
+CASES = {
+    "aismc-sign-plestan-leak": (PAPER_CONFIG, "aismc", EARLY, {
+        "switching": "sign", "adaptation_law": "plestan",
+        "adaptation_leakage": [0.5, 0.5, 0.2]}),
+    "ismc-tanh-lowpass-friction-measured": (PAPER_CONFIG, "ismc", EARLY, {
+        "switching": "tanh", "twist_filter": "lowpass",
+        "twist_filter_bandwidth": [20.0, 20.0, 15.0], "friction_compensation": "measured",
+        "integral_error": "measurement"}),
+    "pid-kd-observer-delay-saturating": (PAPER_CONFIG, "pid", EARLY, {
+        "pid_kd": [0.5, 0.5, 0.2], "twist_filter": "observer", "twist_delay_steps": 2,
+        "twist_filter_bandwidth": [10.0, 10.0, 10.0], "voltage_limit": 6.0}),
+    "aismc-real-base": (KIWI, "aismc", dict(EARLY, odom_delay_steps=2,
+                                            voltage_slew_rate=200.0, voltage_dead_band=0.3), {
+        "twist_delay_steps": 2, "disturbance_compensation": "observer",
+        "friction_compensation": "reference", "integral_error": "measurement"}),
+    "aismc-layout-reference-limits": (PAPER_CONFIG, "aismc", dict(
+        EARLY, wheel_angles=[90.0, 200.0, 335.0], wheel_distances=[0.17, 0.15, 0.19],
+        wheel_signs=[1.0, -1.0, 1.0]), {
+        "max_velocity": [0.3, 0.3, 1.0], "max_acceleration": [0.5, 0.5, 2.0],
+        "max_jerk": [5.0, 5.0, 20.0]}),
+}
+
+
+def _both(name, duration=4.0):
+    path, law, plant, ctrl = CASES[name]
+    sc = load_scenario(path, overrides={"plant_node": plant, "controller_node": ctrl,
+                                        "trajectory_node": {"duration": duration}})
+    return [simulate_batch(sc, law, TABLE, 4, ideal_end=(0.0, 0.0), engine=e)
+            for e in ("numpy", "numba")]
+
+
+def _assert_same(a, b):
+    for k in ("final_x", "final_y", "final_theta", "final_distance"):
+        np.testing.assert_allclose(b[k], a[k], rtol=0, atol=1e-9, err_msg=k)
+    for i in range(3):
+        np.testing.assert_allclose(b["chattering"][i], a["chattering"][i], rtol=1e-9)
+    assert (a["a_hat_w_max"] is None) == (b["a_hat_w_max"] is None)
+    if a["a_hat_w_max"] is not None:
+        np.testing.assert_allclose(b["a_hat_w_max"], a["a_hat_w_max"], rtol=1e-9)
+    assert a["windows"].keys() == b["windows"].keys()
+    for w, wa in a["windows"].items():
+        wb = b["windows"][w]
+        assert wa["count"] == wb["count"], w
+        for key in ("sum2", "smax"):
+            for x, y in zip(wa[key], wb[key]):
+                np.testing.assert_allclose(y, x, rtol=1e-9, atol=1e-15, err_msg=(w, key))
+        for key in ("a_first", "a_max"):
+            assert (wa[key] is None) == (wb[key] is None), (w, key)
+            if wa[key] is not None:
+                np.testing.assert_allclose(wb[key], wa[key], rtol=1e-9, err_msg=(w, key))
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_the_compiled_batch_equals_the_numpy_batch(name):
+    a, b = _both(name)
+    assert np.ptp(a["final_x"]) > 1e-4 or np.ptp(a["final_y"]) > 1e-4   # the runs differ
+    assert np.max(np.hypot(a["final_x"], a["final_y"])) > 0.02          # and they drove
+    assert any(w["count"] for w in a["windows"].values())
+    _assert_same(a, b)
+
+
+def test_threads_and_spans_do_not_change_a_bit(monkeypatch):
+    """One thread against two, and spans of 7 steps against 500: the same bits."""
+    path, law, plant, ctrl = CASES["aismc-real-base"]
+    sc = load_scenario(path, overrides={"plant_node": plant, "controller_node": ctrl,
+                                        "trajectory_node": {"duration": 2.0}})
+    batch_jit.set_threads(1)
+    one = simulate_batch(sc, law, TABLE, 4, engine="numba")
+    batch_jit.set_threads(2)
+    monkeypatch.setattr(batch_jit, "SPAN", 7)
+    two = simulate_batch(sc, law, TABLE, 4, engine="numba")
+    for k in ("final_x", "final_y", "final_theta", "a_hat_w_max"):
+        np.testing.assert_array_equal(one[k], two[k], err_msg=k)
+
+
+def test_the_engine_is_chosen_by_the_flag_then_the_environment(monkeypatch):
+    monkeypatch.delenv(batch_jit.ENV, raising=False)
+    assert batch_jit.engine() == "numba"                 # auto, numba installed
+    assert batch_jit.engine("numpy") == "numpy"
+    monkeypatch.setenv(batch_jit.ENV, "numpy")
+    assert batch_jit.engine() == "numpy"
+    assert batch_jit.engine("numba") == "numba"          # the flag wins
+    monkeypatch.setenv(batch_jit.ENV, "fast")
+    with pytest.raises(ValueError, match="use auto, numba or numpy"):
+        batch_jit.engine()
+    monkeypatch.setattr(batch_jit, "available", lambda: False)
+    assert batch_jit.engine("auto") == "numpy"           # the fallback
+    with pytest.raises(ValueError, match="pip install numba"):
+        batch_jit.engine("numba")
