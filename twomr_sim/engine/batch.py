@@ -70,6 +70,7 @@ class BatchPlants:
         self.n_sub = np.array([substeps(self.T, min(c.integration_step, step_limit(float(r))))
                                for r in rate], dtype=np.int64)
         self.uniform = bool(np.all(self.n_sub == self.n_sub[0]))
+        self.n_min, self.quiet = int(self.n_sub.min()), False
         # one step for all (a float: the fast path) or (N,) steps, each run frozen
         # once its own sub-steps are done
         self.h = self.T / float(self.n_sub[0]) if self.uniform else self.T / self.n_sub
@@ -126,7 +127,7 @@ class BatchPlants:
                 f1 = f1 + n * self.d[0]
                 f2 = f2 + n * self.d[1]
                 f3 = f3 + n * self.d[2]
-        else:                    # per-run sub-step times: the disturbance where it is on
+        elif not self.quiet:     # per-run sub-step times: the disturbance where it is on
             on = (self.t_on <= t) & (t < self.t_off)
             if on.any():
                 n = self.amp * np.cos(self.om * t + self.ph)
@@ -156,6 +157,9 @@ class BatchPlants:
         x, h = self.x, self.h
         h2, h6 = 0.5 * h, h / 6.0
         t0 = self.k_step * self.period_ns / 1e9
+        # no run's sub-step inside [t0, t0 + T] meets the disturbance (times past a
+        # run's own sub-steps are not kept)
+        self.quiet = t0 + self.T < self.t_on or t0 >= self.t_off
         counting = bool(self.count_length)
         if counting:
             v0 = self._rim(x)
@@ -171,7 +175,7 @@ class BatchPlants:
                                  x3 + h * c[3], x4 + h * c[4], x5 + h * c[5]), u)
             new = tuple(xj + h6 * (aj + 2.0 * (bj + cj) + dj)
                         for xj, aj, bj, cj, dj in zip(x, a, b, c, d))
-            live = None if self.uniform else i < self.n_sub
+            live = None if i < self.n_min else i < self.n_sub   # all runs still stepping?
             x = new if live is None else tuple(np.where(live, xn, xo)
                                                for xn, xo in zip(new, x))
             if counting:
