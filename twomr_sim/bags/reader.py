@@ -13,13 +13,13 @@ gives a run: the reference comes from ``cmd_vel`` and the voltages from
 
 from __future__ import annotations
 
-import math
 import sqlite3
 from pathlib import Path
 
 import numpy as np
 
 from ..engine.timeseries import COLUMNS
+from . import columns
 from .pairing import reference_rows, voltage_rows
 
 
@@ -255,6 +255,62 @@ def status_values(msg) -> dict:
     return {kv.key: kv.value for kv in msg.status[0].values}
 
 
+def load_run_columns(path, topics: dict | None = None) -> dict:
+    """Read the numbers a run needs from the bag, topic by topic, as numpy columns.
+
+    What :func:`load_messages` reads, without keeping a message object
+    (:mod:`twomr_sim.bags.columns`): memory of about 100 bytes per message
+    instead of about 2 KB; ``~/status`` is deserialized once (its first
+    message names the controller).
+    """
+    path = Path(path)
+    bag = BagSource(path)
+    try:
+        names = topic_names(path, bag.topics, topics)
+    except BagError:
+        bag.close()
+        raise
+    st = names["state"].rstrip("/")
+    state_topics = {k: f"{st}/{k}" for k in ("reference", "error", "sigma", "gain", "u")}
+    status_topic = f"{st}/status"
+    present = set(bag.topics)
+    first_status = []
+
+    def other(topic, msgtype, t_rec, raw):
+        if topic == status_topic and not first_status:
+            msg = deserialize(bag.decode, raw, msgtype)
+            if msg is not None and msg.status:
+                first_status.append(msg)
+    try:
+        if names["odom"] not in present:
+            raise BagError(f"{path}: no odometry topic {names['odom']!r} (topics: "
+                           + ", ".join(sorted(present)) + ")")
+        wanted = {names["odom"], names["cmd_vel"], names["wheel_voltages"],
+                  names["ground_truth"], status_topic, *state_topics.values()} & present
+        try:
+            cols = columns.load_columns(bag, {t: bag.topics[t] for t in wanted},
+                                        lambda raw, typ: deserialize(bag.decode, raw, typ),
+                                        other)
+        except BagError:
+            raise
+        except Exception as exc:
+            raise BagError(f"{path}: unreadable data (truncated or corrupted storage "
+                           f"file?): {exc}") from None
+    finally:
+        bag.close()
+    empty = {"stamp": np.zeros(0, np.int64), "rec": np.zeros(0, np.int64),
+             "vals": np.zeros((0, 3))}
+    odom = cols.get(names["odom"])
+    if odom is None or not len(odom["stamp"]):
+        raise BagError(f"{path}: topic {names['odom']!r} holds no messages")
+    return {"names": names, "present": present, "wanted": wanted, "odom": odom,
+            "state": {k: cols.get(v, empty) for k, v in state_topics.items()},
+            "status": first_status[0] if first_status else None,
+            "truth": cols.get(names["ground_truth"]),
+            "cmd": cols.get(names["cmd_vel"], empty),
+            "volts": cols.get(names["wheel_voltages"], empty), "source": bag.note}
+
+
 def read_run(path, topics: dict | None = None):
     """``(run, info)`` from the bag at ``path``.
 
@@ -266,57 +322,59 @@ def read_run(path, topics: dict | None = None):
     starting up in real time) is left out; in lockstep that is the simulated
     time itself.  Without ``cmd_vel``, or with one on a clock that does not
     overlap the odometry's, ``t`` starts at the first odometry message.
+    The numbers are read column by column (:func:`load_run_columns`), so a long
+    bag costs about 100 bytes per message.
     """
-    b = load_messages(path, topics)
-    odom, state, cmd, volts, odom_rec = b["odom"], b["state"], b["cmd"], b["volts"], \
-        b["odom_rec"]
-    wanted = b["wanted"]
-    stamps = sorted(odom)
-    t0 = stamps[0]
-    start = b["cmd_start"]
+    b = load_run_columns(path, topics)
+    state, wanted = b["state"], b["wanted"]
+    all_stamps, rows = columns.last_per_stamp(b["odom"])
+    stamps, odom_rows = all_stamps, rows
+    t0 = int(stamps[0])
+    start = int(b["cmd"]["stamp"][0]) if len(b["cmd"]["stamp"]) else None
     # the same clock as the odometry's (not, say, sim time against wall time)
     if start is not None and stamps[0] - SAME_CLOCK_NS <= start <= stamps[-1]:
         t0 = start
-        stamps = [s for s in stamps if s >= start]
+        keep = stamps >= start
+        stamps, odom_rows = stamps[keep], rows[keep]
     info = {"bag": str(path), "topics_found": sorted(wanted), "rows": len(stamps),
             "topics_looked_for": dict(b["names"]), "topics_present": sorted(b["present"]),
-            "rows_before_profile": len(odom) - len(stamps),
+            "rows_before_profile": len(all_stamps) - len(stamps),
             "storage": b["source"], "recovered": b["source"].startswith("recovered")}
-    kind = controller_kind(state)
+    kind = None if b["status"] is None else status_values(b["status"]).get("controller")
     info["controller"] = kind
     run = {c: np.full(len(stamps), np.nan) for c in COLUMNS}
-    for i, s in enumerate(stamps):
-        m = odom[s]
-        run["t"][i] = (s - t0) / 1e9
-        p, q, tw = m.pose.pose.position, m.pose.pose.orientation, m.twist.twist
-        run["x"][i], run["y"][i] = p.x, p.y
-        run["theta"][i] = math.atan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y * q.y + q.z * q.z))
-        run["vx"][i], run["vy"][i], run["w"][i] = tw.linear.x, tw.linear.y, tw.angular.z
+    v = b["odom"]["vals"][odom_rows]
+    run["t"] = (stamps - t0) / 1e9
+    run["x"], run["y"] = v[:, 0].copy(), v[:, 1].copy()
+    qx, qy, qz, qw = v[:, 2], v[:, 3], v[:, 4], v[:, 5]
+    run["theta"] = np.arctan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
+    run["vx"], run["vy"], run["w"] = v[:, 6].copy(), v[:, 7].copy(), v[:, 8].copy()
     info["t0_ns"] = t0
-    info["ground_truth"] = bool(b["truth"])
-    if b["truth"]:                  # a simulated base's true pose, joined on the stamps
+    truth = b["truth"]
+    info["ground_truth"] = truth is not None and len(truth["stamp"]) > 0
+    if info["ground_truth"]:        # a simulated base's true pose, joined on the stamps
         for c in TRUTH_COLUMNS:
             run[c] = np.full(len(stamps), np.nan)
-        for i, s in enumerate(stamps):
-            m = b["truth"].get(s)
-            if m is not None:
-                p, q = m.pose.pose.position, m.pose.pose.orientation
-                run["x_true"][i], run["y_true"][i] = p.x, p.y
-                run["theta_true"][i] = 2.0 * math.atan2(q.z, q.w)
-    if state["reference"]:
+        found, tv = columns.join(stamps, truth)
+        run["x_true"][found], run["y_true"][found] = tv[:, 0], tv[:, 1]
+        run["theta_true"][found] = 2.0 * np.arctan2(tv[:, 4], tv[:, 5])
+    if len(state["reference"]["stamp"]):
         info["source"] = "controller state topics (joined on odometry stamps)"
-        _fill(run, stamps, state["reference"], ("vx_d", "vy_d", "w_d"), twist3)
-        _fill(run, stamps, state["error"], ("e_vx", "e_vy", "e_w"), twist3)
+        parts = [("reference", ("vx_d", "vy_d", "w_d")), ("error", ("e_vx", "e_vy", "e_w")),
+                 ("u", ("u1", "u2", "u3"))]
         if kind != "pid":
-            _fill(run, stamps, state["sigma"], ("sigma_vx", "sigma_vy", "sigma_w"), twist3)
+            parts.append(("sigma", ("sigma_vx", "sigma_vy", "sigma_w")))
         if kind == "aismc":
-            _fill(run, stamps, state["gain"], ("a_hat_vx", "a_hat_vy", "a_hat_w"), accel3)
-        _fill(run, stamps, state["u"], ("u1", "u2", "u3"), vector3)
+            parts.append(("gain", ("a_hat_vx", "a_hat_vy", "a_hat_w")))
+        for topic, cols in parts:
+            found, vals = columns.join(stamps, state[topic])
+            for j, c in enumerate(cols):
+                run[c][found] = vals[:, j]
     else:
         info["source"] = "cmd_vel and wheel_voltages, paired by record time"
-        rec = np.array([odom_rec.get(s, np.nan) for s in stamps], dtype=float)
-        _hold(run, rec, cmd, ("vx_d", "vy_d", "w_d"), reference_rows)
-        _hold(run, rec, volts, ("u1", "u2", "u3"), lambda o, v: voltage_rows(o, v)[0])
+        rec = b["odom"]["rec"][odom_rows].astype(float)
+        _hold(run, rec, b["cmd"], ("vx_d", "vy_d", "w_d"), reference_rows)
+        _hold(run, rec, b["volts"], ("u1", "u2", "u3"), lambda o, v: voltage_rows(o, v)[0])
         for ch in ("vx", "vy", "w"):
             run["e_" + ch] = run[ch + "_d"] - run[ch]
     return run, info
@@ -352,21 +410,11 @@ def vector3(m):
     return (m.vector.x, m.vector.y, m.vector.z)
 
 
-def _fill(run, stamps, msgs: dict, cols, get):
-    for i, s in enumerate(stamps):
-        m = msgs.get(s)
-        if m is not None:
-            for c, v in zip(cols, get(m)):
-                run[c][i] = v
-
-
-def _hold(run, rec_times, series, cols, rows) -> None:
-    """Put ``[(record time, 3-tuple)]`` onto the odometry rows by ``rows(odom, times)``."""
-    if not series or not len(rec_times):
+def _hold(run, rec_times, col: dict, cols, rows) -> None:
+    """Put a column's numbers onto the odometry rows by ``rows(odom, record times)``."""
+    if not len(col["rec"]) or not len(rec_times):
         return
-    times = np.array([t for t, _ in series])
-    vals = np.array([v for _, v in series], dtype=float)
-    idx = rows(rec_times, times)
+    idx = rows(rec_times, col["rec"])
     ok = idx >= 0
     for j, c in enumerate(cols):
-        run[c][ok] = vals[idx[ok], j]
+        run[c][ok] = col["vals"][idx[ok], j]
