@@ -31,7 +31,7 @@ sys.path.insert(0, str(BENCH))
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 os.environ.setdefault("ROS_DOMAIN_ID", "78")
 
-SECTIONS = ("sim", "montecarlo", "latency", "lockstep", "realtime", "recorder")
+SECTIONS = ("sim", "montecarlo", "latency", "lockstep", "realtime", "recorder", "bags")
 
 
 def _section(name: str, quick: bool, scratch: Path) -> dict:
@@ -59,6 +59,9 @@ def _section(name: str, quick: bool, scratch: Path) -> dict:
     if name == "recorder":
         import bench_recorder
         return bench_recorder.measure(seconds=1.0 if quick else 60.0)
+    if name == "bags":
+        import bench_bags
+        return bench_bags.section(["--quick"] if quick else [])
     raise ValueError(name)
 
 

@@ -27,7 +27,7 @@ def test_every_section_runs_at_a_tiny_size(tmp_path):
     res = json.loads(out.with_suffix(".json").read_text())
     sections = res["sections"]
     assert set(sections) == {"sim", "montecarlo", "latency", "lockstep", "realtime",
-                             "recorder"}
+                             "recorder", "bags"}
     for name, sec in sections.items():
         assert sec["goals"] and all(isinstance(g["met"], bool) for g in sec["goals"]), name
         assert len(sec["table"]) >= 2, name
