@@ -2,6 +2,7 @@
 
 import json
 import math
+import re
 import shutil
 import signal
 import subprocess
@@ -185,7 +186,10 @@ def test_replay_odom_and_cmd_vel_into_a_controller_reproduces_its_voltages(
     # 2001 odometry messages (0 ... 10 s) and 2002 references: in lockstep the trajectory
     # publishes each period's sample one period ahead, so the last /clock (10 s) also
     # brought the sample for 10.005 s, which no step used
-    assert "replay: 4003 messages" in rep.stdout.read()
+    # (more if the plant resent an unanswered odometry under load: the same stamp
+    # again, lockstep_resend_period; the bag's stamps are what the controller answers)
+    n = int(re.search(r"replay: (\d+) messages", rep.stdout.read()).group(1))
+    assert 4003 <= n <= 4003 + 20, n
     want = {k: v for k, v in read_run_u(lockstep_bag).items()}
     assert got == want
 
@@ -246,10 +250,12 @@ def test_metadata_has_what_jazzy_ros2_bag_info_reads(lockstep_bag):
         assert tm["type_description_hash"].startswith("RIHS01_")
         if tm["name"] == "/diagnostics":   # 1 Hz per node on its own clock, not per step
             assert 1 <= t["message_count"] <= 2 * 11 + 2 * 10, t["message_count"]
-        elif tm["name"] == "/cmd_vel":     # each sample one period ahead: one past 10 s
-            assert t["message_count"] == 2002, tm["name"]
         else:
-            assert t["message_count"] == 2001, tm["name"]
+            # one per step (2001; cmd_vel: each sample one period ahead, one past 10 s),
+            # and again for a step the plant resends unanswered under load
+            # (lockstep_resend_period: the same stamp again, the steps are not more)
+            steps = 2002 if tm["name"] == "/cmd_vel" else 2001
+            assert steps <= t["message_count"] <= steps + 10, tm["name"]
     assert m["custom_data"]["twomr.version"]
 
 

@@ -1,6 +1,6 @@
 """Long runs: the paper's run in real time with 10% odometry lost, and a lockstep soak.
 
-Both are slow.  The soak runs TWOMR_SOAK_MINUTES simulated minutes (2 by default,
+Both are slow.  The soak runs TWOMR_SOAK_MINUTES simulated minutes (1.5 by default,
 which CI runs within its 30 minutes: the controller's extremes since start cover
 every step, and 1.5 minutes already gave the hour's; 10 or 60 for longer).
 """
@@ -107,7 +107,7 @@ def test_lockstep_soak(tmp_path):
     of the integral term since start (twomr_control.extremes), so this test listens at
     1 Hz instead of to every 200-Hz state message (which cost a third of the run).
     """
-    minutes = float(os.environ.get("TWOMR_SOAK_MINUTES", "2"))
+    minutes = float(os.environ.get("TWOMR_SOAK_MINUTES", "1.5"))
     d = next_domain()
     params = tmp_path / "soak.yaml"
     params.write_text(PAPER_CONFIG.read_text().replace("    duration: 50.0",

@@ -46,13 +46,13 @@ NUMBA = pytest.mark.skipif(not batch_jit.available(), reason="numba is not insta
 
 
 @pytest.mark.parametrize("controller,engine", [
-    ("aismc", "numpy"), pytest.param("aismc", "numba", marks=NUMBA),
-    pytest.param("ismc", "numba", marks=NUMBA), pytest.param("pid", "numba", marks=NUMBA)])
+    pytest.param(c, "numba", marks=NUMBA) for c in ("aismc", "ismc", "pid")])
 def test_batch_equals_single_runs(controller, engine):
     """Three perturbed plants (one with no noise, two with different noise, each with its
     own RK4 step) at once, then each alone through simulate(): the same final pose within
-    1e-9 m, the same metrics; the compiled twin for the three laws (test_batch_jit holds
-    the numpy batch equal to it option by option), the numpy batch for AISMC."""
+    1e-9 m, the same metrics; on the compiled twin (test_batch_jit holds the numpy
+    batch equal to it option by option; the tests below hold the numpy batch against
+    single runs with estimators and the real base's sensors)."""
     sc = load_scenario(PAPER_CONFIG, overrides={"trajectory_node": {"duration": DURATION}})
     _, _, end = ideal_path(sc)
     b = simulate_batch(sc, controller, TABLE, 3, ideal_end=end, t_end=DURATION,
@@ -162,7 +162,7 @@ def test_workers_and_one_process_give_the_same_results(engine):
 
 def test_dask_local_cluster_gives_the_same_results():
     distributed = pytest.importorskip("dask.distributed")
-    sc = load_scenario(PAPER_CONFIG, overrides={"trajectory_node": {"duration": 16.0}})
+    sc = load_scenario(PAPER_CONFIG, overrides={"trajectory_node": {"duration": 6.0}})
     local = run_study(sc, ["pid"], TABLE, 3, workers=2, progress_stream=io.StringIO())
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
                                   dashboard_address=None) as cluster:

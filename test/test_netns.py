@@ -133,10 +133,14 @@ def test_closed_loop_across_two_hosts_and_a_cut_link(tmp_path, two_hosts):
     finally:
         for p in procs.values():
             p.terminate()
-        for p in procs.values():
+        killed = []
+        for name, p in procs.items():
             try:
-                p.wait(10)
+                p.wait(20)
             except subprocess.TimeoutExpired:
+                killed.append(name)
                 p.kill()
+                p.wait(10)
     assert stopped and max(abs(v) for v in stopped) < 0.01, stopped[-5:]
-    assert all(p.returncode is not None for p in procs.values())
+    assert not killed, f"{killed} did not exit within 20 s of SIGTERM: " + \
+        " / ".join(log(k)[-1500:] for k in killed if k != "observer")
