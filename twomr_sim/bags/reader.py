@@ -109,26 +109,32 @@ def stored_scenario(path, meta: dict | None = None):
                          overrides_source=f"{path}[metadata twomr.overrides]")
 
 
+def _open(path: Path, topics: dict | None):
+    """Open the bag and find its run's topics: ``(BagSource, names)``; BagError, closed."""
+    bag = BagSource(path)
+    try:
+        names = topic_names(path, bag.topics, topics)
+        if names["odom"] not in bag.topics:
+            raise BagError(f"{path}: no odometry topic {names['odom']!r} (topics: "
+                           + ", ".join(sorted(bag.topics)) + ")")
+    except BagError:
+        bag.close()
+        raise
+    return bag, names
+
+
 def load_messages(path, topics: dict | None = None) -> dict:
     """Every message of the topics a run needs, deserialized, keyed for joining.
 
     ``topics``: what :func:`topic_names` takes as ``given``.
     """
     path = Path(path)
-    bag = BagSource(path)
-    try:
-        names = topic_names(path, bag.topics, topics)
-    except BagError:
-        bag.close()
-        raise
+    bag, names = _open(path, topics)
     st = names["state"].rstrip("/")
     state_topics = {k: f"{st}/{k}"
                     for k in ("reference", "error", "sigma", "gain", "u", "status")}
     present, decode = set(bag.topics), bag.decode
     try:
-        if names["odom"] not in present:
-            raise BagError(f"{path}: no odometry topic {names['odom']!r} (topics: "
-                           + ", ".join(sorted(present)) + ")")
         wanted = {names["odom"], names["cmd_vel"], names["wheel_voltages"],
                   names["ground_truth"], *state_topics.values()} & present
         odom, odom_rec, state, cmd, volts = {}, {}, {k: {} for k in state_topics}, [], []
@@ -264,12 +270,7 @@ def load_run_columns(path, topics: dict | None = None) -> dict:
     message names the controller).
     """
     path = Path(path)
-    bag = BagSource(path)
-    try:
-        names = topic_names(path, bag.topics, topics)
-    except BagError:
-        bag.close()
-        raise
+    bag, names = _open(path, topics)
     st = names["state"].rstrip("/")
     state_topics = {k: f"{st}/{k}" for k in ("reference", "error", "sigma", "gain", "u")}
     status_topic = f"{st}/status"
@@ -282,9 +283,6 @@ def load_run_columns(path, topics: dict | None = None) -> dict:
             if msg is not None and msg.status:
                 first_status.append(msg)
     try:
-        if names["odom"] not in present:
-            raise BagError(f"{path}: no odometry topic {names['odom']!r} (topics: "
-                           + ", ".join(sorted(present)) + ")")
         wanted = {names["odom"], names["cmd_vel"], names["wheel_voltages"],
                   names["ground_truth"], status_topic, *state_topics.values()} & present
         try:

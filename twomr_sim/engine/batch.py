@@ -384,6 +384,15 @@ def batch_reference(scenario, steps: int, T: float) -> tuple:
     return zs, zdds
 
 
+def batch_setup(scenario, controller: str, table: dict, n: int, duration, t_end) -> tuple:
+    """``(plants, controllers, steps, t_end)`` of a batch (both engines start here)."""
+    plants = BatchPlants(scenario.plant, table, n)
+    ctrl = BatchControllers(dict(scenario.controller, controller=controller), n)
+    N = n_steps(duration if duration is not None else scenario.trajectory["duration"],
+                plants.T)
+    return plants, ctrl, N, (N * plants.T if t_end is None else t_end)
+
+
 def window_masks(steps: int, period_ns: int, t_end: float) -> tuple:
     """Which steps each metric window and the chattering sum take (all runs alike).
 
@@ -417,12 +426,8 @@ def simulate_batch(scenario, controller: str, table: dict, n: int,
     if (engine or batch_jit.engine()) == "numba":
         return batch_jit.simulate_batch_jit(scenario, controller, table, n, duration,
                                             ideal_end, t_end, progress)
-    cvals = dict(scenario.controller, controller=controller)
-    plants = BatchPlants(scenario.plant, table, n)
-    ctrl = BatchControllers(cvals, n)
+    plants, ctrl, N, t_end = batch_setup(scenario, controller, table, n, duration, t_end)
     T = plants.T
-    N = n_steps(duration if duration is not None else scenario.trajectory["duration"], T)
-    t_end = N * T if t_end is None else t_end
     zs, zdds = batch_reference(scenario, N, T)
     names, inwin, chat = window_masks(N, plants.period_ns, t_end)
     acc = {name: {"sum2": [np.zeros(n) for _ in range(3)], "count": 0,

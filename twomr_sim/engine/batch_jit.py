@@ -191,19 +191,14 @@ def simulate_batch_jit(scenario, controller: str, table: dict, n: int,
     ``progress(steps_done)`` is called every :data:`SPAN` steps.  Raises
     RuntimeError when numba is not installed.
     """
-    from .batch import BatchControllers, BatchPlants, batch_reference, window_masks
-    from .simulator import n_steps
+    from .batch import batch_reference, batch_setup, window_masks
 
     kernel = _build()
     if not kernel:
         raise RuntimeError("the compiled batch needs numba: pip install numba "
                            "(requirements/optional.txt), or use the numpy engine")
-    cvals = dict(scenario.controller, controller=controller)
-    plants = BatchPlants(scenario.plant, table, n)
-    ctrl = BatchControllers(cvals, n)
+    plants, ctrl, N, t_end = batch_setup(scenario, controller, table, n, duration, t_end)
     T = plants.T
-    N = n_steps(duration if duration is not None else scenario.trajectory["duration"], T)
-    t_end = N * T if t_end is None else t_end
     zs, zdds = (np.ascontiguousarray(np.asarray(a, float))
                 for a in batch_reference(scenario, N, T))
     F, S, V, M = _constants(plants, ctrl, T)
