@@ -13,7 +13,7 @@ STAMP  := $(VENV)/.twomr-installed
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export ROS_DOMAIN_ID ?= 57
 
-.PHONY: demo test test-fast bench bench-sim bench-dds bench-montecarlo bench-lockstep lint docs venv clean
+.PHONY: demo test test-fast bench bench-sim bench-dds bench-montecarlo bench-lockstep bench-bags lint docs venv clean
 
 venv: $(STAMP)
 
@@ -50,6 +50,9 @@ bench-montecarlo: $(STAMP)
 
 bench-lockstep: $(STAMP)
 	$(PY) bench/run_all.py --only lockstep
+
+bench-bags: $(STAMP)
+	$(PY) bench/run_all.py --only bags
 
 bench-dds: $(STAMP)
 	$(PY) bench/run_all.py --only latency,realtime,recorder
