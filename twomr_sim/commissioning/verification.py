@@ -82,9 +82,15 @@ def _one(job) -> dict:
     _, _, end = ideal_path(sc)
     run = simulate(sc, law)
     m = metrics.compute(run, ideal_end=end)
-    ratio = math.nan
-    if law == "aismc" and sc.controller["a_max"][2] > 0.0:
-        ratio = float(np.nanmax(run["a_hat_w"])) / sc.controller["a_max"][2]
+    return _figures(law, m, lambda: float(np.nanmax(run["a_hat_w"])), sc.controller["a_max"][2])
+
+
+def _figures(law, m: dict, a_hat_w_max, a_max_w: float) -> dict:
+    """One run's row: final distance, the largest wheel's chattering, a_hat_w / a_max_w.
+
+    ``a_hat_w_max()`` gives the run's largest yaw gain (asked only for AISMC).
+    """
+    ratio = a_hat_w_max() / a_max_w if law == "aismc" and a_max_w > 0.0 else math.nan
     return {"final_distance": m["final_distance_to_ideal_end"],
             "chattering": max(m["chattering_index"]), "a_hat_ratio": ratio, "metrics": m}
 
@@ -100,16 +106,8 @@ def _batch(scenario, law, plants: list, workers: int) -> list:
     batch_jit.set_threads(workers)
     b = simulate_batch(scenario, law, table, len(plants), ideal_end=end)
     a_max = scenario.controller["a_max"][2]
-    rows = []
-    for r in range(len(plants)):
-        m = run_metrics(b, r)
-        ratio = math.nan
-        if law == "aismc" and a_max > 0.0:
-            ratio = float(b["a_hat_w_max"][r]) / a_max
-        rows.append({"final_distance": m["final_distance_to_ideal_end"],
-                     "chattering": max(m["chattering_index"]), "a_hat_ratio": ratio,
-                     "metrics": m})
-    return rows
+    return [_figures(law, run_metrics(b, r), lambda r=r: float(b["a_hat_w_max"][r]), a_max)
+            for r in range(len(plants))]
 
 
 def run_laws(scenario, laws, plants: list, workers: int = 1) -> dict:

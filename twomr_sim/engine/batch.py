@@ -408,6 +408,14 @@ def window_masks(steps: int, period_ns: int, t_end: float) -> tuple:
     return names, inwin, t < t_end - 1e-9
 
 
+def chattering_span(chat, period_ns: int) -> float:
+    """Time [s] from the first to the last step the chattering sums (NaN for under two)."""
+    rows = np.flatnonzero(chat)
+    if len(rows) < 2:
+        return math.nan
+    return rows[-1] * period_ns / 1e9 - rows[0] * period_ns / 1e9
+
+
 def simulate_batch(scenario, controller: str, table: dict, n: int,
                    duration: float | None = None, ideal_end=None, t_end: float | None = None,
                    progress=None, engine: str | None = None) -> dict:
@@ -434,11 +442,10 @@ def simulate_batch(scenario, controller: str, table: dict, n: int,
                   "smax": [np.zeros(n) for _ in range(3)], "a_first": None,
                   "a_max": None, "ab": PAPER_WINDOWS[name]} for name in names}
     tv = [np.zeros(n) for _ in range(3)]
-    u_prev, t_first, t_last = None, None, None
+    u_prev = None
     a_max_run = None
     for kk in range(N + 1):
         pose, twist = plants.measure()
-        t = plants.t
         u, e, sigma, a_used = ctrl.update(twist, zs[kk], zdds[kk], T)
         for wi, w in enumerate(acc.values()):
             if not inwin[wi, kk]:
@@ -461,13 +468,11 @@ def simulate_batch(scenario, controller: str, table: dict, n: int,
                 for i in (0, 1, 2):
                     tv[i] += np.abs(u[i] - u_prev[i])
             u_prev = u
-            t_first = t if t_first is None else t_first
-            t_last = t
         if kk < N:
             plants.step(u)
         if progress is not None and kk % 500 == 0:
             progress(kk)
-    span = (t_last - t_first) if t_last is not None and t_last > t_first else math.nan
+    span = chattering_span(chat, plants.period_ns)
     out = {"final_x": pose[0], "final_y": pose[1], "final_theta": pose[2],
            "chattering": [x / span for x in tv], "a_hat_w_max": a_max_run,
            "windows": acc, "n": n, "controller": controller, "t_rows": (0.0, N * T, T)}

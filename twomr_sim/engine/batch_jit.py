@@ -191,7 +191,7 @@ def simulate_batch_jit(scenario, controller: str, table: dict, n: int,
     ``progress(steps_done)`` is called every :data:`SPAN` steps.  Raises
     RuntimeError when numba is not installed.
     """
-    from .batch import batch_reference, batch_setup, window_masks
+    from .batch import batch_reference, batch_setup, chattering_span, window_masks
 
     kernel = _build()
     if not kernel:
@@ -239,8 +239,7 @@ def simulate_batch_jit(scenario, controller: str, table: dict, n: int,
         if pool is not None:
             pool.shutdown()
     adaptive = bool(F[_F_ADAPT])
-    rows_t = [kk * plants.period_ns / 1e9 for kk in np.flatnonzero(chat)]
-    span = (rows_t[-1] - rows_t[0]) if len(rows_t) > 1 else math.nan
+    span = chattering_span(chat, plants.period_ns)
     from ..analysis.metrics import PAPER_WINDOWS
     acc = {}
     for wi, name in enumerate(names):
