@@ -142,6 +142,10 @@ def main(argv=None) -> int:
     if unknown:
         ap.error(f"unknown section(s) {','.join(unknown)}: use {','.join(SECTIONS)}")
     out = Path(args.out)
+    if not out.parent.is_dir():
+        print(f"run_all.py: --out {args.out}: folder {out.parent} does not exist (create it "
+              "first)", file=sys.stderr)
+        return 2
     old = {}
     if out.with_suffix(".json").exists() and not args.quick:
         old = json.loads(out.with_suffix(".json").read_text()).get("sections", {})

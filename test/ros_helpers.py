@@ -32,6 +32,10 @@ def ros_env(domain: int) -> dict:
     env["ROS_DOMAIN_ID"] = str(domain)
     env["PYTHONUNBUFFERED"] = "1"
     env["RCUTILS_LOGGING_BUFFERED_STREAM"] = "0"
+    # every test has a domain of its own: bring-up's look for another system on its topics
+    # (3 s by default, ~40 bring-ups in the suite) can be short; test_two_systems's
+    # refusal test runs with the default
+    env["TWOMR_FOREIGN_CHECK"] = "0.5"
     return env
 
 
@@ -45,10 +49,10 @@ def exe(name: str) -> str:
 class Proc:
     """A node process whose output goes to a file the test can read."""
 
-    def __init__(self, argv, domain, log_dir: Path, name: str):
+    def __init__(self, argv, domain, log_dir: Path, name: str, env=None):
         self.log_path = Path(log_dir) / f"{name}.log"
         self._fh = open(self.log_path, "w")
-        self.p = subprocess.Popen(argv, env=ros_env(domain), stdout=self._fh,
+        self.p = subprocess.Popen(argv, env={**ros_env(domain), **(env or {})}, stdout=self._fh,
                                   stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
 
     def log(self) -> str:
@@ -71,12 +75,13 @@ class Proc:
         return self.p.returncode
 
 
-def start_node(name, domain, log_dir, params=None, ros_args=(), extra_args=()):
+def start_node(name, domain, log_dir, params=None, ros_args=(), extra_args=(), env=None):
+    """Start a node executable; ``env`` adds variables to :func:`ros_env`'s."""
     argv = [exe(name), *extra_args, "--ros-args"]
     if params is not None:
         argv += ["--params-file", str(params)]
     argv += list(ros_args)
-    return Proc(argv, domain, log_dir, name)
+    return Proc(argv, domain, log_dir, name, env)
 
 
 @contextmanager

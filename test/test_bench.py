@@ -43,3 +43,12 @@ def test_every_section_runs_at_a_tiny_size(tmp_path):
         assert f"## {sec['title']}" in md
     # a quick run must not touch the repository's own results
     assert not (ROOT / "bench" / "montecarlo_quick.md").exists()
+
+
+def test_an_out_path_in_a_missing_folder_is_one_line_exit_2(tmp_path):
+    """Checked before any section runs (it used to fail after all of them)."""
+    r = subprocess.run([sys.executable, str(ROOT / "bench" / "run_all.py"), "--quick",
+                        "--out", str(tmp_path / "missing" / "results")],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert "does not exist" in r.stderr and "[bench]" not in r.stdout

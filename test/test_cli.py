@@ -161,6 +161,15 @@ def test_bringup_refuses_a_bad_override_before_any_node_starts(tmp_path, capsys,
     assert not bag.exists()
 
 
+@pytest.mark.parametrize("verb", ["bringup", "demo", "excite"])
+def test_a_bad_foreign_check_is_one_line_exit_2_from_the_option_or_the_environment(
+        verb, capsys, monkeypatch, tmp_path):
+    rest = ["--record", str(tmp_path / "bag")] if verb == "excite" else []
+    _one_line_exit_2([verb, *rest, "--foreign-check", "-1"], capsys, ">= 0 and <= 60 [s]")
+    monkeypatch.setenv("TWOMR_FOREIGN_CHECK", "soon")
+    _one_line_exit_2([verb, *rest], capsys, "--foreign-check: 'soon' is not a number")
+
+
 def test_bringup_override_reaches_the_node_command_lines():
     from twomr_sim.system.plan import node_commands, plan
     p = plan(PAPER_CONFIG, lockstep=True, duration=3.0,

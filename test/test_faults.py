@@ -162,14 +162,23 @@ def _track(node, spin, odom, seconds):
     return float(np.mean(recent)) if recent else float("nan")
 
 
+#: Fast DDS's shared-memory transport can leave a process that outlived a SIGKILLed peer
+#: writing into the dead peer's port when a new process takes the same port: the restarted
+#: controller then receives nothing from the plant (seen once in a CI run: no odometry,
+#: no voltages, for the whole minute). UDP over loopback has no such state. The nodes'
+#: behaviour under test (dead-man, resume) is the same on either transport;
+#: twomr_msgs_docs/reliability.md tells users who respawn crashed nodes to do the same.
+RESPAWN_SAFE = {"FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"}
+
+
 def test_controller_killed_and_restarted(tmp_path):
     d = next_domain()
-    plant = start_node("plant_node", d, tmp_path, PAPER_CONFIG)
+    plant = start_node("plant_node", d, tmp_path, PAPER_CONFIG, env=RESPAWN_SAFE)
     params = tmp_path / "const.yaml"
     params.write_text("trajectory_node:\n  ros__parameters:\n    profile: constant\n"
                       "    duration: 1000.0\n    constant_twist: [0.05, 0.0, 0.0]\n")
-    traj = start_node("trajectory_node", d, tmp_path, params)
-    ctrl = start_node("controller_node", d, tmp_path, PAPER_CONFIG)
+    traj = start_node("trajectory_node", d, tmp_path, params, env=RESPAWN_SAFE)
+    ctrl = start_node("controller_node", d, tmp_path, PAPER_CONFIG, env=RESPAWN_SAFE)
     (tmp_path / "again").mkdir()
     odom, plant_status = [], []
     try:
@@ -190,7 +199,8 @@ def test_controller_killed_and_restarted(tmp_path):
             assert spin(10.0, until=lambda: plant_status[-1]["dead_man"] == "true")
             misses_after = int(plant_status[-1]["deadline_misses"])
             v_stopped = _track(node, spin, odom, 2.0)
-            ctrl2 = start_node("controller_node", d, tmp_path / "again", PAPER_CONFIG)
+            ctrl2 = start_node("controller_node", d, tmp_path / "again", PAPER_CONFIG,
+                               env=RESPAWN_SAFE)
             t_restart = time.monotonic()
             try:
                 # a new process on a busy machine: imports, discovery, then the robot
@@ -211,6 +221,19 @@ def test_controller_killed_and_restarted(tmp_path):
     assert dead_man < 1.0 or misses_after > misses_before, (dead_man, misses_before)
     assert abs(v_stopped) < 0.01                       # 0 V: friction stops the robot
     assert abs(v_again - 0.05) < 0.005
+
+
+def test_a_controller_that_never_gets_odometry_says_so(tmp_path):
+    """Five seconds without any measurement: one warning naming the topic."""
+    d = next_domain()
+    ctrl = start_node("controller_node", d, tmp_path, PAPER_CONFIG)
+    try:
+        assert wait_for(lambda: "no odom message" in ctrl.log(), 30.0), ctrl.log()
+        time.sleep(1.0)
+        log = ctrl.log()
+    finally:
+        ctrl.stop()
+    assert "nobody publishes /odom" in log and log.count("no odom message") == 1, log
 
 
 def test_plant_dies_controller_holds_zero_without_busy_loop(tmp_path):

@@ -31,9 +31,11 @@ def test_a_second_lockstep_run_on_the_domain_is_refused_and_the_first_stays_exac
         assert wait_for(lambda: bag_a.exists(), 30.0)
         time.sleep(3.0)
         t0 = time.monotonic()
+        # the default discovery window (the tests' ros_env shortens it)
+        env_b = {k: v for k, v in ros_env(d).items() if k != "TWOMR_FOREIGN_CHECK"}
         b = subprocess.run([TWOMR, "bringup", "--lockstep", "--duration", "8",
                             "--params", str(PAPER_CONFIG), "--record", str(bag_b)],
-                           env=ros_env(d), capture_output=True, text=True, timeout=60)
+                           env=env_b, capture_output=True, text=True, timeout=60)
         refused_in = time.monotonic() - t0
         assert b.returncode == 2, b.stderr[-2000:]
         lines = b.stderr.strip().splitlines()

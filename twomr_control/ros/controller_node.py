@@ -24,6 +24,7 @@ which makes a run independent of message arrival order.
 from __future__ import annotations
 
 import math
+import time
 from collections import deque
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -91,6 +92,8 @@ class ControllerNode(Node):
         self.last_answer = None             # (u, reason) of that step, for resends
         self.last_odom_rx_ns = None         # node-clock time of the last odometry
         self.holding = "no odometry yet"    # why the output is 0 V, or None
+        self.started = time.monotonic()     # for the silent-start warning [s]
+        self.silent_warned = False
         self.voltage_msg = Float64MultiArray()
         self.voltage_msg.layout.dim = [MultiArrayDimension(label="wheel", size=3, stride=3)]
         self.voltage_pub = self.create_publisher(Float64MultiArray, v["commands_topic"], 10)
@@ -299,6 +302,7 @@ class ControllerNode(Node):
 
     def _on_timer(self) -> None:
         """Timer mode: one step per control_period with the latest odometry."""
+        self._check_silent_start()
         if self.latest_odom is None or self._odom_stale():
             self._hold(self.get_clock().now().nanoseconds, "no fresh odometry",
                        answers_odom=False)
@@ -308,9 +312,34 @@ class ControllerNode(Node):
 
     def _watchdog(self) -> None:
         """Event mode: if odometry stops, publish 0 V every control_period."""
+        self._check_silent_start()
         if self.last_odom_rx_ns is not None and self._odom_stale():
             self._hold(self.get_clock().now().nanoseconds, "odometry timed out",
                        answers_odom=False)
+
+    #: Warn once when no measurement has arrived this long after start [s] (steady clock).
+    SILENT_START_WARN = 5.0
+
+    def _check_silent_start(self) -> None:
+        """Say once why the robot does not move when no measurement ever arrives.
+
+        A matched publisher that delivers nothing is a QoS mismatch or a transport
+        fault, e.g. Fast DDS shared memory after a crashed process was restarted
+        (``twomr_msgs_docs/reliability.md``); no publisher is a wiring or naming fault.
+        """
+        if self.silent_warned or self.last_odom_rx_ns is not None:
+            return
+        waited = time.monotonic() - self.started
+        if waited < self.SILENT_START_WARN:
+            return
+        self.silent_warned = True
+        topic = self.watch.topics[self.source]
+        n = self.count_publishers(topic)
+        self.get_logger().warning(
+            f"no {self.source} message {waited:.0f} s after start, holding 0 V: " + (
+                f"{n} publisher(s) on {topic} but nothing arrived (a QoS mismatch, or a "
+                "DDS transport fault: see twomr_msgs_docs/reliability.md)" if n else
+                f"nobody publishes {topic} (check the topic name and namespace)"))
 
     def _odom_stale(self) -> bool:
         now = self.get_clock().now().nanoseconds

@@ -41,6 +41,7 @@ def add_arguments(parser) -> None:
                         help="lockstep: stop every node and exit 1, saying which message is "
                         "missing from which node, when simulated time has not advanced for "
                         "this long (wall time; default: %(default)g)")
+    common.add_foreign_check(parser)
 
 
 def run(args) -> int:
@@ -49,7 +50,7 @@ def run(args) -> int:
     rc, b = run_system("bringup", ctrl_c_ends_run=True, params=common.params_of(args),
                        lockstep=args.lockstep, duration=args.duration, record=args.record,
                        storage=args.storage, namespace=args.namespace or "", extra=extra,
-                       stall_timeout=args.stall_timeout,
+                       stall_timeout=args.stall_timeout, foreign_check=args.foreign_check,
                        nodes=("trajectory_node", "controller_node") if args.driver else None)
     if b is not None and b.recorder is not None:
         total = sum(b.recorder.counts.values())

@@ -28,6 +28,8 @@ from pathlib import Path
 
 from twomr_control.params import CONTROLLERS, NODES
 
+from ..system.foreign import FOREIGN_CHECK
+
 PACKAGE = "twomr"
 #: The longest run ``twomr sim`` keeps in memory, in control periods [-] (about
 #: 22 floats each: 2e6 rows are ~350 MB, plus the figures).
@@ -187,6 +189,20 @@ def add_storage(parser) -> None:
     """``--storage mcap|sqlite3``."""
     parser.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap",
                         help="bag storage (default: %(default)s)")
+
+
+#: Environment variable that sets the default of ``--foreign-check`` [s].
+FOREIGN_CHECK_ENV = "TWOMR_FOREIGN_CHECK"
+
+
+def add_foreign_check(parser) -> None:
+    """``--foreign-check SECONDS``: discovery before the nodes start (default 3 s, or env)."""
+    parser.add_argument(
+        "--foreign-check", type=number(float, 0.0, 60.0, unit="s"), metavar="SECONDS",
+        default=os.environ.get(FOREIGN_CHECK_ENV, str(FOREIGN_CHECK)),
+        help="seconds of DDS discovery before any node starts, to refuse a run when another "
+        "system is on its topics (exit 2); 0 skips the look, for a ROS_DOMAIN_ID known to be "
+        f"this run's alone (default: ${FOREIGN_CHECK_ENV}, else {FOREIGN_CHECK:g})")
 
 
 def namespace(text: str) -> str:

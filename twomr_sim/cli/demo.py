@@ -28,6 +28,7 @@ def add_arguments(parser) -> None:
                         help="new output folder (default: out/demo-<date>-<time>)")
     common.add_storage(parser)
     parser.add_argument("--verbose", action="store_true", help="show the nodes' logs")
+    common.add_foreign_check(parser)
 
 
 def run(args) -> int:
@@ -48,6 +49,7 @@ def run(args) -> int:
               f"in lockstep, {duration:g} s simulated, recording {bag}", flush=True)
         rc, b = run_system("demo", quiet=not args.verbose, params=files, lockstep=True,
                            duration=duration, record=bag, storage=args.storage,
+                           foreign_check=args.foreign_check,
                            extra={"controller_node": {"controller": ctrl}})
         if rc == 2:
             return 2

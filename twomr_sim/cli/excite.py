@@ -45,6 +45,7 @@ def add_arguments(parser) -> None:
                         help="start the simulated plant too, in lockstep")
     common.add_namespace(parser, "the robot's namespace, e.g. /robot1")
     common.add_storage(parser)
+    common.add_foreign_check(parser)
     common.add_overrides(parser, "trajectory_node.excitation_amplitude:=[0.2,0.2,1.0]")
 
 
@@ -82,6 +83,7 @@ def run(args) -> int:
     rc, _ = run_system("excite", params=common.params_of(args), lockstep=args.simulate,
                        duration=args.duration, record=args.record, storage=args.storage,
                        namespace=args.namespace or "", extra=extra,
+                       foreign_check=args.foreign_check,
                        nodes=None if args.simulate else ("trajectory_node", "controller_node"))
     if rc == 0:
         print(f"bag: {args.record}; next: twomr identify {args.record} --mass M "

@@ -35,17 +35,14 @@ from twomr_control.params import NODES
 from twomr_control.ros.node_common import OBSERVER_NODES, endpoint_node
 
 from ..system.clock import SimClock, clock_from_cdr, diagnose_stall
-from ..system.foreign import (Endpoint, ForeignSystemError, NoDriverError, all_unnamed,
-                              foreign_endpoints, refusal)
+from ..system.foreign import (FOREIGN_CHECK, Endpoint, ForeignSystemError, NoDriverError,
+                              all_unnamed, foreign_endpoints, refusal)
 from ..system.plan import bag_custom_data, default_ros_env, node_commands, plan
 from ..system.processes import NodeProcesses
 from .recorder import message_class
 from .session import private_node, stop_signals
 from .unpause import unpause_when_matched
 
-#: [s] of discovery before the nodes start, to see another system on our topics (2 s
-#: missed a second system in lockstep at full speed once: its 2 cores were busy)
-FOREIGN_CHECK = 3.0
 #: [s] wall of a quiet /clock after which bring-up starts timing the other topics
 QUIET = 1.0
 #: lockstep without recording: how often bring-up looks at /clock [s]
@@ -147,7 +144,8 @@ class Bringup:
     """
 
     def __init__(self, params, lockstep=False, duration=None, record=None, storage="mcap",
-                 namespace="", extra=None, quiet=False, stall_timeout=5.0, nodes=None):
+                 namespace="", extra=None, quiet=False, stall_timeout=5.0, nodes=None,
+                 foreign_check=FOREIGN_CHECK):
         self.plan = plan(params, lockstep, duration, extra)
         self.nodes = tuple(NODES) if nodes is None else tuple(nodes)
         self._driver = "plant_node" not in self.nodes    # a real driver takes its place
@@ -155,6 +153,7 @@ class Bringup:
             raise ValueError("lockstep needs the simulated plant (it publishes /clock)")
         self.scenario = self.plan.scenario
         self.lockstep, self.duration, self.stall_timeout = lockstep, duration, stall_timeout
+        self.foreign_check = float(foreign_check)   # [s] of discovery before the nodes start
         self.namespace = namespace.rstrip("/") if namespace not in ("", "/") else ""
         self.cmds = {n: argv for n, argv in node_commands(self.plan, self.namespace).items()
                      if n in self.nodes}
@@ -356,7 +355,7 @@ class Bringup:
                 try:
                     # discovery first, before this node has a single endpoint that another
                     # run could see: is someone else on these topics?
-                    end = time.monotonic() + FOREIGN_CHECK
+                    end = time.monotonic() + self.foreign_check
                     while time.monotonic() < end and self.stop_reason is None:
                         refuse_foreign(self.node, self.topics, False, self._driver)
                         time.sleep(0.1)

@@ -16,6 +16,9 @@ from typing import NamedTuple
 SHARED = ("/diagnostics", "/tf")
 #: What a base publishes (a real driver, or a simulator in its place) in driver mode.
 BASE_TOPICS = ("/odom", "/joint_states", "/robot_description")
+#: [s] of discovery before the nodes start, to see another system on our topics, by
+#: default (2 s missed a second system in lockstep at full speed once: its 2 cores were busy)
+FOREIGN_CHECK = 3.0
 #: How ROS names an endpoint whose node name discovery has not brought yet.
 UNKNOWN = "_NODE_NAME_UNKNOWN_"
 
@@ -76,5 +79,6 @@ def all_unnamed(found: list) -> bool:
     return bool(found) and all(UNKNOWN in f[2] for f in found)
 
 
-__all__ = ["Endpoint", "ForeignSystemError", "NoDriverError", "SHARED", "UNKNOWN", "all_unnamed",
+__all__ = ["Endpoint", "FOREIGN_CHECK", "ForeignSystemError", "NoDriverError", "SHARED",
+           "UNKNOWN", "all_unnamed",
            "foreign_endpoints", "refusal"]
