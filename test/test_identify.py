@@ -238,7 +238,7 @@ def test_excite_then_identify_over_dds(tmp_path):
     assert not (tmp_path / "short").exists()
     # the same tool on a run at constant speed
     flat = tmp_path / "flat"
-    r = subprocess.run([str(BIN / "twomr"), "bringup", "--lockstep", "--duration", "8",
+    r = subprocess.run([str(BIN / "twomr"), "bringup", "--lockstep", "--duration", "4",
                         "--record", str(flat), "-p", "trajectory_node.profile:=constant"],
                        env=ros_env(d), capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-3000:]

@@ -137,10 +137,10 @@ def test_commission_needs_simulate(tmp_path):
 @pytest.mark.slow
 def test_commission_of_the_heavy_base_beats_the_stock_settings(tmp_path):
     """The whole loop on the heavy base: the tuned AISMC ends far nearer the ideal end than
-    the stock one and chatters less than PI (40 s of excitation, 1 verification run)."""
+    the stock one and chatters less than PI (30 s of excitation, 1 verification run)."""
     out = tmp_path / "c"
     r = twomr("commission", "--simulate",
-              *_params(["--out", out, "--duration", "40", "--verify-runs", "1"]), timeout=900)
+              *_params(["--out", out, "--duration", "30", "--verify-runs", "1"]), timeout=900)
     assert r.returncode == 0, r.stderr[-3000:]
     s = json.loads((out / "summary.json").read_text())
     stock, tuned = s["stock"], s["tuned"]
