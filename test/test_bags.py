@@ -132,7 +132,12 @@ def test_report_of_a_real_time_recording_covers_the_profile_time_it_ran(tmp_path
     _, _, end = ideal_path(load_scenario(PAPER_CONFIG), t_b, t_a,
                            (run["x"][0], run["y"][0], run["theta"][0]))
     assert (m["ideal_end"]["x"], m["ideal_end"]["y"]) == pytest.approx(end[:2], abs=1e-12)
-    assert m["final_distance_to_ideal_end"] < 0.05      # tracking, not the 50-s ideal
+    # tracking, judged against the covered time's ideal end: 0.2 m from the start (where a
+    # dead loop stays) and 0.28 m from the 50-s ideal end (a report that ignored the
+    # covered time); a real-time start on a loaded 2-core machine ended 8 cm off once
+    print(f"4 s in real time: {100 * m['final_distance_to_ideal_end']:.1f} cm from the "
+          "ideal end")
+    assert m["final_distance_to_ideal_end"] < 0.10
     text = (out / "report.md").read_text()
     friction_rows = [ln for ln in text.splitlines() if ln.startswith("| friction:")]
     assert friction_rows and not any("n/a" in ln for ln in friction_rows), friction_rows

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from twomr_control.config import load_scenario
-from twomr_sim.analysis import metrics
+from twomr_sim.analysis import metrics, sobol
 from twomr_sim.engine import batch_jit
 from twomr_sim.engine.batch import run_metrics, simulate_batch
 from twomr_sim.analysis.montecarlo import RangesError, draw_table, load_ranges, run_study
@@ -270,3 +270,57 @@ def test_margin_brackets_the_factor_and_says_when_the_nominal_plant_fails(tmp_pa
                         "--out", str(tmp_path / "bad")], capture_output=True, text=True,
                        timeout=60)
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and not (tmp_path / "bad").exists()
+
+
+@pytest.mark.skipif(not sobol.available(),
+                    reason="SALib is not installed (requirements/optional.txt)")
+def test_a_sobol_study_ranks_by_total_order_indices(tmp_path):
+    """--method sobol (PI, mass and mu_max ranged, 6 s of the U-turn, 8 base samples):
+    8 x (2 + 2) plants, the indices in study.json and summary.md, the ST figure."""
+    ranges = _ranges(tmp_path, "plant_node:\n  mass: {low: 6.0, high: 13.0}\n"
+                               "  mu_max: {low: 0.2, high: 0.35}\n")
+    out = tmp_path / "s"
+    r = subprocess.run([str(BIN / "twomr"), "montecarlo", "--method", "sobol", "--runs", "8",
+                        "--controllers", "pid", "--ranges", str(ranges), "--workers", "1",
+                        "-p", "trajectory_node.duration:=6.0", "--out", str(out)],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert "8 base samples x (2 parameters + 2) = 32 plants" in r.stdout
+    s = json.loads((out / "study.json").read_text())
+    assert s["sensitivity_method"] == "sobol" and s["header"]["runs"] == 32
+    fd = s["sensitivity"]["pid"]["final_distance"]
+    assert set(fd["st"]) == {"mass", "mu_max"} and fd["runs"] == 32
+    assert all(np.isfinite(v) for v in [*fd["st"].values(), *fd["st_conf"].values()])
+    with open(out / "runs.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 32 and len({row["plant_node.noise_seed"] for row in rows}) == 1
+    assert "## What matters most (Sobol' indices, SALib)" in (out / "summary.md").read_text()
+    assert (out / "sensitivity.png").stat().st_size > 1000
+
+
+@pytest.mark.parametrize("args,message", [
+    (["--runs", "6"], "--runs 6 is the base sample count of Saltelli's scheme and must be a "
+                      "power of 2"),
+    (["--margin"], "--method sobol and --margin: choose one"),
+    (["--runs", "65536"], "more than 100000: use a smaller --runs"),
+])
+def test_bad_sobol_studies_exit_2_with_one_line_before_any_run(tmp_path, capsys, args,
+                                                               message):
+    from twomr_sim.cli import main
+    if not sobol.available():
+        pytest.skip("SALib is not installed")
+    assert main(["montecarlo", "--method", "sobol", *args,
+                 "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.strip().count("\n") == 0, err
+    assert not (tmp_path / "o").exists()
+
+
+def test_sobol_without_salib_says_how_to_install_it(tmp_path, capsys, monkeypatch):
+    from twomr_sim.cli import main
+    monkeypatch.setattr(sobol, "available", lambda: False)
+    assert main(["montecarlo", "--method", "sobol", "--runs", "8",
+                 "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "--method sobol needs SALib: pip install -r requirements/optional.txt" in err
+    assert err.strip().count("\n") == 0 and not (tmp_path / "o").exists()

@@ -22,9 +22,10 @@ ALLOWED = {
     "twomr_control": {"numpy", "yaml"},
     # plant, offline loop, metrics, figures, bags read with rosbags (not rclpy)
     # + the optional helpers (requirements/optional.txt): twomr montecarlo's batch
-    # scheduler and progress bar, the compiled plant stepper (twomr_sim/engine/jit.py)
+    # scheduler and progress bar, the compiled plant stepper (twomr_sim/engine/jit.py),
+    # Sobol' indices (twomr_sim/analysis/sobol.py)
     "twomr_sim": {"numpy", "yaml", "matplotlib", "rosbags", "ament_index_python", "dask",
-                  "tqdm", "numba"},
+                  "tqdm", "numba", "SALib"},
 }
 OURS = set(PACKAGES)
 

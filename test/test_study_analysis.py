@@ -7,6 +7,7 @@ import shlex
 import numpy as np
 import pytest
 
+from twomr_sim.analysis import sobol
 from twomr_sim.analysis import study_analysis as sa
 
 
@@ -124,3 +125,53 @@ def test_the_wilson_interval_of_a_rate_near_5_percent():
     lo, hi = mg.wilson_interval(25, 500)
     assert lo < 0.05 < hi and hi - lo < 0.045
     assert mg.wilson_interval(0, 40)[0] == 0.0 and mg.wilson_interval(40, 40)[1] == 1.0
+
+
+# ------------------------------------------------------------------ Sobol' (SALib)
+
+SOBOL = pytest.mark.skipif(not sobol.available(),
+                           reason="SALib is not installed (requirements/optional.txt)")
+SOBOL_RANGES = {
+    "mass": ("uniform", {"low": np.array(8.0), "high": np.array(11.0)}),
+    "alpha": ("normal", {"mean": np.array(1.0), "std": np.array(0.1)}),
+    "beta": ("uniform", {"low": np.array(1.0), "high": np.array(1.0)}),        # constant
+    "odom_twist_noise_std": ("uniform", {"low": np.zeros(3),
+                                         "high": np.array([0.0, 0.001, 0.01])}),
+}
+LIMITS = {"alpha": (0.9, 10.0)}
+
+
+@SOBOL
+def test_saltelli_table_varies_what_the_ranges_vary_and_fixes_the_rest():
+    from twomr_sim.engine.batch import VECTOR
+    table, prob, runs = sobol.sample_table(SOBOL_RANGES, 16, 3, VECTOR, LIMITS)
+    assert prob["names"] == ["mass", "alpha", "odom_twist_noise_std[1]",
+                             "odom_twist_noise_std[2]"]
+    assert prob["dists"] == ["unif", "norm", "unif", "unif"]
+    assert runs == 16 * (4 + 2) and all(len(v) == runs for v in table.values())
+    assert np.all((table["mass"] >= 8.0) & (table["mass"] <= 11.0))
+    assert table["alpha"].min() >= 0.9 and np.ptp(table["alpha"]) > 0    # clipped normal
+    assert np.all(table["beta"] == 1.0)
+    noise = table["odom_twist_noise_std"]
+    assert np.all(noise[:, 0] == 0.0) and noise[:, 1].max() <= 0.001 and np.ptp(noise[:, 2]) > 0
+    assert np.unique(table["noise_seed"]).size == 1      # one noise sequence for every run
+    again, _, _ = sobol.sample_table(SOBOL_RANGES, 16, 3, VECTOR, LIMITS)
+    assert all(np.array_equal(table[k], again[k]) for k in table)
+
+
+@SOBOL
+def test_sobol_indices_split_the_variance_as_the_function_does():
+    """y = 3 (mass - 9.5) + 1000 n_w: additive, so S1 = ST = each term's variance share."""
+    from twomr_sim.engine.batch import VECTOR
+    table, prob, _ = sobol.sample_table(SOBOL_RANGES, 256, 1, VECTOR, {})
+    y = 3.0 * (table["mass"] - 9.5) + 1000.0 * table["odom_twist_noise_std"][:, 2]
+    v_mass, v_noise = 9.0 * 3.0 ** 2 / 12, 1000.0 ** 2 * 0.01 ** 2 / 12
+    r = sobol.indices(prob, y, seed=2)
+    assert list(r["st"])[:2] == ["odom_twist_noise_std[2]", "mass"]     # 8.3 > 6.75
+    assert r["st"]["mass"] == pytest.approx(v_mass / (v_mass + v_noise), abs=0.05)
+    assert r["s1"]["odom_twist_noise_std[2]"] == pytest.approx(v_noise / (v_mass + v_noise),
+                                                               abs=0.05)
+    assert abs(r["st"]["alpha"]) < 0.02 and r["runs"] == y.size
+    y[3] = np.nan                                        # a run without the figure
+    assert sobol.indices(prob, y) is None
+    assert sobol.indices(prob, np.ones_like(y)) is None  # nothing to split

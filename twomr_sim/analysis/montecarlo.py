@@ -24,6 +24,7 @@ import yaml
 from twomr_control.params import ParamError, spec_map
 
 from . import claims as paper_claims
+from . import sobol
 from . import study_analysis as sa
 from ..engine import batch_jit
 from ..engine.batch import PERTURBABLE, VECTOR, run_metrics, simulate_batch
@@ -112,7 +113,7 @@ def draw_table(ranges: dict, runs: int, seed: int) -> dict:
     Normal draws are clipped to the parameter's range; deterministic in ``seed``.
     """
     rng = np.random.default_rng(seed)
-    specs = spec_map("plant_node")
+    limits = param_limits()
     table = {}
     for key, (dist, v) in ranges.items():
         shape = (runs, 3) if key in VECTOR else (runs,)
@@ -120,10 +121,7 @@ def draw_table(ranges: dict, runs: int, seed: int) -> dict:
             x = rng.uniform(v["low"], v["high"], size=shape)
         else:
             x = rng.normal(v["mean"], v["std"], size=shape)
-        s = specs[key]
-        lo = -math.inf if s.low is None else s.low
-        hi = math.inf if s.high is None else s.high
-        table[key] = np.clip(x, lo, hi)
+        table[key] = np.clip(x, *limits[key])
     table["noise_seed"] = rng.integers(0, 2**31 - 1, size=runs)
     return table
 
@@ -292,8 +290,21 @@ def _rate(verdicts: list) -> float | None:
     return float(np.mean(judged)) if judged else None
 
 
-def write_outputs(out: Path, results: dict, table: dict, runs: int, header: dict) -> dict:
-    """``runs.csv``, ``summary.md``, ``study.json`` and the plots; returns the summary."""
+def param_limits() -> dict:
+    """Return ``{name: (low, high)}``: each perturbable parameter's accepted range."""
+    specs = spec_map("plant_node")
+    return {k: (-math.inf if specs[k].low is None else specs[k].low,
+                math.inf if specs[k].high is None else specs[k].high) for k in RANGED}
+
+
+def write_outputs(out: Path, results: dict, table: dict, runs: int, header: dict,
+                  sobol_problem: dict | None = None) -> dict:
+    """``runs.csv``, ``summary.md``, ``study.json`` and the plots; returns the summary.
+
+    ``sobol_problem``: the table is Saltelli's sample of this SALib problem
+    (:func:`twomr_sim.analysis.sobol.sample_table`): the ranking is by Sobol'
+    indices instead of rank regression.
+    """
     out.mkdir(parents=True, exist_ok=True)
     per_run_claims = evaluate_claims(results)
     params = [k for k in table]                 # ranged parameters, then noise_seed
@@ -310,7 +321,8 @@ def write_outputs(out: Path, results: dict, table: dict, runs: int, header: dict
                 w.writerow([r, c, *[_param_text(k, table[k][r]) for k in params],
                             *["" if f[k] is None else repr(f[k]) for k in FIGURES], ok])
     summary = {"header": header, "controllers": {}, "intervals": {}, "worst": {},
-               "sensitivity": {}}
+               "sensitivity": {}, "sensitivity_method": "rank" if sobol_problem is None
+               else "sobol"}
     columns = sa.parameter_columns(table)
     for c, rows in results.items():
         figs = figures_of(rows)
@@ -322,7 +334,9 @@ def write_outputs(out: Path, results: dict, table: dict, runs: int, header: dict
                                    for k, b in boot.items()}
         summary["worst"][c] = _worst(c, figs["final_distance"], table, header, r_claims=(
             None if per_run_claims is None or c != "aismc" else per_run_claims))
-        summary["sensitivity"][c] = {k: sa.rank_regression(columns, figs[k]) for k in RANKED}
+        summary["sensitivity"][c] = {
+            k: sa.rank_regression(columns, figs[k]) if sobol_problem is None else
+            sobol.indices(sobol_problem, figs[k], seed=header.get("seed", 0)) for k in RANKED}
     if per_run_claims is not None:
         names = [x.name for x in per_run_claims[0]]
         summary["claims"] = {n: _rate([rc[i].holds for rc in per_run_claims])
@@ -424,7 +438,30 @@ def _worst_md(s: dict) -> list:
     return lines
 
 
+def _sobol_md(s: dict) -> list:
+    lines = ["", "## What matters most (Sobol' indices, SALib)", "",
+             f"Saltelli's sample of the ranges ({s['header'].get('sobol_base')} base samples "
+             "x (parameters + 2) plants, one noise sequence for all). ST, the total-order "
+             "index: the share of the figure's variance that goes when the parameter alone is "
+             "fixed (its own effect and every interaction); S1 the share it explains alone; "
+             "ST much above S1 means interactions. In brackets: half the 95 % bootstrap "
+             "interval. The three largest ST per figure:", "",
+             "| controller | figure | largest ST (S1) |", "|---|---|---|"]
+    for c, figs in s.get("sensitivity", {}).items():
+        for k, r in figs.items():
+            if r is None:
+                lines.append(f"| {c} | {k} | not computed: a run without this figure, or "
+                             "a figure that does not vary |")
+                continue
+            top = ", ".join(f"{n} {v:.2f} [{r['st_conf'][n]:.2f}] ({r['s1'][n]:.2f})"
+                            for n, v in list(r["st"].items())[:3])
+            lines.append(f"| {c} | {k} | {top} |")
+    return lines
+
+
 def _sensitivity_md(s: dict) -> list:
+    if s.get("sensitivity_method") == "sobol":
+        return _sobol_md(s)
     lines = ["", "## What matters most (rank regression)", "",
              "Standardized rank regression coefficients (SRRC) of each perturbed parameter: "
              "+1 / -1 when the figure's rank follows the parameter's alone, up or down; 0 "
@@ -483,16 +520,22 @@ def _plots(out: Path, results: dict, table: dict, sensitivity: dict | None = Non
     ranked = {c: r["final_distance"] for c, r in (sensitivity or {}).items()
               if r.get("final_distance")}
     if ranked:
-        names = list(next(iter(ranked.values()))["srrc"])
+        sobol_indices = "st" in next(iter(ranked.values()))
+        key = "st" if sobol_indices else "srrc"
+        names = list(next(iter(ranked.values()))[key])
         fig, ax = plt.subplots(figsize=(7, 0.9 + 0.32 * len(names) * len(ranked)))
         h = 0.8 / len(ranked)
         for j, (c, r) in enumerate(ranked.items()):
-            ax.barh(np.arange(len(names)) + j * h, [r["srrc"].get(n, 0.0) for n in names],
-                    height=h, label=f"{c} (R^2 {r['r2']:.2f})")
+            ax.barh(np.arange(len(names)) + j * h, [r[key].get(n, 0.0) for n in names],
+                    height=h, xerr=[r["st_conf"].get(n, 0.0) for n in names]
+                    if sobol_indices else None,
+                    label=c if sobol_indices else f"{c} (R^2 {r['r2']:.2f})")
         ax.set_yticks(np.arange(len(names)) + 0.4 - h / 2, names)
         ax.invert_yaxis()
         ax.axvline(0.0, color="k", lw=0.6)
-        ax.set_xlabel("SRRC on the final distance (rank regression, -1 to 1)")
+        ax.set_xlabel("total-order Sobol' index ST on the final distance (0 to 1; bars: "
+                      "95 % interval)" if sobol_indices else
+                      "SRRC on the final distance (rank regression, -1 to 1)")
         ax.set_title("What moves the final distance most")
         ax.legend(fontsize=8)
         fig.tight_layout()

@@ -8,9 +8,12 @@ import time
 from twomr_control.config import load_scenario
 
 from ..analysis import margin as mg
+from ..analysis import sobol
 from ..analysis.montecarlo import (RangesError, all_judged_hold, draw_table, evaluate_claims,
-                                   figures_of, load_ranges, run_study, write_outputs)
+                                   figures_of, load_ranges, param_limits, run_study,
+                                   write_outputs)
 from ..engine import batch_jit
+from ..engine.batch import VECTOR
 from . import common
 
 NAME = "montecarlo"
@@ -22,7 +25,8 @@ DESCRIPTION = (
     "same arithmetic as twomr sim either way), and write "
     "runs.csv (one row per run and controller, reproducible with twomr sim -p), summary.md "
     "(claim success rates, percentiles with bootstrap intervals, the worst case with the "
-    "command that reruns it, a rank-regression ranking of the parameters) and plots to --out. "
+    "command that reruns it, a ranking of the parameters: rank regression, or Sobol' "
+    "indices by SALib with --method sobol) and plots to --out. "
     "With --margin: scale all ranges about the nominal plant and find by bisection the "
     "factor at which more than 5 %% of the runs fail --spec, per controller (margin.md).")
 #: Most runs one study accepts [-] (memory grows with runs x controllers x periods).
@@ -33,7 +37,14 @@ def add_arguments(parser) -> None:
     """Declare ``twomr montecarlo``'s options."""
     common.add_params(parser, what="params file of the scenario")
     parser.add_argument("--runs", type=common.number(int, 1, MAX_RUNS), default=100,
-                        help="plants to draw (default: %(default)s)")
+                        help="plants to draw (default: %(default)s); with --method sobol the "
+                        "base sample count, a power of 2: the study runs RUNS x (D + 2) "
+                        "plants for D varied parameters")
+    parser.add_argument("--method", choices=("rank", "sobol"), default="rank",
+                        help="what ranks the parameters: rank regression on plain random "
+                        "draws (rank), or Sobol' total- and first-order indices on Saltelli's "
+                        "sample, by SALib (sobol; requirements/optional.txt) (default: "
+                        "%(default)s)")
     common.add_controllers(parser, default="aismc,ismc,pid")
     parser.add_argument("--seed", type=common.number(int, 0, 2 ** 63 - 1), default=0,
                         help="seed of the draw, >= 0 (default: %(default)s)")
@@ -82,6 +93,8 @@ def run(args) -> int:
         except ImportError:
             raise common.UsageError("--dask needs dask.distributed: pip install -r "
                                     "requirements/optional.txt") from None
+    if args.method == "sobol":
+        _check_sobol(args, ranges, ranges_path)
     workers = args.workers or os.cpu_count() or 1
     engine = _engine(args.engine)
     if args.margin:
@@ -90,10 +103,17 @@ def run(args) -> int:
         except mg.SpecError as exc:
             raise common.UsageError(str(exc)) from None
         return _margin(args, names, files, scenario, out, ranges, spec, workers, engine)
-    table = draw_table(ranges, args.runs, args.seed)
+    runs, problem = args.runs, None
+    if args.method == "sobol":
+        table, problem, runs = sobol.sample_table(ranges, args.runs, args.seed, VECTOR,
+                                                  param_limits())
+        print(f"Sobol' study: {args.runs} base samples x ({problem['num_vars']} parameters + "
+              f"2) = {runs} plants per controller", flush=True)
+    else:
+        table = draw_table(ranges, args.runs, args.seed)
     t0 = time.perf_counter()
     try:
-        results = run_study(scenario, names, table, args.runs, workers, args.dask,
+        results = run_study(scenario, names, table, runs, workers, args.dask,
                             engine=engine)
     except OSError as exc:
         if not args.dask:
@@ -102,23 +122,45 @@ def run(args) -> int:
                                f"({exc})") from None
     wall = time.perf_counter() - t0
     with common.staged_folder(out) as tmp:
-        summary = write_outputs(tmp, results, table, args.runs, {
+        summary = write_outputs(tmp, results, table, runs, {
             "config": common.params_label(files), "config_files": [str(f) for f in files],
             "overrides": list(args.param or ()),
             "noisy": "odom_twist_noise_std" in table or any(
                 scenario.plant["odom_twist_noise_std"]),
             "ranges": ranges_path, "seed": args.seed,
             "workers": workers, "dask": args.dask, "engine": engine, "wall_time_s": wall,
-            "controllers": names, "runs": args.runs})
+            "controllers": names, "runs": runs, "method": args.method,
+            "sobol_base": args.runs if problem else None}, sobol_problem=problem)
     for c in names:
         d = summary["controllers"][c]["final_distance"]
         print(f"{c}: final distance p5/p50/p95 {100 * d[5]:.2f} / {100 * d[50]:.2f} / "
               f"{100 * d[95]:.2f} cm")
     if "claims_all" in summary:
         print(f"all claims hold in {100 * summary['claims_all']:.1f} % of the runs")
-    print(f"{args.runs} runs x {len(names)} controllers in {wall:.1f} s wall; "
+    print(f"{runs} runs x {len(names)} controllers in {wall:.1f} s wall; "
           f"wrote {out}/runs.csv, summary.md and plots")
     return 0
+
+
+def _check_sobol(args, ranges: dict, ranges_path: str) -> None:
+    """Raise UsageError unless a Sobol' study can run as asked (before any work)."""
+    if args.margin:
+        raise common.UsageError("--method sobol and --margin: choose one (the margin scales "
+                                "plain random draws)")
+    if not sobol.available():
+        raise common.UsageError("--method sobol needs SALib: pip install -r "
+                                "requirements/optional.txt")
+    if not sobol.is_power_of_two(args.runs):
+        raise common.UsageError(f"--method sobol: --runs {args.runs} is the base sample count "
+                                "of Saltelli's scheme and must be a power of 2 (e.g. 64)")
+    varied = sobol.problem_of(ranges, VECTOR)["num_vars"]
+    if varied == 0:
+        raise common.UsageError(f"--method sobol: {ranges_path}: every range is a single "
+                                "value: nothing to rank")
+    if args.runs * (varied + 2) > MAX_RUNS:
+        raise common.UsageError(f"--method sobol: --runs {args.runs} x ({varied} parameters "
+                                f"+ 2) = {args.runs * (varied + 2)} plants, more than "
+                                f"{MAX_RUNS}: use a smaller --runs")
 
 
 def _engine(asked: str | None) -> str:
