@@ -533,8 +533,8 @@ def _plots(out: Path, results: dict, table: dict, sensitivity: dict | None = Non
         ax.set_yticks(np.arange(len(names)) + 0.4 - h / 2, names)
         ax.invert_yaxis()
         ax.axvline(0.0, color="k", lw=0.6)
-        ax.set_xlabel("total-order Sobol' index ST on the final distance (0 to 1; bars: "
-                      "95 % interval)" if sobol_indices else
+        ax.set_xlabel("Sobol' total-order index ST on the final distance (lines: 95 %)"
+                      if sobol_indices else
                       "SRRC on the final distance (rank regression, -1 to 1)")
         ax.set_title("What moves the final distance most")
         ax.legend(fontsize=8)
