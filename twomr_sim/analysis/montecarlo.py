@@ -447,16 +447,16 @@ def _sobol_md(s: dict) -> list:
              "ST much above S1 means interactions. In brackets: half the 95 % bootstrap "
              "interval. The three largest ST per figure:", "",
              "| controller | figure | largest ST (S1) |", "|---|---|---|"]
-    for c, figs in s.get("sensitivity", {}).items():
-        for k, r in figs.items():
-            if r is None:
-                lines.append(f"| {c} | {k} | not computed: a run without this figure, or "
-                             "a figure that does not vary |")
-                continue
-            top = ", ".join(f"{n} {v:.2f} [{r['st_conf'][n]:.2f}] ({r['s1'][n]:.2f})"
-                            for n, v in list(r["st"].items())[:3])
-            lines.append(f"| {c} | {k} | {top} |")
-    return lines
+    return lines + _ranking_rows(
+        s, "not computed: a run without this figure, or a figure that does not vary",
+        lambda r: ", ".join(f"{n} {v:.2f} [{r['st_conf'][n]:.2f}] ({r['s1'][n]:.2f})"
+                            for n, v in list(r["st"].items())[:3]))
+
+
+def _ranking_rows(s: dict, missing: str, cells) -> list:
+    """One table row per controller and ranked figure: ``cells(ranking)`` or ``missing``."""
+    return [f"| {c} | {k} | " + (missing if r is None else cells(r)) + " |"
+            for c, figs in s.get("sensitivity", {}).items() for k, r in figs.items()]
 
 
 def _sensitivity_md(s: dict) -> list:
@@ -469,14 +469,10 @@ def _sensitivity_md(s: dict) -> list:
              "parameters explain together (low: interactions or noise dominate). The three "
              "largest per figure:", "",
              "| controller | figure | R^2 | largest SRRC |", "|---|---|---|---|"]
-    for c, figs in s.get("sensitivity", {}).items():
-        for k, r in figs.items():
-            if r is None:
-                lines.append(f"| {c} | {k} | | too few runs |")
-                continue
-            top = ", ".join(f"{n} {v:+.2f}" for n, v in list(r["srrc"].items())[:3])
-            lines.append(f"| {c} | {k} | {r['r2']:.2f} | {top} |")
-    return lines
+    return lines + _ranking_rows(
+        s, " | too few runs",
+        lambda r: f"{r['r2']:.2f} | " + ", ".join(f"{n} {v:+.2f}"
+                                                  for n, v in list(r["srrc"].items())[:3]))
 
 
 def _plots(out: Path, results: dict, table: dict, sensitivity: dict | None = None) -> None:
