@@ -165,7 +165,6 @@ def test_report_from_a_bag_and_from_a_bag_missing_topics(lockstep_bag, tmp_path)
 def test_replay_odom_and_cmd_vel_into_a_controller_reproduces_its_voltages(
         lockstep_bag, tmp_path):
     from geometry_msgs.msg import Vector3Stamped
-    from twomr_sim.bags.reader import BagSource
     d = next_domain()
     ctrl = start_node("controller_node", d, tmp_path, PAPER_CONFIG,
                       ["-p", "cmd_vel_stamped:=true", "-p", "reference_sync_period:=0.005",
@@ -179,47 +178,27 @@ def test_replay_odom_and_cmd_vel_into_a_controller_reproduces_its_voltages(
                                           (m.vector.x, m.vector.y, m.vector.z)), 1000)
             assert spin(20.0, until=lambda: sub.get_publisher_count() > 0)
             spin(1.0)                   # the controller's writer matches us a moment later
-            # the bag up to WINDOW seconds (of its recording time) after its first odometry
-            # (bring-up records a while before the first step), at quarter speed: a
-            # controller that falls 10 messages behind its keep-last-10 queues (a loaded
-            # machine) would lose some and answer them differently
-            src = BagSource(lockstep_bag)
-            first = next(t for _, _, t, _ in src.messages({"/odom"}))
-            end = round((first - src.start_time) / 1e9 + WINDOW, 3)
-            window = [(topic, deserialize(src.decode, raw, kind).header.stamp)
-                      for topic, kind, _, raw in src.messages(
-                          {"/odom", "/cmd_vel"}, src.start_time,
-                          src.start_time + int(end * 1e9))]
-            src.close()
+            # quarter speed: the bag was recorded at ~2x real time, and a controller
+            # that falls 10 messages behind its keep-last-10 queues (a loaded machine)
+            # would lose some and answer them differently
             rep = subprocess.Popen([TWOMR, "replay", str(lockstep_bag), "--topics", "/odom",
-                                    "/cmd_vel", "--rate", "0.25", "--wait", "10", "--end",
-                                    str(end)], env=ros_env(d), stdout=subprocess.PIPE,
-                                   text=True)
-            stamps = {t: {s.sec * 10**9 + s.nanosec for topic, s in window if topic == t}
-                      for t in ("/odom", "/cmd_vel")}
-            # answered: each odometry whose period's reference is in the window too (the
-            # trajectory sends it as /clock reaches the previous period, so at the cut the
-            # last odometry can come before its reference and then waits for it)
-            odom = stamps["/odom"] & stamps["/cmd_vel"]
-            assert len(odom) > 300 and len(stamps["/odom"] - odom) <= 1, stamps["/odom"] - odom
+                                    "/cmd_vel", "--rate", "0.25", "--wait", "10"],
+                                   env=ros_env(d), stdout=subprocess.PIPE, text=True)
             spin(120.0, until=lambda: rep.poll() is not None)
-            assert spin(5.0, until=lambda: len(got) >= len(odom)), \
-                sorted(odom - set(got))[:20]
+            assert spin(5.0, until=lambda: len(got) >= 2001), \
+                sorted(set(read_run_u(lockstep_bag)) - set(got))[:20]
             spin(0.5)
     finally:
         ctrl.stop()
-    # every odometry message of the window with its reference answered as in the
-    # recording (the plant may resend an unanswered odometry under load: the same stamp
-    # again, lockstep_resend_period; the bag's stamps are what is answered)
+    # 2001 odometry messages (0 ... 10 s) and 2002 references: in lockstep the trajectory
+    # publishes each period's sample one period ahead, so the last /clock (10 s) also
+    # brought the sample for 10.005 s, which no step used
+    # (more if the plant resent an unanswered odometry under load: the same stamp
+    # again, lockstep_resend_period; the bag's stamps are what the controller answers)
     n = int(re.search(r"replay: (\d+) messages", rep.stdout.read()).group(1))
-    assert n == len(window), (n, len(window))
-    want = read_run_u(lockstep_bag)
-    assert got == {k: want[k] for k in odom}
-
-
-#: [s] of the lockstep bag's recording time, after its first odometry, that the replay
-#: test publishes
-WINDOW = 4.0
+    assert 4003 <= n <= 4003 + 20, n
+    want = {k: v for k, v in read_run_u(lockstep_bag).items()}
+    assert got == want
 
 
 def read_run_u(bag):
