@@ -323,7 +323,7 @@ def write_outputs(out: Path, results: dict, table: dict, runs: int, header: dict
     summary = {"header": header, "controllers": {}, "intervals": {}, "worst": {},
                "sensitivity": {}, "sensitivity_method": "rank" if sobol_problem is None
                else "sobol"}
-    columns = sa.parameter_columns(table)
+    columns = sa.parameter_columns(table) if sobol_problem is None else None
     for c, rows in results.items():
         figs = figures_of(rows)
         boot = {k: sa.bootstrap_percentiles(v, seed=header.get("seed", 0))

@@ -76,6 +76,11 @@ def problem_of(ranges: dict, vector_keys) -> dict:
             "_where": where, "_fixed": fixed}
 
 
+def _salib(prob: dict) -> dict:
+    """Return the problem as SALib takes it: without this module's ``_`` keys."""
+    return {k: v for k, v in prob.items() if not k.startswith("_")}
+
+
 def sample_table(ranges: dict, base: int, seed: int, vector_keys, limits: dict) -> tuple:
     """Saltelli's sample as a study table: ``(table, problem, runs)``.
 
@@ -89,8 +94,7 @@ def sample_table(ranges: dict, base: int, seed: int, vector_keys, limits: dict) 
     prob = problem_of(ranges, vector_keys)
     if prob["num_vars"] == 0:
         raise ValueError("every range is a single value: nothing for Sobol' indices to rank")
-    salib = {k: v for k, v in prob.items() if not k.startswith("_")}
-    x = saltelli.sample(salib, base, calc_second_order=False, seed=seed)
+    x = saltelli.sample(_salib(prob), base, calc_second_order=False, seed=seed)
     runs = x.shape[0]
     table = {}
     for key, value in prob["_fixed"].items():
@@ -122,8 +126,7 @@ def indices(prob: dict, y, seed: int = 0) -> dict | None:
     y = np.asarray(y, dtype=float)
     if not np.all(np.isfinite(y)) or np.ptp(y) == 0.0:
         return None
-    salib = {k: v for k, v in prob.items() if not k.startswith("_")}
-    si = analyze.analyze(salib, y, calc_second_order=False, num_resamples=NUM_RESAMPLES,
+    si = analyze.analyze(_salib(prob), y, calc_second_order=False, num_resamples=NUM_RESAMPLES,
                          conf_level=CONFIDENCE, print_to_console=False, seed=seed)
     names = prob["names"]
     order = np.argsort(-np.asarray(si["ST"]))
