@@ -118,3 +118,14 @@ def test_the_engine_is_chosen_by_the_flag_then_the_environment(monkeypatch):
     assert batch_jit.engine("auto") == "numpy"           # the fallback
     with pytest.raises(ValueError, match="pip install numba"):
         batch_jit.engine("numba")
+
+
+def test_the_threads_get_slices_of_about_equal_work():
+    nsub = np.sort(np.random.default_rng(4).integers(5, 18, 1000))
+    for threads in (1, 2, 3, 8):
+        parts = batch_jit._parts(nsub, threads)
+        assert parts[0][0] == 0 and parts[-1][1] == 1000 and len(parts) == threads
+        assert all(a[1] == b[0] for a, b in zip(parts, parts[1:]))   # no run twice or lost
+        work = [float(np.sum(nsub[a:b] + 2.0)) for a, b in parts]
+        assert max(work) - min(work) <= 2 * (nsub.max() + 2.0), (threads, work)
+    assert batch_jit._parts(nsub[:3], 8) == [(0, 1), (1, 2), (2, 3)]

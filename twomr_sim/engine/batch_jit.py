@@ -5,9 +5,11 @@ for).  :func:`simulate_batch_jit` takes the arguments of
 :func:`twomr_sim.engine.batch.simulate_batch` and returns the same dict.  The
 constants come from the same objects the numpy batch builds (its ``BatchPlants``
 and ``BatchControllers``, which take them from the single-run code), the plant's
-right-hand side is :func:`twomr_control.model.rhs_paper` / ``rhs_layout``
-compiled as they are (not a copy), and the per-step arithmetic repeats the
-numpy batch's operation for operation, without fast-math: RK4 sub-steps
+right-hand side is :func:`twomr_control.model.rhs_layout` compiled as it is
+(not a copy) but with the vectorizable ``atan``, ``sin`` and ``cos`` of
+:mod:`twomr_sim.engine.vmath` (within 2 ulp of the C library's), and the
+per-step arithmetic repeats the numpy batch's operation for operation,
+without fast-math: RK4 sub-steps
 under a zero-order hold, the motor driver's dead band and slew limit, the
 encoders' trapezoidal rim travel and counts, the odometry delay line, the
 noise stream (the same ``default_rng(noise_seed)`` rows, drawn here in
@@ -18,12 +20,14 @@ need.  ``test_batch_jit.py`` holds it equal to the numpy batch and to single
 runs (final position within 1e-9 m) for the three laws and the real-base
 options.
 
-The kernel runs the runs in parallel (``numba.prange``, one run per
-iteration with its time loop inside, on ``numba.get_num_threads()``
-threads) over a span of steps at a time, so a progress callback can be
-called between spans; all state lives in arrays between spans.  It is
-compiled once per machine and cached beside this file (``__pycache__``);
-loading the cache costs about a second per process.
+The driver sorts the runs by their number of RK4 sub-steps (the kernel
+vectorizes the plant over blocks of runs that share it), splits them into
+one slice of about equal work per thread (:func:`set_threads`; the kernel
+releases the GIL) and runs the kernel over a span of steps at a time, so a
+progress callback can be called between spans; all state lives in arrays
+between spans, and the results come back in the caller's order.  The kernel
+is compiled once per machine (about 30 s here) and cached beside its file
+(``__pycache__``); loading the cache costs about a second per process.
 
 :func:`engine` chooses it: ``TWOMR_BATCH_ENGINE`` (or ``twomr montecarlo
 --engine``) ``auto`` (default: numba when importable), ``numba`` (an error
@@ -157,16 +161,30 @@ def _plant_constants(plants) -> np.ndarray:
     return np.ascontiguousarray(np.stack([col(v) for v in rows], axis=1))
 
 
-def _spans(kernel, pool, parts, span, N, plants, empty, shared, per_run, progress) -> None:
+def _parts(nsub: np.ndarray, threads: int) -> list:
+    """Return ``[(a, b), ...]``: slices of the runs, one per thread, of about equal work.
+
+    A run's work is taken as its RK4 sub-steps plus two (its law and sensors).
+    """
+    n = len(nsub)
+    work = np.cumsum(nsub + 2.0)
+    k = min(n, threads)
+    cuts = [0, *(int(np.searchsorted(work, work[-1] * i / k)) + 1 for i in range(1, k)), n]
+    return [(a, b) for a, b in zip(cuts[:-1], cuts[1:]) if b > a]
+
+
+def _spans(kernel, pool, parts, span, N, plants, rngs, empty, shared, per_run,
+           progress) -> None:
     """Run the kernel over all steps, ``span`` at a time, each part of the runs in a thread.
 
-    The noise of a span is drawn run by run from the runs' own generators (the
-    rows ``Plant.measure`` would draw), so it does not depend on the split.
+    The noise of a span is drawn run by run from the runs' own generators
+    ``rngs`` (the rows ``Plant.measure`` would draw), so it does not depend on
+    the split.
     """
     for k0 in range(0, N + 1, span):
         k1 = min(N + 1, k0 + span)
         noise = np.ascontiguousarray(np.stack(
-            [g.standard_normal((k1 - k0, 6)) for g in plants.rngs], axis=0)) \
+            [g.standard_normal((k1 - k0, 6)) for g in rngs], axis=0)) \
             if plants.noisy else empty
         runs = per_run[:3] + (noise,) + per_run[3:]
 
@@ -227,17 +245,24 @@ def simulate_batch_jit(scenario, controller: str, table: dict, n: int,
     tn = np.ascontiguousarray(plants.tn, float).reshape(n, 3)
     empty = np.zeros((n, 1, 6))
     span = max(1, min(SPAN, NOISE_ROWS // n))      # the noise of a span stays ~50 MB
-    cuts = np.linspace(0, n, min(n, _threads) + 1).round().astype(int)
-    parts = [(int(a), int(b)) for a, b in zip(cuts[:-1], cuts[1:]) if b > a]
+    # runs with the same number of sub-steps side by side (the kernel's blocks share
+    # their longest), put back in the caller's order at the end
+    order = np.argsort(nsub, kind="stable")
+    per_run = tuple(np.ascontiguousarray(a[order]) for a in (
+        pc, nsub, hs, pn, tn, xs, enc, phist, ctl, est, ohist, sum2, smax, afirst, amax,
+        amaxrun, tv, pose))
+    rngs = [plants.rngs[i] for i in order] if plants.noisy else None
+    parts = _parts(per_run[1], _threads)
     pool = ThreadPoolExecutor(len(parts)) if len(parts) > 1 else None
     try:
-        _spans(kernel, pool, parts, span, N, plants, empty,
-               (F, S, V, M, zs, zdds, inwin, wfirst, chat),
-               (pc, nsub, hs, pn, tn, xs, enc, phist, ctl, est, ohist, sum2, smax, afirst,
-                amax, amaxrun, tv, pose), progress)
+        _spans(kernel, pool, parts, span, N, plants, rngs, empty,
+               (F, S, V, M, zs, zdds, inwin, wfirst, chat), per_run, progress)
     finally:
         if pool is not None:
             pool.shutdown()
+    back = np.empty_like(order)
+    back[order] = np.arange(n)
+    sum2, smax, afirst, amax, amaxrun, tv, pose = (a[back] for a in per_run[11:])
     adaptive = bool(F[_F_ADAPT])
     span = chattering_span(chat, plants.period_ns)
     from ..analysis.metrics import PAPER_WINDOWS

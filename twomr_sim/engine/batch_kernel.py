@@ -3,37 +3,77 @@
 Imports numba, so it is imported only when the compiled engine runs (a
 ``twomr`` command that does not simulate a batch does not pay numba's import).
 Every function is compiled once per machine and cached beside this file
-(``__pycache__``).  The kernel releases the GIL and runs the runs it is
-given one after another (each with its time loop inside); the driver runs it
-on slices of the runs in threads.  (``parallel=True`` with ``prange`` ran as
-fast but took four times longer to compile: 58 s against 16 s here.)
-The arithmetic repeats :mod:`twomr_sim.engine.batch`'s operation for operation;
-:func:`twomr_control.model.rhs_paper` / ``rhs_layout`` themselves.  The index
-layout of the constant arrays ``F``, ``S``, ``V``, ``M`` is written down in
-:func:`twomr_sim.engine.batch_jit._constants`.
+(``__pycache__``).  The kernel releases the GIL; the driver runs it on slices
+of the runs in threads.  (``parallel=True`` with ``prange`` ran as fast but
+took four times longer to compile: 58 s against 16 s here.)
+
+Per control period the kernel first runs each run's measurement, estimator,
+law, metrics and motor driver (one run after another: branchy, cheap), then
+the plant's RK4 sub-steps of :data:`BLOCK` runs at a time with the runs
+innermost, so that the compiler turns them into SIMD code, one lane per run.
+For that the plant's right-hand side is :func:`twomr_control.model.rhs_layout`
+itself (not a copy; it serves any wheel layout, the paper's too) compiled
+with the vectorizable ``atan``, ``sin`` and ``cos`` of
+:mod:`twomr_sim.engine.vmath` in place of the C library's (they differ by at
+most 2 ulp).  A run with fewer sub-steps than the longest of its block keeps
+its state over the others (the driver sorts the runs by sub-steps, so few
+do).  The rest of the arithmetic repeats :mod:`twomr_sim.engine.batch`'s
+operation for operation.  Measured here (4 lanes of AVX2): a 50-s paper run
+takes about 26 ms of one core, of which 21 ms are the plant, against 59 ms
+when each run was integrated alone with the C library's functions.  The
+index layout of the constant arrays ``F``, ``S``, ``V``, ``M`` is written down
+in :func:`twomr_sim.engine.batch_jit._constants`.
+
+numba does not see a change in a function this kernel calls from another
+file (``vmath``, ``model``): after editing one, delete this folder's
+``__pycache__/batch_kernel.*`` (an installed package is replaced whole).
 """
 
 from __future__ import annotations
 
 import math
+import types
 
 import numba
 import numpy as np
 
 from twomr_control import model
 
-__all__ = ["kernel"]
+from . import vmath
+
+__all__ = ["BLOCK", "kernel"]
+
+#: Runs whose plant sub-steps are vectorized together (the driver sorts runs
+#: by their number of sub-steps, so a block's runs mostly share it) [-].
+BLOCK = 32
 
 _jit = numba.njit(cache=True)
-_rhs_paper, _rhs_layout = _jit(model.rhs_paper), _jit(model.rhs_layout)
+# Lane code is compiled with numpy's error model (a division by zero gives inf, not
+# a raised error: a raise is a branch the compiler cannot vectorize).  What the lane
+# loop calls must be inlined into it: the right-hand side and sin, cos by numba
+# ("always": 11 s of compiling here), atan and the reduction by LLVM on its own
+# (inlining them by numba too tripled the compile time for the same code).
+_inlined = numba.njit(inline="always", error_model="numpy")
+_small = numba.njit(error_model="numpy")
 
 
-@_jit
-def _rhs(paper, c, t, x, u):
-    """Return the plant's right-hand side: the paper's layout or any layout."""
-    if paper:
-        return _rhs_paper(c, t, x, u)
-    return _rhs_layout(c, t, x, u)
+def _compiled_with(f, name: str, **names):
+    """``f``'s own code, inlined into the lanes, with its globals ``names`` replaced.
+
+    How ``model.rhs_layout`` runs here with ``vmath`` as its ``math``: the
+    function object is new, its code is the model's.
+    """
+    g = types.FunctionType(f.__code__, dict(f.__globals__, **names), name)
+    g.__qualname__ = name        # not the original's name in numba's records
+    return _inlined(g)
+
+
+_reduced = _small(vmath._reduced)
+_vmath = types.ModuleType("vmath_lanes")
+_vmath.atan = _small(vmath.atan)
+_vmath.sin = _compiled_with(vmath.sin, "sin_lanes", _reduced=_reduced)
+_vmath.cos = _compiled_with(vmath.cos, "cos_lanes", _reduced=_reduced)
+_rhs = _compiled_with(model.rhs_layout, "rhs_layout_lanes", math=_vmath)
 
 
 @_jit
@@ -66,19 +106,104 @@ def _predict(A, B, d, nu0, nu1, nu2, u0, u1, u2, dt):
                         + B[2, 0] * u0 + B[2, 1] * u1 + B[2, 2] * u2 + d[2]))
 
 
-@numba.njit(cache=True, nogil=True)
+#: Rows of the kernel's lane arrays, each a block of :data:`BLOCK` runs after
+#: another, row by row (flat, so that the compiler sees that rows are BLOCK
+#: apart and vectorizes without checks of overlap): ``P`` (read by the
+#: sub-steps) holds the right-hand side's constants ``c`` (rows 0-24), the RK4
+#: step [s], the number of sub-steps and the held volts [V]; ``X`` (written)
+#: holds the state ``x, y, theta, vx, vy, w``, the rims' travel [m] and the
+#: rims' speeds [m/s].
+P_ROWS, X_ROWS = 30, 12
+_P_H, _P_NSUB, _P_U = 25, 26, 27
+_X_TRAVEL, _X_RIM = 6, 9
+
+
+@_jit
+def _lane_of(r, j, rows):
+    """Index in a lane array of ``rows`` rows of run ``r``'s row ``j``."""
+    return (r // BLOCK) * rows * BLOCK + j * BLOCK + r % BLOCK
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _substeps(i0, i1, blk, m, tk, P, X, J):
+    """RK4 sub-steps ``i0 .. i1 - 1`` of the ``m`` runs of block ``blk``, one lane each.
+
+    As :meth:`twomr_sim.engine.batch.BatchPlants.step`, on the lane arrays
+    ``P`` and ``X`` (in place): the state, and the rims' travel by the
+    trapezoidal rule (kept whether or not encoders are read: a branch would
+    stop the vectorizing).  A run past its own sub-steps is left as is.
+    """
+    J00, J01, J02, J10, J11, J12, J20, J21, J22 = \
+        J[0, 0], J[0, 1], J[0, 2], J[1, 0], J[1, 1], J[1, 2], J[2, 0], J[2, 1], J[2, 2]
+    L = BLOCK
+    # the block's own views: indices from 0 up, which numba need not wrap around
+    Pb = P[blk * P_ROWS * L:(blk + 1) * P_ROWS * L]
+    Xb = X[blk * X_ROWS * L:(blk + 1) * X_ROWS * L]
+    for i in range(i0, i1):
+        for r in range(m):
+            live = i < Pb[_P_NSUB * L + r]
+            h = Pb[_P_H * L + r]
+            h2, h6 = 0.5 * h, h / 6.0
+            t = tk + i * h
+            c = (Pb[r], Pb[L + r], Pb[2 * L + r], Pb[3 * L + r],
+                 Pb[4 * L + r], Pb[5 * L + r], Pb[6 * L + r], Pb[7 * L + r],
+                 Pb[8 * L + r], Pb[9 * L + r], Pb[10 * L + r], Pb[11 * L + r],
+                 Pb[12 * L + r], Pb[13 * L + r], Pb[14 * L + r],
+                 Pb[15 * L + r], Pb[16 * L + r], Pb[17 * L + r],
+                 Pb[18 * L + r], Pb[19 * L + r], Pb[20 * L + r],
+                 Pb[21 * L + r], Pb[22 * L + r], Pb[23 * L + r],
+                 Pb[24 * L + r])
+            iu = _P_U * L + r
+            u = (Pb[iu], Pb[iu + L], Pb[iu + 2 * L])
+            x0, x1, x2 = Xb[r], Xb[L + r], Xb[2 * L + r]
+            x3, x4, x5 = Xb[3 * L + r], Xb[4 * L + r], Xb[5 * L + r]
+            a = _rhs(c, t, (x0, x1, x2, x3, x4, x5), u)
+            b = _rhs(c, t + h2, (x0 + h2 * a[0], x1 + h2 * a[1], x2 + h2 * a[2],
+                                 x3 + h2 * a[3], x4 + h2 * a[4], x5 + h2 * a[5]), u)
+            d3 = _rhs(c, t + h2, (x0 + h2 * b[0], x1 + h2 * b[1], x2 + h2 * b[2],
+                                  x3 + h2 * b[3], x4 + h2 * b[4], x5 + h2 * b[5]), u)
+            d = _rhs(c, t + h, (x0 + h * d3[0], x1 + h * d3[1], x2 + h * d3[2],
+                                x3 + h * d3[3], x4 + h * d3[4], x5 + h * d3[5]), u)
+            n0 = x0 + h6 * (a[0] + 2.0 * (b[0] + d3[0]) + d[0])
+            n1 = x1 + h6 * (a[1] + 2.0 * (b[1] + d3[1]) + d[1])
+            n2 = x2 + h6 * (a[2] + 2.0 * (b[2] + d3[2]) + d[2])
+            n3 = x3 + h6 * (a[3] + 2.0 * (b[3] + d3[3]) + d[3])
+            n4 = x4 + h6 * (a[4] + 2.0 * (b[4] + d3[4]) + d[4])
+            n5 = x5 + h6 * (a[5] + 2.0 * (b[5] + d3[5]) + d[5])
+            v0 = J00 * n3 + J01 * n4 + J02 * n5
+            v1 = J10 * n3 + J11 * n4 + J12 * n5
+            v2 = J20 * n3 + J21 * n4 + J22 * n5
+            it, im = _X_TRAVEL * L + r, _X_RIM * L + r
+            t0, t1, t2 = Xb[it], Xb[it + L], Xb[it + 2 * L]
+            m0, m1, m2 = Xb[im], Xb[im + L], Xb[im + 2 * L]
+            Xb[r] = n0 if live else x0
+            Xb[L + r] = n1 if live else x1
+            Xb[2 * L + r] = n2 if live else x2
+            Xb[3 * L + r] = n3 if live else x3
+            Xb[4 * L + r] = n4 if live else x4
+            Xb[5 * L + r] = n5 if live else x5
+            Xb[it] = t0 + 0.5 * h * (m0 + v0) if live else t0
+            Xb[it + L] = t1 + 0.5 * h * (m1 + v1) if live else t1
+            Xb[it + 2 * L] = t2 + 0.5 * h * (m2 + v2) if live else t2
+            Xb[im] = v0 if live else m0
+            Xb[im + L] = v1 if live else m1
+            Xb[im + 2 * L] = v2 if live else m2
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def kernel(k0, k1, n_steps, period_ns, F, S, V, M, pc, nsub, hs, zs, zdds, inwin, wfirst, chat,
            noise, pn, tn, xs, enc, phist, ctl, est, ohist,
            sum2, smax, afirst, amax, amaxrun, tv, pose_out):
     """Advance the runs of these arrays through steps ``k0 .. k1 - 1`` of ``n_steps``.
 
-    Per step, as :func:`twomr_sim.engine.batch.simulate_batch`: measure (delay
-    line, noise rows ``noise[:, kk - k0]``), estimate, the law, the metrics,
-    then the plant's period (skipped at ``kk == n_steps``).  All state is in
-    the arrays after ``pc`` (updated in place).
+    Per step, as :func:`twomr_sim.engine.batch.simulate_batch`: for each run
+    measure (delay line, noise rows ``noise[:, kk - k0]``), estimate, the law,
+    the metrics and the motor driver; then the plant's period, :data:`BLOCK`
+    runs at a time (skipped at ``kk == n_steps``).  All state is in the arrays
+    after ``pc`` (updated in place).
     """
     n = xs.shape[0]
-    paper, kind, psik, adaptive, law = F[0] == 1, F[1], F[2], F[3] == 1, F[4]
+    kind, psik, adaptive, law = F[1], F[2], F[3] == 1, F[4]   # F[0]: any layout here
     fric, meas, comp, estk, od, pd = F[5], F[6] == 1, F[7] == 1, F[8], F[9], F[10]
     counting, noisy, sensor = F[11] == 1, F[12] == 1, F[13] == 1
     lim, fscale, fk, q, db, slew, T = S[0], S[1], S[2], S[3], S[4], S[5], S[6]
@@ -88,16 +213,24 @@ def kernel(k0, k1, n_steps, period_ns, F, S, V, M, pc, nsub, hs, zs, zdds, inwin
         V[11], V[12]
     n_win = inwin.shape[0]
     two_pi = 2.0 * math.pi
+    nblk = (n + BLOCK - 1) // BLOCK         # the plant's lane arrays (runs innermost)
+    P = np.zeros(nblk * P_ROWS * BLOCK)
+    X = np.zeros(nblk * X_ROWS * BLOCK)
     for r in range(n):
-        c = (pc[r, 0], pc[r, 1], pc[r, 2], pc[r, 3], pc[r, 4], pc[r, 5], pc[r, 6],
-             pc[r, 7], pc[r, 8], pc[r, 9], pc[r, 10], pc[r, 11], pc[r, 12], pc[r, 13],
-             pc[r, 14], pc[r, 15], pc[r, 16], pc[r, 17], pc[r, 18], pc[r, 19],
-             pc[r, 20], pc[r, 21], pc[r, 22], pc[r, 23], pc[r, 24])
-        n_sub, h = nsub[r], hs[r]          # the run's own RK4 step (Plant's rule)
-        h2, h6 = 0.5 * h, h / 6.0
-        x0, x1, x2, x3, x4, x5 = xs[r, 0], xs[r, 1], xs[r, 2], xs[r, 3], xs[r, 4], xs[r, 5]
-        dh = np.empty(3)
-        for kk in range(k0, k1):
+        for j in range(6):
+            X[_lane_of(r, j, X_ROWS)] = xs[r, j]
+        for j in range(3):
+            X[_lane_of(r, _X_TRAVEL + j, X_ROWS)] = enc[r, j]
+        for j in range(pc.shape[1]):
+            P[_lane_of(r, j, P_ROWS)] = pc[r, j]
+        P[_lane_of(r, _P_H, P_ROWS)] = hs[r]
+        P[_lane_of(r, _P_NSUB, P_ROWS)] = nsub[r]
+    dh = np.empty(3)
+    for kk in range(k0, k1):
+        for r in range(n):
+            ix = _lane_of(r, 0, X_ROWS)
+            x0, x1, x2 = X[ix], X[ix + BLOCK], X[ix + 2 * BLOCK]
+            x3, x4, x5 = X[ix + 3 * BLOCK], X[ix + 4 * BLOCK], X[ix + 5 * BLOCK]
             # ---- measure (Plant.measure / BatchPlants.measure)
             if sensor:
                 j = max(0, kk - pd) % (pd + 1)
@@ -257,7 +390,7 @@ def kernel(k0, k1, n_steps, period_ns, F, S, V, M, pc, nsub, hs, zs, zdds, inwin
                 tv[r, 3], tv[r, 4], tv[r, 5] = w0, w1, w2
             if kk >= n_steps:
                 continue
-            # ---- the plant's step (BatchPlants.step)
+            # ---- the motor driver (BatchPlants._actuate)
             if db != 0.0 or slew != 0.0:
                 if db != 0.0:
                     w0 = 0.0 if -db < w0 < db else w0
@@ -268,48 +401,33 @@ def kernel(k0, k1, n_steps, period_ns, F, S, V, M, pc, nsub, hs, zs, zdds, inwin
                     w1 = enc[r, 7] + min(max(w1 - enc[r, 7], -slew), slew)
                     w2 = enc[r, 8] + min(max(w2 - enc[r, 8], -slew), slew)
                 enc[r, 6], enc[r, 7], enc[r, 8] = w0, w1, w2
-            u = (w0, w1, w2)
-            tk = kk * period_ns / 1e9
-            m0, m1, m2 = 0.0, 0.0, 0.0
-            if counting:
-                m0 = J[0, 0] * x3 + J[0, 1] * x4 + J[0, 2] * x5
-                m1 = J[1, 0] * x3 + J[1, 1] * x4 + J[1, 2] * x5
-                m2 = J[2, 0] * x3 + J[2, 1] * x4 + J[2, 2] * x5
-            for i in range(n_sub):
-                t = tk + i * h
-                a = _rhs(paper, c, t, (x0, x1, x2, x3, x4, x5), u)
-                b = _rhs(paper, c, t + h2, (x0 + h2 * a[0], x1 + h2 * a[1], x2 + h2 * a[2],
-                                            x3 + h2 * a[3], x4 + h2 * a[4],
-                                            x5 + h2 * a[5]), u)
-                d3 = _rhs(paper, c, t + h2, (x0 + h2 * b[0], x1 + h2 * b[1],
-                                             x2 + h2 * b[2], x3 + h2 * b[3],
-                                             x4 + h2 * b[4], x5 + h2 * b[5]), u)
-                d = _rhs(paper, c, t + h, (x0 + h * d3[0], x1 + h * d3[1], x2 + h * d3[2],
-                                           x3 + h * d3[3], x4 + h * d3[4],
-                                           x5 + h * d3[5]), u)
-                x0 = x0 + h6 * (a[0] + 2.0 * (b[0] + d3[0]) + d[0])
-                x1 = x1 + h6 * (a[1] + 2.0 * (b[1] + d3[1]) + d[1])
-                x2 = x2 + h6 * (a[2] + 2.0 * (b[2] + d3[2]) + d[2])
-                x3 = x3 + h6 * (a[3] + 2.0 * (b[3] + d3[3]) + d[3])
-                x4 = x4 + h6 * (a[4] + 2.0 * (b[4] + d3[4]) + d[4])
-                x5 = x5 + h6 * (a[5] + 2.0 * (b[5] + d3[5]) + d[5])
-                if counting:
-                    n0 = J[0, 0] * x3 + J[0, 1] * x4 + J[0, 2] * x5
-                    n1 = J[1, 0] * x3 + J[1, 1] * x4 + J[1, 2] * x5
-                    n2 = J[2, 0] * x3 + J[2, 1] * x4 + J[2, 2] * x5
-                    enc[r, 0] = enc[r, 0] + 0.5 * h * (m0 + n0)
-                    enc[r, 1] = enc[r, 1] + 0.5 * h * (m1 + n1)
-                    enc[r, 2] = enc[r, 2] + 0.5 * h * (m2 + n2)
-                    m0, m1, m2 = n0, n1, n2
+            iu = _lane_of(r, _P_U, P_ROWS)
+            P[iu], P[iu + BLOCK], P[iu + 2 * BLOCK] = w0, w1, w2
+            ir = ix + _X_RIM * BLOCK            # rim speeds at the period's start
+            X[ir] = J[0, 0] * x3 + J[0, 1] * x4 + J[0, 2] * x5
+            X[ir + BLOCK] = J[1, 0] * x3 + J[1, 1] * x4 + J[1, 2] * x5
+            X[ir + 2 * BLOCK] = J[2, 0] * x3 + J[2, 1] * x4 + J[2, 2] * x5
+        if kk >= n_steps:
+            continue
+        # ---- the plant's period (BatchPlants.step), BLOCK runs side by side
+        tk = kk * period_ns / 1e9
+        for blk in range(nblk):
+            b0, b1 = blk * BLOCK, min(n, (blk + 1) * BLOCK)
+            _substeps(0, np.max(nsub[b0:b1]), blk, b1 - b0, tk, P, X, J)
+        for r in range(n):
+            ix = _lane_of(r, 0, X_ROWS)
+            x2 = X[ix + 2 * BLOCK]
             if x2 < -math.pi or x2 > math.pi:   # the IEEE remainder, round-half-even
                 x2 = x2 - np.rint(x2 / two_pi) * two_pi
+                X[ix + 2 * BLOCK] = x2
             if sensor:
                 jj = (kk + 1) % (pd + 1)
-                phist[r, jj, 0], phist[r, jj, 1], phist[r, jj, 2] = x0, x1, x2
+                phist[r, jj, 0], phist[r, jj, 1], phist[r, jj, 2] = X[ix], X[ix + BLOCK], x2
                 if counting:
-                    c0 = np.floor(enc[r, 0] / q)
-                    c1 = np.floor(enc[r, 1] / q)
-                    c2 = np.floor(enc[r, 2] / q)
+                    it = ix + _X_TRAVEL * BLOCK
+                    c0 = np.floor(X[it] / q)
+                    c1 = np.floor(X[it + BLOCK] / q)
+                    c2 = np.floor(X[it + 2 * BLOCK] / q)
                     s0 = (c0 - enc[r, 3]) * q / T
                     s1 = (c1 - enc[r, 4]) * q / T
                     s2 = (c2 - enc[r, 5]) * q / T
@@ -318,5 +436,10 @@ def kernel(k0, k1, n_steps, period_ns, F, S, V, M, pc, nsub, hs, zs, zdds, inwin
                     phist[r, jj, 4] = Ji[1, 0] * s0 + Ji[1, 1] * s1 + Ji[1, 2] * s2
                     phist[r, jj, 5] = Ji[2, 0] * s0 + Ji[2, 1] * s1 + Ji[2, 2] * s2
                 else:
-                    phist[r, jj, 3], phist[r, jj, 4], phist[r, jj, 5] = x3, x4, x5
-        xs[r, 0], xs[r, 1], xs[r, 2], xs[r, 3], xs[r, 4], xs[r, 5] = x0, x1, x2, x3, x4, x5
+                    phist[r, jj, 3], phist[r, jj, 4], phist[r, jj, 5] = \
+                        X[ix + 3 * BLOCK], X[ix + 4 * BLOCK], X[ix + 5 * BLOCK]
+    for r in range(n):
+        for j in range(6):
+            xs[r, j] = X[_lane_of(r, j, X_ROWS)]
+        for j in range(3):
+            enc[r, j] = X[_lane_of(r, _X_TRAVEL + j, X_ROWS)]
