@@ -418,7 +418,8 @@ def _summary_md(s: dict, runs: int) -> str:
     lines += _worst_md(s) + _sensitivity_md(s)
     lines += ["", "Figures: `final_distance_ecdf.png`, `rms_e_w_disturbance_ecdf.png` (share of "
               "runs at or below each value, log scale: laws an order of magnitude apart fit "
-              "one plot), `final_distance_vs_<parameter>.png`, `sensitivity.png`.", ""]
+              "one plot), `final_distance_vs_parameters.png` (a panel per perturbed "
+              "scalar), `sensitivity.png`.", ""]
     return "\n".join(lines)
 
 
@@ -476,6 +477,7 @@ def _sensitivity_md(s: dict) -> list:
 
 
 def _plots(out: Path, results: dict, table: dict, sensitivity: dict | None = None) -> None:
+    """Write the study's figures (fixed margins: fitting them to the labels cost 0.4 s each)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -495,23 +497,35 @@ def _plots(out: Path, results: dict, table: dict, sensitivity: dict | None = Non
         ax.grid(True, which="both", lw=0.3)
         ax.set_title(label.split(" [")[0].capitalize() + ": distribution over the runs")
         ax.legend()
-        fig.tight_layout()
+        fig.subplots_adjust(left=0.11, right=0.97, bottom=0.13, top=0.91)
         fig.savefig(out / f"{key}_ecdf.png", dpi=100)
         plt.close(fig)
-    for k, v in table.items():
-        if k == "noise_seed" or k in VECTOR:
-            continue
-        fig, ax = plt.subplots(figsize=(7, 4))
-        for c, rows in results.items():
-            ax.plot(v, [_row_figures(m)["final_distance"] for m in rows], ".", ms=3, label=c)
-        unit = units[k].unit if k in units else ""
-        ax.set_xlabel(f"plant_node.{k}" + (f" [{unit}]" if unit else ""))
-        ax.set_ylabel("final distance [m]")
-        ax.set_yscale("log")
-        ax.set_title(f"Final distance against {k} (every other parameter drawn too)")
-        ax.legend()
-        fig.tight_layout()
-        fig.savefig(out / f"final_distance_vs_{k}.png", dpi=100)
+    names = [k for k in table if k != "noise_seed" and k not in VECTOR]
+    if names:                    # one panel per perturbed scalar, the same y axis
+        cols = min(3, len(names))
+        nrows = math.ceil(len(names) / cols)
+        fig, axes = plt.subplots(nrows, cols, figsize=(4.2 * cols, 2.6 * nrows + 0.9),
+                                 sharey=True, squeeze=False)
+        for ax, k in zip(axes.flat, names):
+            for c, rows in results.items():
+                ax.plot(table[k], [_row_figures(m)["final_distance"] for m in rows], ".",
+                        ms=3, label=c)
+            unit = units[k].unit if k in units else ""
+            ax.set_xlabel(f"plant_node.{k}" + (f" [{unit}]" if unit else ""), fontsize=9)
+            ax.set_yscale("log")
+            ax.grid(True, which="major", lw=0.3)
+            ax.tick_params(labelsize=8)
+        for ax in axes[:, 0]:
+            ax.set_ylabel("final distance [m]", fontsize=9)
+        for ax in axes.flat[len(names):]:
+            ax.set_visible(False)
+        fig.legend(*axes.flat[0].get_legend_handles_labels(), loc="upper right",
+                   ncol=len(results), fontsize=9, markerscale=3)
+        fig.suptitle("Final distance against each perturbed parameter (all drawn at once)",
+                     x=0.02, ha="left", fontsize=11)
+        fig.subplots_adjust(left=0.07, right=0.98, bottom=0.55 / (2.6 * nrows + 0.9),
+                            top=1.0 - 0.75 / (2.6 * nrows + 0.9), hspace=0.55, wspace=0.06)
+        fig.savefig(out / "final_distance_vs_parameters.png", dpi=100)
         plt.close(fig)
     ranked = {c: r["final_distance"] for c, r in (sensitivity or {}).items()
               if r.get("final_distance")}
@@ -534,6 +548,7 @@ def _plots(out: Path, results: dict, table: dict, sensitivity: dict | None = Non
                       "SRRC on the final distance (rank regression, -1 to 1)")
         ax.set_title("What moves the final distance most")
         ax.legend(fontsize=8)
-        fig.tight_layout()
+        fig.subplots_adjust(left=0.3, right=0.97, bottom=0.6 / fig.get_figheight() + 0.02,
+                            top=1.0 - 0.35 / fig.get_figheight())
         fig.savefig(out / "sensitivity.png", dpi=100)
         plt.close(fig)
