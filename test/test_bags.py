@@ -178,11 +178,13 @@ def test_replay_odom_and_cmd_vel_into_a_controller_reproduces_its_voltages(
                                           (m.vector.x, m.vector.y, m.vector.z)), 1000)
             assert spin(20.0, until=lambda: sub.get_publisher_count() > 0)
             spin(1.0)                   # the controller's writer matches us a moment later
-            # quarter speed: the bag was recorded at ~2x real time, and a controller
-            # that falls 10 messages behind its keep-last-10 queues (a loaded machine)
-            # would lose some and answer them differently
+            # the odometry at about 100 a second, half the controller's own rate: a
+            # controller that falls 10 messages behind its keep-last-10 queues (a loaded
+            # machine) would lose some and answer them differently.  The bag's own pace
+            # is the lockstep's, which varies with the machine (0.7x to 2x real time).
+            rate = min(1.0, _odom_span(lockstep_bag) / REPLAY_SECONDS)
             rep = subprocess.Popen([TWOMR, "replay", str(lockstep_bag), "--topics", "/odom",
-                                    "/cmd_vel", "--rate", "0.25", "--wait", "10"],
+                                    "/cmd_vel", "--rate", f"{rate:.4f}", "--wait", "10"],
                                    env=ros_env(d), stdout=subprocess.PIPE, text=True)
             spin(120.0, until=lambda: rep.poll() is not None)
             assert spin(5.0, until=lambda: len(got) >= 2001), \
@@ -199,6 +201,18 @@ def test_replay_odom_and_cmd_vel_into_a_controller_reproduces_its_voltages(
     assert 4003 <= n <= 4003 + 20, n
     want = {k: v for k, v in read_run_u(lockstep_bag).items()}
     assert got == want
+
+
+#: How long the replay of the 10-s lockstep bag takes [s wall]: 2001 odometry messages.
+REPLAY_SECONDS = 20.0
+
+
+def _odom_span(bag) -> float:
+    """Seconds of recording time between the bag's first and last odometry."""
+    from rosbags.rosbag2 import Reader
+    with Reader(bag) as r:
+        stamps = [t for _, t, _ in r.messages([c for c in r.connections if c.topic == "/odom"])]
+    return (stamps[-1] - stamps[0]) / 1e9
 
 
 def read_run_u(bag):

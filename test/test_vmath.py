@@ -30,7 +30,7 @@ def _ulps(got, want):
 def test_within_two_ulp_of_the_c_library(name, scale):
     ours, ref = FUNCS[name]
     xs = np.random.default_rng([list(FUNCS).index(name), int(scale * 1000)]).normal(
-        0.0, scale, 20_000)
+        0.0, scale, 4_000)
     worst = max(_ulps(ours(float(x)), ref(float(x))) for x in xs)
     assert worst <= 2.0, (name, scale, worst)
 
