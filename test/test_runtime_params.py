@@ -53,10 +53,13 @@ def _values(msg):
 
 
 class Capture:
-    """Stands in for a publisher: keeps what is published, in order."""
+    """Stands in for a publisher with a subscriber: keeps what is published, in order."""
 
     def __init__(self, name, out):
         self.name, self.out = name, out
+
+    def get_subscription_count(self):
+        return 1
 
     def publish(self, msg):
         self.out.append((self.name, _values(msg)))

@@ -45,7 +45,8 @@ TOPICS = (
           "geometry_msgs/msg/TwistStamped instead when trajectory_node.stamped and "
           "controller_node.cmd_vel_stamped are true (lockstep always uses it)."),
     Topic("joint_states", "sensor_msgs/msg/JointState", "plant_node", ("controller_node",),
-          "rad, rad/s", "with every odom message (plant_node.publish_joint_states)",
+          "rad, rad/s",
+          "with every odom message while subscribed (plant_node.publish_joint_states)",
           RELIABLE,
           "One joint per wheel as ros2_control's joint_state_broadcaster publishes them: name "
           "= wheel_joint_names (wheels 1, 2, 3), position [rad] (the encoder counts with "
@@ -53,13 +54,14 @@ TOPICS = (
           "wheel_radius, positive along the wheel's drive direction), effort empty. "
           "controller_node subscribes to it instead of odom with measurement joint_states."),
     Topic("/tf", "tf2_msgs/msg/TFMessage", "plant_node", (),
-          "m, rad", "with every odom message (plant_node.publish_tf)",
+          "m, rad", "with every odom message while subscribed (plant_node.publish_tf)",
           "reliable, volatile, keep last 100",
           "odom -> base_link (REP 105) from the same pose as odom, same stamp. With "
           "measurement joint_states and publish_tf, controller_node publishes the transform "
           "of its wheel odometry instead (switch the plant's off)."),
     Topic("ground_truth/odom", "nav_msgs/msg/Odometry", "plant_node", (),
-          "m, rad, m/s, rad/s", "with every odom message (plant_node.publish_ground_truth)",
+          "m, rad, m/s, rad/s",
+          "with every odom message while subscribed (plant_node.publish_ground_truth)",
           RELIABLE,
           "The simulated robot's true pose and body twist (no noise, encoders or delay), "
           "stamped as the odom message it goes with; twomr report compares the two paths."),
@@ -85,28 +87,28 @@ TOPICS = (
           "(largest |sigma - e| = rho |int e|); ERROR while holding "
           "0 V, WARN while limited or with a second publisher."),
     Topic("~/reference", "geometry_msgs/msg/TwistStamped", "controller_node", (),
-          "m/s, rad/s", "one per control step", RELIABLE,
+          "m/s, rad/s", "one per control step while subscribed", RELIABLE,
           "The reference z_d the step used; header.stamp = stamp of the odometry it used."),
     Topic("~/error", "geometry_msgs/msg/TwistStamped", "controller_node", (),
-          "m/s, rad/s", "one per control step", RELIABLE,
+          "m/s, rad/s", "one per control step while subscribed", RELIABLE,
           "e = z_d - z (eq. 14) as a twist; same stamp as ~/reference."),
     Topic("~/sigma", "geometry_msgs/msg/TwistStamped", "controller_node", (),
-          "m/s, rad/s", "one per control step", RELIABLE,
+          "m/s, rad/s", "one per control step while subscribed", RELIABLE,
           "Sliding variable sigma = e + rho int(e) (eq. 15); zeros for pid."),
     Topic("~/gain", "geometry_msgs/msg/AccelStamped", "controller_node", (),
-          "m/s^2, rad/s^2", "one per control step", RELIABLE,
+          "m/s^2, rad/s^2", "one per control step while subscribed", RELIABLE,
           "Switching gain in use: a_hat (aismc, eq. 19) or G (ismc); zeros for pid."),
     Topic("~/u_eq", "geometry_msgs/msg/Vector3Stamped", "controller_node", (), "V",
-          "one per control step", RELIABLE,
+          "one per control step while subscribed", RELIABLE,
           "Equivalent control (eq. 17) before limiting; x, y, z = wheels 1, 2, 3."),
     Topic("~/u_sw", "geometry_msgs/msg/Vector3Stamped", "controller_node", (), "V",
-          "one per control step", RELIABLE,
+          "one per control step while subscribed", RELIABLE,
           "Switching part (eqs. 18, 20; pid: the PI part) before limiting; x, y, z = wheels."),
     Topic("~/u", "geometry_msgs/msg/Vector3Stamped", "controller_node", (), "V",
-          "one per control step", RELIABLE,
+          "one per control step while subscribed", RELIABLE,
           "The voltages published on wheel_voltages, stamped with the odometry they answer."),
     Topic("~/status", "diagnostic_msgs/msg/DiagnosticArray", "controller_node", (), "-",
-          "one per control step", RELIABLE,
+          "one per control step while subscribed", RELIABLE,
           "One DiagnosticStatus: level OK / WARN (limited) / ERROR (holding zero), message, "
           "and key-values saturated, scale, holding, odom_stamp_ns, controller."),
 )

@@ -55,18 +55,28 @@ class StateTopics:
         self.status = DiagnosticStatus(name="twomr controller_node", hardware_id=controller)
 
     def publish_step(self, t_ns: int, z_d, out, gain, dropped: int) -> None:
-        """Publish one step's state: ``out`` (a ControlOutput) and the ``gain`` it used."""
+        """Publish one step's state: ``out`` (a ControlOutput) and the ``gain`` it used.
+
+        A topic nobody subscribes to is skipped (its messages are not built):
+        every step of a lockstep run waits for this node, and the eight
+        messages cost it more than its law.
+        """
         stamp = divmod(t_ns, 1_000_000_000)
         p = self.pubs
-        p["reference"].publish(_twist(TwistStamped(), stamp, "base_link", z_d))
-        p["error"].publish(_twist(TwistStamped(), stamp, "base_link", out.e))
-        p["sigma"].publish(_twist(TwistStamped(), stamp, "base_link",
-                                  out.sigma if out.sigma is not None else ZERO3))
-        p["gain"].publish(_twist(AccelStamped(), stamp, "base_link", gain))
-        p["u_eq"].publish(_vec(stamp, out.u_eq))
-        p["u_sw"].publish(_vec(stamp, out.u_sw))
-        p["u"].publish(_vec(stamp, out.u))
-        self.publish_status(t_ns, out, None, dropped)
+        if p["reference"].get_subscription_count():
+            p["reference"].publish(_twist(TwistStamped(), stamp, "base_link", z_d))
+        if p["error"].get_subscription_count():
+            p["error"].publish(_twist(TwistStamped(), stamp, "base_link", out.e))
+        if p["sigma"].get_subscription_count():
+            p["sigma"].publish(_twist(TwistStamped(), stamp, "base_link",
+                                      out.sigma if out.sigma is not None else ZERO3))
+        if p["gain"].get_subscription_count():
+            p["gain"].publish(_twist(AccelStamped(), stamp, "base_link", gain))
+        for key in ("u_eq", "u_sw", "u"):
+            if p[key].get_subscription_count():
+                p[key].publish(_vec(stamp, getattr(out, key)))
+        if p["status"].get_subscription_count():
+            self.publish_status(t_ns, out, None, dropped)
 
     def publish_status(self, t_ns: int, out, holding, dropped: int) -> None:
         """Publish ``~/status``: saturation and scale of ``out``, or why the node holds."""

@@ -312,7 +312,7 @@ class PlantNode(Node):
         set_planar_odometry(m, m.header.stamp, pose, twist)
         if self.publish_odom:
             self.odom_pub.publish(m)
-        if self.joint_msg is not None:
+        if self.joint_msg is not None and self.joint_pub.get_subscription_count():
             self._publish_joints(m.header.stamp, twist)
         if self.lockstep:
             # /clock after the odometry: the controller's step (the critical path) can
@@ -320,10 +320,11 @@ class PlantNode(Node):
             clock = self.clock_msg
             clock.clock.sec, clock.clock.nanosec = divmod(stamp_ns, 1_000_000_000)
             self.clock_pub.publish(clock)
-        if self.tf_msg is not None:
+        # the rest only for subscribers (every lockstep step waits for this node)
+        if self.tf_msg is not None and self.tf_pub.get_subscription_count():
             set_transform_from(self.tf_msg, m)
             self.tf_pub.publish(self.tf_msg)
-        if self.truth_msg is not None:
+        if self.truth_msg is not None and self.truth_pub.get_subscription_count():
             x = self.plant.x
             set_planar_odometry(self.truth_msg, m.header.stamp, x[:3], x[3:])
             self.truth_pub.publish(self.truth_msg)
