@@ -199,8 +199,7 @@ def test_replay_odom_and_cmd_vel_into_a_controller_reproduces_its_voltages(
     # again, lockstep_resend_period; the bag's stamps are what the controller answers)
     n = int(re.search(r"replay: (\d+) messages", rep.stdout.read()).group(1))
     assert 4003 <= n <= 4003 + 20, n
-    want = {k: v for k, v in read_run_u(lockstep_bag).items()}
-    assert got == want
+    assert got == read_run_u(lockstep_bag)
 
 
 #: How long the replay of the 10-s lockstep bag takes [s wall]: 2001 odometry messages.
@@ -208,10 +207,16 @@ REPLAY_SECONDS = 20.0
 
 
 def _odom_span(bag) -> float:
-    """Seconds of recording time between the bag's first and last odometry."""
-    from rosbags.rosbag2 import Reader
-    with Reader(bag) as r:
-        stamps = [t for _, t, _ in r.messages([c for c in r.connections if c.topic == "/odom"])]
+    """Seconds of recording time between the bag's first and last odometry.
+
+    Read by the project's BagSource, whose record times are what replay paces by.
+    """
+    from twomr_sim.bags.reader import BagSource
+    src = BagSource(bag)
+    try:
+        stamps = [t for _, _, t, _ in src.messages({"/odom"})]
+    finally:
+        src.close()
     return (stamps[-1] - stamps[0]) / 1e9
 
 
