@@ -57,27 +57,65 @@ def _message(kind, rng, n):
                    data=rng.normal(size=3 if n != 4 else 2))
 
 
+def _pack(raws, rng):
+    """One buffer with the messages at random gaps: ``(buf, start, end)``."""
+    parts, start, end, at = [], [], [], 0
+    for raw in raws:
+        gap = bytes(rng.integers(0, 256, int(rng.integers(0, 9)), dtype=np.uint8))
+        parts += [gap, raw]
+        start.append(at + len(gap))
+        at += len(gap) + len(raw)
+        end.append(at)
+    return np.frombuffer(b"".join(parts), np.uint8), np.array(start), np.array(end)
+
+
 @pytest.mark.parametrize("kind", list(columns.FIELDS))
 def test_the_fast_path_reads_what_the_deserializer_reads(kind):
     rng = np.random.default_rng(len(kind))
-    for n in range(10):
-        msg = _message(kind, rng, n)
-        for little in (True, False):
-            raw = STORE.serialize_cdr(msg, kind, little_endian=little)
-            got = columns.fields(raw, kind, STORE.deserialize_cdr)
-            want = columns._slow(STORE.deserialize_cdr(raw, kind), kind)
-            assert got == want, (kind, n, little)
-            if little:
-                assert columns._fast(raw, kind) == want     # not by the fallback
-            else:
-                assert columns._fast(raw, kind) is None     # big endian: the fallback
+    msgs = [_message(kind, rng, n) for n in range(10) for _ in range(3)]
+    for little in (True, False):
+        raws = [STORE.serialize_cdr(m, kind, little_endian=little) for m in msgs]
+        buf, start, end = _pack(raws, rng)
+        stamp, vals, state = columns.fields_block(buf, start, end, kind)
+        for i, raw in enumerate(raws):
+            want_stamp, want = columns._slow(STORE.deserialize_cdr(raw, kind), kind)
+            if not little:
+                assert state[i] == columns.FALLBACK, (kind, i)     # big endian: the fallback
+                continue
+            if want is None:                                      # not three voltages
+                assert state[i] == columns.SKIP, (kind, i)
+                continue
+            assert state[i] == columns.READ, (kind, i)             # not by the fallback
+            assert tuple(vals[i]) == want, (kind, i)
+            assert (stamp is None) == (want_stamp is None)
+            assert stamp is None or stamp[i] == want_stamp
+        # and the reader of blocks gives the same columns whichever path read a row
+        cols, _ = columns.read_blocks([("/t", kind, buf, np.arange(len(raws)), start, end)],
+                                      {"/t": kind}, STORE.deserialize_cdr)
+        rows = [columns._slow(STORE.deserialize_cdr(r, kind), kind) for r in raws]
+        kept = [(i, s, v) for i, (s, v) in enumerate(rows) if v is not None]
+        assert cols["/t"]["vals"].tolist() == [list(v) for _, _, v in kept]
+        assert cols["/t"]["stamp"].tolist() == [i if s is None else s for i, s, _ in kept]
 
 
-def test_a_short_buffer_without_a_fallback_is_refused():
-    raw = STORE.serialize_cdr(_message("nav_msgs/msg/Odometry", np.random.default_rng(0), 3),
-                              "nav_msgs/msg/Odometry")
-    with pytest.raises(ValueError, match="cannot read a nav_msgs/msg/Odometry"):
-        columns.fields(raw[:60], "nav_msgs/msg/Odometry")
+@pytest.mark.parametrize("kind", list(columns.FIELDS))
+def test_short_or_foreign_bytes_go_to_the_fallback(kind):
+    rng = np.random.default_rng(7)
+    raw = STORE.serialize_cdr(_message(kind, rng, 3), kind)
+    cuts = list(range(0, len(raw), 5))
+    buf = np.frombuffer(raw, np.uint8)
+    stamp, vals, state = columns.fields_block(buf, np.zeros(len(cuts), np.int64),
+                                              np.array(cuts), kind)
+    full = columns.fields_block(buf, np.array([0]), np.array([len(raw)]), kind)
+    # a cut either loses bytes the numbers need (the fallback), or only what
+    # follows them (a Float64MultiArray's padding, an odometry's covariance)
+    read = state == columns.READ
+    assert (state[~read] == columns.FALLBACK).all() and not read[:4].any()
+    assert (vals[read] == full[1][0]).all()
+    assert stamp is None or (stamp[read] == full[0][0]).all()
+    junk = np.frombuffer(bytes([0, 1, 0, 0]) + b"\xff" * 60, np.uint8)   # huge string lengths
+    _, _, state = columns.fields_block(junk, np.array([0]), np.array([len(junk)]), kind)
+    assert state[0] in (columns.FALLBACK, columns.READ)
 
 
 def test_a_stamp_join_keeps_the_last_message_of_a_stamp():

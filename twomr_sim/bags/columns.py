@@ -5,30 +5,27 @@ deserializes every message into a rosbags object (about 2 KB each in memory
 and tens of microseconds to build), which made a 15-minute real-time bag cost
 2.1 GB and a minute.  A run needs a few numbers per message: its header stamp,
 a pose, a twist, three floats.  Here those are read straight from the CDR
-bytes at the offsets the message definitions fix (the strings' lengths move
-them, so those are read first), into ``array`` columns of 8 bytes per number;
-:func:`load_columns` returns them as numpy arrays.  A message the fast path
-cannot read (big-endian CDR, a short buffer) goes through the full
-deserializer instead, so the result never depends on which path read it;
-``test_bag_columns.py`` holds both paths equal on every alignment the
-strings can cause.
+bytes at the offsets the message definitions fix, for a whole block of
+messages at once (:func:`fields_block`: numpy gathers; the strings' lengths
+move the offsets, so those are read first, row by row in the same gathers).
+A block comes from an uncompressed mcap chunk as it lies on disk
+(:mod:`twomr_sim.bags.mcap_blocks`) or, for every other bag, from the
+messages rosbags yields, joined.  A message the fast path cannot read
+(big-endian CDR, a short buffer, more than eight array dimensions) goes
+through the full deserializer instead (:func:`_slow`), so the result never
+depends on which path read it; ``test_bag_columns.py`` holds both paths
+equal on every alignment the strings can cause, and both block sources equal
+on recorded bags.
 """
 
 from __future__ import annotations
 
-import struct
-from array import array
-
 import numpy as np
 
-__all__ = ["ODOM_FIELDS", "FIELDS", "fields", "join", "last_per_stamp", "load_columns"]
+from .mcap_blocks import Unsupported
 
-_LE = (b"\x00\x01", b"\x00\x03")       # plain CDR / PL-CDR, little endian
-_U32 = struct.Struct("<I")
-_HEAD = struct.Struct("<iI")
-_D3 = struct.Struct("<3d")
-_D6 = struct.Struct("<6d")
-_D7 = struct.Struct("<7d")
+__all__ = ["ODOM_FIELDS", "FIELDS", "fields_block", "join", "joined", "last_per_stamp",
+           "load_columns", "read_blocks"]
 
 #: Numbers read per odometry message: position, orientation quaternion, twist.
 ODOM_FIELDS = ("x", "y", "qx", "qy", "qz", "qw", "vx", "vy", "w")
@@ -40,58 +37,95 @@ FIELDS = {"nav_msgs/msg/Odometry": ODOM_FIELDS,
           "geometry_msgs/msg/Twist": ("vx", "vy", "w"),
           "std_msgs/msg/Float64MultiArray": ("u1", "u2", "u3")}
 
+#: Row states of :func:`fields_block`.
+READ, SKIP, FALLBACK = 1, 0, -1
+_MAX_DIMS = 8           # MultiArrayDimension entries read by the fast path
+_BLOCK = 8192           # messages joined into one block on the generic path
 
-def _align(off: int, n: int) -> int:
+
+def _align(off: np.ndarray, n: int) -> np.ndarray:
     return off + (-off % n)
 
 
-def _string_end(buf, off: int) -> int:
-    """Offset after the CDR string at ``off`` (uint32 length with its NUL, then bytes)."""
-    (n,) = _U32.unpack_from(buf, off)
-    return off + 4 + n
+class _Rows:
+    """Gathers from one byte buffer at per-row offsets, marking rows that overrun."""
+
+    def __init__(self, buf: np.ndarray, start: np.ndarray, end: np.ndarray):
+        self.buf, self.end = buf, end
+        self.p = start + 4                    # CDR offsets count from after the encapsulation
+        self.ok = (end - start >= 4) & (buf[np.minimum(start, len(buf) - 1)] == 0)
+        second = buf[np.minimum(start + 1, len(buf) - 1)]
+        self.ok &= (second == 1) | (second == 3)          # plain CDR / PL-CDR, little endian
+
+    def take(self, off: np.ndarray, dtype: str, count: int = 1) -> np.ndarray:
+        """``count`` numbers of ``dtype`` at payload offset ``off`` per row, shape (n, count)."""
+        size = np.dtype(dtype).itemsize * count
+        self.ok &= (off >= 0) & (self.p + off + size <= self.end)
+        at = np.where(self.ok, self.p + off, 0)
+        return self.buf[at[:, None] + np.arange(size)].view(dtype)
+
+    def string_end(self, off: np.ndarray) -> np.ndarray:
+        """Offset after the CDR string at ``off`` (uint32 length with its NUL, then bytes)."""
+        n = self.take(off, "<u4")[:, 0].astype(np.int64)
+        return np.where(self.ok, off + 4 + n, off)
+
+    def header(self) -> tuple:
+        """``(stamp [ns], offset after frame_id)`` of a std_msgs/Header at the payload's start."""
+        zero = np.zeros(len(self.p), np.int64)
+        sec = self.take(zero, "<i4")[:, 0].astype(np.int64)
+        nsec = self.take(zero + 4, "<u4")[:, 0].astype(np.int64)
+        return sec * 1_000_000_000 + nsec, self.string_end(zero + 8)
 
 
-def _header(buf) -> tuple:
-    """``(stamp [ns], offset after frame_id)`` of a std_msgs/Header at the payload's start."""
-    sec, nsec = _HEAD.unpack_from(buf, 0)
-    return sec * 1_000_000_000 + nsec, _string_end(buf, 8)
+def fields_block(buf: np.ndarray, start: np.ndarray, end: np.ndarray, msgtype: str) -> tuple:
+    """Read the :data:`FIELDS` of messages ``buf[start[i]:end[i]]`` (CDR) at once.
 
-
-def _fast(raw, msgtype: str):
-    """``(stamp or None, numbers)`` from little-endian CDR, or None when it cannot."""
-    if bytes(raw[:2]) not in _LE:
-        return None
-    buf = memoryview(raw)[4:]                 # offsets count from after the encapsulation
+    ``buf``: uint8 array; ``start``/``end``: int64 arrays.  Returns ``(stamp,
+    vals, state)``: ``stamp`` [ns] per row (None for types without a header),
+    ``vals`` of shape (n, len(FIELDS[msgtype])), ``state`` per row
+    :data:`READ`, :data:`SKIP` (a Float64MultiArray that is not three
+    voltages) or :data:`FALLBACK` (bytes this path cannot read: deserialize).
+    """
+    r = _Rows(buf, np.asarray(start, np.int64), np.asarray(end, np.int64))
+    n = len(r.p)
+    zero = np.zeros(n, np.int64)
+    stamp, skip = None, np.zeros(n, bool)
     if msgtype == "nav_msgs/msg/Odometry":
-        stamp, off = _header(buf)
-        off = _align(_string_end(buf, _align(off, 4)), 8)     # child_frame_id, then doubles
-        x, y, _z, qx, qy, qz, qw = _D7.unpack_from(buf, off)
-        vx, vy, _vz, _wx, _wy, w = _D6.unpack_from(buf, off + 56 + 288)   # after 36 covariances
-        return stamp, (x, y, qx, qy, qz, qw, vx, vy, w)
-    if msgtype in ("geometry_msgs/msg/TwistStamped", "geometry_msgs/msg/AccelStamped"):
-        stamp, off = _header(buf)
-        a, b, _c, _d, _e, f = _D6.unpack_from(buf, _align(off, 8))
-        return stamp, (a, b, f)
-    if msgtype == "geometry_msgs/msg/Vector3Stamped":
-        stamp, off = _header(buf)
-        return stamp, _D3.unpack_from(buf, _align(off, 8))
-    if msgtype == "geometry_msgs/msg/Twist":
-        a, b, _c, _d, _e, f = _D6.unpack_from(buf, 0)
-        return None, (a, b, f)
-    if msgtype == "std_msgs/msg/Float64MultiArray":
-        (dims,) = _U32.unpack_from(buf, 0)
-        off = 4
-        for _ in range(dims):                 # label, size, stride
-            off = _align(_string_end(buf, off), 4) + 8
-        (n,) = _U32.unpack_from(buf, off + 4)  # after data_offset: the data's length
-        if n != 3:
-            return None, None                 # not three wheels: not a voltage command
-        return None, _D3.unpack_from(buf, _align(off + 8, 8))
-    return None
+        stamp, off = r.header()
+        off = _align(r.string_end(_align(off, 4)), 8)          # child_frame_id, then doubles
+        pose = r.take(off, "<f8", 7)
+        twist = r.take(off + 56 + 288, "<f8", 6)              # after 36 covariances
+        vals = np.concatenate([pose[:, [0, 1, 3, 4, 5, 6]], twist[:, [0, 1, 5]]], axis=1)
+    elif msgtype in ("geometry_msgs/msg/TwistStamped", "geometry_msgs/msg/AccelStamped"):
+        stamp, off = r.header()
+        vals = r.take(_align(off, 8), "<f8", 6)[:, [0, 1, 5]]
+    elif msgtype == "geometry_msgs/msg/Vector3Stamped":
+        stamp, off = r.header()
+        vals = r.take(_align(off, 8), "<f8", 3)
+    elif msgtype == "geometry_msgs/msg/Twist":
+        vals = r.take(zero, "<f8", 6)[:, [0, 1, 5]]
+    elif msgtype == "std_msgs/msg/Float64MultiArray":
+        dims = r.take(zero, "<u4")[:, 0].astype(np.int64)
+        r.ok &= dims <= _MAX_DIMS
+        off = zero + 4
+        for d in range(int(dims[r.ok].max(initial=0))):       # label, size, stride
+            more = r.ok & (dims > d)
+            off = np.where(more, _align(r.string_end(off), 4) + 8, off)
+        count = r.take(off + 4, "<u4")[:, 0]                 # after data_offset: the length
+        skip = r.ok & (count != 3)                             # not three wheels: no command
+        r.ok &= ~skip
+        vals = r.take(_align(off + 8, 8), "<f8", 3)
+        r.ok |= skip                                           # a skip is read, not failed
+    else:
+        raise ValueError(f"no columns for message type {msgtype!r}")
+    state = np.where(r.ok, np.where(skip, SKIP, READ), FALLBACK).astype(np.int8)
+    if stamp is not None:
+        stamp = np.where(r.ok, stamp, 0)
+    return stamp, np.where(r.ok[:, None], vals, 0.0), state
 
 
 def _slow(msg, msgtype: str):
-    """Return the same numbers from a deserialized message (the fallback; the tests' truth)."""
+    """Return ``(stamp or None, numbers or None)`` of a deserialized message (the fallback)."""
     stamp = None
     if hasattr(msg, "header"):
         stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
@@ -113,43 +147,28 @@ def _slow(msg, msgtype: str):
     raise ValueError(f"no columns for message type {msgtype!r}")
 
 
-def fields(raw, msgtype: str, deserialize=None):
-    """Return ``(stamp [ns] or None, numbers or None)`` of one message's CDR bytes.
-
-    ``numbers`` as :data:`FIELDS` names them (None: a Float64MultiArray that is
-    not three voltages).  ``deserialize(raw, msgtype)`` is the fallback for
-    bytes the fast path cannot read; without it such a message is a ValueError.
-    """
-    try:
-        got = _fast(raw, msgtype)
-    except struct.error:
-        got = None
-    if got is not None:
-        return got
-    if deserialize is None:
-        raise ValueError(f"cannot read a {msgtype} from {len(raw)} bytes of CDR")
-    msg = deserialize(raw, msgtype)
-    if msg is None:
-        return None, None
-    return _slow(msg, msgtype)
-
-
 class _Column:
-    """Stamps (or record times), record times and numbers of one topic, 8 bytes each."""
+    """Stamps (or record times), record times and numbers of one topic, block by block."""
 
     def __init__(self, width: int):
-        self.width = width
-        self.stamp, self.rec, self.vals = array("q"), array("q"), array("d")
+        self.width, self.parts = width, []
 
-    def add(self, stamp: int, rec: int, vals) -> None:
-        self.stamp.append(stamp)
-        self.rec.append(rec)
-        self.vals.extend(vals)
+    def add(self, stamp: np.ndarray, rec: np.ndarray, vals: np.ndarray) -> None:
+        if len(rec):
+            self.parts.append((stamp, rec, vals))
 
     def arrays(self) -> dict:
-        return {"stamp": np.frombuffer(self.stamp, dtype=np.int64).copy(),
-                "rec": np.frombuffer(self.rec, dtype=np.int64).copy(),
-                "vals": np.frombuffer(self.vals, dtype=float).reshape(-1, self.width).copy()}
+        """Return the columns in the bag's order: by record time, ties in file order."""
+        if not self.parts:
+            return {"stamp": np.zeros(0, np.int64), "rec": np.zeros(0, np.int64),
+                    "vals": np.zeros((0, self.width))}
+        stamp, rec, vals = (np.concatenate(c) for c in zip(*self.parts))
+        self.parts = []
+        if (np.diff(rec) < 0).any():
+            order = np.argsort(rec, kind="stable")
+            stamp, rec, vals = stamp[order], rec[order], vals[order]
+        return {"stamp": stamp.astype(np.int64), "rec": rec.astype(np.int64),
+                "vals": np.ascontiguousarray(vals, dtype=float)}
 
 
 def last_per_stamp(col: dict) -> tuple:
@@ -175,24 +194,76 @@ def join(stamps: np.ndarray, col: dict) -> tuple:
     return found, col["vals"][rows[pos_c[found]]] if len(own) else col["vals"][:0]
 
 
-def load_columns(bag, wanted: dict, deserialize, on_other=None) -> dict:
-    """Read the topics of ``wanted`` (``{topic: type}``) from ``bag``'s messages as columns.
+def joined(messages, size: int = _BLOCK):
+    """Turn ``(topic, type, t, raw)`` messages into blocks of up to ``size`` per topic.
 
-    ``bag``: a :class:`twomr_sim.bags.reader.BagSource`.  Returns ``{topic:
-    {"stamp", "rec", "vals"}}`` in the bag's order (``stamp`` is the header
-    stamp, or the record time for types without a header).  ``on_other(topic,
-    type, t, raw)`` gets
-    the messages of types without columns (a controller's ``~/status``).
+    Yields ``(topic, msgtype, buf, log_time, start, end)`` as
+    :func:`twomr_sim.bags.mcap_blocks.blocks` does, each block's messages in
+    the order they came.
+    """
+    pending = {}
+    for topic, msgtype, t, raw in messages:
+        got = pending.setdefault(topic, (msgtype, [], []))
+        got[1].append(t)
+        got[2].append(bytes(raw))
+        if len(got[1]) >= size:
+            yield _block(topic, *pending.pop(topic))
+    for topic, got in pending.items():
+        yield _block(topic, *got)
+
+
+def _block(topic, msgtype, times, raws) -> tuple:
+    lens = np.array([len(r) for r in raws], np.int64)
+    ends = np.cumsum(lens)
+    return (topic, msgtype, np.frombuffer(b"".join(raws), np.uint8), np.array(times, np.int64),
+            ends - lens, ends)
+
+
+def read_blocks(source, wanted: dict, deserialize, first=()) -> tuple:
+    """Read blocks ``(topic, msgtype, buf, log_time, start, end)`` into columns.
+
+    Returns ``({topic: {"stamp", "rec", "vals"}}, {topic: (t, raw)})``: the
+    columns of the topics of ``wanted`` (``{topic: type}``) that have
+    :data:`FIELDS` (``stamp`` is the header stamp, or the record time for
+    types without a header), and for each topic of ``first`` the CDR bytes of
+    its earliest message.  ``deserialize(raw, msgtype)`` reads the messages
+    the fast path cannot (it may return None for an unreadable one).
     """
     cols = {t: _Column(len(FIELDS[typ])) for t, typ in wanted.items() if typ in FIELDS}
-    for topic, msgtype, t_rec, raw in bag.messages(set(wanted)):
+    firsts = {}
+    for topic, msgtype, buf, rec, start, end in source:
         col = cols.get(topic)
         if col is None:
-            if on_other is not None:
-                on_other(topic, msgtype, t_rec, raw)
+            if topic in first and len(rec):
+                i = int(np.argmin(rec))
+                if topic not in firsts or rec[i] < firsts[topic][0]:
+                    firsts[topic] = (int(rec[i]), bytes(buf[start[i]:end[i]]))
             continue
-        stamp, vals = fields(raw, msgtype, deserialize)
-        if vals is None:
-            continue
-        col.add(t_rec if stamp is None else stamp, t_rec, vals)
-    return {t: c.arrays() for t, c in cols.items()}
+        stamp, vals, state = fields_block(buf, start, end, msgtype)
+        stamp = rec.copy() if stamp is None else stamp
+        for i in np.flatnonzero(state == FALLBACK):
+            msg = deserialize(bytes(buf[start[i]:end[i]]), msgtype)
+            s, v = _slow(msg, msgtype) if msg is not None else (None, None)
+            state[i] = SKIP if v is None else READ
+            if v is not None:
+                vals[i] = v
+                stamp[i] = rec[i] if s is None else s
+        keep = state == READ
+        col.add(stamp[keep], rec[keep], vals[keep])
+    return {t: c.arrays() for t, c in cols.items()}, firsts
+
+
+def load_columns(bag, wanted: dict, deserialize, first=()) -> tuple:
+    """Read the topics of ``wanted`` (``{topic: type}``) from ``bag`` as columns.
+
+    ``bag``: a :class:`twomr_sim.bags.reader.BagSource`; its uncompressed
+    mcap chunks are read as blocks (``bag.chunk_blocks``), anything else
+    message by message and joined.  Returns what :func:`read_blocks` returns.
+    """
+    chunk_blocks = getattr(bag, "chunk_blocks", None)
+    if chunk_blocks is not None:
+        try:
+            return read_blocks(chunk_blocks(set(wanted)), wanted, deserialize, first)
+        except Unsupported:
+            pass                      # read it through rosbags, from the start
+    return read_blocks(joined(bag.messages(set(wanted))), wanted, deserialize, first)

@@ -20,6 +20,7 @@ import numpy as np
 
 from ..engine.timeseries import COLUMNS
 from . import columns
+from .mcap_blocks import Unsupported, blocks
 from .pairing import reference_rows, voltage_rows
 
 
@@ -233,6 +234,22 @@ class BagSource:
         conns = [c for c in self._reader.connections if c.topic in wanted]
         return self._checked(self._reader.messages(connections=conns, start=start, stop=stop))
 
+    def chunk_blocks(self, wanted):
+        """Blocks of the uncompressed mcap chunks (:func:`twomr_sim.bags.mcap_blocks.blocks`).
+
+        Raises :class:`~twomr_sim.bags.mcap_blocks.Unsupported` for a bag
+        that is not read that way (recovered, sqlite3, compressed files):
+        read :meth:`messages` instead.
+        """
+        from rosbags.rosbag2.storage_mcap import McapReader
+        if self._reader is None:
+            raise Unsupported("a recovered bag")
+        storages = [st for r in self._reader.readers
+                    for st in getattr(r.storage, "storages", [r.storage])]
+        if not storages or not all(isinstance(st, McapReader) for st in storages):
+            raise Unsupported("not mcap storage")
+        return blocks([st.path for st in storages], wanted)
+
     def _checked(self, records):
         """Yield ``(topic, type, t, raw)``; a storage error mid-bag becomes a BagError."""
         n = 0
@@ -275,20 +292,16 @@ def load_run_columns(path, topics: dict | None = None) -> dict:
     state_topics = {k: f"{st}/{k}" for k in ("reference", "error", "sigma", "gain", "u")}
     status_topic = f"{st}/status"
     present = set(bag.topics)
-    first_status = []
-
-    def other(topic, msgtype, t_rec, raw):
-        if topic == status_topic and not first_status:
-            msg = deserialize(bag.decode, raw, msgtype)
-            if msg is not None and msg.status:
-                first_status.append(msg)
     try:
         wanted = {names["odom"], names["cmd_vel"], names["wheel_voltages"],
                   names["ground_truth"], status_topic, *state_topics.values()} & present
         try:
-            cols = columns.load_columns(bag, {t: bag.topics[t] for t in wanted},
-                                        lambda raw, typ: deserialize(bag.decode, raw, typ),
-                                        other)
+            cols, firsts = columns.load_columns(
+                bag, {t: bag.topics[t] for t in wanted},
+                lambda raw, typ: deserialize(bag.decode, raw, typ), first={status_topic})
+            status = None
+            if status_topic in firsts:
+                status = deserialize(bag.decode, firsts[status_topic][1], bag.topics[status_topic])
         except BagError:
             raise
         except Exception as exc:
@@ -303,7 +316,7 @@ def load_run_columns(path, topics: dict | None = None) -> dict:
         raise BagError(f"{path}: topic {names['odom']!r} holds no messages")
     return {"names": names, "present": present, "wanted": wanted, "odom": odom,
             "state": {k: cols.get(v, empty) for k, v in state_topics.items()},
-            "status": first_status[0] if first_status else None,
+            "status": status if status is not None and status.status else None,
             "truth": cols.get(names["ground_truth"]),
             "cmd": cols.get(names["cmd_vel"], empty),
             "volts": cols.get(names["wheel_voltages"], empty), "source": bag.note}
