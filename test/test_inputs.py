@@ -359,3 +359,26 @@ def test_an_unreachable_dask_scheduler_is_one_line_exit_1(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "--dask tcp://127.0.0.1:1: cannot reach the scheduler" in err
     assert len(err.strip().splitlines()) == 1 and not out.exists()
+
+
+def test_timeseries_csv_is_what_csv_writer_writes_and_reads_back_exactly(tmp_path):
+    """write_csv formats by blocks of columns; the text is csv.writer's, cell for cell."""
+    import csv
+
+    from twomr_sim.engine.timeseries import COLUMNS, read_csv, write_csv
+    rng = np.random.default_rng(4)
+    n = 2 * 700 + 3                             # blocks of 700 rows and a short one
+    run = {c: rng.normal(size=n) * 10.0 ** rng.integers(-300, 300, n) for c in COLUMNS}
+    run["a_hat_vx"][::3] = np.nan
+    run["x"][:4] = (-0.0, np.inf, -np.inf, 5e-324)
+    run["y"][:] = np.nan
+    write_csv(run, tmp_path / "a.csv", rows_per_write=700)
+    with open(tmp_path / "b.csv", "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(COLUMNS)
+        for row in zip(*(run[c] for c in COLUMNS)):
+            w.writerow(["" if math.isnan(v) else repr(float(v)) for v in row])
+    assert (tmp_path / "a.csv").read_bytes() == (tmp_path / "b.csv").read_bytes()
+    back = read_csv(tmp_path / "a.csv")
+    for c in COLUMNS:
+        assert np.array_equal(back[c], run[c], equal_nan=True), c

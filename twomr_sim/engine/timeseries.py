@@ -37,14 +37,28 @@ def empty_run(n: int) -> dict:
     return {c: np.full(n, np.nan) for c in COLUMNS}
 
 
-def write_csv(run: dict, path) -> None:
-    """Write ``run`` as CSV with the :data:`COLUMNS` header; NaN cells empty."""
+def write_csv(run: dict, path, rows_per_write: int = 20_000) -> None:
+    """Write ``run`` as CSV with the :data:`COLUMNS` header; NaN cells empty.
+
+    Numbers are written as ``repr`` writes them (the shortest text that reads
+    back to the same float).  Rows go out ``rows_per_write`` at a time,
+    formatted column by column (``repr`` in C, not cell by cell), so an hour's
+    run costs the memory of a block of text, not of all its cells.
+    """
     cols = [np.asarray(run[c], dtype=float) for c in COLUMNS]
+    n = len(cols[0])
     with open(path, "w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(COLUMNS)
-        for row in zip(*cols):
-            w.writerow(["" if math.isnan(v) else repr(float(v)) for v in row])
+        # what csv.writer writes (numbers and empty cells need no quoting)
+        fh.write(",".join(COLUMNS) + "\r\n")
+        for i in range(0, n, rows_per_write):
+            cells = []
+            for col in cols:
+                part = col[i:i + rows_per_write]
+                text = list(map(repr, part.tolist()))
+                for j in np.flatnonzero(np.isnan(part)).tolist():
+                    text[j] = ""
+                cells.append(text)
+            fh.writelines(",".join(row) + "\r\n" for row in zip(*cells))
 
 
 def read_csv(path) -> dict:
