@@ -77,21 +77,58 @@ def _draw_guides(ax, col, guides, runs) -> None:
             ax.axhline(-v, color="0.35", ls=style, lw=0.8, label="_" + label)
 
 
+#: Rows per line drawn at most (4 per bin of :func:`shown_rows`), far more than pixels.
+SHOWN_BINS = 2500
+
+
+def shown_rows(series, bins: int = SHOWN_BINS) -> np.ndarray:
+    """Return the rows a line needs to look the same at a figure's resolution.
+
+    ``series``: equal-length arrays drawn against each other or against row
+    order (``t`` and a column, or ``x`` and ``y``).  Up to ``4 * bins`` rows
+    every row is kept.  Beyond, the rows are cut into ``bins`` runs of equal
+    length and each keeps its first and last row, and for every series its
+    smallest and largest value and its first NaN (where the line breaks): the
+    line's envelope per bin, which a bin far narrower than a pixel draws as the
+    full line does (an hour at 200 Hz: 720,000 rows, 10,000 to 25,000 drawn).
+    """
+    series = [np.asarray(v, dtype=float) for v in series]
+    n = len(series[0])
+    if n <= 4 * bins:
+        return np.arange(n)
+    edges = np.linspace(0, n, bins + 1).astype(np.int64)
+    keep = [edges[:-1], edges[1:] - 1]
+    rank = np.repeat(np.arange(bins), np.diff(edges))        # each row's bin
+    for v in series:
+        nan = np.isnan(v)
+        low = np.minimum.reduceat(np.where(nan, np.inf, v), edges[:-1])
+        high = np.maximum.reduceat(np.where(nan, -np.inf, v), edges[:-1])
+        for hit in (v == low[rank], v == high[rank], nan):
+            first = np.flatnonzero(hit)
+            if len(first):
+                b = rank[first]
+                keep.append(first[np.r_[True, b[1:] != b[:-1]]])   # the bin's first hit
+    return np.unique(np.concatenate(keep))
+
+
 def _time_figure(plt, runs, cols, ylabels, title, path, window, guides=None):
-    fig, axes = plt.subplots(len(cols), 1, sharex=True, figsize=(8, 2.6 * len(cols)),
-                             squeeze=False)
+    height = 2.6 * len(cols)
+    fig, axes = plt.subplots(len(cols), 1, sharex=True, figsize=(8, height), squeeze=False)
     for k, (ax, col, yl) in enumerate(zip(axes[:, 0], cols, ylabels)):
         _shade(ax, window, k == 0)
         for label, run in runs.items():
             if _has(run, col):
-                ax.plot(run["t"], run[col], lw=1.0, label=label)
+                rows = shown_rows((run["t"], run[col]))
+                ax.plot(run["t"][rows], run[col][rows], lw=1.0, label=label)
         _draw_guides(ax, col, guides, runs)
         ax.set_ylabel(yl)
         ax.grid(True, lw=0.3)
     axes[0, 0].set_title(title)
     axes[0, 0].legend(loc="best", fontsize=8)
     axes[-1, 0].set_xlabel("t [s]")
-    fig.tight_layout()
+    # fixed margins [in] (tight_layout measured every artist: 0.4 s a figure)
+    fig.subplots_adjust(left=0.1, right=0.98, bottom=0.5 / height, top=1 - 0.35 / height,
+                        hspace=0.12)
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
@@ -139,10 +176,12 @@ def draw_figures(runs: dict, out: Path, ideal_path=None, window=DISTURBANCE_WIND
             ax.plot(ideal_path[0], ideal_path[1], "k--", lw=1.0, label="ideal (reference)")
             ax.plot(ideal_path[0][-1], ideal_path[1][-1], "kx", ms=9, label="ideal end")
         for label, run in runs.items():
-            line, = ax.plot(run["x"], run["y"], lw=1.2, label=label)
+            rows = shown_rows((run["x"], run["y"]))
+            line, = ax.plot(run["x"][rows], run["y"][rows], lw=1.2, label=label)
             if "x_true" in run and np.isfinite(run["x_true"]).any():
-                ax.plot(run["x_true"], run["y_true"], ":", color=line.get_color(), lw=1.2,
-                        label=f"{label} true (ground truth)")
+                rows = shown_rows((run["x_true"], run["y_true"]))
+                ax.plot(run["x_true"][rows], run["y_true"][rows], ":", color=line.get_color(),
+                        lw=1.2, label=f"{label} true (ground truth)")
             ax.plot(run["x"][0], run["y"][0], "o", color=line.get_color(), ms=6)
             ax.plot(run["x"][-1], run["y"][-1], "s", color=line.get_color(), ms=6,
                     label=f"{label} stop")
