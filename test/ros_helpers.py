@@ -137,6 +137,75 @@ def child_processes(pid: int) -> dict:
     return kids
 
 
+#: Set in every process the test session starts (inherited from os.environ).
+SESSION_MARK = "TWOMR_TEST_SESSION"
+
+
+def orphans_of_this_session() -> dict:
+    """``{pid: command line}`` of processes this test session started that lost their parent.
+
+    A process whose parent died is re-parented (to pid 1 or a subreaper) and
+    nobody will stop it.  A node left so (its bring-up killed, and a Ctrl-C it
+    never acted on) kept a core busy for the rest of a run once.  Every process
+    the session starts carries :data:`SESSION_MARK` with the session's pid; an
+    orphan is one whose parent is neither the session nor one of its processes.
+    """
+    session = os.environ.get(SESSION_MARK, "")
+    mark = f"{SESSION_MARK}={session}".encode() + b"\0"
+    ours = {}
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry}/environ", "rb") as fh:
+                if mark not in fh.read():
+                    continue
+            with open(f"/proc/{entry}/stat") as fh:
+                state, ppid = fh.read().rsplit(")", 1)[1].split()[:2]
+            if state == "Z":
+                continue
+            with open(f"/proc/{entry}/cmdline", "rb") as fh:
+                args = fh.read().replace(b"\0", b" ").decode(errors="replace")
+            ours[int(entry)] = (int(ppid), args)
+        except (OSError, IndexError, ValueError):
+            continue                        # gone, or not ours to read
+    return {pid: args for pid, (ppid, args) in ours.items()
+            if ppid not in ours and str(ppid) != session}
+
+
+def stop_processes(pids, grace: float = 5.0) -> list:
+    """SIGINT ``pids``, then SIGTERM, then SIGKILL what is still alive (as launch does).
+
+    Waits up to ``grace`` [s] after each of the first two signals; returns the
+    pids that needed SIGKILL.
+    """
+    def alive(p):
+        try:
+            with open(f"/proc/{p}/stat") as fh:
+                return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
+        except (OSError, IndexError):
+            return False
+    left = [p for p in pids if alive(p)]
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        for p in left:
+            try:
+                os.kill(p, sig)
+            except ProcessLookupError:
+                pass
+        end = time.monotonic() + grace
+        while left and time.monotonic() < end:
+            time.sleep(0.05)
+            left = [p for p in left if alive(p)]
+        if not left:
+            return []
+    for p in left:
+        try:
+            os.kill(p, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    return left
+
+
 def node_children(pid: int):
     """``{node name: pid}`` of a bring-up's node processes (children of ``pid``)."""
     from twomr_control.params import NODES

@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -19,7 +20,7 @@ from twomr_sim.ros.recorder import RecordError, check_target
 
 from conftest import PAPER_CONFIG
 from ros_helpers import (BIN, child_processes, next_domain, node_children, ros_env, ros_node,
-                         start_node, wait_for, write_params)
+                         start_node, stop_processes, wait_for, write_params)
 
 pytestmark = pytest.mark.dds
 rclpy = pytest.importorskip("rclpy")
@@ -433,12 +434,15 @@ def test_sigkilled_recorder_leaves_a_recoverable_bag(tmp_path, storage):
         return sum(f.stat().st_size for f in bag.glob(f"*.{suffix}"))
     assert wait_for(lambda: on_disk() >= need or b.poll() is not None, 120.0), on_disk()
     assert b.poll() is None, log.read_text()[-3000:]
-    kids = [str(k) for k in child_processes(b.pid)]
+    kids = list(child_processes(b.pid))
     b.send_signal(signal.SIGKILL)
     b.wait(10)
-    for k in kids:
-        subprocess.run(["kill", "-INT", k])
-    time.sleep(1.0)
+    # the nodes outlive their bring-up: stop them as launch would (SIGINT, SIGTERM,
+    # SIGKILL); one that needed SIGKILL is reported, it is not what this test is about
+    hard = stop_processes(kids, grace=10.0)
+    if hard:
+        warnings.warn(f"nodes {hard} did not stop on SIGINT or SIGTERM once their "
+                      "bring-up was killed")
     assert not (bag / "metadata.yaml").exists()
     r = twomr("report", bag, "--out", tmp_path / "rep", "--config", PAPER_CONFIG)
     assert r.returncode == 0, r.stderr
