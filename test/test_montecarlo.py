@@ -272,6 +272,37 @@ def test_margin_brackets_the_factor_and_says_when_the_nominal_plant_fails(tmp_pa
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and not (tmp_path / "bad").exists()
 
 
+def test_margin_does_not_simulate_plants_too_stiff_to_integrate(tmp_path):
+    """Far out the default ranges reach plants of near-zero mass or inertia, whose
+    stable step needs millions of RK4 sub-steps a period (hours a run); those runs
+    fail without being simulated, and margin.md says how many at each factor."""
+    from twomr_control.params import spec_map
+    from twomr_sim.analysis import margin as mg
+    from twomr_sim.engine.batch import BatchPlants
+    r = subprocess.run([str(BIN / "twomr"), "montecarlo", "--margin", "--runs", "10",
+                        "--controllers", "aismc", "-p", "trajectory_node.duration:=0.2",
+                        "--spec", "final_distance<=0.02", "--out", str(tmp_path / "m")],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    m = json.loads((tmp_path / "m" / "margin.json").read_text())["controllers"]["aismc"]
+    stiff = [lv for lv in m["levels"] if lv["not_simulated"]]
+    assert stiff and all(lv["failures"] >= lv["not_simulated"] for lv in stiff)
+    assert "not simulated: more than 1000 RK4 sub-steps" in r.stdout
+    assert "Not simulated: runs whose plant needs more than" in \
+        (tmp_path / "m" / "margin.md").read_text()
+    # the count is the plants' own rule (BatchPlants.n_sub), at the factor reported
+    sc = load_scenario(PAPER_CONFIG)
+    table = draw_table(load_ranges(PAPER_CONFIG.parent / "montecarlo.yaml"), 10, 0)
+    specs = spec_map("plant_node")
+    nominal = {k: sc.plant[k] for k in table if k != "noise_seed"}
+    limits = {k: (-np.inf if specs[k].low is None else specs[k].low,
+                  np.inf if specs[k].high is None else specs[k].high) for k in nominal}
+    lv = stiff[0]
+    n_sub = BatchPlants(sc.plant, mg.scaled_table(table, nominal, lv["factor"], limits),
+                        10).n_sub
+    assert int((n_sub > mg.MAX_SUBSTEPS).sum()) == lv["not_simulated"]
+
+
 @pytest.mark.skipif(not sobol.available(),
                     reason="SALib is not installed (requirements/optional.txt)")
 def test_a_sobol_study_ranks_by_total_order_indices(tmp_path):

@@ -23,7 +23,8 @@ import numpy as np
 
 from .montecarlo import FIGURE_UNITS
 
-__all__ = ["MAX_FAIL_RATE", "DEFAULT_SPEC", "SpecError", "parse_spec", "run_passes",
+__all__ = ["MAX_FAIL_RATE", "MAX_SUBSTEPS", "DEFAULT_SPEC", "SpecError", "parse_spec",
+           "run_passes",
            "scaled_table", "wilson_interval", "find_margin"]
 
 #: A factor fails when more than this share of its runs fails the spec.
@@ -34,6 +35,12 @@ DEFAULT_SPEC = "claims,final_distance<=0.02"
 SPEC_FIGURES = FIGURE_UNITS
 #: Largest factor tried when the ranges as written still pass.
 MAX_FACTOR = 16.0
+#: Most RK4 sub-steps per control period [1] a run is simulated with.  Far out,
+#: the clipped ranges reach plants no robot is (a mass or inertia near its
+#: lower limit); their friction is so stiff that the stable step needs
+#: millions of sub-steps a period (the default ranges at factor 8: 1.2e6 on
+#: average), hours per run.  Such a run is not simulated and counts as failing.
+MAX_SUBSTEPS = 1000
 
 _ITEM = re.compile(r"^\s*([a-z_0-9]+)\s*<=\s*([-+0-9.eE]+)\s*$")
 
@@ -123,18 +130,21 @@ def find_margin(fail_rate_at, steps: int = 6, max_factor: float = MAX_FACTOR) ->
     """Bisect the factor at which the failure rate first exceeds :data:`MAX_FAIL_RATE`.
 
     ``fail_rate_at(factor) -> (failures, runs)`` runs the study at one
-    factor.  Returns ``{"margin": (low, high) | None, "levels": [...],
-    "nominal_fails": bool, "beyond": bool}``: the bracket of passing / failing
+    factor (a third item, a dict, is kept in that factor's level).  Returns
+    ``{"margin": (low, high) | None, "levels": [...], "nominal_fails": bool,
+    "beyond": bool}``: the bracket of passing / failing
     factors after ``steps`` bisections, every level tried, whether the nominal
     plant already fails (margin 0), and whether even ``max_factor`` passes.
     """
     levels = []
 
     def rate(f):
-        failures, runs = fail_rate_at(f)
+        got = fail_rate_at(f)
+        failures, runs = got[:2]
         levels.append({"factor": f, "failures": failures, "runs": runs,
                        "fail_rate": failures / runs,
-                       "interval": wilson_interval(failures, runs)})
+                       "interval": wilson_interval(failures, runs),
+                       **(got[2] if len(got) > 2 else {})})
         return failures / runs > MAX_FAIL_RATE
 
     if rate(0.0):

@@ -5,6 +5,8 @@ from __future__ import annotations
 import os
 import time
 
+import numpy as np
+
 from twomr_control.config import load_scenario
 
 from ..analysis import margin as mg
@@ -13,7 +15,7 @@ from ..analysis.montecarlo import (RangesError, all_judged_hold, draw_table, eva
                                    figures_of, load_ranges, param_limits, run_study,
                                    write_outputs)
 from ..engine import batch_jit
-from ..engine.batch import VECTOR
+from ..engine.batch import VECTOR, BatchPlants
 from . import common
 
 NAME = "montecarlo"
@@ -188,14 +190,21 @@ def _margin(args, names, files, scenario, out, ranges, spec, workers, engine) ->
 
         def fail_rate_at(factor, c=c, laws=laws):
             t = mg.scaled_table(table, nominal, factor, limits)
-            results = run_study(scenario, laws, t, args.runs, workers, args.dask,
-                                engine=engine)
-            claims = evaluate_claims(results) if c == "aismc" else None
-            held = None if claims is None else [all_judged_hold(rc) for rc in claims]
-            ok = mg.run_passes(figures_of(results[c]), spec, held)
-            print(f"{c}: factor {factor:.4g}: {int((~ok).sum())} of {args.runs} runs fail "
-                  f"{args.spec}")
-            return int((~ok).sum()), args.runs
+            # runs too stiff to simulate (mg.MAX_SUBSTEPS) fail without being run
+            stiff = BatchPlants(scenario.plant, t, args.runs).n_sub > mg.MAX_SUBSTEPS
+            keep = np.flatnonzero(~stiff)
+            failures = int(stiff.sum())
+            if len(keep):
+                sub = {k: np.asarray(v)[keep] for k, v in t.items()}
+                results = run_study(scenario, laws, sub, len(keep), workers, args.dask,
+                                    engine=engine)
+                claims = evaluate_claims(results) if c == "aismc" else None
+                held = None if claims is None else [all_judged_hold(rc) for rc in claims]
+                failures += int((~mg.run_passes(figures_of(results[c]), spec, held)).sum())
+            print(f"{c}: factor {factor:.4g}: {failures} of {args.runs} runs fail {args.spec}"
+                  + (f" ({int(stiff.sum())} of them not simulated: more than "
+                     f"{mg.MAX_SUBSTEPS} RK4 sub-steps a period)" if stiff.any() else ""))
+            return failures, args.runs, {"not_simulated": int(stiff.sum())}
         found[c] = mg.find_margin(fail_rate_at, args.margin_steps)
     wall = time.perf_counter() - t0
     text = _margin_md(found, args, files, wall)
@@ -237,11 +246,16 @@ def _margin_md(found: dict, args, files, wall: float) -> str:
              "file's robot, 1: the ranges as written), the same draw at every factor. "
              f"{wall:.1f} s wall.", ""]
     lines += [f"- {_margin_line(c, f)}" for c, f in found.items()]
-    lines += ["", "| controller | factor | failing runs | 95 % interval |", "|---|---|---|---|"]
+    lines += ["", "| controller | factor | failing runs | 95 % interval | of them not "
+              "simulated |", "|---|---|---|---|---|"]
     for c, f in found.items():
         for lv in sorted(f["levels"], key=lambda x: x["factor"]):
             a, b = lv["interval"]
             lines.append(f"| {c} | {lv['factor']:.4g} | {lv['failures']} / {lv['runs']} | "
-                         f"{100 * a:.1f} - {100 * b:.1f} % |")
+                         f"{100 * a:.1f} - {100 * b:.1f} % | {lv.get('not_simulated', 0)} |")
+    if any(lv.get("not_simulated") for f in found.values() for lv in f["levels"]):
+        lines += ["", f"Not simulated: runs whose plant needs more than {mg.MAX_SUBSTEPS} RK4 "
+                  "sub-steps a control period to integrate stably (the clipped ranges reach "
+                  "a mass or inertia near its lower limit); they count as failing."]
     lines.append("")
     return "\n".join(lines)
