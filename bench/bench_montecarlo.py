@@ -3,11 +3,14 @@
 Goals (issue 20): 1,000 paper runs for one controller in at most 5 s of wall
 time here, the 3-controller study in at most 12 s, 10,000 runs in at most 40 s
 (compiled engine); ``twomr montecarlo --runs 20`` finished, outputs written, in
-at most 2 s once the compilation cache is filled; the numpy engine no slower
+at most 2 s once the compilation cache is filled; ``--margin`` for one
+controller at 500 runs per level in at most 60 s; the numpy engine no slower
 than before.  Measures, in one run: a single run (best of 3), the compiled
 kernel's first call in a process (cache load), the 1,000-run study per
 controller and for all three on both engines, the scaling with N and the
-worker count (one worker up to N = 1,000), and the CLI's wall time at 20 runs; writes
+worker count (one worker up to N = 1,000), the CLI's wall time at 20 runs, and
+``--margin`` at 500 runs per level, for a final-distance spec (AISMC's runs only)
+and for the default spec (the claims compare with ISMC, so ISMC runs too); writes
 ``bench/montecarlo_results.md`` (and a plot) with the command that made them.
 """
 
@@ -53,6 +56,22 @@ def cli_wall(runs: int, duration: float) -> float:
         return time.perf_counter() - t0
 
 
+def margin_wall(runs: int, duration: float, spec: str | None) -> tuple:
+    """``(wall [s], levels)`` of ``twomr montecarlo --margin --controllers aismc``, new process."""
+    with tempfile.TemporaryDirectory() as tmp:
+        cmd = [sys.executable, "-m", "twomr_sim.cli", "montecarlo", "--margin", "--runs",
+               str(runs), "--controllers", "aismc",
+               "--params", str(ROOT / "config" / "paper_uturn.yaml"),
+               "-p", f"trajectory_node.duration:={duration!r}", "--out", str(Path(tmp) / "mg")]
+        cmd += ["--spec", spec] if spec else []
+        t0 = time.perf_counter()
+        subprocess.run(cmd, check=True, cwd=ROOT, stdout=subprocess.DEVNULL,
+                       stderr=subprocess.DEVNULL)
+        wall = time.perf_counter() - t0
+        found = json.loads((Path(tmp) / "mg" / "margin.json").read_text())
+        return wall, len(found["controllers"]["aismc"]["levels"])
+
+
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=1000)
@@ -62,6 +81,11 @@ def main(argv=None) -> dict:
     ap.add_argument("--duration", type=float, default=50.0,
                     help="profile length [s] (a smoke test uses a short one)")
     ap.add_argument("--cli-runs", type=int, default=20, help="runs of the CLI's timed study")
+    ap.add_argument("--margin-runs", type=int, default=500,
+                    help="runs per level of the timed --margin (0: not measured)")
+    ap.add_argument("--margin-specs", default="final_distance<=0.02,default",
+                    help="--spec values of the timed --margin, comma-separated ('default': "
+                         "none given)")
     ap.add_argument("--out", default=str(ROOT / "bench" / "montecarlo_results.md"))
     args = ap.parse_args(argv)
     sc = load_scenario(ROOT / "config" / "paper_uturn.yaml",
@@ -107,6 +131,14 @@ def main(argv=None) -> dict:
     res["cli_runs"] = args.cli_runs
     res["cli_s"] = cli_wall(args.cli_runs, args.duration)
     print(f"twomr montecarlo --runs {args.cli_runs}: {res['cli_s']:.1f} s wall", flush=True)
+    res["margin_runs"], res["margin"] = args.margin_runs, {}
+    for name in args.margin_specs.split(","):
+        spec = None if name == "default" else name
+        if args.margin_runs > 0:
+            res["margin"][name] = margin_wall(args.margin_runs, args.duration, spec)
+            print(f"twomr montecarlo --margin --runs {args.margin_runs} --controllers aismc, "
+                  f"spec {name}: {res['margin'][name][0]:.1f} s "
+                  f"({res['margin'][name][1]} levels)", flush=True)
     res["runs"] = args.runs
     _write(res, args, Path(args.out))
     return res
@@ -123,6 +155,11 @@ def _goals(res) -> list:
               "value": f"{res['study_3_s'][e]:.1f} s", "met": res["study_3_s"][e] <= 12.0},
              {"goal": f"twomr montecarlo --runs {res['cli_runs']} <= 2 s wall (cache filled)",
               "value": f"{res['cli_s']:.1f} s", "met": res["cli_s"] <= 2.0}]
+    mg = res.get("margin", {}).get("final_distance<=0.02")
+    if mg:
+        goals.append({"goal": f"--margin, one controller, {res['margin_runs']} runs per level "
+                              "<= 60 s", "value": f"{mg[0]:.1f} s ({mg[1]} levels)",
+                      "met": mg[0] <= 60.0})
     if big:
         goals.append({"goal": "10000 runs <= 40 s", "value": f"{big[0]:.1f} s",
                       "met": big[0] <= 40.0})
@@ -151,6 +188,10 @@ def section(argv=None) -> dict:
               for k, w, s in res["scaling"]]
     table.append([f"twomr montecarlo --runs {res['cli_runs']} (new process, plots)",
                   f"{res['cli_s']:.1f}", ""])
+    for name, (wall, levels) in res.get("margin", {}).items():
+        laws = "aismc" if name != "default" else "aismc and ismc (the claims)"
+        table.append([f"twomr montecarlo --margin, {res['margin_runs']} runs per level, "
+                      f"spec {name}: {levels} levels of {laws}", f"{wall:.1f}", ""])
     out = Path(argv[argv.index("--out") + 1]) if argv and "--out" in argv else \
         ROOT / "bench" / "montecarlo_results.md"
     return {"title": "Monte-Carlo batch engines (twomr montecarlo)", "table": table,
@@ -173,7 +214,11 @@ def _write(res, args, out: Path) -> None:
     lines += [f"- {n_runs} runs x 3 controllers (one study), {e}: {s:.1f} s"
               for e, s in res["study_3_s"].items()]
     lines += [f"- `twomr montecarlo --runs {res['cli_runs']}` (new process, outputs and "
-              f"plots): {res['cli_s']:.1f} s", "", "Goals:", ""]
+              f"plots): {res['cli_s']:.1f} s"]
+    lines += [f"- `twomr montecarlo --margin --runs {res['margin_runs']} --controllers aismc`, "
+              f"spec {name}: {wall:.1f} s ({levels} levels)"
+              for name, (wall, levels) in res.get("margin", {}).items()]
+    lines += ["", "Goals:", ""]
     lines += [f"- {g['goal']}: {'met' if g['met'] else 'missed'} ({g['value']})"
               for g in _goals(res)]
     lines += ["", f"| N | workers | wall [s] ({res['engine']}) | runs/s |", "|---|---|---|---|"]

@@ -42,7 +42,8 @@ def _section(name: str, quick: bool, scratch: Path) -> dict:
                                  duration=0.2 if quick else None)
     if name == "montecarlo":
         import bench_montecarlo
-        argv = (["--runs", "4", "--scaling", "1,4", "--duration", "0.2",
+        argv = (["--runs", "4", "--scaling", "1,4", "--duration", "0.2", "--margin-runs", "10",
+                 "--margin-specs", "default",
                  "--out", str(scratch / "montecarlo_quick.md")] if quick else [])
         return bench_montecarlo.section(argv)
     if name == "latency":
