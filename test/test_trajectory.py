@@ -74,3 +74,22 @@ def test_bad_profiles():
         Profile([(1.0, 0, 0, 0), (1.0, 0, 0, 0)], 5.0)
     with pytest.raises(ValueError, match=r"duration must be > 0 s, got 0.0"):
         Profile([(0.0, 0, 0, 0)], 0.0)
+
+
+@pytest.mark.parametrize("t_start,t_end", [(0.0, 50.0), (-0.7, 63.3), (12.34, 40.0)])
+def test_the_ideal_path_of_a_steady_profile_is_the_stage_by_stage_one(t_start, t_end):
+    """Read once per cut, a profile without acceleration limit or loop gives the same
+    path, bit for bit, as when every RK4 stage asks it."""
+    p = Profile(PAPER_UTURN + ((42.0, 0.03, -0.02, -0.1),), 50.0)
+    assert p.steady_between_breakpoints
+
+    class AskEveryStage:                 # the same profile, seen without the property
+        breakpoints = p.breakpoints
+
+        def __call__(self, t):
+            return p(t)
+    got = trajectory.integrate_path(p, t_end, 0.001, (0.1, -0.2, 0.3), t_start)
+    want = trajectory.integrate_path(AskEveryStage(), t_end, 0.001, (0.1, -0.2, 0.3), t_start)
+    assert got == want
+    assert not Profile(PAPER_UTURN, 50.0, accel_limit=(0.1, 0.0, 0.0)).steady_between_breakpoints
+    assert not Profile(PAPER_UTURN, 50.0, loop=True).steady_between_breakpoints

@@ -89,6 +89,15 @@ class Profile:
                 self._move(y0[2], tgt[2], a[2], t - tj))
 
     @property
+    def steady_between_breakpoints(self) -> bool:
+        """Return True when the twist is one value from a breakpoint to the next.
+
+        So when its steps are kept (no acceleration limit) and it does not loop
+        (a loop repeats the breakpoints beyond :attr:`breakpoints`).
+        """
+        return not self._limited and not self.loop
+
+    @property
     def breakpoints(self) -> tuple:
         """Return the times where the target changes [s], the stop at ``duration`` included."""
         return tuple(self._t)
@@ -192,13 +201,18 @@ def integrate_path(profile: Profile, t_end: float, step: float, pose0=(0.0, 0.0,
     cuts = sorted({t_start, t_end, *[b for b in profile.breakpoints if t_start < b < t_end]})
     ts, xs, ys, ths = [t_start], [pose0[0]], [pose0[1]], [pose0[2]]
     x, y, th = pose0
+    # a twist steady from one cut to the next is read once per cut, not per stage
+    steady = getattr(profile, "steady_between_breakpoints", False)
+    z = None
 
     def f(t, th_):
-        vx, vy, w = profile(t)
+        vx, vy, w = profile(t) if z is None else z
         c, s = math.cos(th_), math.sin(th_)
         return c * vx - s * vy, s * vx + c * vy, w
 
     for a, b in zip(cuts, cuts[1:]):
+        if steady:
+            z = profile(a)            # every stage of [a, b) lies between two breakpoints
         n = max(1, math.ceil((b - a) / step - 1e-9))
         h = (b - a) / n
         for i in range(n):

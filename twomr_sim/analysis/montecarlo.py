@@ -197,7 +197,7 @@ def _pool(n: int):
 
 def run_study(scenario, controllers, table: dict, runs: int, workers: int = 1,
               dask_address: str | None = None, progress_stream=None,
-              engine: str | None = None) -> dict:
+              engine: str | None = None, ideal_end=None) -> dict:
     """Simulate every run with every controller: ``{controller: [metrics per run]}``.
 
     ``engine``: ``numba`` or ``numpy`` (None: :func:`twomr_sim.engine.batch_jit.engine`).
@@ -205,9 +205,11 @@ def run_study(scenario, controllers, table: dict, runs: int, workers: int = 1,
     ``workers`` threads; the numpy one splits them into ``workers`` chunks in a
     process pool; Dask gets ``workers`` chunks either way.  Each run is
     integrated with its own RK4 step, so the results do not depend on the split.
+    ``ideal_end``: the scenario's :func:`ideal_path` end, when the caller has it
+    (``--margin`` runs one scenario at every level).
     """
     engine = engine or batch_jit.engine()
-    _, _, end = ideal_path(scenario)
+    end = ideal_path(scenario)[2] if ideal_end is None else ideal_end
     threaded = engine == "numba" and not dask_address
     if threaded:
         batch_jit.set_threads(workers)

@@ -16,6 +16,7 @@ from ..analysis.montecarlo import (RangesError, all_judged_hold, draw_table, eva
                                    write_outputs)
 from ..engine import batch_jit
 from ..engine.batch import VECTOR, BatchPlants
+from ..engine.simulator import ideal_path
 from . import common
 
 NAME = "montecarlo"
@@ -185,6 +186,7 @@ def _margin(args, names, files, scenario, out, ranges, spec, workers, engine) ->
                   float("inf") if specs[k].high is None else specs[k].high) for k in nominal}
     t0 = time.perf_counter()
     found = {}
+    end = ideal_path(scenario)[2]          # the same at every level
     for c in names:
         laws = [c] + (["ismc"] if spec["claims"] and c == "aismc" else [])
 
@@ -197,7 +199,7 @@ def _margin(args, names, files, scenario, out, ranges, spec, workers, engine) ->
             if len(keep):
                 sub = {k: np.asarray(v)[keep] for k, v in t.items()}
                 results = run_study(scenario, laws, sub, len(keep), workers, args.dask,
-                                    engine=engine)
+                                    engine=engine, ideal_end=end)
                 claims = evaluate_claims(results) if c == "aismc" else None
                 held = None if claims is None else [all_judged_hold(rc) for rc in claims]
                 failures += int((~mg.run_passes(figures_of(results[c]), spec, held)).sum())
