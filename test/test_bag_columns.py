@@ -113,6 +113,9 @@ def test_short_or_foreign_bytes_go_to_the_fallback(kind):
     assert (state[~read] == columns.FALLBACK).all() and not read[:4].any()
     assert (vals[read] == full[1][0]).all()
     assert stamp is None or (stamp[read] == full[0][0]).all()
+    empty = columns.fields_block(np.zeros(0, np.uint8), np.zeros(2, np.int64),
+                                 np.zeros(2, np.int64), kind)[2]
+    assert (empty == columns.FALLBACK).all()                  # empty messages
     junk = np.frombuffer(bytes([0, 1, 0, 0]) + b"\xff" * 60, np.uint8)   # huge string lengths
     _, _, state = columns.fields_block(junk, np.array([0]), np.array([len(junk)]), kind)
     assert state[0] in (columns.FALLBACK, columns.READ)

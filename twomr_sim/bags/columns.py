@@ -53,9 +53,13 @@ class _Rows:
     def __init__(self, buf: np.ndarray, start: np.ndarray, end: np.ndarray):
         self.buf, self.end = buf, end
         self.p = start + 4                    # CDR offsets count from after the encapsulation
-        self.ok = (end - start >= 4) & (buf[np.minimum(start, len(buf) - 1)] == 0)
-        second = buf[np.minimum(start + 1, len(buf) - 1)]
-        self.ok &= (second == 1) | (second == 3)          # plain CDR / PL-CDR, little endian
+        self.ok = end - start >= 4
+        if len(buf) < 2:                      # nothing to read: every row falls back
+            self.ok[:] = False
+            self.buf = buf = np.zeros(64, np.uint8)
+        at = np.where(self.ok, start, 0)
+        second = buf[at + 1]
+        self.ok &= (buf[at] == 0) & ((second == 1) | (second == 3))  # little-endian CDR
 
     def take(self, off: np.ndarray, dtype: str, count: int = 1) -> np.ndarray:
         """``count`` numbers of ``dtype`` at payload offset ``off`` per row, shape (n, count)."""
