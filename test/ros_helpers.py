@@ -176,8 +176,8 @@ def orphans_of_this_session() -> dict:
 def stop_processes(pids, grace: float = 5.0) -> list:
     """SIGINT ``pids``, then SIGTERM, then SIGKILL what is still alive (as launch does).
 
-    Waits up to ``grace`` [s] after each of the first two signals; returns the
-    pids that needed SIGKILL.
+    Waits up to ``grace`` [s] after each signal for the processes to go; returns
+    the pids that needed SIGKILL.
     """
     def alive(p):
         try:
@@ -203,6 +203,9 @@ def stop_processes(pids, grace: float = 5.0) -> list:
             os.kill(p, signal.SIGKILL)
         except ProcessLookupError:
             pass
+    end = time.monotonic() + grace          # gone (or a zombie) once the kernel is done
+    while time.monotonic() < end and any(alive(p) for p in left):
+        time.sleep(0.05)
     return left
 
 

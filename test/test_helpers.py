@@ -13,7 +13,9 @@ def test_an_orphaned_process_is_found_and_stopped_by_escalation():
     end = time.monotonic() + 5.0
     found = {}
     while not found and time.monotonic() < end:
-        found = {p: a for p, a in orphans_of_this_session().items() if "sleep 60" in a}
+        # the sleep itself: after the exec, so the ignored signals are in force
+        found = {p: a for p, a in orphans_of_this_session().items()
+                 if a.startswith("sleep 60")}
         time.sleep(0.05)
     assert found, "the orphaned shell was not found"
     assert stop_processes(list(found), grace=0.5) == list(found)   # it needed SIGKILL

@@ -24,8 +24,7 @@ import numpy as np
 from .montecarlo import FIGURE_UNITS
 
 __all__ = ["MAX_FAIL_RATE", "MAX_SUBSTEPS", "DEFAULT_SPEC", "SpecError", "parse_spec",
-           "run_passes",
-           "scaled_table", "wilson_interval", "find_margin"]
+           "run_passes", "scaled_table", "wilson_interval", "find_margin"]
 
 #: A factor fails when more than this share of its runs fails the spec.
 MAX_FAIL_RATE = 0.05
