@@ -292,8 +292,15 @@ def test_the_plant_publishes_tf_joint_states_ground_truth_and_its_description(tm
             latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
             node.create_subscription(String, "robot_description", got["urdf"].append, latched)
             pub = node.create_publisher(Float64MultiArray, "wheel_voltages", 10)
+            per_count = 2 * math.pi / 4096
+
+            def moved():        # the voltages reached the plant: its wheels turned
+                return bool(got["joints"]) and max(
+                    abs(p) for p in got["joints"][-1].position) > 10 * per_count
+            # (on a busy machine the voltage subscription can match after 300 joint
+            # states have come: the wheels had turned 10 counts in a fresh-clone run)
             t_end = time.monotonic() + 30.0
-            while time.monotonic() < t_end and len(got["joints"]) < 300:
+            while time.monotonic() < t_end and (len(got["joints"]) < 300 or not moved()):
                 pub.publish(Float64MultiArray(data=[3.0, -2.0, 1.0]))
                 spin(0.01)
     finally:
@@ -314,7 +321,6 @@ def test_the_plant_publishes_tf_joint_states_ground_truth_and_its_description(tm
         checked += 1
     assert checked > 50
     # the encoder counts: positions on the count grid, and they moved
-    per_count = 2 * math.pi / 4096
     last = got["joints"][-1]
     assert all(abs(p / per_count - round(p / per_count)) < 1e-6 for p in last.position)
     assert max(abs(p) for p in last.position) > 10 * per_count
