@@ -114,6 +114,14 @@ def ros_node(domain: int, name: str = "test_peer"):
         rclpy.try_shutdown(context=ctx)
 
 
+def _stat(pid) -> tuple:
+    """``(state, ppid)`` of a process from /proc (OSError or IndexError when it is gone)."""
+    with open(f"/proc/{pid}/stat") as fh:
+        # comm, field 2, may hold spaces and ')': the state and ppid come after the last ')'
+        state, ppid = fh.read().rsplit(")", 1)[1].split()[:2]
+    return state, int(ppid)
+
+
 def child_processes(pid: int) -> dict:
     """``{child pid: command line}`` of ``pid``'s live children, read from /proc.
 
@@ -125,10 +133,7 @@ def child_processes(pid: int) -> dict:
         if not entry.isdigit():
             continue
         try:
-            with open(f"/proc/{entry}/stat") as fh:
-                # comm, field 2, may hold spaces and ')': the ppid comes after the last ')'
-                ppid = int(fh.read().rsplit(")", 1)[1].split()[1])
-            if ppid != pid:
+            if _stat(entry)[1] != pid:
                 continue
             with open(f"/proc/{entry}/cmdline", "rb") as fh:
                 kids[int(entry)] = fh.read().replace(b"\0", b" ").decode(errors="replace")
@@ -160,13 +165,12 @@ def orphans_of_this_session() -> dict:
             with open(f"/proc/{entry}/environ", "rb") as fh:
                 if mark not in fh.read():
                     continue
-            with open(f"/proc/{entry}/stat") as fh:
-                state, ppid = fh.read().rsplit(")", 1)[1].split()[:2]
+            state, ppid = _stat(entry)
             if state == "Z":
                 continue
             with open(f"/proc/{entry}/cmdline", "rb") as fh:
                 args = fh.read().replace(b"\0", b" ").decode(errors="replace")
-            ours[int(entry)] = (int(ppid), args)
+            ours[int(entry)] = (ppid, args)
         except (OSError, IndexError, ValueError):
             continue                        # gone, or not ours to read
     return {pid: args for pid, (ppid, args) in ours.items()
@@ -181,8 +185,7 @@ def stop_processes(pids, grace: float = 5.0) -> list:
     """
     def alive(p):
         try:
-            with open(f"/proc/{p}/stat") as fh:
-                return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
+            return _stat(p)[0] != "Z"
         except (OSError, IndexError):
             return False
     left = [p for p in pids if alive(p)]

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .mcap_blocks import Unsupported
+from .mcap_blocks import Unsupported, gather
 
 __all__ = ["ODOM_FIELDS", "FIELDS", "fields_block", "join", "joined", "last_per_stamp",
            "load_columns", "read_blocks"]
@@ -63,10 +63,8 @@ class _Rows:
 
     def take(self, off: np.ndarray, dtype: str, count: int = 1) -> np.ndarray:
         """``count`` numbers of ``dtype`` at payload offset ``off`` per row, shape (n, count)."""
-        size = np.dtype(dtype).itemsize * count
-        self.ok &= (off >= 0) & (self.p + off + size <= self.end)
-        at = np.where(self.ok, self.p + off, 0)
-        return self.buf[at[:, None] + np.arange(size)].view(dtype)
+        self.ok &= (off >= 0) & (self.p + off + np.dtype(dtype).itemsize * count <= self.end)
+        return gather(self.buf, np.where(self.ok, self.p + off, 0), dtype, count)
 
     def string_end(self, off: np.ndarray) -> np.ndarray:
         """Offset after the CDR string at ``off`` (uint32 length with its NUL, then bytes)."""
@@ -171,7 +169,8 @@ class _Column:
         if (np.diff(rec) < 0).any():
             order = np.argsort(rec, kind="stable")
             stamp, rec, vals = stamp[order], rec[order], vals[order]
-        return {"stamp": stamp.astype(np.int64), "rec": rec.astype(np.int64),
+        return {"stamp": stamp.astype(np.int64, copy=False),
+                "rec": rec.astype(np.int64, copy=False),
                 "vals": np.ascontiguousarray(vals, dtype=float)}
 
 

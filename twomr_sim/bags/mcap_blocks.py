@@ -30,13 +30,19 @@ import numpy as np
 
 from .recovery import MCAP_MAGIC
 
-__all__ = ["Unsupported", "blocks"]
+__all__ = ["Unsupported", "blocks", "gather"]
 
 _HEAD = struct.Struct("<BQ")                  # opcode, record length
 _CHUNK = struct.Struct("<QQQI")               # start, end, uncompressed size, crc
 _U16, _U32, _U64 = struct.Struct("<H"), struct.Struct("<I"), struct.Struct("<Q")
 _MSG_HEAD = 1 + 8 + 2 + 4 + 8 + 8             # opcode, length, channel, sequence, 2 times
 _SCHEMA, _CHANNEL, _MESSAGE, _CHUNK_OP, _INDEX, _DATA_END = 0x03, 0x04, 0x05, 0x06, 0x07, 0x0F
+
+
+def gather(buf: np.ndarray, at: np.ndarray, dtype: str, count: int = 1) -> np.ndarray:
+    """``count`` little-endian ``dtype`` numbers at byte offsets ``at`` of ``buf``: (n, count)."""
+    size = np.dtype(dtype).itemsize * count
+    return buf[np.asarray(at)[:, None] + np.arange(size)].view(dtype)
 
 
 class Unsupported(Exception):
@@ -100,13 +106,13 @@ def _chunk(content: bytes, indexes: list, names: _Names) -> tuple:
     if len(pos) and (pos[0] < 0 or pos[-1] + _MSG_HEAD > n):
         raise ValueError("a message index points outside its chunk")
     ops = buf[pos]
-    length = buf[(pos + 1)[:, None] + np.arange(8)].view("<u8")[:, 0].astype(np.int64)
+    length = gather(buf, pos + 1, "<u8")[:, 0].astype(np.int64)
     ends = pos + 9 + length
     if (ops != _MESSAGE).any() or (length < _MSG_HEAD - 9).any() or (ends > n).any() \
             or (ends[:-1] > pos[1:]).any():       # (a repeated offset overlaps itself)
         raise ValueError("a message index does not point at message records")
-    cid = buf[(pos + 9)[:, None] + np.arange(2)].view("<u2")[:, 0].astype(np.int64)
-    t = buf[(pos + 15)[:, None] + np.arange(8)].view("<u8")[:, 0].astype(np.int64)
+    cid = gather(buf, pos + 9, "<u2")[:, 0].astype(np.int64)
+    t = gather(buf, pos + 15, "<u8")[:, 0].astype(np.int64)
     extra = []
     gap_lo = np.concatenate([[0], ends])
     gap_hi = np.concatenate([pos, [n]])
