@@ -50,6 +50,9 @@ _PIO2_LO = float(_PI / 2 - Fraction(_PIO2_HI))
 _PIO4_HI = float(_PI / 4)
 _PIO4_LO = float(_PI / 4 - Fraction(_PIO4_HI))
 _TWO_OVER_PI = float(2 / _PI)
+#: 1.5 * 2**52: ``(y + _ROUND) - _ROUND`` is ``y`` rounded to the nearest integer
+#: (ties to even) for ``|y| < 2**51``, in float arithmetic alone [-].
+_ROUND = 6755399441055744.0
 _T16 = math.tan(math.pi / 16)                         # reduction thresholds [-]
 _T316 = math.tan(3.0 * math.pi / 16)
 _C8 = math.tan(math.pi / 8)                           # the middle centre c [-]
@@ -85,7 +88,7 @@ def atan(x):
 
 def _reduced(x):
     """``(s, c, q)``: sin and cos of ``r = x - n pi/2`` (``|r| <= pi/4``) and ``n mod 4``."""
-    n = math.floor(x * _TWO_OVER_PI + 0.5)      # the nearest integer (x finite)
+    n = (x * _TWO_OVER_PI + _ROUND) - _ROUND    # the nearest integer, as a float
     r = ((x - n * _P1) - n * _P2) - n * _P3
     z = r * r
     z2 = z * z
@@ -96,7 +99,9 @@ def _reduced(x):
         + ((_C[4] + _C[5] * z) + (_C[6] + _C[7] * z) * z2) * z4
     hz = 0.5 * z
     w = 1.0 - hz
-    return r + r * z * s, w + (((1.0 - w) - hz) + z2 * c), n - 4.0 * math.floor(0.25 * n)
+    # floor(n / 4) = round(n / 4 - 3/8): n / 4 lies on a quarter, never on a tie
+    return (r + r * z * s, w + (((1.0 - w) - hz) + z2 * c),
+            n - 4.0 * (((0.25 * n - 0.375) + _ROUND) - _ROUND))
 
 
 def sin(x):
