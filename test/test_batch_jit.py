@@ -129,3 +129,44 @@ def test_the_threads_get_slices_of_about_equal_work():
         work = [float(np.sum(nsub[a:b] + 2.0)) for a, b in parts]
         assert max(work) - min(work) <= 2 * (nsub.max() + 2.0), (threads, work)
     assert batch_jit._parts(nsub[:3], 8) == [(0, 1), (1, 2), (2, 3)]
+
+
+_RUN = """
+import sys
+from twomr_control.config import load_scenario
+from twomr_sim.engine import batch_kernel
+from twomr_sim.engine.batch import simulate_batch
+sc = load_scenario(sys.argv[1], overrides={"trajectory_node": {"duration": 0.5}})
+out = simulate_batch(sc, "aismc", {}, 2, engine="numba")
+print(batch_kernel.SOURCES_DIGEST, repr(float(out["final_x"][0])))
+"""
+
+
+@pytest.mark.slow
+def test_an_edited_model_is_compiled_afresh_not_run_from_a_stale_cache(tmp_path):
+    """numba's cache checks batch_kernel.py only; the kernel holds model.rhs_layout's code."""
+    import os
+    import shutil
+    import subprocess
+    import sys
+    from pathlib import Path
+    root = Path(__file__).resolve().parent.parent
+    src = tmp_path / "src"
+    for pkg in ("twomr_control", "twomr_sim"):
+        shutil.copytree(root / pkg, src / pkg, ignore=shutil.ignore_patterns("__pycache__"))
+    env = dict(os.environ, PYTHONPATH=str(src), NUMBA_CACHE_DIR=str(tmp_path / "cache"))
+
+    def run():
+        out = subprocess.run([sys.executable, "-c", _RUN, str(PAPER_CONFIG)], env=env, cwd=src,
+                             capture_output=True, text=True, timeout=600, check=True)
+        digest, x = out.stdout.split()
+        return digest, float(x)
+    d0, x0 = run()
+    model = src / "twomr_control" / "model.py"
+    text = model.read_text()
+    line = "    v1 = a1 * vx + b1 * vy + c1 * w           # v = J_b nu\n"   # rhs_layout
+    assert text.count(line) == 1
+    model.write_text(text.replace(line, line + "    alpha = 0.5 * alpha\n"))   # half the force
+    d1, x1 = run()
+    assert d1 != d0
+    assert 0.0 < x1 < 0.9 * x0          # the edited model ran: the robot got less far

@@ -46,6 +46,17 @@ VECTOR = ("odom_twist_noise_std", "odom_pose_noise_std")
 NOISE_BLOCK = 64
 
 
+def quiet_period(t0: float, T: float, t_on: float, t_off: float) -> bool:
+    """Return True when no RK4 stage of the period from ``t0`` [s] can meet the disturbance.
+
+    The stages' times lie in ``[t0, t0 + T]`` up to rounding, and the
+    disturbance acts on ``t_on <= t < t_off`` [s]; ``2 T`` keeps the rounding
+    of ``t0 + i h + h`` on the safe side.  Plain float arithmetic: the compiled
+    batch (:mod:`twomr_sim.engine.batch_kernel`) compiles this very function.
+    """
+    return t0 + 2.0 * T < t_on or t0 >= t_off
+
+
 class BatchPlants:
     """N plants of one scenario with per-run constants; state as six (N,) arrays."""
 
@@ -157,9 +168,7 @@ class BatchPlants:
         x, h = self.x, self.h
         h2, h6 = 0.5 * h, h / 6.0
         t0 = self.k_step * self.period_ns / 1e9
-        # no run's sub-step inside [t0, t0 + T] meets the disturbance (times past a
-        # run's own sub-steps are not kept)
-        self.quiet = t0 + self.T < self.t_on or t0 >= self.t_off
+        self.quiet = quiet_period(t0, self.T, self.t_on, self.t_off)
         counting = bool(self.count_length)
         if counting:
             v0 = self._rim(x)

@@ -59,7 +59,7 @@ NOISE_ROWS = 1_000_000
 # reads them by these numbers)
 _F_PAPER, _F_KIND, _F_PSI, _F_ADAPT, _F_LAW, _F_FRIC, _F_MEAS, _F_COMP, _F_EST, \
     _F_ODELAY, _F_PDELAY, _F_COUNT, _F_NOISY, _F_SENSOR = range(14)
-_S_LIM, _S_FSCALE, _S_FK, _S_Q, _S_DB, _S_SLEW, _S_T = range(7)
+_S_LIM, _S_FSCALE, _S_FK, _S_Q, _S_DB, _S_SLEW, _S_T, _S_TON, _S_TOFF = range(9)
 _V_KP, _V_KI, _V_KD, _V_RHO, _V_DELTA, _V_RATE, _V_DZ, _V_AMIN, _V_AMAX, _V_LEAK, _V_LP, \
     _V_L1, _V_L2 = range(13)
 _M_A, _M_B, _M_FJ, _M_OA, _M_OB, _M_J, _M_JINV = range(7)
@@ -128,7 +128,8 @@ def _constants(plants, ctrl, T: float):
                   bool(plants.count_length), plants.noisy, plants.sensor_model],
                  dtype=np.int64)
     S = np.array([ctrl.lim, fr.scale if fr else 0.0, fr.k if fr else 0.0,
-                  plants.count_length or 1.0, plants.dead_band, plants.slew_step, T], float)
+                  plants.count_length or 1.0, plants.dead_band, plants.slew_step, T,
+                  plants.t_on, plants.t_off], float)
     zero = (0.0, 0.0, 0.0)
     law = ctrl.adaptive if adaptive else None
     lp = tuple(1.0 - math.exp(-b * T) for b in est.bandwidth) if est_kind == 1 else zero
@@ -173,29 +174,33 @@ def _parts(nsub: np.ndarray, threads: int) -> list:
     return [(a, b) for a, b in zip(cuts[:-1], cuts[1:]) if b > a]
 
 
-def _spans(kernel, pool, parts, span, N, plants, rngs, empty, shared, per_run,
-           progress) -> None:
+def _spans(kernel, pool, parts, span, N, plants, rngs, shared, per_run, progress) -> None:
     """Run the kernel over all steps, ``span`` at a time, each part of the runs in a thread.
 
     The noise of a span is drawn run by run from the runs' own generators
     ``rngs`` (the rows ``Plant.measure`` would draw), so it does not depend on
-    the split.
+    the split, by the thread of the part (numpy's generators release the GIL),
+    into an array of (steps, runs, 6): the kernel reads one step's rows
+    together.
     """
+    quiet = np.zeros((1, 1, 6))                 # not read when no run is noisy
+
+    def part(ab, k0, k1):
+        a, b = ab
+        noise = quiet
+        if plants.noisy:
+            noise = np.empty((k1 - k0, b - a, 6))
+            for i, g in enumerate(rngs[a:b]):
+                noise[:, i] = g.standard_normal((k1 - k0, 6))
+        runs = tuple(x[a:b] for x in per_run)
+        kernel(k0, k1, N, plants.period_ns, *shared[:4], *runs[:3], *shared[4:], noise,
+               *runs[3:])
     for k0 in range(0, N + 1, span):
         k1 = min(N + 1, k0 + span)
-        noise = np.ascontiguousarray(np.stack(
-            [g.standard_normal((k1 - k0, 6)) for g in rngs], axis=0)) \
-            if plants.noisy else empty
-        runs = per_run[:3] + (noise,) + per_run[3:]
-
-        def part(ab, k0=k0, k1=k1, runs=runs):
-            a, b = ab
-            kernel(k0, k1, N, plants.period_ns, *shared[:4], *(x[a:b] for x in runs[:3]),
-                   *shared[4:], *(x[a:b] for x in runs[3:]))
         if pool is None:
-            part(parts[0])
+            part(parts[0], k0, k1)
         else:
-            list(pool.map(part, parts))
+            list(pool.map(part, parts, [k0] * len(parts), [k1] * len(parts)))
         if progress is not None:
             progress(k0)
 
@@ -243,7 +248,6 @@ def simulate_batch_jit(scenario, controller: str, table: dict, n: int,
     tv, pose = np.zeros((n, 6)), np.zeros((n, 3))
     pn = np.ascontiguousarray(plants.pn, float).reshape(n, 3)
     tn = np.ascontiguousarray(plants.tn, float).reshape(n, 3)
-    empty = np.zeros((n, 1, 6))
     span = max(1, min(SPAN, NOISE_ROWS // n))      # the noise of a span stays ~50 MB
     # runs with the same number of sub-steps side by side (the kernel's blocks share
     # their longest), put back in the caller's order at the end
@@ -255,7 +259,7 @@ def simulate_batch_jit(scenario, controller: str, table: dict, n: int,
     parts = _parts(per_run[1], _threads)
     pool = ThreadPoolExecutor(len(parts)) if len(parts) > 1 else None
     try:
-        _spans(kernel, pool, parts, span, N, plants, rngs, empty,
+        _spans(kernel, pool, parts, span, N, plants, rngs,
                (F, S, V, M, zs, zdds, inwin, wfirst, chat), per_run, progress)
     finally:
         if pool is not None:

@@ -24,28 +24,39 @@ when each run was integrated alone with the C library's functions.  The
 index layout of the constant arrays ``F``, ``S``, ``V``, ``M`` is written down
 in :func:`twomr_sim.engine.batch_jit._constants`.
 
-numba does not see a change in a function this kernel calls from another
-file (``vmath``, ``model``): after editing one, delete this folder's
-``__pycache__/batch_kernel.*`` (an installed package is replaced whole).
+numba's cache sees a change in this file only, not in the functions the
+kernel compiles from others (``vmath``, ``model``, ``batch``): the cached
+functions that hold their code carry a digest of those files in their names
+(:data:`SOURCES_DIGEST`), so an edited model is compiled afresh, not run from
+a stale cache (the old files stay in ``__pycache__``, about 1 MB a set).
 """
 
 from __future__ import annotations
 
+import hashlib
 import math
 import types
+from pathlib import Path
 
 import numba
 import numpy as np
 
 from twomr_control import model
 
-from . import vmath
+from . import batch, vmath
 
-__all__ = ["BLOCK", "kernel"]
+__all__ = ["BLOCK", "SOURCES_DIGEST", "kernel"]
+
+#: The first 12 hex digits of the SHA-256 of the other files whose functions the
+#: kernel compiles, in the cached functions' names (numba checks this file only).
+SOURCES_DIGEST = hashlib.sha256(b"".join(
+    Path(m.__file__).read_bytes() for m in (vmath, model, batch))).hexdigest()[:12]
 
 #: Runs whose plant sub-steps are vectorized together (the driver sorts runs
 #: by their number of sub-steps, so a block's runs mostly share it) [-].
 BLOCK = 32
+#: What :func:`_lanes` sets, per compiled copy of :func:`_substeps_code` [-].
+_QUIET = False
 
 _jit = numba.njit(cache=True)
 # Lane code is compiled with numpy's error model (a division by zero gives inf, not
@@ -74,6 +85,9 @@ _vmath.atan = _small(vmath.atan)
 _vmath.sin = _compiled_with(vmath.sin, "sin_lanes", _reduced=_reduced)
 _vmath.cos = _compiled_with(vmath.cos, "cos_lanes", _reduced=_reduced)
 _rhs = _compiled_with(model.rhs_layout, "rhs_layout_lanes", math=_vmath)
+
+
+_quiet = _jit(batch.quiet_period)
 
 
 @_jit
@@ -124,14 +138,17 @@ def _lane_of(r, j, rows):
     return (r // BLOCK) * rows * BLOCK + j * BLOCK + r % BLOCK
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy")
-def _substeps(i0, i1, blk, m, tk, P, X, J):
+def _substeps_code(i0, i1, blk, m, tk, P, X, J):
     """RK4 sub-steps ``i0 .. i1 - 1`` of the ``m`` runs of block ``blk``, one lane each.
 
     As :meth:`twomr_sim.engine.batch.BatchPlants.step`, on the lane arrays
     ``P`` and ``X`` (in place): the state, and the rims' travel by the
     trapezoidal rule (kept whether or not encoders are read: a branch would
     stop the vectorizing).  A run past its own sub-steps is left as is.
+    Compiled twice: :func:`_substeps` as it reads, and :func:`_substeps_quiet`
+    for a period that no run's disturbance reaches (its amplitude a constant
+    0, so the compiler drops the disturbance's cosine; what ``BatchPlants``
+    does when ``quiet``).
     """
     J00, J01, J02, J10, J11, J12, J20, J21, J22 = \
         J[0, 0], J[0, 1], J[0, 2], J[1, 0], J[1, 1], J[1, 2], J[2, 0], J[2, 1], J[2, 2]
@@ -147,7 +164,8 @@ def _substeps(i0, i1, blk, m, tk, P, X, J):
             t = tk + i * h
             c = (Pb[r], Pb[L + r], Pb[2 * L + r], Pb[3 * L + r],
                  Pb[4 * L + r], Pb[5 * L + r], Pb[6 * L + r], Pb[7 * L + r],
-                 Pb[8 * L + r], Pb[9 * L + r], Pb[10 * L + r], Pb[11 * L + r],
+                 0.0 if _QUIET else Pb[8 * L + r], Pb[9 * L + r], Pb[10 * L + r],
+                 Pb[11 * L + r],
                  Pb[12 * L + r], Pb[13 * L + r], Pb[14 * L + r],
                  Pb[15 * L + r], Pb[16 * L + r], Pb[17 * L + r],
                  Pb[18 * L + r], Pb[19 * L + r], Pb[20 * L + r],
@@ -190,14 +208,29 @@ def _substeps(i0, i1, blk, m, tk, P, X, J):
             Xb[im + 2 * L] = v2 if live else m2
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy")
-def kernel(k0, k1, n_steps, period_ns, F, S, V, M, pc, nsub, hs, zs, zdds, inwin, wfirst, chat,
-           noise, pn, tn, xs, enc, phist, ctl, est, ohist,
-           sum2, smax, afirst, amax, amaxrun, tv, pose_out):
+def _cached(f, name: str, **names):
+    """``f`` compiled and cached as ``name`` + the sources' digest, ``names`` its constants."""
+    g = types.FunctionType(f.__code__, dict(f.__globals__, **names), name)
+    g.__qualname__ = f"{name}_{SOURCES_DIGEST}"    # numba's cache file is named by it
+    g.__doc__ = f.__doc__
+    return numba.njit(cache=True, nogil=True, error_model="numpy")(g)
+
+
+def _lanes(quiet: bool):
+    """:func:`_substeps_code` compiled with the global ``_QUIET`` a constant."""
+    return _cached(_substeps_code, "_substeps_quiet" if quiet else "_substeps", _QUIET=quiet)
+
+
+_substeps, _substeps_quiet = _lanes(False), _lanes(True)
+
+
+def _kernel(k0, k1, n_steps, period_ns, F, S, V, M, pc, nsub, hs, zs, zdds, inwin, wfirst, chat,
+            noise, pn, tn, xs, enc, phist, ctl, est, ohist,
+            sum2, smax, afirst, amax, amaxrun, tv, pose_out):
     """Advance the runs of these arrays through steps ``k0 .. k1 - 1`` of ``n_steps``.
 
     Per step, as :func:`twomr_sim.engine.batch.simulate_batch`: for each run
-    measure (delay line, noise rows ``noise[:, kk - k0]``), estimate, the law,
+    measure (delay line, noise rows ``noise[kk - k0]``), estimate, the law,
     the metrics and the motor driver; then the plant's period, :data:`BLOCK`
     runs at a time (skipped at ``kk == n_steps``).  All state is in the arrays
     after ``pc`` (updated in place).
@@ -207,6 +240,7 @@ def kernel(k0, k1, n_steps, period_ns, F, S, V, M, pc, nsub, hs, zs, zdds, inwin
     fric, meas, comp, estk, od, pd = F[5], F[6] == 1, F[7] == 1, F[8], F[9], F[10]
     counting, noisy, sensor = F[11] == 1, F[12] == 1, F[13] == 1
     lim, fscale, fk, q, db, slew, T = S[0], S[1], S[2], S[3], S[4], S[5], S[6]
+    t_on, t_off = S[7], S[8]            # the disturbance's window [s]
     A, B, FJ, OA, OB, J, Ji = M[0], M[1], M[2], M[3], M[4], M[5], M[6]
     kp, ki, kd, rho, delta = V[0], V[1], V[2], V[3], V[4]
     rate, dz, amin, amax_l, leak, lp, l1, l2 = V[5], V[6], V[7], V[8], V[9], V[10], \
@@ -240,12 +274,12 @@ def kernel(k0, k1, n_steps, period_ns, F, S, V, M, pc, nsub, hs, zs, zdds, inwin
                 p0, p1, p2, z0, z1, z2 = x0, x1, x2, x3, x4, x5
             if noisy:
                 g = kk - k0
-                p0 = p0 + pn[r, 0] * noise[r, g, 0]
-                p1 = p1 + pn[r, 1] * noise[r, g, 1]
-                p2 = p2 + pn[r, 2] * noise[r, g, 2]
-                z0 = z0 + tn[r, 0] * noise[r, g, 3]
-                z1 = z1 + tn[r, 1] * noise[r, g, 4]
-                z2 = z2 + tn[r, 2] * noise[r, g, 5]
+                p0 = p0 + pn[r, 0] * noise[g, r, 0]
+                p1 = p1 + pn[r, 1] * noise[g, r, 1]
+                p2 = p2 + pn[r, 2] * noise[g, r, 2]
+                z0 = z0 + tn[r, 0] * noise[g, r, 3]
+                z1 = z1 + tn[r, 1] * noise[g, r, 4]
+                z2 = z2 + tn[r, 2] * noise[g, r, 5]
             pose_out[r, 0], pose_out[r, 1], pose_out[r, 2] = p0, p1, p2
             # ---- estimate (estimators.LowPass / TwistObserver on the arrays)
             if estk == 0:
@@ -411,9 +445,13 @@ def kernel(k0, k1, n_steps, period_ns, F, S, V, M, pc, nsub, hs, zs, zdds, inwin
             continue
         # ---- the plant's period (BatchPlants.step), BLOCK runs side by side
         tk = kk * period_ns / 1e9
+        quiet = _quiet(tk, T, t_on, t_off)
         for blk in range(nblk):
             b0, b1 = blk * BLOCK, min(n, (blk + 1) * BLOCK)
-            _substeps(0, np.max(nsub[b0:b1]), blk, b1 - b0, tk, P, X, J)
+            if quiet:
+                _substeps_quiet(0, np.max(nsub[b0:b1]), blk, b1 - b0, tk, P, X, J)
+            else:
+                _substeps(0, np.max(nsub[b0:b1]), blk, b1 - b0, tk, P, X, J)
         for r in range(n):
             ix = _lane_of(r, 0, X_ROWS)
             x2 = X[ix + 2 * BLOCK]
@@ -443,3 +481,6 @@ def kernel(k0, k1, n_steps, period_ns, F, S, V, M, pc, nsub, hs, zs, zdds, inwin
             xs[r, j] = X[_lane_of(r, j, X_ROWS)]
         for j in range(3):
             enc[r, j] = X[_lane_of(r, _X_TRAVEL + j, X_ROWS)]
+
+
+kernel = _cached(_kernel, "kernel")
