@@ -106,6 +106,30 @@ def test_console_script_help():
     assert r.returncode == 0 and "--open-loop" in r.stdout and "--controllers" in r.stdout
 
 
+def test_a_verb_imports_its_own_module_and_help_lists_every_verb():
+    from twomr_sim import cli
+    for module in cli.VERBS:        # the verb's name is its module's, with - for _
+        assert cli.verb(module).NAME == module.replace("_", "-")
+    code = ("import sys; from twomr_sim.cli import main; main(['montecarlo', '--help']); "
+            "print(sorted(m for m in sys.modules if m.startswith('twomr_sim.')))")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       timeout=60)
+    loaded = r.stdout.splitlines()[-1]
+    assert r.returncode == 0 and "--margin" in r.stdout
+    assert "twomr_sim.cli.montecarlo" in loaded
+    for other in ("twomr_sim.cli.sim", "twomr_sim.cli.bringup", "twomr_sim.bags.reader",
+                  "twomr_sim.commissioning.identify"):
+        assert other not in loaded, other
+    r = subprocess.run([sys.executable, "-m", "twomr_sim.cli", "--help"], capture_output=True,
+                       text=True, timeout=60)
+    assert r.returncode == 0
+    for module in cli.VERBS:
+        assert module.replace("_", "-") in r.stdout
+    r = subprocess.run([sys.executable, "-m", "twomr_sim.cli", "simm"], capture_output=True,
+                       text=True, timeout=60)
+    assert r.returncode == 2 and "invalid choice: 'simm'" in r.stderr
+
+
 def test_sim_runs_the_files_controller_unless_the_flag_says_otherwise(tmp_path):
     cfg = tmp_path / "ismc.yaml"
     text = PAPER_CONFIG.read_text().replace("controller: aismc", "controller: ismc")

@@ -19,6 +19,7 @@ from twomr_control.params import spec_map
 
 from ..commissioning.identified_params import ORDER
 from ..commissioning.identify import MAX_K_RATIO, MAX_REL_SE, MAX_REL_SE_BETA
+from .plotting import pyplot
 
 CHANNELS = ("vx", "vy", "w")
 
@@ -122,9 +123,7 @@ def report_json(res, validation, source: str) -> str:
 
 def residual_plot(res, path) -> None:
     """Residuals against fitted values, and their histogram, into ``path`` (PNG)."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4))
     a.plot(res.fitted, res.residuals, ".", ms=2)
     a.axhline(0.0, color="k", lw=0.5)
@@ -142,9 +141,7 @@ def residual_plot(res, path) -> None:
 
 def validation_plot(v, path) -> None:
     """Measured against simulated twist, and the residual correlations, into ``path`` (PNG)."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     fig, ax = plt.subplots(3, 3, figsize=(13, 8))
     lags = np.arange(v.autocorr.shape[1])
     both = np.arange(-lags[-1], lags[-1] + 1)

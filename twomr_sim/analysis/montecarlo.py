@@ -25,6 +25,7 @@ from twomr_control.params import ParamError, spec_map
 
 from . import claims as paper_claims
 from . import sobol
+from .plotting import pyplot
 from . import study_analysis as sa
 from ..engine import batch_jit
 from ..engine.batch import PERTURBABLE, VECTOR, run_metrics, simulate_batch
@@ -480,9 +481,7 @@ def _sensitivity_md(s: dict) -> list:
 
 def _plots(out: Path, results: dict, table: dict, sensitivity: dict | None = None) -> None:
     """Write the study's figures (fixed margins: fitting them to the labels cost 0.4 s each)."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     units = spec_map("plant_node")
     for key, label in (("final_distance", "final distance to the ideal end [m]"),
                        ("rms_e_w_disturbance", "RMS e_w in the disturbance [rad/s]")):

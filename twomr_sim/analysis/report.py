@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from . import claims as paper_claims
+from .plotting import pyplot
 from ..engine.timeseries import CHANNELS
 
 DISTURBANCE_WINDOW = (15.0, 25.0)
@@ -25,13 +26,6 @@ FIGURES = {
     "fig7_adaptive_gains.png": "Fig. 7: adaptive gains a_hat",
     "fig8_xy_path.png": "Fig. 8: XY path with start and stop points",
 }
-
-
-def _plt():
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    return plt
 
 
 def _has(run, col) -> bool:
@@ -141,7 +135,7 @@ def draw_figures(runs: dict, out: Path, ideal_path=None, window=DISTURBANCE_WIND
     ``guides`` (:func:`guides_from`) adds the boundary layer and dead zone to
     the sigma plots and the gain clamp and ISMC's G to the gain plot.
     """
-    plt = _plt()
+    plt = pyplot()
     out = Path(out)
     notes = {}
 

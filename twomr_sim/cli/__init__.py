@@ -1,60 +1,70 @@
 """``twomr``: the package's command line, one module per verb (ros2cli's shape).
 
 Each verb module has ``NAME``, ``HELP``, ``DESCRIPTION``,
-``add_arguments(parser)`` and ``run(args)``; :data:`VERBS` lists them in
-the order ``twomr --help`` shows.  Every expected failure becomes one line on
-stderr and an exit status here, in :func:`main`: 0 success, 2 bad input
-(nothing done, nothing written), 1 a failed run, 130 Ctrl-C.
+``add_arguments(parser)`` and ``run(args)``; :data:`VERBS` names them in
+the order ``twomr --help`` shows.  ``twomr VERB ...`` imports that verb's
+module alone (as ros2cli loads its verbs from entry points): a command does
+not pay for the imports of the others (bags, ROS, commissioning), only
+``twomr --help`` and a mistyped verb load them all.  Every expected failure
+becomes one line on stderr and an exit status here, in :func:`main`: 0
+success, 2 bad input (nothing done, nothing written), 1 a failed run, 130
+Ctrl-C.
 """
 
 from __future__ import annotations
 
+import importlib
 import sys
 
-from twomr_control.config import ConfigError
+from . import common
 
-from ..bags.reader import BagError
-from ..commissioning.driver_check import NothingAnswers
-from ..commissioning.identify import NotIdentifiable
-from ..engine.timeseries import InputFileError
-from . import (bringup, check_driver, commission, common, demo, excite, identify, montecarlo,
-               replay, report, rerun, sim, tune, urdf)
-
-#: The verbs, in the order of ``twomr --help``.
-VERBS = (sim, bringup, report, replay, rerun, demo, check_driver, montecarlo, excite,
-         identify, tune, commission, urdf)
+#: The verbs' modules, in the order of ``twomr --help``; a verb's name is its
+#: module's with ``-`` for ``_`` (each module's ``NAME``; a test checks).
+VERBS = ("sim", "bringup", "report", "replay", "rerun", "demo", "check_driver", "montecarlo",
+         "excite", "identify", "tune", "commission", "urdf")
 
 
-def build_parser() -> common.Parser:
-    """Build the ``twomr`` parser with one subparser per verb."""
+def verb(module: str):
+    """Import and return the verb module ``module`` (one of :data:`VERBS`)."""
+    return importlib.import_module(f"{__name__}.{module}")
+
+
+def build_parser(only: str | None = None) -> common.Parser:
+    """Build the ``twomr`` parser: one subparser per verb, or for the verb named ``only``."""
     p = common.Parser(prog="twomr", description="Kiwi-drive (TWOMR) adaptive sliding mode "
                       "control: offline simulation, bring-up, bags and real-base tools.")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND",
                            parser_class=common.Parser)
-    for verb in VERBS:
-        v = sub.add_parser(verb.NAME, help=verb.HELP, description=verb.DESCRIPTION)
-        verb.add_arguments(v)
-        v.set_defaults(func=verb.run)
+    for module in VERBS:
+        if only is not None and module != only.replace("-", "_"):
+            continue
+        v_mod = verb(module)
+        v = sub.add_parser(v_mod.NAME, help=v_mod.HELP, description=v_mod.DESCRIPTION)
+        v_mod.add_arguments(v)
+        v.set_defaults(func=v_mod.run)
     return p
+
+
+def _usage_errors() -> tuple:
+    """Return the exceptions that mean bad input (exit 2), imported only when one is raised."""
+    from twomr_control.config import ConfigError
+
+    from ..bags.reader import BagError
+    from ..engine.timeseries import InputFileError
+    return ConfigError, InputFileError, BagError, common.UsageError
 
 
 def main(argv=None) -> int:
     """Run ``twomr ARGS``; returns the exit status (argparse's own 0 or 2 included)."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    first = argv[0] if argv else ""
     try:
-        args = build_parser().parse_args(argv)
+        args = build_parser(first if first.replace("-", "_") in VERBS else None) \
+            .parse_args(argv)
     except SystemExit as exc:          # --help, or a bad option (one line printed)
         return int(exc.code or 0)
     try:
         return args.func(args)
-    except (ConfigError, InputFileError, BagError, common.UsageError) as exc:
-        common.error(args.command, exc)
-        return 2
-    except NotIdentifiable as exc:    # the data cannot fix the constants: it says which
-        print(f"twomr {args.command}: not identifiable: {exc}", file=sys.stderr)
-        return 2
-    except NothingAnswers as exc:     # no driver (check-driver), as bad input: nothing sent
-        print(f"twomr {args.command}: {exc}", file=sys.stderr)
-        return 2
     except common.RunFailed as exc:
         common.error(args.command, exc)
         return 1
@@ -65,6 +75,24 @@ def main(argv=None) -> int:
         where = f": {exc.filename}" if exc.filename else ""
         common.error(args.command, f"{exc.strerror or exc}{where}")
         return 1
+    except Exception as exc:
+        return _expected(args.command, exc)
 
 
-__all__ = ["VERBS", "build_parser", "main"]
+def _expected(command: str, exc: Exception) -> int:
+    """Exit status 2 and one line for the exceptions that mean bad input; re-raise others."""
+    from ..commissioning.driver_check import NothingAnswers
+    from ..commissioning.identify import NotIdentifiable
+    if isinstance(exc, _usage_errors()):
+        common.error(command, exc)
+        return 2
+    if isinstance(exc, NotIdentifiable):  # the data cannot fix the constants: it says which
+        print(f"twomr {command}: not identifiable: {exc}", file=sys.stderr)
+        return 2
+    if isinstance(exc, NothingAnswers):   # no driver (check-driver), as bad input: nothing sent
+        print(f"twomr {command}: {exc}", file=sys.stderr)
+        return 2
+    raise exc
+
+
+__all__ = ["VERBS", "build_parser", "main", "verb"]
