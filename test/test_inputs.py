@@ -328,7 +328,8 @@ def test_ctrl_c_during_a_study_exits_130_in_one_line_and_writes_nothing(tmp_path
     out = tmp_path / "mc"
     log = tmp_path / "mc.log"
     with open(log, "w") as fh:
-        p = subprocess.Popen([str(BIN / "twomr"), "montecarlo", "--runs", "400", "--workers",
+        p = subprocess.Popen([str(BIN / "twomr"), "montecarlo", "--runs",
+                              "400" if engine == "numpy" else "3000", "--workers",
                               "2", "--engine", engine, "--out", str(out)], stdout=fh,
                              stderr=subprocess.STDOUT, start_new_session=True)
     try:
@@ -336,7 +337,7 @@ def test_ctrl_c_during_a_study_exits_130_in_one_line_and_writes_nothing(tmp_path
         if engine == "numpy":     # the pool is up once the command has worker children
             assert wait_for(lambda: len(child_processes(p.pid)) >= 2 or p.poll() is not None,
                             120.0)
-        else:                     # the kernel is loaded and running (a 400-run study: > 30 s)
+        else:                     # the kernel is loaded and running (3 x 3000 runs: > 20 s)
             time.sleep(5.0)
         assert p.poll() is None, log.read_text()
         time.sleep(1.0)
@@ -347,7 +348,9 @@ def test_ctrl_c_during_a_study_exits_130_in_one_line_and_writes_nothing(tmp_path
             os.killpg(p.pid, signal.SIGKILL)
     text = log.read_text()
     assert "Traceback" not in text and "KeyboardInterrupt" not in text, text
-    assert "interrupted" in text and len(text.strip().splitlines()) == 1, text
+    lines = [t for t in text.strip().splitlines()       # progress lines aside
+             if not (t.startswith("montecarlo: ") and t.endswith(")"))]
+    assert len(lines) == 1 and "interrupted" in lines[0], text
     assert list(tmp_path.glob("*mc*")) == [log]
 
 
