@@ -55,6 +55,9 @@ SOURCES_DIGEST = hashlib.sha256(b"".join(
 #: Runs whose plant sub-steps are vectorized together (the driver sorts runs
 #: by their number of sub-steps, so a block's runs mostly share it) [-].
 BLOCK = 32
+#: Lanes of one vector register (AVX2: 4 doubles): a block's lane loop runs a
+#: multiple of them [-].
+_VECTOR = 4
 #: What :func:`_lanes` sets, per compiled copy of :func:`_substeps_code` [-].
 _QUIET = False
 
@@ -448,10 +451,13 @@ def _kernel(k0, k1, n_steps, period_ns, F, S, V, M, pc, nsub, hs, zs, zdds, inwi
         quiet = _quiet(tk, T, t_on, t_off)
         for blk in range(nblk):
             b0, b1 = blk * BLOCK, min(n, (blk + 1) * BLOCK)
+            # whole vectors of 4 lanes (no scalar remainder): the lanes past the last
+            # run hold zeros, so they have no sub-steps and are never written
+            m = min(BLOCK, (b1 - b0 + _VECTOR - 1) // _VECTOR * _VECTOR)
             if quiet:
-                _substeps_quiet(0, np.max(nsub[b0:b1]), blk, b1 - b0, tk, P, X, J)
+                _substeps_quiet(0, np.max(nsub[b0:b1]), blk, m, tk, P, X, J)
             else:
-                _substeps(0, np.max(nsub[b0:b1]), blk, b1 - b0, tk, P, X, J)
+                _substeps(0, np.max(nsub[b0:b1]), blk, m, tk, P, X, J)
         for r in range(n):
             ix = _lane_of(r, 0, X_ROWS)
             x2 = X[ix + 2 * BLOCK]
