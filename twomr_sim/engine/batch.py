@@ -21,6 +21,7 @@ accumulated as the runs go (:func:`run_metrics` gives them in the form
 from __future__ import annotations
 
 import math
+import types
 from collections import deque
 
 import numpy as np
@@ -44,6 +45,27 @@ PERTURBABLE = ("mass", "inertia", "alpha", "beta", "mu_max", "k_friction",
 VECTOR = ("odom_twist_noise_std", "odom_pose_noise_std")
 #: Rows of the noise stream drawn per run at a time (its order does not depend on it).
 NOISE_BLOCK = 64
+
+
+def _rk4(plants, t0: float, i: int, x, u):
+    """Sub-step ``i`` of the period from ``t0`` [s]: :func:`rk4_step6` of ``plants.rhs``.
+
+    ``plants``: a :class:`BatchPlants` or a subset of its runs
+    (:meth:`BatchPlants._subset`), whose ``h`` [s] is a float or one per run.
+    """
+    h = plants.h
+    h2, h6 = 0.5 * h, h / 6.0
+    t = t0 + i * h
+    x0, x1, x2, x3, x4, x5 = x
+    a = BatchPlants.rhs(plants, t, x, u)
+    b = BatchPlants.rhs(plants, t + h2, (x0 + h2 * a[0], x1 + h2 * a[1], x2 + h2 * a[2],
+                                         x3 + h2 * a[3], x4 + h2 * a[4], x5 + h2 * a[5]), u)
+    c = BatchPlants.rhs(plants, t + h2, (x0 + h2 * b[0], x1 + h2 * b[1], x2 + h2 * b[2],
+                                         x3 + h2 * b[3], x4 + h2 * b[4], x5 + h2 * b[5]), u)
+    d = BatchPlants.rhs(plants, t + h, (x0 + h * c[0], x1 + h * c[1], x2 + h * c[2],
+                                        x3 + h * c[3], x4 + h * c[4], x5 + h * c[5]), u)
+    return tuple(xj + h6 * (aj + 2.0 * (bj + cj) + dj)
+                 for xj, aj, bj, cj, dj in zip(x, a, b, c, d))
 
 
 def quiet_period(t0: float, T: float, t_on: float, t_off: float) -> bool:
@@ -113,6 +135,22 @@ class BatchPlants:
         self.u_applied = (np.zeros(n), np.zeros(n), np.zeros(n))
         first = self.x[3:] if not self.count_length else self.counts
         self.history = deque([(self.x[:3], first)], maxlen=self.delay_steps + 1)
+        # past the shortest run's sub-steps, only the runs still stepping are
+        # integrated: their indices and constants, per sub-step (none when uniform)
+        self.active = [self._subset(np.flatnonzero(self.n_sub > i))
+                       for i in range(self.n_min, int(self.n_sub.max()))]
+
+    #: What :meth:`rhs` and :meth:`_rk4` read, so that a subset of the runs can stand in.
+    _RHS_FIELDS = ("alpha", "beta", "k", "fs", "inv_m", "inv_i", "r_i", "amp", "om", "ph",
+                   "h", "t_on", "t_off", "d", "paper", "J", "r_o", "quiet")
+
+    def _subset(self, idx: np.ndarray):
+        """``(idx, plants)``: the runs ``idx`` as an object :meth:`rhs` can run on."""
+        def pick(v):
+            per_run = isinstance(v, np.ndarray) and v.shape[:1] == (self.n,)
+            return v[idx] if per_run else v
+        return idx, types.SimpleNamespace(**{k: pick(getattr(self, k))
+                                             for k in self._RHS_FIELDS})
 
     def rhs(self, t, x, u):
         """:func:`twomr_control.model.make_body_rhs` over the batch (same operation order)."""
@@ -166,27 +204,24 @@ class BatchPlants:
         if self.dead_band or self.slew_step:
             u = self._actuate(u)
         x, h = self.x, self.h
-        h2, h6 = 0.5 * h, h / 6.0
         t0 = self.k_step * self.period_ns / 1e9
         self.quiet = quiet_period(t0, self.T, self.t_on, self.t_off)
         counting = bool(self.count_length)
         if counting:
             v0 = self._rim(x)
         for i in range(int(self.n_sub.max())):
-            t = t0 + i * h
-            x0, x1, x2, x3, x4, x5 = x
-            a = self.rhs(t, x, u)
-            b = self.rhs(t + h2, (x0 + h2 * a[0], x1 + h2 * a[1], x2 + h2 * a[2],
-                                  x3 + h2 * a[3], x4 + h2 * a[4], x5 + h2 * a[5]), u)
-            c = self.rhs(t + h2, (x0 + h2 * b[0], x1 + h2 * b[1], x2 + h2 * b[2],
-                                  x3 + h2 * b[3], x4 + h2 * b[4], x5 + h2 * b[5]), u)
-            d = self.rhs(t + h, (x0 + h * c[0], x1 + h * c[1], x2 + h * c[2],
-                                 x3 + h * c[3], x4 + h * c[4], x5 + h * c[5]), u)
-            new = tuple(xj + h6 * (aj + 2.0 * (bj + cj) + dj)
-                        for xj, aj, bj, cj, dj in zip(x, a, b, c, d))
-            live = None if i < self.n_min else i < self.n_sub   # all runs still stepping?
-            x = new if live is None else tuple(np.where(live, xn, xo)
-                                               for xn, xo in zip(new, x))
+            if i < self.n_min:                  # every run still stepping
+                live = None
+                x = _rk4(self, t0, i, x, u)
+            else:                               # only those with sub-steps left
+                idx, sub = self.active[i - self.n_min]
+                sub.quiet = self.quiet
+                new = _rk4(sub, t0, i, tuple(xj[idx] for xj in x),
+                           tuple(uj[idx] for uj in u))
+                x = tuple(xj.copy() for xj in x)     # the delay line holds the old ones
+                for xj, nj in zip(x, new):
+                    xj[idx] = nj
+                live = i < self.n_sub
             if counting:
                 v1 = self._rim(x)
                 for j in (0, 1, 2):
