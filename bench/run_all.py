@@ -108,14 +108,17 @@ def to_markdown(results: dict) -> str:
              "Written by `bench/run_all.py` (`make bench`); every figure comes from the run "
              "named in its section. Benchmarks, not tests: compare ratios within a section "
              "(one run, cases interleaved), not with figures of another day.", "",
-             f"- machine: {results['machine']}",
+             f"- machine of the latest run: {results['machine']} (each section names its "
+             "own: sections not run again keep the machine they ran on)",
              "- versions: " + ", ".join(f"{k} {v}" for k, v in results["versions"].items()),
              ""]
     for name in SECTIONS:
         sec = results["sections"].get(name)
         if sec is None:
             continue
-        lines += [f"## {sec['title']}", "", f"{sec['date']}, `{sec['command']}`", ""]
+        lines += [f"## {sec['title']}", "",
+                  f"{sec['date']}, `{sec['command']}`, on "
+                  f"{sec.get('machine', results['machine'])}", ""]
         head, *body = sec["table"]
         lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         lines += ["| " + " | ".join(r) + " |" for r in body]
@@ -149,7 +152,10 @@ def main(argv=None) -> int:
         return 2
     old = {}
     if out.with_suffix(".json").exists() and not args.quick:
-        old = json.loads(out.with_suffix(".json").read_text()).get("sections", {})
+        before = json.loads(out.with_suffix(".json").read_text())
+        old = before.get("sections", {})
+        for sec in old.values():        # written before sections named their machine
+            sec.setdefault("machine", before.get("machine", "unknown"))
     results = {"machine": machine(), "versions": versions(), "sections": dict(old)}
     command = " ".join([".venv/bin/python bench/run_all.py",
                         *(argv if argv is not None else sys.argv[1:])])
@@ -164,6 +170,7 @@ def main(argv=None) -> int:
             failed.append(name)
             continue
         sec["date"] = time.strftime("%Y-%m-%d %H:%M")
+        sec["machine"] = results["machine"]
         sec["command"] = command if args.only else f"{command} (section {name})"
         sec["wall_s"] = round(time.monotonic() - t0, 1)
         results["sections"][name] = sec

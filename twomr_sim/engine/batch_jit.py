@@ -26,8 +26,8 @@ one slice of about equal work per thread (:func:`set_threads`; the kernel
 releases the GIL) and runs the kernel over a span of steps at a time, so a
 progress callback can be called between spans; all state lives in arrays
 between spans, and the results come back in the caller's order.  The kernel
-is compiled once per machine (about 30 s here) and cached beside its file
-(``__pycache__``); loading the cache costs about a second per process.
+is compiled once per machine (15-30 s) and cached beside its file
+(``__pycache__``); loading the cache costs 0.5-1 s per process.
 
 :func:`engine` chooses it: ``TWOMR_BATCH_ENGINE`` (or ``twomr montecarlo
 --engine``) ``auto`` (default: numba when importable), ``numba`` (an error

@@ -18,9 +18,9 @@ with the vectorizable ``atan``, ``sin`` and ``cos`` of
 most 2 ulp).  A run with fewer sub-steps than the longest of its block keeps
 its state over the others (the driver sorts the runs by sub-steps, so few
 do).  The rest of the arithmetic repeats :mod:`twomr_sim.engine.batch`'s
-operation for operation.  Measured here (4 lanes of AVX2): a 50-s paper run
-takes about 26 ms of one core, of which 21 ms are the plant, against 59 ms
-when each run was integrated alone with the C library's functions.  The
+operation for operation.  Measured on a Zen 3 core (4 lanes of AVX2): a
+50-s paper run of the default study takes about 7.5 ms of one core, about
+5 ms of it the plant (80-120 ns per run and RK4 sub-step).  The
 index layout of the constant arrays ``F``, ``S``, ``V``, ``M`` is written down
 in :func:`twomr_sim.engine.batch_jit._constants`.
 
