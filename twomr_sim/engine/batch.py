@@ -20,6 +20,7 @@ accumulated as the runs go (:func:`run_metrics` gives them in the form
 
 from __future__ import annotations
 
+import functools
 import math
 import types
 from collections import deque
@@ -33,7 +34,7 @@ from twomr_control.model import (SQRT3_2, body_jacobian, friction_rate, friction
                                  step_limit)
 from twomr_control.typed_params import typed
 
-from .integrator import substeps
+from .integrator import rk4_step6, substeps
 from ..analysis.metrics import PAPER_WINDOWS, covers
 from .plant import count_length, robot_params
 from .simulator import n_steps, reference_sampler
@@ -48,24 +49,13 @@ NOISE_BLOCK = 64
 
 
 def _rk4(plants, t0: float, i: int, x, u):
-    """Sub-step ``i`` of the period from ``t0`` [s]: :func:`rk4_step6` of ``plants.rhs``.
+    """Sub-step ``i`` of the period from ``t0`` [s]: the single run's :func:`rk4_step6`.
 
     ``plants``: a :class:`BatchPlants` or a subset of its runs
     (:meth:`BatchPlants._subset`), whose ``h`` [s] is a float or one per run.
     """
     h = plants.h
-    h2, h6 = 0.5 * h, h / 6.0
-    t = t0 + i * h
-    x0, x1, x2, x3, x4, x5 = x
-    a = BatchPlants.rhs(plants, t, x, u)
-    b = BatchPlants.rhs(plants, t + h2, (x0 + h2 * a[0], x1 + h2 * a[1], x2 + h2 * a[2],
-                                         x3 + h2 * a[3], x4 + h2 * a[4], x5 + h2 * a[5]), u)
-    c = BatchPlants.rhs(plants, t + h2, (x0 + h2 * b[0], x1 + h2 * b[1], x2 + h2 * b[2],
-                                         x3 + h2 * b[3], x4 + h2 * b[4], x5 + h2 * b[5]), u)
-    d = BatchPlants.rhs(plants, t + h, (x0 + h * c[0], x1 + h * c[1], x2 + h * c[2],
-                                        x3 + h * c[3], x4 + h * c[4], x5 + h * c[5]), u)
-    return tuple(xj + h6 * (aj + 2.0 * (bj + cj) + dj)
-                 for xj, aj, bj, cj, dj in zip(x, a, b, c, d))
+    return rk4_step6(functools.partial(BatchPlants.rhs, plants), t0 + i * h, x, u, h)
 
 
 def quiet_period(t0: float, T: float, t_on: float, t_off: float) -> bool:
