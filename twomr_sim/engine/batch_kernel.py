@@ -452,7 +452,7 @@ def _kernel(k0, k1, n_steps, period_ns, F, S, V, M, pc, nsub, hs, zs, zdds, inwi
         for blk in range(nblk):
             b0, b1 = blk * BLOCK, min(n, (blk + 1) * BLOCK)
             # whole vectors of 4 lanes (no scalar remainder): the lanes past the last
-            # run hold zeros, so they have no sub-steps and are never written
+            # run hold zeros: no sub-steps, so their zeros are kept
             m = min(BLOCK, (b1 - b0 + _VECTOR - 1) // _VECTOR * _VECTOR)
             if quiet:
                 _substeps_quiet(0, np.max(nsub[b0:b1]), blk, m, tk, P, X, J)
