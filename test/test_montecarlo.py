@@ -303,6 +303,23 @@ def test_margin_does_not_simulate_plants_too_stiff_to_integrate(tmp_path):
     assert int((n_sub > mg.MAX_SUBSTEPS).sum()) == lv["not_simulated"]
 
 
+def test_the_numpy_batch_builds_its_subsets_of_stepping_runs_when_needed_once_each():
+    """Past the shortest run's sub-steps the numpy batch steps the other runs alone;
+    their subsets are built at the first step that needs them, one per distinct set,
+    so a plant too stiff to simulate (a million sub-steps) costs nothing to build."""
+    from twomr_sim.engine.batch import BatchPlants
+    sc = load_scenario(PAPER_CONFIG)
+    stiff = BatchPlants(sc.plant, {"k_friction": np.array([1000.0, 1e9])}, 2)
+    assert stiff.n_sub[1] > 10**5 and not stiff._subsets
+    bp = BatchPlants(sc.plant, {"k_friction": np.array([1000.0, 1600.0, 2000.0, 1600.0])}, 4)
+    assert bp.n_sub.tolist() == [5, 8, 10, 8]
+    u = tuple(np.full(4, 2.0) for _ in range(3))
+    for _ in range(3):
+        bp.step(u)
+    # sub-steps 5-7: runs 1, 2, 3; sub-steps 8-9: run 2 alone
+    assert sorted(idx.tolist() for idx, _ in bp._subsets.values()) == [[1, 2, 3], [2]]
+
+
 @pytest.mark.skipif(not sobol.available(),
                     reason="SALib is not installed (requirements/optional.txt)")
 def test_a_sobol_study_ranks_by_total_order_indices(tmp_path):

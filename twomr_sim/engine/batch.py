@@ -52,7 +52,7 @@ def _rk4(plants, t0: float, i: int, x, u):
     """Sub-step ``i`` of the period from ``t0`` [s]: the single run's :func:`rk4_step6`.
 
     ``plants``: a :class:`BatchPlants` or a subset of its runs
-    (:meth:`BatchPlants._subset`), whose ``h`` [s] is a float or one per run.
+    (:meth:`BatchPlants._active`), whose ``h`` [s] is a float or one per run.
     """
     h = plants.h
     return rk4_step6(functools.partial(BatchPlants.rhs, plants), t0 + i * h, x, u, h)
@@ -126,21 +126,27 @@ class BatchPlants:
         first = self.x[3:] if not self.count_length else self.counts
         self.history = deque([(self.x[:3], first)], maxlen=self.delay_steps + 1)
         # past the shortest run's sub-steps, only the runs still stepping are
-        # integrated: their indices and constants, per sub-step (none when uniform)
-        self.active = [self._subset(np.flatnonzero(self.n_sub > i))
-                       for i in range(self.n_min, int(self.n_sub.max()))]
+        # integrated: their indices and constants, built when first needed, one per
+        # distinct set (the set of runs with more than i sub-steps; its size names it)
+        self._subsets = {}
 
-    #: What :meth:`rhs` and :meth:`_rk4` read, so that a subset of the runs can stand in.
+    #: What :meth:`rhs` and :func:`_rk4` read, so that a subset of the runs can stand in.
     _RHS_FIELDS = ("alpha", "beta", "k", "fs", "inv_m", "inv_i", "r_i", "amp", "om", "ph",
                    "h", "t_on", "t_off", "d", "paper", "J", "r_o", "quiet")
 
-    def _subset(self, idx: np.ndarray):
-        """``(idx, plants)``: the runs ``idx`` as an object :meth:`rhs` can run on."""
-        def pick(v):
-            per_run = isinstance(v, np.ndarray) and v.shape[:1] == (self.n,)
-            return v[idx] if per_run else v
-        return idx, types.SimpleNamespace(**{k: pick(getattr(self, k))
-                                             for k in self._RHS_FIELDS})
+    def _active(self, i: int):
+        """``(idx, plants)``: the runs with more than ``i`` sub-steps, as :meth:`rhs` reads."""
+        left = self.n_sub > i
+        key = int(np.count_nonzero(left))
+        if key not in self._subsets:
+            idx = np.flatnonzero(left)
+
+            def pick(v):
+                per_run = isinstance(v, np.ndarray) and v.shape[:1] == (self.n,)
+                return v[idx] if per_run else v
+            self._subsets[key] = idx, types.SimpleNamespace(
+                **{k: pick(getattr(self, k)) for k in self._RHS_FIELDS})
+        return self._subsets[key]
 
     def rhs(self, t, x, u):
         """:func:`twomr_control.model.make_body_rhs` over the batch (same operation order)."""
@@ -204,7 +210,7 @@ class BatchPlants:
                 live = None
                 x = _rk4(self, t0, i, x, u)
             else:                               # only those with sub-steps left
-                idx, sub = self.active[i - self.n_min]
+                idx, sub = self._active(i)
                 sub.quiet = self.quiet
                 new = _rk4(sub, t0, i, tuple(xj[idx] for xj in x),
                            tuple(uj[idx] for uj in u))
