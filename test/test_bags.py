@@ -452,6 +452,45 @@ def test_sigkilled_recorder_leaves_a_recoverable_bag(tmp_path, storage):
     assert info["recovered"] and run["t"].size > 100
 
 
+_DIE_IN_A_TRANSACTION = """
+import os, sqlite3, sys
+con = sqlite3.connect(sys.argv[1], isolation_level=None)
+con.execute("PRAGMA cache_size=1")            # pages spill to the file before commit
+con.execute("CREATE TABLE topics (id INTEGER PRIMARY KEY, name TEXT, type TEXT)")
+con.execute("CREATE TABLE messages (id INTEGER PRIMARY KEY, topic_id INTEGER, "
+            "timestamp INTEGER, data BLOB)")
+con.execute("INSERT INTO topics VALUES (1, '/odom', 'nav_msgs/msg/Odometry')")
+for i in range(50):
+    con.execute("INSERT INTO messages (topic_id, timestamp, data) VALUES (1, ?, ?)",
+                (i, bytes(700)))
+con.execute("BEGIN")
+for i in range(50, 2000):
+    con.execute("INSERT INTO messages (topic_id, timestamp, data) VALUES (1, ?, ?)",
+                (i, bytes(700)))
+os._exit(0)                                   # killed: no commit, no rollback
+"""
+
+
+def test_a_killed_sqlite3_recording_with_a_hot_journal_reads_its_committed_messages(
+        tmp_path):
+    """A recorder killed inside a transaction leaves ``bag.db3-journal``: opened
+    read-only, sqlite cannot roll it back; the recovery reads a rolled-back copy and
+    leaves the bag's files as they were."""
+    from twomr_sim.bags.recovery import scan
+    bag = tmp_path / "bag"
+    bag.mkdir()
+    db = bag / "bag.db3"
+    subprocess.run([sys.executable, "-c", _DIE_IN_A_TRANSACTION, str(db)], check=True,
+                   timeout=60)
+    journal = bag / "bag.db3-journal"
+    assert journal.stat().st_size > 0                    # a hot journal
+    before = {f.name: f.read_bytes() for f in bag.iterdir()}
+    f, msgs = scan(bag)
+    assert f == db and [m[2] for m in msgs] == list(range(50))   # the committed ones
+    assert {m[:2] for m in msgs} == {("/odom", "nav_msgs/msg/Odometry")}
+    assert {f.name: f.read_bytes() for f in bag.iterdir()} == before
+
+
 # -------------------------------------------------------------------- bad input
 
 def _bad_bags(tmp_path, lockstep_bag):

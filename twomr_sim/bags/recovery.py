@@ -3,13 +3,16 @@
 Pure module (standard library only).  An mcap file is scanned record by
 record (schemas, channels and messages, inside uncompressed chunks) up to
 the first incomplete record; an sqlite3 file is read with SQL (every
-committed message).  Each yields ``(topic, msgtype, timestamp_ns, data)``.
+committed message, a hot journal rolled back on a copy).  Each yields
+``(topic, msgtype, timestamp_ns, data)``.
 """
 
 from __future__ import annotations
 
+import shutil
 import sqlite3
 import struct
+import tempfile
 from pathlib import Path
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
@@ -93,9 +96,35 @@ def scan_mcap(path):
             yield from handle(op, content)
 
 
+#: What sqlite keeps beside a database while a transaction is open: a recorder
+#: killed inside one leaves them ("hot"), and they must be rolled back first.
+SQLITE_SIDE_FILES = ("-journal", "-wal", "-shm")
+
+
 def scan_sqlite3(path):
-    """Return the committed messages of a rosbag2 sqlite3 file."""
-    con = sqlite3.connect(f"file:{path}?mode=ro", uri=True)
+    """Return the committed messages of a rosbag2 sqlite3 file.
+
+    A recorder killed inside a transaction leaves a hot journal beside the
+    file (``bag.db3-journal``, or a write-ahead log).  sqlite rolls it back
+    before it reads, which needs write access, so a read-only open fails
+    ("attempt to write a readonly database").  Then the file and its journal
+    are copied into a temporary folder and read there: the committed messages,
+    and the bag left as it is.
+    """
+    path = Path(path)
+    side = [path.with_name(path.name + s) for s in SQLITE_SIDE_FILES
+            if path.with_name(path.name + s).exists()]
+    if not side:
+        yield from _sqlite_rows(sqlite3.connect(f"file:{path}?mode=ro", uri=True))
+        return
+    with tempfile.TemporaryDirectory(prefix="twomr-recover-") as tmp:
+        for f in (path, *side):
+            shutil.copyfile(f, Path(tmp) / f.name)
+        yield from _sqlite_rows(sqlite3.connect(Path(tmp) / path.name))
+
+
+def _sqlite_rows(con):
+    """``(topic, msgtype, timestamp_ns, data)`` of a rosbag2 database, then close it."""
     try:
         topics = {tid: (name, typ) for tid, name, typ in
                   con.execute("SELECT id, name, type FROM topics")}
