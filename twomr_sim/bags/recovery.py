@@ -112,8 +112,8 @@ def scan_sqlite3(path):
     and the bag left as it is.
     """
     path = Path(path)
-    side = [path.with_name(path.name + s) for s in SQLITE_SIDE_FILES
-            if path.with_name(path.name + s).exists()]
+    side = [f for f in (path.with_name(path.name + s) for s in SQLITE_SIDE_FILES)
+            if f.exists()]
     if not side:
         yield from _sqlite_rows(sqlite3.connect(f"file:{path}?mode=ro", uri=True))
         return

@@ -207,7 +207,6 @@ class BatchPlants:
             v0 = self._rim(x)
         for i in range(int(self.n_sub.max())):
             if i < self.n_min:                  # every run still stepping
-                live = None
                 x = _rk4(self, t0, i, x, u)
             else:                               # only those with sub-steps left
                 idx, sub = self._active(i)
@@ -217,8 +216,8 @@ class BatchPlants:
                 x = tuple(xj.copy() for xj in x)     # the delay line holds the old ones
                 for xj, nj in zip(x, new):
                     xj[idx] = nj
-                live = i < self.n_sub
             if counting:
+                live = None if i < self.n_min else i < self.n_sub   # all runs still stepping?
                 v1 = self._rim(x)
                 for j in (0, 1, 2):
                     step = 0.5 * h * (v0[j] + v1[j])
