@@ -482,6 +482,7 @@ def _sensitivity_md(s: dict) -> list:
 def _plots(out: Path, results: dict, table: dict, sensitivity: dict | None = None) -> None:
     """Write the study's figures (fixed margins: fitting them to the labels cost 0.4 s each)."""
     plt = pyplot()
+    from matplotlib.ticker import NullLocator
     units = spec_map("plant_node")
     for key, label in (("final_distance", "final distance to the ideal end [m]"),
                        ("rms_e_w_disturbance", "RMS e_w in the disturbance [rad/s]")):
@@ -514,6 +515,7 @@ def _plots(out: Path, results: dict, table: dict, sensitivity: dict | None = Non
             unit = units[k].unit if k in units else ""
             ax.set_xlabel(f"plant_node.{k}" + (f" [{unit}]" if unit else ""), fontsize=9)
             ax.set_yscale("log")
+            ax.yaxis.set_minor_locator(NullLocator())    # decades suffice; a tick costs ~1 ms
             ax.grid(True, which="major", lw=0.3)
             ax.tick_params(labelsize=8)
         for ax in axes[:, 0]:
