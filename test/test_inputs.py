@@ -316,8 +316,8 @@ def test_bringup_driver_records_the_base_it_drives(tmp_path):
 @pytest.mark.parametrize("engine", ["numpy", "numba"])
 def test_ctrl_c_during_a_study_exits_130_in_one_line_and_writes_nothing(tmp_path, engine):
     """Ctrl-C reaches the whole process group, pool workers included (numpy) or the
-    kernel's threads (numba): no traceback from any of them, status 130, and no --out
-    folder (nor its temporary)."""
+    kernel's threads (numba), and the figure workers: no traceback from any of them,
+    status 130, no --out folder (nor its temporary), and no process left."""
     import signal
     import subprocess
     import time
@@ -334,8 +334,9 @@ def test_ctrl_c_during_a_study_exits_130_in_one_line_and_writes_nothing(tmp_path
                              stderr=subprocess.STDOUT, start_new_session=True)
     try:
         from ros_helpers import child_processes
-        if engine == "numpy":     # the pool is up once the command has worker children
-            assert wait_for(lambda: len(child_processes(p.pid)) >= 2 or p.poll() is not None,
+        if engine == "numpy":     # the pool is up once the command has its two worker
+            # children beside the two figure workers (plotting.FigureWorkers)
+            assert wait_for(lambda: len(child_processes(p.pid)) >= 4 or p.poll() is not None,
                             120.0)
         else:                     # the kernel is loaded and running (3 x 3000 runs: > 20 s)
             time.sleep(5.0)
@@ -352,6 +353,8 @@ def test_ctrl_c_during_a_study_exits_130_in_one_line_and_writes_nothing(tmp_path
              if not (t.startswith("montecarlo: ") and t.endswith(")"))]
     assert len(lines) == 1 and "interrupted" in lines[0], text
     assert list(tmp_path.glob("*mc*")) == [log]
+    from ros_helpers import orphans_of_this_session     # the workers went with the command
+    assert wait_for(lambda: not orphans_of_this_session(), 10.0), orphans_of_this_session()
 
 
 def test_an_unreachable_dask_scheduler_is_one_line_exit_1(tmp_path, capsys):

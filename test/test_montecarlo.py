@@ -4,6 +4,7 @@ workers and Dask give the same table."""
 import csv
 import io
 import json
+import os
 import shlex
 import subprocess
 
@@ -372,3 +373,28 @@ def test_sobol_without_salib_says_how_to_install_it(tmp_path, capsys, monkeypatc
     err = capsys.readouterr().err
     assert "--method sobol needs SALib: pip install -r requirements/optional.txt" in err
     assert err.strip().count("\n") == 0 and not (tmp_path / "o").exists()
+
+
+def _write_pid(path, fail=False):
+    """A figure job for the test below: its process id into ``path`` (or an error)."""
+    if fail:
+        raise ValueError(f"cannot draw {path.name}")
+    path.write_text(str(os.getpid()))
+
+
+def test_figure_workers_draw_every_job_elsewhere_and_raise_a_jobs_error(tmp_path):
+    """plotting.FigureWorkers: the jobs run in its (two) processes, not this one; a job's
+    error comes back here, and no worker outlives the ``with`` block either way."""
+    import multiprocessing
+    from twomr_sim.analysis.plotting import FigureWorkers, draw
+    with FigureWorkers(2) as workers:
+        draw([(_write_pid, (tmp_path / f"f{i}",)) for i in range(6)], workers)
+    pids = {int((tmp_path / f"f{i}").read_text()) for i in range(6)}
+    assert os.getpid() not in pids and 1 <= len(pids) <= 2
+    with pytest.raises(ValueError, match="cannot draw f1"):
+        with FigureWorkers(2) as workers:
+            draw([(_write_pid, (tmp_path / "f0",)), (_write_pid, (tmp_path / "f1", True))],
+                 workers)
+    assert multiprocessing.active_children() == []
+    draw([(_write_pid, (tmp_path / "here",))])       # no workers: in this process
+    assert int((tmp_path / "here").read_text()) == os.getpid()

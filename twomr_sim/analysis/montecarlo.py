@@ -25,7 +25,7 @@ from twomr_control.params import ParamError, spec_map
 
 from . import claims as paper_claims
 from . import sobol
-from .plotting import pyplot
+from .plotting import draw, pyplot
 from . import study_analysis as sa
 from ..engine import batch_jit
 from ..engine.batch import PERTURBABLE, VECTOR, run_metrics, simulate_batch
@@ -301,12 +301,14 @@ def param_limits() -> dict:
 
 
 def write_outputs(out: Path, results: dict, table: dict, runs: int, header: dict,
-                  sobol_problem: dict | None = None) -> dict:
+                  sobol_problem: dict | None = None, figures=None) -> dict:
     """``runs.csv``, ``summary.md``, ``study.json`` and the plots; returns the summary.
 
     ``sobol_problem``: the table is Saltelli's sample of this SALib problem
     (:func:`twomr_sim.analysis.sobol.sample_table`): the ranking is by Sobol'
-    indices instead of rank regression.
+    indices instead of rank regression.  ``figures``: a
+    :class:`~twomr_sim.analysis.plotting.FigureWorkers` to draw the plots in
+    (None: in this process).
     """
     out.mkdir(parents=True, exist_ok=True)
     per_run_claims = evaluate_claims(results)
@@ -350,7 +352,7 @@ def write_outputs(out: Path, results: dict, table: dict, runs: int, header: dict
                                                for rc in per_run_claims]))
     (out / "study.json").write_text(json.dumps(summary, indent=2) + "\n")
     (out / "summary.md").write_text(_summary_md(summary, runs))
-    _plots(out, results, table, summary["sensitivity"])
+    draw(figure_jobs(out, results, table, summary["sensitivity"]), figures)
     return summary
 
 
@@ -479,79 +481,106 @@ def _sensitivity_md(s: dict) -> list:
                                                   for n, v in list(r["srrc"].items())[:3]))
 
 
-def _plots(out: Path, results: dict, table: dict, sensitivity: dict | None = None) -> None:
-    """Write the study's figures (fixed margins: fitting them to the labels cost 0.4 s each)."""
-    plt = pyplot()
-    from matplotlib.ticker import NullLocator
-    units = spec_map("plant_node")
+def figure_jobs(out: Path, results: dict, table: dict, sensitivity: dict | None = None) -> list:
+    """Return the study's figures as ``[(function, args)]`` on plain arrays (picklable).
+
+    Each job writes one PNG into ``out``; :func:`twomr_sim.analysis.plotting.draw`
+    runs them here or in :class:`~twomr_sim.analysis.plotting.FigureWorkers`.
+    """
+    jobs = []                       # the heaviest first: two workers then finish together
+    names = [k for k in table if k != "noise_seed" and k not in VECTOR]
+    if names:
+        units = spec_map("plant_node")
+        columns = {f"plant_node.{k}" + (f" [{units[k].unit}]" if k in units and units[k].unit
+                                        else ""): np.asarray(table[k], float) for k in names}
+        distance = {c: np.array([_row_figures(m)["final_distance"] for m in rows], dtype=float)
+                    for c, rows in results.items()}
+        jobs.append((_parameter_grid, (out / "final_distance_vs_parameters.png", columns,
+                                       distance)))
     for key, label in (("final_distance", "final distance to the ideal end [m]"),
                        ("rms_e_w_disturbance", "RMS e_w in the disturbance [rad/s]")):
-        fig, ax = plt.subplots(figsize=(7, 4))
-        for c, rows in results.items():
-            v = np.sort(np.array([_row_figures(m)[key] for m in rows], dtype=float))
-            v = v[np.isfinite(v) & (v > 0)]
-            if v.size:
-                ax.step(v, np.arange(1, v.size + 1) / v.size, where="post", label=c)
-        ax.set_xscale("log")
-        ax.set_xlabel(label)
-        ax.set_ylabel("share of runs at or below")
-        ax.set_ylim(0.0, 1.02)
-        ax.grid(True, which="both", lw=0.3)
-        ax.set_title(label.split(" [")[0].capitalize() + ": distribution over the runs")
-        ax.legend()
-        fig.subplots_adjust(left=0.11, right=0.97, bottom=0.13, top=0.91)
-        fig.savefig(out / f"{key}_ecdf.png", dpi=100)
-        plt.close(fig)
-    names = [k for k in table if k != "noise_seed" and k not in VECTOR]
-    if names:                    # one panel per perturbed scalar, the same y axis
-        cols = min(3, len(names))
-        nrows = math.ceil(len(names) / cols)
-        fig, axes = plt.subplots(nrows, cols, figsize=(4.2 * cols, 2.6 * nrows + 0.9),
-                                 sharey=True, squeeze=False)
-        for ax, k in zip(axes.flat, names):
-            for c, rows in results.items():
-                ax.plot(table[k], [_row_figures(m)["final_distance"] for m in rows], ".",
-                        ms=3, label=c)
-            unit = units[k].unit if k in units else ""
-            ax.set_xlabel(f"plant_node.{k}" + (f" [{unit}]" if unit else ""), fontsize=9)
-            ax.set_yscale("log")
-            ax.yaxis.set_minor_locator(NullLocator())    # decades suffice; a tick costs ~1 ms
-            ax.grid(True, which="major", lw=0.3)
-            ax.tick_params(labelsize=8)
-        for ax in axes[:, 0]:
-            ax.set_ylabel("final distance [m]", fontsize=9)
-        for ax in axes.flat[len(names):]:
-            ax.set_visible(False)
-        fig.legend(*axes.flat[0].get_legend_handles_labels(), loc="upper right",
-                   ncol=len(results), fontsize=9, markerscale=3)
-        fig.suptitle("Final distance against each perturbed parameter (all drawn at once)",
-                     x=0.02, ha="left", fontsize=11)
-        fig.subplots_adjust(left=0.07, right=0.98, bottom=0.55 / (2.6 * nrows + 0.9),
-                            top=1.0 - 0.75 / (2.6 * nrows + 0.9), hspace=0.55, wspace=0.06)
-        fig.savefig(out / "final_distance_vs_parameters.png", dpi=100)
-        plt.close(fig)
+        values = {c: np.array([_row_figures(m)[key] for m in rows], dtype=float)
+                  for c, rows in results.items()}
+        jobs.append((_ecdf_figure, (out / f"{key}_ecdf.png", label, values)))
     ranked = {c: r["final_distance"] for c, r in (sensitivity or {}).items()
               if r.get("final_distance")}
     if ranked:
-        sobol_indices = "st" in next(iter(ranked.values()))
-        key = "st" if sobol_indices else "srrc"
-        names = list(next(iter(ranked.values()))[key])
-        fig, ax = plt.subplots(figsize=(7, 0.9 + 0.32 * len(names) * len(ranked)))
-        h = 0.8 / len(ranked)
-        for j, (c, r) in enumerate(ranked.items()):
-            ax.barh(np.arange(len(names)) + j * h, [r[key].get(n, 0.0) for n in names],
-                    height=h, xerr=[r["st_conf"].get(n, 0.0) for n in names]
-                    if sobol_indices else None,
-                    label=c if sobol_indices else f"{c} (R^2 {r['r2']:.2f})")
-        ax.set_yticks(np.arange(len(names)) + 0.4 - h / 2, names)
-        ax.invert_yaxis()
-        ax.axvline(0.0, color="k", lw=0.6)
-        ax.set_xlabel("Sobol' total-order index ST on the final distance (lines: 95 %)"
-                      if sobol_indices else
-                      "SRRC on the final distance (rank regression, -1 to 1)")
-        ax.set_title("What moves the final distance most")
-        ax.legend(fontsize=8)
-        fig.subplots_adjust(left=0.3, right=0.97, bottom=0.6 / fig.get_figheight() + 0.02,
-                            top=1.0 - 0.35 / fig.get_figheight())
-        fig.savefig(out / "sensitivity.png", dpi=100)
-        plt.close(fig)
+        jobs.append((_sensitivity_figure, (out / "sensitivity.png", ranked)))
+    return jobs
+
+
+def _ecdf_figure(path: Path, label: str, values: dict) -> None:
+    """Draw the share of runs at or below each value, per controller, on a log x axis."""
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for c, v in values.items():
+        v = np.sort(v[np.isfinite(v) & (v > 0)])
+        if v.size:
+            ax.step(v, np.arange(1, v.size + 1) / v.size, where="post", label=c)
+    ax.set_xscale("log")
+    ax.set_xlabel(label)
+    ax.set_ylabel("share of runs at or below")
+    ax.set_ylim(0.0, 1.02)
+    ax.grid(True, which="both", lw=0.3)
+    ax.set_title(label.split(" [")[0].capitalize() + ": distribution over the runs")
+    ax.legend()
+    fig.subplots_adjust(left=0.11, right=0.97, bottom=0.13, top=0.91)     # fixed margins:
+    fig.savefig(path, dpi=100)                # fitting them to the labels costs 0.4 s
+    plt.close(fig)
+
+
+def _parameter_grid(path: Path, columns: dict, distance: dict) -> None:
+    """Draw one panel per perturbed scalar (``{axis label: values}``), one log y axis."""
+    plt = pyplot()
+    from matplotlib.ticker import NullLocator
+    cols = min(3, len(columns))
+    nrows = math.ceil(len(columns) / cols)
+    fig, axes = plt.subplots(nrows, cols, figsize=(4.2 * cols, 2.6 * nrows + 0.9),
+                             sharey=True, squeeze=False)
+    axes[0, 0].set_yscale("log")           # the panels share the y axis: its scale and
+    axes[0, 0].yaxis.set_minor_locator(NullLocator())    # ticks (decades suffice; a tick
+    for ax, (label, x) in zip(axes.flat, columns.items()):           # costs ~1 ms)
+        for c, d in distance.items():
+            ax.plot(x, d, ".", ms=3, label=c)
+        ax.set_xlabel(label, fontsize=9)
+        ax.grid(True, which="major", lw=0.3)
+        ax.tick_params(labelsize=8)
+    for ax in axes[:, 0]:
+        ax.set_ylabel("final distance [m]", fontsize=9)
+    for ax in axes.flat[len(columns):]:
+        ax.set_visible(False)
+    fig.legend(*axes.flat[0].get_legend_handles_labels(), loc="upper right",
+               ncol=len(distance), fontsize=9, markerscale=3)
+    fig.suptitle("Final distance against each perturbed parameter (all drawn at once)",
+                 x=0.02, ha="left", fontsize=11)
+    fig.subplots_adjust(left=0.07, right=0.98, bottom=0.55 / (2.6 * nrows + 0.9),
+                        top=1.0 - 0.75 / (2.6 * nrows + 0.9), hspace=0.55, wspace=0.06)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def _sensitivity_figure(path: Path, ranked: dict) -> None:
+    """Draw each parameter's SRRC (or Sobol' ST) on the final distance, per controller."""
+    plt = pyplot()
+    sobol_indices = "st" in next(iter(ranked.values()))
+    key = "st" if sobol_indices else "srrc"
+    names = list(next(iter(ranked.values()))[key])
+    fig, ax = plt.subplots(figsize=(7, 0.9 + 0.32 * len(names) * len(ranked)))
+    h = 0.8 / len(ranked)
+    for j, (c, r) in enumerate(ranked.items()):
+        ax.barh(np.arange(len(names)) + j * h, [r[key].get(n, 0.0) for n in names],
+                height=h, xerr=[r["st_conf"].get(n, 0.0) for n in names]
+                if sobol_indices else None,
+                label=c if sobol_indices else f"{c} (R^2 {r['r2']:.2f})")
+    ax.set_yticks(np.arange(len(names)) + 0.4 - h / 2, names)
+    ax.invert_yaxis()
+    ax.axvline(0.0, color="k", lw=0.6)
+    ax.set_xlabel("Sobol' total-order index ST on the final distance (lines: 95 %)"
+                  if sobol_indices else
+                  "SRRC on the final distance (rank regression, -1 to 1)")
+    ax.set_title("What moves the final distance most")
+    ax.legend(fontsize=8)
+    fig.subplots_adjust(left=0.3, right=0.97, bottom=0.6 / fig.get_figheight() + 0.02,
+                        top=1.0 - 0.35 / fig.get_figheight())
+    fig.savefig(path, dpi=100)
+    plt.close(fig)

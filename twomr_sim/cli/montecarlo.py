@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import time
 
@@ -11,6 +12,7 @@ from twomr_control.config import load_scenario
 
 from ..analysis import margin as mg
 from ..analysis import sobol
+from ..analysis.plotting import FigureWorkers
 from ..analysis.montecarlo import (RangesError, all_judged_hold, draw_table, evaluate_claims,
                                    figures_of, load_ranges, param_limits, run_study,
                                    write_outputs)
@@ -115,25 +117,28 @@ def run(args) -> int:
     else:
         table = draw_table(ranges, args.runs, args.seed)
     t0 = time.perf_counter()
-    try:
-        results = run_study(scenario, names, table, runs, workers, args.dask,
-                            engine=engine)
-    except OSError as exc:
-        if not args.dask:
-            raise
-        raise common.RunFailed(f"--dask {args.dask}: cannot reach the scheduler "
-                               f"({exc})") from None
-    wall = time.perf_counter() - t0
-    with common.staged_folder(out) as tmp:
-        summary = write_outputs(tmp, results, table, runs, {
-            "config": common.params_label(files), "config_files": [str(f) for f in files],
-            "overrides": list(args.param or ()),
-            "noisy": "odom_twist_noise_std" in table or any(
-                scenario.plant["odom_twist_noise_std"]),
-            "ranges": ranges_path, "seed": args.seed,
-            "workers": workers, "dask": args.dask, "engine": engine, "wall_time_s": wall,
-            "controllers": names, "runs": runs, "method": args.method,
-            "sobol_base": args.runs if problem else None}, sobol_problem=problem)
+    procs = min(2, os.cpu_count() or 1)     # they import pyplot while the study runs
+    with FigureWorkers(procs) if procs > 1 else contextlib.nullcontext() as figures:
+        try:
+            results = run_study(scenario, names, table, runs, workers, args.dask,
+                                engine=engine)
+        except OSError as exc:
+            if not args.dask:
+                raise
+            raise common.RunFailed(f"--dask {args.dask}: cannot reach the scheduler "
+                                   f"({exc})") from None
+        wall = time.perf_counter() - t0
+        with common.staged_folder(out) as tmp:
+            summary = write_outputs(tmp, results, table, runs, {
+                "config": common.params_label(files), "config_files": [str(f) for f in files],
+                "overrides": list(args.param or ()),
+                "noisy": "odom_twist_noise_std" in table or any(
+                    scenario.plant["odom_twist_noise_std"]),
+                "ranges": ranges_path, "seed": args.seed,
+                "workers": workers, "dask": args.dask, "engine": engine, "wall_time_s": wall,
+                "controllers": names, "runs": runs, "method": args.method,
+                "sobol_base": args.runs if problem else None}, sobol_problem=problem,
+                figures=figures)
     for c in names:
         d = summary["controllers"][c]["final_distance"]
         print(f"{c}: final distance p5/p50/p95 {100 * d[5]:.2f} / {100 * d[50]:.2f} / "
