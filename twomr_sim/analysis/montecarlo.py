@@ -532,7 +532,7 @@ def _ecdf_figure(path: Path, label: str, values: dict) -> None:
 def _parameter_grid(path: Path, columns: dict, distance: dict) -> None:
     """Draw one panel per perturbed scalar (``{axis label: values}``), one log y axis."""
     plt = pyplot()
-    from matplotlib.ticker import NullLocator
+    from matplotlib.ticker import MaxNLocator, NullLocator
     cols = min(3, len(columns))
     nrows = math.ceil(len(columns) / cols)
     fig, axes = plt.subplots(nrows, cols, figsize=(4.2 * cols, 2.6 * nrows + 0.9),
@@ -543,6 +543,7 @@ def _parameter_grid(path: Path, columns: dict, distance: dict) -> None:
         for c, d in distance.items():
             ax.plot(x, d, ".", ms=3, label=c)
         ax.set_xlabel(label, fontsize=9)
+        ax.xaxis.set_major_locator(MaxNLocator(5, steps=[1, 2, 2.5, 5, 10]))  # narrow panels
         ax.grid(True, which="major", lw=0.3)
         ax.tick_params(labelsize=8)
     for ax in axes[:, 0]:
