@@ -376,25 +376,68 @@ def test_sobol_without_salib_says_how_to_install_it(tmp_path, capsys, monkeypatc
 
 
 def _write_pid(path, fail=False):
-    """A figure job for the test below: its process id into ``path`` (or an error)."""
+    """A figure job for the tests below: its process id into ``path`` (or an error)."""
     if fail:
         raise ValueError(f"cannot draw {path.name}")
     path.write_text(str(os.getpid()))
 
 
+def _die(code):
+    os._exit(code)
+
+
 def test_figure_workers_draw_every_job_elsewhere_and_raise_a_jobs_error(tmp_path):
     """plotting.FigureWorkers: the jobs run in its (two) processes, not this one; a job's
-    error comes back here, and no worker outlives the ``with`` block either way."""
+    error comes back here with the worker's traceback, after the other jobs are done, and
+    no worker outlives the ``with`` block either way."""
     import multiprocessing
     from twomr_sim.analysis.plotting import FigureWorkers, draw
     with FigureWorkers(2) as workers:
         draw([(_write_pid, (tmp_path / f"f{i}",)) for i in range(6)], workers)
+        draw([(_write_pid, (tmp_path / "again",))], workers)     # the same workers again
+        procs = multiprocessing.active_children()
+    assert [p.exitcode for p in procs] == [0, 0]     # they returned: none had to be killed
     pids = {int((tmp_path / f"f{i}").read_text()) for i in range(6)}
-    assert os.getpid() not in pids and 1 <= len(pids) <= 2
-    with pytest.raises(ValueError, match="cannot draw f1"):
+    assert os.getpid() not in pids and len(pids) == 2
+    assert int((tmp_path / "again").read_text()) in pids
+    with pytest.raises(ValueError, match="cannot draw f1") as caught:
         with FigureWorkers(2) as workers:
-            draw([(_write_pid, (tmp_path / "f0",)), (_write_pid, (tmp_path / "f1", True))],
-                 workers)
+            draw([(_write_pid, (tmp_path / "f1", True)),
+                  *[(_write_pid, (tmp_path / f"g{i}",)) for i in range(3)]], workers)
+    assert "_write_pid" in "".join(caught.value.__notes__)
+    assert all((tmp_path / f"g{i}").exists() for i in range(3))
     assert multiprocessing.active_children() == []
     draw([(_write_pid, (tmp_path / "here",))])       # no workers: in this process
     assert int((tmp_path / "here").read_text()) == os.getpid()
+
+
+def test_a_figure_worker_that_dies_is_an_error_not_a_hang(tmp_path):
+    import multiprocessing
+    from twomr_sim.analysis.plotting import FigureWorkers, WorkerDied, draw
+    with pytest.raises(WorkerDied, match="exit code 3"):
+        with FigureWorkers(2) as workers:
+            draw([(_die, (3,)), (_write_pid, (tmp_path / "f",))], workers)
+    assert multiprocessing.active_children() == []
+
+
+def test_figure_workers_end_when_their_parent_is_killed():
+    """SIGKILL leaves no ``with`` block to stop them: their pipe's end of file does."""
+    import sys
+    from ros_helpers import wait_for
+    code = ("import multiprocessing, os, signal\n"
+            "from twomr_sim.analysis.plotting import FigureWorkers\n"
+            "w = FigureWorkers(2)\n"
+            "print(*[p.pid for p in multiprocessing.active_children()], flush=True)\n"
+            "os.kill(os.getpid(), signal.SIGKILL)\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       timeout=60, cwd=str(PAPER_CONFIG.parents[1]))
+    pids = [int(x) for x in r.stdout.split()]
+    assert len(pids) == 2, r.stderr
+
+    def running(pid):
+        try:
+            with open(f"/proc/{pid}/stat") as fh:
+                return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
+        except OSError:
+            return False
+    assert wait_for(lambda: not any(running(p) for p in pids), 20.0)

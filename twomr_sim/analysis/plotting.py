@@ -10,7 +10,7 @@ figures side by side.
 
 from __future__ import annotations
 
-__all__ = ["FigureWorkers", "draw", "pyplot"]
+__all__ = ["FigureWorkers", "WorkerDied", "draw", "pyplot"]
 
 
 def pyplot():
@@ -21,22 +21,68 @@ def pyplot():
     return plt
 
 
+class WorkerDied(RuntimeError):
+    """A figure worker ended before it answered (killed, or out of memory)."""
+
+
+def _serve(conn, parent_ends=()) -> None:
+    """Serve as a figure worker: pyplot first, then each job ``conn`` sends, answered.
+
+    ``parent_ends``: the parent's ends of the pipes, inherited by the fork; closed
+    here, so that the parent closing its own is an end of file for its worker.
+    """
+    import traceback
+    for end in parent_ends:
+        end.close()
+    try:
+        pyplot()
+    except Exception:            # noqa: BLE001 - the first job raises it where it is seen
+        pass
+    while True:
+        try:
+            fn, args = conn.recv()
+        except (EOFError, OSError):          # the parent closed its end, or died
+            return
+        try:
+            fn(*args)
+            answer = None
+        except Exception as exc:            # noqa: BLE001 - it is re-raised in the parent
+            answer = (exc, traceback.format_exc())
+        try:
+            conn.send(answer)
+        except Exception:                   # noqa: BLE001 - an error that cannot be pickled
+            conn.send((RuntimeError(f"{type(answer[0]).__name__}: {answer[0]}"), answer[1]))
+
+
 class FigureWorkers:
     """``n`` processes that import pyplot at once and draw the jobs given to :meth:`draw`.
 
     Start them before the work that makes the figures' data: their import of
     pyplot (0.3-0.5 s here) then overlaps that work, and the figures are drawn
-    in parallel.  They are forked (before the caller starts any thread of its
-    own), ignore Ctrl-C (the caller's ``with`` block stops them) and are
-    stopped on leaving the block, on an error at once.
+    in parallel.  They are forked before the caller starts threads of its own,
+    ignore Ctrl-C (the caller's ``with`` block stops them), and end with the
+    block: at once on an error, or when their parent dies (their pipe closes).
+    A worker that dies under a job raises :class:`WorkerDied`.
     """
 
     def __init__(self, n: int = 2):
         import multiprocessing as mp
         import signal
-        old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        ctx = mp.get_context("fork")
+        self._workers = []
+        old = signal.signal(signal.SIGINT, signal.SIG_IGN)     # inherited by the workers
         try:
-            self._pool = mp.get_context("fork").Pool(max(1, n), initializer=pyplot)
+            for _ in range(max(1, n)):
+                here, there = ctx.Pipe()
+                ends = (*[c for _, c in self._workers], here)
+                proc = ctx.Process(target=_serve, args=(there, ends), daemon=True,
+                                   name="twomr-figures")
+                proc.start()
+                there.close()
+                self._workers.append((proc, here))
+        except BaseException:
+            self._stop(at_once=True)
+            raise
         finally:
             signal.signal(signal.SIGINT, old)
 
@@ -44,17 +90,57 @@ class FigureWorkers:
         return self
 
     def __exit__(self, kind, value, tb) -> None:
-        if kind is None:
-            self._pool.close()
-        else:
-            self._pool.terminate()
-        self._pool.join()
+        self._stop(at_once=kind is not None)
+
+    def _stop(self, at_once: bool) -> None:
+        for proc, conn in self._workers:
+            conn.close()                     # an idle worker then returns
+            if at_once:
+                proc.terminate()
+        for proc, _ in self._workers:
+            proc.join(5.0)
+            if proc.is_alive():
+                proc.kill()
+                proc.join()
+        self._workers = []
 
     def draw(self, jobs: list) -> None:
-        """Run every ``(function, args)`` job; re-raise the first one's error, if any."""
-        pending = [self._pool.apply_async(fn, args) for fn, args in jobs]
-        for p in pending:
-            p.get()
+        """Run every ``(function, args)`` job, one at a time per worker.
+
+        Re-raises the first job's error (with the worker's traceback as a note)
+        once the others are done.
+        """
+        from multiprocessing.connection import wait
+        todo, idle, busy, error = list(jobs), list(self._workers), {}, None
+        while todo or busy:
+            if todo and not idle and not busy:
+                raise WorkerDied("every figure worker has ended")
+            while todo and idle:
+                proc, conn = idle.pop()
+                conn.send(todo.pop(0))
+                busy[conn] = proc
+            sentinels = {proc.sentinel: conn for conn, proc in busy.items()}
+            for ready in wait([*busy, *sentinels]):
+                conn = sentinels.get(ready, ready)
+                if conn not in busy:                 # its answer was read this round
+                    continue
+                proc = busy.pop(conn)
+                try:
+                    if ready is not conn and not conn.poll():
+                        raise EOFError
+                    answer = conn.recv()
+                except (EOFError, OSError):
+                    proc.join(1.0)
+                    raise WorkerDied(f"a figure worker ended with exit code {proc.exitcode} "
+                                     "while drawing") from None
+                if proc.is_alive():
+                    idle.append((proc, conn))
+                if answer is not None and error is None:
+                    error = answer
+        if error is not None:
+            exc, where = error
+            exc.add_note("in a figure worker:\n" + where.rstrip())
+            raise exc
 
 
 def draw(jobs: list, workers: FigureWorkers | None = None) -> None:
