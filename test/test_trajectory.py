@@ -2,6 +2,7 @@
 
 import math
 
+import numpy as np
 import pytest
 
 from twomr_control import trajectory
@@ -78,8 +79,10 @@ def test_bad_profiles():
 
 @pytest.mark.parametrize("t_start,t_end", [(0.0, 50.0), (-0.7, 63.3), (12.34, 40.0)])
 def test_the_ideal_path_of_a_steady_profile_is_the_stage_by_stage_one(t_start, t_end):
-    """Read once per cut, a profile without acceleration limit or loop gives the same
-    path, bit for bit, as when every RK4 stage asks it."""
+    """Read once per cut (and integrated over arrays), a profile without acceleration
+    limit or loop gives the same path as when every RK4 stage asks it: bit for bit
+    where numpy's sin and cos are the C library's (this machine's); an AVX-512 build
+    of numpy may use its own, within an ulp, which 1e-12 m over 50,000 steps bounds."""
     p = Profile(PAPER_UTURN + ((42.0, 0.03, -0.02, -0.1),), 50.0)
     assert p.steady_between_breakpoints
 
@@ -90,6 +93,13 @@ def test_the_ideal_path_of_a_steady_profile_is_the_stage_by_stage_one(t_start, t
             return p(t)
     got = trajectory.integrate_path(p, t_end, 0.001, (0.1, -0.2, 0.3), t_start)
     want = trajectory.integrate_path(AskEveryStage(), t_end, 0.001, (0.1, -0.2, 0.3), t_start)
-    assert got == want
+    assert got[0] == want[0] and [len(c) for c in got] == [len(c) for c in want]
+    for g, w in zip(got[1:], want[1:]):
+        assert np.max(np.abs(np.subtract(g, w))) <= 1e-12
+    th = np.array(want[3])
+    same_trig = all(np.array_equal(f(th), [g(v) for v in th])
+                    for f, g in ((np.cos, math.cos), (np.sin, math.sin)))
+    if same_trig:
+        assert got == want
     assert not Profile(PAPER_UTURN, 50.0, accel_limit=(0.1, 0.0, 0.0)).steady_between_breakpoints
     assert not Profile(PAPER_UTURN, 50.0, loop=True).steady_between_breakpoints

@@ -1,6 +1,6 @@
 """Reference profiles: desired body twist ``z_d(t) = [vx_d, vy_d, w_d]``.
 
-Pure module (standard library only).  A profile is a piecewise-constant list
+Pure module (numpy and the standard library).  A profile is a piecewise-constant list
 of segments ``(t_start, vx, vy, w)``, optionally passed through a per-channel
 acceleration limit that makes it continuous; after ``duration`` the
 reference is a zero twist (the robot is told to stop).
@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import bisect
 import math
+
+import numpy as np
 
 #: The paper's U-turn (Sect. 4, model.md section 5): v_d = 0.05 m/s
 #: throughout; w_d = 0.2 rad/s on [10, 25) and [35, 50) s, else 0.
@@ -189,6 +191,30 @@ def from_params(values):
     return Profile(segments, p.duration, p.accel_limit, p.loop)
 
 
+def _steady_steps(z, a: float, h: float, n: int, x: float, y: float, th: float) -> tuple:
+    """``n`` RK4 steps of :func:`integrate_path` under the steady twist ``z``, over arrays.
+
+    Returns the ``(t, x, y, theta)`` arrays after each step.  The stage-by-stage
+    loop's operations in its order: theta grows by one constant increment (all
+    four stages see ``w``), the stages' angles follow from it, and the sums are
+    running sums (``numpy.cumsum`` adds in order), so the path is the loop's bit
+    for bit (``test_trajectory``) at about a tenth of its time.
+    """
+    vx, vy, w = z
+    inc = h / 6 * (w + 2 * w + 2 * w + w)
+    th_k = np.cumsum(np.concatenate(([th], np.full(n, inc))))
+    t1 = th_k[:-1]
+    t2 = t1 + 0.5 * h * w               # stages 2 and 3: k1 and k2 turn alike
+    t4 = t1 + h * w
+    c1, s1, c2, s2, c4, s4 = (np.cos(t1), np.sin(t1), np.cos(t2), np.sin(t2), np.cos(t4),
+                              np.sin(t4))
+    kx1, kx2, kx4 = c1 * vx - s1 * vy, c2 * vx - s2 * vy, c4 * vx - s4 * vy
+    ky1, ky2, ky4 = s1 * vx + c1 * vy, s2 * vx + c2 * vy, s4 * vx + c4 * vy
+    xs = np.cumsum(np.concatenate(([x], h / 6 * (kx1 + 2 * kx2 + 2 * kx2 + kx4))))
+    ys = np.cumsum(np.concatenate(([y], h / 6 * (ky1 + 2 * ky2 + 2 * ky2 + ky4))))
+    return a + np.arange(n) * h + h, xs[1:], ys[1:], th_k[1:]
+
+
 def integrate_path(profile: Profile, t_end: float, step: float, pose0=(0.0, 0.0, 0.0),
                    t_start: float = 0.0):
     """Pose reached by following the reference exactly: the ideal path.
@@ -203,18 +229,21 @@ def integrate_path(profile: Profile, t_end: float, step: float, pose0=(0.0, 0.0,
     x, y, th = pose0
     # a twist steady from one cut to the next is read once per cut, not per stage
     steady = getattr(profile, "steady_between_breakpoints", False)
-    z = None
 
     def f(t, th_):
-        vx, vy, w = profile(t) if z is None else z
+        vx, vy, w = profile(t)
         c, s = math.cos(th_), math.sin(th_)
         return c * vx - s * vy, s * vx + c * vy, w
 
     for a, b in zip(cuts, cuts[1:]):
-        if steady:
-            z = profile(a)            # every stage of [a, b) lies between two breakpoints
         n = max(1, math.ceil((b - a) / step - 1e-9))
         h = (b - a) / n
+        if steady:                    # every stage of [a, b) lies between two breakpoints
+            seg = _steady_steps(profile(a), a, h, n, x, y, th)
+            for out, col in zip((ts, xs, ys, ths), seg):
+                out.extend(col.tolist())
+            x, y, th = xs[-1], ys[-1], ths[-1]
+            continue
         for i in range(n):
             t = a + i * h
             tm = t + 0.5 * h  # stages stay inside [a, b): b's new value is not sampled
