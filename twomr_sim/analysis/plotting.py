@@ -25,6 +25,22 @@ class WorkerDied(RuntimeError):
     """A figure worker ended before it answered (killed, or out of memory)."""
 
 
+def _first_figure(plt) -> None:
+    """Draw a small figure into memory: the fonts, mathtext and PNG writer load now.
+
+    A process's first figure costs about 0.2 s more than the next (fonts,
+    mathtext's parser for a log axis' 10^n labels); a worker pays it while the
+    study runs.
+    """
+    import io
+    fig, ax = plt.subplots(figsize=(2, 2))
+    ax.plot([1.0, 10.0], [1.0, 10.0], ".")
+    ax.set_yscale("log")
+    ax.set_title("t")
+    fig.savefig(io.BytesIO(), format="png", dpi=20)
+    plt.close(fig)
+
+
 def _serve(conn, parent_ends=()) -> None:
     """Serve as a figure worker: pyplot first, then each job ``conn`` sends, answered.
 
@@ -35,7 +51,7 @@ def _serve(conn, parent_ends=()) -> None:
     for end in parent_ends:
         end.close()
     try:
-        pyplot()
+        _first_figure(pyplot())
     except Exception:            # noqa: BLE001 - the first job raises it where it is seen
         pass
     while True:
