@@ -197,14 +197,15 @@ def _steady_steps(z, a: float, h: float, n: int, x: float, y: float, th: float) 
     Returns the ``(t, x, y, theta)`` arrays after each step.  The stage-by-stage
     loop's operations in its order: theta grows by one constant increment (all
     four stages see ``w``), the stages' angles follow from it, and the sums are
-    running sums (``numpy.cumsum`` adds in order), so the path is the loop's bit
-    for bit (``test_trajectory``) at about a tenth of its time.
+    running sums (``numpy.cumsum`` adds in order): the loop's path bit for bit
+    where numpy's sin and cos are the C library's (``test_trajectory``), at about a
+    tenth of its time.
     """
     vx, vy, w = z
     inc = h / 6 * (w + 2 * w + 2 * w + w)
     th_k = np.cumsum(np.concatenate(([th], np.full(n, inc))))
     t1 = th_k[:-1]
-    t2 = t1 + 0.5 * h * w               # stages 2 and 3: k1 and k2 turn alike
+    t2 = t1 + 0.5 * h * w               # stages 2 and 3 alike: k1 and k2 both turn at w
     t4 = t1 + h * w
     c1, s1, c2, s2, c4, s4 = (np.cos(t1), np.sin(t1), np.cos(t2), np.sin(t2), np.cos(t4),
                               np.sin(t4))

@@ -28,7 +28,7 @@ class WorkerDied(RuntimeError):
 def _first_figure(plt) -> None:
     """Draw a small figure into memory: the fonts, mathtext and PNG writer load now.
 
-    A process's first figure costs about 0.2 s more than the next (fonts,
+    A process's first figure costs 0.1-0.2 s more than the next (fonts,
     mathtext's parser for a log axis' 10^n labels); a worker pays it while the
     study runs.
     """
@@ -75,9 +75,10 @@ class FigureWorkers:
 
     Start them before the work that makes the figures' data: their import of
     pyplot (0.3-0.5 s here) then overlaps that work, and the figures are drawn
-    in parallel.  They are forked before the caller starts threads of its own,
-    ignore Ctrl-C (the caller's ``with`` block stops them), and end with the
-    block: at once on an error, or when their parent dies (their pipe closes).
+    in parallel.  They are forked: create them before starting threads of your
+    own.  They ignore Ctrl-C (the caller's ``with`` block stops them) and end
+    with the block: at once on an error, or when their parent dies (their pipe
+    closes).
     A worker that dies under a job raises :class:`WorkerDied`.
     """
 
