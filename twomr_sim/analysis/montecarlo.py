@@ -329,8 +329,8 @@ def write_outputs(out: Path, results: dict, table: dict, runs: int, header: dict
                "sensitivity": {}, "sensitivity_method": "rank" if sobol_problem is None
                else "sobol"}
     columns = sa.parameter_columns(table) if sobol_problem is None else None
-    for c, rows in results.items():
-        figs = figures_of(rows)
+    per_law = {c: figures_of(rows) for c, rows in results.items()}
+    for c, figs in per_law.items():
         boot = {k: sa.bootstrap_percentiles(v, seed=header.get("seed", 0))
                 for k, v in figs.items() if np.isfinite(v).any()}
         summary["controllers"][c] = {k: {p: e for p, (e, _, _) in b.items()}
@@ -352,7 +352,7 @@ def write_outputs(out: Path, results: dict, table: dict, runs: int, header: dict
                                                for rc in per_run_claims]))
     (out / "study.json").write_text(json.dumps(summary, indent=2) + "\n")
     (out / "summary.md").write_text(_summary_md(summary, runs))
-    draw(figure_jobs(out, results, table, summary["sensitivity"]), figures)
+    draw(figure_jobs(out, per_law, table, summary["sensitivity"]), figures)
     return summary
 
 
@@ -481,11 +481,12 @@ def _sensitivity_md(s: dict) -> list:
                                                   for n, v in list(r["srrc"].items())[:3]))
 
 
-def figure_jobs(out: Path, results: dict, table: dict, sensitivity: dict | None = None) -> list:
+def figure_jobs(out: Path, per_law: dict, table: dict, sensitivity: dict | None = None) -> list:
     """Return the study's figures as ``[(function, args)]`` on plain arrays (picklable).
 
-    Each job writes one PNG into ``out``; :func:`twomr_sim.analysis.plotting.draw`
-    runs them here or in :class:`~twomr_sim.analysis.plotting.FigureWorkers`.
+    ``per_law``: ``{controller: figures_of(its rows)}``.  Each job writes one PNG
+    into ``out``; :func:`twomr_sim.analysis.plotting.draw` runs them here or in
+    :class:`~twomr_sim.analysis.plotting.FigureWorkers`.
     """
     jobs = []                       # the heaviest first: two workers then finish together
     names = [k for k in table if k != "noise_seed" and k not in VECTOR]
@@ -493,14 +494,12 @@ def figure_jobs(out: Path, results: dict, table: dict, sensitivity: dict | None 
         units = spec_map("plant_node")
         columns = {f"plant_node.{k}" + (f" [{units[k].unit}]" if k in units and units[k].unit
                                         else ""): np.asarray(table[k], float) for k in names}
-        distance = {c: np.array([_row_figures(m)["final_distance"] for m in rows], dtype=float)
-                    for c, rows in results.items()}
+        distance = {c: figs["final_distance"] for c, figs in per_law.items()}
         jobs.append((_parameter_grid, (out / "final_distance_vs_parameters.png", columns,
                                        distance)))
     for key, label in (("final_distance", "final distance to the ideal end [m]"),
                        ("rms_e_w_disturbance", "RMS e_w in the disturbance [rad/s]")):
-        values = {c: np.array([_row_figures(m)[key] for m in rows], dtype=float)
-                  for c, rows in results.items()}
+        values = {c: figs[key] for c, figs in per_law.items()}
         jobs.append((_ecdf_figure, (out / f"{key}_ecdf.png", label, values)))
     ranked = {c: r["final_distance"] for c, r in (sensitivity or {}).items()
               if r.get("final_distance")}
