@@ -12,6 +12,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from contextlib import contextmanager
 from pathlib import Path
@@ -253,6 +254,55 @@ def _alive(pid: int) -> bool:
         return True
     except OSError:
         return False
+
+
+@contextmanager
+def cpu_hog(n: int = 2, bound: float = 300.0):
+    """Keep ``n`` processes spinning on the CPU inside the block (a busy machine).
+
+    Each ends by itself after ``bound`` seconds, whatever happens to the test,
+    and is killed on the way out.
+    """
+    code = f"import time\nend = time.monotonic() + {bound}\nwhile time.monotonic() < end: pass"
+    hogs = [subprocess.Popen([sys.executable, "-c", code]) for _ in range(n)]
+    try:
+        yield hogs
+    finally:
+        for h in hogs:
+            h.kill()
+            h.wait()
+
+
+class Pauser(threading.Thread):
+    """SIGSTOP a process for ``pause`` seconds, ``count`` times, at seeded random gaps.
+
+    ``done`` counts the pauses made; the process is always continued, even when
+    the thread is stopped early.
+    """
+
+    def __init__(self, pid: int, count: int, pause: float, seed: int = 0,
+                 gaps=(0.05, 0.3)):
+        super().__init__(daemon=True)
+        import random
+        self.pid, self.count, self.pause = pid, count, pause
+        self.gaps = [random.Random(seed).uniform(*gaps) for _ in range(count)]
+        self.done, self.stop = 0, threading.Event()
+
+    def run(self):
+        for gap in self.gaps:
+            if self.stop.wait(gap):
+                return
+            try:
+                os.kill(self.pid, signal.SIGSTOP)
+                time.sleep(self.pause)
+            except OSError:
+                return
+            finally:
+                try:
+                    os.kill(self.pid, signal.SIGCONT)
+                except OSError:
+                    pass
+            self.done += 1
 
 
 def wait_for(pred, timeout: float, step: float = 0.05) -> bool:

@@ -281,7 +281,8 @@ def test_metadata_has_what_jazzy_ros2_bag_info_reads(lockstep_bag):
             # one per step (2001; cmd_vel: each sample one period ahead, one past 10 s),
             # and again for a step the plant resends unanswered under load
             # (lockstep_resend_period: the same stamp again, the steps are not more)
-            steps = 2002 if tm["name"] == "/cmd_vel" else 2001
+            # (applied_voltages: one per step taken, 2000; the last state is not stepped)
+            steps = {"/cmd_vel": 2002, "/applied_voltages": 2000}.get(tm["name"], 2001)
             assert steps <= t["message_count"] <= steps + 10, tm["name"]
     assert m["custom_data"]["twomr.version"]
 

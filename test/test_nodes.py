@@ -28,32 +28,45 @@ def _stamp_ns(msg):
     return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
 
 
-def test_plant_lockstep_answers_bad_input_and_dead_man(tmp_path):
+@pytest.mark.parametrize("answers", ["stamped", "unstamped"])
+def test_plant_lockstep_answers_bad_input_and_dead_man(tmp_path, answers):
     d = next_domain()
-    plant = start_node("plant_node", d, tmp_path, PAPER_CONFIG, ["-p", "lockstep:=true"])
+    plant = start_node("plant_node", d, tmp_path, PAPER_CONFIG,
+                       ["-p", "lockstep:=true", "-p", f"lockstep_answers:={answers}"])
     good = [0.0, -10.0, 10.0]
     # 20 good answers, then one of each bad kind (held: last good), then NaN
-    # answers until the dead-man (input_timeout 0.1 s = 20 steps) applies 0 V.
-    script = [good] * 20 + [[1.0, 2.0], [0.0, math.nan, 0.0], [0.0, 30.0, 0.0]] + \
+    # answers until the dead-man (input_timeout 0.1 s = 20 steps) applies 0 V
+    # (a stamped answer always has three values: its bad kinds are the others)
+    short = [1.0, 2.0] if answers == "unstamped" else [0.0, 0.0, -math.inf]
+    script = [good] * 20 + [short, [0.0, math.nan, 0.0], [0.0, 30.0, 0.0]] + \
         [[math.inf, 0.0, 0.0]] * 30
     odoms = []
     try:
         with ros_node(d) as (node, spin):
-            pub = node.create_publisher(Float64MultiArray, "wheel_voltages", 10)
+            if answers == "stamped":
+                pub = node.create_publisher(Vector3Stamped, "wheel_voltages_stamped", 10)
+            else:
+                pub = node.create_publisher(Float64MultiArray, "wheel_voltages", 10)
 
             def answer(msg):
                 odoms.append(msg)
                 k = len(odoms) - 1
-                if k < len(script):
+                if k >= len(script):
+                    return
+                if answers == "unstamped":
                     pub.publish(Float64MultiArray(data=script[k]))
+                    return
+                m = Vector3Stamped(header=msg.header)
+                m.vector.x, m.vector.y, m.vector.z = script[k]
+                pub.publish(m)
             node.create_subscription(Odometry, "odom", answer, 10)
             assert spin(20.0, until=lambda: len(odoms) > len(script)), plant.log()
         assert plant.alive()
     finally:
         plant.stop()
     log = plant.log()
-    for fragment in ("wrong length 2", "non-finite value", "beyond the voltage limit 24 V",
-                     "applying 0 V"):
+    for fragment in ("wrong length 2" if answers == "unstamped" else "non-finite value",
+                     "non-finite value", "beyond the voltage limit 24 V", "applying 0 V"):
         assert fragment in log, log
     # stamps: one step_period apart, from 0
     stamps = [_stamp_ns(m) for m in odoms]

@@ -317,12 +317,16 @@ def test_read_only_parameters_are_refused_with_the_reason(ctx, node_name):
 # ----------------------------------------------------------------------- plant
 
 class PlantTwin:
-    """A lockstep plant_node stepped by calling its voltage callback directly."""
+    """A lockstep plant_node stepped by calling its voltage callback directly.
+
+    Unstamped answers: the malformed and interleaved messages the cases need are
+    Float64MultiArray ones (stamped pairing has its own tests in test_node_logic).
+    """
 
     def __init__(self, ctx, overrides):
         from twomr_sim.ros.plant_node import PlantNode
         self.node = PlantNode(argv=[], context=ctx, parameter_overrides=_overrides(
-            {"lockstep": True, **overrides}))
+            {"lockstep": True, "lockstep_answers": "unstamped", **overrides}))
         self.out = []
         self.node.odom_pub = Capture("odom", self.out)
         self.node.clock_pub = Capture("clock", self.out)

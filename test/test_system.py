@@ -137,7 +137,7 @@ def test_bringup_stops_everything_on_sigint_and_reports_a_death(tmp_path):
     kids = _children(b.pid)
     time.sleep(2.0)
     b.send_signal(signal.SIGINT)
-    assert b.wait(30) == 0
+    assert b.wait(30) == 130             # Ctrl-C: every node stopped, then 128 + SIGINT
     assert not any(_alive(k) for k in kids)
     # a node that dies makes bring-up stop the rest and fail, naming it
     b = subprocess.Popen(argv, env=ros_env(d), stdout=subprocess.DEVNULL,
@@ -172,7 +172,7 @@ def test_bag_finalized_on_sigterm_and_never_overwritten(tmp_path):
     assert wait_until_controlling(log, b), log.read_text()[-2000:]
     time.sleep(1.0)                        # a second of stepping
     b.send_signal(signal.SIGTERM)
-    assert b.wait(30) == 0, log.read_text()[-2000:]
+    assert b.wait(30) == 143, log.read_text()[-2000:]    # 128 + SIGTERM, bag closed
     run, info = read_run(bag)
     assert run["t"].size > 50 and info["controller"] == "aismc"
     meta = custom_data(bag)

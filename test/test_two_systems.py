@@ -137,7 +137,9 @@ def test_second_publishers_on_the_inputs_are_reported_by_name_and_on_diagnostics
         ctrl.stop()
     p_st, c_st = _diagnostics(diags, ": plant"), _diagnostics(diags, ": controller")
     p_kv, c_kv = ({kv.key: kv.value for kv in st.values} for st in (p_st, c_st))
-    assert set(p_kv) == {"mode", "sim_time", "deadline_misses", "dead_man", "ignored_inputs",
+    assert set(p_kv) == {"mode", "sim_time", "deadline_misses", "caught_up_steps",
+                         "realtime_resets", "resends", "dropped_answers", "dropped_stale",
+                         "dropped_early", "dropped_unsolicited", "dead_man", "ignored_inputs",
                          "extra_publishers", "paused"}
     assert set(c_kv) == {"controller", "holding", "saturated", "dropped", "extra_publishers",
                          "steps", "gain_min", "gain_max", "integral_term_max"}

@@ -33,6 +33,25 @@ TOPICS = (
           "Exactly 3 values u1, u2, u3 in the wheel order of model.md (wheel 1 on the body's "
           "+x axis, drive direction +y; wheels 2, 3 at +120, +240 deg); "
           "layout.dim[0] = {label: wheel, size: 3, stride: 3}."),
+    Topic("wheel_voltages_stamped", "geometry_msgs/msg/Vector3Stamped", "controller_node",
+          ("plant_node",), "V",
+          "one per odometry message answered, while subscribed (a lockstep plant, a "
+          "recording)", RELIABLE,
+          "The same voltages as wheel_voltages, x, y, z = u1, u2, u3, with header.stamp = "
+          "the stamp of the odometry (or joint_states) they answer and frame_id wheels; "
+          "the topic is <commands_topic>_stamped. A lockstep plant steps only on the answer "
+          "stamped with the step it waits for (plant_node.lockstep_answers), so resends "
+          "and late answers cannot shift the pairing; bags pair voltages with steps by it. "
+          "The watchdog's 0 V (no odometry) answers no odometry and goes on wheel_voltages "
+          "only."),
+    Topic("applied_voltages", "geometry_msgs/msg/Vector3Stamped", "plant_node", (), "V",
+          "one per step while subscribed (a recording)", RELIABLE,
+          "What the plant held over the step that starts at header.stamp (the stamp of "
+          "the odometry published at its start): the accepted command, or 0 V under the "
+          "dead-man or a second publisher, before the driver's dead band and slew. "
+          "x, y, z = wheels 1, 2, 3. Bags check and use it: twomr rerun, identify and "
+          "report refuse a lockstep bag whose applied voltages differ from the answers "
+          "stamped with the same step."),
     Topic("odom", "nav_msgs/msg/Odometry", "plant_node", ("controller_node",),
           "m, rad, m/s, rad/s", "1 / step_period (200 Hz in the paper config)",
           RELIABLE + " (controller side: parameter odom_qos)",
@@ -78,9 +97,13 @@ TOPICS = (
           (), "-", "every diagnostics_period (1 s) per node", RELIABLE,
           "Where rqt_robot_monitor and diagnostic_aggregator look. One DiagnosticStatus per "
           "message, name '<node>: plant' or '<node>: controller'. Plant keys: mode, "
-          "sim_time, deadline_misses, dead_man, ignored_inputs, extra_publishers, paused; "
+          "sim_time, deadline_misses, caught_up_steps (real time: steps integrated by late "
+          "ticks), realtime_resets (stalls beyond realtime_max_catch_up), resends "
+          "(lockstep), dropped_answers (lockstep answers not applied) with its parts "
+          "dropped_stale, dropped_early, dropped_unsolicited, dead_man, ignored_inputs, "
+          "extra_publishers, paused; "
           "level ERROR while applying 0 V (dead-man, or a second wheel_voltages publisher "
-          "with extra_publisher_action hold), WARN on deadline misses or a second "
+          "with extra_publisher_action hold), WARN on deadline misses, stalls or a second "
           "publisher. Controller keys: controller, holding (the reason, or empty), "
           "saturated, dropped, extra_publishers (on odom / cmd_vel), and since start: steps "
           "(control steps), gain_min / gain_max (a_hat or G per channel) and integral_term_max "
@@ -141,8 +164,20 @@ def expected_graph(namespace: str = "/", stamped_cmd_vel: bool = False,
         typ = t.type
         if t.name == "cmd_vel" and stamped_cmd_vel:
             typ = "geometry_msgs/msg/TwistStamped"
-        out[resolved(commands_topic if t.name == "wheel_voltages" else t.name, namespace)] = typ
+        name = {"wheel_voltages": commands_topic,
+                "wheel_voltages_stamped": stamped_commands_topic(commands_topic)}.get(
+                    t.name, t.name)
+        out[resolved(name, namespace)] = typ
     return out
+
+
+def stamped_commands_topic(commands_topic: str) -> str:
+    """Name the stamped companion of a voltage topic: ``<commands_topic>_stamped``.
+
+    ``wheel_voltages`` -> ``wheel_voltages_stamped``;
+    ``/wheel_voltage_controller/commands`` -> ``/wheel_voltage_controller/commands_stamped``.
+    """
+    return commands_topic + "_stamped"
 
 
 #: Topics every rclpy node creates by itself; not part of the twomr interface.

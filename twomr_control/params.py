@@ -155,7 +155,23 @@ PLANT = (
        0.0, 1e7, change=FIXED),
     _d("lockstep_resend_period", 0.5, "s",
        "Lockstep: wall time to wait for voltages before publishing the same odometry "
-       "again (start-up, or a controller restart).", 0.01, 60.0, change=FIXED),
+       "again (start-up, or a controller restart). A resend is harmless at any period: "
+       "with lockstep_answers stamped only the answer stamped with the awaited step "
+       "steps the plant.", 0.01, 60.0, change=FIXED),
+    _s("lockstep_answers", "stamped",
+       "Lockstep: which answer steps the plant. stamped: only a message on "
+       "<commands_topic>_stamped (geometry_msgs/Vector3Stamped) whose stamp is the "
+       "awaited odometry's; stale, duplicate and early answers are dropped and counted "
+       "on /diagnostics (exact under any resend). unstamped: the first wheel_voltages "
+       "message after each odometry (for a controller without the stamped topic; exact "
+       "only while no resend happens, each resend is warned about).",
+       ("stamped", "unstamped"), change=FIXED),
+    _d("realtime_max_catch_up", 0.5, "s",
+       "Real time: a tick that comes late integrates every step_period of wall time that "
+       "elapsed, up to this much at once; a longer stall (a paused process) is no longer "
+       "real time: the plant says so, counts it on /diagnostics and restarts its "
+       "schedule, so its stamps jump ahead of its physics by the excess.",
+       0.0, 60.0, low_open=True, change=FIXED),
     _s("extra_publisher_action", "hold",
        "What to do while wheel_voltages has more than one publisher (two controllers, or "
        "a second system on the domain): hold (apply 0 V while their messages interleave: "

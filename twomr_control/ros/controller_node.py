@@ -5,7 +5,10 @@ In:  ``odom`` (nav_msgs/Odometry; the body twist ``twist.twist`` is the
      ``joint_states`` (sensor_msgs/JointState, a ros2_control base's),
      ``cmd_vel`` (geometry_msgs/Twist or TwistStamped: ``z_d``).
 Out: ``wheel_voltages`` (std_msgs/Float64MultiArray, 3 values [V]; the topic
-     is ``commands_topic``) and the controller's state on ``~/reference``,
+     is ``commands_topic``), while subscribed the same answer stamped with the
+     odometry it answers on ``<commands_topic>_stamped``
+     (geometry_msgs/Vector3Stamped: what a lockstep plant steps on), and the
+     controller's state on ``~/reference``,
      ``~/error``, ``~/sigma``, ``~/gain``, ``~/u_eq``, ``~/u_sw``, ``~/u``,
      ``~/status``; with ``measurement: joint_states`` its wheel odometry on
      ``odom`` and, with ``publish_tf``, ``/tf``.
@@ -28,7 +31,7 @@ import time
 from collections import deque
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import Twist, TwistStamped
+from geometry_msgs.msg import Twist, TwistStamped, Vector3Stamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
@@ -37,6 +40,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from ..controllers import event_dt, make_controller
 from ..extremes import StateExtremes
+from ..interfaces import stamped_commands_topic
 from ..model import layout_jacobian
 from ..param_spec import REBUILD, RESET
 from .base_messages import odom_transform, set_planar_odometry, set_transform_from
@@ -97,6 +101,10 @@ class ControllerNode(Node):
         self.voltage_msg = Float64MultiArray()
         self.voltage_msg.layout.dim = [MultiArrayDimension(label="wheel", size=3, stride=3)]
         self.voltage_pub = self.create_publisher(Float64MultiArray, v["commands_topic"], 10)
+        self.stamped_msg = Vector3Stamped()
+        self.stamped_msg.header.frame_id = "wheels"
+        self.stamped_pub = self.create_publisher(
+            Vector3Stamped, stamped_commands_topic(v["commands_topic"]), 10)
         self.publish_state = v["publish_state"]
         #: the ~/ state topics (None when publish_state is false)
         self.state_topics = StateTopics(self, v["controller"]) if self.publish_state else None
@@ -240,7 +248,8 @@ class ControllerNode(Node):
                          f"older than the last one used ({self.last_stamp_ns / 1e9:.3f} s)")
                 return
             if stamp == self.last_stamp_ns and self.last_answer is not None:
-                self._publish_voltages(self.last_answer)   # a resend: same answer
+                # a resend: the same answer, stamped with the same step
+                self._publish_voltages(self.last_answer, stamp)
                 return
         if self.pending and stamp <= self.pending[-1][0]:
             return                            # a resend of one still waiting
@@ -260,6 +269,8 @@ class ControllerNode(Node):
                      f"{FUTURE_TOLERANCE_NS / 1e9:g} s ahead of this node's clock")
             return
         if self.refs and stamp < self.refs[-1][0]:
+            if self.stamped and any(s == stamp for s, _ in self.refs):
+                return        # the trajectory repeating a sample it sent (a lockstep resend)
             self.log("cmd-stale", "dropping a cmd_vel stamped earlier than the last one")
             return
         self.refs.append((stamp, z_d))
@@ -378,7 +389,7 @@ class ControllerNode(Node):
         self.last_stamp_ns = t_ns
         self.last_answer = out.u
         self.last_saturated = out.saturated
-        self._publish_voltages(out.u)
+        self._publish_voltages(out.u, t_ns)
         gain = self.ctrl.switching_gain(out)
         self.extremes.add(gain, out)
         if self.publish_state:
@@ -397,14 +408,24 @@ class ControllerNode(Node):
             self.last_stamp_ns = t_ns
             self.last_answer = ZERO3
         self.ctrl.hold()
-        self._publish_voltages(ZERO3)
+        self._publish_voltages(ZERO3, t_ns if answers_odom else None)
         if self.publish_state:
             self.state_topics.publish_status(t_ns, None, reason, self._dropped())
 
     # -------------------------------------------------------------- outputs
-    def _publish_voltages(self, u) -> None:
+    def _publish_voltages(self, u, stamp_ns: int | None = None) -> None:
+        """Publish ``u`` on the commands topic, and stamped on its companion.
+
+        The stamped copy carries ``stamp_ns``, the odometry it answers, and goes
+        out only while that topic has a subscriber (a lockstep plant, a bag).
+        """
         self.voltage_msg.data = [float(u[0]), float(u[1]), float(u[2])]
         self.voltage_pub.publish(self.voltage_msg)
+        if stamp_ns is not None and self.stamped_pub.get_subscription_count():
+            m = self.stamped_msg
+            m.header.stamp.sec, m.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
+            m.vector.x, m.vector.y, m.vector.z = self.voltage_msg.data
+            self.stamped_pub.publish(m)
 
     def _publish_wheel_odometry(self, stamp) -> None:
         """Publish the wheel odometry on odom (and /tf), stamped as its reading."""

@@ -294,8 +294,18 @@ class ThrottledLog:
             return
         quiet = self._quiet.pop(kind, 0)
         more = f" ({quiet} more since the last report)" if quiet else ""
-        getattr(self.logger, level)(f"{message}{more}")
+        self._emit(level, f"{message}{more}")
         self._last[kind] = now
+
+    def _emit(self, level: str, text: str) -> None:
+        # one call site per severity: rclpy's logger raises "Logger severity cannot be
+        # changed between calls" when one source line logs at two severities
+        if level == "info":
+            self.logger.info(text)
+        elif level == "error":
+            self.logger.error(text)
+        else:
+            self.logger.warning(text)
 
 
 def help_and_exit_if_asked(argv, prog: str, description: str, spec_node: str) -> None:

@@ -24,6 +24,87 @@ from __future__ import annotations
 import numpy as np
 
 
+class PairingError(ValueError):
+    """A bag whose voltages do not pair one-to-one with the steps they were applied to.
+
+    ``str()`` names the bag, the first bad step and what was wrong there; the
+    commands that read bags answer it with exit status 1 (the data, not the
+    command line, is at fault).
+    """
+
+
+def check_pairing(odom_stamps, answers=None, applied=None, lockstep: bool = False):
+    """Return None when a bag's voltages pair one-to-one with its steps, else why not.
+
+    ``odom_stamps``: every odometry message's stamp [ns] as recorded (a lockstep
+    resend repeats one); ``answers``: ``(stamps, values (n, 3))`` of the
+    controller's stamped answers (``wheel_voltages_stamped``, else ``~/u``), or
+    None; ``applied``: the same of what the plant held over each step
+    (``applied_voltages``), or None; ``lockstep``: the bag is of a lockstep run
+    (it holds ``/clock``), where each step is stepped by the answer to it.
+
+    The rules, checked on lockstep bags only (in real time a driver applies the
+    latest answer whenever it comes, so answers and steps are not one-to-one,
+    and ``applied_voltages`` is what was held):
+
+    * one step, one answer: the answers stamped with one step all hold the
+      same voltages (a resend's answer repeats the first);
+    * what was applied is what answered: the voltage the plant held over the
+      step at ``t_k`` equals the answer stamped ``t_k`` (a plant that steps on
+      a stale answer breaks this from the first resend on);
+    * the plant never stepped without an answer: every applied step has one,
+      where the bag holds answers;
+    * with neither stamped answers nor applied voltages, a resent odometry
+      leaves no way to tell which unstamped voltage stepped which period.
+
+    The returned sentence names the first bad step's time from the first
+    odometry stamp [s].
+    """
+    if not lockstep:
+        return None
+    odom = np.asarray(odom_stamps, dtype=np.int64)
+    t0 = int(odom.min()) if len(odom) else 0
+
+    def at(stamp) -> str:
+        return f"step t = {(int(stamp) - t0) / 1e9:.3f} s"
+
+    if answers is not None and len(answers[0]):
+        s, v = np.asarray(answers[0], np.int64), np.asarray(answers[1], float).reshape(-1, 3)
+        order = np.argsort(s, kind="stable")
+        s, v = s[order], v[order]
+        same = s[1:] == s[:-1]
+        differ = same & np.any(v[1:] != v[:-1], axis=1)
+        if differ.any():
+            j = int(np.argmax(differ))
+            return (f"{at(s[j])}: two different answers stamped with it "
+                    f"({list(v[j])} and {list(v[j + 1])} V)")
+    if applied is not None and len(applied[0]):
+        a_s = np.asarray(applied[0], np.int64)
+        a_v = np.asarray(applied[1], float).reshape(-1, 3)
+        if answers is not None and len(answers[0]):
+            own, first = np.unique(s, return_index=True)
+            pos = np.minimum(np.searchsorted(own, a_s), len(own) - 1)
+            has = own[pos] == a_s
+            bad = ~has
+            bad[has] = np.any(a_v[has] != v[first[pos[has]]], axis=1)
+            if bad.any():
+                j = int(np.argmax(bad))
+                if not has[j]:
+                    return f"{at(a_s[j])}: the plant stepped it without an answer stamped with it"
+                return (f"{at(a_s[j])}: the plant applied {list(a_v[j])} V, but the answer "
+                        f"stamped with that step was {list(v[first[pos[j]]])} V (it held another "
+                        "step's answer, or 0 V: see the plant's /diagnostics)")
+        return None
+    if answers is None or not len(answers[0]):
+        order = np.sort(odom)
+        again = order[1:] == order[:-1]
+        if again.any():
+            return (f"{at(order[1:][again][0])}: its odometry was published again (a "
+                    "resend) and the bag's voltages carry no stamps: which voltage stepped "
+                    "which period cannot be told")
+    return None
+
+
 def voltage_rows(odom_times, voltage_times) -> tuple:
     """``(index, answers)`` per odometry message, by record times (any unit, sorted).
 
@@ -46,4 +127,4 @@ def reference_rows(odom_times, reference_times) -> np.ndarray:
                            np.asarray(odom_times, dtype=float), side="right") - 1
 
 
-__all__ = ["reference_rows", "voltage_rows"]
+__all__ = ["PairingError", "check_pairing", "reference_rows", "voltage_rows"]

@@ -21,7 +21,9 @@ import numpy as np
 from ..engine.timeseries import COLUMNS
 from . import columns
 from .mcap_blocks import Unsupported, blocks
-from .pairing import reference_rows, voltage_rows
+from twomr_control.interfaces import stamped_commands_topic
+
+from .pairing import PairingError, check_pairing, reference_rows, voltage_rows
 
 
 class BagError(ValueError):
@@ -30,7 +32,8 @@ class BagError(ValueError):
 
 #: Topic names of a bag written by ``twomr bringup --record``, relative to its namespace.
 RELATIVE_TOPICS = {"odom": "odom", "cmd_vel": "cmd_vel", "wheel_voltages": "wheel_voltages",
-                   "state": "controller_node", "ground_truth": "ground_truth/odom"}
+                   "state": "controller_node", "ground_truth": "ground_truth/odom",
+                   "applied": "applied_voltages"}
 ODOMETRY = "nav_msgs/msg/Odometry"
 #: Columns a run from a bag with ``ground_truth/odom`` has beside :data:`COLUMNS`.
 TRUTH_COLUMNS = ("x_true", "y_true", "theta_true")
@@ -65,7 +68,19 @@ def topic_names(path, present: dict, given: dict | None = None) -> dict:
     ns = (ns or "").rstrip("/")
     names = {k: f"{ns}/{rel}" for k, rel in RELATIVE_TOPICS.items()}
     names.update(given)
+    names.setdefault("stamped", stamped_commands_topic(names["wheel_voltages"]))
     return names
+
+
+def pairing_problem(path, odom_stamps, answers, applied, present) -> None:
+    """Raise :class:`~twomr_sim.bags.pairing.PairingError` where voltages and steps do not pair.
+
+    The rule is :func:`~twomr_sim.bags.pairing.check_pairing`'s, on a lockstep
+    bag (one that holds ``/clock``).
+    """
+    why = check_pairing(odom_stamps, answers, applied, lockstep="/clock" in present)
+    if why is not None:
+        raise PairingError(f"{path}: voltages and steps do not pair one-to-one: {why}")
 
 
 def _stamp(msg) -> int:
@@ -137,9 +152,10 @@ def load_messages(path, topics: dict | None = None) -> dict:
     present, decode = set(bag.topics), bag.decode
     try:
         wanted = {names["odom"], names["cmd_vel"], names["wheel_voltages"],
-                  names["ground_truth"], *state_topics.values()} & present
+                  names["ground_truth"], names["stamped"], names["applied"],
+                  *state_topics.values()} & present
         odom, odom_rec, state, cmd, volts = {}, {}, {k: {} for k in state_topics}, [], []
-        truth = {}
+        truth, odom_all, answered, applied = {}, [], [], {}
         cmd_start = None
         by_topic = {v: k for k, v in state_topics.items()}
         try:
@@ -150,6 +166,11 @@ def load_messages(path, topics: dict | None = None) -> dict:
                 if topic == names["odom"]:
                     odom[_stamp(msg)] = msg
                     odom_rec[_stamp(msg)] = t_rec
+                    odom_all.append(_stamp(msg))
+                elif topic == names["stamped"]:
+                    answered.append((_stamp(msg), vector3(msg)))
+                elif topic == names["applied"]:
+                    applied[_stamp(msg)] = vector3(msg)
                 elif topic in by_topic:
                     state[by_topic[topic]][_stamp(msg)] = msg
                 elif topic == names["ground_truth"]:
@@ -172,7 +193,11 @@ def load_messages(path, topics: dict | None = None) -> dict:
         bag.close()
     if not odom:
         raise BagError(f"{path}: topic {names['odom']!r} holds no messages")
+    answers = answered or [(s, vector3(m)) for s, m in state["u"].items()]
+    pairing_problem(path, odom_all, _arrays(answers) if answers else None,
+                    _arrays(applied.items()) if applied else None, present)
     return {"names": names, "present": present, "wanted": wanted, "odom": odom,
+            "applied": applied,
             "odom_rec": odom_rec, "state": state, "cmd": cmd, "volts": volts, "truth": truth,
             "cmd_start": cmd_start,
             "source": bag.note}
@@ -278,6 +303,13 @@ def status_values(msg) -> dict:
     return {kv.key: kv.value for kv in msg.status[0].values}
 
 
+def _arrays(pairs) -> tuple:
+    """``(stamps, values (n, 3))`` of ``(stamp, (x, y, z))`` pairs."""
+    pairs = list(pairs)
+    return (np.array([p[0] for p in pairs], np.int64),
+            np.array([p[1] for p in pairs], float).reshape(-1, 3))
+
+
 def load_run_columns(path, topics: dict | None = None) -> dict:
     """Read the numbers a run needs from the bag, topic by topic, as numpy columns.
 
@@ -294,7 +326,8 @@ def load_run_columns(path, topics: dict | None = None) -> dict:
     present = set(bag.topics)
     try:
         wanted = {names["odom"], names["cmd_vel"], names["wheel_voltages"],
-                  names["ground_truth"], status_topic, *state_topics.values()} & present
+                  names["ground_truth"], names["stamped"], names["applied"], status_topic,
+                  *state_topics.values()} & present
         try:
             cols, firsts = columns.load_columns(
                 bag, {t: bag.topics[t] for t in wanted},
@@ -314,7 +347,15 @@ def load_run_columns(path, topics: dict | None = None) -> dict:
     odom = cols.get(names["odom"])
     if odom is None or not len(odom["stamp"]):
         raise BagError(f"{path}: topic {names['odom']!r} holds no messages")
+    answers = cols.get(names["stamped"])
+    applied = cols.get(names["applied"])
+    if answers is None or not len(answers["stamp"]):
+        answers = cols.get(state_topics["u"])
+    pairing_problem(path, odom["stamp"],
+                    None if answers is None else (answers["stamp"], answers["vals"]),
+                    None if applied is None else (applied["stamp"], applied["vals"]), present)
     return {"names": names, "present": present, "wanted": wanted, "odom": odom,
+            "applied": applied if applied is not None and len(applied["stamp"]) else None,
             "state": {k: cols.get(v, empty) for k, v in state_topics.items()},
             "status": status if status is not None and status.status else None,
             "truth": cols.get(names["ground_truth"]),
@@ -381,6 +422,11 @@ def read_run(path, topics: dict | None = None):
             found, vals = columns.join(stamps, state[topic])
             for j, c in enumerate(cols):
                 run[c][found] = vals[:, j]
+        if b["applied"] is not None:     # what the plant held over [t_k, t_k+1), exactly
+            found, vals = columns.join(stamps, b["applied"])
+            for j, c in enumerate(("u1", "u2", "u3")):
+                run[c][found] = vals[:, j]
+            info["source"] += "; voltages as applied (applied_voltages)"
     else:
         info["source"] = "cmd_vel and wheel_voltages, paired by record time"
         rec = b["odom"]["rec"][odom_rows].astype(float)

@@ -21,9 +21,12 @@ def samples_from_bag(path, topics=None) -> tuple:
 
     ``t`` (n,) [s] odometry stamps, ``z`` (n, 3) the measured body twist,
     ``u`` (n, 3) [V] the voltage applied over ``[t_j, t_j+1)``: exact with
-    the controller's ``~/u`` (stamped with the odometry it answered),
-    otherwise paired by record time.  Rows before the first and after the
-    last voltage are cut off.  Raises :class:`BagError`.
+    the plant's ``applied_voltages`` or the controller's ``~/u`` (stamped with
+    the odometry it answered; the same in lockstep), otherwise paired by
+    record time.  Rows before the first and after the last voltage are cut
+    off.  Raises :class:`BagError`, and
+    :class:`~twomr_sim.bags.pairing.PairingError` for a lockstep bag whose
+    voltages do not pair one-to-one with its steps.
     """
     b = load_messages(path, topics)
     odom = b["odom"]
@@ -34,8 +37,10 @@ def samples_from_bag(path, topics=None) -> tuple:
     t = np.array(stamps, dtype=float) / 1e9
     z = np.array([(odom[s].twist.twist.linear.x, odom[s].twist.twist.linear.y,
                    odom[s].twist.twist.angular.z) for s in stamps])
-    state_u = b["state"]["u"]
-    if state_u:
+    state_u, applied = b["state"]["u"], b["applied"]
+    if applied:                 # what the plant held over [t_j, t_j+1), by stamp
+        u = np.array([applied.get(s, (np.nan,) * 3) for s in stamps], dtype=float)
+    elif state_u:
         u = np.array([vector3(state_u[s]) if s in state_u else (np.nan,) * 3
                       for s in stamps])
     else:

@@ -47,7 +47,7 @@ def add_arguments(parser) -> None:
 def run(args) -> int:
     """Start the nodes, wait for the end, report the bag."""
     extra = common.overrides_of(args, common.one_controller(args))
-    rc, b = run_system("bringup", ctrl_c_ends_run=True, params=common.params_of(args),
+    rc, b = run_system("bringup", report_interrupted=True, params=common.params_of(args),
                        lockstep=args.lockstep, duration=args.duration, record=args.record,
                        storage=args.storage, namespace=args.namespace or "", extra=extra,
                        stall_timeout=args.stall_timeout, foreign_check=args.foreign_check,

@@ -11,7 +11,8 @@ is refused before any work.
 
 Exit statuses, mapped in one place (:func:`twomr_sim.cli.main`): 0 success,
 2 bad input (:class:`UsageError`, a bad params or input file), 1 a run that
-failed (:class:`RunFailed`, an OS error while writing), 130 Ctrl-C.  Each
+failed (:class:`RunFailed`, an OS error while writing), 130 Ctrl-C (143 SIGTERM),
+after the run stopped cleanly.  Each
 error is one line on stderr.
 """
 
@@ -46,6 +47,15 @@ class UsageError(ValueError):
 
 class RunFailed(RuntimeError):
     """A run that could not finish (a node died, a service is unreachable); exit status 1."""
+
+
+#: Exit status of a run that a signal ended after stopping cleanly (128 + the signal).
+SIGNAL_STATUS = {"SIGINT": 130, "SIGTERM": 143, "SIGHUP": 129}
+
+
+def signal_status(name: str | None, otherwise: int = 0) -> int:
+    """Exit status for a run a signal ended (``name``), else ``otherwise``."""
+    return SIGNAL_STATUS.get(name, otherwise) if name else otherwise
 
 
 class Parser(argparse.ArgumentParser):
@@ -361,7 +371,8 @@ def error(command: str, message) -> None:
     print(f"twomr {command}: error: {text}", file=sys.stderr)
 
 
-__all__ = ["MARKER", "MAX_DURATION", "MAX_ROWS", "NODES", "Parser", "RunFailed", "UsageError",
+__all__ = ["MARKER", "MAX_DURATION", "MAX_ROWS", "NODES", "Parser", "RunFailed", "SIGNAL_STATUS",
+           "UsageError", "signal_status",
            "add_controllers", "add_namespace", "add_out", "add_overrides", "add_params",
            "add_storage", "add_topic_options", "check_out", "default_config", "duration",
            "error", "existing_path", "name_list", "namespace", "number", "one_controller",

@@ -42,7 +42,7 @@ def run(args) -> int:
         raise common.UsageError(f"--start {args.start:g} --end {args.end:g}: accepted an "
                                 "end after the start")
     try:
-        sent, topics, stopped = replay_bag(
+        sent, topics, signal_name = replay_bag(
             args.bag, args.topics, args.remap or (), args.namespace, rate=args.rate,
             loop=args.loop, start=args.start, end=args.end, clock=args.clock, wait=args.wait)
     except (BagError, ValueError) as exc:
@@ -50,5 +50,5 @@ def run(args) -> int:
     except OverflowError as exc:       # a corrupted record's length or time
         raise common.UsageError(f"{args.bag}: corrupted ({exc})") from None
     print(f"replay: {sent} messages from {args.bag} on " + ", ".join(topics)
-          + (" (stopped)" if stopped else ""))
-    return 0
+          + (f" (stopped by {signal_name})" if signal_name else ""))
+    return common.signal_status(signal_name)

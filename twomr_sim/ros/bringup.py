@@ -381,6 +381,9 @@ class Bringup:
                         time.sleep(0.3)   # let the last messages of the final step arrive
                 finally:
                     self.processes.stop()
+                    # a node that failed as the run ended (before or under the stop) fails it
+                    # too: a clean stop exits 0
+                    deaths = self.processes.deaths(failed_only=True) if not deaths else deaths
                     self._stop_ros()
         finally:
             if discard_bag:

@@ -1,7 +1,10 @@
 """``plant_node``: the simulated TWOMR base, behind the interface of a real driver.
 
-In:  ``wheel_voltages`` (std_msgs/Float64MultiArray, 3 values [V]).
-Out: ``odom`` (nav_msgs/Odometry), and ``/clock`` in lockstep mode; with
+In:  ``wheel_voltages`` (std_msgs/Float64MultiArray, 3 values [V]); in lockstep
+     with ``lockstep_answers: stamped`` (the default) ``wheel_voltages_stamped``
+     instead (geometry_msgs/Vector3Stamped, stamped with the odometry it answers).
+Out: ``odom`` (nav_msgs/Odometry), and ``/clock`` in lockstep mode; while
+     subscribed ``applied_voltages`` (what was held over each step); with
      each odometry message (each switched by a parameter) ``joint_states``
      (sensor_msgs/JointState, as ros2_control's joint_state_broadcaster),
      ``/tf`` (odom -> base_link) and ``ground_truth/odom`` (the true state);
@@ -12,12 +15,21 @@ messages, keeps time and enforces the driver contract
 (``twomr_msgs_docs/driver_contract.md``): bad voltage messages are ignored
 and the last good command is held, until ``input_timeout`` passes without
 a good one, when 0 V is applied (dead-man).
+
+Time.  Lockstep: one step per answer to the odometry the plant waits for;
+with stamped answers a stale, duplicate or early answer is dropped and
+counted, so a resend (however often) never shifts which voltage steps which
+period.  Real time: each tick integrates every whole ``step_period`` of wall
+time elapsed since the schedule's start (up to ``realtime_max_catch_up`` at
+once), so the stamps (schedule start + simulated time) and the physics
+agree however late a tick comes.
 """
 
 from __future__ import annotations
 
 import math
 
+from geometry_msgs.msg import Vector3Stamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile
@@ -28,6 +40,7 @@ from std_msgs.msg import Float64MultiArray, String
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 
 from twomr_control.description import urdf
+from twomr_control.interfaces import stamped_commands_topic
 from twomr_control.ros.base_messages import (odom_transform, set_planar_odometry,
                                              set_transform_from)
 from twomr_control.ros.node_common import (Interleave, NodeParameters, PublisherWatch,
@@ -52,6 +65,15 @@ def _covariance(std3) -> list:
     return c
 
 
+class _AsArray:
+    """The ``data`` of a Float64MultiArray, for answers that came stamped."""
+
+    __slots__ = ("data",)
+
+    def __init__(self, data):
+        self.data = data
+
+
 class PlantNode(Node):
     """Integrates the plant one ``step_period`` at a time and publishes odometry."""
 
@@ -66,9 +88,14 @@ class PlantNode(Node):
         self.u = (0.0, 0.0, 0.0)          # held command [V]
         self.u_good_ns = None             # time of the last good command [ns]
         self.dead_man = False
-        self.ticked = False               # real time: the first tick publishes the start
+        self.anchor_ns = None             # real time: wall time of simulated t = 0 [ns]
         self.next_tick_ns = None          # real time: when the next tick is due [ns]
         self.deadline_misses = 0
+        self.realtime_resets = 0          # real time: stalls longer than the catch-up cap
+        self.caught_up = 0                # real time: steps integrated by late ticks
+        self.stamped_answers = self.lockstep and v["lockstep_answers"] == "stamped"
+        self.resends = 0                  # lockstep: odometry published again
+        self.dropped_answers = {"stale": 0, "early": 0, "unsolicited": 0}
         self.odom_msg = Odometry()
         self.odom_msg.header.frame_id = v["odom_frame"]
         self.odom_msg.child_frame_id = v["base_frame"]
@@ -77,9 +104,17 @@ class PlantNode(Node):
         self.odom_pub = self.create_publisher(Odometry, "odom", 10) if self.publish_odom \
             else None
         self._create_base_topics(v)
-        sub = self.create_subscription(Float64MultiArray, v["commands_topic"],
-                                       lambda msg, info: self._on_voltages(msg, info), 10)
+        if self.stamped_answers:
+            sub = self.create_subscription(
+                Vector3Stamped, stamped_commands_topic(v["commands_topic"]),
+                lambda msg, info: self._on_stamped_voltages(msg, info), 10)
+        else:
+            sub = self.create_subscription(Float64MultiArray, v["commands_topic"],
+                                           lambda msg, info: self._on_voltages(msg, info), 10)
         self.voltage_topic = sub.topic_name
+        self.applied_msg = Vector3Stamped()
+        self.applied_msg.header.frame_id = "wheels"
+        self.applied_pub = self.create_publisher(Vector3Stamped, "applied_voltages", 10)
         self.watch = PublisherWatch(self, {"wheel_voltages": sub.topic_name})
         self.interleave = Interleave()
         self.create_timer(PublisherWatch.PERIOD, self.watch.check)
@@ -97,7 +132,8 @@ class PlantNode(Node):
             self.create_timer(0.02, self._lockstep_watchdog)
         else:
             self.create_timer(self.plant.period, self._tick)
-        mode = "lockstep (publishing /clock)" if self.lockstep else "real time"
+        mode = (f"lockstep (publishing /clock; stepping on {v['lockstep_answers']} answers "
+                f"on {sub.topic_name})") if self.lockstep else "real time"
         self.get_logger().info(
             f"plant_node: {mode}, step_period {self.plant.period:g} s, "
             f"{self.plant.n_sub} RK4 sub-steps, voltage limit {self.limit:g} V, "
@@ -161,6 +197,29 @@ class PlantNode(Node):
             return f"beyond the voltage limit {self.limit:g} V: {list(d)}"
         return None
 
+    def _on_stamped_voltages(self, msg: Vector3Stamped, info=None) -> None:
+        """Lockstep, stamped answers: step only on the answer to the awaited odometry.
+
+        An answer stamped before the awaited step answers a resend of a step
+        already taken (stale); one stamped after it answers odometry that was
+        never published (early: a broken or foreign controller); one while
+        nothing waits is unsolicited.  Each is dropped, counted on
+        /diagnostics and never applied.
+        """
+        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        vec = msg.vector
+        if self.waiting_since is None or stamp != self.plant.t_ns:
+            kind = "unsolicited" if self.waiting_since is None and stamp == self.plant.t_ns \
+                else "stale" if stamp < self.plant.t_ns else "early"
+            self.dropped_answers[kind] += 1
+            self.log(f"answer-{kind}", f"lockstep: dropping a {kind} answer stamped "
+                     f"{stamp / 1e9:.3f} s (waiting for t = {self.plant.t:.3f} s); "
+                     f"{sum(self.dropped_answers.values())} dropped so far, none applied",
+                     "info")
+            return
+        self.interleave.saw(info)
+        self._on_voltages(_AsArray((vec.x, vec.y, vec.z)), None)
+
     def _on_voltages(self, msg: Float64MultiArray, info=None) -> None:
         self.interleave.saw(info)
         problem = self._check(msg)
@@ -176,6 +235,7 @@ class PlantNode(Node):
                            "last good command")
         if self.lockstep:
             if self.waiting_since is None:
+                self.dropped_answers["unsolicited"] += 1
                 self.log("unsolicited", "lockstep: a wheel_voltages message arrived while "
                          "no odometry was waiting for an answer; not stepping", "info")
                 return
@@ -193,8 +253,11 @@ class PlantNode(Node):
             self._advance()
             self._publish()
 
-    def _command(self) -> tuple:
+    def _command(self, now: int | None = None) -> tuple:
         """Return the voltages to hold for the next step, after the dead-man check.
+
+        ``now``: the plant time [ns] the step starts at (a late real-time tick
+        catching up judges each step at its own time); the node's by default.
 
         0 V also while wheel_voltages has more than one publisher, their messages
         interleave (both are live, see :class:`Interleave`) and
@@ -205,7 +268,7 @@ class PlantNode(Node):
                      + self.watch.describe())
             return (0.0, 0.0, 0.0)
         timeout_ns = int(self.params.values["input_timeout"] * 1e9)
-        now = self._now_ns()
+        now = self._now_ns() if now is None else now
         fresh = self.u_good_ns is not None and now - self.u_good_ns <= timeout_ns
         if not fresh and not self.dead_man and self.u_good_ns is not None:
             self.get_logger().warning(
@@ -214,9 +277,16 @@ class PlantNode(Node):
         return self.u if fresh else (0.0, 0.0, 0.0)
 
     # ------------------------------------------------------------------ time
-    def _advance(self) -> None:
-        before = self.plant.x
-        self.plant.step(self._command())
+    def _advance(self, now: int | None = None) -> None:
+        """Integrate one step_period under the held command (judged at plant time ``now``)."""
+        before, start_ns = self.plant.x, self._stamp_ns()
+        u = self._command(now)
+        self.plant.step(u)
+        if self.applied_pub.get_subscription_count():
+            a = self.applied_msg
+            a.header.stamp.sec, a.header.stamp.nanosec = divmod(start_ns, 1_000_000_000)
+            a.vector.x, a.vector.y, a.vector.z = (float(x) for x in u)
+            self.applied_pub.publish(a)
         if self.joint_msg is not None and not self.plant.count_length:
             # the wheels' true travel over the period, trapezoidal rule [rad]
             w0 = wheel_joint_speeds(before[3:], self.plant.Jb, self.plant.config.wheel_radius)
@@ -226,17 +296,55 @@ class PlantNode(Node):
             for i in (0, 1, 2):
                 self.joint_positions[i] += h * (w0[i] + w1[i])
 
-    def _tick(self) -> None:
-        """Real-time mode: one step per timer period (the first publishes the start).
+    def _stamp_ns(self) -> int:
+        """Stamp of the plant's present state [ns]: sim time, or schedule start + sim time."""
+        if self.lockstep or self.anchor_ns is None:
+            return self.plant.t_ns
+        return self.anchor_ns + self.plant.t_ns
 
-        A tick that comes more than half a period late is a deadline miss: the
-        plant still steps one period (simulated time then lags the wall clock),
-        and says so, with the count, instead of degrading silently.
+    def _tick(self) -> None:
+        """Real-time mode: integrate the wall time elapsed, publish once (the first: the start).
+
+        The state is stamped ``anchor + t`` (the schedule's start plus
+        simulated time), and each tick steps as many whole periods as the wall
+        clock has passed since then, so physics follows the clock it stamps.
+        A tick more than half a period late is a deadline miss (counted, said);
+        more than ``realtime_max_catch_up`` of wall time to integrate at once
+        (a stall) is stepped up to that cap and the schedule restarts: the run
+        was not real time there, and /diagnostics counts it.
         """
         if self.params.values["paused"]:
+            if self.anchor_ns is not None:      # resume where the physics is, not later
+                self.anchor_ns = None
             return
         now = self.get_clock().now().nanoseconds
         period_ns = self.plant.period_ns
+        self._schedule(now, period_ns)
+        if self.anchor_ns is None:
+            # start (or resume after a pause); half a period back, so the timer's jitter
+            # (under half a period either way) neither skips nor doubles a step, and
+            # every stamp lies 0 to 1 period before the tick that publishes it
+            self.anchor_ns = now - self.plant.t_ns - period_ns // 2
+            self._publish(self._stamp_ns())
+            return
+        due = (now - self.anchor_ns) // period_ns - self.plant.k    # whole periods elapsed
+        cap = max(1, int(self.params.values["realtime_max_catch_up"] * 1e9) // period_ns)
+        if due > cap:
+            self.realtime_resets += 1
+            self.log("realtime-reset", f"real time: {due * period_ns / 1e9:.3f} s of wall time "
+                     f"to integrate at once, more than realtime_max_catch_up "
+                     f"{cap * period_ns / 1e9:g} s: stepping {cap} periods and restarting the "
+                     f"schedule (not real time here; {self.realtime_resets} such stalls)")
+        for _ in range(min(due, cap)):
+            self._advance(self._stamp_ns())
+        self.caught_up += max(0, min(due, cap) - 1)
+        if due > cap:
+            self.anchor_ns = now - self.plant.t_ns - period_ns // 2
+        if due > 0:
+            self._publish(self._stamp_ns())
+
+    def _schedule(self, now: int, period_ns: int) -> None:
+        """Count deadline misses against the timer's grid (real time)."""
         if self.next_tick_ns is not None and now - self.next_tick_ns > period_ns // 2:
             self.deadline_misses += 1
             self.log("deadline", f"real time: tick {(now - self.next_tick_ns) / 1e6:.1f} ms "
@@ -248,10 +356,6 @@ class PlantNode(Node):
             # rcl's timer keeps its grid and skips the slots it missed; so does the
             # schedule here, or every tick after one hiccup would look late
             self.next_tick_ns += (max(0, now - self.next_tick_ns) // period_ns + 1) * period_ns
-        if self.ticked:
-            self._advance()
-        self.ticked = True
-        self._publish(now)
 
     def _lockstep_watchdog(self) -> None:
         now = self.get_clock().now().nanoseconds / 1e9
@@ -267,8 +371,16 @@ class PlantNode(Node):
             return
         resend = self.params.values["lockstep_resend_period"]
         if self.waiting_since is not None and now - self.waiting_since > resend:
-            self.log("resend", f"lockstep: no wheel_voltages for t = {self.plant.t:.3f} s "
-                     f"after {resend:g} s; publishing that odometry again", "info")
+            self.resends += 1
+            if self.stamped_answers:
+                self.log("resend", f"lockstep: no answer for t = {self.plant.t:.3f} s after "
+                         f"{resend:g} s; publishing that odometry again (only the answer "
+                         "stamped with it will step)", "info")
+            else:
+                self.log("resend", f"lockstep: no wheel_voltages for t = {self.plant.t:.3f} s "
+                         f"after {resend:g} s; publishing that odometry again: with unstamped "
+                         "answers a late answer may now step the wrong period (use "
+                         "lockstep_answers: stamped)")
             self._publish()
 
     def _fighting(self) -> bool:
@@ -278,8 +390,12 @@ class PlantNode(Node):
     def _publish_diagnostics(self) -> None:
         """Status on /diagnostics: deadline misses, dead-man, ignored inputs, publishers.
 
-        Keys: mode, sim_time, deadline_misses, dead_man, ignored_inputs,
-        extra_publishers (empty, or who publishes on wheel_voltages), paused.
+        Keys: mode, sim_time, deadline_misses, caught_up_steps (real time: steps
+        integrated by late ticks), realtime_resets (stalls beyond the catch-up
+        cap), resends, dropped_answers (lockstep: answers not applied) and its
+        parts dropped_stale, dropped_early, dropped_unsolicited, dead_man,
+        ignored_inputs, extra_publishers (empty, or who publishes on
+        wheel_voltages), paused.
         """
         extra = self.watch.describe()
         holding = self._fighting()
@@ -287,17 +403,23 @@ class PlantNode(Node):
             level = DiagnosticStatus.ERROR
             message = "applying 0 V: " + ("no valid wheel_voltages (dead-man)"
                                           if self.dead_man else "more than one publisher")
-        elif extra or self.deadline_misses:
+        elif extra or self.deadline_misses or self.realtime_resets:
             level = DiagnosticStatus.WARN
             message = "more than one publisher on wheel_voltages" if extra else \
-                "deadline misses"
+                "not real time (stalls beyond realtime_max_catch_up)" if self.realtime_resets \
+                else "deadline misses"
         else:
             level, message = DiagnosticStatus.OK, "ok"
         ignored = sum(n for k, n in self.log.counts.items() if k not in (
-            "unsolicited", "resend", "deadline", "extra-publisher"))
+            "unsolicited", "resend", "deadline", "extra-publisher", "realtime-reset")
+            and not k.startswith("answer-"))
         self.diagnostics_pub.publish(diagnostic_array(self, "plant", level, message, {
             "mode": "lockstep" if self.lockstep else "real time",
             "sim_time": f"{self.plant.t:.3f}", "deadline_misses": self.deadline_misses,
+            "caught_up_steps": self.caught_up, "realtime_resets": self.realtime_resets,
+            "resends": self.resends,
+            "dropped_answers": sum(self.dropped_answers.values()),
+            **{f"dropped_{k}": n for k, n in self.dropped_answers.items()},
             "dead_man": str(self.dead_man).lower(), "ignored_inputs": ignored,
             "extra_publishers": extra,
             "paused": str(self.params.values["paused"]).lower()}))

@@ -114,7 +114,10 @@ def replay(node, bag, topics, rate=1.0, loop=False, start=None, end=None, clock=
 
 
 def replay_bag(path, topics=None, remaps=(), namespace=None, **options) -> tuple:
-    """``twomr replay``: open the bag, publish it from a node of its own; ``(sent, stopped)``.
+    """``twomr replay``: open the bag, publish it from a node of its own.
+
+    Returns ``(sent, topics, signal)``: ``signal`` is the name of the signal
+    that stopped it (``"SIGINT"``, ``"SIGTERM"``), or None when it ran out.
 
     ``remaps``: ``OLD:=NEW`` strings; ``options`` go to :func:`replay`.
     Ctrl-C / SIGTERM stop it cleanly.  Raises :class:`BagError` or ValueError
@@ -134,4 +137,4 @@ def replay_bag(path, topics=None, remaps=(), namespace=None, **options) -> tuple
                           **options)
     finally:
         bag.close()
-    return sent, sorted({remap.get(t, t) for t in names}), bool(stop)
+    return sent, sorted({remap.get(t, t) for t in names}), stop[0] if stop else None

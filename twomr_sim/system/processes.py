@@ -44,10 +44,15 @@ class NodeProcesses:
         """Tell whether a node has exited."""
         return any(p.poll() is not None for p in self.procs.values())
 
-    def deaths(self) -> list:
-        """``"<name> exited with status N"`` for each node that has exited."""
+    def deaths(self, failed_only: bool = False) -> list:
+        """``"<name> exited with status N"`` for each node that has exited.
+
+        ``failed_only``: only those whose status is not 0 (after :meth:`stop`:
+        a node stopped cleanly exits 0, one that crashed, or needed SIGTERM or
+        SIGKILL, does not).
+        """
         return [f"{name} exited with status {p.returncode}" for name, p in self.procs.items()
-                if p.poll() is not None]
+                if p.poll() is not None and not (failed_only and p.returncode == 0)]
 
     def held(self) -> list:
         """Return the nodes the kernel holds stopped (state T: SIGSTOP)."""
