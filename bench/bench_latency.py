@@ -25,6 +25,8 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(BENCH))
 BIN = Path(sys.executable).parent
 
+import waiting  # noqa: E402  (bench/, on the path above)
+
 
 def percentile(values, q: float) -> float:
     """The ``q``-quantile (0..1) of ``values``, nearest rank."""
@@ -88,11 +90,11 @@ def ping(samples: int, blocks: int, rate: float) -> dict:
             ref = Twist()
             ref.linear.x = 0.05
             node.create_timer(0.05, lambda: cmd.publish(ref))
-            deadline = time.monotonic() + 30.0
-            while time.monotonic() < deadline and not all(
-                    pub.get_subscription_count() and node.count_publishers(volts)
-                    for pub, volts in targets.values()):
-                ex.spin_once(timeout_sec=0.05)
+            waiting.wait_until(ex, {
+                f"{name}'s odometry matched and its voltages published": (
+                    lambda pub=pub, volts=volts: bool(pub.get_subscription_count() and
+                                                      node.count_publishers(volts)))
+                for name, (pub, volts) in targets.items()})
             for _ in range(20):
                 ex.spin_once(timeout_sec=0.05)
             lat = {"controller": [], "echo": []}
@@ -123,10 +125,7 @@ def ping(samples: int, blocks: int, rate: float) -> dict:
                     lat[name].append(got[name][before] - t0)
             return {"latency": lat, "lost": lost, "zero_answers": zero}
     finally:
-        for p in procs:
-            p.terminate()
-        for p in procs:
-            p.wait(timeout=10)
+        waiting.stop(procs)
 
 
 def measure(samples: int = 2000, blocks: int = 3, rate: float = 200.0) -> dict:

@@ -20,6 +20,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
+sys.path.insert(0, str(ROOT / "bench"))
+import waiting  # noqa: E402  (bench/, on the path above)
 
 ECHO = r"""
 import rclpy
@@ -65,10 +67,10 @@ def bare_round_trips(domain: int, seconds: float) -> float:
             pub = node.create_publisher(Odometry, "odom", 10)
             node.create_subscription(Float64MultiArray, "wheel_voltages",
                                      lambda m: got.append(1), 10)
-            end = time.monotonic() + 20
-            while (pub.get_subscription_count() == 0 or not node.count_publishers(
-                    "wheel_voltages")) and time.monotonic() < end:
-                ex.spin_once(timeout_sec=0.05)
+            waiting.wait_until(ex, {
+                "the echo subscribed to odom": lambda: pub.get_subscription_count() > 0,
+                "the echo publishes wheel_voltages":
+                    lambda: node.count_publishers("wheel_voltages") > 0})
             for _ in range(20):
                 ex.spin_once(timeout_sec=0.05)
             msg = Odometry()
@@ -77,14 +79,17 @@ def bare_round_trips(domain: int, seconds: float) -> float:
                 before = len(got)
                 msg.twist.twist.linear.x = float(n)
                 pub.publish(msg)
+                lost = time.monotonic() + waiting.MATCH_BOUND
                 while len(got) == before:
+                    if time.monotonic() > lost:
+                        raise RuntimeError(f"the echo did not answer message {n} within "
+                                           f"{waiting.MATCH_BOUND:g} s")
                     ex.spin_once(timeout_sec=0.5)
                 n += 1
             rate = n / (time.monotonic() - t0)
             return rate
     finally:
-        echo.terminate()
-        echo.wait()
+        waiting.stop([echo])
 
 
 def lockstep_rate(domain: int, duration: float, record: bool) -> float:

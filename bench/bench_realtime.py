@@ -25,6 +25,8 @@ ROOT = BENCH.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(BENCH))
 BIN = Path(sys.executable).parent
+import waiting  # noqa: E402  (bench/, on the path above)
+
 TICK = os.sysconf("SC_CLK_TCK")
 
 
@@ -111,11 +113,7 @@ def run_case(step_period: float, seconds: float, settle: float = 3.0, extra=(),
             for _ in range(30):                        # the last diagnostics (1 s period)
                 ex.spin_once(timeout_sec=0.05)
     finally:
-        bringup.terminate()
-        try:
-            bringup.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            bringup.kill()
+        waiting.stop([bringup])
     window = odom[i0:i1]
     if len(window) < 10:
         raise RuntimeError("no odometry in the window: " + bringup.stderr.read()[-2000:])

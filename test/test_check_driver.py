@@ -96,6 +96,49 @@ def test_dead_man_check_times_the_stop():
     assert not dc.dead_man_check(never, 1.0, moving, 0.3).ok
 
 
+def _phases_and_stream(rx_gap=None, stamp_gap=None, send_gap=None):
+    """A 1-s push sampled every 5 ms (stamps on the same grid), sends every 20 ms;
+    one gap of each kind where asked [s]."""
+    rx = [1.0 + 0.005 * k for k in range(200)]
+    stamps = [int(r * 1e9) for r in rx]
+    if rx_gap:                          # delivered late, in a burst: rx jumps, stamps do not
+        rx = [r if r < 1.5 else max(r, 1.5 + rx_gap) for r in rx]
+    if stamp_gap:                       # the driver skipped publishing
+        keep = [i for i, st in enumerate(stamps) if not 1.5e9 < st < (1.5 + stamp_gap) * 1e9]
+        rx, stamps = [rx[i] for i in keep], [stamps[i] for i in keep]
+    samples = [{"rx": r, "stamp": st} for r, st in zip(rx, stamps)]
+    sends = [1.0 + 0.02 * k for k in range(50)]
+    if send_gap:
+        sends = [t for t in sends if not 1.5 < t < 1.5 + send_gap]
+    return samples, {"wheel 1": (1.0, 2.0)}, sends
+
+
+def test_busy_verdict_names_late_sends_bursts_and_sparse_stamps():
+    samples, phases, sends = _phases_and_stream()
+    assert dc.busy_verdict(samples, phases, sends, 0.005) is None
+    v = dc.busy_verdict(*_phases_and_stream(send_gap=0.1), 0.005)
+    assert v is not None and "own voltage messages came up to 1" in v
+    v = dc.busy_verdict(*_phases_and_stream(rx_gap=0.3), 0.005)
+    assert "in bursts up to 30" in v and "stamps" not in v
+    v = dc.busy_verdict(*_phases_and_stream(stamp_gap=0.2), 0.005)
+    assert "odometry stamps were up to 20" in v
+    assert "CPUs were 97% busy" in dc.busy_verdict(samples, phases, sends, 0.005, 0.97)
+    assert dc.busy_verdict(samples, phases, sends, 0.005, 0.5) is None
+    before = dc.proc_stat_times("cpu  100 0 50 800 50 0 0 0 0 0\ncpu0 1 2 3 4\n")
+    after = dc.proc_stat_times("cpu  280 0 60 820 50 0 0 0 0 0\n")
+    assert before == (150, 1000) and dc.cpu_busy_fraction(before, after) == 190 / 210
+
+
+def test_only_timing_and_motion_failures_are_put_down_to_a_busy_machine():
+    fail = dc.Check("layout fit", False, "")
+    frames = dc.Check("frame ids", False, "")
+    ok = dc.Check("stamps increase", True, "")
+    assert dc.judged_busy([ok, fail], "late sends")
+    assert not dc.judged_busy([ok, fail], None)
+    assert not dc.judged_busy([ok, fail, frames], "late sends")    # a real fault stays one
+    assert not dc.judged_busy([ok], "late sends")                  # a pass stays a pass
+
+
 # ------------------------------------------------------------------- over DDS
 
 FAKE = Path(__file__).with_name("fake_drivers.py")
@@ -125,6 +168,19 @@ def test_check_driver_passes_the_simulated_plant(tmp_path):
                  "combination [4.0, 4.0, 4.0] V"):
         assert any(line.startswith(name) and " pass " in line
                    for line in r.stdout.splitlines()), (name, r.stdout)
+
+
+@pytest.mark.slow
+def test_check_driver_beside_a_hog_passes_or_says_too_busy(tmp_path):
+    """Three busy loops beside a good plant: PASS, or "too busy" with exit 3; never a
+    wiring or motion FAIL (exit 1)."""
+    from ros_helpers import cpu_hog
+    with cpu_hog(3):
+        r = _check(tmp_path)
+    assert r.returncode in (0, 3), r.stdout + r.stderr
+    assert ("result: PASS" in r.stdout) if r.returncode == 0 else \
+        ("result: TOO BUSY TO JUDGE" in r.stdout)
+    print(r.stdout.splitlines()[-1])
 
 
 def test_check_driver_checks_a_ros2_control_base_on_joint_states(tmp_path):

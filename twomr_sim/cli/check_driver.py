@@ -6,10 +6,12 @@ import sys
 
 from twomr_control.config import load_scenario
 
-from ..commissioning.driver_check import format_table, options_from
+from ..commissioning.driver_check import format_table, judged_busy, options_from
 from . import common
 
 NAME = "check-driver"
+#: Exit status when a check failed while the machine or the driver was too busy to judge.
+BUSY = 3
 HELP = "test a running base driver against the driver contract"
 DESCRIPTION = (
     "Connect to whatever runs on odom / wheel_voltages (a real driver, or plant_node in real "
@@ -20,7 +22,9 @@ DESCRIPTION = (
     "predicts (a swapped, inverted or differently placed wheel is named, with the fix; on "
     "joint_states: a command that moves another joint than its own); the base must stop "
     "when commands stop.  Stop any controller first.  Ctrl-C sends 0 V.  Exit 0 pass, 1 a "
-    "check failed, 2 nothing answers.  Takes about 12 s.")
+    "check failed, 2 nothing answers, 3 a motion check failed while the machine or the "
+    "driver was too busy to judge it (late sends, bursty or sparse odometry: run it again "
+    "on a quieter machine), 130 Ctrl-C.  Takes about 12 s.")
 
 
 def add_arguments(parser) -> None:
@@ -67,7 +71,7 @@ def run(args) -> int:
                         args.voltage_topic or under_ns(c["commands_topic"]),
                         args.volts, args.pulse, args.discovery_timeout, args.dead_man_limit,
                         (args.odom_frame, args.base_frame))
-    checks, stopped = check_driver(opts)        # NothingAnswers: exit 2 (cli.main)
+    checks, stopped, busy = check_driver(opts)  # NothingAnswers: exit 2 (cli.main)
     if stopped:
         print("check-driver: stopped; sent 0 V", file=sys.stderr)
         return 130
@@ -75,5 +79,10 @@ def run(args) -> int:
           f"{opts.volts:g} V, layout of {common.params_label(files)}")
     print(format_table(checks))
     failed = [ch.name for ch in checks if not ch.ok]
+    if judged_busy(checks, busy):
+        # a starved test (or driver) makes pushes short and stops late: not a wiring fault
+        print("result: TOO BUSY TO JUDGE (" + ", ".join(failed) + " not judged): " + busy
+              + "; run it again with the machine less loaded")
+        return BUSY
     print("result: " + ("PASS" if not failed else "FAIL (" + ", ".join(failed) + ")"))
     return 1 if failed else 0

@@ -46,6 +46,7 @@ class _Runner:
         self.msg_type = Float64MultiArray
         self.pub = None
         self.phases = {}
+        self.sends = []         #: monotonic times of the voltage messages sent [s]
 
     def _on_odom(self, m) -> None:
         tw, p = m.twist.twist, m.pose.pose
@@ -111,6 +112,7 @@ class _Runner:
         m = self.msg_type()
         m.data = [float(u[0]), float(u[1]), float(u[2])]
         self.pub.publish(m)
+        self.sends.append(time.monotonic())
 
     def phase(self, name: str, u, seconds: float) -> None:
         """Hold ``u`` (None: send nothing) for ``seconds``; remember when it ran."""
@@ -135,13 +137,27 @@ class _Runner:
 
 
 def run(node, executor, opts: Options, should_stop) -> tuple:
-    """Run the whole test: ``(checks, stopped)``; raises :class:`NothingAnswers`."""
+    """Run the whole test: ``(checks, stopped, busy)``; raises :class:`NothingAnswers`.
+
+    ``busy``: :func:`~twomr_sim.commissioning.driver_check.busy_verdict`'s
+    sentence, or None.
+    """
     r = _Runner(node, executor, opts, should_stop)
     r.discover()
+    r.cpu_before = _cpu_times()
     try:
         return _sequence(r, opts, should_stop)
     finally:
         r.zero()
+
+
+def _cpu_times():
+    """``(busy, total)`` jiffies of all cores now, or None where /proc/stat is not there."""
+    try:
+        with open("/proc/stat") as fh:
+            return dc.proc_stat_times(fh.read())
+    except (OSError, ValueError, IndexError):
+        return None
 
 
 def _sequence(r: _Runner, opts: Options, should_stop) -> tuple:
@@ -156,12 +172,14 @@ def _sequence(r: _Runner, opts: Options, should_stop) -> tuple:
     t_last = time.monotonic()
     r.phase("dead-man silence", None, max(1.5, 3 * opts.dead_man_limit))
     if should_stop():
-        return [], True
-    return dc.analyse(r.samples, r.phases, opts, t_last), False
+        return [], True, None
+    cpu = dc.cpu_busy_fraction(r.cpu_before, _cpu_times())
+    return (dc.analyse(r.samples, r.phases, opts, t_last), False,
+            dc.busy_verdict(r.samples, r.phases, r.sends, opts.period, cpu))
 
 
 def check_driver(opts: Options) -> tuple:
-    """Run the check from a node of its own: ``(checks, stopped)``; Ctrl-C stops it."""
+    """Run the check from a node of its own: ``(checks, stopped, busy)``; Ctrl-C stops it."""
     import os
 
     from rclpy.executors import SingleThreadedExecutor
