@@ -19,7 +19,7 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 
 from twomr_control.config import load_scenario
 from twomr_sim.analysis import claims, metrics
-from twomr_sim.bags.pairing import reference_rows, voltage_rows
+from twomr_sim.bags.pairing import check_pairing, reference_rows, voltage_rows
 from twomr_sim.cli import main
 from twomr_sim.cli.common import MARKER, staged_folder
 
@@ -211,6 +211,37 @@ def test_the_pairing_rule_on_a_hand_made_sequence():
     idx, answers = voltage_rows(odom, [])
     assert list(idx) == [-1, -1, -1, -1] and not answers.any()
     assert list(reference_rows(odom, [5, 10, 25])) == [-1, 1, 1, 2]
+
+
+def test_pairing_rules():
+    """One step, one answer; applied = the answer stamped with the step; never a step
+    without one; no resend where voltages carry no stamps.  Lockstep bags only."""
+    ms = 1_000_000
+    odom = [0, 5 * ms, 10 * ms, 15 * ms]
+    u = np.array([[1.0, 1, 1], [2, 2, 2], [3, 3, 3], [4, 4, 4]])
+    answers = (np.array(odom), u)
+    applied = (np.array(odom[:3]), u[:3])
+    assert check_pairing(odom, answers, applied, lockstep=True) is None
+    # a resend: odometry 5 twice, its answer twice (the same), still one-to-one
+    resends = [0, 5 * ms, 5 * ms, 10 * ms, 15 * ms]
+    resent = (np.array(resends), u[[0, 1, 1, 2, 3]])
+    assert check_pairing(resends, resent, applied, lockstep=True) is None
+    # the old plant: after the resend, the duplicate answer stepped the next period
+    shifted = (np.array(odom[:3]), u[[0, 1, 1]])
+    why = check_pairing(resends, resent, shifted, lockstep=True)
+    assert why.startswith("step t = 0.010 s: the plant applied [2, 2, 2] V, but the "
+                          "answer stamped with that step was [3, 3, 3] V"), why
+    # two different answers stamped with one step
+    two = (np.array([0, 5 * ms, 5 * ms]), np.array([[1.0, 1, 1], [2, 2, 2], [9, 9, 9]]))
+    assert "two different answers" in check_pairing(odom, two, None, lockstep=True)
+    # a step the plant took without an answer stamped with it
+    orphan = (np.array([0, 5 * ms, 7 * ms]), np.array([[1.0, 1, 1], [2, 2, 2], [0, 0, 0]]))
+    assert "without an answer" in check_pairing(odom, answers, orphan, lockstep=True)
+    # unstamped voltages: fine without resends, refused with one
+    assert check_pairing(odom, None, None, lockstep=True) is None
+    assert "carry no stamps" in check_pairing(resends, None, None, lockstep=True)
+    # real time is never held to one-to-one
+    assert check_pairing(resends, None, shifted, lockstep=False) is None
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])

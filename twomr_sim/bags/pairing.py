@@ -68,6 +68,9 @@ def check_pairing(odom_stamps, answers=None, applied=None, lockstep: bool = Fals
     def at(stamp) -> str:
         return f"step t = {(int(stamp) - t0) / 1e9:.3f} s"
 
+    def volts(row) -> str:
+        return "[" + ", ".join(f"{float(x):.6g}" for x in row) + "]"
+
     if answers is not None and len(answers[0]):
         s, v = np.asarray(answers[0], np.int64), np.asarray(answers[1], float).reshape(-1, 3)
         order = np.argsort(s, kind="stable")
@@ -77,7 +80,7 @@ def check_pairing(odom_stamps, answers=None, applied=None, lockstep: bool = Fals
         if differ.any():
             j = int(np.argmax(differ))
             return (f"{at(s[j])}: two different answers stamped with it "
-                    f"({list(v[j])} and {list(v[j + 1])} V)")
+                    f"({volts(v[j])} and {volts(v[j + 1])} V)")
     if applied is not None and len(applied[0]):
         a_s = np.asarray(applied[0], np.int64)
         a_v = np.asarray(applied[1], float).reshape(-1, 3)
@@ -91,8 +94,8 @@ def check_pairing(odom_stamps, answers=None, applied=None, lockstep: bool = Fals
                 j = int(np.argmax(bad))
                 if not has[j]:
                     return f"{at(a_s[j])}: the plant stepped it without an answer stamped with it"
-                return (f"{at(a_s[j])}: the plant applied {list(a_v[j])} V, but the answer "
-                        f"stamped with that step was {list(v[first[pos[j]]])} V (it held another "
+                return (f"{at(a_s[j])}: the plant applied {volts(a_v[j])} V, but the answer "
+                        f"stamped with that step was {volts(v[first[pos[j]]])} V (it held another "
                         "step's answer, or 0 V: see the plant's /diagnostics)")
         return None
     if answers is None or not len(answers[0]):

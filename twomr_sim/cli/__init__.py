@@ -8,15 +8,20 @@ not pay for the imports of the others (bags, ROS, commissioning), only
 ``twomr --help`` and a mistyped verb load them all.  Every expected failure
 becomes one line on stderr and an exit status here, in :func:`main`: 0
 success, 2 bad input (nothing done, nothing written), 1 a failed run, 130
-Ctrl-C.
+Ctrl-C, 143 SIGTERM and 129 SIGHUP (each unwinds the command as Ctrl-C does:
+staging paths removed, workers and nodes stopped).
 """
 
 from __future__ import annotations
 
 import importlib
+import os
+import signal
 import sys
+from contextlib import contextmanager
 
 from . import common
+from .outputs import Terminated
 
 #: The verbs' modules, in the order of ``twomr --help``; a verb's name is its
 #: module's with ``-`` for ``_`` (each module's ``NAME``; a test checks).
@@ -51,7 +56,8 @@ def _usage_errors() -> tuple:
 
     from ..bags.reader import BagError
     from ..engine.timeseries import InputFileError
-    return ConfigError, InputFileError, BagError, common.UsageError
+    from .outputs import OutputError
+    return ConfigError, InputFileError, BagError, OutputError, common.UsageError
 
 
 def main(argv=None) -> int:
@@ -64,19 +70,46 @@ def main(argv=None) -> int:
     except SystemExit as exc:          # --help, or a bad option (one line printed)
         return int(exc.code or 0)
     try:
-        return args.func(args)
+        with _signals_unwind():
+            return args.func(args)
     except common.RunFailed as exc:
         common.error(args.command, exc)
         return 1
-    except KeyboardInterrupt:
-        print(f"twomr {args.command}: interrupted; nothing more was written", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:      # Ctrl-C, or SIGTERM / SIGHUP (Terminated)
+        name = "interrupted" if not isinstance(exc, Terminated) else \
+            f"stopped by {signal.Signals(exc.signum).name}"
+        print(f"twomr {args.command}: {name}; nothing more was written", file=sys.stderr)
+        return 128 + getattr(exc, "signum", signal.SIGINT)
     except OSError as exc:            # a disk full, a folder removed under us...
         where = f": {exc.filename}" if exc.filename else ""
         common.error(args.command, f"{exc.strerror or exc}{where}")
         return 1
     except Exception as exc:
         return _expected(args.command, exc)
+
+
+@contextmanager
+def _signals_unwind():
+    """Turn SIGTERM and SIGHUP into :class:`Terminated` in this process while inside.
+
+    So they unwind the command as Ctrl-C does: staging paths are removed,
+    workers and nodes stopped.  A forked child (a worker) that inherits the
+    handler takes the signal's default action instead.
+    """
+    pid = os.getpid()
+
+    def handler(signum, frame):
+        if os.getpid() != pid:
+            signal.signal(signum, signal.SIG_DFL)
+            os.kill(os.getpid(), signum)
+            return
+        raise Terminated(signum)
+    old = {s: signal.signal(s, handler) for s in (signal.SIGTERM, signal.SIGHUP)}
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
 
 
 def _expected(command: str, exc: Exception) -> int:

@@ -49,7 +49,7 @@ def run(args) -> int:
     spec = tune.parse_spec(args.spec)
     files = common.params_of(args)
     base = load_scenario(files)
-    out = common.check_out(args.out, args.force)
+    out = common.check_out(args.out, args.force, inputs=files or ())
     mass = base.plant["mass"]
     print(f"1/4 excitation: {args.duration:g} s, fastest wheel {loop.WHEEL_SPEED:g} m/s")
     sc, ex = loop.excite(files, args.duration)
@@ -67,7 +67,7 @@ def run(args) -> int:
               *result.notes]
     if result.misses:
         header.append("MISSES THE SPEC: " + "; ".join(result.misses))
-    with common.staged_folder(out) as tmp:
+    with common.staged_folder(out, replace=args.force) as tmp:
         names = {"params": "identified.yaml", "report": "identified.md",
                  "json": "identified.json", "residuals": "identified_residuals.png",
                  "validation": "identified_validation.png"}

@@ -21,22 +21,18 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import shutil
 import sys
-import tempfile
-from contextlib import contextmanager
 from pathlib import Path
 
 from twomr_control.params import CONTROLLERS, NODES
 
 from ..system.foreign import FOREIGN_CHECK
+from .outputs import MARKER, check_out, staged_file, staged_files, staged_folder
 
 PACKAGE = "twomr"
 #: The longest run ``twomr sim`` keeps in memory, in control periods [-] (about
 #: 22 floats each: 2e6 rows are ~350 MB, plus the figures).
 MAX_ROWS = 2_000_000
-#: The file that marks a folder as a twomr command's output (``--force`` replaces only those).
-MARKER = ".twomr-output"
 #: The longest real-time or lockstep run a command accepts [s] (one day).
 MAX_DURATION = 86_400.0
 
@@ -279,91 +275,7 @@ def existing_path(text: str, what="file") -> Path:
 
 
 # ------------------------------------------------------------- outputs
-
-def check_out(path, force: bool, kind="folder") -> Path:
-    """Refuse an output that cannot be written, before any work; returns it as a Path.
-
-    An existing folder (or file) is refused unless ``force``; its parent must
-    be a folder this process can write (created later if missing, when an
-    ancestor is writable).
-    """
-    out = Path(path)
-    if out.exists():
-        if kind == "folder" and not out.is_dir():
-            raise UsageError(f"--out {out}: exists and is not a folder")
-        if kind == "file" and out.is_dir():
-            raise UsageError(f"--out {out}: is a folder; name a file")
-        if not force:
-            raise UsageError(f"--out {out}: exists; choose a new one, or --force to "
-                             "replace it")
-        if kind == "folder" and any(out.iterdir()) and not (out / MARKER).is_file():
-            raise UsageError(f"--out {out}: not a twomr output folder (no {MARKER}); "
-                             "--force replaces only those")
-    anc = out.absolute().parent
-    while not anc.exists():
-        anc = anc.parent
-    if not anc.is_dir():
-        raise UsageError(f"--out {out}: {anc} is a file, not a folder")
-    try:                         # a real probe: access() says yes to root everywhere
-        tempfile.TemporaryDirectory(dir=anc, prefix=".twomr-probe-").cleanup()
-    except OSError as exc:
-        raise UsageError(f"--out {out}: cannot write in {anc} ({exc.strerror})") from None
-    return out
-
-
-@contextmanager
-def staged_folder(out: Path):
-    """Write into a temporary folder beside ``out``, renamed to ``out`` on success.
-
-    On an error or Ctrl-C the temporary folder is removed and ``out`` is as it
-    was; an existing ``out`` (``--force``) is replaced only at the end.
-    """
-    out = Path(out)
-    out.absolute().parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.absolute().parent))
-    try:
-        (tmp / MARKER).write_text("written by the twomr command line\n")
-        yield tmp
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    if out.exists():
-        old = tmp.with_name(tmp.name + ".old")
-        out.rename(old)
-        tmp.rename(out)
-        shutil.rmtree(old, ignore_errors=True)
-    else:
-        tmp.rename(out)
-
-
-def staged_file(out: Path, text: str) -> None:
-    """Write ``text`` to ``out`` through a temporary file in the same folder (atomic)."""
-    staged_files({out: lambda tmp: tmp.write_text(text)})
-
-
-def staged_files(writers: dict) -> None:
-    """Write several files together: ``{path: write(tmp_path)}``, all or none.
-
-    Each writer fills a temporary file in its target's folder; only when
-    every one succeeded are they renamed onto their targets.
-    """
-    tmps = {}
-    try:
-        for out, write in writers.items():
-            out = Path(out)
-            out.absolute().parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=out.suffix,
-                                       dir=out.absolute().parent)
-            os.close(fd)
-            tmps[out] = Path(tmp)
-            write(tmps[out])
-        for out, tmp in tmps.items():
-            os.replace(tmp, out)
-    except BaseException:
-        for tmp in tmps.values():
-            tmp.unlink(missing_ok=True)
-        raise
-
+# (the output rule lives in .outputs; these names are re-exported for the verbs)
 
 def error(command: str, message) -> None:
     """Print one error line for ``twomr COMMAND``."""

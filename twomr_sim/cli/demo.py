@@ -38,7 +38,7 @@ def run(args) -> int:
     out = Path(args.out or time.strftime("out/demo-%Y%m%d-%H%M%S"))
     if out.exists():
         raise common.UsageError(f"--out {out}: exists; the demo never overwrites a run")
-    common.check_out(out, force=False)
+    common.check_out(out, force=False, inputs=files or ())
     duration = load_scenario(files).trajectory["duration"]
     for ctrl in names:
         plan(files, True, duration, {"controller_node": {"controller": ctrl}})

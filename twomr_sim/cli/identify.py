@@ -87,10 +87,10 @@ def run(args) -> int:
     if out.suffix not in (".yaml", ".yml"):
         raise common.UsageError(f"--out {out}: expected a .yaml file name")
     files = outputs(out)
-    for path in files.values():
-        common.check_out(path, args.force, kind="file")
     common.existing_path(args.bag, "bag")
     params = common.params_of(args)
+    for path in files.values():
+        common.check_out(path, args.force, kind="file", inputs=[args.bag, *(params or ())])
     try:
         scenario = load_scenario(params) if params else stored_scenario(args.bag)
         if scenario is None:
@@ -113,7 +113,7 @@ def run(args) -> int:
         files["residuals"]: lambda f: residual_plot(res, f)}
     if val is not None:
         writers[files["validation"]] = lambda f: validation_plot(val, f)
-    common.staged_files(writers)
+    common.staged_files(writers, replace=args.force)
     if val is None:           # --force over an earlier run's figure of a validation not made
         files["validation"].unlink(missing_ok=True)
     print(summary_table(res))

@@ -36,9 +36,9 @@ def run(args) -> int:
         common.existing_path(bag, "bag")
     files = common.params_of(args)
     scenario = load_scenario(files) if files else None     # checked first
-    out = common.check_out(args.out, args.force)
+    out = common.check_out(args.out, args.force, inputs=[*args.bags, *(files or ())])
     try:
-        with common.staged_folder(out) as tmp:
+        with common.staged_folder(out, replace=args.force) as tmp:
             report, metrics = report_bags(args.bags, tmp, common.topic_names(args), labels,
                                           scenario)
     except BagError as exc:

@@ -36,7 +36,9 @@ def run(args) -> int:
     """Check the inputs, rerun the core over the bag, compare, write --out last."""
     common.existing_path(args.bag, "bag")
     controller = common.one_controller(args)
-    out = common.check_out(args.out, args.force, kind="file") if args.out else None
+    out = common.check_out(args.out, args.force, kind="file",
+                           inputs=[args.bag, *(common.params_of(args) or ())]) \
+        if args.out else None
     try:
         steps, info = steps_from_bag(args.bag, common.topic_names(args))
         if not steps:
@@ -55,7 +57,7 @@ def run(args) -> int:
     worst = max(res["max_abs_diff"])
     if out is not None:
         common.staged_file(out, json.dumps({**res, **info, "tolerance": args.tolerance},
-                                           indent=2) + "\n")
+                                           indent=2) + "\n", replace=args.force)
     if not worst <= args.tolerance:
         print(f"rerun: differs from the recorded voltages by up to {worst:.3e} V "
               f"(tolerance {args.tolerance:g} V)", file=sys.stderr)

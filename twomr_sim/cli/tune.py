@@ -112,10 +112,11 @@ def run(args) -> int:
     out = Path(args.out)
     if out.suffix not in (".yaml", ".yml"):
         raise common.UsageError(f"--out {out}: expected a .yaml file name")
-    common.check_out(out, args.force, kind="file")
+    files = common.params_of(args)
+    common.check_out(out, args.force, kind="file",
+                     inputs=[args.identified, args.noise_from, *(files or ())])
     spec = parse_spec(args.spec)
     ident = read_identified(args.identified)
-    files = common.params_of(args)
     base = load_scenario(files)
     try:                         # the identified constants against the table's ranges
         load_scenario(files, overrides={"plant_node": {k: v for k, v in ident.values.items()}},
@@ -137,7 +138,7 @@ def run(args) -> int:
         header.append("MISSES THE SPEC: " + "; ".join(result.misses))
     blocks = tuner.tuned_blocks(files, ident, result.choices)
     choices, missed = result.choices, result.misses
-    common.staged_file(out, tuning.tuned_yaml(blocks, choices, header))
+    common.staged_file(out, tuning.tuned_yaml(blocks, choices, header), replace=args.force)
     print("\n".join(result.notes))
     print(f"wrote {out}")
     if missed:

@@ -37,11 +37,12 @@ def run(args) -> int:
     """Check the params (and the output), then write the URDF."""
     files = common.params_of(args)
     scenario = load_scenario(files, overrides=common.overrides_of(args))
-    out = common.check_out(args.out, args.force, kind="file") if args.out else None
+    out = common.check_out(args.out, args.force, kind="file", inputs=files or ()) \
+        if args.out else None
     text = urdf(scenario.plant, robot_name=args.name)
     if out is None:
         sys.stdout.write(text)
     else:
-        common.staged_file(out, text)
+        common.staged_file(out, text, replace=args.force)
         print(f"wrote {out}")
     return 0

@@ -11,7 +11,7 @@ from __future__ import annotations
 import signal
 from contextlib import contextmanager
 
-STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 #: [s] after one side of a DDS match sees the other, for the other side to see it too
 #: (a volatile reader drops what a writer sent before the reader matched it).
 MATCH_SETTLE = 1.0

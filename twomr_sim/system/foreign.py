@@ -15,7 +15,7 @@ from typing import NamedTuple
 #: Topics several systems share by design: never a sign of a foreign system.
 SHARED = ("/diagnostics", "/tf")
 #: What a base publishes (a real driver, or a simulator in its place) in driver mode.
-BASE_TOPICS = ("/odom", "/joint_states", "/robot_description")
+BASE_TOPICS = ("/odom", "/joint_states", "/robot_description", "/applied_voltages")
 #: [s] of discovery before the nodes start, to see another system on our topics, by
 #: default (2 s missed a second system in lockstep at full speed once: its 2 cores were busy)
 FOREIGN_CHECK = 3.0
