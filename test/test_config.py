@@ -59,10 +59,47 @@ def test_unknown_node_and_bad_structure(tmp_path):
 
 
 def test_namespaced_blocks_and_wildcard_use_sim_time(tmp_path):
-    sc = load_scenario(write(tmp_path, "/**:\n  ros__parameters:\n    use_sim_time: true\n"
-                                       "/robot1/plant_node:\n  ros__parameters:\n"
-                                       "    mass: 12.0\n"))
-    assert sc.plant["mass"] == 12.0
+    f = write(tmp_path, "/**:\n  ros__parameters:\n    use_sim_time: true\n"
+                        "/robot1/plant_node:\n  ros__parameters:\n    mass: 12.0\n")
+    assert load_scenario(f, namespace="/robot1").plant["mass"] == 12.0
+    assert load_scenario(f).plant["mass"] == 9.5       # the root node: not its block
+
+
+def test_blocks_apply_by_fully_qualified_name_as_ros_2_matches_them(tmp_path):
+    """A normal multi-robot file: each robot's block, shared ones by wildcard, in order."""
+    from twomr_control.config import matches
+    f = write(tmp_path, "controller_node:\n  ros__parameters:\n    rho: [1.0, 1.0, 1.0]\n"
+                        "/robot1/controller_node:\n  ros__parameters:\n"
+                        "    rho: [2.0, 2.0, 2.0]\n"
+                        "/**/plant_node:\n  ros__parameters:\n    mass: 11.0\n"
+                        "/robot2/*:\n  ros__parameters:\n    use_sim_time: true\n"
+                        "/robot2/plant_node:\n  ros__parameters:\n    mass: 13.0\n")
+    root, r1, r2 = (load_scenario(f, namespace=ns) for ns in ("", "/robot1", "/robot2"))
+    assert root.controller["rho"] == (1.0, 1.0, 1.0) and root.plant["mass"] == 11.0
+    assert r1.controller["rho"] == (2.0, 2.0, 2.0) and r1.plant["mass"] == 11.0
+    assert r2.controller["rho"] == defaults("controller_node")["rho"]
+    assert r2.plant["mass"] == 13.0                    # the later block wins
+    for pattern, fqn, ok in (("/**", "/a/b/c", True), ("/**/plant_node", "/plant_node", True),
+                             ("/*/plant_node", "/plant_node", False),
+                             ("/a/*", "/a/plant_node", True), ("/a/*", "/a/b/plant_node", False),
+                             ("/plant_node", "/a/plant_node", False)):
+        assert matches(pattern, fqn) is ok, (pattern, fqn)
+    # another robot's block is checked too, and one name twice is refused
+    with pytest.raises(ConfigError, match=r":4:.*rho"):
+        load_scenario(write(tmp_path, "controller_node: {ros__parameters: {}}\n"
+                                      "/robot9/controller_node:\n  ros__parameters:\n"
+                                      "    rho: [1.0]\n"))
+    with pytest.raises(ConfigError, match="configured twice"):
+        load_scenario(write(tmp_path, "controller_node: {ros__parameters: {}}\n"
+                                      "/controller_node: {ros__parameters: {}}\n"))
+
+
+def test_a_key_given_twice_and_an_empty_file_are_refused(tmp_path):
+    with pytest.raises(ConfigError, match=r":4: key 'rho' given twice.*first at line 3"):
+        load_scenario(write(tmp_path, "controller_node:\n  ros__parameters:\n"
+                                      "    rho: [1.0, 1.0, 1.0]\n    rho: [2.0, 2.0, 2.0]\n"))
+    with pytest.raises(ConfigError, match="holds no parameters"):
+        load_scenario(write(tmp_path, "# nothing here\n"))
 
 
 def test_unparsable_and_missing_files(tmp_path):

@@ -291,3 +291,34 @@ def test_real_time_mode_steps_on_wall_clock(tmp_path):
     assert abs(stamps[-1] - t_wall) < 5.0                   # wall-clock stamps
     ys = [m.pose.pose.position.y for m in got]
     assert max(abs(y) for y in ys) < 0.01                   # straight ahead on [0, 10) s
+
+
+@pytest.mark.slow
+def test_namespaced_blocks_mean_the_same_offline_and_in_lockstep(tmp_path):
+    """One multi-robot file: root nodes take the controller_node block, /robot1's nodes
+    the /robot1/controller_node block (ROS 2 matches blocks by fully qualified name),
+    in lockstep as offline; rerun of each bag agrees exactly."""
+    from twomr_control.config import load_scenario
+    f = tmp_path / "robots.yaml"
+    f.write_text(PAPER_CONFIG.read_text() + "\n/robot1/controller_node:\n  ros__parameters:\n"
+                 "    rho: [2.0, 2.0, 5.0]\n")
+    us = {}
+    for ns in ("", "/robot1"):
+        bag = tmp_path / f"bag{ns.replace('/', '_')}"
+        r = subprocess.run([str(BIN / "twomr"), "bringup", "--lockstep", "--duration", "1.0",
+                            "--params", str(f), "--record", str(bag),
+                            *(["--namespace", ns] if ns else [])],
+                           env=ros_env(next_domain()), capture_output=True, text=True,
+                           timeout=300)
+        assert r.returncode == 0, r.stderr[-3000:]
+        dds, _ = read_run(bag)
+        off = simulate(load_scenario(f, namespace=ns), "aismc", duration=1.0)
+        assert dds["t"].size == off["t"].size == 201
+        for u in ("u1", "u2", "u3"):
+            assert np.max(np.abs(dds[u][:-1] - off[u][:-1])) <= 1e-9, (ns, u)
+        again = subprocess.run([str(BIN / "twomr"), "rerun", str(bag)], capture_output=True,
+                               text=True, timeout=120)
+        assert again.returncode == 0 and "max |diff| 0.000e+00 V" in again.stdout, \
+            again.stdout + again.stderr
+        us[ns] = dds["u2"][:-1]
+    assert np.max(np.abs(us[""] - us["/robot1"])) > 1e-3        # the blocks differ

@@ -122,7 +122,8 @@ def stored_scenario(path, meta: dict | None = None):
         return None
     return load_scenario(f"{path}[metadata twomr.params]", meta["twomr.params"],
                          overrides=json.loads(meta.get("twomr.overrides", "{}")),
-                         overrides_source=f"{path}[metadata twomr.overrides]")
+                         overrides_source=f"{path}[metadata twomr.overrides]",
+                         namespace=meta.get("twomr.namespace", ""))
 
 
 def _open(path: Path, topics: dict | None):

@@ -146,7 +146,8 @@ class Bringup:
     def __init__(self, params, lockstep=False, duration=None, record=None, storage="mcap",
                  namespace="", extra=None, quiet=False, stall_timeout=5.0, nodes=None,
                  foreign_check=FOREIGN_CHECK):
-        self.plan = plan(params, lockstep, duration, extra)
+        ns = namespace.rstrip("/") if namespace not in ("", "/") else ""
+        self.plan = plan(params, lockstep, duration, extra, namespace=ns)
         self.nodes = tuple(NODES) if nodes is None else tuple(nodes)
         self._driver = "plant_node" not in self.nodes    # a real driver takes its place
         if lockstep and "plant_node" not in self.nodes:

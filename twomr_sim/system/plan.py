@@ -73,16 +73,17 @@ class SystemPlan(NamedTuple):
 
 
 def plan(params, lockstep: bool = False, duration: float | None = None,
-         extra: dict | None = None) -> SystemPlan:
+         extra: dict | None = None, namespace: str = "") -> SystemPlan:
     """Validate the params file(s) with the overrides bring-up adds; raises ConfigError.
 
     ``params``: one file or a sequence of them, read in order (later keys win).
 
     ``extra``: user overrides ``{node: {name: value}}`` (``--controllers``,
     ``--param``, the launch file's arguments).  In lockstep ``duration`` [s]
-    becomes the plant's ``stop_time``.
+    becomes the plant's ``stop_time``.  ``namespace``: the nodes' (their blocks
+    are matched by fully qualified name, as the nodes do).
     """
-    base = load_scenario(params)
+    base = load_scenario(params, namespace=namespace)
     over = lockstep_overrides(base) if lockstep else {n: {} for n in NODES}
     if lockstep and duration:
         over["plant_node"]["stop_time"] = float(duration)
@@ -91,7 +92,8 @@ def plan(params, lockstep: bool = False, duration: float | None = None,
             raise ConfigError(OVERRIDES_SOURCE, 0, f"unknown node {node!r}: expected one of "
                               + ", ".join(NODES))
         over[node].update(kv)
-    scenario = load_scenario(params, overrides=over, overrides_source=OVERRIDES_SOURCE)
+    scenario = load_scenario(params, overrides=over, overrides_source=OVERRIDES_SOURCE,
+                             namespace=namespace)
     return SystemPlan(tuple(str(f) for f in params_paths(params)), scenario, over, lockstep,
                       duration)
 
