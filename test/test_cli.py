@@ -91,7 +91,7 @@ def test_bad_config_exit_2_nothing_written(tmp_path, capsys, yaml_text, fragment
 
 def test_bad_arguments(tmp_path, capsys):
     assert main(["sim", *SHORT, "--compare", "aismc,foo", "--out", str(tmp_path / "x")]) == 2
-    assert "accepted a comma-separated list" in capsys.readouterr().err
+    assert "expected a comma-separated list" in capsys.readouterr().err
     assert main(["sim", "--controller", "foo", "--out", str(tmp_path / "y")]) == 2
     assert "unknown controller 'foo'" in capsys.readouterr().err
     # argparse's own errors: one line, status 2

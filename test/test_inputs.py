@@ -419,3 +419,43 @@ def test_timeseries_csv_is_what_csv_writer_writes_and_reads_back_exactly(tmp_pat
     back = read_csv(tmp_path / "a.csv")
     for c in COLUMNS:
         assert np.array_equal(back[c], run[c], equal_nan=True), c
+
+
+@pytest.mark.parametrize("env,message", [
+    ({"ROS_DOMAIN_ID": "300"}, "ROS_DOMAIN_ID='300': expected an integer from 0 to 232"),
+    ({"ROS_DOMAIN_ID": "robot"}, "ROS_DOMAIN_ID='robot': expected an integer"),
+    ({"HOME": None}, "no folder for the ROS 2 logs: HOME is not set"),
+])
+def test_an_environment_rclpy_cannot_use_is_one_line_and_exit_2(tmp_path, env, message):
+    """Checked before rclpy or Fast DDS start (they print a traceback or a screenful)."""
+    import subprocess
+    import sys
+    base = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    for k in ("ROS_LOG_DIR", "ROS_HOME"):
+        base.pop(k, None)
+    for k, v in env.items():
+        if v is None:
+            base.pop(k, None)
+        else:
+            base[k] = v
+    bindir = Path(sys.executable).parent
+    for argv in ([str(bindir / "twomr"), "bringup", "--duration", "1"],
+                 [str(bindir / "plant_node")]):
+        r = subprocess.run(argv, env=base, capture_output=True, text=True, timeout=60,
+                           cwd=tmp_path)
+        assert r.returncode == 2, (argv, r.stderr)
+        lines = r.stderr.strip().splitlines()
+        assert len(lines) == 1 and message in lines[0], r.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_ros_arguments_rcl_cannot_parse_are_one_line_and_exit_2():
+    """A parameter list that mixes ints and floats: rcl refuses it; the node says how to fix."""
+    import subprocess
+    import sys
+    r = subprocess.run([str(Path(sys.executable).parent / "controller_node"), "--ros-args",
+                        "-p", "rho:=[1, 2.0, 3.0]"], capture_output=True, text=True,
+                       timeout=60, env=dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST"))
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "bad --ros-args" in lines[0] and "all floats" in lines[0], lines

@@ -130,7 +130,7 @@ def test_launch_file_starts_what_bringup_starts(monkeypatch):
 def test_launch_file_refuses_a_bad_override_before_starting(monkeypatch):
     from twomr_control.config import ConfigError
     cfg = str(ROOT / "config" / "paper_uturn.yaml")
-    with pytest.raises(ConfigError, match=r"controller_node.controller = 'bogus': accepted "
-                       r"one of 'aismc', 'ismc', 'pid'"):
+    with pytest.raises(ConfigError, match=r"controller_node.controller = 'bogus' is refused: "
+                       r"expected one of 'aismc', 'ismc', 'pid'"):
         _launch_with_stand_ins(monkeypatch, {"params_file": cfg, "lockstep": "false",
                                              "controller": "bogus"})

@@ -231,7 +231,7 @@ def test_one_run_reproduces_with_twomr_sim(tmp_path):
 @pytest.mark.parametrize("args,message", [
     (["--ranges", "RANGES"], "low 2.0 > high 1.0"),
     (["--controllers", "aismc,lqr"], "unknown controller 'lqr'"),
-    (["--runs", "0"], "--runs: 0 is out of range; accepted an integer >= 1"),
+    (["--runs", "0"], "--runs: 0 is out of range; expected an integer >= 1"),
 ])
 def test_bad_arguments_exit_2_with_one_line(tmp_path, args, message):
     bad = _ranges(tmp_path, "plant_node:\n  alpha: {low: 2.0, high: 1.0}\n")

@@ -95,6 +95,8 @@ def _bad_json(tmp_path, identified, edit):
     ("spec", "--spec: spec item 'final_distance<=1'"),
     ("out", "expected a .yaml file name"),
     ("noise bag", "--noise-from"),
+    ("inverted interval", "estimates.alpha: the interval [1.4, 1.2] must be finite and hold"),
+    ("no beta", "estimates.beta is missing"),
 ])
 def test_bad_input_exits_2_with_one_line_and_writes_nothing(identified, tmp_path, case,
                                                             message):
@@ -107,6 +109,11 @@ def test_bad_input_exits_2_with_one_line_and_writes_nothing(identified, tmp_path
     elif case == "out of range":
         ident = _bad_json(tmp_path, identified,
                           lambda d: d["estimates"]["inertia"].update(value=-1.0))
+    elif case == "inverted interval":
+        ident = _bad_json(tmp_path, identified, lambda d: d["estimates"]["alpha"].update(
+            value=1.3, ci95=[1.4, 1.2], identified=True))
+    elif case == "no beta":
+        ident = _bad_json(tmp_path, identified, lambda d: d["estimates"].pop("beta"))
     elif case == "spec":
         extra = ["--spec", "final_distance<=1"]
     elif case == "out":

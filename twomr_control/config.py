@@ -21,7 +21,7 @@ WILDCARD_TOKENS = ("*", "**")
 
 
 def block_fqn(block: str) -> str:
-    """The fully qualified node name (pattern) a block key stands for, as ROS 2 reads it.
+    """Return the fully qualified node name (pattern) a block key stands for, as ROS reads it.
 
     ``controller_node`` and ``/controller_node`` are the node in the root
     namespace; ``/robot1/controller_node`` the one in ``/robot1``; ``/**``,
@@ -282,7 +282,8 @@ def _set(values: dict, name: str, key: str, value, path, line) -> None:
     """Validate one ``name.key = value`` into ``values``; ROS's own keys are type-checked."""
     if key in ROS_COMMON:
         if not isinstance(value, ROS_COMMON[key]):
-            raise ConfigError(path, line, f"{name}.{key} = {value!r}: accepted true or false")
+            raise ConfigError(path, line,
+                              f"{name}.{key} = {value!r} is refused: expected true or false")
         return
     specs = spec_map(name)
     if key not in specs:

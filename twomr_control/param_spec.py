@@ -39,7 +39,7 @@ class ParamError(ValueError):
     def __init__(self, key: str, value, accepted: str, node: str = ""):
         self.key, self.value, self.accepted, self.node = key, value, accepted, node
         where = f"{node}.{key}" if node else key
-        super().__init__(f"{where} = {value!r}: accepted {accepted}")
+        super().__init__(f"{where} = {value!r} is refused: expected {accepted}")
 
 
 @dataclass(frozen=True)

@@ -342,13 +342,42 @@ def spin(node) -> None:
         rclpy.try_shutdown()
 
 
+def _refuse(line: str) -> None:
+    """One line on stderr, exit 2: the node cannot start as it was asked to."""
+    print(line, file=sys.stderr)
+    sys.exit(2)
+
+
 def node_main(node_cls, name: str, description: str):
-    """Make the ``main(args=None)`` of a node executable: ``--help``, init, spin, shutdown."""
+    """Make the ``main(args=None)`` of a node executable: ``--help``, init, spin, shutdown.
+
+    What the node cannot start with is one line on stderr and exit 2: an
+    environment rclpy cannot use (:func:`~twomr_control.environment.ros_env_problem`),
+    ROS arguments rcl cannot parse (a list mixing ints and floats, say).
+    Ctrl-C while the node is being built ends it with 130, no traceback.
+    """
     def main(args=None):
         import rclpy
+        from rclpy._rclpy_pybind11 import RCLInvalidROSArgsError
+
+        from ..environment import ros_env_problem
         argv = sys.argv if args is None else args
-        help_and_exit_if_asked(argv, name, description, name)
-        rclpy.init(args=argv)
-        spin(node_cls(argv))
+        problem = ros_env_problem()
+        if problem is not None:
+            _refuse(f"{name}: {problem}")
+        try:
+            help_and_exit_if_asked(argv, name, description, name)
+            rclpy.init(args=argv)
+        except RCLInvalidROSArgsError as exc:
+            text = " ".join(str(exc).split()).split(", at ")[0]
+            _refuse(f"{name}: bad --ros-args: {text}" + (
+                " (a list is all floats, e.g. [1.0, 2.0, 3.0], or all integers)"
+                if "same type" in text else ""))
+        try:
+            node = node_cls(argv)
+        except KeyboardInterrupt:          # Ctrl-C while the node was being built
+            rclpy.try_shutdown()
+            sys.exit(130)
+        spin(node)
     main.__doc__ = f"Entry point of ``{name}``."
     return main

@@ -69,6 +69,12 @@ def main(argv=None) -> int:
             .parse_args(argv)
     except SystemExit as exc:          # --help, or a bad option (one line printed)
         return int(exc.code or 0)
+    if getattr(verb(args.func.__module__.rsplit(".", 1)[1]), "USES_ROS", False):
+        from twomr_control.environment import ros_env_problem
+        problem = ros_env_problem()
+        if problem is not None:           # before rclpy or Fast DDS print a screenful
+            common.error(args.command, problem)
+            return 2
     try:
         with _signals_unwind():
             return args.func(args)

@@ -6,6 +6,8 @@ from . import common
 from .system_run import run_system
 
 NAME = "bringup"
+#: It starts rclpy: the environment is checked first (twomr_control.environment).
+USES_ROS = True
 HELP = "start plant, trajectory and controller nodes as ros2 run would"
 DESCRIPTION = ("Start plant_node, trajectory_node and controller_node as separate processes "
                "with --ros-args --params-file PARAMS, forward Ctrl-C / SIGTERM, stop them all "

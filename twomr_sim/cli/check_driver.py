@@ -10,6 +10,8 @@ from ..commissioning.driver_check import format_table, judged_busy, options_from
 from . import common
 
 NAME = "check-driver"
+#: It starts rclpy: the environment is checked first (twomr_control.environment).
+USES_ROS = True
 #: Exit status when a check failed while the machine or the driver was too busy to judge.
 BUSY = 3
 HELP = "test a running base driver against the driver contract"

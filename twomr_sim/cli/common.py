@@ -73,10 +73,10 @@ def number(kind=float, low=None, high=None, low_open=False, unit=""):
             raise argparse.ArgumentTypeError(
                 f"{text!r} is not {'an integer' if kind is int else 'a number'}") from None
         if isinstance(value, float) and not math.isfinite(value):
-            raise argparse.ArgumentTypeError(f"{text!r} is not finite; accepted {accepted}")
+            raise argparse.ArgumentTypeError(f"{text!r} is not finite; expected {accepted}")
         if (low is not None and (value < low or (low_open and value == low))) or \
                 (high is not None and value > high):
-            raise argparse.ArgumentTypeError(f"{text} is out of range; accepted {accepted}")
+            raise argparse.ArgumentTypeError(f"{text} is out of range; expected {accepted}")
         return value
     what = "an integer" if kind is int else "a number"
     bounds = ([] if low is None else [f"{'>' if low_open else '>='} {low:g}"]) + \
@@ -103,7 +103,7 @@ def name_list(text: str, option: str, choices=CONTROLLERS) -> list:
     if bad or not names:
         raise UsageError(f"{option} {text!r}: "
                          + (f"unknown controller {bad[0]!r}; " if bad else "")
-                         + "accepted a comma-separated list of " + ", ".join(choices))
+                         + "expected a comma-separated list of " + ", ".join(choices))
     if len(set(names)) != len(names):
         raise UsageError(f"{option} {text!r}: a controller is named twice")
     return names
@@ -111,9 +111,9 @@ def name_list(text: str, option: str, choices=CONTROLLERS) -> list:
 
 def one_controller(args) -> str | None:
     """Return the one controller a verb that runs one law was given (None: the file's)."""
-    if not args.controllers:
+    if args.controllers is None:
         return None
-    names = name_list(args.controllers, "--controllers")
+    names = name_list(args.controllers, "--controllers")      # (an empty one is refused)
     if len(names) != 1:
         raise UsageError(f"--controllers {args.controllers!r}: this command runs one "
                          "controller; name one of " + ", ".join(CONTROLLERS))
@@ -221,7 +221,7 @@ def namespace(text: str) -> str:
         if not part or not (part[0].isalpha() or part[0] == "_") or \
                 not all(c.isalnum() or c == "_" for c in part):
             raise argparse.ArgumentTypeError(
-                f"{text!r} is not a ROS namespace: accepted /name[/name...] with letters, "
+                f"{text!r} is not a ROS namespace: expected /name[/name...] with letters, "
                 "digits and _ (a name does not start with a digit)")
     return ns.rstrip("/")
 

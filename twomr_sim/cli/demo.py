@@ -14,6 +14,8 @@ from . import common
 from .system_run import run_system
 
 NAME = "demo"
+#: It starts rclpy: the environment is checked first (twomr_control.environment).
+USES_ROS = True
 HELP = "the main job: paper U-turn over ROS (AISMC, ISMC), bags and report"
 DESCRIPTION = ("Run the paper's U-turn through the three ROS nodes in lockstep, once per "
                "controller, record each run to a bag, and write the paper-style report "

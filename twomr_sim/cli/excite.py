@@ -11,6 +11,8 @@ from . import common
 from .system_run import run_system
 
 NAME = "excite"
+#: It starts rclpy: the environment is checked first (twomr_control.environment).
+USES_ROS = True
 HELP = "record an excitation run for twomr identify"
 DESCRIPTION = (
     "Run the trajectory profile 'excitation' (a multisine on vx, vy and w) through "

@@ -6,6 +6,8 @@ from ..bags.reader import BagError
 from . import common
 
 NAME = "replay"
+#: It starts rclpy: the environment is checked first (twomr_control.environment).
+USES_ROS = True
 HELP = "publish a bag's messages with their original timing"
 DESCRIPTION = ("Publish the messages of a bag (mcap or sqlite3) on their topics with their "
                "recorded timing and types.  Ctrl-C stops it cleanly.")
@@ -39,7 +41,7 @@ def run(args) -> int:
     from ..ros.replay import replay_bag
     common.existing_path(args.bag, "bag")
     if args.start is not None and args.end is not None and not args.end > args.start:
-        raise common.UsageError(f"--start {args.start:g} --end {args.end:g}: accepted an "
+        raise common.UsageError(f"--start {args.start:g} --end {args.end:g}: expected an "
                                 "end after the start")
     try:
         sent, topics, signal_name = replay_bag(

@@ -35,7 +35,8 @@ def add_arguments(parser) -> None:
 
 def run(args) -> int:
     """Check everything, simulate, then write the outputs into a new --out."""
-    names = common.name_list(args.controllers, "--controllers") if args.controllers else None
+    names = common.name_list(args.controllers, "--controllers") \
+        if args.controllers is not None else None      # (an empty one is refused)
     files = common.params_of(args)
     scenario = load_scenario(files, overrides=common.overrides_of(args),
                              overrides_source="--param")
@@ -83,7 +84,7 @@ def _check_rows(t_end: float, scenario) -> None:
     if t_end / period > common.MAX_ROWS:
         raise common.UsageError(
             f"duration {t_end:g} s at step_period {period:g} s is {t_end / period:.3g} rows; "
-            f"twomr sim keeps every row in memory: accepted at most {common.MAX_ROWS:,} "
+            f"twomr sim keeps every row in memory: expected at most {common.MAX_ROWS:,} "
             f"({common.MAX_ROWS * period:g} s here)")
 
 

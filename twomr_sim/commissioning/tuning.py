@@ -47,6 +47,8 @@ NOISE_SIGMAS = 6.0
 #: The constants twomr identify estimates, with the controller's nominal name.
 NOMINAL = {"inertia": "nominal_inertia", "alpha": "nominal_alpha", "beta": "nominal_beta",
            "mu_max": "nominal_mu_max", "k_friction": "nominal_k_friction"}
+#: Estimates every identify JSON holds (identified or not): a file without one is not one.
+REQUIRED = ("alpha", "beta")
 
 
 @dataclass(frozen=True)
@@ -87,8 +89,15 @@ class Identified:
                 continue
             if e.get("identified") and e.get("value") is not None:
                 values[name] = float(e["value"])
-                lo, hi = e["ci95"]
-                intervals[name] = (float(lo), float(hi))
+                lo, hi = (float(x) for x in e["ci95"])
+                if not (math.isfinite(lo) and math.isfinite(hi) and lo <= values[name] <= hi):
+                    raise ValueError(f"estimates.{name}: the interval [{lo:g}, {hi:g}] must be "
+                                     f"finite and hold the value {values[name]:g}")
+                intervals[name] = (lo, hi)
+        for name in REQUIRED:      # identified or not, identify always writes them
+            if name not in doc["estimates"]:
+                raise ValueError(f"estimates.{name} is missing: twomr identify writes every "
+                                 "one of " + ", ".join(REQUIRED) + " (identified or not)")
         noise = tuple(float(s) for s in doc["data"]["twist_noise_std"])
         if len(noise) != 3 or not all(math.isfinite(s) and s >= 0.0 for s in noise):
             raise ValueError(f"data.twist_noise_std must be 3 values >= 0, got {noise}")
