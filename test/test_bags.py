@@ -90,6 +90,17 @@ def test_rerun_does_not_depend_on_record_order(lockstep_bag, tmp_path):
     assert "max |diff| 0.000e+00 V" in r.stdout
 
 
+def test_rerun_of_the_bare_topics_is_approximate_and_says_so(lockstep_bag, tmp_path):
+    """ros2 bag record /odom /cmd_vel /wheel_voltages of this system: paired by record
+    time, no false alarm at 1e-9 V, and the law it reran named."""
+    keep = {"/odom", "/cmd_vel", "/wheel_voltages"}
+    bag = write_bag(tmp_path / "bare", [m for m in raw_messages(lockstep_bag) if m[0] in keep])
+    r = twomr("rerun", bag, "--params", PAPER_CONFIG, "--out", tmp_path / "r.json")
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "approximate" in r.stdout and "not judged against --tolerance" in r.stdout
+    assert json.loads((tmp_path / "r.json").read_text())["controller"] == "aismc"
+
+
 def test_rerun_with_other_gains_reports_the_difference(lockstep_bag, tmp_path):
     params = tmp_path / "p.yaml"
     params.write_text(PAPER_CONFIG.read_text().replace("rho: [4.0, 4.0, 8.0]",
@@ -225,6 +236,28 @@ def read_run_u(bag):
     from twomr_sim.bags.reader import load_messages
     u = load_messages(bag)["state"]["u"]
     return {s: (m.vector.x, m.vector.y, m.vector.z) for s, m in u.items()}
+
+
+def test_replay_refuses_what_would_fail_half_way(tmp_path):
+    """A remap to a bad name or onto a topic of another type, a --start after the end:
+    one line, exit 2, before anything is published."""
+    from geometry_msgs.msg import Twist
+    from nav_msgs.msg import Odometry
+    msgs = [("/cmd_vel", "geometry_msgs/msg/Twist", 10**9 + k * 10**7, serialize_message(Twist()))
+            for k in range(100)] + [
+        ("/odom", "nav_msgs/msg/Odometry", 10**9 + k * 10**7, serialize_message(Odometry()))
+        for k in range(100)]
+    bag = write_bag(tmp_path / "b", sorted(msgs, key=lambda m: m[2]))
+    env = ros_env(next_domain())
+    for args, fragment in ((["--remap", "/odom:=bad name"], "is not a ROS topic name"),
+                           (["--remap", "/odom:=/cmd_vel"], "/cmd_vel would carry"),
+                           (["--remap", "/nothing:=/x"], "has no topic /nothing"),
+                           (["--start", "5"], "--start 5: after the bag's end")):
+        r = subprocess.run([TWOMR, "replay", str(bag), "--wait", "0", *args], env=env,
+                           capture_output=True, text=True, timeout=60)
+        assert r.returncode == 2, (args, r.stderr)
+        lines = r.stderr.strip().splitlines()
+        assert len(lines) == 1 and fragment in lines[0], (args, r.stderr)
 
 
 def test_replay_cmd_vel_drives_a_live_plant_and_controller(tmp_path):

@@ -56,6 +56,7 @@ CASES = [
     (SIM + ["--out", "o", "--params", "latin1.yaml"], ["latin1.yaml:3", "not a text (UTF-8)"]),
     (SIM + ["--out", "o", "--params", "nope.yaml"], ["nope.yaml", "cannot read"]),
     (SIM + ["--out", "o", "--controllers", "aismc,lqr"], ["unknown controller 'lqr'"]),
+    (SIM + ["--out", "o", "--controllers", ""], ["--controllers ''", "expected a comma"]),
     (SIM + ["--out", "o", "-p", "plant_node.mass:=.nan"], ["plant_node.mass = nan"]),
     (SIM + ["--out", "o", "--open-loop", "latin1.csv"], ["latin1.csv:2", "not a text"]),
     (SIM + ["--out", "o", "--open-loop", "volts100.csv"], ["100 V", "voltage_limit (24 V)"]),

@@ -175,3 +175,11 @@ def test_sobol_indices_split_the_variance_as_the_function_does():
     y[3] = np.nan                                        # a run without the figure
     assert sobol.indices(prob, y) is None
     assert sobol.indices(prob, np.ones_like(y)) is None  # nothing to split
+
+
+def test_one_run_gives_percentiles_but_no_interval():
+    """Resampling one value would give a zero-width interval: none is reported."""
+    out = sa.bootstrap_percentiles([0.01])
+    assert out == {5: (0.01, None, None), 50: (0.01, None, None), 95: (0.01, None, None)}
+    two = sa.bootstrap_percentiles([0.01, 0.03])
+    assert two[50][1] is not None and two[50][1] <= two[50][2]

@@ -400,7 +400,8 @@ def _summary_md(s: dict, runs: int) -> str:
             v = figs.get(k)
             ci = s.get("intervals", {}).get(c, {}).get(k, {}).get(50)
             cells.append("" if v is None else f"{v[5]:.4g} / {v[50]:.4g} / {v[95]:.4g}"
-                         + (f" [{ci[0]:.3g}, {ci[1]:.3g}]" if ci else ""))
+                         + ("" if not ci else " [no interval: one run]" if ci[0] is None
+                            else f" [{ci[0]:.3g}, {ci[1]:.3g}]"))
         lines.append(f"| {c} | " + " | ".join(cells) + " |")
     if "claims" in s:
         lines += ["", "## The paper's claims: share of runs where each holds (AISMC vs ISMC "

@@ -25,6 +25,8 @@ __all__ = ["bootstrap_percentiles", "worst_run", "sim_command", "parameter_colum
 #: Bootstrap resamples and the confidence level of the intervals.
 BOOTSTRAP_RESAMPLES = 1000
 CONFIDENCE = 0.95
+#: Fewest runs a bootstrap interval is computed from [-].
+MIN_INTERVAL_RUNS = 2
 
 
 def bootstrap_percentiles(values, percentiles=(5, 50, 95), resamples: int = BOOTSTRAP_RESAMPLES,
@@ -33,12 +35,16 @@ def bootstrap_percentiles(values, percentiles=(5, 50, 95), resamples: int = BOOT
 
     The percentile interval of ``resamples`` resamples with replacement
     (level :data:`CONFIDENCE`); NaN values are left out.  Seeded, so a study
-    reports the same intervals every time.
+    reports the same intervals every time.  Fewer than :data:`MIN_INTERVAL_RUNS`
+    values give no interval (``low``, ``high`` None): resampling one value
+    would give a zero-width one.
     """
     v = np.asarray(values, dtype=float)
     v = v[np.isfinite(v)]
     if v.size == 0:
         return {}
+    if v.size < MIN_INTERVAL_RUNS:
+        return {p: (float(np.percentile(v, p)), None, None) for p in percentiles}
     rng = np.random.default_rng(seed)
     idx = rng.integers(0, v.size, size=(resamples, v.size))
     boot = np.percentile(v[idx], percentiles, axis=1)      # (len(percentiles), resamples)

@@ -233,6 +233,7 @@ class BagSource:
                                f"and no message recoverable from {f.name}")
             self.topics = {m[0]: m[1] for m in self._msgs}
             self.start_time = self._msgs[0][2]
+            self.end_time = max(m[2] for m in self._msgs)
             self.recovered = True
             self.note = (f"recovered {len(self._msgs)} messages from {f.name} (no "
                          "metadata.yaml: the recorder was killed before closing the bag)")
@@ -244,6 +245,7 @@ class BagSource:
                 raise BagError(f"{path}: cannot open as a rosbag2 bag: {exc}") from None
             self.topics = {c.topic: c.msgtype for c in self._reader.connections}
             self.start_time = self._reader.start_time
+            self.end_time = self._reader.end_time
             self.decode = self._reader.deserialize
             self.recovered = False
             self.note = str(path)

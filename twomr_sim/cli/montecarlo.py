@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import sys
 import time
 
 import numpy as np
@@ -13,6 +14,7 @@ from twomr_control.config import load_scenario
 from ..analysis import margin as mg
 from ..analysis import sobol
 from ..analysis.plotting import FigureWorkers
+from ..analysis.study_analysis import MIN_INTERVAL_RUNS
 from ..analysis.montecarlo import (RangesError, all_judged_hold, draw_table, evaluate_claims,
                                    figures_of, load_ranges, param_limits, run_study,
                                    write_outputs)
@@ -116,6 +118,10 @@ def run(args) -> int:
               f"2) = {runs} plants per controller", flush=True)
     else:
         table = draw_table(ranges, args.runs, args.seed)
+    if runs < MIN_INTERVAL_RUNS:
+        print(f"twomr montecarlo: warning: {runs} run gives percentiles but no confidence "
+              f"interval (at least {MIN_INTERVAL_RUNS} runs); summary.md says so",
+              file=sys.stderr)
     t0 = time.perf_counter()
     procs = min(2, os.cpu_count() or 1)     # they import pyplot while the study runs
     with FigureWorkers(procs) if procs > 1 else contextlib.nullcontext() as figures:

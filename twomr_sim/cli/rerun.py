@@ -47,6 +47,7 @@ def run(args) -> int:
         values, source = controller_values(args.bag, info, common.params_of(args), controller)
     except BagError as exc:
         raise common.UsageError(str(exc)) from None
+    info["controller"] = info["controller"] or values["controller"]   # (the law rerun)
     u_new, u_rec = rerun(steps, values, limited=info["limited_reference"])
     res = compare(u_new, u_rec)
     print(f"rerun of {args.bag}: {info['steps']} steps, {values['controller']} with "
@@ -58,6 +59,13 @@ def run(args) -> int:
     if out is not None:
         common.staged_file(out, json.dumps({**res, **info, "tolerance": args.tolerance},
                                            indent=2) + "\n", replace=args.force)
+    if info["mode"].startswith("approximate"):
+        # a record-time pairing is not the node's arithmetic: no verdict at 1e-9 V
+        print(f"rerun: approximate (no controller state topics in the bag: cmd_vel and "
+              f"wheel_voltages paired by record time), differences up to {worst:.3e} V are "
+              "not judged against --tolerance; record the controller's ~/ topics (twomr "
+              "bringup --record does) for an exact rerun")
+        return 0
     if not worst <= args.tolerance:
         print(f"rerun: differs from the recorded voltages by up to {worst:.3e} V "
               f"(tolerance {args.tolerance:g} V)", file=sys.stderr)

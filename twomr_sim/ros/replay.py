@@ -16,13 +16,44 @@ from .session import MATCH_SETTLE
 
 
 def parse_remaps(items) -> dict:
+    """``["OLD:=NEW", ...]`` -> ``{OLD: NEW}``; ValueError for a NEW that is no topic name."""
+    from rclpy.exceptions import InvalidTopicNameException
+    from rclpy.validate_topic_name import validate_topic_name
     out = {}
     for item in items or ():
         if ":=" not in item:
             raise ValueError(f"--remap {item!r}: expected OLD:=NEW")
         old, new = item.split(":=", 1)
+        try:
+            validate_topic_name(new)
+        except InvalidTopicNameException:
+            raise ValueError(f"--remap {item!r}: {new!r} is not a ROS topic name (letters, "
+                             "digits, _ and /, not starting with a digit)") from None
         out[old] = new
     return out
+
+
+def check_replay(bag, topics, remaps: dict, start=None) -> None:
+    """Refuse, before publishing, what would fail half-way (ValueError).
+
+    A remap of a topic not replayed, two types on one name, a ``start``
+    after the bag's end.
+    """
+    for old in remaps:
+        if old not in topics:
+            raise ValueError(f"--remap {old}:=...: the bag has no topic {old} to replay "
+                             "(it has: " + ", ".join(sorted(topics)) + ")")
+    names = {}
+    for t in topics:
+        names.setdefault(remaps.get(t, t), set()).add(bag.topics[t])
+    for name, types in sorted(names.items()):
+        if len(types) > 1:
+            raise ValueError(f"--remap: {name} would carry " + " and ".join(sorted(types))
+                             + "; one topic has one type: remap one of them elsewhere")
+    length = (bag.end_time - bag.start_time) / 1e9
+    if start is not None and start > length:
+        raise ValueError(f"--start {start:g}: after the bag's end (it holds {length:.3f} s "
+                         "of messages)")
 
 
 def open_bag(path, topics=None, namespace=None):
@@ -129,6 +160,11 @@ def replay_bag(path, topics=None, remaps=(), namespace=None, **options) -> tuple
     from .session import private_node, stop_signals
     remap = parse_remaps(remaps)
     bag, names = open_bag(path, topics, namespace)
+    try:
+        check_replay(bag, names, remap, options.get("start"))
+    except ValueError:
+        bag.close()
+        raise
     os.environ.update(default_ros_env())
     stop = []
     try:
