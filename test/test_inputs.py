@@ -460,3 +460,40 @@ def test_ros_arguments_rcl_cannot_parse_are_one_line_and_exit_2():
     assert r.returncode == 2, r.stderr
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "bad --ros-args" in lines[0] and "all floats" in lines[0], lines
+
+
+#: Files of each class a file argument may be given (made in the test's folder).
+FILE_CLASSES = {"binary": b"\x00\x01\x02\xff\xfe", "empty": b"", "folder": None}
+#: Each file argument of each command, as argv with FILE where the file goes.
+FILE_ARGS = [
+    ["sim", "--duration", "0.1", "--out", "o", "--params", "FILE"],
+    ["urdf", "--params", "FILE"],
+    ["montecarlo", "--runs", "2", "--out", "o", "--ranges", "FILE"],
+    ["sim", "--duration", "0.1", "--out", "o", "--open-loop", "FILE"],
+    ["rerun", "FILE"],
+    ["report", "FILE", "--out", "o"],
+    ["identify", "FILE", "--mass", "9.5", "--out", "i.yaml"],
+    ["replay", "FILE", "--wait", "0"],
+    ["tune", "--identified", "FILE", "--out", "t.yaml"],
+]
+
+
+@pytest.mark.parametrize("kind", sorted(FILE_CLASSES))
+@pytest.mark.parametrize("argv", FILE_ARGS, ids=[" ".join(a[:2]) + "..." for a in FILE_ARGS])
+def test_every_file_argument_of_every_class_is_one_line_and_exit_2(tmp_path, monkeypatch,
+                                                                   capsys, argv, kind):
+    """Binary, empty, a folder where a file is expected (and a file where a bag folder
+    is): one line naming the file, exit 2, nothing written."""
+    monkeypatch.chdir(tmp_path)
+    name = "input.yaml"
+    if FILE_CLASSES[kind] is None:
+        (tmp_path / name).mkdir()
+    else:
+        (tmp_path / name).write_bytes(FILE_CLASSES[kind])
+        if argv[0] == "tune":         # its JSON beside it, of the same class
+            (tmp_path / "input.json").write_bytes(FILE_CLASSES[kind])
+    before = _tree(tmp_path)
+    assert main([name if a == "FILE" else a for a in argv]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and name.split(".")[0] in err[0], err
+    assert _tree(tmp_path) == before

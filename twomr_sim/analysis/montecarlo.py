@@ -85,11 +85,15 @@ def _entry_values(spec, entry: dict, key: str, where: str):
 
 def load_ranges(path) -> dict:
     """``{name: (distribution, {low, high} | {mean, std})}`` from a ranges YAML file."""
+    from twomr_control.config import TextFileError, read_utf8
     path = Path(path)
     try:
-        doc = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as exc:
-        raise RangesError(f"{path}: cannot read it: {exc}") from None
+        doc = yaml.safe_load(read_utf8(path))
+    except TextFileError as exc:
+        raise RangesError(f"{path}:{exc.line}: {exc.reason}" if exc.line else
+                          f"{path}: {exc.reason}") from None
+    except yaml.YAMLError as exc:
+        raise RangesError(f"{path}: not valid YAML: {exc}") from None
     if not isinstance(doc, dict) or set(doc) != {"plant_node"} or \
             not isinstance(doc["plant_node"], dict):
         raise RangesError(f"{path}: expected one block 'plant_node:' of entries "

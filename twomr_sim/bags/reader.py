@@ -227,7 +227,8 @@ class BagSource:
             try:
                 f, self._msgs = scan(path)
             except (ValueError, OSError, sqlite3.DatabaseError) as exc:
-                raise BagError(f"{path}: {exc}") from None
+                why = " ".join(str(exc).split())
+                raise BagError(why if why.startswith(str(path)) else f"{path}: {why}") from None
             if not self._msgs:
                 raise BagError(f"{path}: no metadata.yaml (the recorder did not close it) "
                                f"and no message recoverable from {f.name}")
