@@ -183,3 +183,10 @@ def test_one_run_gives_percentiles_but_no_interval():
     assert out == {5: (0.01, None, None), 50: (0.01, None, None), 95: (0.01, None, None)}
     two = sa.bootstrap_percentiles([0.01, 0.03])
     assert two[50][1] is not None and two[50][1] <= two[50][2]
+
+
+def test_parameter_labels_name_the_component_and_the_unit():
+    assert sa.readable_name("odom_twist_noise_std[1]") == "odom_twist_noise_std vy [m/s]"
+    assert sa.readable_name("mass") == "mass [kg]"
+    assert sa.readable_name("odom_pose_noise_std[2]") == "odom_pose_noise_std theta [rad]"
+    assert sa.readable_name("not_a_parameter") == "not_a_parameter"

@@ -577,7 +577,7 @@ def _sensitivity_figure(path: Path, ranked: dict) -> None:
                 height=h, xerr=[r["st_conf"].get(n, 0.0) for n in names]
                 if sobol_indices else None,
                 label=c if sobol_indices else f"{c} (R^2 {r['r2']:.2f})")
-    ax.set_yticks(np.arange(len(names)) + 0.4 - h / 2, names)
+    ax.set_yticks(np.arange(len(names)) + 0.4 - h / 2, [sa.readable_name(n) for n in names])
     ax.invert_yaxis()
     ax.axvline(0.0, color="k", lw=0.6)
     ax.set_xlabel("Sobol' total-order index ST on the final distance (lines: 95 %)"

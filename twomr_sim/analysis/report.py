@@ -24,7 +24,7 @@ FIGURES = {
     "fig5_sliding_surface_angular.png": "Fig. 5: sliding variable sigma_w",
     "fig6_wheel_voltages.png": "Fig. 6: wheel voltages u1, u2, u3",
     "fig7_adaptive_gains.png": "Fig. 7: adaptive gains a_hat",
-    "fig8_xy_path.png": "Fig. 8: XY path with start and stop points",
+    "fig8_xy_path.png": "Fig. 8: the robot's path in the odom frame",
 }
 
 
@@ -190,7 +190,7 @@ def draw_figures(runs: dict, out: Path, ideal_path=None, window=DISTURBANCE_WIND
         ax.set_aspect("equal", adjustable="datalim")
         ax.grid(True, lw=0.3)
         ax.legend(fontsize=8)
-        ax.set_title(FIGURES[name] + " (o start, s stop)")
+        ax.set_title(FIGURES[name] + " (circle: start, square: stop)")
         fig.tight_layout()
         fig.savefig(out / name, dpi=110)
         plt.close(fig)
@@ -209,17 +209,25 @@ def metrics_table(metrics: dict) -> str:
     labels = list(metrics)
     rows = []
 
-    def add(name, get):
-        rows.append("| " + name + " | " + " | ".join(_f(get(metrics[lb])) for lb in labels)
+    def add(name, get, window=None):
+        def cell(m):
+            # a window the run does not span all of (a shorter run) is marked so
+            part = window is not None and not m["windows"][window].get("covered", True)
+            return _f(get(m)) + (" (partial window)" if part else "")
+        rows.append("| " + name + " | " + " | ".join(cell(metrics[lb]) for lb in labels)
                     + " |")
 
+    rate = {"vx": "m/s", "vy": "m/s", "w": "rad/s"}
+    dist = {"vx": "m", "vy": "m", "w": "rad"}
     for wname in ("friction", "disturbance", "late_disturbance", "after"):
         for ch in CHANNELS:
-            add(f"{wname}: RMS e_{ch}", lambda m, w=wname, c=ch: m["windows"][w]["rms_e_" + c])
-        add(f"{wname}: max e_w", lambda m, w=wname: m["windows"][w]["max_e_w"])
-        add(f"{wname}: max sigma_w", lambda m, w=wname: m["windows"][w]["max_sigma_w"])
+            add(f"{wname}: RMS e_{ch} [{rate[ch]}]",
+                lambda m, w=wname, c=ch: m["windows"][w]["rms_e_" + c], wname)
+        add(f"{wname}: max e_w [rad/s]", lambda m, w=wname: m["windows"][w]["max_e_w"], wname)
+        add(f"{wname}: max sigma_w [rad/s]",
+            lambda m, w=wname: m["windows"][w]["max_sigma_w"], wname)
     for ch in CHANNELS:
-        add(f"whole run: IAE e_{ch}", lambda m, c=ch: m["whole_run"]["iae_" + c])
+        add(f"whole run: IAE e_{ch} [{dist[ch]}]", lambda m, c=ch: m["whole_run"]["iae_" + c])
     add("final distance to ideal end [m]", lambda m: m.get("final_distance_to_ideal_end"))
     for i in range(3):
         add(f"chattering index u{i + 1} [V/s]", lambda m, i=i: m["chattering_index"][i])

@@ -34,11 +34,11 @@ def write_run_outputs(out, runs: dict, walls: dict, ideal, t_end: float, source:
         sources[name] = f"{source}, {wall:.2f} s wall ({t_end / wall:.0f}x real time)"
     names = list(runs)
     if len(names) == 1:
-        write_csv(runs[names[0]], out / "timeseries.csv")
+        write_csv(runs[names[0]], out / "timeseries.csv", closed_loop=True)
     else:
         for name in names:
             (out / name).mkdir(exist_ok=True)
-            write_csv(runs[name], out / name / "timeseries.csv")
+            write_csv(runs[name], out / name / "timeseries.csv", closed_loop=True)
             _write_json(out / name / "metrics.json", metrics[name])
     report = write_report(runs, metrics, out, title, (xs, ys), sources, guides=guides)
     if len(names) == 1:  # single run: metrics.json holds that run's metrics

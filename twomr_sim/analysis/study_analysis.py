@@ -20,6 +20,7 @@ import shlex
 import numpy as np
 
 __all__ = ["bootstrap_percentiles", "worst_run", "sim_command", "parameter_columns",
+           "readable_name",
            "rank_regression"]
 
 #: Bootstrap resamples and the confidence level of the intervals.
@@ -89,6 +90,30 @@ def sim_command(config_files, controller: str, plant_values: dict, out: str,
         args += ["-p", f"plant_node.{k}:={text}"]
     args += ["--controllers", controller, "--out", out]
     return " ".join(shlex.quote(a) for a in args)
+
+
+def readable_name(column: str) -> str:
+    """``odom_twist_noise_std[1]`` -> ``odom_twist_noise_std vy [m/s]``: a label with units.
+
+    The unit is the plant parameter's (a vector's, per component); a vector's
+    components are named as its meaning has them (twist vx, vy, w; pose x, y,
+    theta; direction x, y, w; wheels 1, 2, 3).
+    """
+    from twomr_control.params import spec_map
+    base, _, index = column.partition("[")
+    spec = spec_map("plant_node").get(base)
+    if spec is None:
+        return column
+    units = [u.strip() for u in spec.unit.split(",")] if spec.unit else []
+    if not index:
+        return f"{base} [{spec.unit}]" if spec.unit and spec.unit != "-" else base
+    i = int(index.rstrip("]"))
+    parts = ("vx", "vy", "w") if "twist" in base else ("x", "y", "theta") if "pose" in base \
+        else ("x", "y", "w") if "direction" in base \
+        else ("wheel 1", "wheel 2", "wheel 3") if base.startswith("wheel") else None
+    part = parts[i] if parts and i < len(parts) else str(i)
+    unit = units[i] if i < len(units) else (units[0] if units else "")
+    return f"{base} {part}" + (f" [{unit}]" if unit and unit != "-" else "")
 
 
 def parameter_columns(table: dict) -> dict:

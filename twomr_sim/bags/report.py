@@ -121,7 +121,7 @@ def report_bags(bags, out, topics=None, labels=None, scenario=None) -> tuple:
     out.mkdir(parents=True, exist_ok=True)
     for label in runs:
         (out / label).mkdir(exist_ok=True)
-        write_csv(runs[label], out / label / "timeseries.csv")
+        write_csv(runs[label], out / label / "timeseries.csv", closed_loop=True)
     report = write_report(runs, metrics, out, "twomr report from bags: " + ", ".join(runs),
                           (ideal[0], ideal[1]) if ideal else None, sources, notes,
                           guides=None if scenario is None else guides_from(scenario.controller))

@@ -37,8 +37,13 @@ def empty_run(n: int) -> dict:
     return {c: np.full(n, np.nan) for c in COLUMNS}
 
 
-def write_csv(run: dict, path, rows_per_write: int = 20_000) -> None:
+def write_csv(run: dict, path, rows_per_write: int = 20_000, closed_loop: bool = False) -> None:
     """Write ``run`` as CSV with the :data:`COLUMNS` header; NaN cells empty.
+
+    ``closed_loop``: the last row's voltages are the answer to the last
+    measurement, computed as the run ended and never applied to the robot;
+    they are left empty (a figure or a metric of the applied voltages would
+    otherwise show a sample that never was).
 
     Numbers are written as ``repr`` writes them (the shortest text that reads
     back to the same float).  Rows go out ``rows_per_write`` at a time,
@@ -47,6 +52,11 @@ def write_csv(run: dict, path, rows_per_write: int = 20_000) -> None:
     """
     cols = [np.asarray(run[c], dtype=float) for c in COLUMNS]
     n = len(cols[0])
+    if closed_loop and n:
+        for c in ("u1", "u2", "u3"):
+            j = COLUMNS.index(c)
+            cols[j] = cols[j].copy()
+            cols[j][-1] = np.nan
     with open(path, "w", newline="") as fh:
         # what csv.writer writes (numbers and empty cells need no quoting)
         fh.write(",".join(COLUMNS) + "\r\n")
