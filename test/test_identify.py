@@ -225,6 +225,9 @@ def test_excite_then_identify_over_dds(tmp_path):
     doc = json.loads((tmp_path / "id" / "identified.json").read_text())
     assert doc["validation"]["samples"] > 1000      # the last 7.5 s at 200 Hz
     assert min(doc["validation"]["fit_percent"]) > 80.0, doc["validation"]
+    verdicts = doc["validation"]["verdict"]     # every channel judged, in words
+    assert set(verdicts) == {"vx", "vy", "w"} and all(
+        v.startswith(("good fit", "poor fit")) and "residual" in v for v in verdicts.values())
     assert doc["estimates"]["twist_lag"]["value"] == pytest.approx(0.0025, abs=1e-9)
     report = (tmp_path / "id" / "identified.md").read_text()
     assert "## Validation on held-out data" in report and "| vx |" in report
@@ -247,3 +250,18 @@ def test_excite_then_identify_over_dds(tmp_path):
                        timeout=300)
     assert r.returncode == 2 and "not identifiable" in r.stderr and "alpha" in r.stderr
     assert not (tmp_path / "flat.yaml").exists()
+
+
+def test_the_held_out_verdict_names_the_fit_and_the_voltages_the_model_misses():
+    from types import SimpleNamespace
+    from twomr_sim.analysis.identification_report import channel_verdict
+    v = SimpleNamespace(fit_percent=[95.0, 70.0, 99.0], bound=0.05,
+                        outside_cross=np.array([[0.0, 0.0, 0.5], [0.0, 0.0, 0.0],
+                                                [0.0, 0.0, 0.0]]),
+                        crosscorr=np.array([[[0.01], [0.02], [0.2]], [[0.0]] * 3,
+                                            [[0.0]] * 3]))
+    assert channel_verdict(v, 0) == ("good fit (95.0 %); residual correlated with u3 (|r| "
+                                     "up to 0.200, white bound 0.050): an effect of that "
+                                     "voltage the model misses")
+    assert channel_verdict(v, 1).startswith("poor fit (70.0 % < 90 %)")
+    assert channel_verdict(v, 2) == "good fit (99.0 %); residual uncorrelated with the voltages"

@@ -47,15 +47,45 @@ def summary_table(res) -> str:
     return "\n".join(lines)
 
 
+#: A channel's held-out fit at least this is good enough for a nominal model [%].
+FIT_OK = 90.0
+#: Share of lags a residual-voltage cross-correlation may have outside the 99 % bound
+#: before the voltages are said to explain the error (1 % by chance) [-].
+CROSS_OK = 0.05
+
+
+def channel_verdict(v, c: int) -> str:
+    """Return the held-out verdict of channel ``c``, in words: the fit, then the voltages.
+
+    The fit is good at :data:`FIT_OK` or more.  A residual correlated with a
+    voltage on more than :data:`CROSS_OK` of the lags is an effect of that
+    voltage the model misses (a delay, a dead band, a slew limit), said with
+    its size against the white bound.  The autocorrelation is reported, not
+    judged: a simulation error adds up slowly and is rarely white even for a
+    good model.
+    """
+    fit = v.fit_percent[c]
+    out = f"good fit ({fit:.1f} %)" if fit >= FIT_OK else \
+        f"poor fit ({fit:.1f} % < {FIT_OK:g} %)"
+    bad = [i for i in range(3) if v.outside_cross[c, i] > CROSS_OK]
+    if not bad:
+        return out + "; residual uncorrelated with the voltages"
+    worst = max(float(np.max(np.abs(v.crosscorr[c, i]))) for i in bad)
+    return (out + "; residual correlated with " + ", ".join(f"u{i + 1}" for i in bad)
+            + f" (|r| up to {worst:.3f}, white bound {v.bound:.3f}): an effect of "
+            + ("that voltage" if len(bad) == 1 else "those voltages") + " the model misses")
+
+
 def validation_table(v) -> str:
     """Tabulate the held-out fit and the residual tests per channel in markdown."""
-    lines = ["| channel | fit [%] | autocorrelation outside 99 % bound | "
-             "cross-correlation with u1, u2, u3 outside (max abs) |", "|---|---|---|---|"]
+    lines = ["| channel | fit [%] | autocorrelation outside 99 % bound (not judged) | "
+             "cross-correlation with u1, u2, u3 outside (max abs) | verdict |",
+             "|---|---|---|---|---|"]
     for c, name in enumerate(CHANNELS):
         cross = ", ".join(f"{100 * v.outside_cross[c, i]:.0f} % "
                           f"({np.max(np.abs(v.crosscorr[c, i])):.3f})" for i in range(3))
         lines.append(f"| {name} | {v.fit_percent[c]:.1f} | {100 * v.outside_auto[c]:.0f} % "
-                     f"| {cross} |")
+                     f"| {cross} | {channel_verdict(v, c)} |")
     lines.append(f"\n{len(v.t)} held-out samples ({v.t[-1] - v.t[0]:.1f} s); 99 % bound of a "
                  f"white sequence {v.bound:.3f}; lags up to {v.autocorr.shape[1] - 1} samples")
     return "\n".join(lines)
@@ -115,6 +145,7 @@ def report_json(res, validation, source: str) -> str:
         "validation": None if validation is None else {
             "samples": int(len(validation.t)), "fit_percent": list(validation.fit_percent),
             "bound99": validation.bound, "outside_auto": list(validation.outside_auto),
+            "verdict": {name: channel_verdict(validation, c) for c, name in enumerate(CHANNELS)},
             "outside_cross": validation.outside_cross.tolist(),
             "max_abs_cross": np.max(np.abs(validation.crosscorr), axis=2).tolist()},
     }
@@ -168,5 +199,6 @@ def validation_plot(v, path) -> None:
     plt.close(fig)
 
 
-__all__ = ["CHANNELS", "report_json", "report_markdown", "residual_plot",
+__all__ = ["CHANNELS", "CROSS_OK", "FIT_OK", "channel_verdict", "report_json", "report_markdown",
+           "residual_plot",
            "summary_table", "unit", "validation_plot", "validation_table"]
