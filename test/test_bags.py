@@ -532,11 +532,6 @@ def _bad_bags(tmp_path, lockstep_bag):
     cases["missing"] = (tmp_path / "nope", "no such bag")
     (tmp_path / "empty").mkdir()
     cases["not a bag"] = (tmp_path / "empty", "not a bag")
-    trunc = tmp_path / "truncated"
-    shutil.copytree(lockstep_bag, trunc)
-    f = next(trunc.glob("*.mcap"))
-    f.write_bytes(f.read_bytes()[: f.stat().st_size // 2])
-    cases["truncated mcap"] = (trunc, str(trunc))
     corrupt = tmp_path / "corrupt"
     corrupt.mkdir()
     (corrupt / "corrupt.db3").write_bytes(b"this is not sqlite" * 100)
@@ -552,6 +547,23 @@ def _bad_bags(tmp_path, lockstep_bag):
         w.write(c, 1, b"\x00\x01\x00\x00" + b"\x00" * 8)
     cases["unknown type"] = (unknown, "my_msgs/msg/Thing")
     return cases
+
+
+def test_a_truncated_mcap_is_recovered_with_its_metadata_there(tmp_path, lockstep_bag):
+    """A bag whose storage file was cut short (its metadata.yaml beside it): what the file
+    holds up to the cut is used, and every command says it was recovered."""
+    trunc = tmp_path / "truncated"
+    shutil.copytree(lockstep_bag, trunc)
+    f = next(trunc.glob("*.mcap"))
+    f.write_bytes(f.read_bytes()[: f.stat().st_size // 2])
+    r = twomr("rerun", trunc, timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "warning" in r.stderr and "recovered" in r.stderr and "truncated?" in r.stderr
+    r = twomr("report", trunc, "--out", tmp_path / "rep", timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "recovered" in (tmp_path / "rep" / "report.md").read_text()
+    run, info = read_run(trunc)
+    assert info["recovered"] and 50 < run["t"].size < 2001
 
 
 def test_bad_bags_give_one_clear_error(tmp_path, lockstep_bag):

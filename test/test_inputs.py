@@ -235,9 +235,9 @@ def test_pairing_rules():
     # two different answers stamped with one step
     two = (np.array([0, 5 * ms, 5 * ms]), np.array([[1.0, 1, 1], [2, 2, 2], [9, 9, 9]]))
     assert "two different answers" in check_pairing(odom, two, None, lockstep=True)
-    # a step the plant took without an answer stamped with it
+    # a step whose answer the bag lacks (the recording ended, or lost it): not judged
     orphan = (np.array([0, 5 * ms, 7 * ms]), np.array([[1.0, 1, 1], [2, 2, 2], [0, 0, 0]]))
-    assert "without an answer" in check_pairing(odom, answers, orphan, lockstep=True)
+    assert check_pairing(odom, answers, orphan, lockstep=True) is None
     # unstamped voltages: fine without resends, refused with one
     assert check_pairing(odom, None, None, lockstep=True) is None
     assert "carry no stamps" in check_pairing(resends, None, None, lockstep=True)

@@ -52,13 +52,13 @@ def check_pairing(odom_stamps, answers=None, applied=None, lockstep: bool = Fals
     * what was applied is what answered: the voltage the plant held over the
       step at ``t_k`` equals the answer stamped ``t_k`` (a plant that steps on
       a stale answer breaks this from the first resend on);
-    * the plant never stepped without an answer: every applied step has one,
-      where the bag holds answers;
     * with neither stamped answers nor applied voltages, a resent odometry
       leaves no way to tell which unstamped voltage stepped which period.
 
-    The returned sentence names the first bad step's time from the first
-    odometry stamp [s].
+    A step whose answer the bag does not hold (a recording that ended, or
+    lost a message) is not judged: the rules speak of what is there.  The
+    returned sentence names the first bad step's time from the first odometry
+    stamp [s].
     """
     if not lockstep:
         return None
@@ -88,12 +88,10 @@ def check_pairing(odom_stamps, answers=None, applied=None, lockstep: bool = Fals
             own, first = np.unique(s, return_index=True)
             pos = np.minimum(np.searchsorted(own, a_s), len(own) - 1)
             has = own[pos] == a_s
-            bad = ~has
+            bad = np.zeros(len(a_s), bool)
             bad[has] = np.any(a_v[has] != v[first[pos[has]]], axis=1)
             if bad.any():
                 j = int(np.argmax(bad))
-                if not has[j]:
-                    return f"{at(a_s[j])}: the plant stepped it without an answer stamped with it"
                 return (f"{at(a_s[j])}: the plant applied {volts(a_v[j])} V, but the answer "
                         f"stamped with that step was {volts(v[first[pos[j]]])} V (it held another "
                         "step's answer, or 0 V: see the plant's /diagnostics)")

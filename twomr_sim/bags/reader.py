@@ -223,38 +223,52 @@ class BagSource:
         if not path.exists():
             raise BagError(f"{path}: no such bag (file or folder)")
         if path.is_dir() and not (path / "metadata.yaml").exists():
-            from .recovery import scan
-            try:
-                f, self._msgs = scan(path)
-            except (ValueError, OSError, sqlite3.DatabaseError) as exc:
-                why = " ".join(str(exc).split())
-                raise BagError(why if why.startswith(str(path)) else f"{path}: {why}") from None
-            if not self._msgs:
-                raise BagError(f"{path}: no metadata.yaml (the recorder did not close it) "
-                               f"and no message recoverable from {f.name}")
-            self.topics = {m[0]: m[1] for m in self._msgs}
-            self.start_time = self._msgs[0][2]
-            self.end_time = max(m[2] for m in self._msgs)
-            self.recovered = True
-            self.note = (f"recovered {len(self._msgs)} messages from {f.name} (no "
-                         "metadata.yaml: the recorder was killed before closing the bag)")
+            self._recover(path, "no metadata.yaml: the recorder was killed before closing "
+                          "the bag")
         else:
             try:
                 self._reader = AnyReader([path], default_typestore=store)
                 self._reader.open()
             except Exception as exc:  # rosbags raises several kinds for broken bags
-                raise BagError(f"{path}: cannot open as a rosbag2 bag: {exc}") from None
-            self.topics = {c.topic: c.msgtype for c in self._reader.connections}
-            self.start_time = self._reader.start_time
-            self.end_time = self._reader.end_time
-            self.decode = self._reader.deserialize
-            self.recovered = False
-            self.note = str(path)
+                self._reader = None
+                why = f"{path}: cannot open as a rosbag2 bag: {exc}"
+                from .recovery import storage_file
+                if not path.is_dir() or storage_file(path) is None:
+                    raise BagError(why) from None
+                # a metadata.yaml beside a storage file that does not open (truncated, a
+                # copy cut short): what the file holds up to the damage, said so
+                self._recover(path, "its metadata.yaml is there, but the storage file "
+                              "does not open as a whole (truncated?)", why)
+            else:
+                self.topics = {c.topic: c.msgtype for c in self._reader.connections}
+                self.start_time = self._reader.start_time
+                self.end_time = self._reader.end_time
+                self.decode = self._reader.deserialize
+                self.recovered = False
+                self.note = str(path)
         unknown = sorted({t for t in self.topics.values() if t not in store.types and (
             self._reader is None or t not in self._reader.typestore.types)})
         if unknown:
             self.close()
             raise BagError(f"{path}: unknown message type(s) " + ", ".join(unknown))
+
+    def _recover(self, path, how: str, refused: str | None = None) -> None:
+        """Take the messages a storage file holds up to where it ends or is damaged."""
+        from .recovery import scan
+        try:
+            f, self._msgs = scan(path)
+        except (ValueError, OSError, sqlite3.DatabaseError) as exc:
+            why = " ".join(str(exc).split())
+            raise BagError(refused or (why if why.startswith(str(path)) else
+                                       f"{path}: {why}")) from None
+        if not self._msgs:
+            raise BagError(refused or f"{path}: no metadata.yaml (the recorder did not close "
+                           f"it) and no message recoverable from {f.name}")
+        self.topics = {m[0]: m[1] for m in self._msgs}
+        self.start_time = self._msgs[0][2]
+        self.end_time = max(m[2] for m in self._msgs)
+        self.recovered = True
+        self.note = f"recovered {len(self._msgs)} messages from {f.name} ({how})"
 
     def messages(self, wanted, start=None, stop=None):
         if self._reader is None:

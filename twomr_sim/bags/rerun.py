@@ -65,7 +65,7 @@ def steps_from_bag(path, topics=None):
                 steps.append((s, _odom_twist(odom[s]), b["cmd"][ref[k]][1] if ref[k] >= 0
                               else None, b["volts"][volt[k]][1]))
     info = {"mode": mode, "controller": controller_kind(state), "steps": len(steps),
-            "limited_reference": bool(state["reference"])}
+            "limited_reference": bool(state["reference"]), "storage": b["source"]}
     return steps, info
 
 

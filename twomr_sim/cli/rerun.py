@@ -48,6 +48,8 @@ def run(args) -> int:
     except BagError as exc:
         raise common.UsageError(str(exc)) from None
     info["controller"] = info["controller"] or values["controller"]   # (the law rerun)
+    if info["storage"].startswith("recovered"):       # a damaged bag: said, then used
+        print(f"twomr rerun: warning: {args.bag}: {info['storage']}", file=sys.stderr)
     u_new, u_rec = rerun(steps, values, limited=info["limited_reference"])
     res = compare(u_new, u_rec)
     print(f"rerun of {args.bag}: {info['steps']} steps, {values['controller']} with "
