@@ -86,6 +86,8 @@ CASES = [
     (["excite", "--record", "e", "--wheel-speed", "0"], ["--wheel-speed", "0 is out of range"]),
     (["excite", "--record", "e", "--max-distance", "0.2"],
      ["goes 0.", "from its start, over --max-distance 0.2 m", "lower --wheel-speed"]),
+    (["excite", "--record", "e", "-p", "trajectory_node.excitation_amplitude:=[0.0,0.0,0.0]"],
+     ["excitation of zero amplitude"]),
     (["demo", "--controllers", "aismc,bogus", "--out", "d"], ["unknown controller 'bogus'"]),
     (["check-driver", "--volts", "nan"], ["--volts", "not finite"]),
     (["check-driver", "--volts", "30"], ["--volts 30.0", "voltage_limit"]),

@@ -64,6 +64,11 @@ def _size(args, extra: dict) -> None:
     extent = path_extent(profile, args.duration)
     peak = peak_wheel_speed(profile, args.duration, J)
     amp = ", ".join(f"{a:.3g}" for a in tr["excitation_amplitude"])
+    if not any(tr["excitation_amplitude"]):
+        raise common.UsageError(
+            f"trajectory_node.excitation_amplitude [{amp}]: an excitation of zero amplitude "
+            "moves nothing to identify; leave it out (--wheel-speed sizes it) or give one "
+            "above zero")
     if extent > args.max_distance:
         raise common.UsageError(
             f"the excitation (amplitude [{amp}], fastest wheel {peak:.2f} m/s) goes "

@@ -1,0 +1,54 @@
+"""The README's examples run as written: the blocks between readme-examples markers.
+
+Each line is run in order with bash, as a user would from the repository's folder
+(here a fresh folder whose ``config`` is the repository's, ``.venv/bin/`` this
+environment's), on a DDS domain of the test's own; every line must exit 0 and leave
+what the next one reads.
+"""
+
+import re
+import shlex
+import subprocess
+
+import pytest
+
+from ros_helpers import BIN, ROOT, next_domain, ros_env
+
+pytestmark = [pytest.mark.dds, pytest.mark.slow]
+
+
+def readme_examples() -> list:
+    """The command lines of README.md's examples blocks, in order (comments cut off)."""
+    text = (ROOT / "README.md").read_text()
+    blocks = re.findall(r"<!-- readme-examples: run -->\s*```sh\n(.*?)```", text, re.S)
+    assert blocks, "README.md has no readme-examples block"
+    lines = [line.split("  #")[0].strip() for b in blocks for line in b.splitlines()]
+    return [line for line in lines if line]
+
+
+def test_the_examples_name_only_what_they_make_or_the_package_ships():
+    made = set()
+    for line in readme_examples():
+        args = shlex.split(line.split(">")[0])
+        outs = [args[i + 1] for i, a in enumerate(args[:-1]) if a in ("--record", "--out")]
+        if ">" in line:
+            outs.append(line.rsplit(">", 1)[1].strip())
+        for a in args:
+            if a.startswith("config/"):
+                assert (ROOT / a).is_file(), f"{line!r}: {a} is not shipped"
+            elif a.startswith("out/") and a not in outs:
+                assert any(a == m or a.startswith(m + "/") for m in made), \
+                    f"{line!r} reads {a}, which no earlier line makes"
+        made.update(outs)
+
+
+def test_the_readme_examples_run_as_written(tmp_path):
+    (tmp_path / "config").symlink_to(ROOT / "config")
+    env = dict(ros_env(next_domain()), TWOMR_FOREIGN_CHECK="0.5")
+    for line in readme_examples():
+        r = subprocess.run(["bash", "-c", line.replace(".venv/bin/", f"{BIN}/")],
+                           cwd=tmp_path, env=env, capture_output=True, text=True,
+                           timeout=600, stdin=subprocess.DEVNULL)
+        assert r.returncode == 0, (line, r.stdout[-2000:], r.stderr[-2000:])
+    for made in ("ex/tuned.yaml", "ex/cmp/report.md", "ol/report.md", "noisy/report.md"):
+        assert (tmp_path / "out" / made).is_file(), made
