@@ -473,3 +473,24 @@ def test_rerun_of_a_limited_run_takes_the_recorded_reference_as_it_is(tmp_path):
     # (limited twice, the jerk ramps of the recorded reference come out 7.8 V apart)
     assert r.returncode == 0, r.stdout + r.stderr
     assert "equal to the recorded voltages" in r.stdout, r.stdout
+
+
+def test_wheel_odometry_never_moves_time_back_nor_takes_a_nan_nor_integrates_a_gap():
+    import math
+    from twomr_control.model import layout_jacobian
+    from twomr_control.params import defaults
+    from twomr_control.wheel_odometry import WheelOdometry
+    v = defaults("controller_node")
+    odo = WheelOdometry(layout_jacobian(v, "nominal_"), 0.05, max_gap=0.5)
+    odo.update(0, (10.0, 10.0, 10.0))                  # spinning in place
+    odo.update(5_000_000, (10.0, 10.0, 10.0))
+    before = (odo.pose, odo.twist, odo.last_t_ns)
+    for t, w in ((4_000_000, (1.0, 1.0, 1.0)), (5_000_000, (1.0, 1.0, 1.0)),
+                 (6_000_000, (math.nan, 0.0, 0.0))):
+        with pytest.raises(ValueError):
+            odo.update(t, w)
+        assert (odo.pose, odo.twist, odo.last_t_ns) == before   # state untouched
+    odo.update(5_000_000 + 2_000_000_000, (10.0, 10.0, 10.0))   # 2 s later: a gap
+    assert odo.gaps == 1 and odo.pose == before[0]            # not integrated
+    odo.update(5_000_000 + 2_005_000_000, (10.0, 10.0, 10.0))
+    assert odo.pose[2] != before[0][2]                         # integrating again

@@ -231,6 +231,28 @@ def test_cmd_vel_timeout_change_holds_zero_on_the_next_step(ctx):
             tw.close()
 
 
+def test_cmd_vel_timeout_zero_disables_it_and_a_zero_stamp_is_now(ctx):
+    """As ros2_controllers: cmd_vel_timeout 0 holds the last reference for ever, and a
+    TwistStamped with stamp 0 is taken as stamped now (not as stale)."""
+    from geometry_msgs.msg import TwistStamped
+    tw = ControllerTwin(ctx, {"cmd_vel_timeout": 0.0})
+    try:
+        tw.step(0, _zero(0), _ref(0))
+        tw.step(1000, _zero(1000), _ref(1000), with_reference=False)   # 5 s later
+        assert tw.node.holding is None
+        tw.node.refs.clear()
+        m = TwistStamped()                               # header.stamp left 0
+        m.twist.linear.x = 0.05
+        tw.node._on_cmd_vel(m)
+        assert tw.node.refs and tw.node.refs[-1][0] > 0
+        # odometry stamped just after "now" (the twin's clock): that reference is in force
+        tw.step(2100, _zero(2100), _ref(2100), with_reference=False)
+        assert tw.node.holding is None
+        assert [x for name, x in tw.out if name == "wheel_voltages"][-1] != (0.0, 0.0, 0.0)
+    finally:
+        tw.close()
+
+
 def _intruders(ctx, topic, msg_type, n=2):
     """``n`` extra publishers on ``topic`` from a node of their own in this process."""
     node = rclpy.create_node("intruder", context=ctx)

@@ -402,6 +402,11 @@ CONTROLLER = (
                          "pose"),
     _covariance_diagonal("twist_covariance_diagonal", (1e-4, 1e-4, 1e6, 1e6, 1e6, 1e-3),
                          "twist"),
+    _d("wheel_odometry_max_gap", 0.5, "s",
+       "Measurement joint_states: a reading more than this after the previous one is not "
+       "integrated over the gap (the speeds say nothing of it): the wheel odometry keeps "
+       "its pose, restarts its time base and says so.", 0.0, 3600.0, low_open=True,
+       change=FIXED),
     _s("mode", "event", "When to compute: on every odometry message (event) or on a "
        "timer of control_period with the latest odometry (timer).", ("event", "timer"),
        change=FIXED),
@@ -422,8 +427,10 @@ CONTROLLER = (
        "Odometry older than this (by the node clock) makes the controller hold 0 V.",
        0.0, 60.0, low_open=True),
     _d("cmd_vel_timeout", 0.5, "s",
-       "A reference older than this (stamp, or arrival for Twist) makes it hold 0 V.",
-       0.0, 600.0, low_open=True),
+       "A reference older than this (stamp, or arrival for Twist) makes it hold 0 V; 0 "
+       "disables the timeout (the last reference is held for ever, as "
+       "ros2_controllers' cmd_vel_timeout 0 does).",
+       0.0, 600.0),
     _s("extra_publisher_action", "warn",
        "What to do while odom or cmd_vel has more than one publisher: warn (log it once "
        "and go on: a second reference source is often a teleop on purpose) or hold "

@@ -73,15 +73,22 @@ class WheelOdometry:
     jacobian : the layout's ``J_b`` (3 x 3)
     wheel_radius : ``r_w`` [m]
     initial_pose : ``[x, y, theta]`` [m, m, rad] at the first reading
+    max_gap : longest time between two readings the pose is integrated over [s];
+        after a longer gap (a driver that stalled, a cable) the speeds say nothing
+        of what happened in it: the time base restarts at the new reading, the pose
+        is kept, and :attr:`gaps` counts it (None: no limit)
 
     """
 
-    def __init__(self, jacobian, wheel_radius: float, initial_pose=(0.0, 0.0, 0.0)):
+    def __init__(self, jacobian, wheel_radius: float, initial_pose=(0.0, 0.0, 0.0),
+                 max_gap: float | None = None):
         if not wheel_radius > 0.0:
             raise ValueError(f"wheel_radius must be > 0 m, got {wheel_radius}")
         self.jacobian = np.asarray(jacobian, dtype=float)
         self.wheel_radius = float(wheel_radius)
         self.initial_pose = tuple(float(v) for v in initial_pose)
+        self.max_gap_ns = None if max_gap is None else int(round(max_gap * 1e9))
+        self.gaps = 0               #: readings after a gap longer than max_gap
         self.reset()
 
     def reset(self) -> None:
@@ -96,10 +103,22 @@ class WheelOdometry:
         The pose moves along the arc of this twist over the time since the
         previous reading: an encoder driver's speeds are the count differences
         over the interval before their stamp, so they describe that interval.
+
+        Raises ValueError, the state unchanged, for a non-finite speed or a
+        stamp not after the previous reading's (time never moves back).
         """
+        if not all(math.isfinite(float(w)) for w in omega):
+            raise ValueError(f"non-finite wheel speed in {list(omega)}")
+        if self.last_t_ns is not None and t_ns <= self.last_t_ns:
+            raise ValueError(f"reading stamped {t_ns} ns, not after the last one "
+                             f"({self.last_t_ns} ns)")
         nu = twist_from_joint_speeds(omega, self.jacobian, self.wheel_radius)
-        if self.last_t_ns is not None and t_ns > self.last_t_ns:
-            self.pose = arc_step(self.pose, nu, (t_ns - self.last_t_ns) / 1e9)
+        if self.last_t_ns is not None:
+            dt_ns = t_ns - self.last_t_ns
+            if self.max_gap_ns is not None and dt_ns > self.max_gap_ns:
+                self.gaps += 1          # not integrated: the time base restarts here
+            else:
+                self.pose = arc_step(self.pose, nu, dt_ns / 1e9)
         self.last_t_ns = t_ns
         self.twist = nu
         return nu

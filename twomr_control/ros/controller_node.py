@@ -151,7 +151,8 @@ class ControllerNode(Node):
         """Wheel odometry from joint_states, published on odom (and /tf)."""
         self.joint_names = tuple(v["wheel_joint_names"])
         self.wheel_odometry = WheelOdometry(layout_jacobian(v, "nominal_"),
-                                            v["nominal_wheel_radius"])
+                                            v["nominal_wheel_radius"],
+                                            max_gap=v["wheel_odometry_max_gap"])
         self.wheel_odom_msg = m = Odometry()
         m.header.frame_id, m.child_frame_id = v["odom_frame"], v["base_frame"]
         m.pose.covariance = _diagonal(v["pose_covariance_diagonal"])
@@ -227,7 +228,13 @@ class ControllerNode(Node):
         if stamp == odo.last_t_ns:
             z = odo.twist                            # a resend: the same reading
         else:
+            gaps = odo.gaps
             z = odo.update(stamp, omega)
+            if odo.gaps > gaps:
+                self.log("joints-gap", f"joint_states {stamp / 1e9:.3f} s came more than "
+                         f"wheel_odometry_max_gap {odo.max_gap_ns / 1e9:g} s after the last "
+                         "one: the gap is not integrated (the pose is kept, the time base "
+                         f"restarts; {odo.gaps} such gaps)")
             self._publish_wheel_odometry(msg.header.stamp)
         self._on_measurement(stamp, z)
 
@@ -263,7 +270,9 @@ class ControllerNode(Node):
         if not _finite(*z_d):
             self.log("cmd-nonfinite", f"ignoring cmd_vel with a non-finite value {z_d}")
             return
-        stamp = _stamp_ns(msg.header) if self.stamped else self.get_clock().now().nanoseconds
+        stamp = _stamp_ns(msg.header) if self.stamped else 0
+        if stamp == 0:            # Twist, or a TwistStamped left unstamped: "now" (as the peer)
+            stamp = self.get_clock().now().nanoseconds
         if self.stamped and self._from_the_future(stamp):
             self.log("cmd-future", f"dropping cmd_vel stamped {stamp / 1e9:.3f} s, more than "
                      f"{FUTURE_TOLERANCE_NS / 1e9:g} s ahead of this node's clock")
@@ -370,7 +379,7 @@ class ControllerNode(Node):
             self._hold(t_ns, "more than one publisher on " + self.watch.describe())
             return
         age = (t_ns if self.stamped else self.get_clock().now().nanoseconds) - ref[0]
-        if age > v["cmd_vel_timeout"] * 1e9:
+        if v["cmd_vel_timeout"] > 0.0 and age > v["cmd_vel_timeout"] * 1e9:
             self._hold(t_ns, f"cmd_vel older than {v['cmd_vel_timeout']:g} s")
             return
         if dt is None:

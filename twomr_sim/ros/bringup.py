@@ -232,12 +232,10 @@ class Bringup:
                 from .recorder import BagRecorder
                 taps = {"/clock": lambda data: self.clock.at(*clock_from_cdr(data))} \
                     if self.lockstep else None
-                # /tf and joint_states repeat odom (its pose; J_b of its twist): left out,
-                # so the recorder keeps up in real time (ros2 bag record can take them)
-                skip = {resolved(t, self.namespace or "/") for t in ("/tf", "joint_states")}
+                # every topic of the system, /tf and joint_states included (tools such as
+                # rviz and robot_state_publisher replay them)
                 self.recorder = BagRecorder(self.node, self.record,
-                                            sorted((n, t) for n, t in self.topics.items()
-                                                   if n not in skip),
+                                            sorted(self.topics.items()),
                                             self.storage,
                                             bag_custom_data(self.plan, self.namespace), taps)
         except Exception as exc:

@@ -63,8 +63,11 @@ class _Runner:
         stamp = m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
         if len(vel) == len(names) and all(n in names for n in self.opts.joint_names):
             omega = [float(vel[names.index(n)]) for n in self.opts.joint_names]
-            twist = self.odometry.update(stamp, omega) if all(
-                np.isfinite(omega)) else (float("nan"),) * 3
+            try:              # a stale or repeated stamp, a NaN: judged by the checks
+                twist = self.odometry.update(stamp, omega)
+            except ValueError:
+                twist = (float("nan"),) * 3 if not all(np.isfinite(omega)) else \
+                    self.odometry.twist
             key = dc.joint_key(self.opts.joint_names)
         else:                         # named in the table's "wheel joints" row
             twist, key = (float("nan"),) * 3, dc.joint_key(names) + " (velocities missing)" \
