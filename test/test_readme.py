@@ -17,13 +17,18 @@ from ros_helpers import BIN, ROOT, next_domain, ros_env
 pytestmark = [pytest.mark.dds, pytest.mark.slow]
 
 
-def readme_examples() -> list:
-    """The command lines of README.md's examples blocks, in order (comments cut off)."""
+def readme_blocks() -> list:
+    """The command lines of each of README.md's examples blocks (comments cut off)."""
     text = (ROOT / "README.md").read_text()
     blocks = re.findall(r"<!-- readme-examples: run -->\s*```sh\n(.*?)```", text, re.S)
     assert blocks, "README.md has no readme-examples block"
-    lines = [line.split("  #")[0].strip() for b in blocks for line in b.splitlines()]
-    return [line for line in lines if line]
+    return [[ln for ln in (line.split("  #")[0].strip() for line in b.splitlines()) if ln]
+            for b in blocks]
+
+
+def readme_examples() -> list:
+    """Every example line, block after block."""
+    return [line for block in readme_blocks() for line in block]
 
 
 def test_the_examples_name_only_what_they_make_or_the_package_ships():
@@ -42,13 +47,26 @@ def test_the_examples_name_only_what_they_make_or_the_package_ships():
         made.update(outs)
 
 
+def _run_block(lines, cwd, env) -> list:
+    """Run a block's lines in order; ``[(line, status, output)]`` of the first failure."""
+    for line in lines:
+        r = subprocess.run(["bash", "-c", line.replace(".venv/bin/", f"{BIN}/")],
+                           cwd=cwd, env=env, capture_output=True, text=True,
+                           timeout=600, stdin=subprocess.DEVNULL)
+        if r.returncode != 0:
+            return [(line, r.returncode, r.stdout[-2000:] + r.stderr[-2000:])]
+    return []
+
+
 def test_the_readme_examples_run_as_written(tmp_path):
+    """The blocks are independent of each other (the simulator's needs no DDS): they run
+    side by side, each line of a block after the one before."""
+    from concurrent.futures import ThreadPoolExecutor
     (tmp_path / "config").symlink_to(ROOT / "config")
     env = dict(ros_env(next_domain()), TWOMR_FOREIGN_CHECK="0.5")
-    for line in readme_examples():
-        r = subprocess.run(["bash", "-c", line.replace(".venv/bin/", f"{BIN}/")],
-                           cwd=tmp_path, env=env, capture_output=True, text=True,
-                           timeout=600, stdin=subprocess.DEVNULL)
-        assert r.returncode == 0, (line, r.stdout[-2000:], r.stderr[-2000:])
+    with ThreadPoolExecutor(len(readme_blocks())) as pool:
+        failed = [f for res in pool.map(lambda b: _run_block(b, tmp_path, env), readme_blocks())
+                  for f in res]
+    assert not failed, failed
     for made in ("ex/tuned.yaml", "ex/cmp/report.md", "ol/report.md", "noisy/report.md"):
         assert (tmp_path / "out" / made).is_file(), made
