@@ -243,10 +243,14 @@ def _last(bag, topic):
 
 
 @pytest.mark.dds
-def test_a_ros2_control_shaped_base_is_tracked_as_the_odometry_fed_run(tmp_path, paper_scenario):
+@pytest.mark.parametrize("feedback", ["velocity", "position"])
+def test_a_ros2_control_shaped_base_is_tracked_as_the_odometry_fed_run(
+        tmp_path, paper_scenario, feedback):
     """plant_node as a stand-in ros2_control base: joint_states only, commands on
-    /wheel_voltage_controller/commands; the controller's wheel odometry closes the loop.
-    The reference is the odometry-fed run offline (which lockstep equals, test_system)."""
+    /wheel_voltage_controller/commands; the controller's wheel odometry closes the loop,
+    from the joints' velocities, or from their positions alone (position_feedback: a
+    base that reports positions only).  The reference is the odometry-fed run offline
+    (which lockstep equals, test_system): the end within 1 cm of it either way."""
     import subprocess
     from ros_helpers import BIN, ros_env
     from twomr_sim.engine.simulator import simulate
@@ -254,7 +258,8 @@ def test_a_ros2_control_shaped_base_is_tracked_as_the_odometry_fed_run(tmp_path,
     over = ["-p", "plant_node.publish_odom:=false", "-p", f"plant_node.commands_topic:={COMMANDS}",
             "-p", "controller_node.measurement:=joint_states",
             "-p", f"controller_node.commands_topic:={COMMANDS}",
-            "-p", "controller_node.publish_tf:=true", "-p", "plant_node.publish_tf:=false"]
+            "-p", "controller_node.publish_tf:=true", "-p", "plant_node.publish_tf:=false",
+            "-p", f"controller_node.position_feedback:={str(feedback == 'position').lower()}"]
     r = subprocess.run([str(BIN / "twomr"), "bringup", "--lockstep", "--duration", "10.0",
                         "--record", str(bag), *over], env=ros_env(next_domain()),
                        capture_output=True, text=True, timeout=300)
@@ -263,6 +268,9 @@ def test_a_ros2_control_shaped_base_is_tracked_as_the_odometry_fed_run(tmp_path,
     wheel_odom = _last(bag, "/odom")              # the controller's wheel odometry
     off = simulate(paper_scenario, "aismc", duration=10.0)
     x, y = truth.pose.pose.position.x, truth.pose.pose.position.y
+    print(f"{feedback}-fed joint_states: end "
+          f"{100 * math.hypot(x - off['x'][-1], y - off['y'][-1]):.3f} cm from the "
+          "odometry-fed run")
     assert math.hypot(x - off["x"][-1], y - off["y"][-1]) < 0.01
     assert wheel_odom.header.frame_id == "odom" and wheel_odom.child_frame_id == "base_link"
     assert math.hypot(wheel_odom.pose.pose.position.x - x,

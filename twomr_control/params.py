@@ -402,6 +402,11 @@ CONTROLLER = (
                          "pose"),
     _covariance_diagonal("twist_covariance_diagonal", (1e-4, 1e-4, 1e6, 1e6, 1e6, 1e-3),
                          "twist"),
+    _b("position_feedback", False,
+       "Measurement joint_states: take the wheel speeds from the joint positions and "
+       "their stamps (the mean speed over each interval, for a base that reports positions "
+       "only, e.g. encoder counts) instead of the reported velocities. ros2_controllers' "
+       "parameter of this name chooses the same (its default is true).", change=FIXED),
     _d("wheel_odometry_max_gap", 0.5, "s",
        "Measurement joint_states: a reading more than this after the previous one is not "
        "integrated over the gap (the speeds say nothing of it): the wheel odometry keeps "

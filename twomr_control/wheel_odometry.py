@@ -17,7 +17,8 @@ import math
 
 import numpy as np
 
-__all__ = ["wheel_joint_speeds", "twist_from_joint_speeds", "arc_step", "WheelOdometry"]
+__all__ = ["wheel_joint_speeds", "twist_from_joint_speeds", "arc_step", "speeds_from_positions",
+           "WheelOdometry"]
 
 
 def wheel_joint_speeds(nu, jacobian, wheel_radius: float) -> tuple:
@@ -63,6 +64,17 @@ def arc_step(pose, nu, dt: float) -> tuple:
         dy = (vy * s - vx * c1) / w
     c, s = math.cos(th), math.sin(th)
     return (x + c * dx - s * dy, y + s * dx + c * dy, math.remainder(th + dth, 2.0 * math.pi))
+
+
+def speeds_from_positions(positions, last_positions, dt: float) -> tuple:
+    """Wheel speeds [rad/s] over the ``dt`` [s] between two joint position readings [rad].
+
+    What a base that reports positions only (encoder counts) gives: the mean
+    speed over the interval before the later stamp, as a counting driver's.
+    """
+    if not dt > 0.0:
+        raise ValueError(f"dt must be > 0 s, got {dt}")
+    return tuple((p - q) / dt for p, q in zip(positions, last_positions))
 
 
 class WheelOdometry:

@@ -47,7 +47,7 @@ from .base_messages import odom_transform, set_planar_odometry, set_transform_fr
 from .controller_state import ZERO3, StateTopics
 from .node_common import (Interleave, NodeParameters, PublisherWatch, ThrottledLog,
                           diagnostic_array, node_main)
-from ..wheel_odometry import WheelOdometry
+from ..wheel_odometry import WheelOdometry, speeds_from_positions
 
 #: Stamps more than this ahead of the node clock are dropped [ns].
 FUTURE_TOLERANCE_NS = 1_000_000_000
@@ -150,6 +150,8 @@ class ControllerNode(Node):
     def _setup_wheel_odometry(self, v) -> None:
         """Wheel odometry from joint_states, published on odom (and /tf)."""
         self.joint_names = tuple(v["wheel_joint_names"])
+        self.position_feedback = v["position_feedback"]
+        self.last_positions = None          # position_feedback: the previous reading [rad]
         self.wheel_odometry = WheelOdometry(layout_jacobian(v, "nominal_"),
                                             v["nominal_wheel_radius"],
                                             max_gap=v["wheel_odometry_max_gap"])
@@ -200,10 +202,12 @@ class ControllerNode(Node):
         ignored (logged, counted as dropped): it never moves the robot.
         """
         self.interleave["joint_states"].saw(info)
-        names, vel = list(msg.name), msg.velocity
+        what = "position" if self.position_feedback else "velocity"
+        names, vel = list(msg.name), msg.position if self.position_feedback else msg.velocity
         if len(vel) != len(names):
             self.log("joints-length", f"ignoring joint_states with {len(names)} names and "
-                     f"{len(vel)} velocities (every joint needs its velocity)")
+                     f"{len(vel)} {what} values (every joint needs its {what}; "
+                     "position_feedback chooses which is read)")
             return
         try:
             omega = tuple(float(vel[names.index(n)]) for n in self.joint_names)
@@ -214,7 +218,7 @@ class ControllerNode(Node):
             return
         if not _finite(*omega):
             self.log("joints-nonfinite", f"ignoring joint_states with a non-finite wheel "
-                     f"velocity {omega}")
+                     f"{what} {omega}")
             return
         stamp = _stamp_ns(msg.header)
         odo = self.wheel_odometry
@@ -228,6 +232,11 @@ class ControllerNode(Node):
         if stamp == odo.last_t_ns:
             z = odo.twist                            # a resend: the same reading
         else:
+            if self.position_feedback:       # the speeds over the interval before the stamp
+                positions, last = omega, self.last_positions
+                omega = (0.0, 0.0, 0.0) if last is None or odo.last_t_ns is None else \
+                    speeds_from_positions(positions, last, (stamp - odo.last_t_ns) / 1e9)
+                self.last_positions = positions
             gaps = odo.gaps
             z = odo.update(stamp, omega)
             if odo.gaps > gaps:
