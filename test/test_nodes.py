@@ -73,7 +73,8 @@ def test_plant_lockstep_answers_bad_input_and_dead_man(tmp_path, answers):
     assert stamps[:len(script) + 1] == [k * 5_000_000 for k in range(len(script) + 1)]
     m = odoms[5]
     assert (m.header.frame_id, m.child_frame_id) == ("odom", "base_link")
-    assert m.pose.covariance[14] == 1e6 and m.pose.covariance[0] == 1e-9
+    # the parameters' diagonal (as ros2_controllers' names) plus the noise model's (off)
+    assert m.pose.covariance[14] == 1e6 and m.pose.covariance[0] == 1e-3
     # the same steps offline: good x20, held x3 (bad), held until 0.1 s, then 0 V
     p = Plant(defaults("plant_node"))
     applied = [good] * 23

@@ -44,12 +44,17 @@ def _joint_names(what: str) -> ParamSpec:
                      length=3, change=FIXED)
 
 
-def _covariance_diagonal(name: str, default, what: str) -> ParamSpec:
+def _covariance_diagonal(name: str, default, what: str,
+                         whose: str = "wheel odometry the controller publishes (measurement "
+                         "joint_states)") -> ParamSpec:
     return ParamSpec(name, DOUBLE_ARRAY, tuple(default), "m^2, rad^2 or (m/s)^2, (rad/s)^2",
                      f"Diagonal (x, y, z, roll, pitch, yaw) of the {what} covariance of the "
-                     "wheel odometry the controller publishes (measurement joint_states); "
-                     "the axes a planar base does not observe get a large value.",
+                     f"{whose}; the axes a planar base does not observe get a large value.",
                      0.0, 1e9, length=6, change=FIXED)
+
+
+#: The plant's odometry covariances: its noise model adds to these (as the peer's names).
+_PLANT_COVARIANCE = "odometry the plant publishes, before its noise model's variance is added"
 
 
 def _geometry(prefix: str, what: str) -> tuple:
@@ -120,6 +125,10 @@ PLANT = (
         0.0, 10.0),
     _v3("odom_pose_noise_std", (0.0, 0.0, 0.0), "m, m, rad",
         "Standard deviation of Gaussian noise on the published pose (0 = off).", 0.0, 10.0),
+    _covariance_diagonal("pose_covariance_diagonal", (1e-3, 1e-3, 1e6, 1e6, 1e6, 1e-2),
+                         "pose", _PLANT_COVARIANCE),
+    _covariance_diagonal("twist_covariance_diagonal", (1e-4, 1e-4, 1e6, 1e6, 1e6, 1e-3),
+                         "twist", _PLANT_COVARIANCE),
     ParamSpec("noise_seed", INTEGER, 0, "-", "Seed of the sensor-noise generator.",
               0, 2**31 - 1, change=FIXED),
     ParamSpec("encoder_counts_per_rev", INTEGER, 0, "counts/rev",

@@ -49,19 +49,17 @@ from twomr_control.wheel_odometry import wheel_joint_speeds
 
 from ..engine.plant import Plant, disturbance
 
-#: Variance reported for the axes a planar base does not observe (z, roll, pitch).
-UNOBSERVED_VARIANCE = 1e6
-#: Smallest variance reported for an observed axis, so filters never see a
-#: singular covariance when sensor noise is off.
-MIN_VARIANCE = 1e-9
 
+def _covariance(diagonal6, std3) -> list:
+    """Return a 6x6 row-major covariance: a parameter's diagonal plus the noise model's.
 
-def _covariance(std3) -> list:
-    """6x6 row-major covariance for (x, y, z, roll, pitch, yaw) from [x, y, yaw] std."""
+    ``diagonal6``: (x, y, z, roll, pitch, yaw) [m^2, rad^2 or (m/s)^2, (rad/s)^2];
+    ``std3``: the noise model's [x, y, yaw] standard deviations, squared and added.
+    """
+    noise = (std3[0] ** 2, std3[1] ** 2, 0.0, 0.0, 0.0, std3[2] ** 2)
     c = [0.0] * 36
-    for i, var in zip(range(6), (std3[0] ** 2, std3[1] ** 2, UNOBSERVED_VARIANCE,
-                                 UNOBSERVED_VARIANCE, UNOBSERVED_VARIANCE, std3[2] ** 2)):
-        c[7 * i] = max(var, MIN_VARIANCE)
+    for i in range(6):
+        c[7 * i] = float(diagonal6[i]) + noise[i]
     return c
 
 
@@ -174,9 +172,11 @@ class PlantNode(Node):
 
     def _set_covariances(self):
         v = self.params.values
-        self.odom_msg.pose.covariance = _covariance(v["odom_pose_noise_std"])
+        self.odom_msg.pose.covariance = _covariance(v["pose_covariance_diagonal"],
+                                                    v["odom_pose_noise_std"])
         # the encoders' quantization as well as the Gaussian noise
-        self.odom_msg.twist.covariance = _covariance(self.plant.twist_std())
+        self.odom_msg.twist.covariance = _covariance(v["twist_covariance_diagonal"],
+                                                     self.plant.twist_std())
 
     # ------------------------------------------------------------- commands
     def _now_ns(self) -> int:
