@@ -502,3 +502,41 @@ def test_wheel_odometry_never_moves_time_back_nor_takes_a_nan_nor_integrates_a_g
     assert odo.gaps == 1 and odo.pose == before[0]            # not integrated
     odo.update(5_000_000 + 2_005_000_000, (10.0, 10.0, 10.0))
     assert odo.pose[2] != before[0][2]                         # integrating again
+
+
+@pytest.mark.dds
+@pytest.mark.slow
+def test_two_namespaced_robots_share_tf_without_a_collision(tmp_path):
+    """Two robots in one ROS graph (--namespace /robot1, /robot2, real time): each one's
+    frames carry its namespace (tf_frame_prefix empty: the namespace, as the peer), so
+    /tf never holds two odom -> base_link, and each odom topic holds its own frames."""
+    import subprocess
+    from ros_helpers import BIN, ros_env, ros_node, stop_bringup
+    from nav_msgs.msg import Odometry
+    from tf2_msgs.msg import TFMessage
+    d = next_domain()
+    env = dict(ros_env(d), TWOMR_FOREIGN_CHECK="0.5")
+    pairs, odom = set(), {"robot1": set(), "robot2": set()}
+    runs = []
+    try:
+        with ros_node(d) as (node, spin):
+            node.create_subscription(TFMessage, "/tf", lambda m: pairs.update(
+                (t.header.frame_id, t.child_frame_id) for t in m.transforms), 100)
+            for r in odom:
+                node.create_subscription(Odometry, f"/{r}/odom", lambda m, r=r: odom[r].add(
+                    (m.header.frame_id, m.child_frame_id)), 100)
+            for r in odom:
+                runs.append(subprocess.Popen(
+                    [str(BIN / "twomr"), "bringup", "--namespace", f"/{r}", "--duration", "4"],
+                    env=env,
+                    stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True))
+            assert spin(120.0, until=lambda: all(odom.values()) and len(pairs) >= 2), \
+                (pairs, odom)
+            spin(1.0)
+        for b in runs:
+            assert b.wait(120) == 0, b.stderr.read()[-2000:]
+    finally:
+        for b in runs:
+            stop_bringup(b)
+    assert pairs == {("robot1/odom", "robot1/base_link"), ("robot2/odom", "robot2/base_link")}
+    assert odom == {r: {(f"{r}/odom", f"{r}/base_link")} for r in odom}

@@ -171,6 +171,20 @@ def expected_graph(namespace: str = "/", stamped_cmd_vel: bool = False,
     return out
 
 
+def frame_ids(values: dict, namespace: str) -> tuple:
+    """``(odom frame, base frame)`` of a node's ``values``, prefixed as ros2_controllers does.
+
+    The prefix is ``tf_frame_prefix``, or the node's ``namespace`` when that is
+    empty; ``/`` (or the root namespace) is none; the result has no leading
+    ``/`` and one ``/`` before the frame (``robot1/odom``).
+    """
+    odom, base = values["odom_frame"], values["base_frame"]
+    if not values.get("tf_frame_prefix_enable", True):
+        return odom, base
+    prefix = (values.get("tf_frame_prefix") or namespace or "").strip("/")
+    return (f"{prefix}/{odom}", f"{prefix}/{base}") if prefix else (odom, base)
+
+
 def stamped_commands_topic(commands_topic: str) -> str:
     """Name the stamped companion of a voltage topic: ``<commands_topic>_stamped``.
 

@@ -192,6 +192,14 @@ PLANT = (
     _s("odom_frame", "odom", "frame_id of the published odometry.", change=FIXED),
     _s("base_frame", "base_link", "child_frame_id of the published odometry.",
        change=FIXED),
+    _s("tf_frame_prefix", "",
+       "Prefix put before odom_frame and base_frame (with a '/'), as ros2_controllers' "
+       "parameter of this name: empty means the node's namespace (robot1/odom under "
+       "/robot1; none in the root namespace), '/' none at all. Two robots in one graph then "
+       "never share a frame on /tf.", change=FIXED),
+    _b("tf_frame_prefix_enable", True,
+       "Put tf_frame_prefix before the frame ids (false: the frame ids as they are).",
+       change=FIXED),
     _s("commands_topic", "wheel_voltages",
        "Topic the plant takes its voltages on (std_msgs/Float64MultiArray, 3 values [V]); "
        "/wheel_voltage_controller/commands makes it a stand-in for a ros2_control base "
@@ -404,6 +412,14 @@ CONTROLLER = (
        change=FIXED),
     _s("base_frame", "base_link",
        "child_frame_id of the wheel odometry (measurement joint_states).", change=FIXED),
+    _s("tf_frame_prefix", "",
+       "Prefix put before odom_frame and base_frame (with a '/'), as ros2_controllers' "
+       "parameter of this name: empty means the node's namespace (robot1/odom under "
+       "/robot1; none in the root namespace), '/' none at all. Two robots in one graph then "
+       "never share a frame on /tf.", change=FIXED),
+    _b("tf_frame_prefix_enable", True,
+       "Put tf_frame_prefix before the frame ids (false: the frame ids as they are).",
+       change=FIXED),
     _b("publish_tf", False,
        "Measurement joint_states: publish odom_frame -> base_frame of the wheel odometry "
        "on /tf (on where nothing else does: plant_node publishes its own).", change=FIXED),
@@ -442,8 +458,8 @@ CONTROLLER = (
        0.0, 60.0, low_open=True),
     _d("cmd_vel_timeout", 0.5, "s",
        "A reference older than this (stamp, or arrival for Twist) makes it hold 0 V; 0 "
-       "disables the timeout (the last reference is held for ever, as "
-       "ros2_controllers' cmd_vel_timeout 0 does).",
+       "disables the timeout (the last reference is held for ever: only for a source that "
+       "repeats its reference, or a teleop you watch).",
        0.0, 600.0),
     _s("extra_publisher_action", "warn",
        "What to do while odom or cmd_vel has more than one publisher: warn (log it once "

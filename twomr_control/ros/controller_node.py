@@ -40,7 +40,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from ..controllers import event_dt, make_controller
 from ..extremes import StateExtremes
-from ..interfaces import stamped_commands_topic
+from ..interfaces import frame_ids, stamped_commands_topic
 from ..model import layout_jacobian
 from ..param_spec import REBUILD, RESET
 from .base_messages import odom_transform, set_planar_odometry, set_transform_from
@@ -156,13 +156,14 @@ class ControllerNode(Node):
                                             v["nominal_wheel_radius"],
                                             max_gap=v["wheel_odometry_max_gap"])
         self.wheel_odom_msg = m = Odometry()
-        m.header.frame_id, m.child_frame_id = v["odom_frame"], v["base_frame"]
+        frames = frame_ids(v, self.get_namespace())          # (odom, base), prefixed
+        m.header.frame_id, m.child_frame_id = frames
         m.pose.covariance = _diagonal(v["pose_covariance_diagonal"])
         m.twist.covariance = _diagonal(v["twist_covariance_diagonal"])
         self.wheel_odom_pub = self.create_publisher(Odometry, "odom", 10)
         self.tf_msg = None
         if v["publish_tf"]:
-            self.tf_msg = odom_transform(v["odom_frame"], v["base_frame"])
+            self.tf_msg = odom_transform(*frames)
             self.tf_pub = self.create_publisher(type(self.tf_msg), "/tf", 100)
 
     # ------------------------------------------------------------ parameters
@@ -205,8 +206,9 @@ class ControllerNode(Node):
         what = "position" if self.position_feedback else "velocity"
         names, vel = list(msg.name), msg.position if self.position_feedback else msg.velocity
         if len(vel) != len(names):
+            plural = "positions" if self.position_feedback else "velocities"
             self.log("joints-length", f"ignoring joint_states with {len(names)} names and "
-                     f"{len(vel)} {what} values (every joint needs its {what}; "
+                     f"{len(vel)} {plural} (every joint needs its {what}; "
                      "position_feedback chooses which is read)")
             return
         try:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import sys
 
 from twomr_control.config import load_scenario
+from twomr_control.interfaces import frame_ids
 
 from ..commissioning.driver_check import format_table, judged_busy, options_from
 from . import common
@@ -52,8 +53,11 @@ def add_arguments(parser) -> None:
                         help="the base must stop this soon after the last command [s] "
                         "(default: %(default)s: the contract's 0.1 s input_timeout plus "
                         "braking)")
-    parser.add_argument("--odom-frame", default="odom", help="expected header.frame_id")
-    parser.add_argument("--base-frame", default="base_link", help="expected child_frame_id")
+    parser.add_argument("--odom-frame", help="expected header.frame_id (default: "
+                        "controller_node.odom_frame with its tf_frame_prefix rule: "
+                        "robot1/odom under --namespace /robot1)")
+    parser.add_argument("--base-frame", help="expected child_frame_id (default: "
+                        "controller_node.base_frame, prefixed the same way)")
 
 
 def run(args) -> int:
@@ -69,10 +73,11 @@ def run(args) -> int:
     def under_ns(name):
         return name if name.startswith("/") or not ns else f"{ns}/{name}"
     measured = "joint_states" if c["measurement"] == "joint_states" else "odom"
+    frames = frame_ids(c, ns)          # what a base under this namespace stamps
     opts = options_from(c, args.odom_topic or under_ns(measured),
                         args.voltage_topic or under_ns(c["commands_topic"]),
                         args.volts, args.pulse, args.discovery_timeout, args.dead_man_limit,
-                        (args.odom_frame, args.base_frame))
+                        (args.odom_frame or frames[0], args.base_frame or frames[1]))
     checks, stopped, busy = check_driver(opts)  # NothingAnswers: exit 2 (cli.main)
     if stopped:
         print("check-driver: stopped; sent 0 V", file=sys.stderr)

@@ -40,7 +40,7 @@ from std_msgs.msg import Float64MultiArray, String
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 
 from twomr_control.description import urdf
-from twomr_control.interfaces import stamped_commands_topic
+from twomr_control.interfaces import frame_ids, stamped_commands_topic
 from twomr_control.ros.base_messages import (odom_transform, set_planar_odometry,
                                              set_transform_from)
 from twomr_control.ros.node_common import (Interleave, NodeParameters, PublisherWatch,
@@ -95,8 +95,8 @@ class PlantNode(Node):
         self.resends = 0                  # lockstep: odometry published again
         self.dropped_answers = {"stale": 0, "early": 0, "unsolicited": 0}
         self.odom_msg = Odometry()
-        self.odom_msg.header.frame_id = v["odom_frame"]
-        self.odom_msg.child_frame_id = v["base_frame"]
+        self.frames = frame_ids(v, self.get_namespace())    # (odom, base), prefixed
+        self.odom_msg.header.frame_id, self.odom_msg.child_frame_id = self.frames
         self._set_covariances()
         self.publish_odom = v["publish_odom"]
         self.odom_pub = self.create_publisher(Odometry, "odom", 10) if self.publish_odom \
@@ -145,12 +145,11 @@ class PlantNode(Node):
             self.joint_msg = JointState(name=list(v["wheel_joint_names"]))
             self.joint_pub = self.create_publisher(JointState, "joint_states", 10)
         if v["publish_tf"]:
-            self.tf_msg = odom_transform(v["odom_frame"], v["base_frame"])
+            self.tf_msg = odom_transform(*self.frames)
             self.tf_pub = self.create_publisher(type(self.tf_msg), "/tf", 100)
         if v["publish_ground_truth"]:
             self.truth_msg = Odometry()
-            self.truth_msg.header.frame_id = v["odom_frame"]
-            self.truth_msg.child_frame_id = v["base_frame"]
+            self.truth_msg.header.frame_id, self.truth_msg.child_frame_id = self.frames
             self.truth_pub = self.create_publisher(Odometry, "ground_truth/odom", 10)
         if v["publish_robot_description"]:
             latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
