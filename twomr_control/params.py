@@ -44,6 +44,19 @@ def _joint_names(what: str) -> ParamSpec:
                      length=3, change=FIXED)
 
 
+def _tf_prefix() -> tuple:
+    """Return the frame-prefix parameters the plant and the controller share."""
+    return (
+        _s("tf_frame_prefix", "",
+           "Prefix put before odom_frame and base_frame (with a '/'), as ros2_controllers' "
+           "parameter of this name: empty means the node's namespace (robot1/odom under "
+           "/robot1; none in the root namespace), '/' none at all. Two robots in one graph "
+           "then never share a frame on /tf.", change=FIXED),
+        _b("tf_frame_prefix_enable", True,
+           "Put tf_frame_prefix before the frame ids (false: the frame ids as they are).",
+           change=FIXED))
+
+
 def _covariance_diagonal(name: str, default, what: str,
                          whose: str = "wheel odometry the controller publishes (measurement "
                          "joint_states)") -> ParamSpec:
@@ -192,14 +205,7 @@ PLANT = (
     _s("odom_frame", "odom", "frame_id of the published odometry.", change=FIXED),
     _s("base_frame", "base_link", "child_frame_id of the published odometry.",
        change=FIXED),
-    _s("tf_frame_prefix", "",
-       "Prefix put before odom_frame and base_frame (with a '/'), as ros2_controllers' "
-       "parameter of this name: empty means the node's namespace (robot1/odom under "
-       "/robot1; none in the root namespace), '/' none at all. Two robots in one graph then "
-       "never share a frame on /tf.", change=FIXED),
-    _b("tf_frame_prefix_enable", True,
-       "Put tf_frame_prefix before the frame ids (false: the frame ids as they are).",
-       change=FIXED),
+    *_tf_prefix(),
     _s("commands_topic", "wheel_voltages",
        "Topic the plant takes its voltages on (std_msgs/Float64MultiArray, 3 values [V]); "
        "/wheel_voltage_controller/commands makes it a stand-in for a ros2_control base "
@@ -412,14 +418,7 @@ CONTROLLER = (
        change=FIXED),
     _s("base_frame", "base_link",
        "child_frame_id of the wheel odometry (measurement joint_states).", change=FIXED),
-    _s("tf_frame_prefix", "",
-       "Prefix put before odom_frame and base_frame (with a '/'), as ros2_controllers' "
-       "parameter of this name: empty means the node's namespace (robot1/odom under "
-       "/robot1; none in the root namespace), '/' none at all. Two robots in one graph then "
-       "never share a frame on /tf.", change=FIXED),
-    _b("tf_frame_prefix_enable", True,
-       "Put tf_frame_prefix before the frame ids (false: the frame ids as they are).",
-       change=FIXED),
+    *_tf_prefix(),
     _b("publish_tf", False,
        "Measurement joint_states: publish odom_frame -> base_frame of the wheel odometry "
        "on /tf (on where nothing else does: plant_node publishes its own).", change=FIXED),
