@@ -62,7 +62,9 @@ TOPICS = (
           "m/s, rad/s", "1 / publish_period; every sim tick in lockstep", RELIABLE,
           "Desired body twist: linear.x = vx_d, linear.y = vy_d, angular.z = w_d. "
           "geometry_msgs/msg/TwistStamped instead when trajectory_node.stamped and "
-          "controller_node.cmd_vel_stamped are true (lockstep always uses it)."),
+          "controller_node.cmd_vel_stamped are true (lockstep always uses it); a "
+          "TwistStamped stamped 0 is read as stamped now (as ros2_controllers reads it), "
+          "except with reference_sync_period, where 0 is the profile's start."),
     Topic("joint_states", "sensor_msgs/msg/JointState", "plant_node", ("controller_node",),
           "rad, rad/s",
           "with every odom message while subscribed (plant_node.publish_joint_states)",

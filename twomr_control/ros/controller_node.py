@@ -282,7 +282,10 @@ class ControllerNode(Node):
             self.log("cmd-nonfinite", f"ignoring cmd_vel with a non-finite value {z_d}")
             return
         stamp = _stamp_ns(msg.header) if self.stamped else 0
-        if stamp == 0:            # Twist, or a TwistStamped left unstamped: "now" (as the peer)
+        if stamp == 0 and not (self.stamped and self.sync_ns):
+            # Twist, or a TwistStamped left unstamped: "now" (as the peer reads it).  Not
+            # with reference_sync_period (lockstep, a replayed bag): there the stamps are
+            # the profile's own time line, and 0 is its start
             stamp = self.get_clock().now().nanoseconds
         if self.stamped and self._from_the_future(stamp):
             self.log("cmd-future", f"dropping cmd_vel stamped {stamp / 1e9:.3f} s, more than "
