@@ -73,7 +73,11 @@ class _AsArray:
 
 
 class PlantNode(Node):
-    """Integrates the plant one ``step_period`` at a time and publishes odometry."""
+    """Integrates the plant in ``step_period`` steps and publishes odometry.
+
+    One step per answer in lockstep; in real time, as many as the wall clock
+    has passed at each tick.
+    """
 
     def __init__(self, argv=None, **node_options):
         super().__init__("plant_node", **node_options)   # context=, parameter_overrides=
