@@ -145,8 +145,9 @@ def test_the_urdf_has_the_layouts_joints_and_drive_directions(tmp_path):
     path.write_text(urdf(v))
     robot = yourdfpy.URDF.load(str(path), build_scene_graph=False, load_meshes=False)
     J = layout_jacobian(v)
-    assert [j.name for j in robot.robot.joints] == list(v["wheel_joint_names"])
-    for i, joint in enumerate(robot.robot.joints):
+    wheels = [j for j in robot.robot.joints if j.type != "fixed"]
+    assert [j.name for j in wheels] == list(v["wheel_joint_names"])
+    for i, joint in enumerate(wheels):
         assert joint.type == "continuous" and joint.parent == "base_link"
         r = v["wheel_distances"][i] or v["r_o"]
         phi = math.radians(v["wheel_angles"][i])
@@ -160,6 +161,53 @@ def test_the_urdf_has_the_layouts_joints_and_drive_directions(tmp_path):
         push = -np.cross(axis, [0.0, 0.0, -1.0])
         drive = np.array([J[i][0], J[i][1]])      # the body-x, body-y part of J_b's row
         assert push[:2] == pytest.approx(drive, abs=1e-9)
+
+
+def test_the_urdf_is_what_urdfdom_and_mujoco_accept(tmp_path):
+    """urdfdom's check_urdf parses it with a massless root; MuJoCo loads it (every moving
+    body with mass and inertia), its total mass is the model's, and spinning each wheel
+    joint turns that wheel about the axis the layout's drive direction needs."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+    import mujoco                      # requirements/dev.txt: both are test dependencies
+    v = dict(defaults("plant_node"), wheel_angles=(60.0, 180.0, 300.0),
+             wheel_signs=(1.0, -1.0, 1.0))
+    text = urdf(v)
+    path = tmp_path / "base.urdf"
+    path.write_text(text)
+    prefix = Path(sys.prefix) / "lib" / f"python{sys.version_info[0]}.{sys.version_info[1]}" \
+        / "site-packages" / "cmeel.prefix"
+    check = prefix / "bin" / "check_urdf"
+    r = subprocess.run([str(check), str(path)], capture_output=True, text=True, timeout=60,
+                       env=dict(os.environ, LD_LIBRARY_PATH=str(prefix / "lib")))
+    assert r.returncode == 0 and "root Link: base_link" in r.stdout, r.stdout + r.stderr
+    # the root has no inertial; every wheel link has inertial and collision
+    import xml.etree.ElementTree as ET
+    links = {link.get("name"): link for link in ET.fromstring(text).iter("link")}
+    assert links["base_link"].find("inertial") is None
+    for i in (1, 2, 3):
+        wheel = links[f"wheel_{i}_link"]
+        assert wheel.find("inertial") is not None and wheel.find("collision") is not None
+    # MuJoCo, static bodies kept apart so the body's mass is counted
+    model = mujoco.MjModel.from_xml_string(text.replace(
+        '<robot name="twomr">', '<robot name="twomr"><mujoco><compiler fusestatic="false"/>'
+        "</mujoco>"))
+    assert float(np.sum(model.body_mass)) == pytest.approx(v["mass"], rel=1e-12)
+    J = layout_jacobian(v)
+    for i, name in enumerate(v["wheel_joint_names"]):
+        data = mujoco.MjData(model)
+        joint = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
+        data.qvel[model.jnt_dofadr[joint]] = 1.0
+        mujoco.mj_forward(model, data)
+        body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"wheel_{i + 1}_link")
+        vel = np.zeros(6)
+        mujoco.mj_objectVelocity(model, data, mujoco.mjtObj.mjOBJ_BODY, body, vel, 0)
+        # a positive joint speed drives the base along the wheel's drive direction
+        # (J_b's row): the spin axis is that direction turned by -90 deg about z
+        drive = np.array([J[i][0], J[i][1]]) / np.hypot(J[i][0], J[i][1])
+        assert vel[:3] == pytest.approx([-drive[1], drive[0], 0.0], abs=1e-9), name
 
 
 def test_twomr_urdf_writes_the_file_and_refuses_bad_input(tmp_path, capsys):

@@ -2,9 +2,15 @@
 
 Pure module (standard library).
 
-One link for the body (``base_frame``) and one continuous joint per wheel,
-named as on ``joint_states`` (``wheel_joint_names``).  ``base_frame`` lies on
-the floor under the geometric centre (REP 105's base_link of a planar base);
+The root link is ``base_frame``, massless (KDL and robot_state_publisher ignore
+a root's inertia, and warn), the frame the odometry moves (so robot_state_publisher's
+tree hangs below the odometry's odom -> base_frame); a fixed joint carries the
+body's mass and yaw inertia on ``<base_frame>_inertia``, less what the wheels
+hold; each wheel is a link with the mass ``wheel_mass``, a solid cylinder's
+inertia and a collision cylinder of ``wheel_radius``, on one continuous joint
+named as on ``joint_states`` (``wheel_joint_names``), so a physics simulator
+(MuJoCo) takes it.  ``base_frame`` lies on the floor under the geometric centre
+(REP 105's base_link of a planar base);
 wheel ``i``'s joint sits at ``wheel_angles[i]`` and ``wheel_distances[i]``
 (or ``r_o``) at axle height ``wheel_radius``, its frame yawed by the wheel's
 angle, and turns about the axis along which a positive joint velocity drives
@@ -43,25 +49,49 @@ def _f(x: float) -> str:
     return repr(round(float(x), 12) + 0.0)
 
 
+def body_inertia(values) -> tuple:
+    """``(mass [kg], yaw inertia [kg m^2])`` of the body without its three wheels.
+
+    The model's ``mass`` and ``inertia`` are the whole robot's; each wheel
+    (``wheel_mass``, a solid cylinder of ``wheel_radius`` at its distance)
+    takes its share, parallel-axis term included, so the URDF's totals are the
+    model's.
+    """
+    mw, rw = values["wheel_mass"], values["wheel_radius"]
+    wheels = sum(mw * (d or values["r_o"]) ** 2 + mw * (3 * rw ** 2 + WHEEL_WIDTH ** 2) / 12
+                 for d in values["wheel_distances"])
+    return values["mass"] - 3 * mw, values["inertia"] - wheels
+
+
+def _inertial(indent: str, mass: float, ixx: float, iyy: float, izz: float,
+              origin: str = "") -> list:
+    return [f"{indent}<inertial>", *([f"{indent}  {origin}"] if origin else []),
+            f"{indent}  <mass value=\"{_f(mass)}\"/>",
+            f"{indent}  <inertia ixx=\"{_f(ixx)}\" ixy=\"0\" ixz=\"0\" iyy=\"{_f(iyy)}\" "
+            f"iyz=\"0\" izz=\"{_f(izz)}\"/>", f"{indent}</inertial>"]
+
+
 def urdf(values, robot_name: str = "twomr") -> str:
     """Return the URDF of the base whose plant_node parameters are ``values`` (a dict)."""
     base = values["base_frame"]
-    rw = values["wheel_radius"]
-    m, inertia, r_o = values["mass"], values["inertia"], values["r_o"]
+    rw, mw = values["wheel_radius"], values["wheel_mass"]
+    r_o = values["r_o"]
+    m_body, i_body = body_inertia(values)
     lines = [
         '<?xml version="1.0"?>',
         "<!-- twomr: kiwi-drive base from its layout parameters (twomr urdf) -->",
         f"<robot name={quoteattr(robot_name)}>",
-        f"  <link name={quoteattr(base)}>",
-        "    <inertial>",
-        f"      <origin xyz=\"0 0 {_f(rw)}\"/>",
-        f"      <mass value=\"{_f(m)}\"/>",
+        f"  <link name={quoteattr(base)}/>",
+        f"  <joint name={quoteattr(base + '_inertia_joint')} type=\"fixed\">",
+        f"    <parent link={quoteattr(base)}/>",
+        f"    <child link={quoteattr(base + '_inertia')}/>",
+        f"    <origin xyz=\"0 0 {_f(rw)}\"/>",
+        "  </joint>",
+        f"  <link name={quoteattr(base + '_inertia')}>",
         # the model knows the yaw inertia only; roll and pitch as a disc's half of it
-        f"      <inertia ixx=\"{_f(inertia / 2)}\" ixy=\"0\" ixz=\"0\" "
-        f"iyy=\"{_f(inertia / 2)}\" iyz=\"0\" izz=\"{_f(inertia)}\"/>",
-        "    </inertial>",
+        *_inertial("    ", m_body, i_body / 2, i_body / 2, i_body),
         "    <visual>",
-        f"      <origin xyz=\"0 0 {_f(rw + BODY_HEIGHT / 2)}\"/>",
+        f"      <origin xyz=\"0 0 {_f(BODY_HEIGHT / 2)}\"/>",
         f"      <geometry><cylinder radius=\"{_f(0.9 * r_o)}\" "
         f"length=\"{_f(BODY_HEIGHT)}\"/></geometry>",
         "    </visual>",
@@ -69,14 +99,17 @@ def urdf(values, robot_name: str = "twomr") -> str:
     ]
     for name, x, y, yaw, sign in wheel_placements(values):
         link = name[:-len("_joint")] + "_link" if name.endswith("_joint") else name + "_link"
+        # a solid cylinder about its axis (the frame's x) and across it
+        axial, across = mw * rw ** 2 / 2, mw * (3 * rw ** 2 + WHEEL_WIDTH ** 2) / 12
+        shape = [f"      <origin rpy=\"0 {_f(math.pi / 2)} 0\"/>",
+                 f"      <geometry><cylinder radius=\"{_f(rw)}\" "
+                 f"length=\"{_f(WHEEL_WIDTH)}\"/></geometry>"]
         lines += [
             f"  <link name={quoteattr(link)}>",
-            "    <visual>",
+            *_inertial("    ", mw, axial, across, across),
             # the cylinder's axis (its z) along the joint's axis (the frame's x)
-            f"      <origin rpy=\"0 {_f(math.pi / 2)} 0\"/>",
-            f"      <geometry><cylinder radius=\"{_f(rw)}\" "
-            f"length=\"{_f(WHEEL_WIDTH)}\"/></geometry>",
-            "    </visual>",
+            "    <visual>", *shape, "    </visual>",
+            "    <collision>", *shape, "    </collision>",
             "  </link>",
             f"  <joint name={quoteattr(name)} type=\"continuous\">",
             f"    <parent link={quoteattr(base)}/>",

@@ -89,7 +89,9 @@ TOPICS = (
     Topic("robot_description", "std_msgs/msg/String", "plant_node", (), "-",
           "once at start (plant_node.publish_robot_description)",
           "reliable, transient local, keep last 1 (as robot_state_publisher)",
-          "The base's URDF (twomr urdf): body link, three continuous wheel joints."),
+          "The base's URDF (twomr urdf): a massless root link (base_frame), the body's "
+          "mass and inertia on a fixed child, three continuous wheel joints whose links "
+          "have inertia and collision cylinders; urdfdom and MuJoCo load it."),
     Topic("/clock", "rosgraph_msgs/msg/Clock", "plant_node",
           ("controller_node", "trajectory_node"), "s", "one per step in lockstep only",
           "reliable, transient local, keep last 10 (a late reader gets the latest time; "

@@ -95,6 +95,11 @@ PLANT = (
     _d("mass", 9.5, "kg", "Robot mass m (paper Sect. 4).", 1e-3, 1e4, **_PHYSICAL),
     _d("inertia", 0.17, "kg m^2", "Yaw moment of inertia I (paper Sect. 4).",
        1e-6, 1e4, **_PHYSICAL),
+    _d("wheel_mass", 0.2, "kg",
+       "Mass of one wheel, for the robot description only (twomr urdf, "
+       "robot_description): part of mass, which the model takes whole; the URDF's body "
+       "gets the rest, and the wheels' share of the yaw inertia.", 1e-6, 100.0,
+       change=FIXED),
     _d("r_o", 0.17, "m", "Distance from the geometric centre to each wheel (paper Sect. 4).",
        1e-3, 10.0, **_PHYSICAL),
     _d("mu_max", 0.26, "-", "Peak wheel friction coefficient (paper eq. 10).", 0.0, 5.0,
@@ -513,6 +518,13 @@ def check_consistency(node: str, values: dict) -> None:
     if node in ("plant_node", "controller_node"):
         _check_layout(node, values, "" if node == "plant_node" else "nominal_")
     if node == "plant_node":
+        from .description import body_inertia
+        m_body, i_body = body_inertia(values)
+        if not (m_body > 0.0 and i_body > 0.0):
+            raise ParamError("wheel_mass", values["wheel_mass"],
+                             f"three wheels lighter than mass ({values['mass']:g} kg) and "
+                             f"with less yaw inertia than inertia ({values['inertia']:g} kg "
+                             "m^2)", node)
         if values["disturbance_t_end"] < values["disturbance_t_start"]:
             raise ParamError("disturbance_t_end", values["disturbance_t_end"],
                              f">= disturbance_t_start ({values['disturbance_t_start']:g})", node)
