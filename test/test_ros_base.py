@@ -588,3 +588,40 @@ def test_two_namespaced_robots_share_tf_without_a_collision(tmp_path):
             stop_bringup(b)
     assert pairs == {("robot1/odom", "robot1/base_link"), ("robot2/odom", "robot2/base_link")}
     assert odom == {r: {(f"{r}/odom", f"{r}/base_link")} for r in odom}
+
+
+@pytest.mark.dds
+def test_reset_odometry_and_set_pose_move_the_wheel_odometry():
+    """~/reset_odometry (std_srvs/Trigger) and ~/set_pose, called in-process: the pose
+    jumps there, and the next reading integrates from it."""
+    import rclpy
+    from geometry_msgs.msg import PoseWithCovarianceStamped
+    from rclpy.parameter import Parameter
+    from sensor_msgs.msg import JointState
+    from std_srvs.srv import Trigger
+    from twomr_control.ros.controller_node import ControllerNode
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=next_domain())
+    node = ControllerNode(argv=[], context=ctx, parameter_overrides=[
+        Parameter("measurement", value="joint_states")])
+    try:
+        assert any(n.endswith("/reset_odometry") for n, _ in
+                   node.get_service_names_and_types_by_node("controller_node", "/"))
+        now = node.get_clock().now().nanoseconds
+        for k in range(3):                     # spinning in place
+            m = JointState(name=["wheel_1_joint", "wheel_2_joint", "wheel_3_joint"],
+                           velocity=[10.0, 10.0, 10.0])
+            m.header.stamp.sec, m.header.stamp.nanosec = divmod(now + k * 5_000_000, 10 ** 9)
+            node._on_joint_states(m)
+        assert node.wheel_odometry.pose[2] != 0.0
+        res = node._on_reset_odometry(Trigger.Request(), Trigger.Response())
+        assert res.success and node.wheel_odometry.pose == (0.0, 0.0, 0.0)
+        pose = PoseWithCovarianceStamped()
+        pose.pose.pose.position.x, pose.pose.pose.position.y = 1.0, -2.0
+        pose.pose.pose.orientation.z, pose.pose.pose.orientation.w = math.sin(0.25), \
+            math.cos(0.25)
+        node._on_set_pose(pose)
+        assert node.wheel_odometry.pose == pytest.approx((1.0, -2.0, 0.5))
+    finally:
+        node.destroy_node()
+        ctx.try_shutdown()

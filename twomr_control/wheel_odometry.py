@@ -109,6 +109,17 @@ class WheelOdometry:
         self.twist = (0.0, 0.0, 0.0)
         self.last_t_ns = None
 
+    def set_pose(self, pose) -> None:
+        """Put the robot at ``pose`` ``[x, y, theta]`` [m, m, rad] from now on.
+
+        The time base and the last twist are kept: the next reading integrates
+        from the new pose over the interval since the last one.
+        """
+        x, y, th = (float(v) for v in pose)
+        if not all(math.isfinite(v) for v in (x, y, th)):
+            raise ValueError(f"non-finite pose {list(pose)}")
+        self.pose = (x, y, math.remainder(th, 2.0 * math.pi))
+
     def update(self, t_ns: int, omega) -> tuple:
         """Take the wheel speeds ``omega`` [rad/s] read at ``t_ns`` [ns]; return the twist.
 

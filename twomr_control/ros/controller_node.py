@@ -31,12 +31,13 @@ import time
 from collections import deque
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import Twist, TwistStamped, Vector3Stamped
+from geometry_msgs.msg import PoseWithCovarianceStamped, Twist, TwistStamped, Vector3Stamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from std_srvs.srv import Trigger
 
 from ..controllers import event_dt, make_controller
 from ..extremes import StateExtremes
@@ -161,10 +162,32 @@ class ControllerNode(Node):
         m.pose.covariance = _diagonal(v["pose_covariance_diagonal"])
         m.twist.covariance = _diagonal(v["twist_covariance_diagonal"])
         self.wheel_odom_pub = self.create_publisher(Odometry, "odom", 10)
+        # the peer's reset, and a pose to set (rviz's 2D Pose Estimate can be remapped here)
+        self.create_service(Trigger, "~/reset_odometry", self._on_reset_odometry)
+        self.create_subscription(PoseWithCovarianceStamped, "~/set_pose", self._on_set_pose, 10)
         self.tf_msg = None
         if v["publish_tf"]:
             self.tf_msg = odom_transform(*frames)
             self.tf_pub = self.create_publisher(type(self.tf_msg), "/tf", 100)
+
+    def _on_reset_odometry(self, request, response):
+        """``~/reset_odometry`` (std_srvs/Trigger): the wheel odometry's pose back to 0."""
+        self.wheel_odometry.set_pose((0.0, 0.0, 0.0))
+        self.get_logger().info("wheel odometry reset to x = y = theta = 0 (~/reset_odometry)")
+        response.success, response.message = True, "wheel odometry pose set to 0, 0, 0"
+        return response
+
+    def _on_set_pose(self, msg) -> None:
+        """``~/set_pose`` (PoseWithCovarianceStamped): put the wheel odometry at that pose."""
+        p, q = msg.pose.pose.position, msg.pose.pose.orientation
+        theta = math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+        try:
+            self.wheel_odometry.set_pose((p.x, p.y, theta))
+        except ValueError as exc:
+            self.log("set-pose", f"ignoring ~/set_pose: {exc}")
+            return
+        self.get_logger().info(f"wheel odometry set to x = {p.x:.3f} m, y = {p.y:.3f} m, "
+                               f"theta = {theta:.3f} rad (~/set_pose)")
 
     # ------------------------------------------------------------ parameters
     def _on_change(self, changed: dict) -> None:

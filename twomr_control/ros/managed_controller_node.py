@@ -91,17 +91,18 @@ class ManagedControllerNode(ControllerNode, LifecycleNode):
         self.ctrl = None
 
     def _snapshot(self) -> tuple:
-        return (set(self.publishers), set(self.subscriptions), set(self.timers))
+        return (set(self.publishers), set(self.subscriptions), set(self.timers),
+                set(self.services))
 
     def _new_since(self, before) -> list:
         now = self._snapshot()
-        return [(kind, e) for kind, (b, n) in zip(("pub", "sub", "timer"), zip(before, now))
-                for e in n - b]
+        kinds = ("pub", "sub", "timer", "service")
+        return [(kind, e) for kind, (b, n) in zip(kinds, zip(before, now)) for e in n - b]
 
     def _destroy(self, entities) -> None:
         for kind, e in entities:
             {"pub": self.destroy_publisher, "sub": self.destroy_subscription,
-             "timer": self.destroy_timer}[kind](e)
+             "timer": self.destroy_timer, "service": self.destroy_service}[kind](e)
 
 
 DESCRIPTION = ("controller_node as a managed (lifecycle) node: the same parameters, topics "
