@@ -84,6 +84,8 @@ def check_pairing(odom_stamps, answers=None, applied=None, lockstep: bool = Fals
     if applied is not None and len(applied[0]):
         a_s = np.asarray(applied[0], np.int64)
         a_v = np.asarray(applied[1], float).reshape(-1, 3)
+        order = np.argsort(a_s, kind="stable")          # the first bad step in time
+        a_s, a_v = a_s[order], a_v[order]
         if answers is not None and len(answers[0]):
             own, first = np.unique(s, return_index=True)
             pos = np.minimum(np.searchsorted(own, a_s), len(own) - 1)
