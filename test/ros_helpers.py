@@ -305,6 +305,23 @@ class Pauser(threading.Thread):
             self.done += 1
 
 
+def service_answer(spin, request, what: str, wait: float = 20.0, tries: int = 3):
+    """Send ``request()`` (a call returning a future) until it is answered; its result.
+
+    A service client that has just matched its server can lose the first
+    response (the server's response writer may not yet see the client's reader,
+    more often on a busy machine), and the future then never completes.  The
+    calls used here are idempotent (a query, or a change the node refuses), so
+    one that gets no answer within ``wait`` seconds is sent again; after
+    ``tries`` the assertion names ``what`` did not answer.
+    """
+    for _ in range(tries):
+        fut = request()
+        if spin(wait, until=fut.done):
+            return fut.result()
+    raise AssertionError(f"{what}: no answer to {tries} requests of {wait:g} s each")
+
+
 def wait_for(pred, timeout: float, step: float = 0.05) -> bool:
     end = time.monotonic() + timeout
     while time.monotonic() < end:

@@ -13,7 +13,7 @@ from twomr_control.params import NODES
 
 from conftest import PAPER_CONFIG
 from ros_helpers import (BIN, controller_peer, next_domain, odom_msg, ros_env, ros_node,
-                         start_node, wait_for)
+                         service_answer, start_node, wait_for)
 
 pytestmark = pytest.mark.dds
 rclpy = pytest.importorskip("rclpy")
@@ -57,21 +57,18 @@ def test_every_parameter_refuses_wrong_types_ranges_and_nan(tmp_path, node):
             client = AsyncParameterClient(peer, f"/{node}")
             assert spin(15.0, until=client.services_are_ready)
             names = [s.name for s in NODES[node]]
-            fut = client.get_parameters(names)
-            assert spin(10.0, until=fut.done)
-            before = [parameter_value_to_python(v) for v in fut.result().values]
+            got = service_answer(spin, lambda: client.get_parameters(names), node)
+            before = [parameter_value_to_python(v) for v in got.values]
             refused = 0
             for spec in NODES[node]:
                 for bad in attacks(spec):
-                    f = client.set_parameters([Parameter(spec.name, value=bad)])
-                    assert spin(10.0, until=f.done), spec.name
-                    res = f.result().results[0]
+                    res = service_answer(spin, lambda: client.set_parameters(
+                        [Parameter(spec.name, value=bad)]), f"{node}.{spec.name}").results[0]
                     assert not res.successful, (spec.name, bad)
                     assert res.reason, (spec.name, bad)
                     refused += 1
-            fut = client.get_parameters(names)
-            assert spin(10.0, until=fut.done)
-            after = [parameter_value_to_python(v) for v in fut.result().values]
+            got = service_answer(spin, lambda: client.get_parameters(names), node)
+            after = [parameter_value_to_python(v) for v in got.values]
             assert [list(x) if isinstance(x, (list, tuple)) else x for x in after] == \
                 [list(x) if isinstance(x, (list, tuple)) else x for x in before]
         assert proc.alive() and refused > 3 * len(names)

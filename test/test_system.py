@@ -14,8 +14,9 @@ from twomr_sim.bags.reader import custom_data, read_run
 from twomr_sim.engine.simulator import simulate
 
 from conftest import PAPER_CONFIG
-from ros_helpers import (BIN, child_processes, next_domain, ros_env, ros_node, start_node,
-                         stop_bringup, wait_for, wait_until_controlling, write_params)
+from ros_helpers import (BIN, child_processes, next_domain, ros_env, ros_node,
+                         service_answer, start_node, stop_bringup, wait_for,
+                         wait_until_controlling, write_params)
 
 pytestmark = pytest.mark.dds
 rclpy = pytest.importorskip("rclpy")
@@ -24,9 +25,9 @@ from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
 
 
-def _call(spin, future, timeout=10.0):
-    assert spin(timeout, until=future.done)
-    return future.result()
+def _call(spin, request):
+    """The answer to ``request()`` (sent again if a response is lost: service_answer)."""
+    return service_answer(spin, request, "controller_node's parameter service")
 
 
 def test_parameters_validated_at_run_time(tmp_path):
@@ -46,16 +47,16 @@ def test_parameters_validated_at_run_time(tmp_path):
                 (Parameter("controller", value="ismc"), "read-only"),
             ]
             for param, fragment in cases:
-                res = _call(spin, client.set_parameters([param])).results[0]
+                res = _call(spin, lambda: client.set_parameters([param])).results[0]
                 assert not res.successful, param.name
                 assert fragment in res.reason, (param.name, res.reason)
-            res = _call(spin, client.set_parameters(
+            res = _call(spin, lambda: client.set_parameters(
                 [Parameter("rho", value=[2.0, 2.0, 6.0])])).results[0]
             assert res.successful, res.reason
-            got = _call(spin, client.get_parameters(["rho", "delta"])).values
+            got = _call(spin, lambda: client.get_parameters(["rho", "delta"])).values
             assert list(got[0].double_array_value) == [2.0, 2.0, 6.0]
             assert list(got[1].double_array_value) == [0.05, 0.05, 0.6]   # kept
-            desc = _call(spin, client.describe_parameters(["delta", "nominal_mass"]))
+            desc = _call(spin, lambda: client.describe_parameters(["delta", "nominal_mass"]))
             assert "[m/s, m/s, rad/s]" in desc.descriptors[0].description
             assert desc.descriptors[1].read_only
             assert desc.descriptors[1].floating_point_range[0].to_value == 1e4
