@@ -19,7 +19,7 @@ from twomr_control.trajectory import PAPER_UTURN, Profile, integrate_path
 
 from conftest import PAPER_CONFIG
 from ros_helpers import (BIN, child_processes, next_domain, node_children, ros_env, ros_node,
-                         start_node, stop_bringup)
+                         service_answer, start_node, stop_bringup)
 
 pytestmark = [pytest.mark.dds, pytest.mark.slow]
 LOSS = float(os.environ.get("TWOMR_TEST_LOSS", "0.10"))
@@ -142,8 +142,7 @@ def test_lockstep_soak(tmp_path):
             for name in kids:
                 client = AsyncParameterClient(node, f"/{name}")
                 assert spin(10.0, until=client.services_are_ready), name
-                fut = client.get_parameters(["use_sim_time"])
-                assert spin(5.0, until=fut.done), name
+                service_answer(spin, lambda: client.get_parameters(["use_sim_time"]), name)
     finally:
         stop_bringup(b)
     growth = {n: (rss["end"][n] - rss["warm"][n]) / 1024 for n in rss["end"]}

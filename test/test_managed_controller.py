@@ -6,7 +6,8 @@ from twomr_control.controllers import make_controller
 from twomr_control.params import defaults
 
 from conftest import PAPER_CONFIG
-from ros_helpers import controller_peer, next_domain, odom_msg, ros_node, start_node
+from ros_helpers import (controller_peer, next_domain, odom_msg, ros_node, service_answer,
+                         start_node)
 
 pytestmark = pytest.mark.dds
 rclpy = pytest.importorskip("rclpy")
@@ -19,11 +20,33 @@ ERR_Z = (0.01, 0.0, 0.05)            # a measured twist away from the reference
 REF = (0.05, 0.0, 0.2)
 
 
-def _call(node, spin, client, request):
-    assert client.wait_for_service(timeout_sec=10.0), "lifecycle service missing"
-    fut = client.call_async(request)
-    assert spin(10.0, until=fut.done), "no answer from the lifecycle service"
-    return fut.result()
+#: The state each transition the test makes leads to.
+TARGET = {Transition.TRANSITION_CONFIGURE: "inactive", Transition.TRANSITION_ACTIVATE: "active",
+          Transition.TRANSITION_DEACTIVATE: "inactive",
+          Transition.TRANSITION_CLEANUP: "unconfigured",
+          Transition.TRANSITION_UNCONFIGURED_SHUTDOWN: "finalized"}
+
+
+def _state(spin, get) -> str:
+    """The node's lifecycle state (a query: sent again if its response is lost)."""
+    assert get.wait_for_service(timeout_sec=10.0), "lifecycle service missing"
+    return service_answer(spin, lambda: get.call_async(GetState.Request()),
+                          "controller_node/get_state").current_state.label
+
+
+def _change(spin, change, get, tid, log) -> str:
+    """Make transition ``tid``; return the state it led to.
+
+    A transition is not idempotent, so a lost response is not answered by
+    sending it again: the state is asked instead, and must be the target.
+    """
+    assert change.wait_for_service(timeout_sec=10.0), "lifecycle service missing"
+    fut = change.call_async(ChangeState.Request(transition=Transition(id=tid)))
+    if spin(20.0, until=fut.done):
+        assert fut.result().success, log()
+    else:
+        assert _state(spin, get) == TARGET[tid], log()
+    return _state(spin, get)
 
 
 def test_lifecycle_states_gate_the_voltages(tmp_path):
@@ -37,12 +60,9 @@ def test_lifecycle_states_gate_the_voltages(tmp_path):
             get = node.create_client(GetState, "controller_node/get_state")
 
             def transition(tid):
-                assert _call(node, spin, change, ChangeState.Request(
-                    transition=Transition(id=tid))).success, ctrl.log()
-                return _call(node, spin, get, GetState.Request()).current_state.label
+                return _change(spin, change, get, tid, ctrl.log)
 
-            assert _call(node, spin, get, GetState.Request()).current_state.label == \
-                "unconfigured"
+            assert _state(spin, get) == "unconfigured"
             # unconfigured: no topic at all
             assert node.count_publishers("wheel_voltages") == 0
             assert node.count_subscribers("odom") == 0
