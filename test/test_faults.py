@@ -3,6 +3,7 @@
 import math
 import multiprocessing
 import subprocess
+import sys
 import time
 
 import numpy as np
@@ -152,11 +153,31 @@ def test_malformed_odometry_and_cmd_vel_to_the_controller(tmp_path):
     assert len(volts) >= 2 and any(v != [0.0, 0.0, 0.0] for v in volts[-1:])
 
 
+def _stamp(m) -> float:
+    return m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
+
+
+def _recent(odom, seconds):
+    """Forward speeds of the odometry stamped in the last ``seconds`` (by its stamps:
+    on a busy machine the messages a peer received need not be the last ones sent)."""
+    if not odom:
+        return []
+    end = _stamp(odom[-1])
+    return [m.twist.twist.linear.x for m in odom[-2000:] if _stamp(m) > end - seconds]
+
+
 def _track(node, spin, odom, seconds):
-    """Spin and return the mean forward speed over the last second."""
+    """Spin and return the mean forward speed over the last second of stamps."""
     spin(seconds)
-    recent = [m.twist.twist.linear.x for m in odom[-200:]]
+    recent = _recent(odom, 1.0)
     return float(np.mean(recent)) if recent else float("nan")
+
+
+def _tracking(odom, target=0.05, tol=0.005):
+    """The last half second of stamps all within ``tol`` of ``target`` (settled, not a
+    crossing on the way up)."""
+    recent = _recent(odom, 0.5)
+    return len(recent) > 10 and all(abs(v - target) < tol for v in recent)
 
 
 #: Fast DDS's shared-memory transport can leave a process that outlived a SIGKILLed peer
@@ -180,13 +201,12 @@ def test_controller_killed_and_restarted(tmp_path):
     odom, plant_status = [], []
     try:
         with ros_node(d) as (node, spin):
-            node.create_subscription(Odometry, "odom", odom.append, 100)
+            node.create_subscription(Odometry, "odom", odom.append, 1000)
             node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: (
                 plant_status.extend({kv.key: kv.value for kv in s.values} for s in m.status
                                     if s.name.endswith(": plant"))), 10)
-            assert spin(20.0, until=lambda: len(odom) > 400 and abs(
-                odom[-1].twist.twist.linear.x - 0.05) < 0.005 and plant_status), \
-                "no tracking at the start"
+            assert spin(20.0, until=lambda: len(odom) > 400 and _tracking(odom)
+                        and plant_status), "no tracking at the start"
             misses_before = int(plant_status[-1]["deadline_misses"])
             t_kill = time.monotonic()
             ctrl.p.kill()                                # SIGKILL mid-run
@@ -202,9 +222,9 @@ def test_controller_killed_and_restarted(tmp_path):
             try:
                 # a new process on a busy machine: imports, discovery, then the robot
                 # accelerates from rest again (integral and gains start over)
-                assert spin(60.0, until=lambda: abs(odom[-1].twist.twist.linear.x - 0.05)
-                            < 0.005), ("no tracking after the restart: " + ctrl2.log()[-1500:]
-                                       + " | plant: " + plant.log()[-1500:])
+                assert spin(60.0, until=lambda: _tracking(odom)), (
+                    "no tracking after the restart: " + ctrl2.log()[-1500:]
+                    + " | plant: " + plant.log()[-1500:])
                 print(f"tracking {time.monotonic() - t_restart:.1f} s after the restart")
                 v_again = _track(node, spin, odom, 2.0)
             finally:
@@ -220,8 +240,40 @@ def test_controller_killed_and_restarted(tmp_path):
     assert abs(v_again - 0.05) < 0.005
 
 
+HANGING_NODE = """
+import sys, time
+import rclpy
+from rclpy.node import Node
+from twomr_control.ros.node_common import spin
+rclpy.init()
+node = Node("hanging")
+if sys.argv[1] == "teardown":                   # destroy_node never returns
+    node.destroy_node = lambda: time.sleep(60)
+else:                                           # a callback that never returns
+    node.create_timer(0.05, lambda: time.sleep(60))
+print("spinning", flush=True)
+spin(node, grace=1.0)
+"""
+
+
+@pytest.mark.parametrize("where", ["teardown", "callback"])
+def test_a_node_whose_shutdown_hangs_still_exits_after_the_grace(tmp_path, where):
+    """SIGTERM: a hung DDS teardown or callback ends in exit 1 and a traceback, not a hang."""
+    p = subprocess.Popen([sys.executable, "-c", HANGING_NODE, where], env=ros_env(next_domain()),
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert p.stdout.readline().strip() == "spinning"
+        time.sleep(0.3)
+        p.terminate()
+        _, err = p.communicate(timeout=30)   # 1 s grace; 30 s bounds a loaded machine
+    finally:
+        p.kill()
+    assert p.returncode == 1, err
+    assert "Timeout (0:00:01)!" in err and "in <lambda>" in err, err   # where it hung
+
+
 def test_a_controller_that_never_gets_odometry_says_so(tmp_path):
-    """Five seconds without any measurement: one warning naming the topic."""
+    """Five seconds without any measurement or cmd_vel: one warning per input, naming it."""
     d = next_domain()
     ctrl = start_node("controller_node", d, tmp_path, PAPER_CONFIG)
     try:
@@ -231,6 +283,7 @@ def test_a_controller_that_never_gets_odometry_says_so(tmp_path):
     finally:
         ctrl.stop()
     assert "nobody publishes /odom" in log and log.count("no odom message") == 1, log
+    assert "nobody publishes /cmd_vel" in log and log.count("no cmd_vel message") == 1, log
 
 
 def test_plant_dies_controller_holds_zero_without_busy_loop(tmp_path):

@@ -98,7 +98,7 @@ class ControllerNode(Node):
         self.last_odom_rx_ns = None         # node-clock time of the last odometry
         self.holding = "no odometry yet"    # why the output is 0 V, or None
         self.started = time.monotonic()     # for the silent-start warning [s]
-        self.silent_warned = False
+        self.silent_warned = set()          # inputs already warned about
         self.voltage_msg = Float64MultiArray()
         self.voltage_msg.layout.dim = [MultiArrayDimension(label="wheel", size=3, stride=3)]
         self.voltage_pub = self.create_publisher(Float64MultiArray, v["commands_topic"], 10)
@@ -378,25 +378,28 @@ class ControllerNode(Node):
     SILENT_START_WARN = 5.0
 
     def _check_silent_start(self) -> None:
-        """Say once why the robot does not move when no measurement ever arrives.
+        """Say once per input why the robot does not move when that input never arrives.
 
-        A matched publisher that delivers nothing is a QoS mismatch or a transport
-        fault, e.g. Fast DDS shared memory after a crashed process was restarted
+        Both inputs are watched: the measurement and ``cmd_vel``.  A matched
+        publisher that delivers nothing is a QoS mismatch or a transport fault,
+        e.g. Fast DDS shared memory after a crashed process was restarted
         (``twomr_msgs_docs/reliability.md``); no publisher is a wiring or naming fault.
         """
-        if self.silent_warned or self.last_odom_rx_ns is not None:
-            return
         waited = time.monotonic() - self.started
         if waited < self.SILENT_START_WARN:
             return
-        self.silent_warned = True
-        topic = self.watch.topics[self.source]
-        n = self.count_publishers(topic)
-        self.get_logger().warning(
-            f"no {self.source} message {waited:.0f} s after start, holding 0 V: " + (
-                f"{n} publisher(s) on {topic} but nothing arrived (a QoS mismatch, or a "
-                "DDS transport fault: see twomr_msgs_docs/reliability.md)" if n else
-                f"nobody publishes {topic} (check the topic name and namespace)"))
+        for name, arrived in ((self.source, self.last_odom_rx_ns is not None),
+                              ("cmd_vel", bool(self.refs))):
+            if arrived or name in self.silent_warned:
+                continue
+            self.silent_warned.add(name)
+            topic = self.watch.topics[name]
+            n = self.count_publishers(topic)
+            self.get_logger().warning(
+                f"no {name} message {waited:.0f} s after start, holding 0 V: " + (
+                    f"{n} publisher(s) on {topic} but nothing arrived (a QoS mismatch, or a "
+                    "DDS transport fault: see twomr_msgs_docs/reliability.md)" if n else
+                    f"nobody publishes {topic} (check the topic name and namespace)"))
 
     def _odom_stale(self) -> bool:
         now = self.get_clock().now().nanoseconds

@@ -324,10 +324,53 @@ def help_and_exit_if_asked(argv, prog: str, description: str, spec_node: str) ->
     ap.parse_args(plain)
 
 
-def spin(node) -> None:
-    """Spin until Ctrl-C, SIGTERM or shutdown; then destroy the node cleanly."""
+#: Time a node has to finish its shutdown once it has begun (Ctrl-C, SIGTERM,
+#: shutdown) [s]; the same as ros2 launch's default ``sigterm_timeout``.
+SHUTDOWN_GRACE = 5.0
+
+
+class _ShutdownDeadline:
+    """End the process if its shutdown hangs (a DDS teardown that never returns).
+
+    Armed once the context stops (a thread watches it, so it is armed even when
+    the executor never wakes) and again before the node is destroyed.  It uses
+    :func:`faulthandler.dump_traceback_later`, whose watchdog is a C thread that
+    needs no GIL: after ``grace`` seconds it prints where every thread hangs
+    (headed ``Timeout (0:00:05)!``) and exits with status 1.
+    """
+
+    def __init__(self, context, grace: float = SHUTDOWN_GRACE):
+        import threading
+        self.context, self.grace = context, grace
+        self.armed = threading.Event()
+        threading.Thread(target=self._watch, name="shutdown-deadline", daemon=True).start()
+
+    def _watch(self) -> None:
+        while not self.armed.is_set():
+            if not self.context.ok():
+                self.arm()
+                return
+            self.armed.wait(0.2)
+
+    def arm(self) -> None:
+        import faulthandler
+        if not self.armed.is_set():
+            self.armed.set()
+            faulthandler.dump_traceback_later(self.grace, exit=True)
+
+
+def spin(node, grace: float = SHUTDOWN_GRACE) -> None:
+    """Spin until Ctrl-C, SIGTERM or shutdown; then destroy the node cleanly.
+
+    The shutdown is bounded: a node still not ended ``grace`` seconds after it
+    began exits with status 1 and a traceback of where it hung
+    (:class:`_ShutdownDeadline`), so a supervisor never has to SIGKILL it.
+    For a process's entry point: the deadline stays armed until the process
+    ends, interpreter exit included (where a DDS teardown can hang too).
+    """
     import rclpy
     from rclpy.executors import ExternalShutdownException
+    deadline = _ShutdownDeadline(node.context, grace)
     try:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -338,6 +381,7 @@ def spin(node) -> None:
         if node.context.ok():
             raise
     finally:
+        deadline.arm()
         node.destroy_node()
         rclpy.try_shutdown()
 
