@@ -291,14 +291,16 @@ def _last(bag, topic):
 
 
 @pytest.mark.dds
-@pytest.mark.parametrize("feedback", ["velocity", "position"])
+@pytest.mark.parametrize("feedback", ["velocity", "position", "open_loop"])
 def test_a_ros2_control_shaped_base_is_tracked_as_the_odometry_fed_run(
         tmp_path, paper_scenario, feedback):
     """plant_node as a stand-in ros2_control base: joint_states only, commands on
     /wheel_voltage_controller/commands; the controller's wheel odometry closes the loop,
     from the joints' velocities, or from their positions alone (position_feedback: a
     base that reports positions only).  The reference is the odometry-fed run offline
-    (which lockstep equals, test_system): the end within 1 cm of it either way."""
+    (which lockstep equals, test_system): the end within 1 cm of it either way.  With
+    open_loop the law still closes on the wheels, and the published odometry is the
+    integral of the reference it tracked."""
     import subprocess
     from ros_helpers import BIN, ros_env
     from twomr_sim.engine.simulator import simulate
@@ -307,7 +309,8 @@ def test_a_ros2_control_shaped_base_is_tracked_as_the_odometry_fed_run(
             "-p", "controller_node.measurement:=joint_states",
             "-p", f"controller_node.commands_topic:={COMMANDS}",
             "-p", "controller_node.publish_tf:=true", "-p", "plant_node.publish_tf:=false",
-            "-p", f"controller_node.position_feedback:={str(feedback == 'position').lower()}"]
+            "-p", f"controller_node.position_feedback:={str(feedback == 'position').lower()}",
+            "-p", f"controller_node.open_loop:={str(feedback == 'open_loop').lower()}"]
     r = subprocess.run([str(BIN / "twomr"), "bringup", "--lockstep", "--duration", "10.0",
                         "--record", str(bag), *over], env=ros_env(next_domain()),
                        capture_output=True, text=True, timeout=300)
@@ -321,8 +324,17 @@ def test_a_ros2_control_shaped_base_is_tracked_as_the_odometry_fed_run(
           "odometry-fed run")
     assert math.hypot(x - off["x"][-1], y - off["y"][-1]) < 0.01
     assert wheel_odom.header.frame_id == "odom" and wheel_odom.child_frame_id == "base_link"
-    assert math.hypot(wheel_odom.pose.pose.position.x - x,
-                      wheel_odom.pose.pose.position.y - y) < 0.01
+    if feedback == "open_loop":                   # the reference path, not the robot's
+        from twomr_control.wheel_odometry import arc_step
+        pose = (0.0, 0.0, 0.0)
+        for k in range(1, len(off["t"])):         # the reference in force over each step
+            pose = arc_step(pose, (off["vx_d"][k - 1], off["vy_d"][k - 1], off["w_d"][k - 1]),
+                            off["t"][k] - off["t"][k - 1])
+        x, y = pose[:2]
+    gap = math.hypot(wheel_odom.pose.pose.position.x - x, wheel_odom.pose.pose.position.y - y)
+    print(f"{feedback}: wheel odometry ends {1000 * gap:.3f} mm from its reference")
+    # the robot itself ends 6 mm short of the reference path at 10 s: 0.5 mm tells them apart
+    assert gap < (0.0005 if feedback == "open_loop" else 0.01)
 
 
 @pytest.mark.dds

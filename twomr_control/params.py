@@ -436,6 +436,11 @@ CONTROLLER = (
        "their stamps (the mean speed over each interval, for a base that reports positions "
        "only, e.g. encoder counts) instead of the reported velocities. ros2_controllers' "
        "parameter of this name chooses the same (its default is true).", change=FIXED),
+    _b("open_loop", False,
+       "Measurement joint_states: the published wheel odometry integrates the reference "
+       "the law tracks (the commands, as ros2_controllers' open_loop) instead of the "
+       "measured wheel speeds; the law itself still closes its loop on the measured "
+       "twist. While the controller holds 0 V the commanded twist is zero.", change=FIXED),
     _d("wheel_odometry_max_gap", 0.5, "s",
        "Measurement joint_states: a reading more than this after the previous one is not "
        "integrated over the gap (the speeds say nothing of it): the wheel odometry keeps "

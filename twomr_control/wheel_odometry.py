@@ -132,10 +132,21 @@ class WheelOdometry:
         """
         if not all(math.isfinite(float(w)) for w in omega):
             raise ValueError(f"non-finite wheel speed in {list(omega)}")
-        if self.last_t_ns is not None and t_ns <= self.last_t_ns:
-            raise ValueError(f"reading stamped {t_ns} ns, not after the last one "
-                             f"({self.last_t_ns} ns)")
-        nu = twist_from_joint_speeds(omega, self.jacobian, self.wheel_radius)
+        self._check_time(t_ns)
+        return self.update_twist(t_ns, twist_from_joint_speeds(omega, self.jacobian,
+                                                               self.wheel_radius))
+
+    def update_twist(self, t_ns: int, nu) -> tuple:
+        """Move the pose along the body twist ``nu`` [m/s, m/s, rad/s] up to ``t_ns`` [ns].
+
+        The same integration as :meth:`update` with the twist given instead of
+        the wheel speeds: open-loop odometry integrates the commanded twist,
+        the one in force over the interval before ``t_ns``.  The same guards.
+        """
+        nu = tuple(float(v) for v in nu)
+        if not all(math.isfinite(v) for v in nu):
+            raise ValueError(f"non-finite twist {list(nu)}")
+        self._check_time(t_ns)
         if self.last_t_ns is not None:
             dt_ns = t_ns - self.last_t_ns
             if self.max_gap_ns is not None and dt_ns > self.max_gap_ns:
@@ -145,3 +156,8 @@ class WheelOdometry:
         self.last_t_ns = t_ns
         self.twist = nu
         return nu
+
+    def _check_time(self, t_ns: int) -> None:
+        if self.last_t_ns is not None and t_ns <= self.last_t_ns:
+            raise ValueError(f"reading stamped {t_ns} ns, not after the last one "
+                             f"({self.last_t_ns} ns)")

@@ -48,7 +48,7 @@ from .base_messages import odom_transform, set_planar_odometry, set_transform_fr
 from .controller_state import ZERO3, StateTopics
 from .node_common import (Interleave, NodeParameters, PublisherWatch, ThrottledLog,
                           diagnostic_array, node_main)
-from ..wheel_odometry import WheelOdometry, speeds_from_positions
+from ..wheel_odometry import WheelOdometry, speeds_from_positions, twist_from_joint_speeds
 
 #: Stamps more than this ahead of the node clock are dropped [ns].
 FUTURE_TOLERANCE_NS = 1_000_000_000
@@ -152,6 +152,9 @@ class ControllerNode(Node):
         """Wheel odometry from joint_states, published on odom (and /tf)."""
         self.joint_names = tuple(v["wheel_joint_names"])
         self.position_feedback = v["position_feedback"]
+        self.open_loop = v["open_loop"]
+        self.commanded = ZERO3               # open_loop: the twist the law tracks [m/s, rad/s]
+        self.measured = ZERO3                # the last reading's twist, for a resend
         self.last_positions = None          # position_feedback: the previous reading [rad]
         self.wheel_odometry = WheelOdometry(layout_jacobian(v, "nominal_"),
                                             v["nominal_wheel_radius"],
@@ -255,7 +258,7 @@ class ControllerNode(Node):
             self._on_measurement(stamp, omega)       # (logs and drops it)
             return
         if stamp == odo.last_t_ns:
-            z = odo.twist                            # a resend: the same reading
+            z = self.measured                        # a resend: the same reading
         else:
             if self.position_feedback:       # the speeds over the interval before the stamp
                 positions, last = omega, self.last_positions
@@ -263,7 +266,12 @@ class ControllerNode(Node):
                     speeds_from_positions(positions, last, (stamp - odo.last_t_ns) / 1e9)
                 self.last_positions = positions
             gaps = odo.gaps
-            z = odo.update(stamp, omega)
+            if self.open_loop:       # odometry from the commands, the law from the wheels
+                z = twist_from_joint_speeds(omega, odo.jacobian, odo.wheel_radius)
+                odo.update_twist(stamp, self.commanded)
+            else:
+                z = odo.update(stamp, omega)
+            self.measured = z
             if odo.gaps > gaps:
                 self.log("joints-gap", f"joint_states {stamp / 1e9:.3f} s came more than "
                          f"wheel_odometry_max_gap {odo.max_gap_ns / 1e9:g} s after the last "
@@ -437,6 +445,7 @@ class ControllerNode(Node):
             self.holding = None
         self.last_stamp_ns = t_ns
         self.last_answer = out.u
+        self.commanded = out.z_d if out.z_d is not None else tuple(ref[1])
         self.last_saturated = out.saturated
         self._publish_voltages(out.u, t_ns)
         gain = self.ctrl.switching_gain(out)
@@ -457,6 +466,7 @@ class ControllerNode(Node):
             self.last_stamp_ns = t_ns
             self.last_answer = ZERO3
         self.ctrl.hold()
+        self.commanded = ZERO3
         self._publish_voltages(ZERO3, t_ns if answers_odom else None)
         if self.publish_state:
             self.state_topics.publish_status(t_ns, None, reason, self._dropped())
