@@ -45,7 +45,8 @@ CASES = {
         "twist_delay_steps": 2, "disturbance_compensation": "observer",
         "friction_compensation": "reference", "integral_error": "measurement"}),
     "aismc-layout-reference-limits": (PAPER_CONFIG, "aismc", dict(
-        EARLY, wheel_angles=[90.0, 200.0, 335.0], wheel_distances=[0.17, 0.15, 0.19],
+        EARLY, wheel_angles=[1.5707963267948966, 3.490658503988659, 5.846852994181004],
+        wheel_distances=[0.17, 0.15, 0.19],
         wheel_signs=[1.0, -1.0, 1.0]), {
         "max_velocity": [0.3, 0.3, 1.0], "max_acceleration": [0.5, 0.5, 2.0],
         "max_jerk": [5.0, 5.0, 20.0]}),

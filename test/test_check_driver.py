@@ -1,6 +1,7 @@
 """``twomr check-driver``: the analysis on synthetic responses (unit tier), then the tool
 over DDS against plant_node (passes) and against broken drivers (each fails, named)."""
 
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -13,6 +14,12 @@ from twomr_sim.commissioning import driver_check as dc
 
 from conftest import PAPER_CONFIG
 from ros_helpers import BIN, Proc, next_domain, ros_env, start_node
+
+
+def _rad(deg):
+    """Degrees as the radians the parameters take."""
+    return tuple(math.radians(d) for d in deg)
+
 
 J = body_jacobian(0.17)
 #: per-wheel steady-state gains v_i / u_i [(m/s)/V]: any positive numbers (friction law)
@@ -37,8 +44,9 @@ def _response(J_true=J, A=np.eye(3), perm=(0, 1, 2), signs=(1, 1, 1)):
     ("w sign", _response(A=np.diag([1.0, 1.0, -1.0])), "w has the wrong sign"),
     ("vx, vy swapped", _response(A=np.array([[0.0, 1, 0], [1, 0, 0], [0, 0, 1]])),
      "vx and vy are swapped"),
-    ("layout rotated 60 deg", _response(J_true=body_jacobian(0.17, (60.0, 180.0, 300.0))),
-     "[60.0, 180.0, 300.0] deg"),
+    ("layout rotated 60 deg", _response(J_true=body_jacobian(
+        0.17, [math.radians(d) for d in (60.0, 180.0, 300.0)])),
+     "[1.0472, 3.1416, 5.2360] rad ([60.0, 180.0, 300.0] deg)"),
 ])
 def test_diagnosis_names_the_fault(case, R, fault):
     d = dc.diagnose_wiring(R, J)
@@ -57,8 +65,8 @@ def test_a_wrong_vx_sign_and_swapped_wheels_2_3_are_reported_as_alike():
 
 
 @pytest.mark.parametrize("angles,dists,signs", [
-    ((60.0, 180.0, 300.0), (0.17, 0.17, 0.17), (1.0, 1.0, 1.0)),
-    ((10.0, 130.0, 255.0), (0.15, 0.17, 0.2), (1.0, -1.0, 1.0)),
+    (_rad((60.0, 180.0, 300.0)), (0.17, 0.17, 0.17), (1.0, 1.0, 1.0)),
+    (_rad((10.0, 130.0, 255.0)), (0.15, 0.17, 0.2), (1.0, -1.0, 1.0)),
 ])
 def test_fit_layout_recovers_angles_distances_and_signs(angles, dists, signs):
     R = _response(J_true=body_jacobian(0.17, angles, dists, signs))
@@ -220,7 +228,7 @@ def _failed_line(stdout, name):
 
 def test_check_driver_names_swapped_wheels(tmp_path):
     # the base's wheels 1 and 2 sit where the configuration expects 2 and 1
-    r = _check(tmp_path, ["-p", "wheel_angles:=[120.0, 0.0, 240.0]"])
+    r = _check(tmp_path, ["-p", "wheel_angles:=[2.0943951023931953, 0.0, 4.1887902047863905]"])
     assert r.returncode == 1, r.stdout + r.stderr
     assert "wheels 1 and 2 swapped" in _failed_line(r.stdout, "wiring")
 
@@ -228,7 +236,8 @@ def test_check_driver_names_swapped_wheels(tmp_path):
 @pytest.mark.slow
 @pytest.mark.parametrize("driver_args,fault,check,expected", [
     (["-p", "wheel_signs:=[1.0, 1.0, -1.0]"], None, "wiring", "wheel 3 inverted"),
-    (["-p", "wheel_angles:=[60.0, 180.0, 300.0]"], None, "wiring", "[60.0, 180.0, 300.0]"),
+    (["-p", "wheel_angles:=[1.0471975511965976, 3.141592653589793, 5.235987755982989]"], None,
+     "wiring", "[1.0472, 3.1416, 5.2360] rad"),
     (["-p", "input_timeout:=60.0"], None, "dead-man", "still moving"),
     (["-p", "odom_frame:=map"], None, "frame ids", "'map'"),
     ([], "stale_stamps", "stamps increase", "not later than the one before"),

@@ -62,7 +62,8 @@ def test_paper_run_bit_for_bit(paper_scenario, monkeypatch):
 def test_general_layout_and_substeps_bit_for_bit(paper_scenario, monkeypatch):
     # a layout off the paper's (rhs_layout), wheels at unequal distances, one
     # inverted, three RK4 sub-steps per period, a disturbance along one wheel
-    plant = dict(paper_scenario.plant, wheel_angles=[90.0, 200.0, 335.0],
+    plant = dict(paper_scenario.plant,
+                 wheel_angles=[1.5707963267948966, 3.490658503988659, 5.846852994181004],
                  wheel_distances=[0.17, 0.15, 0.19], wheel_signs=[1, -1, 1],
                  step_period=0.003, integration_step=0.001,
                  disturbance_t_start=1.0, disturbance_t_end=3.0,

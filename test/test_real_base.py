@@ -25,12 +25,16 @@ PLANT = defaults("plant_node")
 
 # ------------------------------------------------------------ wheel layout
 
-def _row(phi_deg, r, s):
+def _rad(*deg):
+    """Angles in degrees, as the radians the parameters take (REP 103)."""
+    return tuple(math.radians(d) for d in deg)
+
+
+def _row(phi, r, s):
     """Rim speed of a wheel at angle phi, distance r, drive sign s, from first principles:
     its contact point moves at [vx, vy] + w x P = [vx - w r sin(phi), vy + w r cos(phi)];
     the wheel drives along s [-sin(phi), cos(phi)]: v = s (-sin vx + cos vy + r w)."""
-    a = math.radians(phi_deg)
-    return [-s * math.sin(a), s * math.cos(a), s * r]
+    return [-s * math.sin(phi), s * math.cos(phi), s * r]
 
 
 def test_default_layout_is_the_papers_matrix_bit_for_bit():
@@ -41,10 +45,10 @@ def test_default_layout_is_the_papers_matrix_bit_for_bit():
 
 
 @pytest.mark.parametrize("angles,distances,signs", [
-    ((60.0, 180.0, 300.0), (0.0, 0.0, 0.0), (1.0, 1.0, 1.0)),     # wheel 1 front-left
-    ((180.0, 300.0, 60.0), (0.0, 0.0, 0.0), (1.0, 1.0, 1.0)),     # wheel 1 at the back
-    ((0.0, 120.0, 240.0), (0.15, 0.17, 0.19), (1.0, -1.0, 1.0)),  # uneven, wheel 2 inverted
-    ((10.0, 125.0, 250.0), (0.0, 0.0, 0.0), (1.0, 1.0, 1.0)),     # not 120 deg apart
+    (_rad(60, 180, 300), (0.0, 0.0, 0.0), (1.0, 1.0, 1.0)),      # wheel 1 front-left
+    (_rad(180, 300, 60), (0.0, 0.0, 0.0), (1.0, 1.0, 1.0)),      # wheel 1 at the back
+    (_rad(0, 120, 240), (0.15, 0.17, 0.19), (1.0, -1.0, 1.0)),   # uneven, wheel 2 inverted
+    (_rad(10, 125, 250), (0.0, 0.0, 0.0), (1.0, 1.0, 1.0)),      # not 2 pi/3 apart
 ])
 def test_layout_rows_follow_from_wheel_positions(angles, distances, signs):
     r_o = 0.17
@@ -54,14 +58,14 @@ def test_layout_rows_follow_from_wheel_positions(angles, distances, signs):
 
 
 def test_rotated_layout_gives_the_same_robot_relabelled():
-    """Wheels at [120, 240, 0] are the paper's wheels 2, 3, 1: the same rows reordered."""
+    """Wheels at [2 pi/3, 4 pi/3, 0] are the paper's wheels 2, 3, 1: the same rows
+    reordered (bit for bit: within 1e-12 rad of k pi/6 the unit vectors are exact)."""
     Jb = model.body_jacobian(0.17)
-    np.testing.assert_allclose(model.body_jacobian(0.17, (120.0, 240.0, 0.0)), Jb[[1, 2, 0]],
-                               atol=1e-15)
+    assert model.body_jacobian(0.17, _rad(120, 240, 0)).tolist() == Jb[[1, 2, 0]].tolist()
 
 
 def test_general_layout_rhs_matches_the_numpy_body_dynamics():
-    p = paper_robot(wheel_angles=(60.0, 175.0, 300.0), wheel_distances=(0.15, 0.0, 0.2),
+    p = paper_robot(wheel_angles=_rad(60, 175, 300), wheel_distances=(0.15, 0.0, 0.2),
                     wheel_signs=(1.0, -1.0, 1.0))
     rhs = model.make_body_rhs(p, None)
     rng = np.random.default_rng(3)
@@ -92,9 +96,9 @@ def test_single_wheel_push_of_an_inverted_wheel_goes_the_other_way():
 
 def test_singular_or_unsigned_layouts_are_refused():
     with pytest.raises(ParamError, match="wheel_angles"):
-        validate_node("plant_node", {"wheel_angles": [0.0, 0.0, 120.0]})
+        validate_node("plant_node", {"wheel_angles": [0.0, 0.0, 2.0]})
     with pytest.raises(ParamError, match="wheel_angles"):
-        validate_node("controller_node", {"nominal_wheel_angles": [0.0, 180.0, 0.0]})
+        validate_node("controller_node", {"nominal_wheel_angles": [0.0, math.pi, 0.0]})
     with pytest.raises(ParamError, match="1.0 or -1.0"):
         validate_node("plant_node", {"wheel_signs": [1.0, 0.5, 1.0]})
 

@@ -28,6 +28,8 @@ V_MAX = (0.3, 0.3, 1.0)
 A_MAX = (0.5, 0.5, 2.0)
 D_MAX = (1.0, 1.0, 4.0)
 J_MAX = (5.0, 5.0, 20.0)
+#: Wheel 1 at the front-left: 60, 180, 300 deg [rad].
+KIWI_ANGLES = (math.pi / 3.0, math.pi, 5.0 * math.pi / 3.0)
 
 
 def _step_train(n_steps: int, seed: int = 1, every: int = 20):
@@ -96,7 +98,7 @@ def test_no_bounds_pass_the_request_and_next_changes_nothing():
 
 # ------------------------------------------------------------ wheel odometry
 
-@pytest.mark.parametrize("layout", [{}, {"wheel_angles": (60.0, 180.0, 300.0),
+@pytest.mark.parametrize("layout", [{}, {"wheel_angles": KIWI_ANGLES,
                                          "wheel_signs": (1.0, -1.0, 1.0),
                                          "wheel_distances": (0.15, 0.17, 0.19)}])
 def test_joint_speeds_and_twist_are_each_others_inverse(layout):
@@ -139,7 +141,7 @@ def test_wheel_odometry_closes_a_circle():
 
 def test_the_urdf_has_the_layouts_joints_and_drive_directions(tmp_path):
     yourdfpy = pytest.importorskip("yourdfpy")
-    v = dict(defaults("plant_node"), wheel_angles=(60.0, 180.0, 300.0),
+    v = dict(defaults("plant_node"), wheel_angles=KIWI_ANGLES,
              wheel_signs=(1.0, -1.0, 1.0), wheel_distances=(0.15, 0.0, 0.19))
     path = tmp_path / "base.urdf"
     path.write_text(urdf(v))
@@ -150,7 +152,7 @@ def test_the_urdf_has_the_layouts_joints_and_drive_directions(tmp_path):
     for i, joint in enumerate(wheels):
         assert joint.type == "continuous" and joint.parent == "base_link"
         r = v["wheel_distances"][i] or v["r_o"]
-        phi = math.radians(v["wheel_angles"][i])
+        phi = v["wheel_angles"][i]
         T = joint.origin
         assert T[:3, 3] == pytest.approx([r * math.cos(phi), r * math.sin(phi),
                                           v["wheel_radius"]], abs=1e-9)
@@ -163,17 +165,20 @@ def test_the_urdf_has_the_layouts_joints_and_drive_directions(tmp_path):
         assert push[:2] == pytest.approx(drive, abs=1e-9)
 
 
-def test_the_urdf_is_what_urdfdom_and_mujoco_accept(tmp_path):
-    """urdfdom's check_urdf parses it with a massless root; MuJoCo loads it (every moving
-    body with mass and inertia), its total mass is the model's, and spinning each wheel
-    joint turns that wheel about the axis the layout's drive direction needs."""
+@pytest.mark.parametrize("root,body", [("base_link", "base_link_inertia"),
+                                       ("base_footprint", "base_link")])
+def test_the_urdf_is_what_urdfdom_and_mujoco_accept(tmp_path, root, body):
+    """urdfdom's check_urdf parses it with a massless root (base_frame; REP 120's
+    base_footprint -> base_link when base_frame is base_footprint); MuJoCo loads it (every
+    moving body with mass and inertia), its total mass is the model's, and spinning each
+    wheel joint turns that wheel about the axis the layout's drive direction needs."""
     import os
     import subprocess
     import sys
     from pathlib import Path
     import mujoco                      # requirements/dev.txt: both are test dependencies
-    v = dict(defaults("plant_node"), wheel_angles=(60.0, 180.0, 300.0),
-             wheel_signs=(1.0, -1.0, 1.0))
+    v = dict(defaults("plant_node"), wheel_angles=KIWI_ANGLES,
+             wheel_signs=(1.0, -1.0, 1.0), base_frame=root)
     text = urdf(v)
     path = tmp_path / "base.urdf"
     path.write_text(text)
@@ -182,11 +187,13 @@ def test_the_urdf_is_what_urdfdom_and_mujoco_accept(tmp_path):
     check = prefix / "bin" / "check_urdf"
     r = subprocess.run([str(check), str(path)], capture_output=True, text=True, timeout=60,
                        env=dict(os.environ, LD_LIBRARY_PATH=str(prefix / "lib")))
-    assert r.returncode == 0 and "root Link: base_link" in r.stdout, r.stdout + r.stderr
-    # the root has no inertial; every wheel link has inertial and collision
+    assert r.returncode == 0 and f"root Link: {root} has 4 child(ren)" in r.stdout, \
+        r.stdout + r.stderr
+    # the root has no inertial, the body link has; every wheel link has inertial and collision
     import xml.etree.ElementTree as ET
     links = {link.get("name"): link for link in ET.fromstring(text).iter("link")}
-    assert links["base_link"].find("inertial") is None
+    assert links[root].find("inertial") is None
+    assert links[body].find("inertial") is not None
     for i in (1, 2, 3):
         wheel = links[f"wheel_{i}_link"]
         assert wheel.find("inertial") is not None and wheel.find("collision") is not None

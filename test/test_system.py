@@ -1,5 +1,6 @@
 """The nodes together: parameters, remapping, the ROS graph, bring-up, lockstep."""
 
+import math
 import signal
 import subprocess
 import sys
@@ -212,12 +213,15 @@ def test_lockstep_over_dds_matches_offline(tmp_path, paper_scenario):
           f"max |u| difference {np.max(np.abs(dds['u1'] - off['u1'])):.2e} V")
 
 
+#: Wheel 1 at the front-left: 60, 180, 300 deg [rad].
+KIWI_ANGLES = [math.pi / 3.0, math.pi, 5.0 * math.pi / 3.0]
+
 KIWI_OVERRIDES = {
     # a base with wheel 1 at the front-left, encoders, two periods of delay, a slewing
     # driver with a dead band, and the controller told the same layout and delay
-    "plant_node": {"wheel_angles": [60.0, 180.0, 300.0], "odom_delay_steps": 2,
+    "plant_node": {"wheel_angles": KIWI_ANGLES, "odom_delay_steps": 2,
                    "voltage_slew_rate": 200.0, "voltage_dead_band": 0.3},
-    "controller_node": {"nominal_wheel_angles": [60.0, 180.0, 300.0],
+    "controller_node": {"nominal_wheel_angles": KIWI_ANGLES,
                         "twist_delay_steps": 2},
 }
 

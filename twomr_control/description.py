@@ -5,18 +5,19 @@ Pure module (standard library).
 The root link is ``base_frame``, massless (KDL and robot_state_publisher ignore
 a root's inertia, and warn), the frame the odometry moves (so robot_state_publisher's
 tree hangs below the odometry's odom -> base_frame); a fixed joint carries the
-body's mass and yaw inertia on ``<base_frame>_inertia``, less what the wheels
-hold; each wheel is a link with the mass ``wheel_mass``, a solid cylinder's
-inertia and a collision cylinder of ``wheel_radius``, on one continuous joint
-named as on ``joint_states`` (``wheel_joint_names``), so a physics simulator
-(MuJoCo) takes it.  ``base_frame`` lies on the floor under the geometric centre
-(REP 105's base_link of a planar base);
-wheel ``i``'s joint sits at ``wheel_angles[i]`` and ``wheel_distances[i]``
-(or ``r_o``) at axle height ``wheel_radius``, its frame yawed by the wheel's
-angle, and turns about the axis along which a positive joint velocity drives
-the base along the wheel's drive direction (``wheel_signs`` included): for a
-wheel whose rim pushes the base along the counter-clockwise tangent, the
-axis points from the wheel to the centre.
+body's mass and yaw inertia, less what the wheels hold, on the link
+:func:`body_link` names: ``base_link`` under a ``base_frame`` of
+``base_footprint`` (REP 120's tree), ``<base_frame>_inertia`` otherwise; each
+wheel is a link with the mass ``wheel_mass``, a solid cylinder's inertia and a
+collision cylinder of ``wheel_radius``, on one continuous joint named as on
+``joint_states`` (``wheel_joint_names``), so a physics simulator (MuJoCo) takes
+it.  ``base_frame`` lies on the floor under the geometric centre (REP 105's
+base_link of a planar base); wheel ``i``'s joint sits at ``wheel_angles[i]``
+and ``wheel_distances[i]`` (or ``r_o``) at axle height ``wheel_radius``, its
+frame yawed by the wheel's angle, and turns about the axis along which a
+positive joint velocity drives the base along the wheel's drive direction
+(``wheel_signs`` included): for a wheel whose rim pushes the base along the
+counter-clockwise tangent, the axis points from the wheel to the centre.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from __future__ import annotations
 import math
 from xml.sax.saxutils import quoteattr
 
-__all__ = ["urdf", "wheel_placements"]
+__all__ = ["body_link", "urdf", "wheel_placements"]
 
 #: Body thickness [m] and wheel width [m] of the drawn shapes (visual only).
 BODY_HEIGHT = 0.05
@@ -40,9 +41,18 @@ def wheel_placements(values) -> list:
     for name, phi, r_i, s in zip(values["wheel_joint_names"], values["wheel_angles"],
                                  values["wheel_distances"], values["wheel_signs"]):
         r = values["r_o"] if r_i == 0.0 else r_i
-        a = math.radians(phi)
+        a = float(phi)                                   # [rad]
         out.append((name, r * math.cos(a), r * math.sin(a), a, float(s)))
     return out
+
+
+def body_link(base_frame: str) -> str:
+    """Return the name of the link that carries the body's inertia, under root ``base_frame``.
+
+    ``base_link`` when the root is another frame (``base_footprint``, say), else
+    ``base_link_inertia``: the root itself stays massless.
+    """
+    return "base_link" if base_frame != "base_link" else base_frame + "_inertia"
 
 
 def _f(x: float) -> str:
@@ -77,17 +87,18 @@ def urdf(values, robot_name: str = "twomr") -> str:
     rw, mw = values["wheel_radius"], values["wheel_mass"]
     r_o = values["r_o"]
     m_body, i_body = body_inertia(values)
+    body = body_link(base)
     lines = [
         '<?xml version="1.0"?>',
         "<!-- twomr: kiwi-drive base from its layout parameters (twomr urdf) -->",
         f"<robot name={quoteattr(robot_name)}>",
         f"  <link name={quoteattr(base)}/>",
-        f"  <joint name={quoteattr(base + '_inertia_joint')} type=\"fixed\">",
+        f"  <joint name={quoteattr(body + '_joint')} type=\"fixed\">",
         f"    <parent link={quoteattr(base)}/>",
-        f"    <child link={quoteattr(base + '_inertia')}/>",
+        f"    <child link={quoteattr(body)}/>",
         f"    <origin xyz=\"0 0 {_f(rw)}\"/>",
         "  </joint>",
-        f"  <link name={quoteattr(base + '_inertia')}>",
+        f"  <link name={quoteattr(body)}>",
         # the model knows the yaw inertia only; roll and pitch as a disc's half of it
         *_inertial("    ", m_body, i_body / 2, i_body / 2, i_body),
         "    <visual>",

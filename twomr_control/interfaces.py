@@ -90,8 +90,9 @@ TOPICS = (
           "once at start (plant_node.publish_robot_description)",
           "reliable, transient local, keep last 1 (as robot_state_publisher)",
           "The base's URDF (twomr urdf): a massless root link (base_frame), the body's "
-          "mass and inertia on a fixed child, three continuous wheel joints whose links "
-          "have inertia and collision cylinders; urdfdom and MuJoCo load it."),
+          "mass and inertia on a fixed child (base_link when base_frame is base_footprint, "
+          "REP 120), three continuous wheel joints whose links have inertia and collision "
+          "cylinders; urdfdom and MuJoCo load it. Only plant_node publishes it: one per robot."),
     Topic("/clock", "rosgraph_msgs/msg/Clock", "plant_node",
           ("controller_node", "trajectory_node"), "s", "one per step in lockstep only",
           "reliable, transient local, keep last 10 (a late reader gets the latest time; "

@@ -9,7 +9,7 @@ Conventions
 - World pose ``q = [x, y, theta]`` [m, m, rad]; body twist
   ``nu = [vx, vy, w]`` [m/s, m/s, rad/s] (forward, left, yaw rate; REP 103).
 - Wheel order and drive directions default to the paper's: wheel 1 at the
-  body's +x axis driving along +y, wheels 2 and 3 at +120 deg and +240 deg.
+  body's +x axis driving along +y, wheels 2 and 3 at +2 pi/3 and +4 pi/3 rad.
   Any other layout is a :func:`body_jacobian` with each wheel's angle,
   distance and drive sign (:class:`RobotParams` carries them).
 - Plant state for simulation ``x = [x, y, theta, vx, vy, w]`` (body form) or
@@ -46,7 +46,7 @@ class RobotParams:
     alpha: float           #: motor force per volt [N/V] (eq. 7)
     beta: float            #: motor back-EMF damping [kg/s] (eq. 7)
     k_friction: float      #: atan sharpness k [s/m] (eq. 10)
-    wheel_angles: tuple    #: angular position of each wheel in the body frame [deg]
+    wheel_angles: tuple    #: angular position of each wheel in the body frame [rad]
     wheel_distances: tuple  #: centre-to-wheel distance per wheel, 0 = r_o [m]
     wheel_signs: tuple     #: +1 if a positive voltage drives the wheel counter-clockwise [-]
 
@@ -111,31 +111,33 @@ def jacobian(theta: float, r_o: float) -> np.ndarray:
     ])
 
 
-#: The paper's wheel angles [deg]: wheel 1 on +x, then counter-clockwise.
-PAPER_WHEEL_ANGLES = (0.0, 120.0, 240.0)
+#: The paper's wheel angles [rad]: wheel 1 on +x, then counter-clockwise, 2 pi/3 apart.
+PAPER_WHEEL_ANGLES = (0.0, 2.0 * math.pi / 3.0, 4.0 * math.pi / 3.0)
 
-#: Exact (cos, sin) of the multiples of 30 deg, so that the paper's layout gives
-#: exactly the paper's matrix (math.sin(math.radians(120)) is 1 ulp off sqrt(3)/2).
-_EXACT_UNIT = {0: (1.0, 0.0), 30: (SQRT3_2, 0.5), 60: (0.5, SQRT3_2), 90: (0.0, 1.0),
-               120: (-0.5, SQRT3_2), 150: (-SQRT3_2, 0.5), 180: (-1.0, 0.0),
-               210: (-SQRT3_2, -0.5), 240: (-0.5, -SQRT3_2), 270: (0.0, -1.0),
-               300: (0.5, -SQRT3_2), 330: (SQRT3_2, -0.5)}
+#: Exact (cos, sin) of the multiples k pi/6 (k = 0..11), so that the paper's layout
+#: gives exactly the paper's matrix (math.sin(2 pi/3) is 1 ulp off sqrt(3)/2).
+_EXACT_UNIT = ((1.0, 0.0), (SQRT3_2, 0.5), (0.5, SQRT3_2), (0.0, 1.0),
+               (-0.5, SQRT3_2), (-SQRT3_2, 0.5), (-1.0, 0.0), (-SQRT3_2, -0.5),
+               (-0.5, -SQRT3_2), (0.0, -1.0), (0.5, -SQRT3_2), (SQRT3_2, -0.5))
+
+#: An angle this close to a multiple of pi/6 takes that multiple's exact unit vector [rad].
+EXACT_ANGLE_TOL = 1e-12
 
 
-def unit_vector(angle_deg: float) -> tuple:
-    """``(cos, sin)`` of an angle in degrees, exact at multiples of 30 deg."""
-    a = float(angle_deg) % 360.0
-    if a == int(a) and int(a) in _EXACT_UNIT:
-        return _EXACT_UNIT[int(a)]
-    r = math.radians(a)
-    return (math.cos(r), math.sin(r))
+def unit_vector(angle: float) -> tuple:
+    """``(cos, sin)`` of an angle [rad], exact within EXACT_ANGLE_TOL of a multiple of pi/6."""
+    a = float(angle)
+    k = round(a / (math.pi / 6.0))
+    if abs(a - k * (math.pi / 6.0)) <= EXACT_ANGLE_TOL:
+        return _EXACT_UNIT[k % 12]
+    return (math.cos(a), math.sin(a))
 
 
 def body_jacobian(r_o: float, angles=PAPER_WHEEL_ANGLES, distances=(0.0, 0.0, 0.0),
                   signs=(1.0, 1.0, 1.0)) -> np.ndarray:
     """Constant body Jacobian ``J_b``, rim speeds ``v = J_b nu`` (``J_b = J(theta) R3(theta)``).
 
-    Wheel ``i`` sits at angle ``phi_i`` [deg] and distance ``r_i`` [m] from
+    Wheel ``i`` sits at angle ``phi_i`` [rad] and distance ``r_i`` [m] from
     the centre (``distances[i] = 0`` means ``r_o``) and drives along the
     counter-clockwise tangent ``[-sin phi_i, cos phi_i]`` times ``signs[i]``
     (+1 or -1).  Its contact point moves at ``[vx - w r_i sin phi_i,

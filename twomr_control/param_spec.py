@@ -53,7 +53,9 @@ class ParamSpec:
     parameter is read-only; :data:`LIVE`, :data:`REBUILD`, :data:`RESET`).
     ``laws`` names the controllers that use a controller parameter (empty:
     every one); a run-time change of one the running law does not use is
-    refused, since it would do nothing.
+    refused, since it would do nothing.  ``angle`` marks an angle in radians
+    (REP 103): a value beyond the range that reads as degrees is refused with
+    its radian value.
     """
 
     name: str
@@ -69,6 +71,7 @@ class ParamSpec:
     multiple_of: int | None = None
     change: str = LIVE
     laws: tuple = ()
+    angle: bool = False
 
     def __post_init__(self):
         if self.change not in CHANGES:
@@ -138,7 +141,10 @@ class ParamSpec:
                 raise ParamError(self.name, value, self.accepted()
                                  + " (write floats with a decimal point, e.g. 10.0)", node) \
                     if isinstance(value, int) and not isinstance(value, bool) else err
-            self._check_range(value, err)
+            try:
+                self._check_range(value, err)
+            except ParamError:
+                raise self._degrees_hint([value], node, scalar=True) or err
             return value
         if self.type == STRING_ARRAY:
             if not isinstance(value, (list, tuple)) or not all(
@@ -156,9 +162,22 @@ class ParamSpec:
             raise err
         if self.multiple_of is not None and len(value) % self.multiple_of:
             raise err
-        for v in value:
-            self._check_range(v, err)
+        try:
+            for v in value:
+                self._check_range(v, err)
+        except ParamError:
+            raise self._degrees_hint(value, node) or err
         return tuple(value)
+
+    def _degrees_hint(self, values, node: str, scalar: bool = False):
+        """For an angle: the error that gives the radian value of what reads as degrees."""
+        if not self.angle or not all(math.isfinite(v) and abs(v) <= 360.0 for v in values):
+            return None
+        rad = [round(math.radians(v), 6) for v in values]
+        shown = rad[0] if scalar else rad
+        return ParamError(self.name, values[0] if scalar else list(values),
+                          f"{self.accepted()}: angles are in radians (REP 103); "
+                          f"read as degrees that is {shown}", node)
 
     def _check_range(self, v: float, err: ParamError):
         if not math.isfinite(v):

@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from .model import PAPER_WHEEL_ANGLES
 from .param_spec import (BOOL, DOUBLE, DOUBLE_ARRAY, FIXED, INTEGER, REBUILD, RESET,
                          STRING, STRING_ARRAY, ParamError, ParamSpec)
 
@@ -73,11 +74,14 @@ _PLANT_COVARIANCE = "odometry the plant publishes, before its noise model's vari
 def _geometry(prefix: str, what: str) -> tuple:
     """Make the three wheel-layout parameters of the plant (the true robot) or nominal model."""
     return (
-        _v3(prefix + "wheel_angles", (0.0, 120.0, 240.0), "deg",
+        _v3(prefix + "wheel_angles", PAPER_WHEEL_ANGLES, "rad",
             f"Angular position of wheels 1, 2, 3 in the body frame{what}, counter-clockwise "
-            "from +x (forward). The paper's layout is [0, 120, 240]; a base whose wheel 1 "
-            "is at the front-left with the others 120 deg on: [60, 180, 300] (one offset "
-            "angle phi0: [phi0, phi0 + 120, phi0 + 240]).", -360.0, 360.0, change=FIXED),
+            "from +x (forward), in radians (REP 103). The paper's layout is [0, 2 pi/3, "
+            "4 pi/3] = [0.0, 2.0944, 4.1888]; a base whose wheel 1 is at the front-left with "
+            "the others 2 pi/3 on: [1.0472, 3.1416, 5.236] (one offset angle phi0: [phi0, "
+            "phi0 + 2 pi/3, phi0 + 4 pi/3]). Within 1e-12 rad of a multiple of pi/6 an angle "
+            "counts as that multiple exactly.", -2.0 * math.pi, 2.0 * math.pi, angle=True,
+            change=FIXED),
         _v3(prefix + "wheel_distances", (0.0, 0.0, 0.0), "m",
             f"Centre-to-wheel distance per wheel{what} where they differ; 0 = "
             f"{prefix}r_o.", 0.0, 10.0, change=FIXED),

@@ -36,6 +36,9 @@ import numpy as np
 
 from twomr_control.model import layout_jacobian
 
+#: A full turn [rad].
+TWO_PI = 2.0 * math.pi
+
 
 class NothingAnswers(RuntimeError):
     """No driver within the discovery timeout, or the bus is not free; exit 2."""
@@ -134,7 +137,9 @@ def response_matrix(responses, volts: float) -> np.ndarray:
 
 
 def fit_layout(R: np.ndarray, r_scale: float | None = None) -> dict:
-    """Wheel angles [deg], distances [m] and signs that explain ``R`` (module docstring).
+    """Wheel angles [rad, in [0, 2 pi)], distances [m] and signs that explain ``R``.
+
+    (The module docstring derives it.)
 
     Row i of ``R^-1`` is ``c_i s_i [-sin phi_i, cos phi_i, r_i]`` with ``c_i > 0``;
     the distance is taken as positive, which fixes the sign ``s_i``.
@@ -144,8 +149,8 @@ def fit_layout(R: np.ndarray, r_scale: float | None = None) -> dict:
     for a, b, c in rows:
         s = 1.0 if c >= 0 else -1.0
         a, b, c = s * a, s * b, s * c
-        deg = math.degrees(math.atan2(-a, b)) % 360.0
-        angles.append(0.0 if deg > 360.0 - 1e-6 else deg)
+        phi = math.atan2(-a, b) % TWO_PI
+        angles.append(0.0 if phi > TWO_PI - 1e-8 else phi)
         dists.append(float(c / math.hypot(a, b)))
         signs.append(s)
     return {"wheel_angles": angles, "wheel_distances": dists, "wheel_signs": signs}
@@ -196,7 +201,7 @@ def _explain(name, perm, signs, layout) -> tuple:
                 faults.append("wheel order rotated: " + ", ".join(
                     f"command {i + 1} drives wheel {perm[i] + 1}" for i in cyc))
         fixes.append("swap the motor channels in the driver, or describe the base: "
-                     "nominal_wheel_angles " + _fmt_list(layout["wheel_angles"]))
+                     "nominal_wheel_angles " + _fmt_list(layout["wheel_angles"], 4))
     for i in range(3):
         if signs[i] < 0:
             faults.append(f"wheel {perm[i] + 1} inverted (command {i + 1} drives it "
@@ -232,29 +237,33 @@ def diagnose_wiring(R: np.ndarray, J_cfg: np.ndarray, tolerance: float = 0.05) -
         return {"ok": False, "faults": best[1], "fixes": best[2], "alternatives": alts,
                 "layout": layout}
     return {"ok": False,
-            "faults": ["the base responds as wheels at " + _fmt_list(layout["wheel_angles"])
-                       + " deg would, not as the configured layout"],
+            "faults": ["the base responds as wheels at " + _fmt_angles(layout["wheel_angles"])
+                       + " would, not as the configured layout"],
             "fixes": ["describe the base as it responds: nominal_wheel_angles "
-                      + _fmt_list(layout["wheel_angles"]) + ", nominal_wheel_distances "
+                      + _fmt_list(layout["wheel_angles"], 4) + ", nominal_wheel_distances "
                       + _fmt_list(layout["wheel_distances"], 3) + ", nominal_wheel_signs "
                       + _fmt_list(layout["wheel_signs"])
                       + " (and the same in plant_node's wheel_* if you simulate it)"],
             "alternatives": ["; ".join(f[1]) for f in found[:1]], "layout": layout}
 
 
-def layout_check(layout: dict, angles, distances, signs, angle_tol: float = 5.0,
-                 distance_tol: float = 0.1) -> Check:
-    """Compare the fitted layout with the configured one (angles [deg], distances [m])."""
-    da = [abs((a - b + 180.0) % 360.0 - 180.0) for a, b in zip(layout["wheel_angles"], angles)]
+def layout_check(layout: dict, angles, distances, signs,
+                 angle_tol: float = math.radians(5.0), distance_tol: float = 0.1) -> Check:
+    """Compare the fitted layout with the configured one (angles [rad], distances [m]).
+
+    ``angle_tol`` [rad] (5 deg), ``distance_tol`` relative.
+    """
+    da = [abs(math.remainder(a - b, TWO_PI)) for a, b in zip(layout["wheel_angles"], angles)]
     dd = [abs(a - b) / b for a, b in zip(layout["wheel_distances"], distances)]
     ok = max(da) <= angle_tol and max(dd) <= distance_tol and \
         list(layout["wheel_signs"]) == [float(x) for x in signs]
     return Check("layout fit", ok, "response fits wheel_angles "
-                 + _fmt_list(layout["wheel_angles"]) + " deg, distances "
+                 + _fmt_angles(layout["wheel_angles"]) + ", distances "
                  + _fmt_list(layout["wheel_distances"], 3) + " m, signs "
-                 + _fmt_list(layout["wheel_signs"], 0) + " (configured " + _fmt_list(angles)
-                 + ", " + _fmt_list(distances, 3) + ", " + _fmt_list(signs, 0)
-                 + f"; tolerance {angle_tol:g} deg, {100 * distance_tol:.0f} %)")
+                 + _fmt_list(layout["wheel_signs"], 0) + " (configured "
+                 + _fmt_angles(angles) + ", " + _fmt_list(distances, 3) + ", "
+                 + _fmt_list(signs, 0) + f"; tolerance {angle_tol:.4f} rad, "
+                 f"{100 * distance_tol:.0f} %)")
 
 
 def _cycles(perm) -> list:
@@ -273,6 +282,11 @@ def _cycles(perm) -> list:
 
 def _fmt_list(v, digits: int = 1) -> str:
     return "[" + ", ".join(f"{x:.{digits}f}" for x in v) + "]"
+
+
+def _fmt_angles(v) -> str:
+    """Angles as the parameters take them [rad], with degrees to read them by."""
+    return _fmt_list(v, 4) + " rad (" + _fmt_list([math.degrees(x) for x in v]) + " deg)"
 
 
 def superposition_check(R: np.ndarray, u, measured, tolerance: float = 0.25) -> Check:
