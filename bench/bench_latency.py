@@ -168,7 +168,7 @@ def main(argv=None) -> int:
     import os
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     os.environ.setdefault("ROS_DOMAIN_ID", "79")
-    from run_all import print_section
+    from sections import print_section
     print_section(measure(args.samples, args.blocks, args.rate))
     return 0
 

@@ -31,7 +31,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from twomr_control.config import load_scenario  # noqa: E402
-from twomr_sim.analysis.montecarlo import draw_table, load_ranges, run_study  # noqa: E402
+from twomr_sim.analysis.study_plan import draw_table, load_ranges  # noqa: E402
+from twomr_sim.analysis.study_run import run_study  # noqa: E402
 from twomr_sim.engine import batch_jit  # noqa: E402
 from twomr_sim.engine.simulator import simulate  # noqa: E402
 

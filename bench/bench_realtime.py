@@ -186,7 +186,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     os.environ.setdefault("ROS_DOMAIN_ID", "80")
-    from run_all import print_section
+    from sections import print_section
     print_section(measure(args.seconds))
     return 0
 

@@ -87,7 +87,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=60.0, help="talker duration [s]")
     args = ap.parse_args(argv)
-    from run_all import print_section
+    from sections import print_section
     print_section(measure(args.seconds))
     return 0
 

@@ -133,7 +133,7 @@ def main(argv=None) -> int:
     ap.add_argument("--peer-repeat", type=int, default=2, help="runs of each peer")
     ap.add_argument("--duration", type=float, help="shorter run [s] (smoke test)")
     args = ap.parse_args(argv)
-    from run_all import print_section
+    from sections import print_section
     sec = measure(args.config, args.repeat, args.peer_repeat, args.duration)
     print_section(sec)
     return 0 if all(g["met"] for g in sec["goals"]) else 1

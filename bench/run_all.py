@@ -31,6 +31,8 @@ sys.path.insert(0, str(BENCH))
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 os.environ.setdefault("ROS_DOMAIN_ID", "78")
 
+from sections import print_section  # noqa: E402  (bench/, on the path above)
+
 SECTIONS = ("sim", "montecarlo", "latency", "lockstep", "realtime", "recorder", "bags")
 
 
@@ -89,17 +91,6 @@ def machine() -> str:
     except OSError:
         pass
     return f"{os.cpu_count()} cores, {model}, {platform.system()} {platform.release()}"
-
-
-def print_section(sec: dict) -> None:
-    """Print one section's table and goals to stdout."""
-    print(f"\n## {sec['title']}")
-    for row in sec["table"]:
-        print("  " + " | ".join(row))
-    for g in sec["goals"]:
-        print(f"  goal: {g['goal']}: {g['value']} ({'met' if g['met'] else 'NOT met'})")
-    for n in sec.get("notes", []):
-        print(f"  note: {n}")
 
 
 def to_markdown(results: dict) -> str:

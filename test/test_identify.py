@@ -254,7 +254,7 @@ def test_excite_then_identify_over_dds(tmp_path):
 
 def test_the_held_out_verdict_names_the_fit_and_the_voltages_the_model_misses():
     from types import SimpleNamespace
-    from twomr_sim.analysis.identification_report import channel_verdict
+    from twomr_sim.commissioning.identification_report import channel_verdict
     v = SimpleNamespace(fit_percent=[95.0, 70.0, 99.0], bound=0.05,
                         outside_cross=np.array([[0.0, 0.0, 0.5], [0.0, 0.0, 0.0],
                                                 [0.0, 0.0, 0.0]]),

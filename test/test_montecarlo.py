@@ -15,7 +15,8 @@ from twomr_control.config import load_scenario
 from twomr_sim.analysis import metrics, sobol
 from twomr_sim.engine import batch_jit
 from twomr_sim.engine.batch import run_metrics, simulate_batch
-from twomr_sim.analysis.montecarlo import RangesError, draw_table, load_ranges, run_study
+from twomr_sim.analysis.study_plan import RangesError, draw_table, load_ranges
+from twomr_sim.analysis.study_run import run_study
 from twomr_sim.engine.simulator import ideal_path, simulate
 
 from conftest import PAPER_CONFIG
@@ -175,7 +176,7 @@ def test_dask_local_cluster_gives_the_same_results():
 
 def test_progress_is_a_bar_on_a_terminal_and_lines_otherwise():
     pytest.importorskip("tqdm")
-    from twomr_sim.analysis.montecarlo import _Progress
+    from twomr_sim.analysis.study_run import _Progress
 
     class Tty(io.StringIO):
         def isatty(self):
@@ -279,7 +280,7 @@ def test_margin_does_not_simulate_plants_too_stiff_to_integrate(tmp_path):
     fail without being simulated, and margin.md says how many at each factor."""
     from twomr_control.params import spec_map
     from twomr_sim.analysis import margin as mg
-    from twomr_sim.engine.batch import BatchPlants
+    from twomr_sim.engine.batch_plants import BatchPlants
     r = subprocess.run([str(BIN / "twomr"), "montecarlo", "--margin", "--runs", "10",
                         "--controllers", "aismc", "-p", "trajectory_node.duration:=0.2",
                         "--spec", "final_distance<=0.02", "--out", str(tmp_path / "m")],
@@ -308,7 +309,7 @@ def test_the_numpy_batch_builds_its_subsets_of_stepping_runs_when_needed_once_ea
     """Past the shortest run's sub-steps the numpy batch steps the other runs alone;
     their subsets are built at the first step that needs them, one per distinct set,
     so a plant too stiff to simulate (a million sub-steps) costs nothing to build."""
-    from twomr_sim.engine.batch import BatchPlants
+    from twomr_sim.engine.batch_plants import BatchPlants
     sc = load_scenario(PAPER_CONFIG)
     stiff = BatchPlants(sc.plant, {"k_friction": np.array([1000.0, 1e9])}, 2)
     assert stiff.n_sub[1] > 10**5 and not stiff._subsets

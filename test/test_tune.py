@@ -10,7 +10,7 @@ import subprocess
 import pytest
 
 from twomr_control.config import load_scenario
-from twomr_sim.analysis.identification_report import report_json
+from twomr_sim.commissioning.identification_report import report_json
 from twomr_sim.commissioning import loop, tuning, verification
 from twomr_sim.commissioning.identified_params import params_yaml
 

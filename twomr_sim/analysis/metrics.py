@@ -15,27 +15,10 @@ from __future__ import annotations
 import numpy as np
 
 from ..engine.timeseries import CHANNELS
-
-#: The windows the paper's claims speak of [s].
-PAPER_WINDOWS = {
-    "friction": (2.0, 15.0),        # friction only
-    "disturbance": (15.0, 25.0),    # n = 5 cos(t) on
-    "late_disturbance": (20.0, 25.0),
-    "after": (25.0, 50.0),
-}
-
+from ..engine.windows import PAPER_WINDOWS, covers
 
 #: Fewest rows a window must hold for a claim on it to be judged [-].
 MIN_WINDOW_SAMPLES = 10
-
-
-def covers(t_first: float, t_last: float, period: float, a: float, b: float) -> bool:
-    """Tell whether rows from ``t_first`` to ``t_last`` [s], one per ``period``, span ``[a, b)``.
-
-    The one rule for "the run covers this window", for single runs and the
-    batch alike: the rows start by ``a`` and reach the window's last period.
-    """
-    return t_first <= a + 1e-9 and t_last >= b - period - 1e-9
 
 
 def _finite_or_none(x):

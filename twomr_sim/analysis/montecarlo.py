@@ -1,13 +1,9 @@
-"""``twomr montecarlo``: a robustness study of many perturbed plants, in batches.
+"""``twomr montecarlo``'s results: per-run figures, the claims, the worst case, files and plots.
 
-Pure module (numpy; multiprocessing, and Dask or tqdm when asked for and
-installed).  Reads the perturbation ranges (``config/montecarlo.yaml``),
-draws one table of plant constants per study (the same plants for every
-controller, so the controllers are compared on the same robots), simulates
-them by :func:`twomr_sim.engine.batch.simulate_batch` (the compiled engine on
-threads, or the numpy one in chunks in worker processes, or chunks on a Dask
-cluster), and writes ``runs.csv``,
-``summary.md`` and the plots.
+Pure module (numpy; matplotlib for the plots).  Takes what
+:func:`twomr_sim.analysis.study_run.run_study` returned for the table that
+:func:`twomr_sim.analysis.study_plan.draw_table` drew, and writes ``runs.csv``,
+``summary.md`` / ``summary.json`` and the plots.
 """
 
 from __future__ import annotations
@@ -15,239 +11,17 @@ from __future__ import annotations
 import csv
 import json
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
-import yaml
 
-from twomr_control.params import ParamError, spec_map
+from twomr_control.params import spec_map
 
 from . import claims as paper_claims
 from . import sobol
+from . import study_analysis
 from .plotting import draw, pyplot
-from . import study_analysis as sa
-from ..engine import batch_jit
-from ..engine.batch import PERTURBABLE, VECTOR, run_metrics, simulate_batch
-from ..engine.simulator import ideal_path
-
-#: Parameters the ranges file may name (noise_seed is drawn per run, not ranged).
-RANGED = tuple(p for p in PERTURBABLE if p != "noise_seed")
-DISTRIBUTIONS = ("uniform", "normal")
-
-
-class RangesError(ValueError):
-    """A bad entry in the ranges file; ``str()`` names the file and the entry."""
-
-
-def _entry_values(spec, entry: dict, key: str, where: str):
-    """Check one ranges entry against the parameter's own range; return it normalised."""
-    dist = entry.get("distribution", "uniform")
-    if dist not in DISTRIBUTIONS:
-        raise RangesError(f"{where}: distribution {dist!r}: accepted uniform or normal")
-    need = ("low", "high") if dist == "uniform" else ("mean", "std")
-    extra = set(entry) - {"distribution", *need}
-    if extra or any(k not in entry for k in need):
-        raise RangesError(f"{where}: a {dist} entry has exactly {need[0]} and {need[1]} "
-                          f"(got {sorted(entry)})")
-    vec = key in VECTOR
-    vals = {}
-    for k in need:
-        v = entry[k]
-        v = [v] * 3 if vec and isinstance(v, (int, float)) else v
-        if vec and not (isinstance(v, list) and len(v) == 3):
-            raise RangesError(f"{where}.{k}: a number or a list of 3 numbers")
-        try:
-            arr = np.asarray(v, dtype=float)
-        except (TypeError, ValueError):
-            raise RangesError(f"{where}.{k} = {v!r}: not a number") from None
-        if not np.all(np.isfinite(arr)):
-            raise RangesError(f"{where}.{k} = {v!r}: not finite")
-        vals[k] = arr
-    if dist == "uniform":
-        lo, hi = vals["low"], vals["high"]
-        if np.any(lo > hi):
-            raise RangesError(f"{where}: low {lo.tolist()} > high {hi.tolist()}")
-        ends = (lo, hi)
-    else:
-        if np.any(vals["std"] < 0):
-            raise RangesError(f"{where}: std must be >= 0")
-        ends = (vals["mean"] - 3 * vals["std"], vals["mean"] + 3 * vals["std"])
-    for end in ends:                  # inside the parameter's own accepted range
-        try:
-            spec.validate(end.tolist() if vec else float(end), "plant_node")
-        except ParamError as exc:
-            what = "low/high" if dist == "uniform" else "mean +- 3 std"
-            raise RangesError(f"{where}: {what} leaves the parameter's range: "
-                              f"{exc.accepted}") from None
-    return dist, vals
-
-
-def load_ranges(path) -> dict:
-    """``{name: (distribution, {low, high} | {mean, std})}`` from a ranges YAML file."""
-    from twomr_control.config import TextFileError, read_utf8
-    path = Path(path)
-    try:
-        doc = yaml.safe_load(read_utf8(path))
-    except TextFileError as exc:
-        raise RangesError(f"{path}:{exc.line}: {exc.reason}" if exc.line else
-                          f"{path}: {exc.reason}") from None
-    except yaml.YAMLError as exc:
-        raise RangesError(f"{path}: not valid YAML: {exc}") from None
-    if not isinstance(doc, dict) or set(doc) != {"plant_node"} or \
-            not isinstance(doc["plant_node"], dict):
-        raise RangesError(f"{path}: expected one block 'plant_node:' of entries "
-                          "'NAME: {distribution: uniform, low: L, high: H}'")
-    specs = spec_map("plant_node")
-    out = {}
-    for key, entry in doc["plant_node"].items():
-        where = f"{path}: plant_node.{key}"
-        if key not in RANGED:
-            raise RangesError(f"{where}: not a parameter the study can vary (accepted: "
-                              + ", ".join(RANGED) + ")")
-        if not isinstance(entry, dict):
-            raise RangesError(f"{where}: expected {{distribution, low, high}} or "
-                              "{distribution: normal, mean, std}")
-        out[key] = _entry_values(specs[key], entry, key, where)
-    return out
-
-
-def draw_table(ranges: dict, runs: int, seed: int) -> dict:
-    """Draw one value per run and ranged parameter, and a ``noise_seed`` per run.
-
-    Normal draws are clipped to the parameter's range; deterministic in ``seed``.
-    """
-    rng = np.random.default_rng(seed)
-    limits = param_limits()
-    table = {}
-    for key, (dist, v) in ranges.items():
-        shape = (runs, 3) if key in VECTOR else (runs,)
-        if dist == "uniform":
-            x = rng.uniform(v["low"], v["high"], size=shape)
-        else:
-            x = rng.normal(v["mean"], v["std"], size=shape)
-        table[key] = np.clip(x, *limits[key])
-    table["noise_seed"] = rng.integers(0, 2**31 - 1, size=runs)
-    return table
-
-
-def _job(args):
-    """Simulate one chunk: ``(controller, start, per-run results)`` (a worker's or Dask's)."""
-    scenario, controller, table, start, n, ideal_end, engine = args
-    b = simulate_batch(scenario, controller, table, n, ideal_end=ideal_end,
-                       t_end=scenario.trajectory["duration"], engine=engine)
-    rows = [run_metrics(b, r) for r in range(n)]
-    for r, m in enumerate(rows):
-        m["final_pose"] = (float(b["final_x"][r]), float(b["final_y"][r]),
-                           float(b["final_theta"][r]))
-        a = b["a_hat_w_max"]
-        m["a_hat_w_max"] = None if a is None else float(a[r])
-    return controller, start, rows
-
-
-def chunks(table: dict, runs: int, size: int):
-    """``(start, n, sub-table)`` slices of the run table."""
-    for start in range(0, runs, size):
-        n = min(size, runs - start)
-        yield start, n, {k: v[start:start + n] for k, v in table.items()}
-
-
-class _Progress:
-    """A tqdm bar on a terminal, else one plain line per finished chunk."""
-
-    def __init__(self, total: int, stream=None):
-        self.stream = stream or sys.stderr
-        self.total, self.done, self.bar = total, 0, None
-        if getattr(self.stream, "isatty", lambda: False)():
-            try:
-                from tqdm import tqdm
-                self.bar = tqdm(total=total, unit="run", file=self.stream)
-            except ImportError:
-                pass
-
-    def update(self, n: int, what: str) -> None:
-        self.done += n
-        if self.bar is not None:
-            self.bar.update(n)
-        else:
-            print(f"montecarlo: {self.done}/{self.total} runs done ({what})",
-                  file=self.stream, flush=True)
-
-    def close(self) -> None:
-        if self.bar is not None:
-            self.bar.close()
-
-
-#: How long to wait for a Dask scheduler before giving up [s].
-DASK_CONNECT_TIMEOUT = 10
-
-
-def _pool(n: int):
-    """Start a spawn pool of ``n`` workers that leave Ctrl-C to this process.
-
-    A terminal's Ctrl-C reaches the whole process group; a worker still
-    importing numpy would print a KeyboardInterrupt traceback.  The workers
-    are started with SIGINT ignored (inherited across exec, and Python keeps
-    an ignored SIGINT ignored); the parent stops the pool on its own
-    KeyboardInterrupt.
-    """
-    import multiprocessing as mp
-    import signal
-    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        return mp.get_context("spawn").Pool(n)
-    finally:
-        signal.signal(signal.SIGINT, old)
-
-
-def run_study(scenario, controllers, table: dict, runs: int, workers: int = 1,
-              dask_address: str | None = None, progress_stream=None,
-              engine: str | None = None, ideal_end=None) -> dict:
-    """Simulate every run with every controller: ``{controller: [metrics per run]}``.
-
-    ``engine``: ``numba`` or ``numpy`` (None: :func:`twomr_sim.engine.batch_jit.engine`).
-    The compiled engine runs each controller's runs in this process on
-    ``workers`` threads; the numpy one splits them into ``workers`` chunks in a
-    process pool; Dask gets ``workers`` chunks either way.  Each run is
-    integrated with its own RK4 step, so the results do not depend on the split.
-    ``ideal_end``: the scenario's :func:`ideal_path` end, when the caller has it
-    (``--margin`` runs one scenario at every level).
-    """
-    engine = engine or batch_jit.engine()
-    end = ideal_path(scenario)[2] if ideal_end is None else ideal_end
-    threaded = engine == "numba" and not dask_address
-    if threaded:
-        batch_jit.set_threads(workers)
-    size = runs if threaded else max(1, math.ceil(runs / max(1, workers)))
-    jobs = [(scenario, c, sub, start, n, end, engine) for c in controllers
-            for start, n, sub in chunks(table, runs, size)]
-    results = {c: [None] * runs for c in controllers}
-    prog = _Progress(runs * len(controllers), progress_stream)
-
-    def take(res):
-        c, start, rows = res
-        results[c][start:start + len(rows)] = rows
-        prog.update(len(rows), c)
-
-    try:
-        if dask_address:
-            from dask.distributed import Client, as_completed
-            with Client(dask_address, timeout=DASK_CONNECT_TIMEOUT) as client:
-                for fut in as_completed(client.map(_job, jobs, pure=False)):
-                    take(fut.result())
-        elif threaded or workers <= 1 or len(jobs) == 1:
-            for j in jobs:
-                take(_job(j))
-        else:
-            with _pool(min(workers, len(jobs))) as pool:
-                for res in pool.imap_unordered(_job, jobs):
-                    take(res)
-    finally:
-        prog.close()
-    return results
-
-
-# ----------------------------------------------------------------- outputs
+from ..engine.batch import VECTOR
 
 FIGURES = ("final_distance", "rms_e_w_disturbance", "max_sigma_w_late", "chattering_max",
            "a_hat_w_max")
@@ -297,13 +71,6 @@ def _rate(verdicts: list) -> float | None:
     return float(np.mean(judged)) if judged else None
 
 
-def param_limits() -> dict:
-    """Return ``{name: (low, high)}``: each perturbable parameter's accepted range."""
-    specs = spec_map("plant_node")
-    return {k: (-math.inf if specs[k].low is None else specs[k].low,
-                math.inf if specs[k].high is None else specs[k].high) for k in RANGED}
-
-
 def write_outputs(out: Path, results: dict, table: dict, runs: int, header: dict,
                   sobol_problem: dict | None = None, figures=None) -> dict:
     """``runs.csv``, ``summary.md``, ``study.json`` and the plots; returns the summary.
@@ -332,10 +99,10 @@ def write_outputs(out: Path, results: dict, table: dict, runs: int, header: dict
     summary = {"header": header, "controllers": {}, "intervals": {}, "worst": {},
                "sensitivity": {}, "sensitivity_method": "rank" if sobol_problem is None
                else "sobol"}
-    columns = sa.parameter_columns(table) if sobol_problem is None else None
+    columns = study_analysis.parameter_columns(table) if sobol_problem is None else None
     per_law = {c: figures_of(rows) for c, rows in results.items()}
     for c, figs in per_law.items():
-        boot = {k: sa.bootstrap_percentiles(v, seed=header.get("seed", 0))
+        boot = {k: study_analysis.bootstrap_percentiles(v, seed=header.get("seed", 0))
                 for k, v in figs.items() if np.isfinite(v).any()}
         summary["controllers"][c] = {k: {p: e for p, (e, _, _) in b.items()}
                                      for k, b in boot.items()}
@@ -344,7 +111,7 @@ def write_outputs(out: Path, results: dict, table: dict, runs: int, header: dict
         summary["worst"][c] = _worst(c, figs["final_distance"], table, header, r_claims=(
             None if per_run_claims is None or c != "aismc" else per_run_claims))
         summary["sensitivity"][c] = {
-            k: sa.rank_regression(columns, figs[k]) if sobol_problem is None else
+            k: study_analysis.rank_regression(columns, figs[k]) if sobol_problem is None else
             sobol.indices(sobol_problem, figs[k], seed=header.get("seed", 0)) for k in RANKED}
     if per_run_claims is not None:
         names = [x.name for x in per_run_claims[0]]
@@ -367,11 +134,11 @@ def _worst(controller, final_distance, table, header, r_claims=None) -> dict | N
                   for k in table}
         return {"run": r, "why": why, "final_distance": float(final_distance[r]),
                 "plant_node": values,
-                "command": sa.sim_command(header.get("config_files") or
-                                          [header.get("config", "PARAMS")], controller, values,
-                                          f"out/worst_{controller}_run{r}",
-                                          header.get("overrides") or ())}
-    r = sa.worst_run(final_distance)
+                "command": study_analysis.sim_command(
+                    header.get("config_files") or [header.get("config", "PARAMS")],
+                    controller, values, f"out/worst_{controller}_run{r}",
+                    header.get("overrides") or ())}
+    r = study_analysis.worst_run(final_distance)
     if r is None:
         return None
     out = {"final_distance": row(r, "largest final distance")}
@@ -577,7 +344,8 @@ def _sensitivity_figure(path: Path, ranked: dict) -> None:
                 height=h, xerr=[r["st_conf"].get(n, 0.0) for n in names]
                 if sobol_indices else None,
                 label=c if sobol_indices else f"{c} (R^2 {r['r2']:.2f})")
-    ax.set_yticks(np.arange(len(names)) + 0.4 - h / 2, [sa.readable_name(n) for n in names])
+    ax.set_yticks(np.arange(len(names)) + 0.4 - h / 2,
+                  [study_analysis.readable_name(n) for n in names])
     ax.invert_yaxis()
     ax.axvline(0.0, color="k", lw=0.6)
     ax.set_xlabel("Sobol' total-order index ST on the final distance (lines: 95 %)"

@@ -54,7 +54,7 @@ def _components(key: str, dist: str, values: dict, vector: bool):
 def problem_of(ranges: dict, vector_keys) -> dict:
     """Build SALib's problem of the ranges: every varied scalar and vector component.
 
-    ``ranges``: :func:`twomr_sim.analysis.montecarlo.load_ranges`' result;
+    ``ranges``: :func:`twomr_sim.analysis.study_plan.load_ranges`' result;
     ``vector_keys``: the names of 3-vector parameters.  A uniform entry gives
     bounds ``[low, high]`` (``unif``), a normal one ``[mean, std]`` (``norm``);
     a component with ``low == high`` or ``std == 0`` is constant and left out.
@@ -86,7 +86,7 @@ def sample_table(ranges: dict, base: int, seed: int, vector_keys, limits: dict) 
 
     ``base``: the base sample count (a power of two); ``runs = base x (D + 2)``.
     ``limits``: ``{key: (low, high)}`` each parameter's accepted range, where
-    normal draws are clipped (as :func:`~twomr_sim.analysis.montecarlo.draw_table`
+    normal draws are clipped (as :func:`~twomr_sim.analysis.study_plan.draw_table`
     does).  Every run gets the same ``noise_seed`` (derived from ``seed``).
     Raises ValueError when no parameter varies.
     """

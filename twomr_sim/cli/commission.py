@@ -7,8 +7,9 @@ import os
 
 from twomr_control.config import load_scenario
 
-from ..analysis.identification_report import (report_json, report_markdown, residual_plot,
-                                              summary_table, validation_plot)
+from ..commissioning.identification_report import (report_json, report_markdown,
+                                                   residual_plot, summary_table,
+                                                   validation_plot)
 from ..commissioning import loop, tuner, tuning
 from ..commissioning.identified_params import params_yaml
 from . import common, tune

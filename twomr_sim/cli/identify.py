@@ -9,7 +9,7 @@ import numpy as np
 from twomr_control.config import load_scenario
 from twomr_control.model import layout_jacobian
 
-from ..analysis.identification_report import (
+from ..commissioning.identification_report import (
     report_json, report_markdown, residual_plot, summary_table, validation_plot,
     validation_table)
 from ..bags.reader import BagError, stored_scenario

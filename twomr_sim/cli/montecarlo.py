@@ -15,11 +15,11 @@ from ..analysis import margin as mg
 from ..analysis import sobol
 from ..analysis.plotting import FigureWorkers
 from ..analysis.study_analysis import MIN_INTERVAL_RUNS
-from ..analysis.montecarlo import (RangesError, all_judged_hold, draw_table, evaluate_claims,
-                                   figures_of, load_ranges, param_limits, run_study,
-                                   write_outputs)
+from ..analysis.montecarlo import all_judged_hold, evaluate_claims, figures_of, write_outputs
+from ..analysis.study_plan import RangesError, draw_table, load_ranges, param_limits
+from ..analysis.study_run import run_study
 from ..engine import batch_jit
-from ..engine.batch import VECTOR, BatchPlants
+from ..engine.batch_plants import VECTOR, BatchPlants
 from ..engine.simulator import ideal_path
 from . import common
 

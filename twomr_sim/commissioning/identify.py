@@ -4,7 +4,7 @@ Pure module (numpy): the regression only; the samples come from a bag
 through :mod:`twomr_sim.bags.samples`, the check on held-out data is
 :mod:`twomr_sim.commissioning.validation`, the params file
 :mod:`twomr_sim.commissioning.identified_params`, the report
-:mod:`twomr_sim.analysis.identification_report`.  The body-frame dynamics
+:mod:`twomr_sim.commissioning.identification_report`.  The body-frame dynamics
 (model.md section 2) in wheel coordinates, with ``G = J_b^-T``:
 
     m G[:, :2] [vx_dot - w vy, vy_dot + w vx] + I G[:, 2] w_dot

@@ -19,7 +19,7 @@ from twomr_control.config import load_scenario
 from twomr_control.model import layout_jacobian
 
 from ..analysis import claims as paper_claims
-from ..analysis.identification_report import report_json
+from .identification_report import report_json
 from ..engine.plant import robot_params
 from ..engine.simulator import simulate
 from .excitation import size_for

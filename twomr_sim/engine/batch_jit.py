@@ -1,4 +1,4 @@
-"""The compiled twin of :mod:`twomr_sim.engine.batch`: the whole batch step in one numba kernel.
+"""The compiled twin of :mod:`twomr_sim.engine.batch_numpy`: a batch step in one numba kernel.
 
 Pure module (numpy; numba is imported only when the kernel is first asked
 for).  :func:`simulate_batch_jit` takes the arguments of
@@ -46,6 +46,9 @@ import numpy as np
 
 from twomr_control.estimators import LowPass
 from twomr_control.typed_params import typed
+
+from .batch_numpy import batch_reference, batch_setup
+from .windows import PAPER_WINDOWS, chattering_span, window_masks
 
 __all__ = ["ENV", "engine", "available", "set_threads", "simulate_batch_jit"]
 
@@ -214,8 +217,6 @@ def simulate_batch_jit(scenario, controller: str, table: dict, n: int,
     ``progress(steps_done)`` is called every :data:`SPAN` steps.  Raises
     RuntimeError when numba is not installed.
     """
-    from .batch import batch_reference, batch_setup, chattering_span, window_masks
-
     kernel = _build()
     if not kernel:
         raise RuntimeError("the compiled batch needs numba: pip install numba "
@@ -269,7 +270,6 @@ def simulate_batch_jit(scenario, controller: str, table: dict, n: int,
     sum2, smax, afirst, amax, amaxrun, tv, pose = (a[back] for a in per_run[11:])
     adaptive = bool(F[_F_ADAPT])
     span = chattering_span(chat, plants.period_ns)
-    from ..analysis.metrics import PAPER_WINDOWS
     acc = {}
     for wi, name in enumerate(names):
         count = int(inwin[wi].sum())

@@ -17,7 +17,7 @@ with the vectorizable ``atan``, ``sin`` and ``cos`` of
 :mod:`twomr_sim.engine.vmath` in place of the C library's (they differ by at
 most 2 ulp).  A run with fewer sub-steps than the longest of its block keeps
 its state over the others (the driver sorts the runs by sub-steps, so few
-do).  The rest of the arithmetic repeats :mod:`twomr_sim.engine.batch`'s
+do).  The rest of the arithmetic repeats :mod:`twomr_sim.engine.batch_numpy`'s
 operation for operation.  Measured on a Zen 3 core (4 lanes of AVX2): a
 50-s paper run of the default study takes about 7.5 ms of one core, about
 5 ms of it the plant (80-120 ns per run and RK4 sub-step).  The
@@ -25,7 +25,7 @@ index layout of the constant arrays ``F``, ``S``, ``V``, ``M`` is written down
 in :func:`twomr_sim.engine.batch_jit._constants`.
 
 numba's cache sees a change in this file only, not in the functions the
-kernel compiles from others (``vmath``, ``model``, ``batch``): the cached
+kernel compiles from others (``vmath``, ``model``, ``integrator``): the cached
 functions that hold their code carry a digest of those files in their names
 (:data:`SOURCES_DIGEST`), so an edited model is compiled afresh, not run from
 a stale cache (the old files stay in ``__pycache__``, about 1 MB a set).
@@ -43,14 +43,14 @@ import numpy as np
 
 from twomr_control import model
 
-from . import batch, vmath
+from . import integrator, vmath
 
 __all__ = ["BLOCK", "SOURCES_DIGEST", "kernel"]
 
 #: The first 12 hex digits of the SHA-256 of the other files whose functions the
 #: kernel compiles, in the cached functions' names (numba checks this file only).
 SOURCES_DIGEST = hashlib.sha256(b"".join(
-    Path(m.__file__).read_bytes() for m in (vmath, model, batch))).hexdigest()[:12]
+    Path(m.__file__).read_bytes() for m in (vmath, model, integrator))).hexdigest()[:12]
 
 #: Runs whose plant sub-steps are vectorized together (the driver sorts runs
 #: by their number of sub-steps, so a block's runs mostly share it) [-].
@@ -90,7 +90,7 @@ _vmath.cos = _compiled_with(vmath.cos, "cos_lanes", _reduced=_reduced)
 _rhs = _compiled_with(model.rhs_layout, "rhs_layout_lanes", math=_vmath)
 
 
-_quiet = _jit(batch.quiet_period)
+_quiet = _jit(integrator.quiet_period)
 
 
 @_jit
@@ -144,7 +144,7 @@ def _lane_of(r, j, rows):
 def _substeps_code(i0, i1, blk, m, tk, P, X, J):
     """RK4 sub-steps ``i0 .. i1 - 1`` of the ``m`` runs of block ``blk``, one lane each.
 
-    As :meth:`twomr_sim.engine.batch.BatchPlants.step`, on the lane arrays
+    As :meth:`twomr_sim.engine.batch_plants.BatchPlants.step`, on the lane arrays
     ``P`` and ``X`` (in place): the state, and the rims' travel by the
     trapezoidal rule (kept whether or not encoders are read: a branch would
     stop the vectorizing).  A run past its own sub-steps is left as is.
@@ -232,7 +232,7 @@ def _kernel(k0, k1, n_steps, period_ns, F, S, V, M, pc, nsub, hs, zs, zdds, inwi
             sum2, smax, afirst, amax, amaxrun, tv, pose_out):
     """Advance the runs of these arrays through steps ``k0 .. k1 - 1`` of ``n_steps``.
 
-    Per step, as :func:`twomr_sim.engine.batch.simulate_batch`: for each run
+    Per step, as :func:`twomr_sim.engine.batch_numpy.simulate_batch_numpy`: for each run
     measure (delay line, noise rows ``noise[kk - k0]``), estimate, the law,
     the metrics and the motor driver; then the plant's period, :data:`BLOCK`
     runs at a time (skipped at ``kk == n_steps``).  All state is in the arrays

@@ -47,6 +47,17 @@ def rk4_step6(f, t: float, x: tuple, u, h: float) -> tuple:
             x5 + h6 * (a[5] + 2.0 * (b[5] + c[5]) + d[5]))
 
 
+def quiet_period(t0: float, T: float, t_on: float, t_off: float) -> bool:
+    """Return True when no RK4 stage of the period from ``t0`` [s] can meet the disturbance.
+
+    The stages' times lie in ``[t0, t0 + T]`` up to rounding, and the
+    disturbance acts on ``t_on <= t < t_off`` [s]; ``2 T`` keeps the rounding
+    of ``t0 + i h + h`` on the safe side.  Plain float arithmetic: the compiled
+    batch (:mod:`twomr_sim.engine.batch_kernel`) compiles this very function.
+    """
+    return t0 + 2.0 * T < t_on or t0 >= t_off
+
+
 def substeps(period: float, step: float) -> int:
     """Return the number of RK4 sub-steps so that each is at most ``step`` [s] long.
 

@@ -17,9 +17,9 @@ import numpy as np
 
 from twomr_control.params import spec_map
 
-from ..commissioning.identified_params import ORDER
-from ..commissioning.identify import MAX_K_RATIO, MAX_REL_SE, MAX_REL_SE_BETA
-from .plotting import pyplot
+from .identified_params import ORDER
+from .identify import MAX_K_RATIO, MAX_REL_SE, MAX_REL_SE_BETA
+from ..analysis.plotting import pyplot
 
 CHANNELS = ("vx", "vy", "w")
 

@@ -1,0 +1,236 @@
+"""The numpy batch engine: many closed-loop runs at once, every state an array over the runs.
+
+Pure module (numpy).  A batch is ``N`` runs of one scenario that differ in the
+plant's constants, disturbance and sensor noise (the controller keeps its
+nominal model: the robustness the paper's claims are about).  Every step
+repeats the single-run code's arithmetic operation for operation: the plants of
+:mod:`twomr_sim.engine.batch_plants`, and
+:class:`twomr_control.controllers.SlidingModeController` and
+:class:`~twomr_control.controllers.PidController` (voltage limit by one
+common factor, anti-windup, the adaptive law, the twist estimator of
+:mod:`twomr_control.estimators` run on the arrays as it is).
+``test_montecarlo.py`` checks a batch against ``simulate`` run by run.  No time
+series are kept: the metrics the claims need are accumulated as the runs go.
+:func:`batch_setup` and :func:`batch_reference` are where both engines start
+(:mod:`twomr_sim.engine.batch_jit` is the compiled twin);
+:func:`twomr_sim.engine.batch.simulate_batch` chooses between them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from twomr_control.controllers import (integrated_error, make_controller,
+                                       make_reference_limiter, model_input,
+                                       reference_derivative)
+from twomr_control.typed_params import typed
+
+from .batch_plants import BatchPlants
+from .simulator import n_steps, reference_sampler
+from .windows import PAPER_WINDOWS, chattering_span, window_masks
+
+__all__ = ["BatchControllers", "batch_reference", "batch_setup", "simulate_batch_numpy"]
+
+
+class BatchControllers:
+    """N copies of one control law (same gains and nominal model), state per run."""
+
+    def __init__(self, values, n: int):
+        ref = make_controller(values)          # the single-run object: its constants
+        self.kind = typed("controller_node", values).controller
+        self.A = ref.a_mat
+        self.B = ref.b_inv
+        self.lim = ref.voltage_limit
+        self.ie = [np.zeros(n), np.zeros(n), np.zeros(n)]
+        # the twist estimator (twist_filter) is the single-run object itself: its
+        # update is per-channel arithmetic that runs unchanged on (N,) arrays
+        self.estimator, self.u_prev = ref.estimator, None
+        # friction compensation (eq. 11's u_f): the single-run object, its formula on the
+        # reference (floats, the same for every run) or on the (N,) estimated twists
+        self.friction = ref.friction
+        self.integrate_measured = ref.integrate_measured
+        self.compensate_disturbance = getattr(ref, "compensate_disturbance", False)
+        if self.kind == "pid":
+            self.kp, self.ki, self.kd = ref.kp, ref.ki, ref.kd
+            self.zp = None
+        else:
+            self.rho, self.delta, self.psi_kind = ref.rho, ref.delta, ref.switching
+            self.adaptive = ref.adaptive
+            self.a_hat = [np.full(n, a) for a in ref.a_hat]
+
+    def _psi(self, s):
+        if self.psi_kind == "sat":
+            return np.clip(s, -1.0, 1.0)
+        if self.psi_kind == "tanh":
+            return np.tanh(s)
+        return np.sign(s)
+
+    def _volts(self, a0, a1, a2):
+        (b0, b1, b2) = self.B
+        return (b0[0] * a0 + b0[1] * a1 + b0[2] * a2,
+                b1[0] * a0 + b1[1] * a1 + b1[2] * a2,
+                b2[0] * a0 + b2[1] * a1 + b2[2] * a2)
+
+    def _limit(self, u):
+        peak = np.maximum(np.maximum(np.abs(u[0]), np.abs(u[1])), np.abs(u[2]))
+        sat = peak > self.lim
+        if not sat.any():
+            return u, sat
+        return tuple(np.where(sat, (uj / np.where(sat, peak, 1.0)) * self.lim, uj)
+                     for uj in u), sat
+
+    def update(self, z, z_d, zdd, dt):
+        """One step for all runs: ``(u, e, sigma, a_used)`` (sigma, a_used None for PID)."""
+        u, e, sigma, a_used, uf = self._law(self._estimate(z, dt), z, z_d, zdd, dt)
+        self.u_prev = model_input(u, uf)
+        return u, e, sigma, a_used
+
+    def _estimate(self, z, dt):
+        """``z_hat`` as the single-run law gets it (``_BodyTwistController._estimate``)."""
+        if self.estimator is None:
+            return z
+        return self.estimator.update(z, self.u_prev, dt)
+
+    def _law(self, z, z_measured, z_d, zdd, dt):
+        vx, vy, w = z
+        ie = self.ie
+        if self.kind == "pid":
+            e = (z_d[0] - vx, z_d[1] - vy, z_d[2] - w)
+            zp = self.zp if self.zp is not None else z
+            acc = [self.kp[i] * e[i] + self.ki[i] * ie[i] - self.kd[i] * (z[i] - zp[i]) / dt
+                   for i in (0, 1, 2)]
+            u_fb, uf = self._volts(*acc), None
+            if self.friction is not None:
+                uf = self.friction.volts(z, z_d)
+                u_fb = (uf[0] + u_fb[0], uf[1] + u_fb[1], uf[2] + u_fb[2])
+            u, sat = self._limit(u_fb)
+            keep = ~sat
+            ei = integrated_error(self.integrate_measured, e, z_measured, z_d)
+            for i in (0, 1, 2):
+                ie[i] = np.where(keep, ie[i] + ei[i] * dt, ie[i])
+            self.zp = z
+            return u, e, None, None, uf
+        rho, d, A, k = self.rho, self.delta, self.A, self.a_hat
+        e = (z_d[0] - vx, z_d[1] - vy, z_d[2] - w)
+        sigma = (e[0] + rho[0] * ie[0], e[1] + rho[1] * ie[1], e[2] + rho[2] * ie[2])
+        acc_eq = (zdd[0] - (A[0][0] * vx + A[0][1] * vy + A[0][2] * w) - w * vy + rho[0] * e[0],
+                  zdd[1] - (A[1][1] * vy + A[1][0] * vx + A[1][2] * w) + w * vx + rho[1] * e[1],
+                  zdd[2] - (A[2][2] * w + A[2][0] * vx + A[2][1] * vy) + rho[2] * e[2])
+        if self.compensate_disturbance:
+            dh = self.estimator.d_hat
+            acc_eq = (acc_eq[0] - dh[0], acc_eq[1] - dh[1], acc_eq[2] - dh[2])
+        acc_sw = (k[0] * self._psi(sigma[0] / d[0]), k[1] * self._psi(sigma[1] / d[1]),
+                  k[2] * self._psi(sigma[2] / d[2]))
+        u_eq, uf = self._volts(*acc_eq), None
+        if self.friction is not None:
+            uf = self.friction.volts(z, z_d)
+            u_eq = (u_eq[0] + uf[0], u_eq[1] + uf[1], u_eq[2] + uf[2])
+        u_sw = self._volts(*acc_sw)
+        u, sat = self._limit((u_eq[0] + u_sw[0], u_eq[1] + u_sw[1], u_eq[2] + u_sw[2]))
+        keep = ~sat
+        ei = integrated_error(self.integrate_measured, e, z_measured, z_d)
+        for i in (0, 1, 2):
+            ie[i] = np.where(keep, ie[i] + ei[i] * dt, ie[i])
+        a_used = k
+        if self.adaptive is not None:
+            law = self.adaptive
+            new = []
+            for i in (0, 1, 2):
+                s = np.abs(sigma[i])
+                grow = k[i] + law.rate[i] * s * dt
+                if law.law == "abs":
+                    a = np.where(s > law.dead_zone[i], grow, k[i])
+                else:
+                    a = np.where(s > law.dead_zone[i], grow, k[i] - law.rate[i] * s * dt)
+                if law.leakage[i]:
+                    a = a - law.leakage[i] * (k[i] - law.a_min[i]) * dt
+                a = np.minimum(np.maximum(a, law.a_min[i]), law.a_max[i])
+                new.append(np.where(keep, a, k[i]))
+            self.a_hat = new
+        else:
+            a_used = None
+        return u, e, sigma, a_used, uf
+
+
+def batch_reference(scenario, steps: int, T: float) -> tuple:
+    """``z_d`` and the clipped derivative the controller uses, per step (all runs alike).
+
+    With reference limits ``z_d`` is the limited reference, by the limiter
+    the single-run law uses (it depends on the requests and ``dt`` only, and
+    a batch run never holds).
+    """
+    z_d_at = reference_sampler(scenario)
+    lim = scenario.controller["max_reference_accel"]
+    limiter = make_reference_limiter(typed("controller_node", scenario.controller))
+    zs, zdds, prev = [], [], None
+    for kk in range(steps + 1):
+        z = tuple(float(v) for v in z_d_at(kk * int(round(T * 1e9)) / 1e9))
+        if limiter is not None:
+            z = limiter.step(z, T)
+        zs.append(z)
+        zdds.append(reference_derivative(z, prev, T, lim))
+        prev = z
+    return zs, zdds
+
+
+def batch_setup(scenario, controller: str, table: dict, n: int, duration, t_end) -> tuple:
+    """``(plants, controllers, steps, t_end)`` of a batch (both engines start here)."""
+    plants = BatchPlants(scenario.plant, table, n)
+    ctrl = BatchControllers(dict(scenario.controller, controller=controller), n)
+    N = n_steps(duration if duration is not None else scenario.trajectory["duration"],
+                plants.T)
+    return plants, ctrl, N, (N * plants.T if t_end is None else t_end)
+
+
+def simulate_batch_numpy(scenario, controller: str, table: dict, n: int,
+                         duration: float | None = None, ideal_end=None,
+                         t_end: float | None = None, progress=None) -> dict:
+    """:func:`twomr_sim.engine.batch.simulate_batch` on numpy arrays (same arguments, same dict).
+
+    ``progress(steps_done)`` is called every 500 steps.
+    """
+    plants, ctrl, N, t_end = batch_setup(scenario, controller, table, n, duration, t_end)
+    T = plants.T
+    zs, zdds = batch_reference(scenario, N, T)
+    names, inwin, chat = window_masks(N, plants.period_ns, t_end)
+    acc = {name: {"sum2": [np.zeros(n) for _ in range(3)], "count": 0,
+                  "smax": [np.zeros(n) for _ in range(3)], "a_first": None,
+                  "a_max": None, "ab": PAPER_WINDOWS[name]} for name in names}
+    tv = [np.zeros(n) for _ in range(3)]
+    u_prev = None
+    a_max_run = None
+    for kk in range(N + 1):
+        pose, twist = plants.measure()
+        u, e, sigma, a_used = ctrl.update(twist, zs[kk], zdds[kk], T)
+        for wi, w in enumerate(acc.values()):
+            if not inwin[wi, kk]:
+                continue
+            w["count"] += 1
+            for i in (0, 1, 2):
+                w["sum2"][i] += e[i] * e[i]
+                if sigma is not None:
+                    w["smax"][i] = np.maximum(w["smax"][i], np.abs(sigma[i]))
+            if a_used is not None:
+                if w["a_first"] is None:
+                    w["a_first"] = a_used[2].copy()
+                w["a_max"] = a_used[2].copy() if w["a_max"] is None else \
+                    np.maximum(w["a_max"], a_used[2])
+        if a_used is not None:
+            a_max_run = a_used[2].copy() if a_max_run is None else \
+                np.maximum(a_max_run, a_used[2])
+        if chat[kk]:                          # chattering over the profile, as metrics do
+            if u_prev is not None:
+                for i in (0, 1, 2):
+                    tv[i] += np.abs(u[i] - u_prev[i])
+            u_prev = u
+        if kk < N:
+            plants.step(u)
+        if progress is not None and kk % 500 == 0:
+            progress(kk)
+    span = chattering_span(chat, plants.period_ns)
+    out = {"final_x": pose[0], "final_y": pose[1], "final_theta": pose[2],
+           "chattering": [x / span for x in tv], "a_hat_w_max": a_max_run,
+           "windows": acc, "n": n, "controller": controller, "t_rows": (0.0, N * T, T)}
+    if ideal_end is not None:
+        out["final_distance"] = np.hypot(pose[0] - ideal_end[0], pose[1] - ideal_end[1])
+    return out

@@ -1,0 +1,259 @@
+"""The plants of a batch: N runs of one plant with per-run constants, over numpy arrays.
+
+Pure module (numpy).  Every step repeats :class:`twomr_sim.engine.plant.Plant`'s
+arithmetic operation for operation (RK4 sub-steps under a zero-order hold,
+:func:`twomr_control.model.make_body_rhs`), with the plant's encoders,
+odometry delay, slew limit and dead band, and the noise stream of
+``Plant.measure`` (six normals per reading from ``numpy.random.default_rng(
+noise_seed)``).  Both batch engines build their plants here
+(:func:`twomr_sim.engine.batch_numpy.batch_setup`).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import types
+from collections import deque
+
+import numpy as np
+
+from twomr_control.model import (SQRT3_2, body_jacobian, friction_rate, friction_scale,
+                                 step_limit)
+from twomr_control.typed_params import typed
+
+from .integrator import quiet_period, rk4_step6, substeps
+from .plant import count_length, robot_params
+
+__all__ = ["BatchPlants", "NOISE_BLOCK", "PERTURBABLE", "VECTOR"]
+
+#: plant_node parameters a batch may vary per run (scalars, or 3-vectors).
+PERTURBABLE = ("mass", "inertia", "alpha", "beta", "mu_max", "k_friction",
+               "disturbance_amplitude", "disturbance_omega", "disturbance_phase",
+               "odom_twist_noise_std", "odom_pose_noise_std", "noise_seed")
+VECTOR = ("odom_twist_noise_std", "odom_pose_noise_std")
+#: Rows of the noise stream drawn per run at a time (its order does not depend on it).
+NOISE_BLOCK = 64
+
+
+def _rk4(plants, t0: float, i: int, x, u):
+    """Sub-step ``i`` of the period from ``t0`` [s]: the single run's :func:`rk4_step6`.
+
+    ``plants``: a :class:`BatchPlants` or a subset of its runs
+    (:meth:`BatchPlants._active`), whose ``h`` [s] is a float or one per run.
+    """
+    h = plants.h
+    return rk4_step6(functools.partial(BatchPlants.rhs, plants), t0 + i * h, x, u, h)
+
+
+class BatchPlants:
+    """N plants of one scenario with per-run constants; state as six (N,) arrays."""
+
+    def __init__(self, values, table: dict, n: int):
+        self.n = n
+        c = typed("plant_node", values)
+        col = {k: np.broadcast_to(np.asarray(table.get(k, getattr(c, k)), float),
+                                  (n, 3) if k in VECTOR else (n,)).copy()
+               for k in PERTURBABLE if k != "noise_seed"}
+        self.T = float(c.step_period)
+        self.period_ns = int(round(self.T * 1e9))
+        p = robot_params(c)
+        mass, inertia = col["mass"], col["inertia"]
+        self.inv_m, self.inv_i = 1.0 / mass, 1.0 / inertia
+        self.r_i = p.r_o / inertia
+        self.alpha, self.beta, self.k = col["alpha"], col["beta"], col["k_friction"]
+        self.fs = friction_scale(mass, p.gravity, col["mu_max"])
+        # every run its own RK4 step, by the plant's rule (Plant: model.stable_step), so a
+        # run is a single `twomr sim` of its constants, whatever the batch around it
+        rate = np.broadcast_to(friction_rate(mass, inertia, p.body_jacobian(), self.fs,
+                                             self.k, self.beta), (n,))
+        self.n_sub = np.array([substeps(self.T, min(c.integration_step, step_limit(float(r))))
+                               for r in rate], dtype=np.int64)
+        self.uniform = bool(np.all(self.n_sub == self.n_sub[0]))
+        self.n_min, self.quiet = int(self.n_sub.min()), False
+        # one step for all (a float: the fast path) or (N,) steps, each run frozen
+        # once its own sub-steps are done
+        self.h = self.T / float(self.n_sub[0]) if self.uniform else self.T / self.n_sub
+        self.amp, self.om, self.ph = (col["disturbance_amplitude"], col["disturbance_omega"],
+                                      col["disturbance_phase"])
+        self.t_on, self.t_off = c.disturbance_t_start, c.disturbance_t_end
+        self.d = tuple(float(x) for x in c.disturbance_direction)
+        Jb = p.body_jacobian()
+        self.paper = bool(np.array_equal(Jb, body_jacobian(p.r_o)))
+        self.J = tuple(tuple(float(v) for v in row) for row in Jb)
+        self.r_o = p.r_o
+        self.pn, self.tn = col["odom_pose_noise_std"], col["odom_twist_noise_std"]
+        self.noisy = bool(np.any(self.pn) or np.any(self.tn))
+        seeds = np.asarray(table.get("noise_seed", np.full(n, c.noise_seed)), int)
+        self.rngs = [np.random.default_rng(int(s)) for s in seeds] if self.noisy else None
+        self.noise, self.noise_row = None, NOISE_BLOCK
+        x0 = (*c.initial_pose, *c.initial_twist)
+        self.x = tuple(np.full(n, float(v)) for v in x0)
+        self.k_step = 0
+        # sensors and motor driver, as Plant.__init__ / reset state them
+        self.Jinv = tuple(tuple(float(v) for v in row) for row in np.linalg.inv(Jb))
+        self.count_length = count_length(c)
+        self.delay_steps = c.odom_delay_steps
+        self.dead_band = c.voltage_dead_band
+        self.slew_step = c.voltage_slew_rate * self.T
+        self.sensor_model = bool(self.count_length or self.delay_steps)
+        self.travel = [np.zeros(n), np.zeros(n), np.zeros(n)]
+        self.counts = (np.zeros(n), np.zeros(n), np.zeros(n))
+        self.u_applied = (np.zeros(n), np.zeros(n), np.zeros(n))
+        first = self.x[3:] if not self.count_length else self.counts
+        self.history = deque([(self.x[:3], first)], maxlen=self.delay_steps + 1)
+        # past the shortest run's sub-steps, only the runs still stepping are
+        # integrated: their indices and constants, built when first needed, one per
+        # distinct set (the set of runs with more than i sub-steps; its size names it)
+        self._subsets = {}
+
+    #: What :meth:`rhs` and :func:`_rk4` read, so that a subset of the runs can stand in.
+    _RHS_FIELDS = ("alpha", "beta", "k", "fs", "inv_m", "inv_i", "r_i", "amp", "om", "ph",
+                   "h", "t_on", "t_off", "d", "paper", "J", "r_o", "quiet")
+
+    def _active(self, i: int):
+        """``(idx, plants)``: the runs with more than ``i`` sub-steps, as :meth:`rhs` reads."""
+        left = self.n_sub > i
+        key = int(np.count_nonzero(left))
+        if key not in self._subsets:
+            idx = np.flatnonzero(left)
+
+            def pick(v):
+                per_run = isinstance(v, np.ndarray) and v.shape[:1] == (self.n,)
+                return v[idx] if per_run else v
+            self._subsets[key] = idx, types.SimpleNamespace(
+                **{k: pick(getattr(self, k)) for k in self._RHS_FIELDS})
+        return self._subsets[key]
+
+    def rhs(self, t, x, u):
+        """:func:`twomr_control.model.make_body_rhs` over the batch (same operation order)."""
+        th, vx, vy, w = x[2], x[3], x[4], x[5]
+        alpha, beta, k, fs = self.alpha, self.beta, self.k, self.fs
+        if self.paper:
+            s3 = SQRT3_2
+            rw = self.r_o * w
+            v1 = vy + rw
+            v2 = -s3 * vx - 0.5 * vy + rw
+            v3 = s3 * vx - 0.5 * vy + rw
+        else:
+            (a1, b1, c1), (a2, b2, c2), (a3, b3, c3) = self.J
+            v1 = a1 * vx + b1 * vy + c1 * w
+            v2 = a2 * vx + b2 * vy + c2 * w
+            v3 = a3 * vx + b3 * vy + c3 * w
+        f1 = alpha * u[0] - beta * v1 - fs * np.arctan(k * v1)
+        f2 = alpha * u[1] - beta * v2 - fs * np.arctan(k * v2)
+        f3 = alpha * u[2] - beta * v3 - fs * np.arctan(k * v3)
+        if np.ndim(t) == 0:
+            if self.t_on <= t < self.t_off:
+                n = self.amp * np.cos(self.om * t + self.ph)
+                f1 = f1 + n * self.d[0]
+                f2 = f2 + n * self.d[1]
+                f3 = f3 + n * self.d[2]
+        elif not self.quiet:     # per-run sub-step times: the disturbance where it is on
+            on = (self.t_on <= t) & (t < self.t_off)
+            if on.any():
+                n = self.amp * np.cos(self.om * t + self.ph)
+                f1 = np.where(on, f1 + n * self.d[0], f1)
+                f2 = np.where(on, f2 + n * self.d[1], f2)
+                f3 = np.where(on, f3 + n * self.d[2], f3)
+        c, s = np.cos(th), np.sin(th)
+        if self.paper:
+            return (c * vx - s * vy, s * vx + c * vy, w,
+                    s3 * (f3 - f2) * self.inv_m + w * vy,
+                    (f1 - 0.5 * (f2 + f3)) * self.inv_m - w * vx,
+                    self.r_i * (f1 + f2 + f3))
+        return (c * vx - s * vy, s * vx + c * vy, w,
+                (a1 * f1 + a2 * f2 + a3 * f3) * self.inv_m + w * vy,
+                (b1 * f1 + b2 * f2 + b3 * f3) * self.inv_m - w * vx,
+                (c1 * f1 + c2 * f2 + c3 * f3) * self.inv_i)
+
+    def step(self, u) -> None:
+        """One control period: the RK4 sub-steps of :func:`rk4_step6`, then theta wrapped.
+
+        As :meth:`Plant.step`: the motor driver first (dead band, slew), the
+        encoders' rim travel by the trapezoidal rule over the sub-steps, and
+        the reading of this step appended to the delay line.
+        """
+        if self.dead_band or self.slew_step:
+            u = self._actuate(u)
+        x, h = self.x, self.h
+        t0 = self.k_step * self.period_ns / 1e9
+        self.quiet = quiet_period(t0, self.T, self.t_on, self.t_off)
+        counting = bool(self.count_length)
+        if counting:
+            v0 = self._rim(x)
+        for i in range(int(self.n_sub.max())):
+            if i < self.n_min:                  # every run still stepping
+                x = _rk4(self, t0, i, x, u)
+            else:                               # only those with sub-steps left
+                idx, sub = self._active(i)
+                sub.quiet = self.quiet
+                new = _rk4(sub, t0, i, tuple(xj[idx] for xj in x),
+                           tuple(uj[idx] for uj in u))
+                x = tuple(xj.copy() for xj in x)     # the delay line holds the old ones
+                for xj, nj in zip(x, new):
+                    xj[idx] = nj
+            if counting:
+                live = None if i < self.n_min else i < self.n_sub   # all runs still stepping?
+                v1 = self._rim(x)
+                for j in (0, 1, 2):
+                    step = 0.5 * h * (v0[j] + v1[j])
+                    self.travel[j] += step if live is None else np.where(live, step, 0.0)
+                v0 = v1
+        th = x[2]
+        out = (th < -math.pi) | (th > math.pi)
+        if out.any():       # math.remainder(th, 2 pi): the IEEE remainder, round-half-even
+            q = np.round(th[out] / (2.0 * math.pi))
+            th = th.copy()
+            th[out] = th[out] - q * (2.0 * math.pi)
+            x = (x[0], x[1], th, x[3], x[4], x[5])
+        self.x = x
+        self.k_step += 1
+        if self.sensor_model:
+            self.history.append((x[:3], self._encoder_twist(x)))
+
+    def _actuate(self, u):
+        """:meth:`Plant.actuate` over the batch: dead band, then the slew limit."""
+        db, slew = self.dead_band, self.slew_step
+        if db:
+            u = tuple(np.where((-db < ui) & (ui < db), 0.0, ui) for ui in u)
+        if slew:
+            u = tuple(p + np.minimum(np.maximum(ui - p, -slew), slew)
+                      for ui, p in zip(u, self.u_applied))
+        self.u_applied = u = tuple(u)
+        return u
+
+    def _rim(self, x):
+        J = self.J
+        return tuple(J[i][0] * x[3] + J[i][1] * x[4] + J[i][2] * x[5] for i in (0, 1, 2))
+
+    def _encoder_twist(self, x):
+        """:meth:`Plant._encoder_twist` over the batch: the twist from count differences."""
+        if not self.count_length:
+            return x[3:]
+        q = self.count_length
+        counts = tuple(np.floor(s / q) for s in self.travel)
+        v = tuple((c - c0) * q / self.T for c, c0 in zip(counts, self.counts))
+        self.counts = counts
+        Ji = self.Jinv
+        return tuple(Ji[i][0] * v[0] + Ji[i][1] * v[1] + Ji[i][2] * v[2] for i in (0, 1, 2))
+
+    @property
+    def t(self) -> float:
+        return self.k_step * self.period_ns / 1e9
+
+    def measure(self):
+        """``(pose, twist)`` as 3-tuples of (N,) arrays, with the runs' noise streams."""
+        x = self.x
+        pose, twist = self.history[0] if self.sensor_model else (x[:3], x[3:])
+        if not self.noisy:
+            return pose, twist
+        if self.noise_row == NOISE_BLOCK:
+            self.noise = np.stack([g.standard_normal((NOISE_BLOCK, 6)) for g in self.rngs],
+                                  axis=1)         # (block, N, 6)
+            self.noise_row = 0
+        g = self.noise[self.noise_row]
+        self.noise_row += 1
+        pn, tn, p, v = self.pn, self.tn, pose, twist
+        return ((p[0] + pn[:, 0] * g[:, 0], p[1] + pn[:, 1] * g[:, 1], p[2] + pn[:, 2] * g[:, 2]),
+                (v[0] + tn[:, 0] * g[:, 3], v[1] + tn[:, 1] * g[:, 4], v[2] + tn[:, 2] * g[:, 5]))
