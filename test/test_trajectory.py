@@ -103,3 +103,23 @@ def test_the_ideal_path_of_a_steady_profile_is_the_stage_by_stage_one(t_start, t
         assert got == want
     assert not Profile(PAPER_UTURN, 50.0, accel_limit=(0.1, 0.0, 0.0)).steady_between_breakpoints
     assert not Profile(PAPER_UTURN, 50.0, loop=True).steady_between_breakpoints
+
+
+def test_an_excitation_with_a_rest_is_zero_then_the_same_multisine_shifted():
+    from twomr_control.params import ParamError, validate_node
+    args = ((0.2, 0.1, 0.8), (0.1, 1.5), 4)
+    plain = trajectory.Excitation(*args, 10.0)
+    rested = trajectory.Excitation(*args, 13.0, rest=3.0)
+    assert all(rested(0.005 * i) == (0.0, 0.0, 0.0) for i in range(600))     # [0, 3) s
+    for i in range(2000):                        # the rest of it: the plain one, shifted
+        t = 0.005 * i
+        assert rested(t + 3.0) == pytest.approx(plain(t), abs=1e-12)
+    assert rested(13.0) == (0.0, 0.0, 0.0) and rested.duration == 13.0
+    assert rested.breakpoints == (3.0, 13.0)
+    p = dict(defaults("trajectory_node"), profile="excitation", duration=13.0,
+             excitation_rest=3.0)
+    assert trajectory.from_params(p)(3.5) == trajectory.Excitation(
+        p["excitation_amplitude"], p["excitation_band"], p["excitation_tones"], 10.0)(0.5)
+    with pytest.raises(ParamError, match="excitation_rest is 10 s"):
+        validate_node("trajectory_node", {"profile": "excitation", "duration": 13.0,
+                                          "excitation_rest": 10.0})

@@ -160,3 +160,82 @@ def test_commission_of_the_heavy_base_beats_the_stock_settings(tmp_path):
     for name in ("identified.yaml", "identified.md", "identified_validation.png",
                  "summary.md"):
         assert (out / name).is_file(), name
+
+
+def test_rest_noise_takes_only_the_rows_at_rest_after_they_settle():
+    import numpy as np
+    from twomr_sim.commissioning.rest_noise import rest_noise, rest_segments
+    rng = np.random.default_rng(3)
+    t = np.arange(0.0, 20.0, 0.005)
+    ref = np.zeros((len(t), 3))
+    moving = (t >= 4.0) & (t < 14.0)
+    ref[moving] = [0.3, -0.2, 1.0]
+    sigma = np.array([0.005, 0.004, 0.03])
+    motion = np.where(moving | ((t >= 14.0) & (t < 14.3)), 0.3, 0.0)[:, None]  # coasts 0.3 s
+    z = motion * [1.0, -0.7, 3.0] + 0.01 + rng.normal(size=(len(t), 3)) * sigma
+    assert [(t[a], t[b - 1]) for a, b in rest_segments(t, ref)] == \
+        [pytest.approx((0.5, 3.995)), pytest.approx((14.5, 19.995))]
+    got = rest_noise(t, z, ref)
+    assert np.allclose(got.std, sigma, rtol=0.08), got      # the offset is not noise
+    assert got.samples == 700 + 1100 and len(got.windows) == 2
+    assert "rest 0.50-4.00 s, 14.50-20.00 s (1800 samples)" in got.describe()
+    assert min(np.std(z, axis=0) / sigma) > 4.0     # what the whole bag's spread says
+    with pytest.raises(ValueError, match="0 odometry rows at rest"):
+        rest_noise(t, z, np.where(moving[:, None], ref, 0.1))
+
+
+@pytest.mark.dds
+def test_excite_records_a_rest_on_which_noise_from_measures_the_sensor(tmp_path):
+    """twomr excite --rest 2 in lockstep with twist noise: --noise-from finds the rest
+    phase and measures the noise set (the whole bag's spread is far larger)."""
+    import numpy as np
+    from ros_helpers import next_domain, ros_env
+    from twomr_sim.bags.reader import read_run
+    from twomr_sim.cli.tune import standstill_noise
+    sigma = [0.005, 0.005, 0.035]
+    bag = tmp_path / "exc"
+    r = subprocess.run([str(BIN / "twomr"), "excite", "--simulate", "--duration", "5",
+                        "--rest", "2", "--record", str(bag),
+                        "-p", f"plant_node.odom_twist_noise_std:={sigma}"],
+                       env=ros_env(next_domain()), capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 0, r.stderr[-3000:]
+    rest = standstill_noise(str(bag))
+    assert rest.windows[0][0] == pytest.approx(0.5, abs=0.01)
+    assert rest.windows[0][1] == pytest.approx(2.0, abs=0.01)
+    assert rest.samples >= 250                                 # 1.5 s at 200 Hz
+    assert np.allclose(rest.std, sigma, rtol=0.15), rest
+    run, _ = read_run(bag)
+    whole = np.std(np.column_stack([run["vx"], run["vy"], run["w"]]), axis=0)
+    assert min(whole / np.array(sigma)) > 3.0, whole
+
+
+def test_tune_honours_an_edited_identified_file(identified, tmp_path):
+    import re
+    text = identified.read_text()
+    alpha = float(re.search(r"^    alpha: (\S+)", text, re.M).group(1))
+    edited = tmp_path / "id.yaml"
+    edited.write_text(re.sub(r"^    alpha: \S+", "    alpha: 1.5", text, flags=re.M))
+    (tmp_path / "id.json").write_text(identified.with_suffix(".json").read_text())
+    out = tmp_path / "tuned.yaml"
+    r = twomr("tune", "--identified", edited, *_params(["--out", out, "--verify-runs", "0"]))
+    assert r.returncode == 0, r.stderr
+    assert f"alpha 1.5: edited in the file (identify: {alpha:.6g}" in r.stdout, r.stdout
+    sc = load_scenario(out)
+    assert sc.controller["nominal_alpha"] == 1.5 and sc.plant["alpha"] == 1.5
+    # the file as identify wrote it: nothing is reported as edited
+    r = twomr("tune", "--identified", identified,
+              *_params(["--out", tmp_path / "plain.yaml", "--verify-runs", "0"]))
+    assert r.returncode == 0 and "edited in the file" not in r.stdout, r.stdout
+
+
+def test_edits_move_the_interval_and_a_hand_written_constant_is_taken_as_given():
+    ident = tuning.Identified({"mass": 9.5, "alpha": 1.2345678}, {"alpha": (1.2, 1.3)},
+                              (0.0, 0.0, 0.0), 0.0, 0.005)
+    same, notes = ident.with_edits({"mass": 9.5, "alpha": 1.23457})   # as identify wrote it
+    assert same == ident and notes == []
+    moved, notes = ident.with_edits({"alpha": 1.5, "beta": 0.8, "mass": 10.0, "mu_max": True})
+    assert moved.values == {"mass": 10.0, "alpha": 1.5, "beta": 0.8}
+    assert moved.intervals["alpha"] == pytest.approx((1.2 + 1.5 - 1.2345678,
+                                                      1.3 + 1.5 - 1.2345678))
+    assert "beta" not in moved.intervals and len(notes) == 3, notes

@@ -269,6 +269,10 @@ TRAJECTORY = (
     ParamSpec("excitation_tones", INTEGER, 4, "-",
               "'excitation' profile: sines per channel (interleaved over the band).",
               1, 50, change=FIXED),
+    _d("excitation_rest", 0.0, "s",
+       "'excitation' profile: the reference is zero for this long before the multisine "
+       "starts (it then runs over the rest of 'duration'): a rest phase at the start, on which "
+       "twomr tune --noise-from measures the sensor noise.", 0.0, 600.0, change=FIXED),
     _v3("accel_limit", (0.0, 0.0, 0.0), "m/s^2, m/s^2, rad/s^2",
         "Per-channel acceleration limit that makes the reference continuous (0 = steps).",
         0.0, 1e4, change=FIXED),
@@ -576,9 +580,11 @@ def check_consistency(node: str, values: dict) -> None:
         if not lo < hi:
             raise ParamError("excitation_band", list(values["excitation_band"]),
                              "[f_min, f_max] with f_min < f_max", node)
-        if values["profile"] == "excitation" and values["duration"] <= 4.0:
-            raise ParamError("duration", values["duration"], "> 4 s for the 'excitation' "
-                             "profile (it fades in and out over 2 s each)", node)
+        if values["profile"] == "excitation" and \
+                values["duration"] - values["excitation_rest"] <= 4.0:
+            raise ParamError("duration", values["duration"], "> excitation_rest + 4 s for "
+                             "the 'excitation' profile (it fades in and out over 2 s each; "
+                             f"excitation_rest is {values['excitation_rest']:g} s)", node)
         seg = values["segments"]
         if len(seg) < 4:
             raise ParamError("segments", list(seg), "at least one segment "

@@ -126,23 +126,33 @@ class Excitation:
     Schroeder phases ``-pi k (k - 1) / N`` (a low crest factor, Schroeder
     1970).  Each channel is scaled so that its peak over the profile is
     exactly ``amplitude[c]`` [m/s, m/s, rad/s], and faded in and out over
-    ``ramp`` seconds so it starts and ends at rest.  After ``duration`` the
-    reference is zero.  Frequencies spread over a band and a mean of zero
-    make the robot accelerate at every rate and cross zero speed on every
+    ``ramp`` seconds so it starts and ends at rest.  Before ``rest`` [s] and
+    after ``duration`` the reference is zero: the multisine runs over
+    ``[rest, duration)`` (``Excitation(..., D + R, rest=R)`` at ``t + R`` is
+    ``Excitation(..., D)`` at ``t``), and the rest phase is where the sensor
+    noise is measured at standstill.  Frequencies spread over a band and a
+    mean of zero make the robot accelerate at every rate and cross zero speed on every
     wheel: what separates inertia, damping and friction
     (``twomr_msgs_docs/identification.md``).
     """
 
-    def __init__(self, amplitude, band, tones: int, duration: float, ramp: float = 2.0):
+    def __init__(self, amplitude, band, tones: int, duration: float, ramp: float = 2.0,
+                 rest: float = 0.0):
         f_lo, f_hi = (float(b) for b in band)
         if not 0.0 < f_lo < f_hi:
             raise ValueError(f"band must be 0 < f_min < f_max [Hz], got {band}")
-        if not duration > 2.0 * ramp:
-            raise ValueError(f"duration {duration} s must exceed twice the {ramp} s ramp")
+        if not rest >= 0.0:
+            raise ValueError(f"rest {rest} s must be >= 0")
+        if not duration - rest > 2.0 * ramp:
+            raise ValueError(f"duration {duration} s must exceed the {rest} s rest and twice "
+                             f"the {ramp} s ramp")
+        self.rest = float(rest)
+        self.duration = float(duration)                   # the profile's length [s]
+        self.span = self.duration - self.rest             # the multisine's [s]
         n = 3 * int(tones)
         freqs = [f_lo * (f_hi / f_lo) ** (j / (n - 1)) for j in range(n)] if n > 1 else [f_lo]
-        self.duration, self.ramp = float(duration), float(ramp)
-        self.breakpoints = (self.duration,)
+        self.ramp = float(ramp)
+        self.breakpoints = (self.rest, self.duration) if self.rest else (self.duration,)
         self.loop = False
         self.tones = []
         for c in range(3):
@@ -154,18 +164,20 @@ class Excitation:
         self.scale = [0.0, 0.0, 0.0]
         for c in range(3):
             peak = max(abs(self._raw(c, 0.005 * i)) * self._fade(0.005 * i)
-                       for i in range(int(self.duration / 0.005) + 1))
+                       for i in range(int(self.span / 0.005) + 1))
             self.scale[c] = float(amplitude[c]) / peak if peak > 0.0 else 0.0
 
     def _raw(self, c: int, t: float) -> float:
         return sum(math.sin(om * t + ph) for om, ph in self.tones[c])
 
     def _fade(self, t: float) -> float:
-        return max(0.0, min(1.0, t / self.ramp, (self.duration - t) / self.ramp))
+        return max(0.0, min(1.0, t / self.ramp, (self.span - t) / self.ramp))
 
     def __call__(self, t: float) -> tuple:
         """Desired twist at time ``t`` [s]."""
-        if t < 0.0 or t >= self.duration:
+        if self.rest:
+            t = t - self.rest                 # the multisine's own time
+        if t < 0.0 or t >= self.span:
             return (0.0, 0.0, 0.0)
         g = self._fade(t)
         return tuple(self.scale[c] * g * self._raw(c, t) for c in range(3))
@@ -178,7 +190,7 @@ def from_params(values):
     kind = p.profile
     if kind == "excitation":
         return Excitation(p.excitation_amplitude, p.excitation_band,
-                          p.excitation_tones, p.duration)
+                          p.excitation_tones, p.duration, rest=p.excitation_rest)
     if kind == "paper_uturn":
         segments = PAPER_UTURN
     elif kind == "constant":

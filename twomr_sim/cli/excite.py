@@ -21,6 +21,8 @@ DESCRIPTION = (
     "peaks at --wheel-speed (what identify needs; the wheel layout from controller_node's "
     "nominal_wheel_*), unless -p trajectory_node.excitation_amplitude:=[...] sets it; the "
     "run is refused when the reference path would leave --max-distance around its start.  "
+    "It begins with --rest seconds at rest (zero reference), where twomr tune --noise-from "
+    "measures the odometry's noise.  "
     "--simulate runs it against the simulated plant in lockstep instead (disturbance off "
     "unless a -p sets it).  Then: twomr identify BAG --mass M.")
 
@@ -36,6 +38,11 @@ def add_arguments(parser) -> None:
                         help="length of the excitation [s] (default: %(default)s, which gives "
                         "identify beta within 10 %% on the examples; > 4 s: it fades in and out "
                         "over 2 s each)")
+    parser.add_argument("--rest", type=common.number(float, 0.0, 600.0, unit="s"),
+                        default=3.0,
+                        help="the base at rest with a zero reference for this long before the "
+                        "excitation [s], recorded for twomr tune --noise-from (default: "
+                        "%(default)s; the run lasts --duration + --rest)")
     parser.add_argument("--wheel-speed", type=common.positive("m/s", 5.0), default=0.7,
                         help="peak rim speed of the fastest wheel [m/s] the amplitude is "
                         "sized for (default: %(default)s)")
@@ -61,8 +68,8 @@ def _size(args, extra: dict) -> None:
         traj["excitation_amplitude"] = list(size_for(sc, args.wheel_speed, args.duration))
         tr = load_scenario(common.params_of(args), overrides=extra).trajectory
     profile = trajectory.from_params(tr)
-    extent = path_extent(profile, args.duration)
-    peak = peak_wheel_speed(profile, args.duration, J)
+    extent = path_extent(profile, tr["duration"])
+    peak = peak_wheel_speed(profile, tr["duration"], J)
     amp = ", ".join(f"{a:.3g}" for a in tr["excitation_amplitude"])
     if not any(tr["excitation_amplitude"]):
         raise common.UsageError(
@@ -83,12 +90,13 @@ def run(args) -> int:
     extra = common.overrides_of(args) or {}
     traj = extra.setdefault("trajectory_node", {})
     traj.setdefault("profile", "excitation")
-    traj["duration"] = float(args.duration)
+    traj["duration"] = float(args.duration) + float(args.rest)
+    traj["excitation_rest"] = float(args.rest)
     if args.simulate:    # identification assumes no disturbance; a -p can still set one
         extra.setdefault("plant_node", {}).setdefault("disturbance_amplitude", 0.0)
     _size(args, extra)
     rc, _ = run_system("excite", params=common.params_of(args), lockstep=args.simulate,
-                       duration=args.duration, record=args.record, storage=args.storage,
+                       duration=traj["duration"], record=args.record, storage=args.storage,
                        namespace=args.namespace or "", extra=extra,
                        foreign_check=args.foreign_check,
                        nodes=None if args.simulate else ("trajectory_node", "controller_node"))

@@ -7,11 +7,13 @@ import os
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 from twomr_control.config import load_scenario
 
-from ..bags.reader import BagError, load_messages
+from ..bags.reader import BagError, read_run
 from ..commissioning import tuner, tuning, verification
+from ..commissioning.rest_noise import rest_noise
 from . import common
 
 NAME = "tune"
@@ -44,8 +46,10 @@ def add_arguments(parser) -> None:
                         "--force)")
     parser.add_argument("--force", action="store_true", help="replace an existing --out")
     parser.add_argument("--noise-from", metavar="BAG",
-                        help="a bag of the base at rest: its odometry's twist noise replaces "
-                        "the identification's residual noise")
+                        help="a bag with the base at rest in it (twomr excite records a rest "
+                        "phase first, --rest): the odometry's twist noise measured where the "
+                        "reference is zero (after 0.5 s to stop) replaces the identification's "
+                        "residual noise; a bag without 100 such rows is refused")
     parser.add_argument("--disturbance", type=common.number(float, 0.0, 1e4, unit="N"),
                         help="largest matched disturbance per wheel the base must reject [N] "
                         "(default: the base's plant_node.disturbance_amplitude)")
@@ -77,34 +81,54 @@ def parse_spec(text: str) -> list:
 
 
 def read_identified(path: str) -> tuning.Identified:
-    """Read the :class:`~twomr_sim.commissioning.tuning.Identified` of ``path``'s JSON."""
+    """Read the :class:`~twomr_sim.commissioning.tuning.Identified` of ``path`` and its JSON.
+
+    The JSON beside the YAML holds the estimates and their intervals; the
+    YAML's ``plant_node`` values win where the user edited them
+    (:meth:`~twomr_sim.commissioning.tuning.Identified.with_edits`).
+    """
     yaml_path = common.existing_path(path, "file")
     js = Path(yaml_path).with_suffix(".json")
     if not js.is_file():
         raise common.UsageError(f"--identified {path}: no {js.name} beside it (twomr identify "
                                 "writes both)")
     try:
-        return tuning.Identified.from_json(json.loads(js.read_text()))
+        ident = tuning.Identified.from_json(json.loads(js.read_text()))
     except (ValueError, KeyError, TypeError) as exc:
         raise common.UsageError(f"{js}: not twomr identify's JSON ({exc!r})") from None
+    try:                 # the file as the user left it: edits are honoured
+        doc = yaml.safe_load(Path(yaml_path).read_text()) or {}
+        written = doc["plant_node"]["ros__parameters"] or {}
+        if not isinstance(written, dict):
+            raise TypeError("plant_node.ros__parameters is not a mapping")
+    except (yaml.YAMLError, KeyError, TypeError, AttributeError) as exc:
+        raise common.UsageError(f"--identified {path}: not the params file twomr identify "
+                                f"writes ({exc})") from None
+    ident, notes = ident.with_edits(written)
+    for line in notes:
+        print(f"--identified {path}: {line}")
+    return ident
 
 
-def standstill_noise(bag: str) -> tuple:
-    """Return the standard deviation of a bag's odometry twist [m/s, m/s, rad/s]."""
+def standstill_noise(bag: str):
+    """Measure a bag's twist noise where the base is at rest (see rest_noise).
+
+    Returns a :class:`~twomr_sim.commissioning.rest_noise.RestNoise`; a bag
+    without enough rows at rest is a UsageError that says how to record one.
+    """
     try:
         common.existing_path(bag, "bag")
     except common.UsageError as exc:
         raise common.UsageError(f"--noise-from {exc}") from None
     try:
-        odom = load_messages(bag)["odom"]
+        run, _ = read_run(bag)
     except BagError as exc:
         raise common.UsageError(f"--noise-from {bag}: {exc}") from None
-    if len(odom) < 100:
-        raise common.UsageError(f"--noise-from {bag}: {len(odom)} odometry messages; at least "
-                                "100 are needed")
-    z = np.array([(m.twist.twist.linear.x, m.twist.twist.linear.y, m.twist.twist.angular.z)
-                  for m in odom.values()])
-    return tuple(float(s) for s in np.std(z, axis=0))
+    try:
+        return rest_noise(run["t"], np.column_stack([run["vx"], run["vy"], run["w"]]),
+                          np.column_stack([run["vx_d"], run["vy_d"], run["w_d"]]))
+    except ValueError as exc:
+        raise common.UsageError(f"--noise-from {bag}: {exc}") from None
 
 
 def run(args) -> int:
@@ -124,8 +148,10 @@ def run(args) -> int:
     except Exception as exc:
         raise common.UsageError(str(exc)) from None
     if args.noise_from:
-        ident = tuning.Identified(ident.values, ident.intervals,
-                                  standstill_noise(args.noise_from), ident.lag, ident.period)
+        rest = standstill_noise(args.noise_from)
+        print(f"--noise-from {args.noise_from}: {rest.describe()}")
+        ident = tuning.Identified(ident.values, ident.intervals, rest.std, ident.lag,
+                                  ident.period)
     force = base.plant["disturbance_amplitude"] if args.disturbance is None else args.disturbance
     workers = args.workers or os.cpu_count() or 1
     result = tuner.tune(ident, files, force, args.verify_runs, args.seed, spec, workers)

@@ -13,6 +13,8 @@ from twomr_control.params import spec_map
 
 #: The estimates in the order the file lists them.
 ORDER = ("inertia", "alpha", "beta", "mu_max", "k_friction")
+#: Significant digits of the estimates the file holds [-] (tune compares with them).
+WRITTEN_DIGITS = 6
 
 
 def parameter_names(name: str) -> tuple:
@@ -58,7 +60,7 @@ def params_yaml(res, source: str) -> str:
         pname, cname = parameter_names(key)
         lo, hi = e.ci95
         note = f"95 % CI [{lo:.4g}, {hi:.4g}]"
-        val = float(f"{e.value:.6g}")
+        val = float(f"{e.value:.{WRITTEN_DIGITS}g}")
         if e.identifiable:
             plant.append(f"    {pname}: {val!r}    # {note}")
             if cname:
@@ -72,4 +74,4 @@ def params_yaml(res, source: str) -> str:
                              "controller_node:", "  ros__parameters:", *ctrl]) + "\n"
 
 
-__all__ = ["ORDER", "parameter_names", "params_yaml"]
+__all__ = ["ORDER", "WRITTEN_DIGITS", "parameter_names", "params_yaml"]

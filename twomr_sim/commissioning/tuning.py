@@ -32,6 +32,8 @@ import numpy as np
 from twomr_control.estimators import TwistObserver
 from twomr_control.model import layout_jacobian
 
+from .identified_params import ORDER, WRITTEN_DIGITS
+
 #: Observer bandwidth [rad/s]: below it the disturbance gets through too slowly, above
 #: it the noise on the voltages grows (control_design.md sections 3 and 7).
 BANDWIDTH = 10.0
@@ -102,6 +104,43 @@ class Identified:
         if len(noise) != 3 or not all(math.isfinite(s) and s >= 0.0 for s in noise):
             raise ValueError(f"data.twist_noise_std must be 3 values >= 0, got {noise}")
         return cls(values, intervals, noise, lag, float(doc["data"]["period"]))
+
+    def with_edits(self, written: dict) -> tuple:
+        """Honour what the user changed in the identified params file: ``(Identified, notes)``.
+
+        ``written``: the file's ``plant_node`` values.  A constant whose value
+        differs from what identify wrote (:data:`WRITTEN_DIGITS` significant
+        digits) is used as edited, its interval moved with it (the same width:
+        the edit says where the constant is, not how well it is known); one the
+        data did not fix but the user wrote in is used as given, with no
+        interval.  Each change is one line of ``notes``.
+        """
+        values, intervals, notes = dict(self.values), dict(self.intervals), []
+        for name, raw in written.items():
+            if not isinstance(raw, (int, float)) or isinstance(raw, bool):
+                continue
+            new = float(raw)
+            if name in values:
+                old = values[name]
+                if name in intervals:
+                    if new == float(f"{old:.{WRITTEN_DIGITS}g}"):
+                        continue
+                    lo, hi = intervals[name]
+                    intervals[name] = (lo + new - old, hi + new - old)
+                    notes.append(f"{name} {new:g}: edited in the file (identify: {old:.6g} in "
+                                 f"[{lo:.4g}, {hi:.4g}]); verified in "
+                                 f"[{intervals[name][0]:.4g}, {intervals[name][1]:.4g}]")
+                elif new != old:
+                    notes.append(f"{name} {new:g}: edited in the file (identify was given "
+                                 f"{old:g})")
+                else:
+                    continue
+                values[name] = new
+            elif name in ORDER:
+                values[name] = new
+                notes.append(f"{name} {new:g}: written in by hand (identify did not fix it); "
+                             "used as given, not varied in the verification")
+        return Identified(values, intervals, self.noise, self.lag, self.period), notes
 
 
 def observer_noise_gain(A_hat, B_hat, bandwidth, dt: float, n: int = 4000,
