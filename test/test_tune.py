@@ -239,3 +239,16 @@ def test_edits_move_the_interval_and_a_hand_written_constant_is_taken_as_given()
     assert moved.intervals["alpha"] == pytest.approx((1.2 + 1.5 - 1.2345678,
                                                       1.3 + 1.5 - 1.2345678))
     assert "beta" not in moved.intervals and len(notes) == 3, notes
+
+
+def test_a_lag_at_the_edge_of_identifys_scan_is_not_used(identified, tmp_path):
+    """identify reports a lag at its scan's edge (3 periods) as not identified: tune keeps
+    the base's twist_delay_steps instead of deriving 2 from it."""
+    ident = _bad_json(tmp_path, identified, lambda d: d["estimates"]["twist_lag"].update(
+        value=3 * d["data"]["period"], identified=False))
+    out = tmp_path / "tuned.yaml"
+    r = twomr("tune", "--identified", ident, *_params(["--out", out, "--verify-runs", "0"]))
+    assert r.returncode == 0, r.stderr
+    base = load_scenario(ROBOT).controller["twist_delay_steps"]
+    assert load_scenario(out).controller["twist_delay_steps"] == base
+    assert "the twist lag was not identified (its scan's edge)" in out.read_text()

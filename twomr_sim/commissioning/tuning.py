@@ -68,7 +68,8 @@ class Identified:
 
     ``values`` and ``intervals`` hold the identified constants (and the
     given mass); ``noise`` the twist's noise [m/s, m/s, rad/s], ``lag`` its
-    measured lag [s], ``period`` the data's sample period [s].
+    measured lag [s] (None when identify could not fix it), ``period`` the
+    data's sample period [s].
     """
 
     values: dict
@@ -86,8 +87,8 @@ class Identified:
         intervals = {}
         lag = 0.0
         for name, e in doc["estimates"].items():
-            if name == "twist_lag":
-                lag = float(e["value"] or 0.0)
+            if name == "twist_lag":      # at the edge of identify's scan: not identified
+                lag = float(e["value"] or 0.0) if e.get("identified", True) else None
                 continue
             if e.get("identified") and e.get("value") is not None:
                 values[name] = float(e["value"])
@@ -222,7 +223,14 @@ def derive(ident: Identified, controller: dict, plant: dict, disturbance_force: 
     A_hat = -v.get("beta", controller["nominal_beta"]) * W @ J
     B_hat = v.get("alpha", controller["nominal_alpha"]) * W
     T = ident.period
-    delay = max(0, int(round(ident.lag / T - 0.5)))       # encoder odometry: half a period
+    if ident.lag is None:                 # never a constant identify did not fix
+        delay = int(controller["twist_delay_steps"])
+        delay_why = (f"the twist lag was not identified (its scan's edge): the base's own "
+                     f"{delay} kept")
+    else:
+        delay = max(0, int(round(ident.lag / T - 0.5)))   # encoder odometry: half a period
+        delay_why = (f"measured twist lag {1e3 * ident.lag:.3g} ms = {ident.lag / T:.2f} "
+                     "periods; half a period is the encoders' own")
     omega = BANDWIDTH
     if delay:
         omega = min(omega, 1.0 / (4.0 * delay * T))
@@ -230,8 +238,7 @@ def derive(ident: Identified, controller: dict, plant: dict, disturbance_force: 
         "(control_design.md section 3)")
     add("twist_filter_bandwidth", [omega] * 3, f"{BANDWIDTH:g} rad/s (section 3)"
         + (f", at most 1 / (4 x the {delay}-period delay)" if delay else ""))
-    add("twist_delay_steps", delay, f"measured twist lag {1e3 * ident.lag:.3g} ms = "
-        f"{ident.lag / T:.2f} periods; half a period is the encoders' own")
+    add("twist_delay_steps", delay, delay_why)
     add("integral_error", "measurement", "the observer's lag leaves no offset in the "
         "integral (section 7)")
     add("disturbance_compensation", "observer", "the observer's d_hat fed forward; the "
