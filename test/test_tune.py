@@ -160,6 +160,19 @@ def test_commission_of_the_heavy_base_beats_the_stock_settings(tmp_path):
     for name in ("identified.yaml", "identified.md", "identified_validation.png",
                  "summary.md"):
         assert (out / name).is_file(), name
+    # the tuned row runs on the robot itself (not the identified model the tuned file
+    # carries), on every seed: seed 0's run is the robot's with the tuned controller
+    from dataclasses import replace
+    from twomr_sim.engine.simulator import ideal_path, simulate
+    from twomr_sim.analysis import metrics
+    runs = tuned["aismc"]["final_distance_runs"]
+    assert len(runs) == 5
+    assert sorted(runs)[2] == tuned["aismc"]["final_distance"] <= \
+        tuned["aismc"]["final_distance_p95"] <= max(runs)
+    robot = load_scenario(ROBOT)
+    sc = replace(robot, controller=load_scenario(out / "tuned.yaml").controller)
+    m = metrics.compute(simulate(sc, "aismc"), ideal_end=ideal_path(sc)[2])
+    assert m["final_distance_to_ideal_end"] == pytest.approx(runs[0], abs=1e-9)
 
 
 def test_rest_noise_takes_only_the_rows_at_rest_after_they_settle():

@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 import os
 
+import numpy as np
+
 from twomr_control.config import load_scenario
 
 from ..commissioning.identification_report import (report_json, report_markdown,
@@ -21,7 +23,8 @@ DESCRIPTION = (
     "describes (plant_node is the robot, controller_node the stock settings): the "
     "excitation of twomr excite (disturbance off), twomr identify on its first 75 %% and a "
     "validation on the rest, twomr tune with its Monte-Carlo verification, then the U-turn "
-    "with the stock and with the tuned settings. Writes to --out: identified.yaml (and its "
+    "with the stock and with the tuned settings, both on the robot itself over --seeds "
+    "noise seeds (median and p95). Writes to --out: identified.yaml (and its "
     ".md, .json, figures), tuned.yaml, summary.md and summary.json. On a real base run the "
     "same steps one by one with the driver in place of the plant (identification.md, "
     "\"Commissioning a base\"). Exit 1 when the tuned settings miss --spec.")
@@ -37,6 +40,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--duration", type=common.number(float, 10.0, 3600.0, unit="s"),
                         default=loop.DURATION,
                         help="length of the excitation [s] (default: %(default)s)")
+    parser.add_argument("--seeds", type=common.number(int, 1, 1000, unit="runs"), default=5,
+                        help="noise seeds of the final U-turns, each setting and law on the "
+                        "same ones (plant_node.noise_seed, +1, ...; default: %(default)s)")
     tune.add_verification_options(parser)
     common.add_out(parser)
 
@@ -81,8 +87,10 @@ def run(args) -> int:
         tuned = tmp / "tuned.yaml"
         tuned.write_text(tuning.tuned_yaml(blocks, result.choices, header))
         print("4/4 the U-turn with the stock and the tuned settings")
-        runs = {"stock": loop.final_runs(files, workers),
-                "tuned": loop.final_runs([str(tuned)], workers)}
+        seeds = [base.plant["noise_seed"] + i for i in range(args.seeds)]
+        runs = {"stock": loop.final_runs(loop.robot_with(files), seeds, workers),
+                "tuned": loop.final_runs(loop.robot_with(files, [str(tuned)]), seeds,
+                                         workers)}
         summary = _summary(runs)
         (tmp / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
         (tmp / "summary.md").write_text(_summary_md(summary, files, result))
@@ -96,34 +104,48 @@ def run(args) -> int:
 
 
 def _summary(runs: dict) -> dict:
+    """Per setting and law: the final distance and chattering over the seeds (p50, p95)."""
     out = {}
     for which, r in runs.items():
-        out[which] = {law: {"final_distance": r[law]["final_distance_to_ideal_end"],
-                            "chattering_max": max(r[law]["chattering_index"])}
-                      for law in ("aismc", "ismc", "pid")}
-        out[which]["claims"] = {c.name: c.holds for c in r["claims"]}
+        out[which] = {}
+        for law in ("aismc", "ismc", "pid"):
+            d = np.array([m["final_distance_to_ideal_end"] for m in r[law]], float)
+            c = np.array([max(m["chattering_index"]) for m in r[law]], float)
+            out[which][law] = {"final_distance": float(np.median(d)),
+                               "final_distance_p95": float(np.percentile(d, 95)),
+                               "final_distance_runs": d.tolist(),
+                               "chattering_max": float(np.median(c))}
+        names = [c.name for c in r["claims"][0]]
+        out[which]["claims"] = {n: [next(c.holds for c in seed if c.name == n)
+                                    for seed in r["claims"]] for n in names}
     return out
 
 
 def _table(summary: dict) -> list:
-    lines = ["| settings | AISMC end [cm] | ISMC end [cm] | PI end [cm] | chattering AISMC / "
-             "PI [V/s] | claims |", "|---|---|---|---|---|---|"]
+    lines = ["| settings | AISMC end p50 / p95 [cm] | ISMC end p50 / p95 [cm] | PI end p50 / "
+             "p95 [cm] | chattering AISMC / PI p50 [V/s] | claims held on every seed |",
+             "|---|---|---|---|---|---|"]
+
+    def end(s):
+        return f"{100 * s['final_distance']:.2f} / {100 * s['final_distance_p95']:.2f}"
     for which, s in summary.items():
-        held = sum(1 for v in s["claims"].values() if v)
-        failed = [k for k, v in s["claims"].items() if v is False]
-        lines.append(f"| {which} | {100 * s['aismc']['final_distance']:.2f} | "
-                     f"{100 * s['ismc']['final_distance']:.2f} | "
-                     f"{100 * s['pid']['final_distance']:.2f} | "
+        held = sum(1 for v in s["claims"].values() if all(x is True for x in v))
+        failed = [k for k, v in s["claims"].items() if any(x is False for x in v)]
+        lines.append(f"| {which} | {end(s['aismc'])} | {end(s['ismc'])} | {end(s['pid'])} | "
                      f"{s['aismc']['chattering_max']:.1f} / {s['pid']['chattering_max']:.1f} "
                      f"| {held}/{len(s['claims'])}"
-                     + (f" (fail {', '.join(failed)})" if failed else "") + " |")
+                     + (f" (fail on some seed: {', '.join(failed)})" if failed else "")
+                     + " |")
     return lines
 
 
 def _summary_md(summary: dict, files, result) -> str:
     lines = [f"# twomr commission --simulate: {common.params_label(files)}", "",
-             "The robot of the params file, excited, identified, tuned and run on the U-turn "
-             "(final distance to the ideal end; chattering the largest wheel's).", "",
+             "The robot of the params file, excited, identified, tuned and run on the U-turn: "
+             "both rows on the robot itself (its plant_node block, not the identified "
+             f"model), over {len(next(iter(summary.values()))['aismc']['final_distance_runs'])} "
+             "noise seeds (final distance to the ideal end, median and 95th percentile; "
+             "chattering the largest wheel's, median).", "",
              *_table(summary), "", "## The tuning's verification", "",
              *[f"    {n}" for n in result.notes], "",
              "Files: identified.yaml (and .md, .json, figures), tuned.yaml (every choice with "

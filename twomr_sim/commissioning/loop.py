@@ -6,12 +6,14 @@ user does on a real base with the driver in place of the plant
 ``twomr excite`` (sized by :func:`~twomr_sim.commissioning.excitation.size_for`,
 disturbance off), ``twomr identify`` on its first part and a validation on
 the rest, ``twomr tune``, then the U-turn with the stock and the tuned
-settings.  Every step is the offline simulation the nodes equal in lockstep.
+settings, both on the robot itself (:func:`robot_with`) over several noise
+seeds.  Every step is the offline simulation the nodes equal in lockstep.
 """
 
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 
@@ -62,14 +64,32 @@ def as_identified(res, val, source: str) -> Identified:
     return Identified.from_json(json.loads(report_json(res, val, source)))
 
 
-def final_runs(files, workers: int = 1) -> dict:
-    """Run the U-turn of ``files`` with AISMC, ISMC and PI: ``{law: metrics}``, claims."""
+def robot_with(files, controller_files=None):
+    """Return the robot of ``files`` (its plant and trajectory) under another controller block.
+
+    ``controller_files``: the params file(s) whose ``controller_node`` block
+    to use (a tuned file); None: ``files``' own (the stock settings).  The
+    plant stays the robot itself, never the identified model a tuned file
+    also carries.
+    """
+    robot = load_scenario(files)
+    if controller_files is None:
+        return robot
+    return replace(robot, controller=load_scenario(controller_files).controller)
+
+
+def final_runs(scenario, seeds, workers: int = 1) -> dict:
+    """Run the U-turn of ``scenario`` with AISMC, ISMC and PI once per noise seed.
+
+    Returns ``{law: [metrics per seed]}`` and ``claims``: per seed, the paper's
+    claims on that seed's AISMC and ISMC runs.
+    """
     laws = ("aismc", "ismc", "pid")
-    rows = run_laws(load_scenario(files), laws, [{}], workers)
-    out = {law: rows[law][0]["metrics"] for law in laws}
-    out["claims"] = paper_claims.evaluate(out["aismc"], out["ismc"])
+    rows = run_laws(scenario, laws, [{"noise_seed": int(s)} for s in seeds], workers)
+    out = {law: [r["metrics"] for r in rows[law]] for law in laws}
+    out["claims"] = [paper_claims.evaluate(a, i) for a, i in zip(out["aismc"], out["ismc"])]
     return out
 
 
 __all__ = ["DURATION", "HOLDOUT", "WHEEL_SPEED", "as_identified", "excite", "final_runs",
-           "identify_run"]
+           "identify_run", "robot_with"]
