@@ -72,3 +72,18 @@ def test_voltages_within_limit(paper_runs):
     for name, (run, _) in paper_runs.items():
         u = np.stack([run["u1"], run["u2"], run["u3"]])
         assert np.all(np.abs(u) <= 24.0 + 1e-9), name
+
+
+def test_claims_that_cannot_apply_to_a_feed_forward_variant_are_marked_so(paper_runs):
+    """With d_hat fed forward the claims comparing how the laws meet the disturbance are
+    not judged, with the reason; the others are judged as for the paper's laws."""
+    (_, ma), (_, mi) = paper_runs["aismc"], paper_runs["ismc"]
+    plain = {c.name: c for c in claims.evaluate(ma, mi, {"disturbance_compensation": "none"})}
+    ff = {c.name: c for c in claims.evaluate(ma, mi, {"disturbance_compensation": "observer"})}
+    assert plain == {c.name: c for c in claims.evaluate(ma, mi)}
+    for name, c in ff.items():
+        if name in ("2", "3", "5", "6b"):
+            assert c.holds is None and c.verdict.startswith("not applicable: "), c
+            assert "'observer' feeds d_hat forward" in c.verdict
+        else:
+            assert c == plain[name]

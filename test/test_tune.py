@@ -265,3 +265,17 @@ def test_a_lag_at_the_edge_of_identifys_scan_is_not_used(identified, tmp_path):
     base = load_scenario(ROBOT).controller["twist_delay_steps"]
     assert load_scenario(out).controller["twist_delay_steps"] == base
     assert "the twist lag was not identified (its scan's edge)" in out.read_text()
+
+
+def test_the_verification_draws_unidentified_constants_over_a_wide_range():
+    ident = tuning.Identified({"mass": 9.5, "alpha": 1.3, "mu_max": 0.5},
+                              {"alpha": (1.2, 1.4), "mu_max": (0.45, 0.55)},
+                              (0.0, 0.0, 0.0), 0.0, 0.005)
+    base = {"mass": 9.0, "inertia": 0.2, "alpha": 1.0, "beta": 0.8, "mu_max": 0.3,
+            "k_friction": 800.0}
+    r = verification.ranges(ident, base)
+    assert r == {"alpha": (1.2, 1.4), "mu_max": (0.45, 0.55), "inertia": (0.1, 0.4),
+                 "beta": (0.4, 1.6), "k_friction": (400.0, 1600.0)}
+    plants = verification.draw_plants(r, 200, 1)
+    betas = [p["beta"] for p in plants]
+    assert 0.4 <= min(betas) < 0.5 and 1.5 < max(betas) <= 1.6

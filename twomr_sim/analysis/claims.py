@@ -59,14 +59,47 @@ def _claim(name, statement, windows, measure) -> Claim:
     return Claim(name, statement, value, bound, holds)
 
 
-def evaluate(aismc_m: dict, ismc_m: dict) -> list:
+#: Claims that compare how AISMC's adaptation and ISMC's fixed gain meet the
+#: disturbance: they presume it reaches the sliding variables undiminished.
+DISTURBANCE_FELT = ("2", "3", "5", "6b")
+
+
+def not_applicable(controller) -> dict:
+    """``{claim name: why}`` for the claims that cannot apply to a law variant.
+
+    ``controller``: the ``controller_node`` values both runs used (None: the
+    paper's laws).  With the disturbance observer's ``d_hat`` fed forward
+    (``disturbance_compensation`` other than ``none``) both laws cancel most of
+    the disturbance before the switching term meets it: ISMC's error stays
+    small and AISMC's gain need not rise, so the claims of
+    :data:`DISTURBANCE_FELT` say nothing about such a variant.
+    """
+    if controller is None or controller.get("disturbance_compensation", "none") == "none":
+        return {}
+    why = ("not applicable: disturbance_compensation "
+           f"{controller['disturbance_compensation']!r} feeds d_hat forward in both laws, "
+           "so the disturbance this claim compares them on is cancelled before the "
+           "switching term meets it")
+    return {name: why for name in DISTURBANCE_FELT}
+
+
+def evaluate(aismc_m: dict, ismc_m: dict, controller=None) -> list:
     """Evaluate the paper's claims on two runs' metrics (:mod:`.metrics`).
 
     Only metrics: the batch engine (:mod:`twomr_sim.engine.batch`) computes the same
     keys without keeping time series, and is judged by this same function.  A
     claim on a window the runs do not cover, or cover with too few samples, is
-    not judged (``holds`` None) instead of being held to a number it has not.
+    not judged (``holds`` None) instead of being held to a number it has not;
+    nor is one that cannot apply to the law variant ``controller`` describes
+    (:func:`not_applicable`).
     """
+    skip = not_applicable(controller)
+    out = _evaluate(aismc_m, ismc_m)
+    return [Claim(c.name, c.statement, None, None, None, skip[c.name]) if c.name in skip
+            else c for c in out]
+
+
+def _evaluate(aismc_m: dict, ismc_m: dict) -> list:
     A, S = aismc_m["windows"], ismc_m["windows"]   # AISMC, (plain) ISMC
     out = []
     for ch in CHANNELS:

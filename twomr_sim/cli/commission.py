@@ -131,11 +131,13 @@ def _table(summary: dict) -> list:
     for which, s in summary.items():
         held = sum(1 for v in s["claims"].values() if all(x is True for x in v))
         failed = [k for k, v in s["claims"].items() if any(x is False for x in v)]
+        unjudged = [k for k, v in s["claims"].items() if all(x is None for x in v)]
+        notes = ([f"fail on some seed: {', '.join(failed)}"] if failed else []) + \
+            ([f"not judged: {', '.join(unjudged)}"] if unjudged else [])
         lines.append(f"| {which} | {end(s['aismc'])} | {end(s['ismc'])} | {end(s['pid'])} | "
                      f"{s['aismc']['chattering_max']:.1f} / {s['pid']['chattering_max']:.1f} "
-                     f"| {held}/{len(s['claims'])}"
-                     + (f" (fail on some seed: {', '.join(failed)})" if failed else "")
-                     + " |")
+                     f"| {held}/{len(s['claims']) - len(unjudged)}"
+                     + (f" ({'; '.join(notes)})" if notes else "") + " |")
     return lines
 
 

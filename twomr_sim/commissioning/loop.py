@@ -82,12 +82,14 @@ def final_runs(scenario, seeds, workers: int = 1) -> dict:
     """Run the U-turn of ``scenario`` with AISMC, ISMC and PI once per noise seed.
 
     Returns ``{law: [metrics per seed]}`` and ``claims``: per seed, the paper's
-    claims on that seed's AISMC and ISMC runs.
+    claims on that seed's AISMC and ISMC runs, judged for the variant the
+    scenario's controller block describes.
     """
     laws = ("aismc", "ismc", "pid")
     rows = run_laws(scenario, laws, [{"noise_seed": int(s)} for s in seeds], workers)
     out = {law: [r["metrics"] for r in rows[law]] for law in laws}
-    out["claims"] = [paper_claims.evaluate(a, i) for a, i in zip(out["aismc"], out["ismc"])]
+    out["claims"] = [paper_claims.evaluate(a, i, scenario.controller)
+                     for a, i in zip(out["aismc"], out["ismc"])]
     return out
 
 

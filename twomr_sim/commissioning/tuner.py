@@ -66,8 +66,8 @@ def tune(ident, files, force: float, runs: int, seed: int, spec: list, workers: 
     sc = checked(files, choices)
     if not runs:
         return TuneResult(choices, ["verification skipped (--verify-runs 0)"], {}, [])
-    plants = verification.draw_plants({k: v for k, v in ident.intervals.items()
-                                       if k != "mass"}, runs, seed)
+    ranges = verification.ranges(ident, base.plant)
+    plants = verification.draw_plants(ranges, runs, seed)
     world = replace(sc, plant=dict(sc.plant, **{k: v for k, v in ident.values.items()
                                                 if k in sc.plant}))
 
@@ -97,19 +97,35 @@ def tune(ident, files, force: float, runs: int, seed: int, spec: list, workers: 
         choices = tuning.with_value(choices, "a_max", a_max, f"yaw raised x {ratio / 0.7:.3g}: "
                                     f"a_hat_w reached {ratio:.2f} a_max_w in the verification")
         rows, st = aismc(choices)
-    held = [all(c.holds is not False for c in paper_claims.evaluate(a["metrics"], i["metrics"]))
-            for a, i in zip(rows, others["ismc"])]
+    variant = checked(files, choices).controller
+    judged = [paper_claims.evaluate(a["metrics"], i["metrics"], variant)
+              for a, i in zip(rows, others["ismc"])]
+    held = [all(c.holds is not False for c in cs) for cs in judged]
+    skipped = sorted(paper_claims.not_applicable(variant))
     stats = {"aismc": st, "ismc": verification.percentiles(others["ismc"]), "pid": pid}
+    wide = sorted(k for k in ranges if k not in ident.intervals)
     notes = [f"Verified by {len(plants)} runs per law (seed {seed}; identified constants "
-             "uniform in their 95 % intervals): final distance p50 / p95 [cm], chattering "
-             "p50 / p95 [V/s]:"]
+             "uniform in their 95 % intervals"
+             + (f", {', '.join(wide)} (not identified) uniform in [1/"
+                f"{verification.UNIDENTIFIED_FACTOR:g}, {verification.UNIDENTIFIED_FACTOR:g}] "
+                "x the base's value" if wide else "")
+             + "): final distance p50 / p95 [cm], chattering p50 / p95 [V/s]:"]
     for law, s in stats.items():
         notes.append(f"  {law}: {100 * s['final_distance'][50]:.2f} / "
                      f"{100 * s['final_distance'][95]:.2f} cm, {s['chattering'][50]:.1f} / "
                      f"{s['chattering'][95]:.1f} V/s")
     notes.append(f"AISMC a_hat_w / a_max_w p95 {st['a_hat_ratio'][95]:.2f}; delta x {scale:g} of "
                  f"the derived layer; the paper's claims all hold in {100 * np.mean(held):.0f} "
-                 "% of the runs.")
+                 "% of the runs" + (f" (claims {', '.join(skipped)} do not apply: the "
+                                    "disturbance observer's d_hat is fed forward)"
+                                    if skipped else "") + ".")
+    # tune's own constraints, checked on the settings it returns (after any raise of a_max)
+    if st["chattering"][95] > pid["chattering"][50]:
+        notes.append(f"NOT MET: AISMC chattering p95 {st['chattering'][95]:.1f} V/s is above "
+                     f"PI's median {pid['chattering'][50]:.1f} V/s with the settings chosen")
+    if st["a_hat_ratio"][95] > A_HAT_ROOM:
+        notes.append(f"NOT MET: a_hat_w reaches {st['a_hat_ratio'][95]:.2f} a_max_w (p95) "
+                     f"after raising a_max; the goal is below {A_HAT_ROOM:g}")
     return TuneResult(choices, notes, stats, verification.misses(st, spec))
 
 

@@ -2,7 +2,8 @@
 
 Pure module (numpy and the standard library's multiprocessing).  Each run is
 the base robot (its sensor, delay, disturbance) with every identified
-constant drawn uniformly within its 95 % interval and its own noise seed,
+constant drawn uniformly within its 95 % interval, every constant identify
+did not fix over a wide range (:func:`ranges`), and its own noise seed,
 simulated offline: in one compiled batch when numba is installed
 (:func:`twomr_sim.engine.batch.simulate_batch`, equal to single runs), else
 run by run (:func:`twomr_sim.engine.simulator.simulate`, what the nodes do in
@@ -27,6 +28,7 @@ from ..analysis import metrics
 from ..engine import batch_jit
 from ..engine.batch import PERTURBABLE, run_metrics, simulate_batch
 from ..engine.simulator import ideal_path, simulate
+from .identified_params import ORDER
 
 #: Figures a spec can bound, with their unit.
 FIGURES = {"final_distance": "m", "chattering": "V/s", "a_hat_ratio": "-"}
@@ -62,6 +64,29 @@ def parse_spec(text: str) -> list:
         if not (math.isfinite(limit) and limit >= 0.0):
             raise ValueError(f"spec item {item.strip()!r}: the bound must be finite and >= 0")
         out.append(Bound(m.group(1), int(m.group(2)), limit))
+    return out
+
+
+#: A constant identify did not fix is drawn uniformly in [v / f, f v] around the
+#: base file's value v in the verification [-].
+UNIDENTIFIED_FACTOR = 2.0
+
+
+def ranges(ident, base_plant: dict) -> dict:
+    """``{plant constant: (low, high)}`` the verification draws from.
+
+    Each identified constant over its 95 % interval; each of identify's
+    constants that it did not fix (and the user did not write in) over
+    :data:`UNIDENTIFIED_FACTOR` either way of ``base_plant``'s value: the
+    robot is not known there, so the settings must hold over a wide range.
+    The mass (given) is not drawn.
+    """
+    out = {k: v for k, v in ident.intervals.items() if k != "mass"}
+    f = UNIDENTIFIED_FACTOR
+    for name in ORDER:
+        if name not in ident.values and name in base_plant:
+            v = float(base_plant[name])
+            out[name] = (min(v / f, v * f), max(v / f, v * f))
     return out
 
 
@@ -147,5 +172,5 @@ def misses(stats: dict, spec: list) -> list:
             for b in spec if b.figure in stats and stats[b.figure][b.percentile] > b.limit]
 
 
-__all__ = ["Bound", "DEFAULT_SPEC", "FIGURES", "draw_plants", "misses", "parse_spec",
-           "percentiles", "run_laws"]
+__all__ = ["Bound", "DEFAULT_SPEC", "FIGURES", "UNIDENTIFIED_FACTOR", "draw_plants", "misses",
+           "parse_spec", "percentiles", "ranges", "run_laws"]
