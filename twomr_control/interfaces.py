@@ -31,7 +31,7 @@ TOPICS = (
           "one per odometry message (event mode) or per control_period (timer mode)",
           RELIABLE,
           "Exactly 3 values u1, u2, u3 in the wheel order of model.md (wheel 1 on the body's "
-          "+x axis, drive direction +y; wheels 2, 3 at +120, +240 deg); "
+          "+x axis, drive direction +y; wheels 2, 3 at 2 pi/3, 4 pi/3 rad); "
           "layout.dim[0] = {label: wheel, size: 3, stride: 3}."),
     Topic("wheel_voltages_stamped", "geometry_msgs/msg/Vector3Stamped", "controller_node",
           ("plant_node",), "V",

@@ -11,7 +11,7 @@ import numpy as np
 
 from twomr_control.config import load_scenario
 
-from ..analysis import margin as mg
+from ..analysis import margin
 from ..analysis import sobol
 from ..analysis.plotting import FigureWorkers
 from ..analysis.study_analysis import MIN_INTERVAL_RUNS
@@ -71,10 +71,10 @@ def add_arguments(parser) -> None:
                         help="find the robustness margin: the factor on all ranges (about the "
                         "nominal plant, the same draw at every factor) at which more than 5 %% "
                         "of the runs fail --spec, by bisection; writes margin.md / margin.json")
-    parser.add_argument("--spec", default=mg.DEFAULT_SPEC,
+    parser.add_argument("--spec", default=margin.DEFAULT_SPEC,
                         help="--margin's requirement per run: comma-separated 'claims' (the "
                         "paper's, AISMC against ISMC: ISMC runs too) and FIGURE<=NUMBER with "
-                        "FIGURE one of " + ", ".join(mg.SPEC_FIGURES) + " (SI units; "
+                        "FIGURE one of " + ", ".join(margin.SPEC_FIGURES) + " (SI units; "
                         "default: %(default)s)")
     parser.add_argument("--margin-steps", type=common.number(int, 1, 20), default=5,
                         help="--margin's bisection steps after the bracket is found (default: "
@@ -106,8 +106,8 @@ def run(args) -> int:
     engine = _engine(args.engine)
     if args.margin:
         try:
-            spec = mg.parse_spec(args.spec)
-        except mg.SpecError as exc:
+            spec = margin.parse_spec(args.spec)
+        except margin.SpecError as exc:
             raise common.UsageError(str(exc)) from None
         return _margin(args, names, files, scenario, out, ranges, spec, workers, engine)
     runs, problem = args.runs, None
@@ -202,9 +202,9 @@ def _margin(args, names, files, scenario, out, ranges, spec, workers, engine) ->
         laws = [c] + (["ismc"] if spec["claims"] and c == "aismc" else [])
 
         def fail_rate_at(factor, c=c, laws=laws):
-            t = mg.scaled_table(table, nominal, factor, limits)
-            # runs too stiff to simulate (mg.MAX_SUBSTEPS) fail without being run
-            stiff = BatchPlants(scenario.plant, t, args.runs).n_sub > mg.MAX_SUBSTEPS
+            t = margin.scaled_table(table, nominal, factor, limits)
+            # runs too stiff to simulate (margin.MAX_SUBSTEPS) fail without being run
+            stiff = BatchPlants(scenario.plant, t, args.runs).n_sub > margin.MAX_SUBSTEPS
             keep = np.flatnonzero(~stiff)
             failures = int(stiff.sum())
             if len(keep):
@@ -213,18 +213,18 @@ def _margin(args, names, files, scenario, out, ranges, spec, workers, engine) ->
                                     engine=engine, ideal_end=end)
                 claims = evaluate_claims(results) if c == "aismc" else None
                 held = None if claims is None else [all_judged_hold(rc) for rc in claims]
-                failures += int((~mg.run_passes(figures_of(results[c]), spec, held)).sum())
+                failures += int((~margin.run_passes(figures_of(results[c]), spec, held)).sum())
             print(f"{c}: factor {factor:.4g}: {failures} of {args.runs} runs fail {args.spec}"
                   + (f" ({int(stiff.sum())} of them not simulated: more than "
-                     f"{mg.MAX_SUBSTEPS} RK4 sub-steps a period)" if stiff.any() else ""))
+                     f"{margin.MAX_SUBSTEPS} RK4 sub-steps a period)" if stiff.any() else ""))
             return failures, args.runs, {"not_simulated": int(stiff.sum())}
-        found[c] = mg.find_margin(fail_rate_at, args.margin_steps)
+        found[c] = margin.find_margin(fail_rate_at, args.margin_steps)
     wall = time.perf_counter() - t0
     text = _margin_md(found, args, files, wall)
     with common.staged_folder(out, replace=args.force) as tmp:
         (tmp / "margin.json").write_text(json.dumps(
             {"spec": args.spec, "runs": args.runs, "seed": args.seed,
-             "max_fail_rate": mg.MAX_FAIL_RATE, "wall_time_s": wall,
+             "max_fail_rate": margin.MAX_FAIL_RATE, "wall_time_s": wall,
              "config": common.params_label(files), "controllers": found}, indent=2) + "\n")
         (tmp / "margin.md").write_text(text)
     for c, f in found.items():
@@ -239,7 +239,7 @@ def _margin_line(c: str, f: dict) -> str:
         return (f"{c}: margin 0: the nominal plant already fails the spec in "
                 f"{100 * lv['fail_rate']:.1f} % of the runs (its noise seeds)")
     if f["beyond"]:
-        return f"{c}: margin beyond {mg.MAX_FACTOR:g} x the ranges (it never failed)"
+        return f"{c}: margin beyond {margin.MAX_FACTOR:g} x the ranges (it never failed)"
     lo, hi = f["margin"]
     at = {lv["factor"]: lv for lv in f["levels"]}
 
@@ -254,8 +254,8 @@ def _margin_line(c: str, f: dict) -> str:
 def _margin_md(found: dict, args, files, wall: float) -> str:
     lines = [f"# twomr montecarlo --margin: {args.runs} runs per level", "",
              f"Config `{common.params_label(files)}`, seed {args.seed}, spec `{args.spec}`; "
-             f"a factor fails when more than {100 * mg.MAX_FAIL_RATE:g} % of its runs fail the "
-             "spec. The ranges are scaled about the nominal plant (factor 0: the params "
+             f"a factor fails when more than {100 * margin.MAX_FAIL_RATE:g} % of its runs fail "
+             "the spec. The ranges are scaled about the nominal plant (factor 0: the params "
              "file's robot, 1: the ranges as written), the same draw at every factor. "
              f"{wall:.1f} s wall.", ""]
     lines += [f"- {_margin_line(c, f)}" for c, f in found.items()]
@@ -267,7 +267,7 @@ def _margin_md(found: dict, args, files, wall: float) -> str:
             lines.append(f"| {c} | {lv['factor']:.4g} | {lv['failures']} / {lv['runs']} | "
                          f"{100 * a:.1f} - {100 * b:.1f} % | {lv.get('not_simulated', 0)} |")
     if any(lv.get("not_simulated") for f in found.values() for lv in f["levels"]):
-        lines += ["", f"Not simulated: runs whose plant needs more than {mg.MAX_SUBSTEPS} RK4 "
+        lines += ["", f"Not simulated: runs whose plant needs more than {margin.MAX_SUBSTEPS} RK4 "
                   "sub-steps a control period to integrate stably (the clipped ranges reach "
                   "a mass or inertia near its lower limit); they count as failing."]
     lines.append("")

@@ -20,7 +20,7 @@ import time
 
 import numpy as np
 
-from ..commissioning import driver_check as dc
+from ..commissioning import driver_check
 from ..commissioning.driver_check import NothingAnswers, Options
 
 #: [s] between two voltage messages: well inside the contract's input_timeout (0.1 s).
@@ -35,7 +35,7 @@ class _Runner:
         self.node, self.executor, self.opts, self.should_stop = node, executor, opts, should_stop
         self.samples = []
         qos = qos_profile_sensor_data if opts.best_effort else QoSProfile(depth=50)
-        if opts.measurement == dc.JOINT_STATES:
+        if opts.measurement == driver_check.JOINT_STATES:
             from sensor_msgs.msg import JointState
             from twomr_control.model import layout_jacobian
             from twomr_control.wheel_odometry import WheelOdometry
@@ -68,11 +68,14 @@ class _Runner:
             except ValueError:
                 twist = (float("nan"),) * 3 if not all(np.isfinite(omega)) else \
                     self.odometry.twist
-            key = dc.joint_key(self.opts.joint_names)
+            key = driver_check.joint_key(self.opts.joint_names)
         else:                         # named in the table's "wheel joints" row
-            twist, key = (float("nan"),) * 3, dc.joint_key(names) + " (velocities missing)" \
-                if len(vel) != len(names) else dc.joint_key(names)
-        self.samples.append({"rx": time.monotonic(), "stamp": stamp, "frame": dc.JOINT_STATES,
+            key = driver_check.joint_key(names)
+            twist = (float("nan"),) * 3
+            if len(vel) != len(names):
+                key += " (velocities missing)"
+        self.samples.append({"rx": time.monotonic(), "stamp": stamp,
+                             "frame": driver_check.JOINT_STATES,
                              "child": key, "twist": tuple(twist),
                              "pose": self.odometry.pose})
 
@@ -158,7 +161,7 @@ def _cpu_times():
     """``(busy, total)`` jiffies of all cores now, or None where /proc/stat is not there."""
     try:
         with open("/proc/stat") as fh:
-            return dc.proc_stat_times(fh.read())
+            return driver_check.proc_stat_times(fh.read())
     except (OSError, ValueError, IndexError):
         return None
 
@@ -176,9 +179,9 @@ def _sequence(r: _Runner, opts: Options, should_stop) -> tuple:
     r.phase("dead-man silence", None, max(1.5, 3 * opts.dead_man_limit))
     if should_stop():
         return [], True, None
-    cpu = dc.cpu_busy_fraction(r.cpu_before, _cpu_times())
-    return (dc.analyse(r.samples, r.phases, opts, t_last), False,
-            dc.busy_verdict(r.samples, r.phases, r.sends, opts.period, cpu))
+    cpu = driver_check.cpu_busy_fraction(r.cpu_before, _cpu_times())
+    return (driver_check.analyse(r.samples, r.phases, opts, t_last), False,
+            driver_check.busy_verdict(r.samples, r.phases, r.sends, opts.period, cpu))
 
 
 def check_driver(opts: Options) -> tuple:
