@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from twomr_control.model import body_jacobian
+from twomr_sim.commissioning import busy_machine
 from twomr_sim.commissioning import driver_check as dc
 
 from conftest import PAPER_CONFIG
@@ -123,28 +124,28 @@ def _phases_and_stream(rx_gap=None, stamp_gap=None, send_gap=None):
 
 def test_busy_verdict_names_late_sends_bursts_and_sparse_stamps():
     samples, phases, sends = _phases_and_stream()
-    assert dc.busy_verdict(samples, phases, sends, 0.005) is None
-    v = dc.busy_verdict(*_phases_and_stream(send_gap=0.1), 0.005)
+    assert busy_machine.busy_verdict(samples, phases, sends, 0.005) is None
+    v = busy_machine.busy_verdict(*_phases_and_stream(send_gap=0.1), 0.005)
     assert v is not None and "own voltage messages came up to 1" in v
-    v = dc.busy_verdict(*_phases_and_stream(rx_gap=0.3), 0.005)
+    v = busy_machine.busy_verdict(*_phases_and_stream(rx_gap=0.3), 0.005)
     assert "in bursts up to 30" in v and "stamps" not in v
-    v = dc.busy_verdict(*_phases_and_stream(stamp_gap=0.2), 0.005)
+    v = busy_machine.busy_verdict(*_phases_and_stream(stamp_gap=0.2), 0.005)
     assert "odometry stamps were up to 20" in v
-    assert "CPUs were 97% busy" in dc.busy_verdict(samples, phases, sends, 0.005, 0.97)
-    assert dc.busy_verdict(samples, phases, sends, 0.005, 0.5) is None
-    before = dc.proc_stat_times("cpu  100 0 50 800 50 0 0 0 0 0\ncpu0 1 2 3 4\n")
-    after = dc.proc_stat_times("cpu  280 0 60 820 50 0 0 0 0 0\n")
-    assert before == (150, 1000) and dc.cpu_busy_fraction(before, after) == 190 / 210
+    assert "CPUs were 97% busy" in busy_machine.busy_verdict(samples, phases, sends, 0.005, 0.97)
+    assert busy_machine.busy_verdict(samples, phases, sends, 0.005, 0.5) is None
+    before = busy_machine.proc_stat_times("cpu  100 0 50 800 50 0 0 0 0 0\ncpu0 1 2 3 4\n")
+    after = busy_machine.proc_stat_times("cpu  280 0 60 820 50 0 0 0 0 0\n")
+    assert before == (150, 1000) and busy_machine.cpu_busy_fraction(before, after) == 190 / 210
 
 
 def test_only_timing_and_motion_failures_are_put_down_to_a_busy_machine():
     fail = dc.Check("layout fit", False, "")
     frames = dc.Check("frame ids", False, "")
     ok = dc.Check("stamps increase", True, "")
-    assert dc.judged_busy([ok, fail], "late sends")
-    assert not dc.judged_busy([ok, fail], None)
-    assert not dc.judged_busy([ok, fail, frames], "late sends")    # a real fault stays one
-    assert not dc.judged_busy([ok], "late sends")                  # a pass stays a pass
+    assert busy_machine.judged_busy([ok, fail], "late sends")
+    assert not busy_machine.judged_busy([ok, fail], None)
+    assert not busy_machine.judged_busy([ok, fail, frames], "late sends")   # a real fault
+    assert not busy_machine.judged_busy([ok], "late sends")                 # a pass stays one
 
 
 # ------------------------------------------------------------------- over DDS

@@ -7,7 +7,8 @@ import sys
 from twomr_control.config import load_scenario
 from twomr_control.interfaces import frame_ids
 
-from ..commissioning.driver_check import format_table, judged_busy, options_from
+from ..commissioning.busy_machine import judged_busy
+from ..commissioning.driver_check import format_table, options_from
 from . import common
 
 NAME = "check-driver"

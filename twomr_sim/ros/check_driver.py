@@ -20,7 +20,7 @@ import time
 
 import numpy as np
 
-from ..commissioning import driver_check
+from ..commissioning import busy_machine, driver_check
 from ..commissioning.driver_check import NothingAnswers, Options
 
 #: [s] between two voltage messages: well inside the contract's input_timeout (0.1 s).
@@ -145,7 +145,7 @@ class _Runner:
 def run(node, executor, opts: Options, should_stop) -> tuple:
     """Run the whole test: ``(checks, stopped, busy)``; raises :class:`NothingAnswers`.
 
-    ``busy``: :func:`~twomr_sim.commissioning.driver_check.busy_verdict`'s
+    ``busy``: :func:`~twomr_sim.commissioning.busy_machine.busy_verdict`'s
     sentence, or None.
     """
     r = _Runner(node, executor, opts, should_stop)
@@ -161,7 +161,7 @@ def _cpu_times():
     """``(busy, total)`` jiffies of all cores now, or None where /proc/stat is not there."""
     try:
         with open("/proc/stat") as fh:
-            return driver_check.proc_stat_times(fh.read())
+            return busy_machine.proc_stat_times(fh.read())
     except (OSError, ValueError, IndexError):
         return None
 
@@ -179,9 +179,9 @@ def _sequence(r: _Runner, opts: Options, should_stop) -> tuple:
     r.phase("dead-man silence", None, max(1.5, 3 * opts.dead_man_limit))
     if should_stop():
         return [], True, None
-    cpu = driver_check.cpu_busy_fraction(r.cpu_before, _cpu_times())
+    cpu = busy_machine.cpu_busy_fraction(r.cpu_before, _cpu_times())
     return (driver_check.analyse(r.samples, r.phases, opts, t_last), False,
-            driver_check.busy_verdict(r.samples, r.phases, r.sends, opts.period, cpu))
+            busy_machine.busy_verdict(r.samples, r.phases, r.sends, opts.period, cpu))
 
 
 def check_driver(opts: Options) -> tuple:
