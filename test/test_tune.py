@@ -47,7 +47,9 @@ def test_tune_writes_a_complete_params_file_with_every_reason(identified, tmp_pa
     r = twomr("tune", "--identified", identified,
               *_params(["--out", out, "--verify-runs", "0"]))
     assert r.returncode == 0, r.stderr
+    assert "twist-noise floor (a perfect tracker of the measured twist" in r.stdout, r.stdout
     text = out.read_text()
+    assert "# Twist-noise floor" in text
     sc = load_scenario(out)                       # complete: it loads on its own
     ident = tuning.Identified.from_json(json.loads(identified.with_suffix(".json")
                                                    .read_text()))
@@ -165,6 +167,9 @@ def test_commission_of_the_heavy_base_beats_the_stock_settings(tmp_path):
     from dataclasses import replace
     from twomr_sim.engine.simulator import ideal_path, simulate
     from twomr_sim.analysis import metrics
+    floor = s["noise_floor"]
+    assert 0.0 < floor["p50"] < floor["p95"] and floor["noise"] == [0.003, 0.003, 0.03]
+    assert "the tuned AISMC's p50" in r.stdout
     runs = tuned["aismc"]["final_distance_runs"]
     assert len(runs) == 5
     assert sorted(runs)[2] == tuned["aismc"]["final_distance"] <= \

@@ -12,6 +12,7 @@ from twomr_control.config import load_scenario
 from ..commissioning.identification_report import (report_json, report_markdown,
                                                    residual_plot, summary_table,
                                                    validation_plot)
+from ..analysis.noise_floor import noise_floor
 from ..commissioning import loop, tuner, tuning
 from ..commissioning.identified_params import params_yaml
 from . import common, tune
@@ -92,9 +93,15 @@ def run(args) -> int:
                 "tuned": loop.final_runs(loop.robot_with(files, [str(tuned)]), seeds,
                                          workers)}
         summary = _summary(runs)
+        floor = noise_floor(base, base.plant["odom_twist_noise_std"])
+        summary["noise_floor"] = {"p50": floor.p50, "p95": floor.p95, "seeds": floor.seeds,
+                                  "noise": list(floor.noise),
+                                  "line": floor.describe(summary["tuned"]["aismc"][
+                                      "final_distance"], "the tuned AISMC's p50")}
         (tmp / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
         (tmp / "summary.md").write_text(_summary_md(summary, files, result))
     print("\n".join(_table(summary)))
+    print(summary["noise_floor"]["line"])
     print(f"wrote {out}")
     if result.misses:
         print("twomr commission: the predicted figures miss the spec: "
@@ -128,7 +135,7 @@ def _table(summary: dict) -> list:
 
     def end(s):
         return f"{100 * s['final_distance']:.2f} / {100 * s['final_distance_p95']:.2f}"
-    for which, s in summary.items():
+    for which, s in ((k, summary[k]) for k in ("stock", "tuned")):
         held = sum(1 for v in s["claims"].values() if all(x is True for x in v))
         failed = [k for k, v in s["claims"].items() if any(x is False for x in v)]
         unjudged = [k for k, v in s["claims"].items() if all(x is None for x in v)]
@@ -145,10 +152,12 @@ def _summary_md(summary: dict, files, result) -> str:
     lines = [f"# twomr commission --simulate: {common.params_label(files)}", "",
              "The robot of the params file, excited, identified, tuned and run on the U-turn: "
              "both rows on the robot itself (its plant_node block, not the identified "
-             f"model), over {len(next(iter(summary.values()))['aismc']['final_distance_runs'])} "
+             f"model), over {len(summary['stock']['aismc']['final_distance_runs'])} "
              "noise seeds (final distance to the ideal end, median and 95th percentile; "
              "chattering the largest wheel's, median).", "",
-             *_table(summary), "", "## The tuning's verification", "",
+             *_table(summary), "", summary["noise_floor"]["line"][0].upper()
+             + summary["noise_floor"]["line"][1:] + " (twomr_msgs_docs/identification.md).",
+             "", "## The tuning's verification", "",
              *[f"    {n}" for n in result.notes], "",
              "Files: identified.yaml (and .md, .json, figures), tuned.yaml (every choice with "
              "its reason), summary.json."]

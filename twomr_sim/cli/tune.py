@@ -11,6 +11,7 @@ import yaml
 
 from twomr_control.config import load_scenario
 
+from ..analysis.noise_floor import noise_floor
 from ..bags.reader import BagError, read_run
 from ..commissioning import tuner, tuning, verification
 from ..commissioning.rest_noise import rest_noise
@@ -155,17 +156,22 @@ def run(args) -> int:
     force = base.plant["disturbance_amplitude"] if args.disturbance is None else args.disturbance
     workers = args.workers or os.cpu_count() or 1
     result = tuner.tune(ident, files, force, args.verify_runs, args.seed, spec, workers)
+    aismc = result.stats.get("aismc")
+    floor = noise_floor(base, ident.noise).describe(
+        aismc["final_distance"][50] if aismc else None, "the verification's AISMC p50")
     header = [f"twomr tune --identified {args.identified} --params "
               f"{common.params_label(files)}: the base with the controller derived from the "
               "identification (control_design.md section 8).",
               f"Disturbance bound {force:g} N per wheel; twist noise "
-              f"{[round(s, 5) for s in ident.noise]}; spec {args.spec}.", *result.notes]
+              f"{[round(s, 5) for s in ident.noise]}; spec {args.spec}.", *result.notes,
+              floor[0].upper() + floor[1:] + "."]
     if result.misses:
         header.append("MISSES THE SPEC: " + "; ".join(result.misses))
     blocks = tuner.tuned_blocks(files, ident, result.choices)
     choices, missed = result.choices, result.misses
     common.staged_file(out, tuning.tuned_yaml(blocks, choices, header), replace=args.force)
     print("\n".join(result.notes))
+    print(floor)
     print(f"wrote {out}")
     if missed:
         print("twomr tune: the predicted figures miss the spec: " + "; ".join(missed))
