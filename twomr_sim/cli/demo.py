@@ -8,7 +8,7 @@ from pathlib import Path
 
 from twomr_control.config import load_scenario
 
-from ..bags.report import report_bags
+from ..bags.bag_report import report_bags
 from ..system.plan import plan
 from . import common
 from .system_run import run_system
