@@ -11,7 +11,7 @@ import yaml
 
 from twomr_control import trajectory
 from twomr_control.config import load_scenario
-from twomr_control.model import body_jacobian
+from twomr_control.kinematics import body_jacobian
 from twomr_control.params import validate_node
 from twomr_sim.commissioning.excitation import path_extent, peak_wheel_speed, size_excitation
 from twomr_sim.commissioning.identified_params import params_yaml

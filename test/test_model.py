@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from twomr_control import model
+from twomr_control import kinematics, model
 from twomr_control.model import NominalModel
 
 from model_helpers import paper_disturbance, paper_robot
@@ -19,8 +19,8 @@ def test_body_jacobian_is_world_jacobian_times_rotation(theta):
     # J_b = J(theta) R3(theta) is constant: the theta terms cancel by the
     # angle-sum identities, e.g. row 2: -sin(pi/3 - th) c - cos(pi/3 - th) s
     # = -sin(pi/3) = -sqrt(3)/2.
-    np.testing.assert_allclose(model.jacobian(theta, R_O) @ model.rotation(theta),
-                               model.body_jacobian(R_O), atol=1e-15)
+    np.testing.assert_allclose(kinematics.jacobian(theta, R_O) @ kinematics.rotation(theta),
+                               kinematics.body_jacobian(R_O), atol=1e-15)
 
 
 @pytest.mark.parametrize("theta", [0.0, 0.7, -2.0])
@@ -29,23 +29,23 @@ def test_jacobian_gram_matrix(theta):
     # 0 + 3/4 + 3/4 = 3/2; 1 + 1/4 + 1/4 = 3/2; 3 r^2; cross terms
     # s3/2 - s3/2 = 0 and r (0 - s3 + s3) = 0 and r (1 - 1/2 - 1/2) = 0.
     expected = np.diag([1.5, 1.5, 3 * R_O ** 2])
-    Jb = model.body_jacobian(R_O)
+    Jb = kinematics.body_jacobian(R_O)
     np.testing.assert_allclose(Jb.T @ Jb, expected, atol=1e-15)
-    J = model.jacobian(theta, R_O)
+    J = kinematics.jacobian(theta, R_O)
     np.testing.assert_allclose(J.T @ J, expected, atol=1e-15)
 
 
 def test_pure_strafe_and_spin_wheel_speeds():
     # Forward vx = 1: wheel 1 drives along +y so it does not turn; wheels 2
     # and 3 see -/+ sqrt(3)/2.
-    np.testing.assert_allclose(model.wheel_speeds([1.0, 0, 0], R_O),
+    np.testing.assert_allclose(kinematics.wheel_speeds([1.0, 0, 0], R_O),
                                [0.0, -math.sqrt(3) / 2, math.sqrt(3) / 2], atol=1e-15)
     # Left strafe vy = 1: wheel 1 at full speed, 2 and 3 at -1/2 each.
-    np.testing.assert_allclose(model.wheel_speeds([0, 1.0, 0], R_O), [1.0, -0.5, -0.5])
+    np.testing.assert_allclose(kinematics.wheel_speeds([0, 1.0, 0], R_O), [1.0, -0.5, -0.5])
     # Spin w = 1: every rim moves at r_o.
-    np.testing.assert_allclose(model.wheel_speeds([0, 0, 1.0], R_O), [R_O] * 3)
+    np.testing.assert_allclose(kinematics.wheel_speeds([0, 0, 1.0], R_O), [R_O] * 3)
     # and back
-    np.testing.assert_allclose(model.body_twist([R_O] * 3, R_O), [0, 0, 1.0], atol=1e-15)
+    np.testing.assert_allclose(kinematics.body_twist([R_O] * 3, R_O), [0, 0, 1.0], atol=1e-15)
 
 
 def test_friction_law_limits_and_voltage_form():
@@ -73,7 +73,7 @@ def test_motor_force():
 
 def _world_state(xb):
     """Body state [x, y, th, vx, vy, w] -> world state [x, y, th, xd, yd, thd]."""
-    return np.concatenate([xb[:3], model.rotation(xb[2]) @ xb[3:]])
+    return np.concatenate([xb[:3], kinematics.rotation(xb[2]) @ xb[3:]])
 
 
 @pytest.mark.parametrize("seed", range(5))
@@ -87,7 +87,7 @@ def test_world_and_body_dynamics_agree(seed):
     db = model.body_dynamics(0.0, xb, u, P, n)
     dw = model.world_dynamics(0.0, _world_state(xb), u, P, n)
     np.testing.assert_allclose(db[:3], dw[:3], atol=1e-12)
-    R = model.rotation(xb[2])
+    R = kinematics.rotation(xb[2])
     nu = xb[3:]
     expected_nu_dot = R.T @ dw[3:] + model.transport(nu)
     np.testing.assert_allclose(db[3:], expected_nu_dot, atol=1e-10)
@@ -146,7 +146,7 @@ def test_paper_eq11_form():
     rng = np.random.default_rng(4)
     xw = np.concatenate([rng.normal(size=3), rng.normal(scale=0.3, size=3)])
     u = rng.normal(scale=5, size=3)
-    J = model.jacobian(xw[2], p.r_o)
+    J = kinematics.jacobian(xw[2], p.r_o)
     q_ddot = model.world_dynamics(0, xw, u, p)[3:]
     M_hat = np.linalg.inv(J.T) @ np.diag([p.mass, p.mass, p.inertia]) / p.alpha
     V_hat = p.beta / p.alpha * J
@@ -235,7 +235,7 @@ def _body_rhs_numpy(p):
 def _world_rhs_as_body(p):
     """world_dynamics (which has no transport term) seen in body coordinates."""
     def f(t, x, u):
-        R = model.rotation(x[2])
+        R = kinematics.rotation(x[2])
         xw = np.concatenate([x[:3], R @ np.array(x[3:])])
         dw = model.world_dynamics(t, xw, u, p)
         nu_dot = R.T @ dw[3:] + model.transport(x[3:])   # d/dt (R^T q_dot)
@@ -320,7 +320,7 @@ def test_power_balance_friction_and_damping_take_energy(seed):
     rhs = model.make_body_rhs(p, None)
     assert power(rhs) == pytest.approx(expected, rel=1e-9)
     assert power(_body_rhs_numpy(p)) == pytest.approx(expected, rel=1e-9)
-    Jb, M_inv = model.body_jacobian(p.r_o), np.diag([1 / p.mass, 1 / p.mass, 1 / p.inertia])
+    Jb, M_inv = kinematics.body_jacobian(p.r_o), np.diag([1 / p.mass, 1 / p.mass, 1 / p.inertia])
     flipped = _add_to_nu_dot(rhs, lambda x, u: 2 * M_inv @ Jb.T @ model.friction(
         Jb @ np.array(x[3:]), p))
     assert power(flipped) != pytest.approx(expected, rel=1e-3)

@@ -9,7 +9,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from twomr_control import model
+from twomr_control import kinematics, model
 from twomr_control.controllers import AdaptiveGain, make_controller
 from twomr_control.estimators import LowPass, TwistObserver
 from twomr_control.params import ParamError, defaults, validate_node
@@ -39,7 +39,7 @@ def _row(phi, r, s):
 
 def test_default_layout_is_the_papers_matrix_bit_for_bit():
     s3 = math.sqrt(3.0) / 2.0
-    Jb = model.body_jacobian(0.17)
+    Jb = kinematics.body_jacobian(0.17)
     assert Jb.tolist() == [[0.0, 1.0, 0.17], [-s3, -0.5, 0.17], [s3, -0.5, 0.17]]
     assert paper_robot().body_jacobian().tolist() == Jb.tolist()
 
@@ -52,7 +52,7 @@ def test_default_layout_is_the_papers_matrix_bit_for_bit():
 ])
 def test_layout_rows_follow_from_wheel_positions(angles, distances, signs):
     r_o = 0.17
-    Jb = model.body_jacobian(r_o, angles, distances, signs)
+    Jb = kinematics.body_jacobian(r_o, angles, distances, signs)
     expected = [_row(a, d or r_o, s) for a, d, s in zip(angles, distances, signs)]
     np.testing.assert_allclose(Jb, expected, atol=1e-15)
 
@@ -60,8 +60,8 @@ def test_layout_rows_follow_from_wheel_positions(angles, distances, signs):
 def test_rotated_layout_gives_the_same_robot_relabelled():
     """Wheels at [2 pi/3, 4 pi/3, 0] are the paper's wheels 2, 3, 1: the same rows
     reordered (bit for bit: within 1e-12 rad of k pi/6 the unit vectors are exact)."""
-    Jb = model.body_jacobian(0.17)
-    assert model.body_jacobian(0.17, _rad(120, 240, 0)).tolist() == Jb[[1, 2, 0]].tolist()
+    Jb = kinematics.body_jacobian(0.17)
+    assert kinematics.body_jacobian(0.17, _rad(120, 240, 0)).tolist() == Jb[[1, 2, 0]].tolist()
 
 
 def test_general_layout_rhs_matches_the_numpy_body_dynamics():
@@ -75,12 +75,12 @@ def test_general_layout_rhs_matches_the_numpy_body_dynamics():
         np.testing.assert_allclose(rhs(0.0, tuple(x), tuple(u)),
                                    model.body_dynamics(0.0, x, u, p), rtol=1e-12, atol=1e-12)
         # and the world form, rotated: q_ddot = d/dt (R3 nu)
-        xw = np.concatenate([x[:3], model.rotation(x[2]) @ x[3:]])
+        xw = np.concatenate([x[:3], kinematics.rotation(x[2]) @ x[3:]])
         acc_w = model.world_dynamics(0.0, xw, u, p)[3:]
         nu_dot = model.body_dynamics(0.0, x, u, p)[3:]
         w = x[5]
         # d/dt (R nu) = R (nu_dot + w [-vy, vx, 0]) and nu_dot carries w [vy, -vx, 0]
-        expected = model.rotation(x[2]) @ (nu_dot + w * np.array([-x[4], x[3], 0.0]))
+        expected = kinematics.rotation(x[2]) @ (nu_dot + w * np.array([-x[4], x[3], 0.0]))
         np.testing.assert_allclose(acc_w, expected, rtol=1e-10, atol=1e-10)
 
 
@@ -133,7 +133,7 @@ def test_encoder_twist_is_quantized_and_right_on_average():
     for _ in range(400):
         p.step((0.0, 0.0, 0.0))                        # no force, no friction: coasting
         _, tw = p.measure()
-        rims.append(model.body_jacobian(0.17) @ np.array(tw))
+        rims.append(kinematics.body_jacobian(0.17) @ np.array(tw))
     rims = np.array(rims)
     counts = rims / q
     np.testing.assert_allclose(counts, np.round(counts), atol=1e-9)   # whole counts

@@ -15,7 +15,7 @@ import pytest
 
 from twomr_control.config import load_scenario
 from twomr_control.description import urdf
-from twomr_control.model import layout_jacobian
+from twomr_control.kinematics import layout_jacobian
 from twomr_control.params import defaults
 from twomr_control.reference_limits import ReferenceLimiter
 from twomr_control.wheel_odometry import (WheelOdometry, arc_step, twist_from_joint_speeds,
@@ -552,7 +552,7 @@ def test_rerun_of_a_limited_run_takes_the_recorded_reference_as_it_is(tmp_path):
 
 def test_wheel_odometry_never_moves_time_back_nor_takes_a_nan_nor_integrates_a_gap():
     import math
-    from twomr_control.model import layout_jacobian
+    from twomr_control.kinematics import layout_jacobian
     from twomr_control.params import defaults
     from twomr_control.wheel_odometry import WheelOdometry
     v = defaults("controller_node")

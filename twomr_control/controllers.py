@@ -39,7 +39,8 @@ import math
 from typing import NamedTuple
 
 from .estimators import make_estimator
-from .model import NominalModel, friction_scale, friction_volts, layout_jacobian
+from .model import NominalModel, friction_scale, friction_volts
+from .kinematics import layout_jacobian
 from .reference_limits import ReferenceLimiter
 from .typed_params import typed
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from .model import PAPER_WHEEL_ANGLES
+from .kinematics import PAPER_WHEEL_ANGLES
 from .param_spec import (BOOL, DOUBLE, DOUBLE_ARRAY, FIXED, INTEGER, REBUILD, RESET,
                          STRING, STRING_ARRAY, ParamError, ParamSpec)
 
@@ -512,7 +512,7 @@ def _check_layout(node: str, values: dict, prefix: str) -> None:
     signs = values[prefix + "wheel_signs"]
     if any(s not in (1.0, -1.0) for s in signs):
         raise ParamError(prefix + "wheel_signs", list(signs), "each entry 1.0 or -1.0", node)
-    from .model import wheel_rows        # the one statement of J_b's rows
+    from .kinematics import wheel_rows  # the one statement of J_b's rows
     r_o = values[prefix + "r_o"]
     (a, b, c), (d, e, f), (g, h, i) = wheel_rows(
         r_o, values[prefix + "wheel_angles"], values[prefix + "wheel_distances"], signs)

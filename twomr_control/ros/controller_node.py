@@ -42,7 +42,7 @@ from std_srvs.srv import Trigger
 from ..controllers import event_dt, make_controller
 from ..extremes import StateExtremes
 from ..interfaces import frame_ids, stamped_commands_topic
-from ..model import layout_jacobian
+from ..kinematics import layout_jacobian
 from ..param_spec import REBUILD, RESET
 from .base_messages import odom_transform, set_planar_odometry, set_transform_from
 from .controller_state import ZERO3, StateTopics

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from twomr_control import trajectory
 from twomr_control.config import load_scenario
-from twomr_control.model import layout_jacobian
+from twomr_control.kinematics import layout_jacobian
 
 from ..commissioning.excitation import path_extent, peak_wheel_speed, size_for
 from . import common

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from twomr_control.estimators import TwistObserver
-from twomr_control.model import layout_jacobian
+from twomr_control.kinematics import layout_jacobian
 
 from .identified_params import ORDER, WRITTEN_DIGITS
 

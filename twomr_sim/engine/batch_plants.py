@@ -18,8 +18,8 @@ from collections import deque
 
 import numpy as np
 
-from twomr_control.model import (SQRT3_2, body_jacobian, friction_rate, friction_scale,
-                                 step_limit)
+from twomr_control.model import friction_rate, friction_scale, step_limit
+from twomr_control.kinematics import SQRT3_2, body_jacobian
 from twomr_control.typed_params import typed
 
 from .integrator import quiet_period, rk4_step6, substeps
