@@ -1,6 +1,8 @@
 """Body-twist controllers: ISMC (eq. 18), AISMC (eqs. 19-20) and a PI(D) baseline.
 
-Pure module (numpy only through :mod:`twomr_control.model`).  Every
+Pure module (numpy only through :mod:`twomr_control.model`).  The laws'
+arithmetic is :mod:`twomr_control.law` (which the batch engines call too);
+this module holds each law's state and rules around it.  Every
 controller has explicit state that can be inspected and reset
 (``integral_e``, ``a_hat``, ``z_d_prev``) and one method,
 ``update(z, z_d, dt) -> ControlOutput``, that computes the wheel voltages
@@ -35,9 +37,11 @@ the state is advanced after the output (unless limited).  So
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import NamedTuple
 
+from . import law
 from .estimators import make_estimator
 from .model import NominalModel, friction_scale, friction_volts
 from .kinematics import layout_jacobian
@@ -83,27 +87,16 @@ def _check_vec(name: str, v) -> tuple:
     return (a, b, c)
 
 
-def _sat(s: float) -> float:
-    return 1.0 if s > 1.0 else (-1.0 if s < -1.0 else s)
-
-
-def _sign(s: float) -> float:
-    return 1.0 if s > 0.0 else (-1.0 if s < 0.0 else 0.0)
-
-
 def switching_function(kind: str):
     """Return ``psi(s)`` for ``kind`` in ``sat``, ``tanh``, ``sign`` (eq. 18).
 
     ``sat`` and ``tanh`` take ``s = sigma / delta``; ``sign`` ignores delta's
     scale (``sign(sigma / delta) = sign(sigma)``) and chatters in discrete time.
+    :func:`twomr_control.law.switching` is the formula.
     """
-    if kind == "sat":
-        return _sat
-    if kind == "tanh":
-        return math.tanh
-    if kind == "sign":
-        return _sign
-    raise ValueError(f"unknown switching function {kind!r}: use sat, tanh or sign")
+    if kind not in law.SWITCHING:
+        raise ValueError(f"unknown switching function {kind!r}: use sat, tanh or sign")
+    return functools.partial(law.switching, law.SWITCHING[kind])
 
 
 def reference_derivative(z_d, prev, dt: float, limit) -> tuple:
@@ -288,30 +281,18 @@ class _BodyTwistController:
 
     def _to_volts(self, acc) -> tuple:
         """``B_hat^-1 acc``: body acceleration [m/s^2, m/s^2, rad/s^2] to volts."""
-        (b0, b1, b2) = self.b_inv
-        a0, a1, a2 = acc
-        return (b0[0] * a0 + b0[1] * a1 + b0[2] * a2,
-                b1[0] * a0 + b1[1] * a1 + b1[2] * a2,
-                b2[0] * a0 + b2[1] * a1 + b2[2] * a2)
+        return law.body_volts(self.b_inv, acc)
 
     def _limit(self, u_raw: tuple) -> tuple:
         """Scale all three voltages by one factor so that max |u_i| <= limit.
 
-        Returns ``(u, saturated, scale)``.  Raises ValueError (before any state
-        changes) if the law gave a non-finite voltage: finite but huge inputs
-        (1e308) can overflow on the way.
+        Returns ``(u, saturated, scale)`` (:func:`twomr_control.law.limit`).
+        Raises ValueError (before any state changes) if the law gave a
+        non-finite voltage: finite but huge inputs (1e308) can overflow on the way.
         """
         if (u_raw[0] - u_raw[0]) + (u_raw[1] - u_raw[1]) + (u_raw[2] - u_raw[2]) != 0.0:
             raise ValueError(f"the control law overflowed to {u_raw} V; input refused")
-        peak = max(abs(u_raw[0]), abs(u_raw[1]), abs(u_raw[2]))
-        if peak <= self.voltage_limit:
-            return u_raw, False, 1.0
-        # (u_i / peak) * limit, not u_i * (limit / peak): |u_i / peak| <= 1 holds
-        # exactly in floating point, so the result never exceeds the limit, while
-        # limit / peak can underflow to a subnormal number and lose all precision
-        lim = self.voltage_limit
-        return ((u_raw[0] / peak) * lim, (u_raw[1] / peak) * lim, (u_raw[2] / peak) * lim), \
-            True, lim / peak
+        return law.limit(u_raw, self.voltage_limit)
 
 
 class SlidingModeController(_BodyTwistController):
@@ -354,6 +335,8 @@ class SlidingModeController(_BodyTwistController):
         self.gain0 = _check_vec("gain", gain)
         self.switching = switching
         self.psi = switching_function(switching)
+        #: the switching function's code in :data:`twomr_control.law.SWITCHING`
+        self.psi_kind = law.SWITCHING[switching]
         self.adaptive = adaptive
         if disturbance_compensation and not hasattr(estimator, "d_hat"):
             raise ValueError("disturbance_compensation needs the observer (twist_filter "
@@ -383,22 +366,15 @@ class SlidingModeController(_BodyTwistController):
         z_d, ref_state = self._limited_reference(z_d, dt)
         z_measured, z = z, self._estimate(z, dt)
         zdd = self._reference_derivative(z_d, dt)
-        vx, vy, w = z
-        rho, ie, A, d, k, psi = (self.rho, self.integral_e, self.a_mat, self.delta,
-                                 self.a_hat, self.psi)
-        e = (z_d[0] - vx, z_d[1] - vy, z_d[2] - w)                          # eq. 14
-        sigma = (e[0] + rho[0] * ie[0], e[1] + rho[1] * ie[1], e[2] + rho[2] * ie[2])  # eq. 15
-        # eq. 17 with c(z) = w [vy, -vx, 0]: z_d_dot - A_hat z - c(z) + rho e
-        # (A_hat is diagonal for the paper's layout: the zeros change no bit)
-        acc_eq = (zdd[0] - (A[0][0] * vx + A[0][1] * vy + A[0][2] * w) - w * vy + rho[0] * e[0],
-                  zdd[1] - (A[1][1] * vy + A[1][0] * vx + A[1][2] * w) + w * vx + rho[1] * e[1],
-                  zdd[2] - (A[2][2] * w + A[2][0] * vx + A[2][1] * vy) + rho[2] * e[2])
+        rho, ie, d, k = self.rho, self.integral_e, self.delta, self.a_hat
+        e = law.tracking_error(z_d, z)                                   # eq. 14
+        sigma = law.sliding_variable(e, ie, rho)                         # eq. 15
+        acc_eq = law.equivalent_acceleration(zdd, self.a_mat, z, e, rho)  # eq. 17
         if self.compensate_disturbance:          # the lumped unknown the observer estimates
             dh = self.estimator.d_hat
             acc_eq = (acc_eq[0] - dh[0], acc_eq[1] - dh[1], acc_eq[2] - dh[2])
         # eqs. 18 / 20: K psi(sigma / delta), K = G (ISMC) or a_hat (AISMC)
-        acc_sw = (k[0] * psi(sigma[0] / d[0]), k[1] * psi(sigma[1] / d[1]),
-                  k[2] * psi(sigma[2] / d[2]))
+        acc_sw = law.switching_acceleration(self.psi_kind, k, sigma, d)
         u_eq, uf = self._to_volts(acc_eq), None
         if self.friction is not None:                    # eq. 11: + u_f, known friction
             uf = self.friction.volts(z, z_d)
@@ -409,9 +385,7 @@ class SlidingModeController(_BodyTwistController):
         a_used = k if self.adaptive is not None else None
         if not saturated:                                         # anti-windup
             ei = self._integrated_error(e, z_measured, z_d)
-            ie[0] += ei[0] * dt
-            ie[1] += ei[1] * dt
-            ie[2] += ei[2] * dt
+            self.integral_e = list(law.integral_step(ie, ei, dt))
             if self.adaptive is not None:
                 self.a_hat = self.adaptive.step(k, sigma, dt)
         self.z_d_prev, self.u_prev = z_d, model_input(u, uf)
@@ -454,22 +428,8 @@ class AdaptiveGain:
 
     def step(self, a_hat, sigma, dt: float) -> tuple:
         """``a_hat`` after one Euler step of length ``dt`` [s] at ``sigma``, per channel."""
-        out = [0.0, 0.0, 0.0]
-        rate, eps, a_min, a_max, leak = (self.rate, self.dead_zone, self.a_min, self.a_max,
-                                         self.leakage)
-        decay = self.law != "abs"
-        for i in (0, 1, 2):
-            s = sigma[i] if sigma[i] >= 0.0 else -sigma[i]
-            if s > eps[i]:
-                a = a_hat[i] + rate[i] * s * dt
-            elif decay:
-                a = a_hat[i] - rate[i] * s * dt
-            else:
-                a = a_hat[i]
-            if leak[i]:
-                a -= leak[i] * (a_hat[i] - a_min[i]) * dt
-            out[i] = a_min[i] if a < a_min[i] else (a_max[i] if a > a_max[i] else a)
-        return tuple(out)
+        return law.adapt(a_hat, sigma, dt, self.rate, self.dead_zone, self.law != "abs",
+                         self.leakage, self.a_min, self.a_max)
 
 
 class PidController(_BodyTwistController):
@@ -504,10 +464,9 @@ class PidController(_BodyTwistController):
         z_d, ref_state = self._limited_reference(z_d, dt)
         z_measured, z = z, self._estimate(z, dt)
         z_d_dot = self._reference_derivative(z_d, dt)
-        e = tuple(z_d[i] - z[i] for i in range(3))
+        e = law.tracking_error(z_d, z)
         zp = self.z_prev if self.z_prev is not None else z
-        acc = [self.kp[i] * e[i] + self.ki[i] * self.integral_e[i]
-               - self.kd[i] * (z[i] - zp[i]) / dt for i in (0, 1, 2)]
+        acc = law.pid_acceleration(self.kp, self.ki, self.kd, e, self.integral_e, z, zp, dt)
         u_fb = self._to_volts(acc)
         uf, u_in = None, u_fb
         if self.friction is not None:
@@ -516,8 +475,7 @@ class PidController(_BodyTwistController):
         u, saturated, scale = self._limit(u_in)
         if not saturated:
             ei = self._integrated_error(e, z_measured, z_d)
-            for i in range(3):
-                self.integral_e[i] += ei[i] * dt
+            self.integral_e = list(law.integral_step(self.integral_e, ei, dt))
         self.z_d_prev, self.z_prev, self.u_prev = z_d, z, model_input(u, uf)
         self._commit_reference(ref_state)
         return ControlOutput(u, e, None, None, uf or (0.0, 0.0, 0.0), u_fb, z_d_dot,

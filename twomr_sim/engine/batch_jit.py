@@ -68,7 +68,6 @@ _V_KP, _V_KI, _V_KD, _V_RHO, _V_DELTA, _V_RATE, _V_DZ, _V_AMIN, _V_AMAX, _V_LEAK
 _M_A, _M_B, _M_FJ, _M_OA, _M_OB, _M_J, _M_JINV = range(7)
 _threads = os.cpu_count() or 1
 _KINDS = {"pid": 0, "ismc": 1, "aismc": 2}
-_PSI = {"sat": 0, "tanh": 1, "sign": 2}
 
 
 def engine(asked: str | None = None) -> str:
@@ -123,7 +122,7 @@ def _constants(plants, ctrl, T: float):
     est = ctrl.estimator
     est_kind = 0 if est is None else (1 if isinstance(est, LowPass) else 2)
     fr = ctrl.friction
-    F = np.array([plants.paper, kind, _PSI[ctrl.psi_kind] if smc else 0, adaptive,
+    F = np.array([plants.paper, kind, ctrl.psi_kind if smc else 0, adaptive,
                   1 if adaptive and ctrl.adaptive.law != "abs" else 0,
                   0 if fr is None else (1 if fr.source == "reference" else 2),
                   ctrl.integrate_measured, ctrl.compensate_disturbance, est_kind,

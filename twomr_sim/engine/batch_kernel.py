@@ -17,15 +17,16 @@ with the vectorizable ``atan``, ``sin`` and ``cos`` of
 :mod:`twomr_sim.engine.vmath` in place of the C library's (they differ by at
 most 2 ulp).  A run with fewer sub-steps than the longest of its block keeps
 its state over the others (the driver sorts the runs by sub-steps, so few
-do).  The rest of the arithmetic repeats :mod:`twomr_sim.engine.batch_numpy`'s
-operation for operation.  Measured on a Zen 3 core (4 lanes of AVX2): a
-50-s paper run of the default study takes about 7.5 ms of one core, about
-5 ms of it the plant (80-120 ns per run and RK4 sub-step).  The
-index layout of the constant arrays ``F``, ``S``, ``V``, ``M`` is written down
+do).  The law is :mod:`twomr_control.law`'s functions compiled (the single
+run's operations in its order); the rest of the arithmetic repeats
+:mod:`twomr_sim.engine.batch_numpy`'s operation for operation.  Measured on
+a Zen 3 core (4 lanes of AVX2): a 50-s paper run of the default study takes
+about 7.5 ms of one core, about 5 ms of it the plant (80-120 ns per run and
+RK4 sub-step).  The index layout of the constant arrays ``F``, ``S``, ``V``, ``M`` is written down
 in :func:`twomr_sim.engine.batch_jit._constants`.
 
 numba's cache sees a change in this file only, not in the functions the
-kernel compiles from others (``vmath``, ``model``, ``integrator``): the cached
+kernel compiles from others (``vmath``, ``model``, ``integrator``, ``law``): the cached
 functions that hold their code carry a digest of those files in their names
 (:data:`SOURCES_DIGEST`), so an edited model is compiled afresh, not run from
 a stale cache (the old files stay in ``__pycache__``, about 1 MB a set).
@@ -41,7 +42,7 @@ from pathlib import Path
 import numba
 import numpy as np
 
-from twomr_control import model
+from twomr_control import law, model
 
 from . import integrator, vmath
 
@@ -50,7 +51,7 @@ __all__ = ["BLOCK", "SOURCES_DIGEST", "kernel"]
 #: The first 12 hex digits of the SHA-256 of the other files whose functions the
 #: kernel compiles, in the cached functions' names (numba checks this file only).
 SOURCES_DIGEST = hashlib.sha256(b"".join(
-    Path(m.__file__).read_bytes() for m in (vmath, model, integrator))).hexdigest()[:12]
+    Path(m.__file__).read_bytes() for m in (vmath, model, integrator, law))).hexdigest()[:12]
 
 #: Runs whose plant sub-steps are vectorized together (the driver sorts runs
 #: by their number of sub-steps, so a block's runs mostly share it) [-].
@@ -93,22 +94,29 @@ _rhs = _compiled_with(model.rhs_layout, "rhs_layout_lanes", math=_vmath)
 _quiet = _jit(integrator.quiet_period)
 
 
-@_jit
-def _psi(kind, s):
-    """Return the switching function psi(s) (controllers.switching_function)."""
-    if kind == 0:
-        return 1.0 if s > 1.0 else (-1.0 if s < -1.0 else s)
-    if kind == 1:
-        return math.tanh(s)
-    return 1.0 if s > 0.0 else (-1.0 if s < 0.0 else 0.0)
+def _law_compiled(f, **names):
+    """``law``'s function ``f`` compiled as it is, the law functions it calls ``names``."""
+    return _jit(types.FunctionType(f.__code__, dict(f.__globals__, **names), f.__name__))
+
+
+# the law (twomr_control.law) compiled: its functions themselves, not copies
+_tracking_error = _jit(law.tracking_error)
+_sliding_variable = _jit(law.sliding_variable)
+_equivalent_acceleration = _jit(law.equivalent_acceleration)
+_body_volts = _jit(law.body_volts)
+_pid_acceleration = _jit(law.pid_acceleration)
+_limit = _jit(law.limit)
+_integral_step = _jit(law.integral_step)
+_switching_acceleration = _law_compiled(law.switching_acceleration,
+                                        switching=_jit(law.switching))
+_adapt = _law_compiled(law.adapt, _adapt1=_jit(law._adapt1))
 
 
 @_jit
-def _volts(M, a0, a1, a2):
-    """``M a``: body acceleration to volts (B_hat^-1) or any 3x3 product."""
-    return (M[0, 0] * a0 + M[0, 1] * a1 + M[0, 2] * a2,
-            M[1, 0] * a0 + M[1, 1] * a1 + M[1, 2] * a2,
-            M[2, 0] * a0 + M[2, 1] * a1 + M[2, 2] * a2)
+def _matrix(M):
+    """Return a 3x3 array as the 3-tuple of 3-tuples the law's functions take."""
+    return ((M[0, 0], M[0, 1], M[0, 2]), (M[1, 0], M[1, 1], M[1, 2]),
+            (M[2, 0], M[2, 1], M[2, 2]))
 
 
 @_jit
@@ -239,12 +247,13 @@ def _kernel(k0, k1, n_steps, period_ns, F, S, V, M, pc, nsub, hs, zs, zdds, inwi
     after ``pc`` (updated in place).
     """
     n = xs.shape[0]
-    kind, psik, adaptive, law = F[1], F[2], F[3] == 1, F[4]   # F[0]: any layout here
+    kind, psik, adaptive, decay = F[1], F[2], F[3] == 1, F[4] == 1   # F[0]: any layout here
     fric, meas, comp, estk, od, pd = F[5], F[6] == 1, F[7] == 1, F[8], F[9], F[10]
     counting, noisy, sensor = F[11] == 1, F[12] == 1, F[13] == 1
     lim, fscale, fk, q, db, slew, T = S[0], S[1], S[2], S[3], S[4], S[5], S[6]
     t_on, t_off = S[7], S[8]            # the disturbance's window [s]
     A, B, FJ, OA, OB, J, Ji = M[0], M[1], M[2], M[3], M[4], M[5], M[6]
+    At, Bt = _matrix(A), _matrix(B)
     kp, ki, kd, rho, delta = V[0], V[1], V[2], V[3], V[4]
     rate, dz, amin, amax_l, leak, lp, l1, l2 = V[5], V[6], V[7], V[8], V[9], V[10], \
         V[11], V[12]
@@ -328,78 +337,58 @@ def _kernel(k0, k1, n_steps, period_ns, F, S, V, M, pc, nsub, hs, zs, zdds, inwi
                         jj = e_i % (od + 1)
                         v0, v1, v2 = _predict(OA, OB, dh, v0, v1, v2, ohist[r, jj, 0],
                                               ohist[r, jj, 1], ohist[r, jj, 2], T)
-            # ---- the law (BatchControllers._law)
-            zd0, zd1, zd2 = zs[kk, 0], zs[kk, 1], zs[kk, 2]
-            e0, e1, e2 = zd0 - v0, zd1 - v1, zd2 - v2
+            # ---- the law: twomr_control.law's functions, as the single run calls them
+            zd = (zs[kk, 0], zs[kk, 1], zs[kk, 2])
+            zh = (v0, v1, v2)
+            e = _tracking_error(zd, zh)                                  # eq. 14
+            e0, e1, e2 = e
             uf0, uf1, uf2 = 0.0, 0.0, 0.0
             if fric != 0:
                 if fric == 1:
-                    s0, s1, s2 = zd0, zd1, zd2
+                    s0, s1, s2 = zd
                 else:
-                    s0, s1, s2 = v0, v1, v2
+                    s0, s1, s2 = zh
                 r0 = FJ[0, 0] * s0 + FJ[0, 1] * s1 + FJ[0, 2] * s2
                 r1 = FJ[1, 0] * s0 + FJ[1, 1] * s1 + FJ[1, 2] * s2
                 r2 = FJ[2, 0] * s0 + FJ[2, 1] * s1 + FJ[2, 2] * s2
                 uf0 = fscale * math.atan(fk * r0)
                 uf1 = fscale * math.atan(fk * r1)
                 uf2 = fscale * math.atan(fk * r2)
-            sg0, sg1, sg2 = 0.0, 0.0, 0.0
+            ie = (ctl[r, 0], ctl[r, 1], ctl[r, 2])
+            k = (ctl[r, 3], ctl[r, 4], ctl[r, 5])
+            sg = (0.0, 0.0, 0.0)
             if kind == 0:
                 if kk == 0:
                     ctl[r, 6], ctl[r, 7], ctl[r, 8] = v0, v1, v2
-                a0 = kp[0] * e0 + ki[0] * ctl[r, 0] - kd[0] * (v0 - ctl[r, 6]) / T
-                a1 = kp[1] * e1 + ki[1] * ctl[r, 1] - kd[1] * (v1 - ctl[r, 7]) / T
-                a2 = kp[2] * e2 + ki[2] * ctl[r, 2] - kd[2] * (v2 - ctl[r, 8]) / T
-                w0, w1, w2 = _volts(B, a0, a1, a2)
+                acc = _pid_acceleration(kp, ki, kd, e, ie, zh,
+                                        (ctl[r, 6], ctl[r, 7], ctl[r, 8]), T)
+                w0, w1, w2 = _body_volts(Bt, acc)
                 if fric != 0:
                     w0, w1, w2 = uf0 + w0, uf1 + w1, uf2 + w2
                 ctl[r, 6], ctl[r, 7], ctl[r, 8] = v0, v1, v2
             else:
-                sg0 = e0 + rho[0] * ctl[r, 0]
-                sg1 = e1 + rho[1] * ctl[r, 1]
-                sg2 = e2 + rho[2] * ctl[r, 2]
-                q0 = zdds[kk, 0] - (A[0, 0] * v0 + A[0, 1] * v1 + A[0, 2] * v2) \
-                    - v2 * v1 + rho[0] * e0
-                q1 = zdds[kk, 1] - (A[1, 1] * v1 + A[1, 0] * v0 + A[1, 2] * v2) \
-                    + v2 * v0 + rho[1] * e1
-                q2 = zdds[kk, 2] - (A[2, 2] * v2 + A[2, 0] * v0 + A[2, 1] * v1) \
-                    + rho[2] * e2
+                sg = _sliding_variable(e, ie, rho)                       # eq. 15
+                q0, q1, q2 = _equivalent_acceleration((zdds[kk, 0], zdds[kk, 1], zdds[kk, 2]),
+                                                      At, zh, e, rho)    # eq. 17
                 if comp:
                     q0, q1, q2 = q0 - est[r, 3], q1 - est[r, 4], q2 - est[r, 5]
-                k_0, k_1, k_2 = ctl[r, 3], ctl[r, 4], ctl[r, 5]
-                w0, w1, w2 = _volts(B, q0, q1, q2)
+                w0, w1, w2 = _body_volts(Bt, (q0, q1, q2))
                 if fric != 0:
                     w0, w1, w2 = w0 + uf0, w1 + uf1, w2 + uf2
-                t0, t1, t2 = _volts(B, k_0 * _psi(psik, sg0 / delta[0]),
-                                    k_1 * _psi(psik, sg1 / delta[1]),
-                                    k_2 * _psi(psik, sg2 / delta[2]))
+                t0, t1, t2 = _body_volts(Bt, _switching_acceleration(psik, k, sg, delta))
                 w0, w1, w2 = w0 + t0, w1 + t1, w2 + t2
-            peak = max(max(abs(w0), abs(w1)), abs(w2))
-            sat = peak > lim
-            if sat:
-                w0, w1, w2 = (w0 / peak) * lim, (w1 / peak) * lim, (w2 / peak) * lim
-            else:
+            sg0, sg1, sg2 = sg
+            (w0, w1, w2), sat, _scale = _limit((w0, w1, w2), lim)
+            if not sat:                                                  # anti-windup
                 if meas:
-                    i0, i1, i2 = zd0 - z0, zd1 - z1, zd2 - z2
+                    ei = _tracking_error(zd, (z0, z1, z2))
                 else:
-                    i0, i1, i2 = e0, e1, e2
-                ctl[r, 0] = ctl[r, 0] + i0 * T
-                ctl[r, 1] = ctl[r, 1] + i1 * T
-                ctl[r, 2] = ctl[r, 2] + i2 * T
+                    ei = e
+                ctl[r, 0], ctl[r, 1], ctl[r, 2] = _integral_step(ie, ei, T)
             a_used = ctl[r, 5]
-            if kind == 2 and adaptive and not sat:
-                for i in range(3):
-                    ki_ = ctl[r, 3 + i]
-                    s = abs(sg0 if i == 0 else (sg1 if i == 1 else sg2))
-                    if s > dz[i]:
-                        an = ki_ + rate[i] * s * T
-                    elif law == 1:
-                        an = ki_ - rate[i] * s * T
-                    else:
-                        an = ki_
-                    if leak[i] != 0.0:
-                        an = an - leak[i] * (ki_ - amin[i]) * T
-                    ctl[r, 3 + i] = min(max(an, amin[i]), amax_l[i])
+            if kind == 2 and adaptive and not sat:                       # eqs. 19-20
+                ctl[r, 3], ctl[r, 4], ctl[r, 5] = \
+                    _adapt(k, sg, T, rate, dz, decay, leak, amin, amax_l)
             ctl[r, 9], ctl[r, 10], ctl[r, 11] = w0 - uf0, w1 - uf1, w2 - uf2
             # ---- metrics (simulate_batch's accumulators)
             for wi in range(n_win):

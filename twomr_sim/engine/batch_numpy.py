@@ -4,7 +4,8 @@ Pure module (numpy).  A batch is ``N`` runs of one scenario that differ in the
 plant's constants, disturbance and sensor noise (the controller keeps its
 nominal model: the robustness the paper's claims are about).  Every step
 repeats the single-run code's arithmetic operation for operation: the plants of
-:mod:`twomr_sim.engine.batch_plants`, and
+:mod:`twomr_sim.engine.batch_plants`, the law of :mod:`twomr_control.law` (its
+functions on ``(N,)`` arrays, the three element-wise rules by their twins there), and
 :class:`twomr_control.controllers.SlidingModeController` and
 :class:`~twomr_control.controllers.PidController` (voltage limit by one
 common factor, anti-windup, the adaptive law, the twist estimator of
@@ -20,6 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from twomr_control import law
 from twomr_control.controllers import (integrated_error, make_controller,
                                        make_reference_limiter, model_input,
                                        reference_derivative)
@@ -54,30 +56,9 @@ class BatchControllers:
             self.kp, self.ki, self.kd = ref.kp, ref.ki, ref.kd
             self.zp = None
         else:
-            self.rho, self.delta, self.psi_kind = ref.rho, ref.delta, ref.switching
+            self.rho, self.delta, self.psi_kind = ref.rho, ref.delta, ref.psi_kind
             self.adaptive = ref.adaptive
             self.a_hat = [np.full(n, a) for a in ref.a_hat]
-
-    def _psi(self, s):
-        if self.psi_kind == "sat":
-            return np.clip(s, -1.0, 1.0)
-        if self.psi_kind == "tanh":
-            return np.tanh(s)
-        return np.sign(s)
-
-    def _volts(self, a0, a1, a2):
-        (b0, b1, b2) = self.B
-        return (b0[0] * a0 + b0[1] * a1 + b0[2] * a2,
-                b1[0] * a0 + b1[1] * a1 + b1[2] * a2,
-                b2[0] * a0 + b2[1] * a1 + b2[2] * a2)
-
-    def _limit(self, u):
-        peak = np.maximum(np.maximum(np.abs(u[0]), np.abs(u[1])), np.abs(u[2]))
-        sat = peak > self.lim
-        if not sat.any():
-            return u, sat
-        return tuple(np.where(sat, (uj / np.where(sat, peak, 1.0)) * self.lim, uj)
-                     for uj in u), sat
 
     def update(self, z, z_d, zdd, dt):
         """One step for all runs: ``(u, e, sigma, a_used)`` (sigma, a_used None for PID)."""
@@ -92,62 +73,47 @@ class BatchControllers:
         return self.estimator.update(z, self.u_prev, dt)
 
     def _law(self, z, z_measured, z_d, zdd, dt):
-        vx, vy, w = z
+        """Run the single run's law on the arrays: :mod:`twomr_control.law`'s functions."""
         ie = self.ie
+        e = law.tracking_error(z_d, z)                                   # eq. 14
+        uf = None
         if self.kind == "pid":
-            e = (z_d[0] - vx, z_d[1] - vy, z_d[2] - w)
             zp = self.zp if self.zp is not None else z
-            acc = [self.kp[i] * e[i] + self.ki[i] * ie[i] - self.kd[i] * (z[i] - zp[i]) / dt
-                   for i in (0, 1, 2)]
-            u_fb, uf = self._volts(*acc), None
+            u_fb = law.body_volts(self.B, law.pid_acceleration(self.kp, self.ki, self.kd,
+                                                               e, ie, z, zp, dt))
             if self.friction is not None:
                 uf = self.friction.volts(z, z_d)
                 u_fb = (uf[0] + u_fb[0], uf[1] + u_fb[1], uf[2] + u_fb[2])
-            u, sat = self._limit(u_fb)
-            keep = ~sat
-            ei = integrated_error(self.integrate_measured, e, z_measured, z_d)
-            for i in (0, 1, 2):
-                ie[i] = np.where(keep, ie[i] + ei[i] * dt, ie[i])
+            u, sat = law.limit_array(u_fb, self.lim)
+            sigma = a_used = None
             self.zp = z
-            return u, e, None, None, uf
-        rho, d, A, k = self.rho, self.delta, self.A, self.a_hat
-        e = (z_d[0] - vx, z_d[1] - vy, z_d[2] - w)
-        sigma = (e[0] + rho[0] * ie[0], e[1] + rho[1] * ie[1], e[2] + rho[2] * ie[2])
-        acc_eq = (zdd[0] - (A[0][0] * vx + A[0][1] * vy + A[0][2] * w) - w * vy + rho[0] * e[0],
-                  zdd[1] - (A[1][1] * vy + A[1][0] * vx + A[1][2] * w) + w * vx + rho[1] * e[1],
-                  zdd[2] - (A[2][2] * w + A[2][0] * vx + A[2][1] * vy) + rho[2] * e[2])
-        if self.compensate_disturbance:
-            dh = self.estimator.d_hat
-            acc_eq = (acc_eq[0] - dh[0], acc_eq[1] - dh[1], acc_eq[2] - dh[2])
-        acc_sw = (k[0] * self._psi(sigma[0] / d[0]), k[1] * self._psi(sigma[1] / d[1]),
-                  k[2] * self._psi(sigma[2] / d[2]))
-        u_eq, uf = self._volts(*acc_eq), None
-        if self.friction is not None:
-            uf = self.friction.volts(z, z_d)
-            u_eq = (u_eq[0] + uf[0], u_eq[1] + uf[1], u_eq[2] + uf[2])
-        u_sw = self._volts(*acc_sw)
-        u, sat = self._limit((u_eq[0] + u_sw[0], u_eq[1] + u_sw[1], u_eq[2] + u_sw[2]))
-        keep = ~sat
-        ei = integrated_error(self.integrate_measured, e, z_measured, z_d)
-        for i in (0, 1, 2):
-            ie[i] = np.where(keep, ie[i] + ei[i] * dt, ie[i])
-        a_used = k
-        if self.adaptive is not None:
-            law = self.adaptive
-            new = []
-            for i in (0, 1, 2):
-                s = np.abs(sigma[i])
-                grow = k[i] + law.rate[i] * s * dt
-                if law.law == "abs":
-                    a = np.where(s > law.dead_zone[i], grow, k[i])
-                else:
-                    a = np.where(s > law.dead_zone[i], grow, k[i] - law.rate[i] * s * dt)
-                if law.leakage[i]:
-                    a = a - law.leakage[i] * (k[i] - law.a_min[i]) * dt
-                a = np.minimum(np.maximum(a, law.a_min[i]), law.a_max[i])
-                new.append(np.where(keep, a, k[i]))
-            self.a_hat = new
         else:
+            rho, k = self.rho, self.a_hat
+            sigma = law.sliding_variable(e, ie, rho)                     # eq. 15
+            acc_eq = law.equivalent_acceleration(zdd, self.A, z, e, rho)  # eq. 17
+            if self.compensate_disturbance:
+                dh = self.estimator.d_hat
+                acc_eq = (acc_eq[0] - dh[0], acc_eq[1] - dh[1], acc_eq[2] - dh[2])
+            acc_sw = [k[i] * law.switching_array(self.psi_kind, sigma[i] / self.delta[i])
+                      for i in (0, 1, 2)]                                # eqs. 18 / 20
+            u_eq = law.body_volts(self.B, acc_eq)
+            if self.friction is not None:
+                uf = self.friction.volts(z, z_d)
+                u_eq = (u_eq[0] + uf[0], u_eq[1] + uf[1], u_eq[2] + uf[2])
+            u_sw = law.body_volts(self.B, acc_sw)
+            u, sat = law.limit_array((u_eq[0] + u_sw[0], u_eq[1] + u_sw[1], u_eq[2] + u_sw[2]),
+                                     self.lim)
+            a_used = k
+        keep = ~sat                                                      # anti-windup
+        ei = integrated_error(self.integrate_measured, e, z_measured, z_d)
+        new = law.integral_step(ie, ei, dt)
+        self.ie = [np.where(keep, new[i], ie[i]) for i in (0, 1, 2)]
+        if self.kind != "pid" and self.adaptive is not None:             # eqs. 19-20
+            g = self.adaptive
+            a = law.adapt_array(k, sigma, dt, g.rate, g.dead_zone, g.law != "abs", g.leakage,
+                                g.a_min, g.a_max)
+            self.a_hat = [np.where(keep, a[i], k[i]) for i in (0, 1, 2)]
+        elif self.kind != "pid":
             a_used = None
         return u, e, sigma, a_used, uf
 
