@@ -37,9 +37,13 @@ CASES = {
         "switching": "tanh", "twist_filter": "lowpass",
         "twist_filter_bandwidth": [20.0, 20.0, 15.0], "friction_compensation": "measured",
         "integral_error": "measurement"}),
-    "pid-kd-observer-delay-saturating": (PAPER_CONFIG, "pid", EARLY, {
+    "pid-kd-observer-delay-saturating-pose": (PAPER_CONFIG, "pid", EARLY, {
         "pid_kd": [0.5, 0.5, 0.2], "twist_filter": "observer", "twist_delay_steps": 2,
-        "twist_filter_bandwidth": [10.0, 10.0, 10.0], "voltage_limit": 6.0}),
+        "twist_filter_bandwidth": [10.0, 10.0, 10.0], "voltage_limit": 6.0,
+        "integral_error": "pose", "controller": "pid"}),
+    "aismc-pose-observer-saturating": (PAPER_CONFIG, "aismc", EARLY, {
+        "twist_filter": "observer", "twist_delay_steps": 1, "voltage_limit": 8.0,
+        "integral_error": "pose", "disturbance_compensation": "observer"}),
     "aismc-real-base": (KIWI, "aismc", dict(EARLY, odom_delay_steps=2,
                                             voltage_slew_rate=200.0, voltage_dead_band=0.3), {
         "twist_delay_steps": 2, "disturbance_compensation": "observer",

@@ -80,7 +80,11 @@ def test_batch_equals_single_runs(controller, engine):
     ("aismc", {"twist_filter": "observer", "integral_error": "measurement",
                "disturbance_compensation": "observer", "friction_compensation": "reference"}),
     ("ismc", {"twist_filter": "lowpass", "integral_error": "measurement"}),
-    ("pid", {"twist_filter": "observer", "integral_error": "measurement"})])
+    ("pid", {"twist_filter": "observer", "integral_error": "measurement"}),
+    ("aismc", {"twist_filter": "observer", "twist_delay_steps": 2, "integral_error": "pose",
+               "disturbance_compensation": "observer"}),
+    ("pid", {"twist_filter": "lowpass", "integral_error": "pose", "voltage_limit": 6.0,
+             "controller": "pid"})])
 def test_batch_with_a_twist_estimator_equals_single_runs(controller, estimator):
     """The estimator objects run on the batch's arrays: each run as simulate() gives it
     (the numpy batch here; test_batch_jit holds the compiled one equal to it)."""
@@ -101,11 +105,15 @@ def test_batch_with_a_twist_estimator_equals_single_runs(controller, estimator):
 @pytest.mark.parametrize("controller", ["aismc", "pid"])
 def test_batch_with_encoders_delay_and_motor_driver_equals_single_runs(controller):
     """The shipped real-base config (encoders, observer) plus a 2-period odometry delay,
-    slew limit and dead band: each run of the batch as simulate() gives it."""
+    slew limit and dead band: each run of the batch as simulate() gives it (AISMC with
+    the pose integral, lagged by the delay)."""
     kiwi = PAPER_CONFIG.parent / "kiwi_encoders.yaml"
     plant = {"odom_delay_steps": 2, "voltage_slew_rate": 200.0, "voltage_dead_band": 0.3,
              "odom_twist_noise_std": [0.002, 0.002, 0.01]}
-    over = {"plant_node": plant, "controller_node": {"twist_delay_steps": 2},
+    cov = {"twist_delay_steps": 2}
+    if controller == "aismc":
+        cov.update(integral_error="pose", disturbance_compensation="observer")
+    over = {"plant_node": plant, "controller_node": cov,
             "trajectory_node": {"duration": 8.0}}
     table = {"mass": np.array([9.5, 8.0, 11.0]), "noise_seed": np.array([4, 5, 6])}
     sc = load_scenario(kiwi, overrides=over)

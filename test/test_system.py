@@ -218,11 +218,13 @@ KIWI_ANGLES = [math.pi / 3.0, math.pi, 5.0 * math.pi / 3.0]
 
 KIWI_OVERRIDES = {
     # a base with wheel 1 at the front-left, encoders, two periods of delay, a slewing
-    # driver with a dead band, and the controller told the same layout and delay
+    # driver with a dead band, and the controller told the same layout and delay, with
+    # the pose integral (the odometry's pose through its quaternion, as offline)
     "plant_node": {"wheel_angles": KIWI_ANGLES, "odom_delay_steps": 2,
                    "voltage_slew_rate": 200.0, "voltage_dead_band": 0.3},
     "controller_node": {"nominal_wheel_angles": KIWI_ANGLES,
-                        "twist_delay_steps": 2},
+                        "twist_delay_steps": 2, "integral_error": "pose",
+                        "disturbance_compensation": "observer"},
 }
 
 
@@ -247,6 +249,10 @@ def test_lockstep_real_base_sensors_match_offline(tmp_path):
     for col in ("vx", "vy", "w", "u1", "u2", "u3"):     # quantized twist and voltages
         assert np.max(np.abs(dds[col][:-1] - off[col][:-1])) <= 1e-9, col
     assert len(np.unique(np.round(dds["vx"] / 1e-6))) < 200   # it is quantized
+    again = subprocess.run([str(BIN / "twomr"), "rerun", str(bag)], capture_output=True,
+                           text=True, timeout=120)
+    assert again.returncode == 0 and "max |diff| 0.000e+00 V" in again.stdout, \
+        again.stdout + again.stderr
 
 
 def test_executables_help():

@@ -158,7 +158,9 @@ def test_commission_of_the_heavy_base_beats_the_stock_settings(tmp_path):
     assert tuned["aismc"]["final_distance"] < 0.5 * stock["aismc"]["final_distance"]
     assert tuned["aismc"]["final_distance"] < 0.02
     assert tuned["aismc"]["chattering_max"] <= tuned["pid"]["chattering_max"]
-    assert load_scenario(out / "tuned.yaml").controller["integral_error"] == "measurement"
+    # the excitation's rest phase shows a pose that does not walk: the pose integral
+    assert load_scenario(out / "tuned.yaml").controller["integral_error"] == "pose"
+    assert "odometry pose at rest" in r.stdout and "does not random-walk" in r.stdout
     for name in ("identified.yaml", "identified.md", "identified_validation.png",
                  "summary.md"):
         assert (out / name).is_file(), name
@@ -174,10 +176,17 @@ def test_commission_of_the_heavy_base_beats_the_stock_settings(tmp_path):
     assert len(runs) == 5
     assert sorted(runs)[2] == tuned["aismc"]["final_distance"] <= \
         tuned["aismc"]["final_distance_p95"] <= max(runs)
+    # (through the engine commission ran them on: with the encoders' counts, the pose
+    # integral and simulate() part by a count's micrometres, test_pose_integral.py)
+    from twomr_sim.commissioning.verification import run_laws
     robot = load_scenario(ROBOT)
     sc = replace(robot, controller=load_scenario(out / "tuned.yaml").controller)
+    seeds = [{"noise_seed": robot.plant["noise_seed"] + i} for i in range(5)]
+    again = run_laws(sc, ("aismc",), seeds)["aismc"]
+    assert [a["metrics"]["final_distance_to_ideal_end"] for a in again] == \
+        pytest.approx(runs, abs=1e-12)
     m = metrics.compute(simulate(sc, "aismc"), ideal_end=ideal_path(sc)[2])
-    assert m["final_distance_to_ideal_end"] == pytest.approx(runs[0], abs=1e-9)
+    assert m["final_distance_to_ideal_end"] == pytest.approx(runs[0], abs=5e-6)
 
 
 def test_rest_noise_takes_only_the_rows_at_rest_after_they_settle():
@@ -218,7 +227,8 @@ def test_excite_records_a_rest_on_which_noise_from_measures_the_sensor(tmp_path)
                        env=ros_env(next_domain()), capture_output=True, text=True,
                        timeout=300)
     assert r.returncode == 0, r.stderr[-3000:]
-    rest = standstill_noise(str(bag))
+    rest, pose = standstill_noise(str(bag))
+    assert pose is not None and not pose.walks, pose    # the plant's pose: no random walk
     assert rest.windows[0][0] == pytest.approx(0.5, abs=0.01)
     assert rest.windows[0][1] == pytest.approx(2.0, abs=0.01)
     assert rest.samples >= 250                                 # 1.5 s at 200 Hz
@@ -226,6 +236,48 @@ def test_excite_records_a_rest_on_which_noise_from_measures_the_sensor(tmp_path)
     run, _ = read_run(bag)
     whole = np.std(np.column_stack([run["vx"], run["vy"], run["w"]]), axis=0)
     assert min(whole / np.array(sigma)) > 3.0, whole
+
+
+def test_pose_at_rest_tells_a_random_walk_from_a_pose_that_stays():
+    import numpy as np
+    from twomr_sim.commissioning.rest_noise import pose_at_rest
+    rng = np.random.default_rng(5)
+    T = 0.005
+    t = np.arange(0.0, 3.0, T)
+    ref = np.zeros((len(t), 3))
+    white = rng.normal(size=(len(t), 3)) * [0.005, 0.005, 0.035]
+    walked = np.cumsum(white * T, axis=0)          # a pose integrating a white-noise twist
+    counts = np.round(rng.normal(size=(len(t), 3)) * 3.0) * 1e-4   # quantized position
+    z_counts = np.vstack([np.zeros(3), np.diff(counts, axis=0) / T])   # its differences
+    noisy = rng.normal(size=(len(t), 3)) * [0.001, 0.001, 0.002]   # another sensor's pose
+    still = np.zeros((len(t), 3)) + [1.0, 2.0, 0.3]
+    w = pose_at_rest(t, walked, white, ref)
+    c = pose_at_rest(t, np.cumsum(z_counts * T, axis=0), z_counts, ref)
+    n = pose_at_rest(t, noisy, white, ref)
+    s = pose_at_rest(t, still, np.zeros_like(still), ref)
+    assert w.walks and w.follows < 1e-6 and w.white > 0.5, w
+    assert not c.walks and c.follows < 1e-6 and c.white < 0.2, c       # telescopes
+    assert not n.walks and n.follows > 0.5, n                           # does not follow
+    assert np.allclose(n.std, [0.001, 0.001, 0.002], rtol=0.1), n
+    assert not s.walks and s.std == (0.0, 0.0, 0.0)
+    assert "random-walks" in w.describe() and "does not random-walk" in n.describe()
+    with pytest.raises(ValueError, match="rows at rest"):
+        pose_at_rest(t[:50], still[:50], still[:50], ref[:50])
+
+
+def test_the_integral_is_the_pose_only_where_the_pose_allows_it():
+    from twomr_sim.commissioning.rest_noise import PoseAtRest
+    from twomr_sim.commissioning.tuning import integral_choice
+    rho, eps = [4.0, 4.0, 12.0], [0.05, 0.05, 0.2]
+    good = PoseAtRest((1e-4, 1e-4, 2e-4), 1.0, 1.0, 600)
+    assert integral_choice("auto", good, rho, eps)[0] == "pose"
+    cases = ((None, "no rest phase"), (PoseAtRest((0.0,) * 3, 0.0, 1.0, 600), "random-walks"),
+             (PoseAtRest((1e-3, 1e-3, 2e-3), 1.0, 1.0, 600), "half the dead zone"))
+    for pose, why in cases:
+        value, reason = integral_choice("auto", pose, rho, eps)
+        assert value == "measurement" and why in reason, reason
+    assert integral_choice("pose", None, rho, eps)[0] == "pose"
+    assert integral_choice("measurement", good, rho, eps)[0] == "measurement"
 
 
 def test_tune_honours_an_edited_identified_file(identified, tmp_path):

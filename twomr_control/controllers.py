@@ -5,9 +5,11 @@ arithmetic is :mod:`twomr_control.law` (which the batch engines call too);
 this module holds each law's state and rules around it.  Every
 controller has explicit state that can be inspected and reset
 (``integral_e``, ``a_hat``, ``z_d_prev``) and one method,
-``update(z, z_d, dt) -> ControlOutput``, that computes the wheel voltages
-from the measured body twist ``z = [vx, vy, w]`` and the reference ``z_d``
-held over the last control period ``dt`` [s].
+``update(z, z_d, dt, pose=None) -> ControlOutput``, that computes the wheel
+voltages from the measured body twist ``z = [vx, vy, w]`` and the reference
+``z_d`` held over the last control period ``dt`` [s] (``pose``, the measured
+pose, is read only with ``integral_error: pose``:
+:mod:`twomr_control.pose_integral`).
 
 Shared practical rules (model.md section 4, "what the paper leaves open"):
 
@@ -45,6 +47,7 @@ from . import law
 from .estimators import make_estimator
 from .model import NominalModel, friction_scale, friction_volts
 from .kinematics import layout_jacobian
+from .pose_integral import PoseIntegral
 from .reference_limits import ReferenceLimiter
 from .typed_params import typed
 
@@ -173,10 +176,14 @@ class _BodyTwistController:
                  limiter=None):
         #: :class:`~twomr_control.reference_limits.ReferenceLimiter`, or None (no limits)
         self.limiter = limiter if limiter is not None and limiter.enabled else None
-        if integral_error not in ("estimate", "measurement"):
-            raise ValueError(f"integral_error {integral_error!r}: use estimate or measurement")
+        if integral_error not in ("estimate", "measurement", "pose"):
+            raise ValueError(f"integral_error {integral_error!r}: use estimate, measurement "
+                             "or pose")
         #: True: the integral sums the measured twist's error (``integral_error``)
         self.integrate_measured = integral_error == "measurement" and estimator is not None
+        #: :class:`~twomr_control.pose_integral.PoseIntegral` (``integral_error: pose``) or None
+        self.pose_integral = PoseIntegral(getattr(estimator, "delay_steps", 0)) \
+            if integral_error == "pose" else None
         if not voltage_limit > 0.0:
             raise ValueError(f"voltage_limit must be > 0 V, got {voltage_limit}")
         self.model = model
@@ -198,6 +205,8 @@ class _BodyTwistController:
             self.estimator.reset()
         if self.limiter is not None:
             self.limiter.reset()
+        if getattr(self, "pose_integral", None) is not None:
+            self.pose_integral.reset()
 
     def hold(self) -> None:
         """Say the robot got 0 V instead of an output (the node held).
@@ -212,6 +221,8 @@ class _BodyTwistController:
         if self.limiter is not None:
             self.limiter.reset()
             self.z_d_prev = None
+        if self.pose_integral is not None:
+            self.pose_integral.hold()
 
     def _limited_reference(self, z_d, dt):
         """Return ``(z_d, state)``: the reference after the limits, and the limiter's new state.
@@ -248,6 +259,8 @@ class _BodyTwistController:
             self.limiter.z, self.limiter.a = old.limiter.z, old.limiter.a
         if self.estimator is not None and type(self.estimator) is type(old.estimator):
             self.estimator.copy_state(old.estimator)
+        if self.pose_integral is not None and old.pose_integral is not None:
+            self.pose_integral.copy_state(old.pose_integral)
         self._carry_law_state(old, keep_gains)
 
     def _carry_law_state(self, old, keep_gains: bool) -> None:
@@ -275,6 +288,26 @@ class _BodyTwistController:
 
     def _integrated_error(self, e, z_measured, z_d) -> tuple:
         return integrated_error(self.integrate_measured, e, z_measured, z_d)
+
+    def _integral(self, pose):
+        """Return ``(integral, pose)``: the integral term sigma uses, and the checked pose.
+
+        ``integral_e`` (the error's integral) or, with ``integral_error: pose``,
+        the pose error ``E`` (``pose`` checked; None otherwise).
+        """
+        if self.pose_integral is None:
+            return self.integral_e, None
+        pose = self.pose_integral.check(pose)
+        return self.pose_integral.error(pose), pose
+
+    def _commit_integral(self, ie, e, z_measured, z_d, dt, saturated, pose) -> None:
+        """Advance the integral after a step: anti-windup, or the pose integral's rules."""
+        if self.pose_integral is not None:
+            self.pose_integral.advance(pose, ie, z_d, z_measured, dt, saturated)
+            self.integral_e = list(ie)
+        elif not saturated:
+            ei = self._integrated_error(e, z_measured, z_d)
+            self.integral_e = list(law.integral_step(ie, ei, dt))
 
     def _reference_derivative(self, z_d, dt) -> tuple:
         return reference_derivative(z_d, self.z_d_prev, dt, self.max_reference_accel)
@@ -317,8 +350,10 @@ class SlidingModeController(_BodyTwistController):
     max_reference_accel : clip of the reference derivative [m/s^2, m/s^2, rad/s^2]
     estimator : None (use ``z`` as measured) or a :mod:`twomr_control.estimators` object
     friction : None or a :class:`FrictionCompensation` (eq. 11's ``u_f``)
-    integral_error : 'estimate' (the paper's) or 'measurement': the integral in sigma
-        sums ``z_d - z`` of the measured twist instead of the estimate's
+    integral_error : 'estimate' (the paper's), 'measurement': the integral in sigma
+        sums ``z_d - z`` of the measured twist instead of the estimate's, or 'pose':
+        the pose error against the reference path takes its place
+        (:mod:`twomr_control.pose_integral`; needs friction or disturbance compensation)
     disturbance_compensation : subtract the observer's ``d_hat`` in the equivalent
         control, ``u_eq = B_hat^-1 [... - d_hat]`` (needs the observer)
 
@@ -343,6 +378,12 @@ class SlidingModeController(_BodyTwistController):
                              "observer): d_hat is its estimate")
         #: subtract the observer's d_hat in the equivalent control (disturbance_compensation)
         self.compensate_disturbance = bool(disturbance_compensation)
+        if integral_error == "pose" and friction is None and not disturbance_compensation:
+            raise ValueError("integral_error pose needs friction_compensation or "
+                             "disturbance_compensation observer: inside the boundary layer "
+                             "the uncompensated friction holds sigma near delta / 2, which "
+                             "the pose integral turns into a pose error (control_design.md "
+                             "section 10)")
         super().__init__(model, voltage_limit, max_reference_accel, estimator, friction,
                          integral_error, limiter)
 
@@ -360,13 +401,14 @@ class SlidingModeController(_BodyTwistController):
         if self.adaptive is not None:
             self.a_hat = tuple(self.adaptive.clamp(i, a) for i, a in enumerate(self.a_hat))
 
-    def update(self, z, z_d, dt) -> ControlOutput:
+    def update(self, z, z_d, dt, pose=None) -> ControlOutput:
         """One control step; refuses non-finite input without changing state."""
         z, z_d, dt = self._inputs(z, z_d, dt)
+        ie, pose = self._integral(pose)
         z_d, ref_state = self._limited_reference(z_d, dt)
         z_measured, z = z, self._estimate(z, dt)
         zdd = self._reference_derivative(z_d, dt)
-        rho, ie, d, k = self.rho, self.integral_e, self.delta, self.a_hat
+        rho, d, k = self.rho, self.delta, self.a_hat
         e = law.tracking_error(z_d, z)                                   # eq. 14
         sigma = law.sliding_variable(e, ie, rho)                         # eq. 15
         acc_eq = law.equivalent_acceleration(zdd, self.a_mat, z, e, rho)  # eq. 17
@@ -383,11 +425,9 @@ class SlidingModeController(_BodyTwistController):
         u, saturated, scale = self._limit(
             (u_eq[0] + u_sw[0], u_eq[1] + u_sw[1], u_eq[2] + u_sw[2]))
         a_used = k if self.adaptive is not None else None
-        if not saturated:                                         # anti-windup
-            ei = self._integrated_error(e, z_measured, z_d)
-            self.integral_e = list(law.integral_step(ie, ei, dt))
-            if self.adaptive is not None:
-                self.a_hat = self.adaptive.step(k, sigma, dt)
+        self._commit_integral(ie, e, z_measured, z_d, dt, saturated, pose)  # anti-windup
+        if not saturated and self.adaptive is not None:
+            self.a_hat = self.adaptive.step(k, sigma, dt)
         self.z_d_prev, self.u_prev = z_d, model_input(u, uf)
         self._commit_reference(ref_state)
         return ControlOutput(u, e, sigma, a_used, u_eq, u_sw, zdd, saturated, scale, z, z_d)
@@ -459,23 +499,23 @@ class PidController(_BodyTwistController):
     def _carry_law_state(self, old, keep_gains: bool) -> None:
         self.z_prev = old.z_prev
 
-    def update(self, z, z_d, dt) -> ControlOutput:
+    def update(self, z, z_d, dt, pose=None) -> ControlOutput:
+        """One control step; refuses non-finite input without changing state."""
         z, z_d, dt = self._inputs(z, z_d, dt)
+        ie, pose = self._integral(pose)
         z_d, ref_state = self._limited_reference(z_d, dt)
         z_measured, z = z, self._estimate(z, dt)
         z_d_dot = self._reference_derivative(z_d, dt)
         e = law.tracking_error(z_d, z)
         zp = self.z_prev if self.z_prev is not None else z
-        acc = law.pid_acceleration(self.kp, self.ki, self.kd, e, self.integral_e, z, zp, dt)
+        acc = law.pid_acceleration(self.kp, self.ki, self.kd, e, ie, z, zp, dt)
         u_fb = self._to_volts(acc)
         uf, u_in = None, u_fb
         if self.friction is not None:
             uf = self.friction.volts(z, z_d)
             u_in = (uf[0] + u_fb[0], uf[1] + u_fb[1], uf[2] + u_fb[2])
         u, saturated, scale = self._limit(u_in)
-        if not saturated:
-            ei = self._integrated_error(e, z_measured, z_d)
-            self.integral_e = list(law.integral_step(self.integral_e, ei, dt))
+        self._commit_integral(ie, e, z_measured, z_d, dt, saturated, pose)
         self.z_d_prev, self.z_prev, self.u_prev = z_d, z, model_input(u, uf)
         self._commit_reference(ref_state)
         return ControlOutput(u, e, None, None, uf or (0.0, 0.0, 0.0), u_fb, z_d_dot,

@@ -16,8 +16,8 @@ import math
 import numpy as np
 
 __all__ = ["EXACT_ANGLE_TOL", "PAPER_WHEEL_ANGLES", "SQRT3_2", "body_jacobian", "body_twist",
-           "jacobian", "layout_jacobian", "rotation", "unit_vector", "wheel_rows",
-           "wheel_speeds"]
+           "jacobian", "layout_jacobian", "pose_as_published", "quaternion_yaw", "rotation",
+           "unit_vector", "wheel_rows", "wheel_speeds", "yaw_quaternion"]
 
 #: sqrt(3) / 2 [-], the sine of the paper's wheel angles.
 SQRT3_2 = math.sqrt(3.0) / 2.0
@@ -114,3 +114,29 @@ def wheel_speeds(nu, r_o: float, **layout) -> np.ndarray:
 def body_twist(v, r_o: float, **layout) -> np.ndarray:
     """Body twist ``nu = J_b^-1 v`` from the three rim speeds [m/s]."""
     return np.linalg.solve(body_jacobian(r_o, **layout), np.asarray(v, dtype=float))
+
+
+def yaw_quaternion(theta: float) -> tuple:
+    """Return the planar orientation ``theta`` [rad] as a quaternion's ``(z, w)`` (x = y = 0)."""
+    return math.sin(0.5 * theta), math.cos(0.5 * theta)
+
+
+def quaternion_yaw(x: float, y: float, z: float, w: float) -> float:
+    """Return the yaw [rad] in (-pi, pi] of a quaternion (rotation about z, REP 103).
+
+    The one conversion every reader of an odometry pose uses (controller
+    node, rerun, offline runs of the pose integral), so that a pose read from
+    a message equals the one an offline run uses bit for bit.
+    """
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def pose_as_published(pose) -> tuple:
+    """``pose`` (x, y, theta) as a reader of its odometry message gets it back.
+
+    The yaw goes through :func:`yaw_quaternion` and :func:`quaternion_yaw`
+    (wrapped to (-pi, pi], rounded as the message rounds it), so an offline
+    run that gives its controller this pose equals a lockstep run over DDS.
+    """
+    z, w = yaw_quaternion(pose[2])
+    return float(pose[0]), float(pose[1]), quaternion_yaw(0.0, 0.0, z, w)

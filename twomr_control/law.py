@@ -14,9 +14,12 @@ the order of operations every engine keeps:
   rules that branch per element (the switching function, the common voltage
   limit and the adaptive step) have their numpy twin at the end of this
   module, beside the original; ``test_law.py`` holds each twin equal to it.
+  The pose integral's functions call ``math.cos``/``sin``; the numpy batch
+  calls them per run (numpy's differ by an ulp, which the pose integral
+  carries to micrometres over a U-turn).
 
-A new term of the law (a pose integral, a dead-band compensation) is added
-here once, and every engine has it.  Functions that numba compiles use only
+A new term of the law (the pose integral was one) is added here once, and
+every engine has it.  Functions that numba compiles use only
 what it compiles in ``nopython`` mode: no keyword arguments, no exceptions.
 """
 
@@ -27,8 +30,12 @@ import math
 import numpy as np
 
 __all__ = ["SWITCHING", "adapt", "adapt_array", "body_volts", "equivalent_acceleration",
-           "integral_step", "limit", "limit_array", "pid_acceleration", "sliding_variable",
-           "switching", "switching_acceleration", "switching_array", "tracking_error"]
+           "integral_step", "limit", "limit_array", "pid_acceleration", "pose_error",
+           "reference_pose_step", "sliding_variable", "switching", "switching_acceleration",
+           "switching_array", "tracking_error", "wrap_angle"]
+
+#: One turn [rad].
+_TWO_PI = 2.0 * math.pi
 
 #: The switching functions psi by name, as the law's integer code (eq. 18).
 SWITCHING = {"sat": 0, "tanh": 1, "sign": 2}
@@ -120,6 +127,40 @@ def limit(u, lim: float) -> tuple:
 def integral_step(ie, ei, dt: float) -> tuple:
     """Return the integral of the error after one forward-Euler step of ``dt`` [s]."""
     return (ie[0] + ei[0] * dt, ie[1] + ei[1] * dt, ie[2] + ei[2] * dt)
+
+
+def wrap_angle(a: float) -> float:
+    """Return ``a`` [rad] wrapped to ``[-pi, pi)``: ``a - 2 pi floor(a / 2 pi + 1/2)``."""
+    return a - _TWO_PI * math.floor(a / _TWO_PI + 0.5)
+
+
+def pose_error(pose_d, pose) -> tuple:
+    """Return the body-frame pose error ``E`` [m, m, rad] (``integral_error: pose``).
+
+    ``E = [R(theta)^T (p_d - p), wrap(theta_d - theta)]`` for the reference
+    pose ``pose_d`` and the measured pose ``pose`` ``(x, y, theta)`` [m, m,
+    rad] in the odometry frame.  It takes the place of ``integral(e)`` in eq.
+    15: ``dE/dt = e - w S E_xy + (R(E_theta) - I) v_d`` (``S`` the 90-degree
+    rotation, ``v_d`` the reference's translation), where the skew term only
+    rotates ``E_xy`` and the last is second order in the error
+    (control_design.md section 10).
+    """
+    dx, dy = pose_d[0] - pose[0], pose_d[1] - pose[1]
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    return (c * dx + s * dy, c * dy - s * dx, wrap_angle(pose_d[2] - pose[2]))
+
+
+def reference_pose_step(pose_d, z, dt: float) -> tuple:
+    """Return the reference pose after the body twist ``z`` held for ``dt`` [s].
+
+    ``(x, y, theta)`` [m, m, rad] moved along the heading at mid-step (second
+    order: its chord differs from the exact arc's by ``(w dt)^2 / 24`` of
+    the step, 4e-8 at 0.2 rad/s and 5 ms); ``theta`` is not wrapped.
+    """
+    h = pose_d[2] + 0.5 * z[2] * dt
+    c, s = math.cos(h), math.sin(h)
+    return (pose_d[0] + (c * z[0] - s * z[1]) * dt, pose_d[1] + (s * z[0] + c * z[1]) * dt,
+            pose_d[2] + z[2] * dt)
 
 
 def _adapt1(a, sigma, dt, rate, eps, decay, leak, a_min, a_max):

@@ -381,7 +381,11 @@ CONTROLLER = (
        "twist_filter) or of the measured twist (measurement: the sum of the odometry's "
        "twist, so the heading and travel it counted, without the estimator's lag; an "
        "observer's estimate trails a changing disturbance and that offset stays in its "
-       "integral). See control_design.md.", ("estimate", "measurement"), change=REBUILD),
+       "integral), or pose: the body-frame error of the measured pose against the "
+       "reference path takes the integral's place, so counts-based odometry's pose, which "
+       "does not random-walk, is driven to the path (needs friction_compensation or "
+       "disturbance_compensation with the sliding mode laws). See control_design.md "
+       "section 10.", ("estimate", "measurement", "pose"), change=REBUILD),
     _s("disturbance_compensation", "none",
        "Sliding mode laws: subtract the observer's estimate d_hat of the lumped unknown "
        "acceleration (friction and model errors left, the disturbance) in the equivalent "
@@ -570,6 +574,13 @@ def check_consistency(node: str, values: dict) -> None:
         if not values["commands_topic"] or values["commands_topic"].endswith("/"):
             raise ParamError("commands_topic", values["commands_topic"],
                              "a topic name (e.g. wheel_voltages)", node)
+        if values["integral_error"] == "pose" and values["controller"] != "pid" and \
+                values["friction_compensation"] == "none" and \
+                values["disturbance_compensation"] == "none":
+            raise ParamError("integral_error", "pose", "estimate or measurement unless "
+                             "friction_compensation or disturbance_compensation is on (the "
+                             "sliding mode laws' pose integral turns uncompensated friction "
+                             "into a pose error: control_design.md section 10)", node)
         if values["twist_delay_steps"] and values["twist_filter"] != "observer":
             raise ParamError("twist_delay_steps", values["twist_delay_steps"],
                              "0 unless twist_filter is 'observer' (only the observer can "

@@ -6,7 +6,7 @@ and /tf, controller_node for the wheel odometry of a ros2_control base.
 
 from __future__ import annotations
 
-import math
+from ..kinematics import yaw_quaternion
 
 
 def set_planar_odometry(msg, stamp, pose, twist) -> None:
@@ -18,8 +18,7 @@ def set_planar_odometry(msg, stamp, pose, twist) -> None:
     x, y, th = pose
     msg.header.stamp = stamp
     msg.pose.pose.position.x, msg.pose.pose.position.y = x, y
-    msg.pose.pose.orientation.z = math.sin(0.5 * th)
-    msg.pose.pose.orientation.w = math.cos(0.5 * th)
+    msg.pose.pose.orientation.z, msg.pose.pose.orientation.w = yaw_quaternion(th)
     t = msg.twist.twist
     t.linear.x, t.linear.y, t.angular.z = twist
 

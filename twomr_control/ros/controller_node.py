@@ -42,7 +42,7 @@ from std_srvs.srv import Trigger
 from ..controllers import event_dt, make_controller
 from ..extremes import StateExtremes
 from ..interfaces import frame_ids, stamped_commands_topic
-from ..kinematics import layout_jacobian
+from ..kinematics import layout_jacobian, quaternion_yaw
 from ..param_spec import REBUILD, RESET
 from .base_messages import odom_transform, set_planar_odometry, set_transform_from
 from .controller_state import ZERO3, StateTopics
@@ -183,7 +183,7 @@ class ControllerNode(Node):
     def _on_set_pose(self, msg) -> None:
         """``~/set_pose`` (PoseWithCovarianceStamped): put the wheel odometry at that pose."""
         p, q = msg.pose.pose.position, msg.pose.pose.orientation
-        theta = math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+        theta = quaternion_yaw(q.x, q.y, q.z, q.w)
         try:
             self.wheel_odometry.set_pose((p.x, p.y, theta))
         except ValueError as exc:
@@ -213,13 +213,15 @@ class ControllerNode(Node):
     # --------------------------------------------------------------- inputs
     def _on_odom(self, msg: Odometry, info=None) -> None:
         self.interleave["odom"].saw(info)
-        tw = msg.twist.twist
+        tw, p = msg.twist.twist, msg.pose.pose
         z = (tw.linear.x, tw.linear.y, tw.angular.z)
         stamp = _stamp_ns(msg.header)
         if not _finite(*z):
             self.log("odom-nonfinite", f"ignoring odometry with a non-finite twist {z}")
             return
-        self._on_measurement(stamp, z)
+        q = p.orientation
+        pose = (p.position.x, p.position.y, quaternion_yaw(q.x, q.y, q.z, q.w))
+        self._on_measurement(stamp, z, pose)
 
     def _on_joint_states(self, msg: JointState, info=None) -> None:
         """Wheel speeds to the body twist (wheel odometry), then as an odometry message.
@@ -255,7 +257,7 @@ class ControllerNode(Node):
                      f"older than the last one ({odo.last_t_ns / 1e9:.3f} s)")
             return
         if self._from_the_future(stamp):
-            self._on_measurement(stamp, omega)       # (logs and drops it)
+            self._on_measurement(stamp, omega, None)       # (logs and drops it)
             return
         if stamp == odo.last_t_ns:
             z = self.measured                        # a resend: the same reading
@@ -278,10 +280,14 @@ class ControllerNode(Node):
                          "one: the gap is not integrated (the pose is kept, the time base "
                          f"restarts; {odo.gaps} such gaps)")
             self._publish_wheel_odometry(msg.header.stamp)
-        self._on_measurement(stamp, z)
+        self._on_measurement(stamp, z, tuple(odo.pose))
 
-    def _on_measurement(self, stamp: int, z) -> None:
-        """Take a finite measured twist ``z`` stamped ``stamp`` [ns] from odom or joint_states."""
+    def _on_measurement(self, stamp: int, z, pose) -> None:
+        """Take a finite measured twist ``z`` stamped ``stamp`` [ns] from odom or joint_states.
+
+        ``pose`` (x, y, theta) [m, m, rad] is the measured pose beside it (the
+        odometry's, or the wheel odometry's), read by ``integral_error: pose``.
+        """
         src = "odom" if self.source == "odom" else "joints"
         if self._from_the_future(stamp):
             self.log(f"{src}-future", f"dropping {self.source} stamped {stamp / 1e9:.3f} s, "
@@ -289,7 +295,7 @@ class ControllerNode(Node):
             return
         self.last_odom_rx_ns = self.get_clock().now().nanoseconds
         if self.mode == "timer":
-            self.latest_odom = (stamp, z)
+            self.latest_odom = (stamp, z, pose)
             return
         if self.last_stamp_ns is not None:
             if stamp < self.last_stamp_ns:
@@ -302,7 +308,7 @@ class ControllerNode(Node):
                 return
         if self.pending and stamp <= self.pending[-1][0]:
             return                            # a resend of one still waiting
-        self.pending.append((stamp, z))
+        self.pending.append((stamp, z, pose))
         self._try_step()
 
     def _on_cmd_vel(self, msg, info=None) -> None:
@@ -357,13 +363,13 @@ class ControllerNode(Node):
         period, and later ones queue behind it instead of replacing it.
         """
         while self.pending:
-            t_ns, z = self.pending[0]
+            t_ns, z, pose = self.pending[0]
             if self.sync_ns and (not self.refs or self.refs[-1][0] <= t_ns - self.sync_ns):
                 return            # the sample for this period has not arrived yet: wait
             # (a newer sample has arrived: the one for this period was lost, and
             # waiting would stall; the latest one not after t is used, as a hold)
             self.pending.popleft()
-            self._step(t_ns, z, self._reference_for(t_ns))
+            self._step(t_ns, z, self._reference_for(t_ns), pose=pose)
 
     def _on_timer(self) -> None:
         """Timer mode: one step per control_period with the latest odometry."""
@@ -372,8 +378,9 @@ class ControllerNode(Node):
             self._hold(self.get_clock().now().nanoseconds, "no fresh odometry",
                        answers_odom=False)
             return
-        t_ns, z = self.latest_odom
-        self._step(t_ns, z, self._reference_for(t_ns), dt=self.params.values["control_period"])
+        t_ns, z, pose = self.latest_odom
+        self._step(t_ns, z, self._reference_for(t_ns), dt=self.params.values["control_period"],
+                   pose=pose)
 
     def _watchdog(self) -> None:
         """Event mode: if odometry stops, publish 0 V every control_period."""
@@ -414,7 +421,7 @@ class ControllerNode(Node):
         return (self.last_odom_rx_ns is None or
                 now - self.last_odom_rx_ns > self.params.values["odom_timeout"] * 1e9)
 
-    def _step(self, t_ns: int, z, ref, dt: float | None = None) -> None:
+    def _step(self, t_ns: int, z, ref, dt: float | None = None, pose=None) -> None:
         v = self.params.values
         if not self.active:
             self._hold(t_ns, "inactive (lifecycle state)")
@@ -434,7 +441,7 @@ class ControllerNode(Node):
             dt = event_dt(t_ns, self.last_stamp_ns, self.holding is not None,
                           v["control_period"])
         try:
-            out = self.ctrl.update(z, ref[1], dt)
+            out = self.ctrl.update(z, ref[1], dt, pose)
         except ValueError as exc:
             self.log("update", f"controller refused its input: {exc}")
             self._hold(t_ns, "controller refused its input")

@@ -21,6 +21,7 @@ import math
 import numpy as np
 
 from twomr_control.controllers import event_dt, make_controller
+from twomr_control.kinematics import quaternion_yaw
 
 from .pairing import reference_rows, voltage_rows
 from .reader import load_messages, twist3, vector3, controller_kind, status_values
@@ -31,12 +32,18 @@ def _odom_twist(m):
     return twist3(m.twist)             # Odometry.twist is a TwistWithCovariance
 
 
+def _odom_pose(m):
+    """Pose (x, y, theta) of an Odometry message, read as controller_node reads it."""
+    p, q = m.pose.pose.position, m.pose.pose.orientation
+    return float(p.x), float(p.y), quaternion_yaw(q.x, q.y, q.z, q.w)
+
+
 def steps_from_bag(path, topics=None):
-    """Read ``(steps, info)``: ``[(stamp_ns, z, z_d or None, u_recorded)]`` in stamp order.
+    """Read ``(steps, info)``: ``[(stamp_ns, z, z_d or None, u_recorded, pose)]`` in stamp order.
 
     ``z_d`` None marks a step where the node held 0 V; ``z`` None a hold that
     answered no odometry (the watchdog's), which only matters for the next
-    step's ``dt``.
+    step's ``dt``.  ``pose`` is the odometry's pose (``integral_error: pose``).
     """
     b = load_messages(path, topics)
     odom, state = b["odom"], b["state"]
@@ -47,13 +54,14 @@ def steps_from_bag(path, topics=None):
             st = status_values(state["status"][s])
             if s not in odom:
                 if st.get("holding") == "true":
-                    steps.append((s, None, None, None))   # a watchdog hold
+                    steps.append((s, None, None, None, None))   # a watchdog hold
                 continue
-            z = _odom_twist(odom[s])
+            z, pose = _odom_twist(odom[s]), _odom_pose(odom[s])
             if st.get("holding") == "true":
-                steps.append((s, z, None, (0.0, 0.0, 0.0)))
+                steps.append((s, z, None, (0.0, 0.0, 0.0), pose))
             elif s in state["reference"] and s in state["u"]:
-                steps.append((s, z, twist3(state["reference"][s]), vector3(state["u"][s])))
+                steps.append((s, z, twist3(state["reference"][s]), vector3(state["u"][s]),
+                              pose))
     else:
         mode = "approximate: cmd_vel and wheel_voltages matched by record time"
         stamps = sorted(odom)
@@ -63,7 +71,7 @@ def steps_from_bag(path, topics=None):
         for k, s in enumerate(stamps):
             if answers[k]:          # an odometry with no answer of its own is skipped
                 steps.append((s, _odom_twist(odom[s]), b["cmd"][ref[k]][1] if ref[k] >= 0
-                              else None, b["volts"][volt[k]][1]))
+                              else None, b["volts"][volt[k]][1], _odom_pose(odom[s])))
     info = {"mode": mode, "controller": controller_kind(state), "steps": len(steps),
             "limited_reference": bool(state["reference"]), "storage": b["source"]}
     return steps, info
@@ -88,7 +96,7 @@ def rerun(steps, controller_values: dict, limited: bool = False):
     period = controller_values["control_period"]
     last, holding = None, True          # the node starts out holding ("no odometry yet")
     new, old = [], []
-    for stamp, z, z_d, u_rec in steps:
+    for stamp, z, z_d, u_rec, pose in steps:
         if z is None:                   # held without answering: only the state changes
             holding = True
             ctrl.hold()
@@ -98,7 +106,7 @@ def rerun(steps, controller_values: dict, limited: bool = False):
             holding = True
             ctrl.hold()
         else:
-            u = ctrl.update(z, z_d, event_dt(stamp, last, holding, period)).u
+            u = ctrl.update(z, z_d, event_dt(stamp, last, holding, period), pose).u
             holding = False
         last = stamp
         new.append(u)

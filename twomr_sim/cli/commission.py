@@ -22,7 +22,7 @@ HELP = "excite, identify, tune, verify and run a simulated robot, with a report"
 DESCRIPTION = (
     "With --simulate: the commissioning loop of a real base, on the robot that --params "
     "describes (plant_node is the robot, controller_node the stock settings): the "
-    "excitation of twomr excite (disturbance off), twomr identify on its first 75 %% and a "
+    "excitation of twomr excite (disturbance off), twomr identify on its first 75 % and a "
     "validation on the rest, twomr tune with its Monte-Carlo verification, then the U-turn "
     "with the stock and with the tuned settings, both on the robot itself over --seeds "
     "noise seeds (median and p95). Writes to --out: identified.yaml (and its "
@@ -68,7 +68,10 @@ def run(args) -> int:
     print("3/4 tune and verify")
     force = base.plant["disturbance_amplitude"]
     workers = args.workers or os.cpu_count() or 1
-    result = tuner.tune(ident, files, force, args.verify_runs, args.seed, spec, workers)
+    ref = np.column_stack([ex["vx_d"], ex["vy_d"], ex["w_d"]])
+    pose_rest = tune.rest_pose(ex, ref, "the excitation's rest phase")
+    result = tuner.tune(ident, files, force, args.verify_runs, args.seed, spec, workers,
+                        pose_rest=pose_rest, integral=args.integral)
     blocks = tuner.tuned_blocks(files, ident, result.choices)
     header = [f"twomr commission --simulate --params {common.params_label(files)}: the "
               "controller derived from the identification (control_design.md section 8).",

@@ -31,7 +31,7 @@ DESCRIPTION = (
     "nominal_* values); beside it NAME.md and NAME.json (estimates, intervals, parameter "
     "correlation, condition number, and the validation: the model simulated over the "
     "held-out last part of the bag, its fit in percent and the residual auto- and "
-    "cross-correlations with 99 %% bounds) and two figures.  Exit 2 when the data cannot fix "
+    "cross-correlations with 99 % bounds) and two figures.  Exit 2 when the data cannot fix "
     "alpha, mu_max or the inertia (e.g. constant speed only): it names them instead of "
     "giving wrong numbers.")
 

@@ -35,7 +35,7 @@ DESCRIPTION = (
     "command that reruns it, a ranking of the parameters: rank regression, or Sobol' "
     "indices by SALib with --method sobol) and plots to --out. "
     "With --margin: scale all ranges about the nominal plant and find by bisection the "
-    "factor at which more than 5 %% of the runs fail --spec, per controller (margin.md).")
+    "factor at which more than 5 % of the runs fail --spec, per controller (margin.md).")
 #: Most runs one study accepts [-] (memory grows with runs x controllers x periods).
 MAX_RUNS = 100_000
 
@@ -63,7 +63,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--engine", choices=("auto", "numba", "numpy"),
                         help="batch engine: numba (compiled, cached after the first run on "
                         "a machine), numpy, or auto: numba when installed (default: "
-                        f"{batch_jit.ENV} or auto); the same numbers to 1e-9 m")
+                        f"{batch_jit.ENV} or auto); the same numbers to 1e-9 m (micrometres with "
+                        "encoder counts and integral_error pose: montecarlo.md)")
     parser.add_argument("--dask", metavar="ADDRESS",
                         help="send the chunks to this Dask scheduler, e.g. tcp://host:8786")
     common.add_overrides(parser, "plant_node.odom_twist_noise_std:=[0.003,0.003,0.03]")

@@ -14,14 +14,14 @@ from twomr_control.config import load_scenario
 from ..analysis.noise_floor import noise_floor
 from ..bags.reader import BagError, read_run
 from ..commissioning import tuner, tuning, verification
-from ..commissioning.rest_noise import rest_noise
+from ..commissioning.rest_noise import pose_at_rest, rest_noise
 from . import common
 
 NAME = "tune"
 HELP = "derive the controller's settings from twomr identify's results, and verify them"
 DESCRIPTION = (
     "Read what twomr identify wrote (ID.yaml and the ID.json beside it: the estimates, "
-    "their 95 %% intervals, the twist's noise and lag) and derive every controller "
+    "their 95 % intervals, the twist's noise and lag) and derive every controller "
     "setting from it: the nominal model and its friction compensation, the observer, "
     "rho, delta and the dead zone from the noise, a_max, a_hat(0) and the adaptation rate "
     "from the uncertainty and the disturbance bound, ISMC's G and PI's gains "
@@ -71,6 +71,12 @@ def add_verification_options(parser) -> None:
                         "(default: %(default)s)")
     parser.add_argument("--workers", type=common.number(int, 1, 256, unit="processes"),
                         help="processes for the verification (default: the CPU count)")
+    parser.add_argument("--integral", choices=tuning.INTEGRALS, default="auto",
+                        help="the integral in sigma: pose (the pose error against the "
+                        "reference path), measurement (the measured twist's error), or auto: "
+                        "pose when the base's rest phase shows an odometry pose that does not "
+                        "random-walk and whose noise fits the dead zone (control_design.md "
+                        "section 10) (default: %(default)s)")
 
 
 def parse_spec(text: str) -> list:
@@ -112,10 +118,12 @@ def read_identified(path: str) -> tuning.Identified:
 
 
 def standstill_noise(bag: str):
-    """Measure a bag's twist noise where the base is at rest (see rest_noise).
+    """Measure a bag's twist noise and pose where the base is at rest (see rest_noise).
 
-    Returns a :class:`~twomr_sim.commissioning.rest_noise.RestNoise`; a bag
-    without enough rows at rest is a UsageError that says how to record one.
+    Returns ``(RestNoise, PoseAtRest or None)``
+    (:mod:`~twomr_sim.commissioning.rest_noise`); a bag without enough rows at
+    rest is a UsageError that says how to record one; the pose part is None
+    (and says why) when its segments are too short.
     """
     try:
         common.existing_path(bag, "bag")
@@ -125,11 +133,24 @@ def standstill_noise(bag: str):
         run, _ = read_run(bag)
     except BagError as exc:
         raise common.UsageError(f"--noise-from {bag}: {exc}") from None
+    ref = np.column_stack([run["vx_d"], run["vy_d"], run["w_d"]])
     try:
-        return rest_noise(run["t"], np.column_stack([run["vx"], run["vy"], run["w"]]),
-                          np.column_stack([run["vx_d"], run["vy_d"], run["w_d"]]))
+        rest = rest_noise(run["t"], np.column_stack([run["vx"], run["vy"], run["w"]]), ref)
     except ValueError as exc:
         raise common.UsageError(f"--noise-from {bag}: {exc}") from None
+    return rest, rest_pose(run, ref, f"--noise-from {bag}")
+
+
+def rest_pose(run: dict, ref, source: str):
+    """Return the run's :class:`~twomr_sim.commissioning.rest_noise.PoseAtRest`, or None (said)."""
+    try:
+        pose = pose_at_rest(run["t"], np.column_stack([run["x"], run["y"], run["theta"]]),
+                            np.column_stack([run["vx"], run["vy"], run["w"]]), ref)
+    except ValueError as exc:
+        print(f"{source}: the odometry pose is not judged ({exc})")
+        return None
+    print(f"{source}: {pose.describe()}")
+    return pose
 
 
 def run(args) -> int:
@@ -148,14 +169,16 @@ def run(args) -> int:
                       overrides_source=f"--identified {args.identified}")
     except Exception as exc:
         raise common.UsageError(str(exc)) from None
+    pose_rest = None
     if args.noise_from:
-        rest = standstill_noise(args.noise_from)
+        rest, pose_rest = standstill_noise(args.noise_from)
         print(f"--noise-from {args.noise_from}: {rest.describe()}")
         ident = tuning.Identified(ident.values, ident.intervals, rest.std, ident.lag,
                                   ident.period)
     force = base.plant["disturbance_amplitude"] if args.disturbance is None else args.disturbance
     workers = args.workers or os.cpu_count() or 1
-    result = tuner.tune(ident, files, force, args.verify_runs, args.seed, spec, workers)
+    result = tuner.tune(ident, files, force, args.verify_runs, args.seed, spec, workers,
+                        pose_rest=pose_rest, integral=args.integral)
     aismc = result.stats.get("aismc")
     floor = noise_floor(base, ident.noise).describe(
         aismc["final_distance"][50] if aismc else None, "the verification's AISMC p50")

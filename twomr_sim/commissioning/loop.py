@@ -30,19 +30,25 @@ from .tuning import Identified
 from .validation import identified_model, validate
 from .verification import run_laws
 
-#: The excitation's fastest wheel [m/s] and length [s] (twomr excite's defaults).
-WHEEL_SPEED, DURATION = 0.7, 120.0
+#: The excitation's fastest wheel [m/s], length [s] and rest phase before it [s]
+#: (twomr excite's defaults).
+WHEEL_SPEED, DURATION, REST = 0.7, 120.0, 3.0
 #: Share of the excitation kept out of the fit to validate on (twomr identify's default).
 HOLDOUT = 0.25
 
 
-def excite(files, duration: float = DURATION):
-    """Run the sized excitation on the robot of ``files``: ``(scenario, run)``."""
+def excite(files, duration: float = DURATION, rest: float = REST):
+    """Run the sized excitation on the robot of ``files``: ``(scenario, run)``.
+
+    As ``twomr excite`` records it: ``rest`` [s] at rest first (where the
+    odometry's noise and pose are judged), then ``duration`` [s] of multisine.
+    """
     quiet = {"disturbance_amplitude": 0.0}
     amp = size_for(load_scenario(files, overrides={"plant_node": quiet}), WHEEL_SPEED,
                    duration)
     sc = load_scenario(files, overrides={"plant_node": quiet, "trajectory_node": {
-        "profile": "excitation", "duration": duration, "excitation_amplitude": list(amp)}})
+        "profile": "excitation", "duration": duration + rest, "excitation_rest": rest,
+        "excitation_amplitude": list(amp)}})
     return sc, simulate(sc)
 
 
@@ -93,5 +99,5 @@ def final_runs(scenario, seeds, workers: int = 1) -> dict:
     return out
 
 
-__all__ = ["DURATION", "HOLDOUT", "WHEEL_SPEED", "as_identified", "excite", "final_runs",
+__all__ = ["DURATION", "HOLDOUT", "REST", "WHEEL_SPEED", "as_identified", "excite", "final_runs",
            "identify_run", "robot_with"]

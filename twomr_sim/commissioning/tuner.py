@@ -5,8 +5,11 @@ and ``twomr commission`` run: :func:`~twomr_sim.commissioning.tuning.derive`
 for a few layer widths (:data:`DELTA_SCALES`), each verified on the same
 draw of plants (:mod:`~twomr_sim.commissioning.verification`); it keeps the
 width with the smallest 95th percentile of the final distance among those
-whose AISMC chatters no more than PI (the median), and raises ``a_max`` when
-the clamp, not the need, set ``a_hat``.
+whose AISMC chatters no more than PI (the median); then, while ``a_hat`` ends
+above :data:`A_HAT_ROOM` of its clamp, it raises ``a_max`` once and then
+slows the adaptation (:data:`RATE_STEP`, at most :data:`RATE_STEPS` times):
+a gain that climbs to any clamp is pumped by the noise and the observer's
+lag, not set by what the loop needs.
 """
 
 from __future__ import annotations
@@ -24,6 +27,9 @@ from . import tuning, verification
 DELTA_SCALES = (0.5, 0.7, 1.0)
 #: ``a_hat / a_max`` above which the clamp is raised (the goal: below 0.8) [-].
 A_HAT_ROOM = 0.8
+#: The adaptation rate's divisor per step, and the most steps, when a raised clamp
+#: is still reached [-].
+RATE_STEP, RATE_STEPS = 4.0, 3
 
 
 @dataclass(frozen=True)
@@ -55,12 +61,17 @@ def tuned_blocks(files, ident, choices) -> dict:
 
 
 def tune(ident, files, force: float, runs: int, seed: int, spec: list, workers: int = 1,
-         log=print) -> TuneResult:
-    """Derive and verify; ``runs`` 0 derives only (``force`` [N]: the disturbance bound)."""
+         log=print, pose_rest=None, integral: str = "auto") -> TuneResult:
+    """Derive and verify; ``runs`` 0 derives only (``force`` [N]: the disturbance bound).
+
+    ``pose_rest`` and ``integral`` choose the integral
+    (:func:`~twomr_sim.commissioning.tuning.integral_choice`).
+    """
     base = load_scenario(files)
 
     def derive(scale):
-        return tuning.derive(ident, base.controller, base.plant, force, scale)
+        return tuning.derive(ident, base.controller, base.plant, force, scale, pose_rest,
+                             integral)
 
     choices = derive(1.0)
     sc = checked(files, choices)
@@ -97,6 +108,20 @@ def tune(ident, files, force: float, runs: int, seed: int, spec: list, workers: 
         choices = tuning.with_value(choices, "a_max", a_max, f"yaw raised x {ratio / 0.7:.3g}: "
                                     f"a_hat_w reached {ratio:.2f} a_max_w in the verification")
         rows, st = aismc(choices)
+    for step in range(1, RATE_STEPS + 1):      # the raised clamp is reached too: slow down
+        ratio = st["a_hat_ratio"][95]
+        if ratio <= A_HAT_ROOM:
+            break
+        rate = [round(g / RATE_STEP, 4) for g in tuning.as_overrides(choices)["adaptation_rate"]]
+        slower = tuning.with_value(choices, "adaptation_rate", rate, f"/ {RATE_STEP:g}: "
+                                   f"a_hat_w reached {ratio:.2f} of its raised clamp")
+        rows2, st2 = aismc(slower)
+        log(f"  adaptation rate / {RATE_STEP ** step:g}: a_hat_w / a_max_w p95 "
+            f"{st2['a_hat_ratio'][95]:.2f}, final distance p95 "
+            f"{100 * st2['final_distance'][95]:.2f} cm")
+        if st2["final_distance"][95] > 1.1 * st["final_distance"][95] + 1e-4:
+            break                  # slower costs tracking: keep the clamp, say NOT MET
+        choices, rows, st = slower, rows2, st2
     variant = checked(files, choices).controller
     judged = [paper_claims.evaluate(a["metrics"], i["metrics"], variant)
               for a, i in zip(rows, others["ismc"])]
@@ -129,4 +154,5 @@ def tune(ident, files, force: float, runs: int, seed: int, spec: list, workers: 
     return TuneResult(choices, notes, stats, verification.misses(st, spec))
 
 
-__all__ = ["A_HAT_ROOM", "DELTA_SCALES", "TuneResult", "checked", "tune", "tuned_blocks"]
+__all__ = ["A_HAT_ROOM", "DELTA_SCALES", "RATE_STEP", "RATE_STEPS", "TuneResult", "checked",
+           "tune", "tuned_blocks"]

@@ -8,8 +8,11 @@ with (control_design.md section 8 states the rules):
 * the nominal model is the identified one, and the friction it identified is
   compensated on the reference's wheel speeds (eq. 11);
 * the observer (bandwidth 10 rad/s, section 3) predicts across the measured
-  transport delay; the integral sums the measured twist's error and the
-  observer's ``d_hat`` is fed forward (section 7);
+  transport delay, and the observer's ``d_hat`` is fed forward (section 7);
+* the integral is the pose error (section 10) when a rest phase shows that the
+  odometry pose does not random-walk and that its noise, times ``rho``, takes
+  less than half the dead zone; otherwise it sums the measured twist's error
+  (section 7) (:func:`integral_choice`);
 * the switching term must cover ``D``, the acceleration the model does not
   know: the friction within its interval and the disturbance bound given,
   each through ``M^-1 J_b^T`` into the three channels;
@@ -33,6 +36,7 @@ from twomr_control.estimators import TwistObserver
 from twomr_control.kinematics import layout_jacobian
 
 from .identified_params import ORDER, WRITTEN_DIGITS
+from .rest_noise import FOLLOWS
 
 #: Observer bandwidth [rad/s]: below it the disturbance gets through too slowly, above
 #: it the noise on the voltages grows (control_design.md sections 3 and 7).
@@ -193,15 +197,54 @@ def _vec(x) -> list:
     return [float(f"{v:.4g}") for v in x]
 
 
+#: ``--integral`` values: auto chooses by :func:`integral_choice`.
+INTEGRALS = ("auto", "pose", "measurement")
+
+
+def integral_choice(integral: str, pose_rest, rho, eps) -> tuple:
+    """Return ``(integral_error, reason)`` for ``--integral`` ``integral``.
+
+    ``pose_rest``: a :class:`~twomr_sim.commissioning.rest_noise.PoseAtRest`
+    of the base's odometry, or None (no rest phase measured); ``rho`` and
+    ``eps`` (the dead zone) the derived ones, per channel.  ``auto`` takes the
+    pose when the pose does not walk and ``NOISE_SIGMAS`` standard deviations
+    of its noise times ``rho`` fit in half the dead zone.
+    """
+    twist = "the measured twist's error (section 7)"
+    if integral == "measurement":
+        return "measurement", f"{twist}, as --integral measurement asks"
+    if integral == "pose":
+        return "pose", "the pose error against the reference path (section 10), as " \
+            "--integral pose asks"
+    if pose_rest is None:
+        return "measurement", f"{twist}: no rest phase measured to tell whether the " \
+            "odometry pose random-walks (--noise-from a bag with one)"
+    if pose_rest.walks:
+        return "measurement", f"{twist}: the odometry pose random-walks at rest (it " \
+            "integrates the twist, whose noise is white): a pose integral would follow it"
+    sp = pose_rest.std
+    in_sigma = [NOISE_SIGMAS * r * n for r, n in zip(rho, (max(sp[0], sp[1]),) * 2 + (sp[2],))]
+    if any(x > 0.5 * e for x, e in zip(in_sigma, eps)):
+        return "measurement", f"{twist}: the odometry pose's noise {_vec(sp)} x rho would " \
+            f"take more than half the dead zone ({NOISE_SIGMAS:g} sigma {_vec(in_sigma)} " \
+            f"against {_vec(eps)}; section 10: pose noise is not filtered)"
+    why = "it does not follow the twist's noise" if pose_rest.follows >= FOLLOWS else \
+        "the twist it integrates has noise that telescopes"
+    return "pose", "the pose error against the reference path (section 10): the odometry " \
+        f"pose does not random-walk at rest ({why}) and its noise {_vec(sp)} fits the " \
+        "dead zone"
+
+
 def derive(ident: Identified, controller: dict, plant: dict, disturbance_force: float,
-           delta_scale: float = 1.0) -> list:
+           delta_scale: float = 1.0, pose_rest=None, integral: str = "auto") -> list:
     """Every ``controller_node`` setting of the tuned file, as :class:`Choice` objects.
 
     ``controller`` and ``plant`` are the base params' validated blocks (the
     controller's nominal layout, limits and PI baseline's ``Kp``; the plant's
     ``disturbance_direction``);
     ``disturbance_force`` [N per wheel] is the largest disturbance the base must
-    reject; ``delta_scale`` widens or narrows the layer (the verification's search).
+    reject; ``delta_scale`` widens or narrows the layer (the verification's search);
+    ``pose_rest`` and ``integral`` choose the integral (:func:`integral_choice`).
     """
     out = []
     v = ident.values
@@ -239,8 +282,6 @@ def derive(ident: Identified, controller: dict, plant: dict, disturbance_force: 
     add("twist_filter_bandwidth", [omega] * 3, f"{BANDWIDTH:g} rad/s (section 3)"
         + (f", at most 1 / (4 x the {delay}-period delay)" if delay else ""))
     add("twist_delay_steps", delay, delay_why)
-    add("integral_error", "measurement", "the observer's lag leaves no offset in the "
-        "integral (section 7)")
     add("disturbance_compensation", "observer", "the observer's d_hat fed forward; the "
         "switching term covers only its lag (section 7)")
     rho = [omega * r for r in RHO_RATIO]
@@ -262,6 +303,7 @@ def derive(ident: Identified, controller: dict, plant: dict, disturbance_force: 
         + (f"; x {delta_scale:g} (verification)" if delta_scale != 1.0 else ""))
     eps = delta / 2.0
     add("adaptation_dead_zone", _vec(eps), "delta / 2 (section 4)")
+    add("integral_error", *integral_choice(integral, pose_rest, rho, eps))
     add("adaptation_law", "abs", "the law of eq. 21's Lyapunov function")
     add("a_hat_initial", _vec(a0), "the friction's uncertainty (at least 5 % of D): what "
         "the switching term meets from the start")
@@ -336,6 +378,6 @@ def _yaml_value(v) -> str:
     return "[" + ", ".join(_float_text(x) for x in items) + "]"
 
 
-__all__ = ["A_MAX_RATIO", "BANDWIDTH", "Choice", "Identified", "NOISE_SIGMAS", "RHO_RATIO",
-           "T_ADAPT", "as_overrides", "derive", "observer_noise_gain", "tuned_yaml",
-           "uncertainty", "wheel_to_body", "with_value"]
+__all__ = ["A_MAX_RATIO", "BANDWIDTH", "Choice", "INTEGRALS", "Identified", "NOISE_SIGMAS",
+           "RHO_RATIO", "T_ADAPT", "as_overrides", "derive", "integral_choice",
+           "observer_noise_gain", "tuned_yaml", "uncertainty", "wheel_to_body", "with_value"]

@@ -123,8 +123,10 @@ def _figures(law, m: dict, a_hat_w_max, a_max_w: float) -> dict:
 def _batch(scenario, law, plants: list, workers: int) -> list:
     """Run the plants of one law in one batch (:func:`~twomr_sim.engine.batch.simulate_batch`).
 
-    The batch equals single runs to 1e-9 m (test_montecarlo, test_batch_jit); its
-    metrics are those the paper's claims read (:func:`~twomr_sim.engine.batch.run_metrics`).
+    The batch equals single runs to 1e-9 m (test_montecarlo, test_batch_jit; with
+    encoder counts and the pose integral, by a count's micrometres where an ulp flips
+    one: test_pose_integral); its metrics are those the paper's claims read
+    (:func:`~twomr_sim.engine.batch.run_metrics`).
     """
     _, _, end = ideal_path(scenario)
     table = {k: np.array([p[k] for p in plants]) for k in plants[0]}

@@ -125,7 +125,8 @@ def _constants(plants, ctrl, T: float):
     F = np.array([plants.paper, kind, ctrl.psi_kind if smc else 0, adaptive,
                   1 if adaptive and ctrl.adaptive.law != "abs" else 0,
                   0 if fr is None else (1 if fr.source == "reference" else 2),
-                  ctrl.integrate_measured, ctrl.compensate_disturbance, est_kind,
+                  2 if ctrl.pose_lag is not None else ctrl.integrate_measured,
+                  ctrl.compensate_disturbance, est_kind,
                   est.delay_steps if est_kind == 2 else 0, plants.delay_steps,
                   bool(plants.count_length), plants.noisy, plants.sensor_model],
                  dtype=np.int64)
@@ -237,7 +238,9 @@ def simulate_batch_jit(scenario, controller: str, table: dict, n: int,
     phist = np.zeros((n, pd + 1, 6))
     phist[:, 0, :3] = xs[:, :3]
     phist[:, 0, 3:] = 0.0 if plants.count_length else xs[:, 3:]
-    ctl = np.zeros((n, 12))
+    # the law's state per run: integral (or pose error) 0:3, a_hat 3:6, the PI's previous
+    # twist 6:9, the model input 9:12, the reference pose (integral_error pose) 12:15
+    ctl = np.zeros((n, 15))
     if ctrl.kind != "pid":
         ctl[:, 3:6] = np.asarray(ctrl.a_hat, float).T
     est = np.zeros((n, 6))

@@ -42,7 +42,7 @@ from pathlib import Path
 import numba
 import numpy as np
 
-from twomr_control import law, model
+from twomr_control import kinematics, law, model
 
 from . import integrator, vmath
 
@@ -51,7 +51,8 @@ __all__ = ["BLOCK", "SOURCES_DIGEST", "kernel"]
 #: The first 12 hex digits of the SHA-256 of the other files whose functions the
 #: kernel compiles, in the cached functions' names (numba checks this file only).
 SOURCES_DIGEST = hashlib.sha256(b"".join(
-    Path(m.__file__).read_bytes() for m in (vmath, model, integrator, law))).hexdigest()[:12]
+    Path(m.__file__).read_bytes() for m in (vmath, model, integrator, law, kinematics))
+).hexdigest()[:12]
 
 #: Runs whose plant sub-steps are vectorized together (the driver sorts runs
 #: by their number of sub-steps, so a block's runs mostly share it) [-].
@@ -110,6 +111,12 @@ _integral_step = _jit(law.integral_step)
 _switching_acceleration = _law_compiled(law.switching_acceleration,
                                         switching=_jit(law.switching))
 _adapt = _law_compiled(law.adapt, _adapt1=_jit(law._adapt1))
+_pose_error = _law_compiled(law.pose_error, wrap_angle=_jit(law.wrap_angle))
+_reference_pose_step = _jit(law.reference_pose_step)
+# the odometry's pose as the node reads it from the message (simulator.simulate's too)
+_pose_as_published = _law_compiled(kinematics.pose_as_published,
+                                   yaw_quaternion=_jit(kinematics.yaw_quaternion),
+                                   quaternion_yaw=_jit(kinematics.quaternion_yaw))
 
 
 @_jit
@@ -249,6 +256,7 @@ def _kernel(k0, k1, n_steps, period_ns, F, S, V, M, pc, nsub, hs, zs, zdds, inwi
     n = xs.shape[0]
     kind, psik, adaptive, decay = F[1], F[2], F[3] == 1, F[4] == 1   # F[0]: any layout here
     fric, meas, comp, estk, od, pd = F[5], F[6] == 1, F[7] == 1, F[8], F[9], F[10]
+    posei = F[6] == 2                   # integral_error pose: the reference pose in ctl[12:15]
     counting, noisy, sensor = F[11] == 1, F[12] == 1, F[13] == 1
     lim, fscale, fk, q, db, slew, T = S[0], S[1], S[2], S[3], S[4], S[5], S[6]
     t_on, t_off = S[7], S[8]            # the disturbance's window [s]
@@ -354,7 +362,13 @@ def _kernel(k0, k1, n_steps, period_ns, F, S, V, M, pc, nsub, hs, zs, zdds, inwi
                 uf0 = fscale * math.atan(fk * r0)
                 uf1 = fscale * math.atan(fk * r1)
                 uf2 = fscale * math.atan(fk * r2)
-            ie = (ctl[r, 0], ctl[r, 1], ctl[r, 2])
+            if posei:                     # PoseIntegral.error (started at the first pose)
+                pp = _pose_as_published((p0, p1, p2))
+                if kk == 0:
+                    ctl[r, 12], ctl[r, 13], ctl[r, 14] = pp
+                ie = _pose_error((ctl[r, 12], ctl[r, 13], ctl[r, 14]), pp)
+            else:
+                ie = (ctl[r, 0], ctl[r, 1], ctl[r, 2])
             k = (ctl[r, 3], ctl[r, 4], ctl[r, 5])
             sg = (0.0, 0.0, 0.0)
             if kind == 0:
@@ -379,7 +393,17 @@ def _kernel(k0, k1, n_steps, period_ns, F, S, V, M, pc, nsub, hs, zs, zdds, inwi
                 w0, w1, w2 = w0 + t0, w1 + t1, w2 + t2
             sg0, sg1, sg2 = sg
             (w0, w1, w2), sat, _scale = _limit((w0, w1, w2), lim)
-            if not sat:                                                  # anti-windup
+            if posei:                     # PoseIntegral.advance: lagged reference, or twist
+                if sat:
+                    zl = (z0, z1, z2)
+                elif kk >= od:
+                    zl = (zs[kk - od, 0], zs[kk - od, 1], zs[kk - od, 2])
+                else:
+                    zl = (0.0, 0.0, 0.0)
+                ctl[r, 12], ctl[r, 13], ctl[r, 14] = \
+                    _reference_pose_step((ctl[r, 12], ctl[r, 13], ctl[r, 14]), zl, T)
+                ctl[r, 0], ctl[r, 1], ctl[r, 2] = ie
+            elif not sat:                                                # anti-windup
                 if meas:
                     ei = _tracking_error(zd, (z0, z1, z2))
                 else:

@@ -22,6 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from twomr_control import law
+from twomr_control.kinematics import pose_as_published
 from twomr_control.controllers import (integrated_error, make_controller,
                                        make_reference_limiter, model_input,
                                        reference_derivative)
@@ -51,6 +52,10 @@ class BatchControllers:
         # reference (floats, the same for every run) or on the (N,) estimated twists
         self.friction = ref.friction
         self.integrate_measured = ref.integrate_measured
+        # integral_error pose: the reference pose per run (started at the first measured
+        # pose), the references it lags by (PoseIntegral's rules; a batch never holds)
+        self.pose_lag = None if ref.pose_integral is None else ref.pose_integral.lag
+        self.pose_d, self.z_d_hist = None, []
         self.compensate_disturbance = getattr(ref, "compensate_disturbance", False)
         if self.kind == "pid":
             self.kp, self.ki, self.kd = ref.kp, ref.ki, ref.kd
@@ -60,9 +65,12 @@ class BatchControllers:
             self.adaptive = ref.adaptive
             self.a_hat = [np.full(n, a) for a in ref.a_hat]
 
-    def update(self, z, z_d, zdd, dt):
-        """One step for all runs: ``(u, e, sigma, a_used)`` (sigma, a_used None for PID)."""
-        u, e, sigma, a_used, uf = self._law(self._estimate(z, dt), z, z_d, zdd, dt)
+    def update(self, z, z_d, zdd, dt, pose=None):
+        """One step for all runs: ``(u, e, sigma, a_used)`` (sigma, a_used None for PID).
+
+        ``pose``: the measured poses, read with ``integral_error: pose`` only.
+        """
+        u, e, sigma, a_used, uf = self._law(self._estimate(z, dt), z, z_d, zdd, dt, pose)
         self.u_prev = model_input(u, uf)
         return u, e, sigma, a_used
 
@@ -72,9 +80,32 @@ class BatchControllers:
             return z
         return self.estimator.update(z, self.u_prev, dt)
 
-    def _law(self, z, z_measured, z_d, zdd, dt):
+    def _integral(self, pose):
+        """Return the integral term: ``ie``, or the pose error (PoseIntegral.error per run).
+
+        The pose functions run per run on floats, as the single run calls them
+        (math's cos and sin, not numpy's, which differ by an ulp: the pose
+        integral carries such a difference to micrometres over a U-turn).
+        """
+        if self.pose_lag is None:
+            return self.ie
+        poses = [pose_as_published(p) for p in zip(*pose)]
+        if self.pose_d is None:
+            self.pose_d = poses                                     # E = 0 at the start
+        return _columns([law.pose_error(d, p) for d, p in zip(self.pose_d, poses)])
+
+    def _advance_pose(self, z_d, z_measured, dt, sat) -> None:
+        """PoseIntegral.advance per run: the lagged reference, or the twist if limited."""
+        self.z_d_hist.append(tuple(float(v) for v in z_d))
+        lagged = self.z_d_hist.pop(0) if len(self.z_d_hist) > self.pose_lag else \
+            (0.0, 0.0, 0.0)
+        zm = list(zip(*(np.broadcast_to(v, sat.shape) for v in z_measured)))
+        self.pose_d = [law.reference_pose_step(d, zm[r] if sat[r] else lagged, dt)
+                       for r, d in enumerate(self.pose_d)]
+
+    def _law(self, z, z_measured, z_d, zdd, dt, pose=None):
         """Run the single run's law on the arrays: :mod:`twomr_control.law`'s functions."""
-        ie = self.ie
+        ie = self._integral(pose)
         e = law.tracking_error(z_d, z)                                   # eq. 14
         uf = None
         if self.kind == "pid":
@@ -105,9 +136,13 @@ class BatchControllers:
                                      self.lim)
             a_used = k
         keep = ~sat                                                      # anti-windup
-        ei = integrated_error(self.integrate_measured, e, z_measured, z_d)
-        new = law.integral_step(ie, ei, dt)
-        self.ie = [np.where(keep, new[i], ie[i]) for i in (0, 1, 2)]
+        if self.pose_lag is not None:
+            self._advance_pose(z_d, z_measured, dt, sat)
+            self.ie = list(ie)
+        else:
+            ei = integrated_error(self.integrate_measured, e, z_measured, z_d)
+            new = law.integral_step(ie, ei, dt)
+            self.ie = [np.where(keep, new[i], ie[i]) for i in (0, 1, 2)]
         if self.kind != "pid" and self.adaptive is not None:             # eqs. 19-20
             g = self.adaptive
             a = law.adapt_array(k, sigma, dt, g.rate, g.dead_zone, g.law != "abs", g.leakage,
@@ -167,7 +202,7 @@ def simulate_batch_numpy(scenario, controller: str, table: dict, n: int,
     a_max_run = None
     for kk in range(N + 1):
         pose, twist = plants.measure()
-        u, e, sigma, a_used = ctrl.update(twist, zs[kk], zdds[kk], T)
+        u, e, sigma, a_used = ctrl.update(twist, zs[kk], zdds[kk], T, pose)
         for wi, w in enumerate(acc.values()):
             if not inwin[wi, kk]:
                 continue
@@ -200,3 +235,9 @@ def simulate_batch_numpy(scenario, controller: str, table: dict, n: int,
     if ideal_end is not None:
         out["final_distance"] = np.hypot(pose[0] - ideal_end[0], pose[1] - ideal_end[1])
     return out
+
+
+def _columns(rows) -> tuple:
+    """Return ``[(a, b, c), ...]`` per run as the three ``(N,)`` arrays of the batch."""
+    a = np.array(rows, dtype=float).reshape(-1, 3)
+    return a[:, 0], a[:, 1], a[:, 2]

@@ -14,6 +14,7 @@ import numpy as np
 
 from twomr_control import trajectory
 from twomr_control.controllers import make_controller
+from twomr_control.kinematics import pose_as_published
 from twomr_control.params import Scenario
 
 from .plant import Plant
@@ -106,7 +107,7 @@ def simulate(scenario: Scenario, controller: str | None = None,
             pose, twist = plant.measure()
             t = plant.t
             z_d = z_d_at(t)
-            out = ctrl.update(twist, z_d, T)
+            out = ctrl.update(twist, z_d, T, pose_as_published(pose))
             append((t, *pose, *twist, *out.z_d, *out.e,
                     *(out.sigma if out.sigma is not None else _NAN3),
                     *(out.a_hat if out.a_hat is not None else _NAN3), *out.u))
