@@ -56,3 +56,31 @@ def test_a_window_without_rows_is_none_and_a_window_with_rows_is_not():
     assert m["windows"]["data"]["rms_e_vx"] is not None
     assert m["windows"]["empty"]["rms_e_vx"] is None
     assert m["windows"]["empty"]["samples"] == 0
+
+
+def test_the_final_distance_is_the_true_poses_and_says_so():
+    """A run with the true state (a simulation) ends where the robot is, not where its
+    noisy odometry says; the errors name the controller's estimate and the true twist."""
+    from pathlib import Path
+    from twomr_control.config import load_scenario
+    from twomr_sim.engine.simulator import ideal_path, simulate
+    paper = Path(__file__).resolve().parents[1] / "config" / "paper_uturn.yaml"
+    noise = {"odom_pose_noise_std": [0.02, 0.02, 0.0],
+             "odom_twist_noise_std": [0.002, 0.002, 0.02]}
+    sc = load_scenario(paper, overrides={"plant_node": noise,
+                                         "trajectory_node": {"duration": 10.0}})
+    run = simulate(sc, "aismc")
+    end = ideal_path(sc)[2]
+    m = metrics.compute(run, ideal_end=end)
+    true = math.hypot(run["x_true"][-1] - end[0], run["y_true"][-1] - end[1])
+    odom = math.hypot(run["x"][-1] - end[0], run["y"][-1] - end[1])
+    assert m["final_distance_to_ideal_end"] == true and m["final_distance_against"] == \
+        "the true pose" and abs(odom - true) > 1e-3          # 2 cm of pose noise apart
+    assert m["final_true_pose"]["x"] == run["x_true"][-1]
+    w = m["whole_run"]
+    assert 0.0 < w["rms_e_true_vx"] < w["rms_e_vx"]    # the estimate's error holds the noise
+    assert "true twist" in m["errors_against"]
+    bare = {k: v for k, v in run.items() if not k.endswith("_true")}   # no ground truth
+    m = metrics.compute(bare, ideal_end=end)
+    assert m["final_distance_to_ideal_end"] == odom and "odometry" in \
+        m["final_distance_against"] and "rms_e_true_vx" not in m["whole_run"]

@@ -8,17 +8,30 @@ odometry row whose controller answer was not recorded, so its error and
 voltage columns hold NaN.  Every metric uses the rows where its own columns
 are finite; one NaN never turns a window's figure into "n/a", and
 ``incomplete_rows`` says how many rows lacked something.
+
+What each figure is measured against is part of the result
+(:data:`AGAINST`): the errors ``e`` are the controller's own (the reference
+minus its twist estimate, what the paper's claims are about); where the run
+has the true state (a simulation, a bag with ground truth:
+:data:`~twomr_sim.engine.timeseries.TRUTH_COLUMNS`) ``rms_e_true_*`` is the
+error of the true twist, and the final distance is always the true pose's
+when there is one (``final_distance_against`` says which).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from ..engine.timeseries import CHANNELS
+from ..engine.timeseries import CHANNELS, TRUTH_COLUMNS
 from ..engine.windows import PAPER_WINDOWS, covers
 
 #: Fewest rows a window must hold for a claim on it to be judged [-].
 MIN_WINDOW_SAMPLES = 10
+#: What the figures are measured against, as ``compute`` reports it.
+AGAINST = {"e": "the controller's twist estimate (e = z_d - z_hat: the paper's errors)",
+           "e_true": "the true twist (rms_e_true_*: z_d - nu)",
+           "true_pose": "the true pose", "odometry_pose": "the odometry pose (the run has no "
+           "true state)"}
 
 
 def _finite_or_none(x):
@@ -96,6 +109,10 @@ def window_metrics(run: dict, a: float, b: float) -> dict:
         out["max_e_" + ch] = _finite_or_none(np.max(np.abs(e))) if e.size else None
         out["iae_" + ch] = _finite_or_none(np.sum(np.abs(e) * dt)) if e.size else None
         out["max_sigma_" + ch] = _finite_or_none(np.max(np.abs(s))) if s.size else None
+        if ch + "_true" in run:                       # the true twist's error
+            ok = m & np.isfinite(run[ch + "_true"]) & np.isfinite(run[ch + "_d"])
+            out["rms_e_true_" + ch] = _finite_or_none(
+                rms(run[ch + "_d"][ok] - run[ch + "_true"][ok])) if ok.any() else None
     a = run["a_hat_w"][m] if "a_hat_w" in run else np.array([])
     a = a[np.isfinite(a)]
     out["a_hat_w_first"] = _finite_or_none(a[0]) if a.size else None
@@ -107,6 +124,18 @@ def value_at(run: dict, column: str, t: float):
     """Value of ``column`` at the first row with ``t_row >= t`` (None if none)."""
     idx = np.searchsorted(run["t"], t - 1e-9)
     return _finite_or_none(run[column][idx]) if idx < run["t"].size else None
+
+
+def _true_end(run: dict):
+    """``(t, x, y, theta)`` of the last row with a true pose, or None."""
+    if TRUTH_COLUMNS[0] not in run:
+        return None
+    ok = np.flatnonzero(np.isfinite(run["x_true"]) & np.isfinite(run["y_true"]))
+    if not ok.size:
+        return None
+    i = int(ok[-1])
+    return (float(run["t"][i]), float(run["x_true"][i]), float(run["y_true"][i]),
+            float(run["theta_true"][i]))
 
 
 def compute(run: dict, ideal_end=None, windows=None, t_end=None) -> dict:
@@ -124,10 +153,17 @@ def compute(run: dict, ideal_end=None, windows=None, t_end=None) -> dict:
            "whole_run": window_metrics(run, float(t[0]), t_end)}
     final = (float(run["x"][-1]), float(run["y"][-1]), float(run["theta"][-1]))
     res["final_pose"] = {"t": float(t[-1]), "x": final[0], "y": final[1], "theta": final[2]}
+    true = _true_end(run)
+    if true is not None:
+        res["final_true_pose"] = {"t": true[0], "x": true[1], "y": true[2], "theta": true[3]}
+    res["errors_against"] = AGAINST["e"] + ("; " + AGAINST["e_true"] if true else "")
     if ideal_end is not None:
         res["ideal_end"] = {"x": ideal_end[0], "y": ideal_end[1], "theta": ideal_end[2]}
-        res["final_distance_to_ideal_end"] = float(np.hypot(final[0] - ideal_end[0],
-                                                            final[1] - ideal_end[1]))
+        end = final if true is None else true[1:]
+        res["final_distance_to_ideal_end"] = float(np.hypot(end[0] - ideal_end[0],
+                                                            end[1] - ideal_end[1]))
+        res["final_distance_against"] = AGAINST["odometry_pose" if true is None else
+                                                "true_pose"]
     res["rows"] = int(t.size)
     res["incomplete_rows"] = incomplete_rows(run)
     res["chattering_index"] = chattering_index(run, t_end)

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..engine.timeseries import COLUMNS
+from ..engine.timeseries import COLUMNS, TRUTH_COLUMNS
 from . import columns
 from .mcap_blocks import Unsupported, blocks
 from twomr_control.interfaces import stamped_commands_topic
@@ -35,8 +35,6 @@ RELATIVE_TOPICS = {"odom": "odom", "cmd_vel": "cmd_vel", "wheel_voltages": "whee
                    "state": "controller_node", "ground_truth": "ground_truth/odom",
                    "applied": "applied_voltages"}
 ODOMETRY = "nav_msgs/msg/Odometry"
-#: Columns a run from a bag with ``ground_truth/odom`` has beside :data:`COLUMNS`.
-TRUTH_COLUMNS = ("x_true", "y_true", "theta_true")
 
 
 def topic_names(path, present: dict, given: dict | None = None) -> dict:
@@ -428,6 +426,8 @@ def read_run(path, topics: dict | None = None):
         found, tv = columns.join(stamps, truth)
         run["x_true"][found], run["y_true"][found] = tv[:, 0], tv[:, 1]
         run["theta_true"][found] = 2.0 * np.arctan2(tv[:, 4], tv[:, 5])
+        run["vx_true"][found], run["vy_true"][found] = tv[:, 6], tv[:, 7]
+        run["w_true"][found] = tv[:, 8]
     if len(state["reference"]["stamp"]):
         info["source"] = "controller state topics (joined on odometry stamps)"
         parts = [("reference", ("vx_d", "vy_d", "w_d")), ("error", ("e_vx", "e_vy", "e_w")),

@@ -270,6 +270,7 @@ def simulate_batch_jit(scenario, controller: str, table: dict, n: int,
     back = np.empty_like(order)
     back[order] = np.arange(n)
     sum2, smax, afirst, amax, amaxrun, tv, pose = (a[back] for a in per_run[11:])
+    true = per_run[5][back]               # the plant's state at the last row
     adaptive = bool(F[_F_ADAPT])
     span = chattering_span(chat, plants.period_ns)
     acc = {}
@@ -285,6 +286,7 @@ def simulate_batch_jit(scenario, controller: str, table: dict, n: int,
            "chattering": [tv[:, i] / span for i in range(3)],
            "a_hat_w_max": amaxrun.copy() if adaptive else None,
            "windows": acc, "n": n, "controller": controller, "t_rows": (0.0, N * T, T)}
-    if ideal_end is not None:
-        out["final_distance"] = np.hypot(pose[:, 0] - ideal_end[0], pose[:, 1] - ideal_end[1])
+    out["true_final_x"], out["true_final_y"] = true[:, 0].copy(), true[:, 1].copy()
+    if ideal_end is not None:          # the true pose's, as metrics.compute measures it
+        out["final_distance"] = np.hypot(true[:, 0] - ideal_end[0], true[:, 1] - ideal_end[1])
     return out

@@ -232,8 +232,10 @@ def simulate_batch_numpy(scenario, controller: str, table: dict, n: int,
     out = {"final_x": pose[0], "final_y": pose[1], "final_theta": pose[2],
            "chattering": [x / span for x in tv], "a_hat_w_max": a_max_run,
            "windows": acc, "n": n, "controller": controller, "t_rows": (0.0, N * T, T)}
-    if ideal_end is not None:
-        out["final_distance"] = np.hypot(pose[0] - ideal_end[0], pose[1] - ideal_end[1])
+    true = plants.x                       # the plant's state at the last row
+    out["true_final_x"], out["true_final_y"] = np.array(true[0]), np.array(true[1])
+    if ideal_end is not None:          # the true pose's, as metrics.compute measures it
+        out["final_distance"] = np.hypot(true[0] - ideal_end[0], true[1] - ideal_end[1])
     return out
 
 

@@ -18,7 +18,7 @@ from twomr_control.kinematics import pose_as_published
 from twomr_control.params import Scenario
 
 from .plant import Plant
-from .timeseries import COLUMNS
+from .timeseries import COLUMNS, TRUTH_COLUMNS
 
 _NAN3 = (math.nan, math.nan, math.nan)
 
@@ -84,6 +84,14 @@ def _to_run(rows) -> dict:
     return {c: arr[:, i] for i, c in enumerate(COLUMNS)}
 
 
+def _with_truth(run: dict, truth) -> dict:
+    """Add the plant's true pose and twist of every row (:data:`TRUTH_COLUMNS`) to ``run``."""
+    arr = np.array(truth, dtype=float).reshape(-1, 6)
+    for i, c in enumerate(TRUTH_COLUMNS):
+        run[c] = arr[:, i]
+    return run
+
+
 def simulate(scenario: Scenario, controller: str | None = None,
              duration: float | None = None) -> dict:
     """Closed-loop run; returns a run dict (see :mod:`twomr_sim.engine.timeseries`).
@@ -100,11 +108,12 @@ def simulate(scenario: Scenario, controller: str | None = None,
     z_d_at = reference_sampler(scenario)
     T = plant.period
     N = n_steps(duration if duration is not None else scenario.trajectory["duration"], T)
-    rows = []
-    append = rows.append
+    rows, truth = [], []
+    append, true_state = rows.append, truth.append
     with _no_gc():
         for k in range(N + 1):
             pose, twist = plant.measure()
+            true_state(plant.x[:6])
             t = plant.t
             z_d = z_d_at(t)
             out = ctrl.update(twist, z_d, T, pose_as_published(pose))
@@ -113,7 +122,7 @@ def simulate(scenario: Scenario, controller: str | None = None,
                     *(out.a_hat if out.a_hat is not None else _NAN3), *out.u))
             if k < N:
                 plant.step(out.u)
-    return _to_run(rows)
+    return _with_truth(_to_run(rows), truth)
 
 
 def simulate_open_loop(scenario: Scenario, t_u, u, duration: float | None = None) -> dict:
@@ -125,13 +134,14 @@ def simulate_open_loop(scenario: Scenario, t_u, u, duration: float | None = None
     plant = Plant(scenario.plant)
     T = plant.period
     N = n_steps(duration if duration is not None else float(t_u[-1]), T)
-    rows = []
+    rows, truth = [], []
     for k in range(N + 1):
         pose, twist = plant.measure()
+        truth.append(plant.x[:6])
         t = plant.t
         j = int(np.searchsorted(t_u, t + 1e-9 * T, side="right")) - 1
         uk = tuple(float(v) for v in u[j]) if j >= 0 else (0.0, 0.0, 0.0)
         rows.append((t, *pose, *twist, *_NAN3, *_NAN3, *_NAN3, *_NAN3, *uk))
         if k < N:
             plant.step(uk)
-    return _to_run(rows)
+    return _with_truth(_to_run(rows), truth)

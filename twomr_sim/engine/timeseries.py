@@ -22,6 +22,10 @@ COLUMNS = ("t", "x", "y", "theta", "vx", "vy", "w", "vx_d", "vy_d", "w_d",
 
 CHANNELS = ("vx", "vy", "w")
 
+#: The true pose and twist a run may hold beside :data:`COLUMNS`: a simulated run's
+#: plant state, a bag's ``ground_truth/odom`` (NaN where it has none); not in the CSV.
+TRUTH_COLUMNS = ("x_true", "y_true", "theta_true", "vx_true", "vy_true", "w_true")
+
 
 class InputFileError(ValueError):
     """A problem with a user's file; ``str()`` names the file and line."""
