@@ -15,12 +15,27 @@ from typing import NamedTuple
 class Topic(NamedTuple):
     name: str           # as the node creates it
     type: str           # ROS type, pkg/msg/Type
-    publisher: str      # node that publishes it
+    publisher: str      # node(s) that publish it, comma-separated; "" for a user's tool
     subscribers: tuple  # nodes that subscribe to it
     units: str
     rate: str
     qos: str
     description: str
+    when: str = ""      # a condition of the graph (see CONDITIONS); "" always
+
+
+class Service(NamedTuple):
+    name: str           # as the node creates it
+    type: str           # ROS type, pkg/srv/Type
+    server: str         # node that offers it
+    description: str
+    when: str = ""
+
+
+#: What a topic's or service's ``when`` names: the graph has it only then.
+CONDITIONS = {"lockstep": "twomr bringup --lockstep (plant_node.lockstep)",
+              "description": "plant_node.publish_robot_description",
+              "joint_states": "controller_node.measurement joint_states"}
 
 
 RELIABLE = "reliable, volatile, keep last 10"
@@ -52,12 +67,13 @@ TOPICS = (
           "x, y, z = wheels 1, 2, 3. Bags check and use it: twomr rerun, identify and "
           "report refuse a lockstep bag whose applied voltages differ from the answers "
           "stamped with the same step."),
-    Topic("odom", "nav_msgs/msg/Odometry", "plant_node", ("controller_node",),
+    Topic("odom", "nav_msgs/msg/Odometry", "plant_node, controller_node", ("controller_node",),
           "m, rad, m/s, rad/s", "1 / step_period (200 Hz in the paper config)",
           RELIABLE + " (controller side: parameter odom_qos)",
           "header.stamp = time of the state; frame_id odom, child_frame_id base_link; "
           "pose in odom, twist in base_link (REP 105): linear.x = vx, linear.y = vy, "
-          "angular.z = w. Covariances: see topics.md."),
+          "angular.z = w. Covariances: see topics.md. controller_node publishes its wheel "
+          "odometry here with measurement joint_states (it then does not read it)."),
     Topic("cmd_vel", "geometry_msgs/msg/Twist", "trajectory_node", ("controller_node",),
           "m/s, rad/s", "1 / publish_period; every sim tick in lockstep", RELIABLE,
           "Desired body twist: linear.x = vx_d, linear.y = vy_d, angular.z = w_d. "
@@ -74,7 +90,7 @@ TOPICS = (
           "encoders, else the true travel), velocity [rad/s] (J_b of odom's twist / "
           "wheel_radius, positive along the wheel's drive direction), effort empty. "
           "controller_node subscribes to it instead of odom with measurement joint_states."),
-    Topic("/tf", "tf2_msgs/msg/TFMessage", "plant_node", (),
+    Topic("/tf", "tf2_msgs/msg/TFMessage", "plant_node, controller_node", (),
           "m, rad", "with every odom message while subscribed (plant_node.publish_tf)",
           "reliable, volatile, keep last 100",
           "odom -> base_link (REP 105) from the same pose as odom, same stamp. With "
@@ -92,12 +108,13 @@ TOPICS = (
           "The base's URDF (twomr urdf): a massless root link (base_frame), the body's "
           "mass and inertia on a fixed child (base_link when base_frame is base_footprint, "
           "REP 120), three continuous wheel joints whose links have inertia and collision "
-          "cylinders; urdfdom and MuJoCo load it. Only plant_node publishes it: one per robot."),
+          "cylinders; urdfdom and MuJoCo load it. Only plant_node publishes it: one per robot.",
+          "description"),
     Topic("/clock", "rosgraph_msgs/msg/Clock", "plant_node",
           ("controller_node", "trajectory_node"), "s", "one per step in lockstep only",
           "reliable, transient local, keep last 10 (a late reader gets the latest time; "
           "subscribers: the rclpy clock QoS)",
-          "Simulation time; published by the plant in lockstep mode only."),
+          "Simulation time; published by the plant in lockstep mode only.", "lockstep"),
     Topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", "plant_node, controller_node",
           (), "-", "every diagnostics_period (1 s) per node", RELIABLE,
           "Where rqt_robot_monitor and diagnostic_aggregator look. One DiagnosticStatus per "
@@ -135,11 +152,41 @@ TOPICS = (
     Topic("~/u", "geometry_msgs/msg/Vector3Stamped", "controller_node", (), "V",
           "one per control step while subscribed", RELIABLE,
           "The voltages published on wheel_voltages, stamped with the odometry they answer."),
+    Topic("~/set_pose", "geometry_msgs/msg/PoseWithCovarianceStamped", "",
+          ("controller_node",), "m, rad", "when a user sets the pose", RELIABLE,
+          "Puts the wheel odometry at this pose (rviz's 2D Pose Estimate can be remapped "
+          "here), as the peer's set-pose offers; with measurement joint_states.",
+          "joint_states"),
     Topic("~/status", "diagnostic_msgs/msg/DiagnosticArray", "controller_node", (), "-",
           "one per control step while subscribed", RELIABLE,
           "One DiagnosticStatus: level OK / WARN (limited) / ERROR (holding zero), message, "
           "and key-values saturated, scale, holding, odom_stamp_ns, controller."),
 )
+
+
+SERVICES = (
+    Service("~/reset_odometry", "std_srvs/srv/Trigger", "controller_node",
+            "The wheel odometry's pose back to 0, 0, 0 (the peer's reset_odometry).",
+            "joint_states"),
+)
+
+#: Every rclpy node's own services (parameters, type descriptions): name -> type.
+PARAMETER_SERVICES = {
+    "~/describe_parameters": "rcl_interfaces/srv/DescribeParameters",
+    "~/get_parameter_types": "rcl_interfaces/srv/GetParameterTypes",
+    "~/get_parameters": "rcl_interfaces/srv/GetParameters",
+    "~/get_type_description": "type_description_interfaces/srv/GetTypeDescription",
+    "~/list_parameters": "rcl_interfaces/srv/ListParameters",
+    "~/set_parameters": "rcl_interfaces/srv/SetParameters",
+    "~/set_parameters_atomically": "rcl_interfaces/srv/SetParametersAtomically"}
+
+#: The three nodes of a twomr system.
+NODES = ("plant_node", "trajectory_node", "controller_node")
+
+
+def publishers(t: Topic) -> tuple:
+    """Return the nodes that publish ``t`` (its comma-separated ``publisher``)."""
+    return tuple(p.strip() for p in t.publisher.split(",") if p.strip())
 
 
 def resolved(name: str, namespace: str = "/", node: str = "controller_node") -> str:
@@ -162,9 +209,9 @@ def expected_graph(namespace: str = "/", stamped_cmd_vel: bool = False,
     on ``commands_topic`` (the nodes' parameter of that name).
     """
     out = {}
+    on = {"lockstep": lockstep, "description": description, "joint_states": False}
     for t in TOPICS:
-        if (t.name == "/clock" and not lockstep) or (
-                t.name == "robot_description" and not description):
+        if t.when and not on[t.when]:
             continue
         typ = t.type
         if t.name == "cmd_vel" and stamped_cmd_vel:
@@ -173,6 +220,38 @@ def expected_graph(namespace: str = "/", stamped_cmd_vel: bool = False,
                 "wheel_voltages_stamped": stamped_commands_topic(commands_topic)}.get(
                     t.name, t.name)
         out[resolved(name, namespace)] = typ
+    return out
+
+
+def node_interfaces(namespace: str = "/", commands_topic: str = "wheel_voltages") -> dict:
+    """Return what each node may use: ``{node: {kind: {resolved name: type}}}``.
+
+    ``kind`` is ``publish``, ``subscribe`` (topics), ``reply`` (services it
+    offers) and ``request`` (services it calls; none): every topic and service
+    of :data:`TOPICS` and :data:`SERVICES` under any condition, the voltages on
+    ``commands_topic``, and what every rclpy node creates by itself
+    (``/rosout``, ``/parameter_events``, :data:`PARAMETER_SERVICES`).  The
+    least-privilege policy (:mod:`twomr_control.security_policy`) is written
+    from it, and tests compare it with the live graph.
+    """
+    out = {n: {"publish": {}, "subscribe": {}, "reply": {}, "request": {}} for n in NODES}
+    rename = {"wheel_voltages": commands_topic,
+              "wheel_voltages_stamped": stamped_commands_topic(commands_topic)}
+    for t in TOPICS:
+        types = [t.type] + (["geometry_msgs/msg/TwistStamped"] if t.name == "cmd_vel" else [])
+        for kind, nodes in (("publish", publishers(t)), ("subscribe", t.subscribers)):
+            for n in nodes:
+                name = resolved(rename.get(t.name, t.name), namespace, n)
+                for typ in types:
+                    out[n][kind].setdefault(name, typ if len(types) == 1 else
+                                            " or ".join(types))
+    for s in SERVICES:
+        out[s.server]["reply"][resolved(s.name, namespace, s.server)] = s.type
+    for n in NODES:
+        out[n]["publish"]["/rosout"] = "rcl_interfaces/msg/Log"
+        out[n]["publish"]["/parameter_events"] = "rcl_interfaces/msg/ParameterEvent"
+        for name, typ in PARAMETER_SERVICES.items():
+            out[n]["reply"][resolved(name, namespace, n)] = typ
     return out
 
 

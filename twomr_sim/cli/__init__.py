@@ -26,7 +26,7 @@ from .outputs import Terminated
 #: The verbs' modules, in the order of ``twomr --help``; a verb's name is its
 #: module's with ``-`` for ``_`` (each module's ``NAME``; a test checks).
 VERBS = ("sim", "bringup", "report", "replay", "rerun", "demo", "check_driver", "montecarlo",
-         "excite", "identify", "tune", "commission", "urdf")
+         "excite", "identify", "tune", "commission", "urdf", "security")
 
 
 def verb(module: str):

@@ -1,0 +1,100 @@
+<?xml version="1.0" encoding="UTF-8"?>
+<!-- twomr's least-privilege SROS2 policy, written by twomr security policy from twomr_control/interfaces.py (twomr_msgs_docs/security.md) -->
+<policy version="0.2.0">
+  <enclaves>
+    <enclave path="/twomr/plant_node">
+      <profiles>
+        <profile ns="/" node="plant_node">
+          <topics publish="ALLOW">
+            <topic>/applied_voltages</topic>
+            <topic>/clock</topic>
+            <topic>/diagnostics</topic>
+            <topic>/ground_truth/odom</topic>
+            <topic>/joint_states</topic>
+            <topic>/odom</topic>
+            <topic>/parameter_events</topic>
+            <topic>/robot_description</topic>
+            <topic>/rosout</topic>
+            <topic>/tf</topic>
+          </topics>
+          <topics subscribe="ALLOW">
+            <topic>/wheel_voltages</topic>
+            <topic>/wheel_voltages_stamped</topic>
+          </topics>
+          <services reply="ALLOW">
+            <service>/plant_node/describe_parameters</service>
+            <service>/plant_node/get_parameter_types</service>
+            <service>/plant_node/get_parameters</service>
+            <service>/plant_node/get_type_description</service>
+            <service>/plant_node/list_parameters</service>
+            <service>/plant_node/set_parameters</service>
+            <service>/plant_node/set_parameters_atomically</service>
+          </services>
+        </profile>
+      </profiles>
+    </enclave>
+    <enclave path="/twomr/trajectory_node">
+      <profiles>
+        <profile ns="/" node="trajectory_node">
+          <topics publish="ALLOW">
+            <topic>/cmd_vel</topic>
+            <topic>/parameter_events</topic>
+            <topic>/rosout</topic>
+          </topics>
+          <topics subscribe="ALLOW">
+            <topic>/clock</topic>
+          </topics>
+          <services reply="ALLOW">
+            <service>/trajectory_node/describe_parameters</service>
+            <service>/trajectory_node/get_parameter_types</service>
+            <service>/trajectory_node/get_parameters</service>
+            <service>/trajectory_node/get_type_description</service>
+            <service>/trajectory_node/list_parameters</service>
+            <service>/trajectory_node/set_parameters</service>
+            <service>/trajectory_node/set_parameters_atomically</service>
+          </services>
+        </profile>
+      </profiles>
+    </enclave>
+    <enclave path="/twomr/controller_node">
+      <profiles>
+        <profile ns="/" node="controller_node">
+          <topics publish="ALLOW">
+            <topic>/controller_node/error</topic>
+            <topic>/controller_node/gain</topic>
+            <topic>/controller_node/reference</topic>
+            <topic>/controller_node/sigma</topic>
+            <topic>/controller_node/status</topic>
+            <topic>/controller_node/u</topic>
+            <topic>/controller_node/u_eq</topic>
+            <topic>/controller_node/u_sw</topic>
+            <topic>/diagnostics</topic>
+            <topic>/odom</topic>
+            <topic>/parameter_events</topic>
+            <topic>/rosout</topic>
+            <topic>/tf</topic>
+            <topic>/wheel_voltages</topic>
+            <topic>/wheel_voltages_stamped</topic>
+          </topics>
+          <topics subscribe="ALLOW">
+            <topic>/clock</topic>
+            <topic>/cmd_vel</topic>
+            <topic>/controller_node/set_pose</topic>
+            <topic>/joint_states</topic>
+            <topic>/odom</topic>
+          </topics>
+          <services reply="ALLOW">
+            <service>/controller_node/describe_parameters</service>
+            <service>/controller_node/get_parameter_types</service>
+            <service>/controller_node/get_parameters</service>
+            <service>/controller_node/get_type_description</service>
+            <service>/controller_node/list_parameters</service>
+            <service>/controller_node/reset_odometry</service>
+            <service>/controller_node/set_parameters</service>
+            <service>/controller_node/set_parameters_atomically</service>
+          </services>
+        </profile>
+      </profiles>
+    </enclave>
+  </enclaves>
+</policy>
