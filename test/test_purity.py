@@ -23,9 +23,9 @@ ALLOWED = {
     # plant, offline loop, metrics, figures, bags read with rosbags (not rclpy)
     # + the optional helpers (requirements/optional.txt): twomr montecarlo's batch
     # scheduler and progress bar, the compiled plant stepper (twomr_sim/engine/jit.py),
-    # Sobol' indices (twomr_sim/analysis/sobol.py)
+    # Sobol' indices (twomr_sim/analysis/sobol.py), the SROS2 keystore (system/keystore.py)
     "twomr_sim": {"numpy", "yaml", "matplotlib", "rosbags", "ament_index_python", "dask",
-                  "tqdm", "numba", "SALib"},
+                  "tqdm", "numba", "SALib", "cryptography"},
 }
 OURS = set(PACKAGES)
 

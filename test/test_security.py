@@ -127,3 +127,74 @@ def test_every_node_uses_exactly_what_the_policy_allows(tmp_path):
         for kind in KINDS:
             unused = set(root[name][kind]) - union[name][kind]
             assert not unused, f"{name} is allowed {sorted(unused)} ({kind}) but never used it"
+
+
+def _openssl(*args):
+    return subprocess.run(["openssl", *args], capture_output=True, text=True, timeout=60)
+
+
+def test_the_keystore_is_sros2s_layout_signed_by_its_ca(tmp_path):
+    """twomr security keystore: the files sros2 makes, each certificate chained to the CA,
+    both signed documents verified by openssl against the permissions CA, the permissions
+    the policy's names as DDS topics for the certificate's subject, keys private."""
+    pytest.importorskip("cryptography")
+    import shutil
+    if shutil.which("openssl") is None:
+        pytest.skip("openssl is not installed")
+    ks = tmp_path / "ks"
+    r = subprocess.run([str(BIN / "twomr"), "security", "keystore", "--out", str(ks),
+                        "--namespace", "/robot1"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    for f in ("public/ca.cert.pem", "private/ca.key.pem", "enclaves/governance.p7s"):
+        assert (ks / f).is_file(), f
+    assert (ks / "private" / "ca.key.pem").stat().st_mode & 0o077 == 0
+    table = node_interfaces("/robot1")
+    for node in NODES:
+        enclave = enclave_path(node, "/robot1")
+        d = ks / "enclaves" / enclave.strip("/")
+        assert (d / "key.pem").stat().st_mode & 0o077 == 0
+        v = _openssl("verify", "-CAfile", str(d / "identity_ca.cert.pem"), str(d / "cert.pem"))
+        assert v.returncode == 0 and v.stdout.strip().endswith("OK"), v.stdout + v.stderr
+        subject = _openssl("x509", "-in", str(d / "cert.pem"), "-noout", "-subject", "-nameopt",
+                           "RFC2253").stdout.strip().removeprefix("subject=")
+        assert subject == f"CN={enclave}"
+        for doc in ("governance", "permissions"):
+            out = tmp_path / f"{node}.{doc}.xml"
+            s = _openssl("smime", "-verify", "-text", "-in", str(d / f"{doc}.p7s"), "-CAfile",
+                         str(d / "permissions_ca.cert.pem"), "-out", str(out))
+            assert s.returncode == 0 and "Verification successful" in s.stderr, s.stderr
+        assert out.read_text().replace("\r", "") == (d / "permissions.xml").read_text()
+        grant = ET.parse(str(d / "permissions.xml")).getroot().find("permissions/grant")
+        assert grant.get("name") == enclave and grant.findtext("subject_name") == subject
+        assert grant.findtext("default") == "DENY"
+        pub = {t.text for t in grant.iterfind("allow_rule/publish/topics/topic")}
+        sub = {t.text for t in grant.iterfind("allow_rule/subscribe/topics/topic")}
+        assert {"rt" + n for n in table[node]["publish"]} <= pub
+        assert {"rt" + n for n in table[node]["subscribe"]} <= sub
+        assert ("rt/robot1/wheel_voltages" in pub) == (node == "controller_node")
+        assert all(n.startswith(("rt/", "rq/", "rr/")) for n in pub | sub)
+    gov = ET.parse(str(ks / "enclaves" / "governance.xml")).getroot()
+    assert gov.findtext("domain_access_rules/domain_rule/"
+                        "allow_unauthenticated_participants") == "false"
+    # a second keystore into the same place is refused, nothing touched
+    again = subprocess.run([str(BIN / "twomr"), "security", "keystore", "--out", str(ks)],
+                           capture_output=True, text=True, timeout=120)
+    assert again.returncode == 2 and (d / "cert.pem").is_file()
+
+
+@pytest.mark.dds
+def test_bringup_secure_refuses_where_the_middleware_cannot_enforce_it(tmp_path):
+    """This machine's PyPI Fast DDS has no security: --secure exits 2 in one line and
+    starts nothing; a keystore without the enclaves is refused first, naming the file."""
+    pytest.importorskip("cryptography")
+    d = next_domain()
+    ks = tmp_path / "ks"
+    subprocess.run([str(BIN / "twomr"), "security", "keystore", "--out", str(ks)],
+                   check=True, capture_output=True, timeout=120)
+    r = subprocess.run([str(BIN / "twomr"), "bringup", "--secure", str(ks), "--duration", "1"],
+                       env=ros_env(d), capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert "security" in r.stderr and "nothing was started" in r.stderr
+    r = subprocess.run([str(BIN / "twomr"), "bringup", "--secure", str(ks), "--namespace", "/r1"],
+                       env=ros_env(d), capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "enclaves/twomr/r1/plant_node" in r.stderr, r.stderr

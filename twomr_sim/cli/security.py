@@ -1,4 +1,4 @@
-"""``twomr security policy``: the nodes' least-privilege SROS2 policy for a robot."""
+"""``twomr security policy|keystore``: the nodes' least-privilege SROS2 policy and keystore."""
 
 from __future__ import annotations
 
@@ -10,26 +10,32 @@ from twomr_control.security_policy import policy_xml
 from . import common
 
 NAME = "security"
-HELP = "write the least-privilege SROS2 policy of the three nodes (sros2's XML)"
+HELP = "write the three nodes' least-privilege SROS2 policy, or a keystore for it"
 DESCRIPTION = (
     "policy: write the SROS2 policy (sros2's policy XML, version 0.2.0) that lets each of "
     "plant_node, trajectory_node and controller_node publish, subscribe and serve exactly "
     "the topics and services it uses, in --namespace and with the params file's "
     "commands_topic, written from the interface table (twomr_control/interfaces.py). "
     "Feed it to `ros2 security create_permission` on a ROS install with security "
-    "(twomr_msgs_docs/security.md). Prints to stdout unless --out is given.")
+    "(twomr_msgs_docs/security.md). Prints to stdout unless --out is given. "
+    "keystore: write a keystore in sros2's layout into the new folder --out (what ros2 "
+    "security create_keystore and create_enclave make): one P-256 CA for identities and "
+    "permissions, one certificate and key per node's enclave (/twomr[/NS]/NODE), the "
+    "governance and each node's permissions (from the same policy) signed as detached "
+    "S/MIME; needs the cryptography package (requirements/optional.txt).")
 
 
 def add_arguments(parser) -> None:
     """Declare ``twomr security``'s options."""
-    parser.add_argument("action", choices=("policy",),
-                        help="what to write: policy (the permissions' source)")
+    parser.add_argument("action", choices=("policy", "keystore"),
+                        help="what to write: policy (the permissions' source) or keystore "
+                        "(a folder: --out)")
     common.add_params(parser, what="params file (its commands_topic names the voltages)")
     common.add_overrides(parser, example="controller_node.commands_topic:=/wheels/commands")
     common.add_namespace(parser, "the robot's namespace, e.g. /robot1 (default: none)")
-    parser.add_argument("--out", type=common.non_empty, metavar="FILE.xml",
-                        help="write the policy to this new file (refused if it exists unless "
-                        "--force) instead of stdout")
+    parser.add_argument("--out", type=common.non_empty, metavar="PATH",
+                        help="policy: write it to this new file instead of stdout; keystore: "
+                        "the new folder (required); refused if it exists unless --force")
     parser.add_argument("--force", action="store_true", help="replace an existing --out")
 
 
@@ -43,6 +49,8 @@ def run(args) -> int:
             f"controller_node.commands_topic {topic!r} and plant_node.commands_topic "
             f"{scenario.plant['commands_topic']!r} differ: the voltages would not reach the "
             "plant; set both to the same topic")
+    if args.action == "keystore":
+        return _keystore(args, files, topic)
     out = common.check_out(args.out, args.force, kind="file", inputs=files or ()) \
         if args.out else None
     text = policy_xml(args.namespace or "/", topic)
@@ -51,4 +59,23 @@ def run(args) -> int:
     else:
         common.staged_file(out, text, replace=args.force)
         print(f"wrote {out}")
+    return 0
+
+
+def _keystore(args, files, topic) -> int:
+    """Check the output and the library, then write the keystore through a staging folder."""
+    from ..system import keystore
+    if not args.out:
+        raise common.UsageError("keystore needs --out FOLDER (a new folder for the keystore)")
+    out = common.check_out(args.out, args.force, inputs=files or ())
+    if not keystore.available():
+        raise common.UsageError("keystore needs the cryptography package: .venv/bin/python -m "
+                                "pip install cryptography (requirements/optional.txt), or use "
+                                "ros2 security on a ROS install (security.md)")
+    with common.staged_folder(out, replace=args.force) as tmp:
+        names = keystore.write_keystore(tmp, args.namespace or "/", topic)
+        (tmp / "private").chmod(0o700)
+    print(f"wrote {out}: enclaves {', '.join(names)}")
+    print(f"use: ROS_SECURITY_KEYSTORE={out} ROS_SECURITY_ENABLE=true "
+          "ROS_SECURITY_STRATEGY=Enforce, and --ros-args --enclave ENCLAVE per node")
     return 0

@@ -1,0 +1,177 @@
+"""An SROS2 keystore for the three nodes, in sros2's layout, written with ``cryptography``.
+
+What ``ros2 security create_keystore`` and ``create_enclave`` make, for the
+policy's enclaves (:mod:`twomr_control.security_policy`)::
+
+    public/ca.cert.pem, identity_ca.cert.pem, permissions_ca.cert.pem
+    private/ca.key.pem, identity_ca.key.pem, permissions_ca.key.pem     (0600)
+    enclaves/governance.xml, governance.p7s
+    enclaves/<enclave>/cert.pem, key.pem (0600), identity_ca.cert.pem,
+        permissions_ca.cert.pem, governance.p7s, permissions.xml, permissions.p7s
+
+One self-signed P-256 CA is both the identity and the permissions CA (as
+sros2 makes it); each enclave has a P-256 key and a certificate with subject
+``CN=<enclave>`` signed by it; the governance and each permissions document
+are signed by the CA as detached S/MIME (what Fast DDS reads).  The
+``cryptography`` package is imported only here (requirements/optional.txt).
+"""
+
+from __future__ import annotations
+
+import datetime
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+from twomr_control.interfaces import NODES, node_interfaces
+from twomr_control.security_policy import enclave_path, governance_xml, permissions_xml
+
+__all__ = ["VALID_DAYS", "available", "check_keystore", "middleware_security",
+           "security_env", "write_keystore"]
+
+#: Validity of the CA, the certificates and the grants [days].
+VALID_DAYS = 3650
+
+
+def available() -> bool:
+    """Tell whether ``cryptography`` can be imported (twomr security keystore needs it)."""
+    try:
+        import cryptography.x509  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _name(cn: str):
+    from cryptography import x509
+    from cryptography.x509.oid import NameOID
+    return x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, cn)])
+
+
+def _certificate(subject: str, key, issuer: str, issuer_key, start, end, ca: bool):
+    from cryptography import x509
+    from cryptography.hazmat.primitives import hashes
+    b = (x509.CertificateBuilder().subject_name(_name(subject)).issuer_name(_name(issuer))
+         .public_key(key.public_key()).serial_number(x509.random_serial_number())
+         .not_valid_before(start).not_valid_after(end)
+         .add_extension(x509.BasicConstraints(ca=ca, path_length=None if not ca else 0),
+                        critical=True))
+    return b.sign(issuer_key, hashes.SHA256())
+
+
+def _pem_key(key) -> bytes:
+    from cryptography.hazmat.primitives import serialization
+    return key.private_bytes(serialization.Encoding.PEM, serialization.PrivateFormat.PKCS8,
+                             serialization.NoEncryption())
+
+
+def _pem_cert(cert) -> bytes:
+    from cryptography.hazmat.primitives import serialization
+    return cert.public_bytes(serialization.Encoding.PEM)
+
+
+def _smime(text: str, cert, key) -> bytes:
+    """``text`` signed by ``cert``/``key`` as detached S/MIME (openssl smime -sign -text)."""
+    from cryptography.hazmat.primitives import hashes, serialization
+    from cryptography.hazmat.primitives.serialization import pkcs7
+    return (pkcs7.PKCS7SignatureBuilder().set_data(text.encode())
+            .add_signer(cert, key, hashes.SHA256())
+            .sign(serialization.Encoding.SMIME, [pkcs7.PKCS7Options.Text,
+                                                 pkcs7.PKCS7Options.DetachedSignature]))
+
+
+def _write(path: Path, data: bytes, private: bool = False) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600 if private else 0o644)
+    with os.fdopen(fd, "wb") as fh:
+        fh.write(data)
+
+
+def write_keystore(root: Path, namespace: str = "/", commands_topic: str = "wheel_voltages",
+                   now=None) -> list:
+    """Write the keystore into the new, empty folder ``root``; return the enclaves' names.
+
+    ``namespace`` and ``commands_topic`` choose the policy (as ``twomr
+    security policy``); ``now`` (a UTC datetime) is the start of every
+    validity (default: now, a minute back).
+    """
+    from cryptography.hazmat.primitives.asymmetric import ec
+    root = Path(root)
+    start = (now or datetime.datetime.now(datetime.timezone.utc)) - datetime.timedelta(
+        minutes=1)
+    end = start + datetime.timedelta(days=VALID_DAYS)
+    ca_key = ec.generate_private_key(ec.SECP256R1())
+    ca = _certificate("twomr keystore CA", ca_key, "twomr keystore CA", ca_key, start, end,
+                      ca=True)
+    for name in ("ca", "identity_ca", "permissions_ca"):
+        _write(root / "public" / f"{name}.cert.pem", _pem_cert(ca))
+        _write(root / "private" / f"{name}.key.pem", _pem_key(ca_key), private=True)
+    gov = governance_xml()
+    gov_signed = _smime(gov, ca, ca_key)
+    _write(root / "enclaves" / "governance.xml", gov.encode())
+    _write(root / "enclaves" / "governance.p7s", gov_signed)
+    table = node_interfaces("/" + namespace.strip("/"), commands_topic)
+    stamp = "%Y-%m-%dT%H:%M:%S"
+    names = []
+    for node in NODES:
+        enclave = enclave_path(node, namespace)
+        d = root / "enclaves" / enclave.strip("/")
+        key = ec.generate_private_key(ec.SECP256R1())
+        cert = _certificate(enclave, key, "twomr keystore CA", ca_key, start, end, ca=False)
+        perms = permissions_xml(enclave, f"CN={enclave}", table[node], start.strftime(stamp),
+                                end.strftime(stamp))
+        _write(d / "key.pem", _pem_key(key), private=True)
+        _write(d / "cert.pem", _pem_cert(cert))
+        for ca_name in ("identity_ca", "permissions_ca"):
+            _write(d / f"{ca_name}.cert.pem", _pem_cert(ca))
+        _write(d / "governance.p7s", gov_signed)
+        _write(d / "permissions.xml", perms.encode())
+        _write(d / "permissions.p7s", _smime(perms, ca, ca_key))
+        names.append(enclave)
+    return names
+
+
+#: The files each enclave of a keystore must hold.
+ENCLAVE_FILES = ("cert.pem", "key.pem", "identity_ca.cert.pem", "permissions_ca.cert.pem",
+                 "governance.p7s", "permissions.p7s")
+
+
+def check_keystore(root, namespace: str = "/") -> list:
+    """Return what the keystore ``root`` lacks for the three nodes' enclaves ([] if none)."""
+    root = Path(root)
+    missing = []
+    for node in NODES:
+        d = root / "enclaves" / enclave_path(node, namespace).strip("/")
+        missing += [str(d / f) for f in ENCLAVE_FILES if not (d / f).is_file()]
+    return missing
+
+
+def security_env(root, env=None) -> dict:
+    """Return ``env`` (default: this process's) with SROS2 enforcing the keystore ``root``."""
+    env = dict(os.environ if env is None else env)
+    env.update(ROS_SECURITY_KEYSTORE=str(Path(root).absolute()), ROS_SECURITY_ENABLE="true",
+               ROS_SECURITY_STRATEGY="Enforce")
+    return env
+
+
+#: What the PyPI Fast DDS (built without DDS security) says when a node gets an enclave.
+NO_SECURITY = "doesn't have the security libraries"
+
+
+def middleware_security(root, enclave: str, timeout: float = 30.0) -> tuple:
+    """Try one node in ``enclave`` of the keystore ``root``: ``(works, what it said)``.
+
+    A node in a process of its own (the probe's failure cannot touch the
+    caller's rclpy), with the keystore enforced; False with the middleware's
+    own words when it refused (e.g. a Fast DDS built without security).
+    """
+    code = ("import rclpy\n"
+            f"rclpy.init(args=['--ros-args', '--enclave', {enclave!r}])\n"
+            "rclpy.create_node('twomr_security_probe').destroy_node()\n"
+            "rclpy.shutdown()\n")
+    r = subprocess.run([sys.executable, "-c", code], env=security_env(root),
+                       capture_output=True, text=True, timeout=timeout)
+    said = (r.stderr.strip().splitlines() or [""])
+    said = next((line for line in said if "rror" in line), said[-1])
+    return r.returncode == 0, said
