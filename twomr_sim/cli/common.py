@@ -277,6 +277,24 @@ def existing_path(text: str, what="file") -> Path:
 # ------------------------------------------------------------- outputs
 # (the output rule lives in .outputs; these names are re-exported for the verbs)
 
+def text_out(args, inputs=()):
+    """Return the checked ``--out`` file of a command that prints without it, or None.
+
+    ``args.out`` and ``args.force`` as :func:`check_out` takes them, before any
+    work; :func:`write_text_out` writes the text there (or to stdout).
+    """
+    return check_out(args.out, args.force, kind="file", inputs=inputs) if args.out else None
+
+
+def write_text_out(out, text: str, force: bool) -> None:
+    """Write ``text`` to ``out`` (staged; says so), or to stdout when ``out`` is None."""
+    if out is None:
+        sys.stdout.write(text)
+    else:
+        staged_file(out, text, replace=force)
+        print(f"wrote {out}")
+
+
 def error(command: str, message) -> None:
     """Print one error line for ``twomr COMMAND``."""
     text = " ".join(str(message).split("\n"))
@@ -289,4 +307,5 @@ __all__ = ["MARKER", "MAX_DURATION", "MAX_ROWS", "NODES", "Parser", "RunFailed",
            "add_storage", "add_topic_options", "check_out", "default_config", "duration",
            "error", "existing_path", "name_list", "namespace", "number", "one_controller",
            "overrides_of", "params_label", "params_of", "positive", "share_dir",
-           "staged_file", "staged_files", "staged_folder", "topic_names"]
+           "staged_file", "staged_files", "staged_folder", "text_out", "topic_names",
+           "write_text_out"]

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import sys
-
 from twomr_control.config import load_scenario
 from twomr_control.security_policy import policy_xml
 
@@ -51,14 +49,8 @@ def run(args) -> int:
             "plant; set both to the same topic")
     if args.action == "keystore":
         return _keystore(args, files, topic)
-    out = common.check_out(args.out, args.force, kind="file", inputs=files or ()) \
-        if args.out else None
-    text = policy_xml(args.namespace or "/", topic)
-    if out is None:
-        sys.stdout.write(text)
-    else:
-        common.staged_file(out, text, replace=args.force)
-        print(f"wrote {out}")
+    out = common.text_out(args, files or ())
+    common.write_text_out(out, policy_xml(args.namespace or "/", topic), args.force)
     return 0
 
 

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import sys
-
 from twomr_control.config import load_scenario
 from twomr_control.description import urdf
 
@@ -39,12 +37,6 @@ def run(args) -> int:
     """Check the params (and the output), then write the URDF."""
     files = common.params_of(args)
     scenario = load_scenario(files, overrides=common.overrides_of(args))
-    out = common.check_out(args.out, args.force, kind="file", inputs=files or ()) \
-        if args.out else None
-    text = urdf(scenario.plant, robot_name=args.name)
-    if out is None:
-        sys.stdout.write(text)
-    else:
-        common.staged_file(out, text, replace=args.force)
-        print(f"wrote {out}")
+    out = common.text_out(args, files or ())
+    common.write_text_out(out, urdf(scenario.plant, robot_name=args.name), args.force)
     return 0
