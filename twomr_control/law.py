@@ -142,8 +142,9 @@ def pose_error(pose_d, pose) -> tuple:
     rad] in the odometry frame.  It takes the place of ``integral(e)`` in eq.
     15: ``dE/dt = e - w S E_xy + (R(E_theta) - I) v_d`` (``S`` the 90-degree
     rotation, ``v_d`` the reference's translation), where the skew term only
-    rotates ``E_xy`` and the last is second order in the error
-    (control_design.md section 10).
+    rotates ``E_xy`` and the last couples the heading error into the position
+    error (``|E_theta| |v_d|``); the heading's own error obeys
+    ``dE_theta/dt = e_w`` exactly (control_design.md section 10).
     """
     dx, dy = pose_d[0] - pose[0], pose_d[1] - pose[1]
     c, s = math.cos(pose[2]), math.sin(pose[2])
