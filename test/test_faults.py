@@ -272,6 +272,46 @@ def test_a_node_whose_shutdown_hangs_still_exits_after_the_grace(tmp_path, where
     assert "Timeout (0:00:01)!" in err and "in <lambda>" in err, err   # where it hung
 
 
+INTERRUPTED_INSIDE_RCLPY = """
+import os, signal, sys
+import rclpy
+from rclpy.signals import SignalHandlerOptions
+from twomr_control.ros.node_common import note_sigint, spin
+if sys.argv[1] == "noted":
+    note_sigint()
+# without rclpy's handlers the context never shuts down by itself: the race is forced
+# (rclpy's handler shuts it down from another thread, later on a busy machine)
+rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+node = rclpy.create_node("interrupted")
+def tick():
+    try:
+        os.kill(os.getpid(), signal.SIGINT)
+        for _ in range(100000):
+            pass                # the KeyboardInterrupt is raised in here
+    except KeyboardInterrupt:   # what rclpy's C++ makes of one that lands inside it
+        raise RuntimeError("Unable to convert call argument '0' to Python object") from None
+node.create_timer(0.05, tick)
+print("spinning", flush=True)
+spin(node)
+"""
+
+
+@pytest.mark.parametrize("noted", [True, False])
+def test_a_ctrl_c_that_lands_inside_rclpy_still_ends_the_node_cleanly(noted):
+    """A SIGINT whose KeyboardInterrupt comes out of rclpy's C++ as another error (seen
+    once in CI: controller_node ended with status 1 and "Unable to convert call argument
+    '0' to Python object" when bring-up stopped it under a CPU hog): with note_sigint, as
+    every node's entry point has it, the node ends with status 0 and no traceback even
+    while its context still looks fine; without, the same error is a crash."""
+    p = subprocess.run([sys.executable, "-c", INTERRUPTED_INSIDE_RCLPY,
+                        "noted" if noted else "plain"], env=ros_env(next_domain()),
+                       capture_output=True, text=True, timeout=60)
+    if noted:
+        assert p.returncode == 0 and "Traceback" not in p.stderr, p.stderr
+    else:
+        assert p.returncode == 1 and "Unable to convert call argument" in p.stderr, p.stderr
+
+
 def test_a_controller_that_never_gets_odometry_says_so(tmp_path):
     """Five seconds without any measurement or cmd_vel: one warning per input, naming it."""
     d = next_domain()

@@ -25,7 +25,7 @@ from rclpy.lifecycle import LifecycleNode, State, TransitionCallbackReturn
 
 from .controller_node import ControllerNode
 from .controller_state import ZERO3
-from .node_common import help_and_exit_if_asked, spin
+from .node_common import help_and_exit_if_asked, note_sigint, spin
 
 
 class ManagedControllerNode(ControllerNode, LifecycleNode):
@@ -119,6 +119,7 @@ def main(args=None):
     import rclpy
     argv = sys.argv if args is None else args
     help_and_exit_if_asked(argv, "managed_controller_node", DESCRIPTION, "controller_node")
+    note_sigint()
     rclpy.init(args=argv)
     spin(ManagedControllerNode(argv))
 

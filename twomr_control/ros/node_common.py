@@ -13,7 +13,9 @@ default, so the node still starts.
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+import threading
 import time
 
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
@@ -359,6 +361,32 @@ class _ShutdownDeadline:
             faulthandler.dump_traceback_later(self.grace, exit=True)
 
 
+#: Set once this process got SIGINT (Ctrl-C, or a supervisor stopping it): see
+#: :func:`note_sigint`.
+SIGINT_RECEIVED = threading.Event()
+
+
+def _on_sigint(signum, frame) -> None:
+    SIGINT_RECEIVED.set()
+    raise KeyboardInterrupt
+
+
+def note_sigint() -> None:
+    """Remember a SIGINT before it becomes KeyboardInterrupt; call before ``rclpy.init``.
+
+    rclpy's own handler (installed by ``rclpy.init``) wakes the executor and
+    then calls the handler that was there before it, which raises
+    KeyboardInterrupt in Python.  That exception can land inside a call into
+    rclpy's C++ (taking a message, say), which then reports a pending error
+    as its own ("Unable to convert call argument ... to Python object"):
+    the Ctrl-C is lost and the node would end with a traceback and status 1
+    while its context still looks fine.  With this flag :func:`spin` knows
+    the stop was asked for.  Only Python's default handler is replaced.
+    """
+    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+        signal.signal(signal.SIGINT, _on_sigint)
+
+
 def spin(node, grace: float = SHUTDOWN_GRACE) -> None:
     """Spin until Ctrl-C, SIGTERM or shutdown; then destroy the node cleanly.
 
@@ -377,8 +405,9 @@ def spin(node, grace: float = SHUTDOWN_GRACE) -> None:
         pass
     except Exception:
         # A callback caught half-way by a shutdown (Ctrl-C, SIGTERM) fails to
-        # publish on the closed context: that is the shutdown, not an error.
-        if node.context.ok():
+        # publish on the closed context, or a Ctrl-C lands inside rclpy's C++ and
+        # comes out as another error (note_sigint): that is the shutdown, not an error.
+        if node.context.ok() and not SIGINT_RECEIVED.is_set():
             raise
     finally:
         deadline.arm()
@@ -411,6 +440,7 @@ def node_main(node_cls, name: str, description: str):
             _refuse(f"{name}: {problem}")
         try:
             help_and_exit_if_asked(argv, name, description, name)
+            note_sigint()
             rclpy.init(args=argv)
         except RCLInvalidROSArgsError as exc:
             text = " ".join(str(exc).split()).split(", at ")[0]
