@@ -7,24 +7,28 @@ import xml.etree.ElementTree as ET
 
 import pytest
 
-from twomr_control.interfaces import NODES, node_interfaces
+from twomr_control.interfaces import NODES, PRINCIPALS, node_interfaces
 from twomr_control.security_policy import enclave_path, policy_xml
 
 from conftest import PAPER_CONFIG
-from ros_helpers import BIN, next_domain, ros_env, ros_node, stop_bringup
+from ros_helpers import BIN, next_domain, ros_env, ros_node, start_node, stop_bringup, write_params
 
 ROOT = PAPER_CONFIG.parents[1]
 KINDS = ("publish", "subscribe", "reply")
 VERB = {"publish": "publishes", "subscribe": "subscribes to", "reply": "offers"}
 
 
+#: Who may publish the wheel voltages: the controller (either kind) and check-driver.
+COMMANDERS = {"controller_node", "managed_controller_node", "twomr_check_driver"}
+
+
 def _allowed(text: str) -> dict:
-    """``{node: {kind: set of names}}`` of a policy file, read as sros2 reads it."""
+    """``{enclave name: {kind: set of names}}`` of a policy file, read as sros2 reads it."""
     out = {}
     for enclave in ET.fromstring(text).iter("enclave"):
         for profile in enclave.iter("profile"):
-            node = profile.get("node")
-            d = out.setdefault(node, {k: set() for k in KINDS + ("request",)})
+            name = enclave.get("path").rsplit("/", 1)[1]
+            d = out.setdefault(name, {k: set() for k in KINDS + ("request",)})
             for group in profile:
                 kind = next(iter(group.attrib))
                 assert group.attrib[kind] == "ALLOW"
@@ -36,11 +40,21 @@ def test_the_shipped_policy_is_the_generated_one():
     shipped = (ROOT / "config" / "sros2_policy.xml").read_text()
     assert shipped == policy_xml(), "run: twomr security policy --out config/sros2_policy.xml"
     allowed = _allowed(shipped)
-    assert set(allowed) == set(NODES)
-    # who may command the wheels: the controller alone
-    for node, d in allowed.items():
-        assert ("/wheel_voltages" in d["publish"]) == (node == "controller_node")
+    assert list(allowed) == [p.enclave for p in PRINCIPALS]
+    # who may command the wheels: the controller (plain or managed) and check-driver
+    for name, d in allowed.items():
+        assert ("/wheel_voltages" in d["publish"]) == (name in COMMANDERS), name
     assert allowed["trajectory_node"]["publish"] == {"/cmd_vel", "/rosout", "/parameter_events"}
+    # the tools own no service; the managed controller is the controller plus the lifecycle
+    assert not allowed["twomr_bringup"]["reply"] and not allowed["twomr_check_driver"]["reply"]
+    assert allowed["twomr_bringup"]["publish"] == {"/rosout", "/parameter_events"}
+    m, c = allowed["managed_controller_node"], allowed["controller_node"]
+    assert m["reply"] - c["reply"] == {"/controller_node/change_state",
+                                       "/controller_node/get_state",
+                                       "/controller_node/get_available_states",
+                                       "/controller_node/get_available_transitions",
+                                       "/controller_node/get_transition_graph"}
+    assert m["publish"] - c["publish"] == {"/controller_node/transition_event"}
 
 
 def test_a_namespace_and_a_remapped_command_topic_are_in_the_policy():
@@ -64,26 +78,42 @@ def test_the_cli_refuses_voltages_the_plant_would_not_hear(tmp_path):
     assert not (tmp_path / "p.xml").exists()
 
 
+def _endpoints(node, name: str, ns: str) -> dict:
+    """What node ``ns``/``name`` has on the graph: ``{kind: set of names}``."""
+    return {"publish": {n for n, _ in node.get_publisher_names_and_types_by_node(name, ns)},
+            "subscribe": {n for n, _ in node.get_subscriber_names_and_types_by_node(name, ns)},
+            "reply": {n for n, _ in node.get_service_names_and_types_by_node(name, ns)}}
+
+
+def _supervisor(node) -> str | None:
+    """The node name of the bring-up's supervisor and recorder (twomr_bringup_<pid>)."""
+    return next((n for n, _ in node.get_node_names_and_namespaces()
+                 if n.startswith("twomr_bringup_")), None)
+
+
 def _used(node, spin, namespace: str) -> dict:
-    """What the three nodes have on the graph: ``{node: {kind: set of names}}``."""
+    """What the three nodes and the supervisor have: ``{enclave name: {kind: names}}``."""
     ns = "/" + namespace.strip("/") if namespace.strip("/") else "/"
 
     def read():
         out = {}
-        for name in NODES:
-            try:
-                out[name] = {
-                    "publish": {n for n, _ in
-                                node.get_publisher_names_and_types_by_node(name, ns)},
-                    "subscribe": {n for n, _ in
-                                  node.get_subscriber_names_and_types_by_node(name, ns)},
-                    "reply": {n for n, _ in node.get_service_names_and_types_by_node(name, ns)}}
-            except Exception:             # (the node is not discovered yet)
-                return None
+        try:
+            for name in NODES:
+                out[name] = _endpoints(node, name, ns)
+            sup = _supervisor(node)
+            out["twomr_bringup"] = _endpoints(node, sup, "/") if sup else {}
+        except Exception:                 # (a node is not discovered yet)
+            return None
         return out
 
-    assert spin(30.0, until=lambda: (read() or {}).get("controller_node", {}).get("publish")), \
-        "the nodes did not appear on the graph"
+    def ready():
+        r = read() or {}
+        # the recorder subscribes to the controller's state topics last of all
+        return r.get("controller_node", {}).get("publish") and any(
+            t.endswith("controller_node/u") for t in r.get("twomr_bringup", {}).get(
+                "subscribe", ()))
+
+    assert spin(30.0, until=ready), "the nodes did not appear on the graph"
     spin(2.0)                             # every endpoint discovered
     return read()
 
@@ -93,40 +123,134 @@ def _strip(names, namespace: str) -> set:
     return {n[len(ns):] if ns and n.startswith(ns + "/") else n for n in names}
 
 
+def _within(used: dict, allowed: dict, where: str) -> None:
+    for kind in KINDS:
+        extra = used[kind] - set(allowed[kind])
+        assert not extra, f"{where} {VERB[kind]} {sorted(extra)}: not in the policy"
+
+
+#: A recorded real-time bring-up in /robot1 with a ros2_control shaped measurement, every
+#: process in its enclave of KEYSTORE's names (security off: this middleware has none).
+_SECURE_RUN = """
+import sys
+from twomr_sim.ros.bringup import Bringup
+from twomr_sim.system.keystore import Security
+extra = {"controller_node": {"measurement": "joint_states", "publish_tf": True},
+         "plant_node": {"publish_tf": False, "publish_robot_description": True}}
+b = Bringup([sys.argv[1]], namespace="/robot1", record=sys.argv[2], extra=extra,
+            security=Security(sys.argv[3], "/robot1", enforce=False), quiet=True)
+sys.exit(b.run().status)
+"""
+
+
 @pytest.mark.dds
 def test_every_node_uses_exactly_what_the_policy_allows(tmp_path):
-    """Two bring-ups: lockstep at the root, and real time in /robot1 with a ros2_control
-    shaped measurement (joint_states, the controller's /tf and odometry, reset service,
-    set-pose topic) and the URDF.  Each node's publishers, subscriptions and services
-    are within the policy in each run, and the two runs together use all of it."""
-    runs = (("/", ["--lockstep"]),
-            ("/robot1", ["--namespace", "/robot1",
-                         "-p", "controller_node.measurement:=joint_states",
-                         "-p", "controller_node.publish_tf:=true",
-                         "-p", "plant_node.publish_tf:=false",
-                         "-p", "plant_node.publish_robot_description:=true"]))
-    union = {n: {k: set() for k in KINDS} for n in NODES}
-    for ns, args in runs:
+    """Two recorded bring-ups: lockstep at the root, and real time in /robot1 with a
+    ros2_control shaped measurement (joint_states, the controller's /tf and odometry,
+    reset service, set-pose topic) and the URDF, started through bring-up's security
+    plumbing.  Each node's and the recorder's publishers, subscriptions and services are
+    within the policy in each run, the two runs together use all of it, and in the second
+    every process sits in the enclave the policy names for it."""
+    import sys
+    runs = (("/", [str(BIN / "twomr"), "bringup", "--params", str(PAPER_CONFIG),
+                   "--lockstep", "--record", str(tmp_path / "b1")]),
+            ("/robot1", [sys.executable, "-c", _SECURE_RUN, str(PAPER_CONFIG),
+                         str(tmp_path / "b2"), str(tmp_path / "keystore")]))
+    watched = (*NODES, "twomr_bringup")
+    union = {n: {k: set() for k in KINDS} for n in watched}
+    for ns, argv in runs:
         d = next_domain()
-        b = subprocess.Popen([str(BIN / "twomr"), "bringup", "--params", str(PAPER_CONFIG),
-                              *args], env=ros_env(d), stdout=subprocess.DEVNULL,
+        b = subprocess.Popen(argv, env=ros_env(d), stdout=subprocess.DEVNULL,
                              stderr=subprocess.PIPE, text=True)
         try:
             with ros_node(d) as (node, spin):
                 used = _used(node, spin, ns)
+                enclaves = {(n, space): e for n, space, e in
+                            node.get_node_names_and_namespaces_with_enclaves()}
+                sup = _supervisor(node)
         finally:
             stop_bringup(b)
         allowed = node_interfaces(ns)
-        for name in NODES:
+        for name in watched:
+            _within(used[name], allowed[name], f"{ns} {name}")
             for kind in KINDS:
-                extra = used[name][kind] - set(allowed[name][kind])
-                assert not extra, f"{ns} {name} {VERB[kind]} {sorted(extra)}: not in the policy"
                 union[name][kind] |= _strip(used[name][kind], ns)
+        if ns != "/":
+            for name in NODES:
+                assert enclaves[(name, ns)] == enclave_path(name, ns), enclaves
+            assert enclaves[(sup, "/")] == enclave_path("twomr_bringup", ns), enclaves
     root = node_interfaces("/")
-    for name in NODES:
+    for name in watched:
         for kind in KINDS:
             unused = set(root[name][kind]) - union[name][kind]
             assert not unused, f"{name} is allowed {sorted(unused)} ({kind}) but never used it"
+
+
+@pytest.mark.dds
+def test_check_driver_and_the_managed_controller_use_exactly_their_policy(tmp_path):
+    """check-driver against a real-time plant (odometry), and against nothing with
+    joint_states (it subscribes before it looks for a driver); the managed controller
+    once configured: each within its enclave's policy, and together all of it."""
+    from lifecycle_msgs.msg import Transition
+    from lifecycle_msgs.srv import ChangeState
+    allowed = node_interfaces("/")
+    joints = write_params(tmp_path / "joints.yaml",
+                          {"controller_node": {"measurement": "joint_states"}})
+    d = next_domain()
+    plant = start_node("plant_node", d, tmp_path, PAPER_CONFIG)
+    used = {"publish": set(), "subscribe": set(), "reply": set()}
+    try:
+        with ros_node(d) as (node, spin):
+            for params, until in ((PAPER_CONFIG, "publish"), (joints, "subscribe")):
+                argv = [str(BIN / "twomr"), "check-driver", "--params", str(params)]
+                if params is joints:
+                    argv += ["--discovery-timeout", "20"]
+                c = subprocess.Popen(argv, env=ros_env(d), stdout=subprocess.DEVNULL,
+                                     stderr=subprocess.PIPE, text=True)
+                want = "/wheel_voltages" if until == "publish" else "/joint_states"
+                try:
+                    def seen():
+                        try:
+                            return want in _endpoints(node, "twomr_check_driver", "/")[until]
+                        except Exception:
+                            return False
+                    assert spin(40.0, until=seen), "check-driver did not appear"
+                    spin(1.0)
+                    got = _endpoints(node, "twomr_check_driver", "/")
+                finally:
+                    c.send_signal(2)
+                    c.wait(30)
+                _within(got, allowed["twomr_check_driver"], "check-driver")
+                for kind in KINDS:
+                    used[kind] |= got[kind]
+    finally:
+        plant.stop()
+    for kind in KINDS:
+        unused = set(allowed["twomr_check_driver"][kind]) - used[kind]
+        assert not unused, f"check-driver is allowed {sorted(unused)} ({kind}), never used"
+
+    d = next_domain()
+    ctrl = start_node("managed_controller_node", d, tmp_path, PAPER_CONFIG)
+    try:
+        with ros_node(d) as (node, spin):
+            change = node.create_client(ChangeState, "controller_node/change_state")
+            assert change.wait_for_service(timeout_sec=20.0), ctrl.log()
+            fut = change.call_async(ChangeState.Request(
+                transition=Transition(id=Transition.TRANSITION_CONFIGURE)))
+            assert spin(20.0, until=fut.done) and fut.result().success, ctrl.log()
+            assert spin(20.0, until=lambda: "/controller_node/u" in _endpoints(
+                node, "controller_node", "/")["publish"])
+            spin(1.0)
+            got = _endpoints(node, "controller_node", "/")
+    finally:
+        ctrl.stop()
+    m, c = allowed["managed_controller_node"], allowed["controller_node"]
+    _within(got, m, "managed_controller_node")
+    for kind in KINDS:                    # the lifecycle's own part is all used
+        lifecycle = set(m[kind]) - set(c[kind])
+        assert lifecycle <= got[kind], (kind, sorted(lifecycle - got[kind]))
+        # and what a configured controller on odometry uses is all allowed to it
+        assert got[kind] - lifecycle <= set(c[kind])
 
 
 def _openssl(*args):
@@ -149,7 +273,7 @@ def test_the_keystore_is_sros2s_layout_signed_by_its_ca(tmp_path):
         assert (ks / f).is_file(), f
     assert (ks / "private" / "ca.key.pem").stat().st_mode & 0o077 == 0
     table = node_interfaces("/robot1")
-    for node in NODES:
+    for node in (p.enclave for p in PRINCIPALS):
         enclave = enclave_path(node, "/robot1")
         d = ks / "enclaves" / enclave.strip("/")
         assert (d / "key.pem").stat().st_mode & 0o077 == 0
@@ -171,7 +295,7 @@ def test_the_keystore_is_sros2s_layout_signed_by_its_ca(tmp_path):
         sub = {t.text for t in grant.iterfind("allow_rule/subscribe/topics/topic")}
         assert {"rt" + n for n in table[node]["publish"]} <= pub
         assert {"rt" + n for n in table[node]["subscribe"]} <= sub
-        assert ("rt/robot1/wheel_voltages" in pub) == (node == "controller_node")
+        assert ("rt/robot1/wheel_voltages" in pub) == (node in COMMANDERS)
         assert all(n.startswith(("rt/", "rq/", "rr/")) for n in pub | sub)
     gov = ET.parse(str(ks / "enclaves" / "governance.xml")).getroot()
     assert gov.findtext("domain_access_rules/domain_rule/"
@@ -184,8 +308,9 @@ def test_the_keystore_is_sros2s_layout_signed_by_its_ca(tmp_path):
 
 @pytest.mark.dds
 def test_bringup_secure_refuses_where_the_middleware_cannot_enforce_it(tmp_path):
-    """This machine's PyPI Fast DDS has no security: --secure exits 2 in one line and
-    starts nothing; a keystore without the enclaves is refused first, naming the file."""
+    """This machine's PyPI Fast DDS has no security: bringup --secure and check-driver
+    --secure exit 2 in one line and start nothing; a keystore without the enclaves is
+    refused first, naming the file."""
     pytest.importorskip("cryptography")
     d = next_domain()
     ks = tmp_path / "ks"
@@ -198,3 +323,7 @@ def test_bringup_secure_refuses_where_the_middleware_cannot_enforce_it(tmp_path)
     r = subprocess.run([str(BIN / "twomr"), "bringup", "--secure", str(ks), "--namespace", "/r1"],
                        env=ros_env(d), capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and "enclaves/twomr/r1/plant_node" in r.stderr, r.stderr
+    r = subprocess.run([str(BIN / "twomr"), "check-driver", "--secure", str(ks)],
+                       env=ros_env(d), capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert "nothing was started" in r.stderr

@@ -183,6 +183,41 @@ PARAMETER_SERVICES = {
 #: The three nodes of a twomr system.
 NODES = ("plant_node", "trajectory_node", "controller_node")
 
+#: What rclpy's lifecycle state machine gives a managed node (managed_controller_node).
+LIFECYCLE_SERVICES = {
+    "~/change_state": "lifecycle_msgs/srv/ChangeState",
+    "~/get_state": "lifecycle_msgs/srv/GetState",
+    "~/get_available_states": "lifecycle_msgs/srv/GetAvailableStates",
+    "~/get_available_transitions": "lifecycle_msgs/srv/GetAvailableTransitions",
+    "~/get_transition_graph": "lifecycle_msgs/srv/GetAvailableTransitions"}
+#: The lifecycle state machine's topic: one message per transition.
+LIFECYCLE_TOPICS = {"~/transition_event": "lifecycle_msgs/msg/TransitionEvent"}
+
+
+class Principal(NamedTuple):
+    """Something that joins the graph with an identity (an SROS2 enclave) of its own."""
+
+    enclave: str      # last part of its enclave path, /twomr[/ns]/<enclave>
+    node: str         # the ROS node name it has on the graph (tools: this plus _<pid>)
+    runs: str         # what runs in it
+
+
+#: Every process of the package that joins a robot's graph, each in an enclave of its own.
+#: The tools' nodes (bring-up's supervisor and recorder, check-driver) are made by
+#: twomr_sim.ros.session.private_node without parameter or type-description services,
+#: so they own no service and their names may carry a process id.
+PRINCIPALS = (
+    Principal("plant_node", "plant_node", "the simulated base (ros2 run twomr plant_node)"),
+    Principal("trajectory_node", "trajectory_node", "the reference (trajectory_node)"),
+    Principal("controller_node", "controller_node", "the controller (controller_node)"),
+    Principal("managed_controller_node", "controller_node",
+              "the controller as a lifecycle node (managed_controller_node)"),
+    Principal("twomr_bringup", "twomr_bringup",
+              "twomr bringup's supervisor and recorder (node twomr_bringup_<pid>)"),
+    Principal("twomr_check_driver", "twomr_check_driver", "twomr check-driver"))
+#: The principals whose nodes are the package's tools (no parameter services).
+TOOLS = ("twomr_bringup", "twomr_check_driver")
+
 
 def publishers(t: Topic) -> tuple:
     """Return the nodes that publish ``t`` (its comma-separated ``publisher``)."""
@@ -224,34 +259,55 @@ def expected_graph(namespace: str = "/", stamped_cmd_vel: bool = False,
 
 
 def node_interfaces(namespace: str = "/", commands_topic: str = "wheel_voltages") -> dict:
-    """Return what each node may use: ``{node: {kind: {resolved name: type}}}``.
+    """Return what each principal may use: ``{enclave: {kind: {resolved name: type}}}``.
 
-    ``kind`` is ``publish``, ``subscribe`` (topics), ``reply`` (services it
-    offers) and ``request`` (services it calls; none): every topic and service
-    of :data:`TOPICS` and :data:`SERVICES` under any condition, the voltages on
-    ``commands_topic``, and what every rclpy node creates by itself
-    (``/rosout``, ``/parameter_events``, :data:`PARAMETER_SERVICES`).  The
-    least-privilege policy (:mod:`twomr_control.security_policy`) is written
-    from it, and tests compare it with the live graph.
+    Keys are the ``enclave`` names of :data:`PRINCIPALS` (the three nodes under
+    their own names).  ``kind`` is ``publish``, ``subscribe`` (topics), ``reply``
+    (services it offers) and ``request`` (services it calls; none): for the
+    nodes every topic and service of :data:`TOPICS` and :data:`SERVICES` under
+    any condition, the voltages on ``commands_topic``, and what every rclpy
+    node creates by itself (``/rosout``, ``/parameter_events``,
+    :data:`PARAMETER_SERVICES`); the managed controller adds the lifecycle's
+    services and topic; bring-up's supervisor and recorder reads every topic a
+    node publishes (what it records); check-driver reads odometry or joint
+    states and commands the wheels.  The least-privilege policy
+    (:mod:`twomr_control.security_policy`) is written from it, and tests
+    compare it with the live graph.
     """
-    out = {n: {"publish": {}, "subscribe": {}, "reply": {}, "request": {}} for n in NODES}
+    out = {p.enclave: {"publish": {}, "subscribe": {}, "reply": {}, "request": {}}
+           for p in PRINCIPALS}
     rename = {"wheel_voltages": commands_topic,
               "wheel_voltages_stamped": stamped_commands_topic(commands_topic)}
+    recorder = out["twomr_bringup"]["subscribe"]
     for t in TOPICS:
         types = [t.type] + (["geometry_msgs/msg/TwistStamped"] if t.name == "cmd_vel" else [])
+        typ = " or ".join(types)
         for kind, nodes in (("publish", publishers(t)), ("subscribe", t.subscribers)):
             for n in nodes:
                 name = resolved(rename.get(t.name, t.name), namespace, n)
-                for typ in types:
-                    out[n][kind].setdefault(name, typ if len(types) == 1 else
-                                            " or ".join(types))
+                out[n][kind].setdefault(name, typ)
+                if kind == "publish":
+                    recorder.setdefault(name, typ)
     for s in SERVICES:
         out[s.server]["reply"][resolved(s.name, namespace, s.server)] = s.type
     for n in NODES:
-        out[n]["publish"]["/rosout"] = "rcl_interfaces/msg/Log"
-        out[n]["publish"]["/parameter_events"] = "rcl_interfaces/msg/ParameterEvent"
         for name, typ in PARAMETER_SERVICES.items():
             out[n]["reply"][resolved(name, namespace, n)] = typ
+    managed = out["managed_controller_node"]
+    for kind, names in out["controller_node"].items():
+        managed[kind].update(names)
+    for name, typ in LIFECYCLE_SERVICES.items():
+        managed["reply"][resolved(name, namespace)] = typ
+    for name, typ in LIFECYCLE_TOPICS.items():
+        managed["publish"][resolved(name, namespace)] = typ
+    driver = out["twomr_check_driver"]
+    for name in ("odom", "joint_states"):
+        driver["subscribe"][resolved(name, namespace)] = out["controller_node"]["subscribe"][
+            resolved(name, namespace)]
+    driver["publish"][resolved(commands_topic, namespace)] = "std_msgs/msg/Float64MultiArray"
+    for d in out.values():
+        d["publish"]["/rosout"] = "rcl_interfaces/msg/Log"
+        d["publish"]["/parameter_events"] = "rcl_interfaces/msg/ParameterEvent"
     return out
 
 

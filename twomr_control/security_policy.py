@@ -1,7 +1,8 @@
-"""The least-privilege SROS2 policy of the three nodes, written from the interface table.
+"""The least-privilege SROS2 policy of the package's nodes, written from the interface table.
 
 Pure module (standard library only).  sros2's policy format (``policy``
-version 0.2.0: one ``enclave`` per node, one ``profile`` per node in it, with
+version 0.2.0: one ``enclave`` per principal (the three nodes, the managed
+controller, bring-up's supervisor and recorder, check-driver), one ``profile`` in it, with
 ``topics publish/subscribe`` and ``services reply/request`` lists of fully
 qualified ROS names) is what ``ros2 security create_permission`` and
 ``twomr security`` turn into DDS permissions (topics as ``rt/...``, services as
@@ -14,7 +15,7 @@ from __future__ import annotations
 
 from xml.sax.saxutils import escape, quoteattr
 
-from .interfaces import NODES, node_interfaces
+from .interfaces import PRINCIPALS, node_interfaces
 
 __all__ = ["DOMAINS", "POLICY_VERSION", "dds_topics", "enclave_path", "governance_xml",
            "permissions_xml", "policy_xml"]
@@ -32,19 +33,22 @@ _KINDS = (("topics", "publish"), ("topics", "subscribe"), ("services", "reply"),
           ("services", "request"))
 
 
-def enclave_path(node: str, namespace: str = "/") -> str:
-    """Return the enclave of ``node`` in ``namespace``: ``/twomr[/ns]/node``."""
+def enclave_path(enclave: str, namespace: str = "/") -> str:
+    """Return the path of ``enclave`` in ``namespace``: ``/twomr[/ns]/enclave``.
+
+    ``enclave`` is a :data:`~twomr_control.interfaces.PRINCIPALS` enclave name.
+    """
     ns = namespace.strip("/")
-    return "/twomr/" + (f"{ns}/" if ns else "") + node
+    return "/twomr/" + (f"{ns}/" if ns else "") + enclave
 
 
 def policy_xml(namespace: str = "/", commands_topic: str = "wheel_voltages") -> str:
-    """Return the policy file of the three nodes in ``namespace`` (sros2's XML).
+    """Return the policy file of every principal in ``namespace`` (sros2's XML).
 
     ``commands_topic`` is the voltages' topic (controller_node's and
-    plant_node's parameter of that name); each node may publish, subscribe,
-    offer and call exactly what :func:`~twomr_control.interfaces.node_interfaces`
-    lists for it.
+    plant_node's parameter of that name); each principal may publish,
+    subscribe, offer and call exactly what
+    :func:`~twomr_control.interfaces.node_interfaces` lists for it.
     """
     ns = "/" + namespace.strip("/")
     table = node_interfaces(ns, commands_topic)
@@ -52,11 +56,12 @@ def policy_xml(namespace: str = "/", commands_topic: str = "wheel_voltages") -> 
              "<!-- twomr's least-privilege SROS2 policy, written by twomr security policy from "
              "twomr_control/interfaces.py (twomr_msgs_docs/security.md) -->",
              f"<policy version={quoteattr(POLICY_VERSION)}>", "  <enclaves>"]
-    for node in NODES:
-        lines += [f"    <enclave path={quoteattr(enclave_path(node, ns))}>", "      <profiles>",
-                  f"        <profile ns={quoteattr(ns)} node={quoteattr(node)}>"]
+    for p in PRINCIPALS:
+        lines += [f"    <enclave path={quoteattr(enclave_path(p.enclave, ns))}>",
+                  "      <profiles>",
+                  f"        <profile ns={quoteattr(ns)} node={quoteattr(p.node)}>"]
         for element, kind in _KINDS:
-            names = sorted(table[node][kind])
+            names = sorted(table[p.enclave][kind])
             if not names:
                 continue
             item = element[:-1]

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+from ..system.keystore import BRINGUP_ENCLAVES
 from . import common
+from .security import check_secure
 from .system_run import run_system
 
 NAME = "bringup"
@@ -45,47 +47,24 @@ def add_arguments(parser) -> None:
                         "this long (wall time; default: %(default)g)")
     common.add_foreign_check(parser)
     parser.add_argument("--secure", metavar="KEYSTORE",
-                        help="run every node in its enclave of this SROS2 keystore (twomr "
-                        "security keystore), enforced; refused in one line where the "
+                        help="run every node, and bring-up's own supervisor and recorder, in "
+                        "its enclave of this SROS2 keystore (twomr security keystore), "
+                        "enforced; refused in one line where the "
                         "middleware has no DDS security (this machine's PyPI Fast DDS), "
                         "never run unsecured (twomr_msgs_docs/security.md)")
 
 
-def check_secure(keystore: str, namespace: str) -> None:
-    """Refuse ``--secure`` unless the keystore has the enclaves and the middleware enforces it.
-
-    Raises :class:`~twomr_sim.cli.common.UsageError` (exit 2) saying which.
-    """
-    from ..system.keystore import check_keystore, middleware_security
-    from twomr_control.security_policy import enclave_path
-    common.existing_path(keystore, "folder")
-    missing = check_keystore(keystore, namespace or "/")
-    if missing:
-        raise common.UsageError(f"--secure {keystore}: no {missing[0]} ({len(missing)} files "
-                                "missing): write the keystore with twomr security keystore "
-                                "--out DIR" + (f" --namespace {namespace}" if namespace else ""))
-    works, said = middleware_security(keystore, enclave_path("plant_node", namespace or "/"))
-    if not works:
-        raise common.UsageError(
-            f"--secure: the middleware cannot enforce DDS security here ({said.strip()}); "
-            "nothing was started. This needs a ROS install whose Fast DDS has security "
-            "(twomr_msgs_docs/security.md)")
-    raise common.UsageError(
-        "--secure: this middleware has DDS security, but bring-up's own supervisor and "
-        "recorder nodes have no enclave yet; start the three nodes with ros2 run ... "
-        "--ros-args --enclave /twomr/NODE as twomr_msgs_docs/security.md shows")
-
-
 def run(args) -> int:
     """Start the nodes, wait for the end, report the bag."""
-    if args.secure:
-        check_secure(args.secure, args.namespace or "")
+    security = check_secure(args.secure, args.namespace or "", BRINGUP_ENCLAVES) \
+        if args.secure else None
     extra = common.overrides_of(args, common.one_controller(args))
     rc, b = run_system("bringup", report_interrupted=True, params=common.params_of(args),
                        lockstep=args.lockstep, duration=args.duration, record=args.record,
                        storage=args.storage, namespace=args.namespace or "", extra=extra,
                        stall_timeout=args.stall_timeout, foreign_check=args.foreign_check,
-                       nodes=("trajectory_node", "controller_node") if args.driver else None)
+                       nodes=("trajectory_node", "controller_node") if args.driver else None,
+                       security=security)
     if b is not None and b.recorder is not None:
         total = sum(b.recorder.counts.values())
         print(f"bag: {args.record} ({total} messages on {len(b.recorder.counts)} topics)")

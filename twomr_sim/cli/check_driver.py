@@ -10,6 +10,7 @@ from twomr_control.interfaces import frame_ids
 from ..commissioning.busy_machine import judged_busy
 from ..commissioning.driver_check import format_table, options_from
 from . import common
+from .security import check_secure
 
 NAME = "check-driver"
 #: It starts rclpy: the environment is checked first (twomr_control.environment).
@@ -59,6 +60,10 @@ def add_arguments(parser) -> None:
                         "robot1/odom under --namespace /robot1)")
     parser.add_argument("--base-frame", help="expected child_frame_id (default: "
                         "controller_node.base_frame, prefixed the same way)")
+    parser.add_argument("--secure", metavar="KEYSTORE",
+                        help="run in the twomr_check_driver enclave of this SROS2 keystore "
+                        "(twomr security keystore), enforced; refused in one line where the "
+                        "middleware has no DDS security (twomr_msgs_docs/security.md)")
 
 
 def run(args) -> int:
@@ -70,6 +75,7 @@ def run(args) -> int:
         raise common.UsageError(f"--volts {args.volts}: above controller_node.voltage_limit "
                                 f"({c['voltage_limit']:g} V) of {common.params_label(files)}")
     ns = args.namespace or ""
+    security = check_secure(args.secure, ns, ("twomr_check_driver",)) if args.secure else None
 
     def under_ns(name):
         return name if name.startswith("/") or not ns else f"{ns}/{name}"
@@ -79,7 +85,7 @@ def run(args) -> int:
                         args.voltage_topic or under_ns(c["commands_topic"]),
                         args.volts, args.pulse, args.discovery_timeout, args.dead_man_limit,
                         (args.odom_frame or frames[0], args.base_frame or frames[1]))
-    checks, stopped, busy = check_driver(opts)  # NothingAnswers: exit 2 (cli.main)
+    checks, stopped, busy = check_driver(opts, security)  # NothingAnswers: exit 2
     if stopped:
         print("check-driver: stopped; sent 0 V", file=sys.stderr)
         return 130

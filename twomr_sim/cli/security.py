@@ -1,25 +1,31 @@
-"""``twomr security policy|keystore``: the nodes' least-privilege SROS2 policy and keystore."""
+"""``twomr security policy|keystore``: the least-privilege SROS2 policy and keystore.
+
+Also :func:`check_secure`, which ``twomr bringup --secure`` and ``twomr
+check-driver --secure`` call before they start anything.
+"""
 
 from __future__ import annotations
 
 from twomr_control.config import load_scenario
-from twomr_control.security_policy import policy_xml
+from twomr_control.security_policy import enclave_path, policy_xml
 
 from . import common
 
 NAME = "security"
-HELP = "write the three nodes' least-privilege SROS2 policy, or a keystore for it"
+HELP = "write the package's least-privilege SROS2 policy, or a keystore for it"
 DESCRIPTION = (
     "policy: write the SROS2 policy (sros2's policy XML, version 0.2.0) that lets each of "
-    "plant_node, trajectory_node and controller_node publish, subscribe and serve exactly "
+    "plant_node, trajectory_node, controller_node, managed_controller_node, twomr "
+    "bringup's supervisor and recorder (twomr_bringup) and twomr check-driver "
+    "(twomr_check_driver) publish, subscribe and serve exactly "
     "the topics and services it uses, in --namespace and with the params file's "
     "commands_topic, written from the interface table (twomr_control/interfaces.py). "
     "Feed it to `ros2 security create_permission` on a ROS install with security "
     "(twomr_msgs_docs/security.md). Prints to stdout unless --out is given. "
     "keystore: write a keystore in sros2's layout into the new folder --out (what ros2 "
     "security create_keystore and create_enclave make): one P-256 CA for identities and "
-    "permissions, one certificate and key per node's enclave (/twomr[/NS]/NODE), the "
-    "governance and each node's permissions (from the same policy) signed as detached "
+    "permissions, one certificate and key per enclave (/twomr[/NS]/NAME), the "
+    "governance and each enclave's permissions (from the same policy) signed as detached "
     "S/MIME; needs the cryptography package (requirements/optional.txt).")
 
 
@@ -71,3 +77,26 @@ def _keystore(args, files, topic) -> int:
     print(f"use: ROS_SECURITY_KEYSTORE={out} ROS_SECURITY_ENABLE=true "
           "ROS_SECURITY_STRATEGY=Enforce, and --ros-args --enclave ENCLAVE per node")
     return 0
+
+
+def check_secure(keystore: str, namespace: str, enclaves):
+    """Return the :class:`~twomr_sim.system.keystore.Security` of ``--secure KEYSTORE``.
+
+    Refuses (:class:`~twomr_sim.cli.common.UsageError`, exit 2) unless the
+    keystore has every one of ``enclaves`` (the principals a command runs in:
+    interfaces.PRINCIPALS) and the middleware enforces DDS security.
+    """
+    from ..system.keystore import Security, check_keystore, middleware_security
+    common.existing_path(keystore, "folder")
+    missing = check_keystore(keystore, namespace or "/", enclaves)
+    if missing:
+        raise common.UsageError(f"--secure {keystore}: no {missing[0]} ({len(missing)} files "
+                                "missing): write the keystore with twomr security keystore "
+                                "--out DIR" + (f" --namespace {namespace}" if namespace else ""))
+    works, said = middleware_security(keystore, enclave_path(enclaves[0], namespace or "/"))
+    if not works:
+        raise common.UsageError(
+            f"--secure: the middleware cannot enforce DDS security here ({said.strip()}); "
+            "nothing was started. This needs a ROS install whose Fast DDS has security "
+            "(twomr_msgs_docs/security.md)")
+    return Security(keystore, namespace or "/")

@@ -141,11 +141,14 @@ class Bringup:
     that cannot be written, both before anything starts.  ``nodes``: the
     nodes to start, all three by default, or all but the plant when a running
     driver takes its place (``twomr bringup --driver``, ``twomr excite``).
+    ``security`` (a :class:`twomr_sim.system.keystore.Security`): every node
+    and this process's own node run in their enclaves of that keystore
+    (``twomr bringup --secure``).
     """
 
     def __init__(self, params, lockstep=False, duration=None, record=None, storage="mcap",
                  namespace="", extra=None, quiet=False, stall_timeout=5.0, nodes=None,
-                 foreign_check=FOREIGN_CHECK):
+                 foreign_check=FOREIGN_CHECK, security=None):
         ns = namespace.rstrip("/") if namespace not in ("", "/") else ""
         self.plan = plan(params, lockstep, duration, extra, namespace=ns)
         self.nodes = tuple(NODES) if nodes is None else tuple(nodes)
@@ -158,6 +161,10 @@ class Bringup:
         self.namespace = namespace.rstrip("/") if namespace not in ("", "/") else ""
         self.cmds = {n: argv for n, argv in node_commands(self.plan, self.namespace).items()
                      if n in self.nodes}
+        self.security = security
+        if security is not None:           # argv ends inside its --ros-args section
+            self.cmds = {n: argv + ["--enclave", security.enclave(n)]
+                         for n, argv in self.cmds.items()}
         self.record, self.storage = record, storage
         self.node_name = f"twomr_bringup_{os.getpid()}"
         commands = self.scenario.controller["commands_topic"]
@@ -177,7 +184,8 @@ class Bringup:
         if record is not None:
             from .recorder import check_target
             check_target(record)                         # refuse before anything runs
-        self.processes = NodeProcesses(default_ros_env(), quiet)
+        env = default_ros_env()
+        self.processes = NodeProcesses(env if security is None else security.env(env), quiet)
         self.clock = SimClock(self.scenario.plant["step_period"])
         self.stop_reason = None
         self.profile_start = None        # real time: monotonic time of the first cmd_vel
@@ -349,7 +357,8 @@ class Bringup:
         t_start = time.monotonic()
         discard_bag = False
         try:
-            with stop_signals(self._on_signal), private_node(self.node_name) as (ctx, node):
+            with stop_signals(self._on_signal), private_node(
+                    self.node_name, self.security, "twomr_bringup") as (ctx, node):
                 self.ctx, self.node = ctx, node
                 try:
                     # discovery first, before this node has a single endpoint that another

@@ -184,8 +184,12 @@ def _sequence(r: _Runner, opts: Options, should_stop) -> tuple:
             busy_machine.busy_verdict(r.samples, r.phases, r.sends, opts.period, cpu))
 
 
-def check_driver(opts: Options) -> tuple:
-    """Run the check from a node of its own: ``(checks, stopped, busy)``; Ctrl-C stops it."""
+def check_driver(opts: Options, security=None) -> tuple:
+    """Run the check from a node of its own: ``(checks, stopped, busy)``; Ctrl-C stops it.
+
+    ``security``: a :class:`twomr_sim.system.keystore.Security` to run in its
+    ``twomr_check_driver`` enclave.
+    """
     import os
 
     from rclpy.executors import SingleThreadedExecutor
@@ -194,7 +198,8 @@ def check_driver(opts: Options) -> tuple:
     from .session import private_node, stop_signals
     os.environ.update(default_ros_env())
     stop = []
-    with stop_signals(stop.append), private_node("twomr_check_driver") as (ctx, node):
+    own = private_node("twomr_check_driver", security, "twomr_check_driver")
+    with stop_signals(stop.append), own as (ctx, node):
         executor = SingleThreadedExecutor(context=ctx)
         executor.add_node(node)
         try:

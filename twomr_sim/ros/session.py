@@ -31,18 +31,37 @@ def stop_signals(on_signal):
 
 
 @contextmanager
-def private_node(name: str):
+def private_node(name: str, security=None, enclave: str = ""):
     """``(context, node)``: a node in an rclpy context of its own, no signal handlers.
 
-    The context is shut down on the way out, whatever happened inside.
+    A tool's node: no parameter services and no type-description service
+    (interfaces.PRINCIPALS), so it owns no service.  With ``security`` (a
+    :class:`twomr_sim.system.keystore.Security`), the context is made in the
+    principal ``enclave``'s identity of that keystore.  The context is shut
+    down on the way out, whatever happened inside.
     """
+    import os
+
     import rclpy
+    from rclpy.parameter import Parameter
     from rclpy.signals import SignalHandlerOptions
     ctx = rclpy.Context()
-    rclpy.init(context=ctx, signal_handler_options=SignalHandlerOptions.NO)
+    args = None
+    if security is not None:
+        args = ["--ros-args", "--enclave", security.enclave(enclave)]
+        saved = dict(os.environ)
+        os.environ.update(security.env({}))     # rcl reads ROS_SECURITY_* at init
+    try:
+        rclpy.init(args=args, context=ctx, signal_handler_options=SignalHandlerOptions.NO)
+    finally:
+        if security is not None:
+            os.environ.clear()
+            os.environ.update(saved)
     node = None
     try:
-        node = rclpy.create_node(name, context=ctx)
+        node = rclpy.create_node(
+            name, context=ctx, start_parameter_services=False,
+            parameter_overrides=[Parameter("start_type_description_service", value=False)])
         yield ctx, node
     finally:
         if node is not None:

@@ -1,4 +1,4 @@
-"""An SROS2 keystore for the three nodes, in sros2's layout, written with ``cryptography``.
+"""An SROS2 keystore for the policy's enclaves, in sros2's layout, written with ``cryptography``.
 
 What ``ros2 security create_keystore`` and ``create_enclave`` make, for the
 policy's enclaves (:mod:`twomr_control.security_policy`)::
@@ -23,12 +23,13 @@ import os
 import subprocess
 import sys
 from pathlib import Path
+from typing import NamedTuple
 
-from twomr_control.interfaces import NODES, node_interfaces
+from twomr_control.interfaces import NODES, PRINCIPALS, node_interfaces
 from twomr_control.security_policy import enclave_path, governance_xml, permissions_xml
 
-__all__ = ["VALID_DAYS", "available", "check_keystore", "middleware_security",
-           "security_env", "write_keystore"]
+__all__ = ["BRINGUP_ENCLAVES", "Security", "VALID_DAYS", "available", "check_keystore",
+           "middleware_security", "security_env", "write_keystore"]
 
 #: Validity of the CA, the certificates and the grants [days].
 VALID_DAYS = 3650
@@ -114,12 +115,12 @@ def write_keystore(root: Path, namespace: str = "/", commands_topic: str = "whee
     table = node_interfaces("/" + namespace.strip("/"), commands_topic)
     stamp = "%Y-%m-%dT%H:%M:%S"
     names = []
-    for node in NODES:
-        enclave = enclave_path(node, namespace)
+    for p in PRINCIPALS:
+        enclave = enclave_path(p.enclave, namespace)
         d = root / "enclaves" / enclave.strip("/")
         key = ec.generate_private_key(ec.SECP256R1())
         cert = _certificate(enclave, key, "twomr keystore CA", ca_key, start, end, ca=False)
-        perms = permissions_xml(enclave, f"CN={enclave}", table[node], start.strftime(stamp),
+        perms = permissions_xml(enclave, f"CN={enclave}", table[p.enclave], start.strftime(stamp),
                                 end.strftime(stamp))
         _write(d / "key.pem", _pem_key(key), private=True)
         _write(d / "cert.pem", _pem_cert(cert))
@@ -137,22 +138,49 @@ ENCLAVE_FILES = ("cert.pem", "key.pem", "identity_ca.cert.pem", "permissions_ca.
                  "governance.p7s", "permissions.p7s")
 
 
-def check_keystore(root, namespace: str = "/") -> list:
-    """Return what the keystore ``root`` lacks for the three nodes' enclaves ([] if none)."""
+#: The enclaves twomr bringup runs its processes in: the three nodes, its own node.
+BRINGUP_ENCLAVES = (*NODES, "twomr_bringup")
+
+
+def check_keystore(root, namespace: str = "/", enclaves=BRINGUP_ENCLAVES) -> list:
+    """Return what the keystore ``root`` lacks for ``enclaves`` ([] if nothing)."""
     root = Path(root)
     missing = []
-    for node in NODES:
-        d = root / "enclaves" / enclave_path(node, namespace).strip("/")
+    for name in enclaves:
+        d = root / "enclaves" / enclave_path(name, namespace).strip("/")
         missing += [str(d / f) for f in ENCLAVE_FILES if not (d / f).is_file()]
     return missing
 
 
-def security_env(root, env=None) -> dict:
-    """Return ``env`` (default: this process's) with SROS2 enforcing the keystore ``root``."""
+def security_env(root, env=None, enforce: bool = True) -> dict:
+    """Return ``env`` (default: this process's) with SROS2 enforcing the keystore ``root``.
+
+    ``enforce`` False names the keystore but leaves security off
+    (``ROS_SECURITY_ENABLE=false``): nodes then run in their enclaves'
+    names without DDS security, which is how the tests here check who runs
+    in which enclave on a middleware that cannot enforce it.
+    """
     env = dict(os.environ if env is None else env)
-    env.update(ROS_SECURITY_KEYSTORE=str(Path(root).absolute()), ROS_SECURITY_ENABLE="true",
+    env.update(ROS_SECURITY_KEYSTORE=str(Path(root).absolute()),
+               ROS_SECURITY_ENABLE="true" if enforce else "false",
                ROS_SECURITY_STRATEGY="Enforce")
     return env
+
+
+class Security(NamedTuple):
+    """How a bring-up puts its processes into a keystore's enclaves."""
+
+    keystore: str       # the keystore's root folder
+    namespace: str      # the robot's namespace ("/" for none)
+    enforce: bool = True
+
+    def env(self, env=None) -> dict:
+        """Return the environment of a process that runs in one of the enclaves."""
+        return security_env(self.keystore, env, self.enforce)
+
+    def enclave(self, name: str) -> str:
+        """Return the enclave path of principal ``name`` (its ``--enclave`` argument)."""
+        return enclave_path(name, self.namespace)
 
 
 #: What the PyPI Fast DDS (built without DDS security) says when a node gets an enclave.
