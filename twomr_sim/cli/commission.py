@@ -18,7 +18,7 @@ from ..commissioning.identified_params import params_yaml
 from . import common, tune
 
 NAME = "commission"
-HELP = "excite, identify, tune, verify and run a simulated robot, with a report"
+HELP = "excite, identify, tune, verify and run a simulated robot; validate on a real base"
 DESCRIPTION = (
     "With --simulate: the commissioning loop of a real base, on the robot that --params "
     "describes (plant_node is the robot, controller_node the stock settings): the "
@@ -28,32 +28,60 @@ DESCRIPTION = (
     "noise seeds (median and p95). Writes to --out: identified.yaml (and its "
     ".md, .json, figures), tuned.yaml, summary.md and summary.json. On a real base run the "
     "same steps one by one with the driver in place of the plant (identification.md, "
-    "\"Commissioning a base\"). Exit 1 when the tuned settings miss --spec.")
+    "\"Commissioning a base\"), then validate with --driver: the U-turn through the "
+    "running driver with the stock settings (--params) and with --tuned, once per law of "
+    "--controllers, each run recorded (bags/), reported together (report/) and summed up "
+    "in summary.md and summary.json (the end error against ground_truth/odom where the "
+    "driver publishes one, else against the base's odometry; --between seconds to put the "
+    "base back between runs). Exit 1 when the tuned settings miss --spec (--simulate) or a "
+    "run fails (--driver).")
 
 
 def add_arguments(parser) -> None:
     """Declare ``twomr commission``'s options."""
-    parser.add_argument("--simulate", action="store_true",
-                        help="run the loop on the simulated robot of --params (required: on a "
-                        "real base the steps run one by one)")
+    mode = parser.add_mutually_exclusive_group()
+    mode.add_argument("--simulate", action="store_true",
+                      help="run the loop on the simulated robot of --params (on a real base "
+                      "the steps run one by one, then --driver validates)")
+    mode.add_argument("--driver", action="store_true",
+                      help="validate on the running driver of a real base: the U-turn with "
+                      "the stock and with the --tuned settings (stop any controller first)")
+    parser.add_argument("--tuned", metavar="FILE",
+                        help="--driver: the tuned settings (tuned.yaml of twomr tune or "
+                        "commission --simulate), read after --params")
+    common.add_controllers(parser, default="aismc,pid")
+    parser.add_argument("--run-duration", type=common.number(float, 1.0, 3600.0, unit="s"),
+                        default=None, help="--driver: length of each U-turn [s] (default: "
+                        "trajectory_node.duration, 50 s for the paper's U-turn)")
+    parser.add_argument("--between", type=common.number(float, 0.0, 3600.0, unit="s"),
+                        default=10.0, help="--driver: pause before each run after the first, "
+                        "to put the base back [s] (default: %(default)s)")
+    common.add_namespace(parser, "--driver: the robot's namespace, e.g. /robot1")
     common.add_params(parser, what="params file of the robot (plant_node) and its stock "
                       "controller")
     parser.add_argument("--duration", type=common.number(float, 10.0, 3600.0, unit="s"),
                         default=loop.DURATION,
-                        help="length of the excitation [s] (default: %(default)s)")
+                        help="--simulate: length of the excitation [s] (default: "
+                        "%(default)s)")
     parser.add_argument("--seeds", type=common.number(int, 1, 1000, unit="runs"), default=5,
-                        help="noise seeds of the final U-turns, each setting and law on the "
-                        "same ones (plant_node.noise_seed, +1, ...; default: %(default)s)")
+                        help="--simulate: noise seeds of the final U-turns, each setting and "
+                        "law on the same ones (plant_node.noise_seed, +1, ...; default: "
+                        "%(default)s)")
     tune.add_verification_options(parser)
     common.add_out(parser)
 
 
 def run(args) -> int:
     """Check the inputs, run the loop, then write everything into a new --out."""
+    if args.driver:
+        return _driver(args)
     if not args.simulate:
-        raise common.UsageError("only --simulate is a single command; on a real base run "
-                                "twomr excite, twomr identify and twomr tune in turn "
-                                "(identification.md, \"Commissioning a base\")")
+        raise common.UsageError("say --simulate (the whole loop on a simulated robot) or "
+                                "--driver --tuned FILE (the validation on a real base, after "
+                                "twomr excite, identify and tune: identification.md, "
+                                "\"Commissioning a base\")")
+    if args.tuned:
+        raise common.UsageError("--tuned is for --driver; --simulate tunes the settings itself")
     spec = tune.parse_spec(args.spec)
     files = common.params_of(args)
     base = load_scenario(files)
@@ -167,3 +195,59 @@ def _summary_md(summary: dict, files, result) -> str:
     if result.misses:
         lines += ["", "**Misses the spec:** " + "; ".join(result.misses)]
     return "\n".join(lines) + "\n"
+
+
+def _driver(args) -> int:
+    """Check everything, then the U-turns through the driver, then the report and summary."""
+    import time
+
+    from ..bags.bag_report import report_bags
+    from ..bags.reader import BagError
+    from ..commissioning import driver_runs
+    from twomr_control.environment import ros_env_problem
+    from .system_run import run_system
+    if not args.tuned:
+        raise common.UsageError("--driver needs --tuned FILE: the settings to validate "
+                                "(tuned.yaml of twomr tune or commission --simulate)")
+    common.existing_path(args.tuned)
+    files = common.params_of(args) or []
+    laws = common.name_list(args.controllers, "--controllers")
+    runs = driver_runs.plan_runs(files, args.tuned, laws)
+    scenarios = {r.setting: load_scenario(list(r.params)) for r in runs}   # checked first
+    duration = args.run_duration or scenarios["stock"].trajectory["duration"]
+    out = common.check_out(args.out, args.force, inputs=[*files, args.tuned])
+    problem = ros_env_problem()          # (only --driver starts rclpy)
+    if problem is not None:
+        raise common.UsageError(problem)
+    with common.staged_folder(out, replace=args.force) as tmp:
+        (tmp / "bags").mkdir()
+        for i, r in enumerate(runs):
+            if i and args.between:
+                print(f"put the base back at a start with room for the U-turn; {r.label} "
+                      f"starts in {args.between:g} s")
+                time.sleep(args.between)
+            print(f"{i + 1}/{len(runs)} {r.label}: {r.law} with the {r.setting} settings, "
+                  f"{duration:g} s")
+            rc, _ = run_system("commission", quiet=True, params=list(r.params),
+                               duration=duration, record=str(tmp / "bags" / r.label),
+                               namespace=args.namespace or "",
+                               extra={"controller_node": {"controller": r.law}},
+                               nodes=("trajectory_node", "controller_node"))
+            if rc in common.SIGNAL_STATUS.values():
+                raise KeyboardInterrupt         # Ctrl-C: the staged folder goes
+            if rc:
+                raise common.RunFailed(f"{r.label} did not finish (status {rc}); nothing "
+                                       "was written")
+        try:
+            _, metrics = report_bags([str(tmp / "bags" / r.label) for r in runs],
+                                     tmp / "report", None, [r.label for r in runs],
+                                     scenarios["stock"])
+        except BagError as exc:
+            raise common.RunFailed(f"the runs' bags cannot be read: {exc}") from None
+        rows = driver_runs.summary(runs, metrics)
+        (tmp / "summary.json").write_text(json.dumps(rows, indent=2) + "\n")
+        (tmp / "summary.md").write_text(driver_runs.summary_markdown(
+            rows, common.params_label([*files, args.tuned]), duration))
+    print("\n".join(driver_runs.table(rows)))
+    print(f"wrote {out}")
+    return 0
