@@ -9,7 +9,8 @@ from hypothesis import strategies as st
 
 from twomr_control.controllers import make_controller
 from twomr_control.param_spec import BOOL, DOUBLE, DOUBLE_ARRAY, INTEGER, STRING, ParamError
-from twomr_control.params import check_consistency, spec_map
+from twomr_control.param_rules import check_consistency
+from twomr_control.params import spec_map
 
 SPECS = spec_map("controller_node")
 

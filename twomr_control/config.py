@@ -11,7 +11,8 @@ from __future__ import annotations
 
 import yaml
 
-from .params import NODES, ParamError, Scenario, check_consistency, defaults, spec_map
+from .param_rules import check_consistency
+from .params import NODES, ParamError, Scenario, defaults, spec_map
 
 #: Parameters every ROS 2 node has; accepted in any block, unused offline.
 ROS_COMMON = {"use_sim_time": bool}

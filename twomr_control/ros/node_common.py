@@ -25,7 +25,8 @@ from rclpy.parameter import Parameter
 
 from .. import config as params_file
 from ..param_spec import BOOL, DOUBLE, DOUBLE_ARRAY, INTEGER, STRING, STRING_ARRAY, ParamError
-from ..params import NODES, check_consistency, spec_map
+from ..param_rules import check_consistency
+from ..params import NODES, spec_map
 
 _ROS_TYPE = {DOUBLE: ParameterType.PARAMETER_DOUBLE,
              DOUBLE_ARRAY: ParameterType.PARAMETER_DOUBLE_ARRAY,
