@@ -14,7 +14,7 @@ import sys
 
 import rclpy
 
-from twomr_control.ros.node_common import spin
+from twomr_control.ros.node_process import spin
 from twomr_sim.ros.plant_node import PlantNode
 
 

@@ -244,7 +244,7 @@ HANGING_NODE = """
 import sys, time
 import rclpy
 from rclpy.node import Node
-from twomr_control.ros.node_common import spin
+from twomr_control.ros.node_process import spin
 rclpy.init()
 node = Node("hanging")
 if sys.argv[1] == "teardown":                   # destroy_node never returns
@@ -276,7 +276,7 @@ INTERRUPTED_INSIDE_RCLPY = """
 import os, signal, sys
 import rclpy
 from rclpy.signals import SignalHandlerOptions
-from twomr_control.ros.node_common import note_sigint, spin
+from twomr_control.ros.node_process import note_sigint, spin
 if sys.argv[1] == "noted":
     note_sigint()
 # without rclpy's handlers the context never shuts down by itself: the race is forced

@@ -47,7 +47,8 @@ from ..param_spec import REBUILD, RESET
 from .base_messages import odom_transform, set_planar_odometry, set_transform_from
 from .controller_state import ZERO3, StateTopics
 from .node_common import (Interleave, NodeParameters, PublisherWatch, ThrottledLog,
-                          diagnostic_array, node_main)
+                          diagnostic_array)
+from .node_process import node_main
 from ..wheel_odometry import WheelOdometry, speeds_from_positions, twist_from_joint_speeds
 
 #: Stamps more than this ahead of the node clock are dropped [ns].

@@ -25,7 +25,8 @@ from rclpy.lifecycle import LifecycleNode, State, TransitionCallbackReturn
 
 from .controller_node import ControllerNode
 from .controller_state import ZERO3
-from .node_common import help_and_exit_if_asked, note_sigint, spin
+from .node_common import help_and_exit_if_asked
+from .node_process import note_sigint, spin
 
 
 class ManagedControllerNode(ControllerNode, LifecycleNode):

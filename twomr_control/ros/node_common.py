@@ -1,4 +1,6 @@
-"""ROS glue shared by the nodes: parameters from the specs, throttled logs, spin.
+"""ROS glue shared by the nodes: parameters from the specs, throttled logs, --help.
+
+A node's process (entry point, spin, bounded shutdown) is :mod:`.node_process`.
 
 Parameters (:class:`NodeParameters`) come from :mod:`twomr_control.params`.
 
@@ -13,9 +15,7 @@ default, so the node still starts.
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
-import threading
 import time
 
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
@@ -325,134 +325,3 @@ def help_and_exit_if_asked(argv, prog: str, description: str, spec_node: str) ->
                "parameters:\n" + "\n".join(lines),
         formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.parse_args(plain)
-
-
-#: Time a node has to finish its shutdown once it has begun (Ctrl-C, SIGTERM,
-#: shutdown) [s]; the same as ros2 launch's default ``sigterm_timeout``.
-SHUTDOWN_GRACE = 5.0
-
-
-class _ShutdownDeadline:
-    """End the process if its shutdown hangs (a DDS teardown that never returns).
-
-    Armed once the context stops (a thread watches it, so it is armed even when
-    the executor never wakes) and again before the node is destroyed.  It uses
-    :func:`faulthandler.dump_traceback_later`, whose watchdog is a C thread that
-    needs no GIL: after ``grace`` seconds it prints where every thread hangs
-    (headed ``Timeout (0:00:05)!``) and exits with status 1.
-    """
-
-    def __init__(self, context, grace: float = SHUTDOWN_GRACE):
-        import threading
-        self.context, self.grace = context, grace
-        self.armed = threading.Event()
-        threading.Thread(target=self._watch, name="shutdown-deadline", daemon=True).start()
-
-    def _watch(self) -> None:
-        while not self.armed.is_set():
-            if not self.context.ok():
-                self.arm()
-                return
-            self.armed.wait(0.2)
-
-    def arm(self) -> None:
-        import faulthandler
-        if not self.armed.is_set():
-            self.armed.set()
-            faulthandler.dump_traceback_later(self.grace, exit=True)
-
-
-#: Set once this process got SIGINT (Ctrl-C, or a supervisor stopping it): see
-#: :func:`note_sigint`.
-SIGINT_RECEIVED = threading.Event()
-
-
-def _on_sigint(signum, frame) -> None:
-    SIGINT_RECEIVED.set()
-    raise KeyboardInterrupt
-
-
-def note_sigint() -> None:
-    """Remember a SIGINT before it becomes KeyboardInterrupt; call before ``rclpy.init``.
-
-    rclpy's own handler (installed by ``rclpy.init``) wakes the executor and
-    then calls the handler that was there before it, which raises
-    KeyboardInterrupt in Python.  That exception can land inside a call into
-    rclpy's C++ (taking a message, say), which then reports a pending error
-    as its own ("Unable to convert call argument ... to Python object"):
-    the Ctrl-C is lost and the node would end with a traceback and status 1
-    while its context still looks fine.  With this flag :func:`spin` knows
-    the stop was asked for.  Only Python's default handler is replaced.
-    """
-    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
-        signal.signal(signal.SIGINT, _on_sigint)
-
-
-def spin(node, grace: float = SHUTDOWN_GRACE) -> None:
-    """Spin until Ctrl-C, SIGTERM or shutdown; then destroy the node cleanly.
-
-    The shutdown is bounded: a node still not ended ``grace`` seconds after it
-    began exits with status 1 and a traceback of where it hung
-    (:class:`_ShutdownDeadline`), so a supervisor never has to SIGKILL it.
-    For a process's entry point: the deadline stays armed until the process
-    ends, interpreter exit included (where a DDS teardown can hang too).
-    """
-    import rclpy
-    from rclpy.executors import ExternalShutdownException
-    deadline = _ShutdownDeadline(node.context, grace)
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:
-        # A callback caught half-way by a shutdown (Ctrl-C, SIGTERM) fails to
-        # publish on the closed context, or a Ctrl-C lands inside rclpy's C++ and
-        # comes out as another error (note_sigint): that is the shutdown, not an error.
-        if node.context.ok() and not SIGINT_RECEIVED.is_set():
-            raise
-    finally:
-        deadline.arm()
-        node.destroy_node()
-        rclpy.try_shutdown()
-
-
-def _refuse(line: str) -> None:
-    """One line on stderr, exit 2: the node cannot start as it was asked to."""
-    print(line, file=sys.stderr)
-    sys.exit(2)
-
-
-def node_main(node_cls, name: str, description: str):
-    """Make the ``main(args=None)`` of a node executable: ``--help``, init, spin, shutdown.
-
-    What the node cannot start with is one line on stderr and exit 2: an
-    environment rclpy cannot use (:func:`~twomr_control.environment.ros_env_problem`),
-    ROS arguments rcl cannot parse (a list mixing ints and floats, say).
-    Ctrl-C while the node is being built ends it with 130, no traceback.
-    """
-    def main(args=None):
-        import rclpy
-        from rclpy._rclpy_pybind11 import RCLInvalidROSArgsError
-
-        from ..environment import ros_env_problem
-        argv = sys.argv if args is None else args
-        problem = ros_env_problem()
-        if problem is not None:
-            _refuse(f"{name}: {problem}")
-        try:
-            help_and_exit_if_asked(argv, name, description, name)
-            note_sigint()
-            rclpy.init(args=argv)
-        except RCLInvalidROSArgsError as exc:
-            text = " ".join(str(exc).split()).split(", at ")[0]
-            _refuse(f"{name}: bad --ros-args: {text}" + (
-                " (a list is all floats, e.g. [1.0, 2.0, 3.0], or all integers)"
-                if "same type" in text else ""))
-        try:
-            node = node_cls(argv)
-        except KeyboardInterrupt:          # Ctrl-C while the node was being built
-            rclpy.try_shutdown()
-            sys.exit(130)
-        spin(node)
-    main.__doc__ = f"Entry point of ``{name}``."
-    return main

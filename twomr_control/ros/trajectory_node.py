@@ -24,7 +24,8 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
 from .. import trajectory
-from .node_common import OBSERVER_NODES, NodeParameters, node_main
+from .node_common import OBSERVER_NODES, NodeParameters
+from .node_process import node_main
 
 
 class TrajectoryNode(Node):

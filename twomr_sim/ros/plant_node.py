@@ -44,7 +44,8 @@ from twomr_control.interfaces import frame_ids, stamped_commands_topic
 from twomr_control.ros.base_messages import (odom_transform, set_planar_odometry,
                                              set_transform_from)
 from twomr_control.ros.node_common import (Interleave, NodeParameters, PublisherWatch,
-                                           ThrottledLog, diagnostic_array, node_main)
+                                           ThrottledLog, diagnostic_array)
+from twomr_control.ros.node_process import node_main
 from twomr_control.wheel_odometry import wheel_joint_speeds
 
 from ..engine.plant import Plant, disturbance
