@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 from twomr_control import model
-from twomr_control.controllers import (AdaptiveGain, PidController, SlidingModeController,
-                                       make_controller, switching_function)
+from twomr_control.controllers import make_controller
+from twomr_control.pid import PidController
+from twomr_control.sliding_mode import AdaptiveGain, SlidingModeController, switching_function
 from twomr_control.params import defaults
 
 from model_helpers import CONTROLLER_DEFAULTS as V
@@ -170,7 +171,7 @@ def test_make_controller_kinds():
 
 
 def test_state_extremes_keep_the_gain_range_and_the_largest_integral_term():
-    from twomr_control.controllers import ControlOutput
+    from twomr_control.controller_base import ControlOutput
     from twomr_control.extremes import StateExtremes
     ex = StateExtremes()
     assert ex.as_values()["steps"] == 0 and ex.as_values()["gain_max"] == ""

@@ -112,7 +112,7 @@ def test_the_batch_compensates_as_the_single_run_law(controller, source):
 
 @pytest.mark.parametrize("controller", ["aismc", "pid"])
 def test_the_observer_does_not_take_the_friction_term_for_an_acceleration(controller):
-    """The observer predicts with ``u - u_f`` (controllers.model_input): at the turn's
+    """The observer predicts with ``u - u_f`` (controller_base.model_input): at the turn's
     reference step u_f jumps by volts per wheel, and fed the whole ``u`` the estimate of a
     frictionless model overshot (|e_w| 0.66 rad/s for a 0.2 rad/s step, the law turned
     the robot backwards to -0.15 rad/s) on this robot with twice the friction."""

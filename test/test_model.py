@@ -162,7 +162,7 @@ def test_paper_eq11_form():
 # mistake it is for: the test applies that mistake to the model as a wrapper (a
 # mutant) and asserts that the check rejects it.
 
-from twomr_control.controllers import SlidingModeController  # noqa: E402
+from twomr_control.sliding_mode import SlidingModeController  # noqa: E402
 from twomr_sim.engine.integrator import rk4_step  # noqa: E402
 
 

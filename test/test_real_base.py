@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from twomr_control import kinematics, model
-from twomr_control.controllers import AdaptiveGain, make_controller
+from twomr_control.controllers import make_controller
+from twomr_control.sliding_mode import AdaptiveGain
 from twomr_control.estimators import LowPass, TwistObserver
 from twomr_control.params import ParamError, defaults, validate_node
 from twomr_sim.engine.plant import Plant

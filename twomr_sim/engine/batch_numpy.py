@@ -6,8 +6,8 @@ nominal model: the robustness the paper's claims are about).  Every step
 repeats the single-run code's arithmetic operation for operation: the plants of
 :mod:`twomr_sim.engine.batch_plants`, the law of :mod:`twomr_control.law` (its
 functions on ``(N,)`` arrays, the three element-wise rules by their twins there), and
-:class:`twomr_control.controllers.SlidingModeController` and
-:class:`~twomr_control.controllers.PidController` (voltage limit by one
+:class:`twomr_control.sliding_mode.SlidingModeController` and
+:class:`~twomr_control.pid.PidController` (voltage limit by one
 common factor, anti-windup, the adaptive law, the twist estimator of
 :mod:`twomr_control.estimators` run on the arrays as it is).
 ``test_montecarlo.py`` checks a batch against ``simulate`` run by run.  No time
@@ -23,9 +23,8 @@ import numpy as np
 
 from twomr_control import law
 from twomr_control.kinematics import pose_as_published
-from twomr_control.controllers import (integrated_error, make_controller,
-                                       make_reference_limiter, model_input,
-                                       reference_derivative)
+from twomr_control.controller_base import integrated_error, model_input, reference_derivative
+from twomr_control.controllers import make_controller, make_reference_limiter
 from twomr_control.typed_params import typed
 
 from .batch_plants import BatchPlants
@@ -75,7 +74,7 @@ class BatchControllers:
         return u, e, sigma, a_used
 
     def _estimate(self, z, dt):
-        """``z_hat`` as the single-run law gets it (``_BodyTwistController._estimate``)."""
+        """``z_hat`` as the single-run law gets it (``BodyTwistController._estimate``)."""
         if self.estimator is None:
             return z
         return self.estimator.update(z, self.u_prev, dt)
