@@ -1,10 +1,13 @@
 """The messages a planar base publishes: odometry and its odom -> base_link transform.
 
 Both nodes fill them the same way: plant_node for its odometry, ground truth
-and /tf, controller_node for the wheel odometry of a ros2_control base.
+and /tf, controller_node for the wheel odometry of a ros2_control base; and the
+small checks both make on what they read (stamps, finite values).
 """
 
 from __future__ import annotations
+
+import math
 
 from ..kinematics import yaw_quaternion
 
@@ -39,3 +42,21 @@ def set_transform_from(tf_msg, odom) -> None:
     p = odom.pose.pose
     t.transform.translation.x, t.transform.translation.y = p.position.x, p.position.y
     t.transform.rotation = p.orientation
+
+
+def stamp_ns(header) -> int:
+    """Return a header's stamp in [ns]."""
+    return header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
+
+
+def finite(*xs) -> bool:
+    """Tell whether every number of a reading is finite."""
+    return all(math.isfinite(x) for x in xs)
+
+
+def covariance_diagonal(d6) -> list:
+    """Return a 6x6 row-major covariance with diagonal ``d6``."""
+    c = [0.0] * 36
+    for i, x in enumerate(d6):
+        c[7 * i] = float(x)
+    return c

@@ -26,52 +26,34 @@ which makes a run independent of message arrival order.
 
 from __future__ import annotations
 
-import math
 import time
 from collections import deque
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import PoseWithCovarianceStamped, Twist, TwistStamped, Vector3Stamped
+from geometry_msgs.msg import Twist, TwistStamped, Vector3Stamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
-from std_srvs.srv import Trigger
 
 from ..controllers import event_dt, make_controller
 from ..extremes import StateExtremes
-from ..interfaces import frame_ids, stamped_commands_topic
-from ..kinematics import layout_jacobian, quaternion_yaw
+from ..interfaces import stamped_commands_topic
+from ..kinematics import quaternion_yaw
 from ..param_spec import REBUILD, RESET
-from .base_messages import odom_transform, set_planar_odometry, set_transform_from
+from .base_messages import finite, stamp_ns
 from .controller_state import ZERO3, StateTopics
+from .joint_states_input import JointStatesInput
 from .node_common import (Interleave, NodeParameters, PublisherWatch, ThrottledLog,
                           diagnostic_array)
 from .node_process import node_main
-from ..wheel_odometry import WheelOdometry, speeds_from_positions, twist_from_joint_speeds
 
 #: Stamps more than this ahead of the node clock are dropped [ns].
 FUTURE_TOLERANCE_NS = 1_000_000_000
 
 
-def _stamp_ns(header) -> int:
-    return header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
-
-
-def _finite(*xs) -> bool:
-    return all(math.isfinite(x) for x in xs)
-
-
-def _diagonal(d6) -> list:
-    """6x6 row-major covariance with diagonal ``d6``."""
-    c = [0.0] * 36
-    for i, x in enumerate(d6):
-        c[7 * i] = float(x)
-    return c
-
-
-class ControllerNode(Node):
+class ControllerNode(JointStatesInput, Node):
     """AISMC / ISMC / PI on ``odom`` and ``cmd_vel``, voltages on ``wheel_voltages``."""
 
     def __init__(self, argv=None, **node_options):
@@ -149,50 +131,6 @@ class ControllerNode(Node):
             + (f", waiting for the reference of each {v['reference_sync_period']:g} s period"
                if self.sync_ns else ""))
 
-    def _setup_wheel_odometry(self, v) -> None:
-        """Wheel odometry from joint_states, published on odom (and /tf)."""
-        self.joint_names = tuple(v["wheel_joint_names"])
-        self.position_feedback = v["position_feedback"]
-        self.open_loop = v["open_loop"]
-        self.commanded = ZERO3               # open_loop: the twist the law tracks [m/s, rad/s]
-        self.measured = ZERO3                # the last reading's twist, for a resend
-        self.last_positions = None          # position_feedback: the previous reading [rad]
-        self.wheel_odometry = WheelOdometry(layout_jacobian(v, "nominal_"),
-                                            v["nominal_wheel_radius"],
-                                            max_gap=v["wheel_odometry_max_gap"])
-        self.wheel_odom_msg = m = Odometry()
-        frames = frame_ids(v, self.get_namespace())          # (odom, base), prefixed
-        m.header.frame_id, m.child_frame_id = frames
-        m.pose.covariance = _diagonal(v["pose_covariance_diagonal"])
-        m.twist.covariance = _diagonal(v["twist_covariance_diagonal"])
-        self.wheel_odom_pub = self.create_publisher(Odometry, "odom", 10)
-        # the peer's reset, and a pose to set (rviz's 2D Pose Estimate can be remapped here)
-        self.create_service(Trigger, "~/reset_odometry", self._on_reset_odometry)
-        self.create_subscription(PoseWithCovarianceStamped, "~/set_pose", self._on_set_pose, 10)
-        self.tf_msg = None
-        if v["publish_tf"]:
-            self.tf_msg = odom_transform(*frames)
-            self.tf_pub = self.create_publisher(type(self.tf_msg), "/tf", 100)
-
-    def _on_reset_odometry(self, request, response):
-        """``~/reset_odometry`` (std_srvs/Trigger): the wheel odometry's pose back to 0."""
-        self.wheel_odometry.set_pose((0.0, 0.0, 0.0))
-        self.get_logger().info("wheel odometry reset to x = y = theta = 0 (~/reset_odometry)")
-        response.success, response.message = True, "wheel odometry pose set to 0, 0, 0"
-        return response
-
-    def _on_set_pose(self, msg) -> None:
-        """``~/set_pose`` (PoseWithCovarianceStamped): put the wheel odometry at that pose."""
-        p, q = msg.pose.pose.position, msg.pose.pose.orientation
-        theta = quaternion_yaw(q.x, q.y, q.z, q.w)
-        try:
-            self.wheel_odometry.set_pose((p.x, p.y, theta))
-        except ValueError as exc:
-            self.log("set-pose", f"ignoring ~/set_pose: {exc}")
-            return
-        self.get_logger().info(f"wheel odometry set to x = {p.x:.3f} m, y = {p.y:.3f} m, "
-                               f"theta = {theta:.3f} rad (~/set_pose)")
-
     # ------------------------------------------------------------ parameters
     def _on_change(self, changed: dict) -> None:
         """Apply accepted changes as the parameter table says (``change`` of each spec).
@@ -216,72 +154,13 @@ class ControllerNode(Node):
         self.interleave["odom"].saw(info)
         tw, p = msg.twist.twist, msg.pose.pose
         z = (tw.linear.x, tw.linear.y, tw.angular.z)
-        stamp = _stamp_ns(msg.header)
-        if not _finite(*z):
+        stamp = stamp_ns(msg.header)
+        if not finite(*z):
             self.log("odom-nonfinite", f"ignoring odometry with a non-finite twist {z}")
             return
         q = p.orientation
         pose = (p.position.x, p.position.y, quaternion_yaw(q.x, q.y, q.z, q.w))
         self._on_measurement(stamp, z, pose)
-
-    def _on_joint_states(self, msg: JointState, info=None) -> None:
-        """Wheel speeds to the body twist (wheel odometry), then as an odometry message.
-
-        A message that lacks a wheel joint, has velocities that do not match its
-        names, a non-finite velocity, or a stamp older than the last reading is
-        ignored (logged, counted as dropped): it never moves the robot.
-        """
-        self.interleave["joint_states"].saw(info)
-        what = "position" if self.position_feedback else "velocity"
-        names, vel = list(msg.name), msg.position if self.position_feedback else msg.velocity
-        if len(vel) != len(names):
-            plural = "positions" if self.position_feedback else "velocities"
-            self.log("joints-length", f"ignoring joint_states with {len(names)} names and "
-                     f"{len(vel)} {plural} (every joint needs its {what}; "
-                     "position_feedback chooses which is read)")
-            return
-        try:
-            omega = tuple(float(vel[names.index(n)]) for n in self.joint_names)
-        except ValueError:
-            missing = [n for n in self.joint_names if n not in names]
-            self.log("joints-missing", f"ignoring joint_states without the wheel joints "
-                     f"{missing} (has {names}; parameter wheel_joint_names)")
-            return
-        if not _finite(*omega):
-            self.log("joints-nonfinite", f"ignoring joint_states with a non-finite wheel "
-                     f"{what} {omega}")
-            return
-        stamp = _stamp_ns(msg.header)
-        odo = self.wheel_odometry
-        if odo.last_t_ns is not None and stamp < odo.last_t_ns:
-            self.log("joints-stale", f"dropping joint_states stamped {stamp / 1e9:.3f} s, "
-                     f"older than the last one ({odo.last_t_ns / 1e9:.3f} s)")
-            return
-        if self._from_the_future(stamp):
-            self._on_measurement(stamp, omega, None)       # (logs and drops it)
-            return
-        if stamp == odo.last_t_ns:
-            z = self.measured                        # a resend: the same reading
-        else:
-            if self.position_feedback:       # the speeds over the interval before the stamp
-                positions, last = omega, self.last_positions
-                omega = (0.0, 0.0, 0.0) if last is None or odo.last_t_ns is None else \
-                    speeds_from_positions(positions, last, (stamp - odo.last_t_ns) / 1e9)
-                self.last_positions = positions
-            gaps = odo.gaps
-            if self.open_loop:       # odometry from the commands, the law from the wheels
-                z = twist_from_joint_speeds(omega, odo.jacobian, odo.wheel_radius)
-                odo.update_twist(stamp, self.commanded)
-            else:
-                z = odo.update(stamp, omega)
-            self.measured = z
-            if odo.gaps > gaps:
-                self.log("joints-gap", f"joint_states {stamp / 1e9:.3f} s came more than "
-                         f"wheel_odometry_max_gap {odo.max_gap_ns / 1e9:g} s after the last "
-                         "one: the gap is not integrated (the pose is kept, the time base "
-                         f"restarts; {odo.gaps} such gaps)")
-            self._publish_wheel_odometry(msg.header.stamp)
-        self._on_measurement(stamp, z, tuple(odo.pose))
 
     def _on_measurement(self, stamp: int, z, pose) -> None:
         """Take a finite measured twist ``z`` stamped ``stamp`` [ns] from odom or joint_states.
@@ -316,10 +195,10 @@ class ControllerNode(Node):
         self.interleave["cmd_vel"].saw(info)
         tw = msg.twist if self.stamped else msg
         z_d = (tw.linear.x, tw.linear.y, tw.angular.z)
-        if not _finite(*z_d):
+        if not finite(*z_d):
             self.log("cmd-nonfinite", f"ignoring cmd_vel with a non-finite value {z_d}")
             return
-        stamp = _stamp_ns(msg.header) if self.stamped else 0
+        stamp = stamp_ns(msg.header) if self.stamped else 0
         if stamp == 0 and not (self.stamped and self.sync_ns):
             # Twist, or a TwistStamped left unstamped: "now" (as the peer reads it).  Not
             # with reference_sync_period (lockstep, a replayed bag): there the stamps are
@@ -493,15 +372,6 @@ class ControllerNode(Node):
             m.header.stamp.sec, m.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
             m.vector.x, m.vector.y, m.vector.z = self.voltage_msg.data
             self.stamped_pub.publish(m)
-
-    def _publish_wheel_odometry(self, stamp) -> None:
-        """Publish the wheel odometry on odom (and /tf), stamped as its reading."""
-        m = self.wheel_odom_msg
-        set_planar_odometry(m, stamp, self.wheel_odometry.pose, self.wheel_odometry.twist)
-        self.wheel_odom_pub.publish(m)
-        if self.tf_msg is not None:
-            set_transform_from(self.tf_msg, m)
-            self.tf_pub.publish(self.tf_msg)
 
     def _dropped(self) -> int:
         """Messages dropped so far: stale, from the future, not finite, or not our joints."""
