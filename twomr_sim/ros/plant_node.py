@@ -34,34 +34,18 @@ from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, String
+from std_msgs.msg import Float64MultiArray
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 
-from twomr_control.description import urdf
 from twomr_control.interfaces import frame_ids, stamped_commands_topic
-from twomr_control.ros.base_messages import (odom_transform, set_planar_odometry,
-                                             set_transform_from)
+from twomr_control.ros.base_messages import set_planar_odometry, set_transform_from
 from twomr_control.ros.node_common import (Interleave, NodeParameters, PublisherWatch,
                                            ThrottledLog, diagnostic_array)
 from twomr_control.ros.node_process import node_main
-from twomr_control.wheel_odometry import wheel_joint_speeds
 
 from ..engine.plant import Plant, disturbance
-
-
-def _covariance(diagonal6, std3) -> list:
-    """Return a 6x6 row-major covariance: a parameter's diagonal plus the noise model's.
-
-    ``diagonal6``: (x, y, z, roll, pitch, yaw) [m^2, rad^2 or (m/s)^2, (rad/s)^2];
-    ``std3``: the noise model's [x, y, yaw] standard deviations, squared and added.
-    """
-    noise = (std3[0] ** 2, std3[1] ** 2, 0.0, 0.0, 0.0, std3[2] ** 2)
-    c = [0.0] * 36
-    for i in range(6):
-        c[7 * i] = float(diagonal6[i]) + noise[i]
-    return c
+from .plant_topics import BaseTopics
 
 
 class _AsArray:
@@ -73,7 +57,7 @@ class _AsArray:
         self.data = data
 
 
-class PlantNode(Node):
+class PlantNode(BaseTopics, Node):
     """Integrates the plant in ``step_period`` steps and publishes odometry.
 
     One step per answer in lockstep; in real time, as many as the wall clock
@@ -142,25 +126,6 @@ class PlantNode(Node):
             f"{self.plant.n_sub} RK4 sub-steps, voltage limit {self.limit:g} V, "
             f"input timeout {v['input_timeout']:g} s")
 
-    def _create_base_topics(self, v) -> None:
-        """Create what a ROS base has beside odom: joint_states, /tf, ground truth, URDF."""
-        self.joint_msg = self.joint_pub = self.tf_msg = self.tf_pub = self.truth_msg = None
-        self.joint_positions = [0.0, 0.0, 0.0]      # [rad], without encoders
-        if v["publish_joint_states"]:
-            self.joint_msg = JointState(name=list(v["wheel_joint_names"]))
-            self.joint_pub = self.create_publisher(JointState, "joint_states", 10)
-        if v["publish_tf"]:
-            self.tf_msg = odom_transform(*self.frames)
-            self.tf_pub = self.create_publisher(type(self.tf_msg), "/tf", 100)
-        if v["publish_ground_truth"]:
-            self.truth_msg = Odometry()
-            self.truth_msg.header.frame_id, self.truth_msg.child_frame_id = self.frames
-            self.truth_pub = self.create_publisher(Odometry, "ground_truth/odom", 10)
-        if v["publish_robot_description"]:
-            latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-            self.description_pub = self.create_publisher(String, "robot_description", latched)
-            self.description_pub.publish(String(data=urdf(v)))
-
     # ------------------------------------------------------------ parameters
     def _on_change(self, changed: dict) -> None:
         v = self.params.values
@@ -173,14 +138,6 @@ class PlantNode(Node):
         if "odom_twist_noise_std" in changed or "odom_pose_noise_std" in changed:
             self.plant.set_noise(v["odom_twist_noise_std"], v["odom_pose_noise_std"])
             self._set_covariances()
-
-    def _set_covariances(self):
-        v = self.params.values
-        self.odom_msg.pose.covariance = _covariance(v["pose_covariance_diagonal"],
-                                                    v["odom_pose_noise_std"])
-        # the encoders' quantization as well as the Gaussian noise
-        self.odom_msg.twist.covariance = _covariance(v["twist_covariance_diagonal"],
-                                                     self.plant.twist_std())
 
     # ------------------------------------------------------------- commands
     def _now_ns(self) -> int:
@@ -291,14 +248,7 @@ class PlantNode(Node):
             a.header.stamp.sec, a.header.stamp.nanosec = divmod(start_ns, 1_000_000_000)
             a.vector.x, a.vector.y, a.vector.z = (float(x) for x in u)
             self.applied_pub.publish(a)
-        if self.joint_msg is not None and not self.plant.count_length:
-            # the wheels' true travel over the period, trapezoidal rule [rad]
-            w0 = wheel_joint_speeds(before[3:], self.plant.Jb, self.plant.config.wheel_radius)
-            w1 = wheel_joint_speeds(self.plant.x[3:], self.plant.Jb,
-                                    self.plant.config.wheel_radius)
-            h = 0.5 * self.plant.period
-            for i in (0, 1, 2):
-                self.joint_positions[i] += h * (w0[i] + w1[i])
+        self._add_joint_travel(before)
 
     def _stamp_ns(self) -> int:
         """Stamp of the plant's present state [ns]: sim time, or schedule start + sim time."""
@@ -454,18 +404,6 @@ class PlantNode(Node):
             x = self.plant.x
             set_planar_odometry(self.truth_msg, m.header.stamp, x[:3], x[3:])
             self.truth_pub.publish(self.truth_msg)
-
-    def _publish_joints(self, stamp, twist) -> None:
-        """Publish joint_states as joint_state_broadcaster does: position, velocity."""
-        c, j = self.plant.config, self.joint_msg
-        j.header.stamp = stamp
-        if self.plant.count_length:
-            per_count = self.plant.count_length / c.wheel_radius    # [rad]
-            j.position = [n * per_count for n in self.plant.counts]
-        else:
-            j.position = list(self.joint_positions)
-        j.velocity = list(wheel_joint_speeds(twist, self.plant.Jb, c.wheel_radius))
-        self.joint_pub.publish(j)
 
 
 DESCRIPTION = ("Simulated kiwi-drive base: integrates the TWOMR dynamics (motors, friction, "
