@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 import yaml
 
-from twomr_sim.bags.reader import BagError, deserialize, read_run
+from twomr_sim.bags.bag_source import BagError
+from twomr_sim.bags.reader import deserialize, read_run
 from twomr_sim.ros.recorder import RecordError, check_target
 
 from conftest import PAPER_CONFIG
@@ -223,7 +224,7 @@ def _odom_span(bag) -> float:
 
     Read by the project's BagSource, whose record times are what replay paces by.
     """
-    from twomr_sim.bags.reader import BagSource
+    from twomr_sim.bags.bag_source import BagSource
     src = BagSource(bag)
     try:
         stamps = [t for _, _, t, _ in src.messages({"/odom"})]

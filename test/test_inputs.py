@@ -291,7 +291,7 @@ def test_an_unwritable_out_is_refused_before_any_work(workdir, capsys):
 def test_a_storage_error_in_the_middle_of_a_bag_becomes_one_bag_error(tmp_path):
     """rosbags raises ReaderError (or struct / overflow errors) on a record it cannot
     read mid-bag; every reader of BagSource.messages (replay included) gets a BagError."""
-    from twomr_sim.bags.reader import BagError, BagSource
+    from twomr_sim.bags.bag_source import BagError, BagSource
 
     class Conn:
         topic, msgtype = "/odom", "nav_msgs/msg/Odometry"

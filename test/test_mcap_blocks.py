@@ -17,7 +17,8 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
 from twomr_sim.bags import columns, mcap_blocks
-from twomr_sim.bags.reader import BagSource, deserialize
+from twomr_sim.bags.bag_source import BagSource
+from twomr_sim.bags.reader import deserialize
 
 STORE = get_typestore(Stores.ROS2_JAZZY)
 T = STORE.types

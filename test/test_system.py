@@ -11,7 +11,8 @@ import pytest
 
 from twomr_control.interfaces import ROS_INFRASTRUCTURE, expected_graph
 from twomr_sim.analysis import metrics
-from twomr_sim.bags.reader import custom_data, read_run
+from twomr_sim.bags.bag_source import custom_data
+from twomr_sim.bags.reader import read_run
 from twomr_sim.engine.simulator import simulate
 
 from conftest import PAPER_CONFIG

@@ -163,7 +163,7 @@ def test_a_namespaced_lockstep_bag_reports_and_reruns_without_topic_flags(tmp_pa
                         "/robot1", "--params", str(PAPER_CONFIG), "--record", str(bag)],
                        env=ros_env(d), capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr[-2000:]
-    from twomr_sim.bags.reader import custom_data
+    from twomr_sim.bags.bag_source import custom_data
     assert custom_data(bag)["twomr.namespace"] == "/robot1"
     r = subprocess.run([TWOMR, "report", str(bag), "--out", str(out)], capture_output=True,
                        text=True, timeout=120)

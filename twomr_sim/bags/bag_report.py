@@ -18,7 +18,8 @@ from ..analysis import metrics as run_metrics
 from ..analysis.report import guides_from, write_report
 from ..engine.simulator import ideal_path
 from ..engine.timeseries import write_csv
-from .reader import read_run, stored_scenario
+from .bag_source import stored_scenario
+from .reader import read_run
 
 
 def safe_label(text: str) -> str:
@@ -65,7 +66,7 @@ def report_bags(bags, out, topics=None, labels=None, scenario=None) -> tuple:
 
     ``labels`` name the runs (default: the recorded controller, else the
     folder name); ``scenario`` gives the ideal path (default: the one the
-    first bag stored).  Raises :class:`twomr_sim.bags.reader.BagError`.
+    first bag stored).  Raises :class:`twomr_sim.bags.bag_source.BagError`.
     """
     runs, metrics, sources, notes, loaded = {}, {}, {}, [], []
     stored = None

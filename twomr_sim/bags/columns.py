@@ -259,7 +259,7 @@ def read_blocks(source, wanted: dict, deserialize, first=()) -> tuple:
 def load_columns(bag, wanted: dict, deserialize, first=()) -> tuple:
     """Read the topics of ``wanted`` (``{topic: type}``) from ``bag`` as columns.
 
-    ``bag``: a :class:`twomr_sim.bags.reader.BagSource`; its uncompressed
+    ``bag``: a :class:`twomr_sim.bags.bag_source.BagSource`; its uncompressed
     mcap chunks are read as blocks (``bag.chunk_blocks``), anything else
     message by message and joined.  Returns what :func:`read_blocks` returns.
     """

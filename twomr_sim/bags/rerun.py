@@ -134,7 +134,7 @@ def controller_values(bag, info: dict, params=None, controller=None) -> tuple:
     """
     from twomr_control.config import load_scenario, params_paths
 
-    from .reader import BagError, stored_scenario
+    from .bag_source import BagError, stored_scenario
     if params:
         values = load_scenario(params).controller
         source = " + ".join(str(p) for p in params_paths(params))

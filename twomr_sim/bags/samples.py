@@ -10,7 +10,8 @@ from __future__ import annotations
 import numpy as np
 
 from .pairing import voltage_rows
-from .reader import BagError, load_messages, vector3
+from .bag_source import BagError
+from .reader import load_messages, vector3
 
 #: Fewest odometry messages a bag must hold to be worth a regression [-].
 MIN_SAMPLES = 10

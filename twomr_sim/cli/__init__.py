@@ -54,7 +54,7 @@ def _usage_errors() -> tuple:
     """Return the exceptions that mean bad input (exit 2), imported only when one is raised."""
     from twomr_control.config import ConfigError
 
-    from ..bags.reader import BagError
+    from ..bags.bag_source import BagError
     from ..engine.timeseries import InputFileError
     from .outputs import OutputError
     return ConfigError, InputFileError, BagError, OutputError, common.UsageError

@@ -202,7 +202,7 @@ def _driver(args) -> int:
     import time
 
     from ..bags.bag_report import report_bags
-    from ..bags.reader import BagError
+    from ..bags.bag_source import BagError
     from ..commissioning import driver_runs
     from twomr_control.environment import ros_env_problem
     from .system_run import run_system

@@ -12,7 +12,7 @@ from twomr_control.kinematics import layout_jacobian
 from ..commissioning.identification_report import (
     report_json, report_markdown, residual_plot, summary_table, validation_plot,
     validation_table)
-from ..bags.reader import BagError, stored_scenario
+from ..bags.bag_source import BagError, stored_scenario
 from ..bags.samples import samples_from_bag
 from ..commissioning.identified_params import params_yaml
 from ..commissioning.identify import identify

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from ..bags.reader import BagError
+from ..bags.bag_source import BagError
 from . import common
 
 NAME = "replay"

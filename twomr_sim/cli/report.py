@@ -6,7 +6,7 @@ import sys
 
 from twomr_control.config import load_scenario
 
-from ..bags.reader import BagError
+from ..bags.bag_source import BagError
 from ..bags.bag_report import report_bags
 from . import common
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import sys
 
-from ..bags.reader import BagError
+from ..bags.bag_source import BagError
 from ..bags.rerun import compare, controller_values, rerun, steps_from_bag
 from . import common
 

@@ -12,7 +12,8 @@ import yaml
 from twomr_control.config import load_scenario
 
 from ..analysis.noise_floor import noise_floor
-from ..bags.reader import BagError, read_run
+from ..bags.bag_source import BagError
+from ..bags.reader import read_run
 from ..commissioning import tuner, tuning, verification
 from ..commissioning.rest_noise import pose_at_rest, rest_noise
 from . import common

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import time
 
-from ..bags.reader import BagError, BagSource
+from ..bags.bag_source import BagError, BagSource
 from .recorder import message_class
 from .session import MATCH_SETTLE
 
