@@ -13,84 +13,16 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from .kinematics import PAPER_WHEEL_ANGLES
+# the table's shorthands (param_rows.py builds the rows)
+from .param_rows import (covariance_row as _covariance_diagonal, geometry_rows as _geometry,
+                         joint_names_row as _joint_names, row_bool as _b, row_double as _d,
+                         row_string as _s, row_vec3 as _v3, tf_prefix_rows as _tf_prefix)
 from .param_rules import check_consistency
-from .param_spec import (BOOL, DOUBLE, DOUBLE_ARRAY, FIXED, INTEGER, REBUILD, RESET,
-                         STRING, STRING_ARRAY, ParamError, ParamSpec)
-
-
-def _d(name, default, unit, desc, low=None, high=None, **kw):
-    return ParamSpec(name, DOUBLE, default, unit, desc, low, high, **kw)
-
-
-def _v3(name, default, unit, desc, low=None, high=None, **kw):
-    return ParamSpec(name, DOUBLE_ARRAY, tuple(default), unit, desc, low, high,
-                     length=3, **kw)
-
-
-def _s(name, default, desc, choices=(), **kw):
-    return ParamSpec(name, STRING, default, "", desc, choices=tuple(choices), **kw)
-
-
-def _b(name, default, desc, **kw):
-    return ParamSpec(name, BOOL, default, "", desc, **kw)
-
-
-#: ros2_control's usual names of the three wheel joints (wheel 1, 2, 3 of model.md).
-WHEEL_JOINTS = ("wheel_1_joint", "wheel_2_joint", "wheel_3_joint")
-
-
-def _joint_names(what: str) -> ParamSpec:
-    return ParamSpec("wheel_joint_names", STRING_ARRAY, WHEEL_JOINTS, "",
-                     f"Names of the joints of wheels 1, 2, 3 on joint_states{what}.",
-                     length=3, change=FIXED)
-
-
-def _tf_prefix() -> tuple:
-    """Return the frame-prefix parameters the plant and the controller share."""
-    return (
-        _s("tf_frame_prefix", "",
-           "Prefix put before odom_frame and base_frame (with a '/'), as ros2_controllers' "
-           "parameter of this name: empty means the node's namespace (robot1/odom under "
-           "/robot1; none in the root namespace), '/' none at all. Two robots in one graph "
-           "then never share a frame on /tf.", change=FIXED),
-        _b("tf_frame_prefix_enable", True,
-           "Put tf_frame_prefix before the frame ids (false: the frame ids as they are).",
-           change=FIXED))
-
-
-def _covariance_diagonal(name: str, default, what: str,
-                         whose: str = "wheel odometry the controller publishes (measurement "
-                         "joint_states)") -> ParamSpec:
-    return ParamSpec(name, DOUBLE_ARRAY, tuple(default), "m^2, rad^2 or (m/s)^2, (rad/s)^2",
-                     f"Diagonal (x, y, z, roll, pitch, yaw) of the {what} covariance of the "
-                     f"{whose}; the axes a planar base does not observe get a large value.",
-                     0.0, 1e9, length=6, change=FIXED)
+from .param_spec import DOUBLE_ARRAY, FIXED, INTEGER, REBUILD, RESET, ParamError, ParamSpec
 
 
 #: The plant's odometry covariances: its noise model adds to these (as the peer's names).
 _PLANT_COVARIANCE = "odometry the plant publishes, before its noise model's variance is added"
-
-
-def _geometry(prefix: str, what: str) -> tuple:
-    """Make the three wheel-layout parameters of the plant (the true robot) or nominal model."""
-    return (
-        _v3(prefix + "wheel_angles", PAPER_WHEEL_ANGLES, "rad",
-            f"Angular position of wheels 1, 2, 3 in the body frame{what}, counter-clockwise "
-            "from +x (forward), in radians (REP 103). The paper's layout is [0, 2 pi/3, "
-            "4 pi/3] = [0.0, 2.0944, 4.1888]; a base whose wheel 1 is at the front-left with "
-            "the others 2 pi/3 on: [1.0472, 3.1416, 5.236] (one offset angle phi0: [phi0, "
-            "phi0 + 2 pi/3, phi0 + 4 pi/3]). Within 1e-12 rad of a multiple of pi/6 an angle "
-            "counts as that multiple exactly.", -2.0 * math.pi, 2.0 * math.pi, angle=True,
-            change=FIXED),
-        _v3(prefix + "wheel_distances", (0.0, 0.0, 0.0), "m",
-            f"Centre-to-wheel distance per wheel{what} where they differ; 0 = "
-            f"{prefix}r_o.", 0.0, 10.0, change=FIXED),
-        _v3(prefix + "wheel_signs", (1.0, 1.0, 1.0), "-",
-            f"Drive direction per wheel{what}: +1 if a positive voltage drives it "
-            "along the counter-clockwise tangent (the paper's), -1 if along the clockwise "
-            "one (a motor mounted the other way round).", -1.0, 1.0, change=FIXED),
-    )
 
 
 # ------------------------------------------------------------------- plant
