@@ -48,6 +48,9 @@ def test_bad_input_is_refused_before_anything_runs(tmp_path):
     r = _commission(tmp_path, "--simulate", "--tuned", str(PAPER_CONFIG), "--out",
                     str(tmp_path / "o"), domain=d)
     assert r.returncode == 2 and "--tuned is for --driver" in r.stderr, r.stderr
+    r = _commission(tmp_path, "--simulate", "--between", "3", "--out", str(tmp_path / "o"),
+                    domain=d)
+    assert r.returncode == 2 and "--between is for --driver" in r.stderr, r.stderr
     r = _commission(tmp_path, "--driver", "--tuned", str(tmp_path / "none.yaml"), "--out",
                     str(tmp_path / "o"), domain=d)
     assert r.returncode == 2 and "none.yaml: no such file" in r.stderr, r.stderr

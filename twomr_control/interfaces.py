@@ -215,8 +215,6 @@ PRINCIPALS = (
     Principal("twomr_bringup", "twomr_bringup",
               "twomr bringup's supervisor and recorder (node twomr_bringup_<pid>)"),
     Principal("twomr_check_driver", "twomr_check_driver", "twomr check-driver"))
-#: The principals whose nodes are the package's tools (no parameter services).
-TOOLS = ("twomr_bringup", "twomr_check_driver")
 
 
 def publishers(t: Topic) -> tuple:

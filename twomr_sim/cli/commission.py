@@ -18,6 +18,10 @@ from ..commissioning.identified_params import params_yaml
 from . import common, tune
 
 NAME = "commission"
+#: The laws ``--driver`` runs with each setting unless ``--controllers`` names others.
+DRIVER_LAWS = ("aismc", "pid")
+#: [s] ``--driver`` waits before each run after the first (``--between``).
+BETWEEN = 10.0
 HELP = "excite, identify, tune, verify and run a simulated robot; validate on a real base"
 DESCRIPTION = (
     "With --simulate: the commissioning loop of a real base, on the robot that --params "
@@ -49,13 +53,15 @@ def add_arguments(parser) -> None:
     parser.add_argument("--tuned", metavar="FILE",
                         help="--driver: the tuned settings (tuned.yaml of twomr tune or "
                         "commission --simulate), read after --params")
-    common.add_controllers(parser, default="aismc,pid")
+    parser.add_argument("--controllers", metavar="LIST",
+                        help="--driver: comma-separated laws to run with each setting, in "
+                        f"order (default: {','.join(DRIVER_LAWS)})")
     parser.add_argument("--run-duration", type=common.number(float, 1.0, 3600.0, unit="s"),
                         default=None, help="--driver: length of each U-turn [s] (default: "
                         "trajectory_node.duration, 50 s for the paper's U-turn)")
     parser.add_argument("--between", type=common.number(float, 0.0, 3600.0, unit="s"),
-                        default=10.0, help="--driver: pause before each run after the first, "
-                        "to put the base back [s] (default: %(default)s)")
+                        default=None, help="--driver: pause before each run after the "
+                        f"first, to put the base back [s] (default: {BETWEEN:g})")
     common.add_namespace(parser, "--driver: the robot's namespace, e.g. /robot1")
     common.add_params(parser, what="params file of the robot (plant_node) and its stock "
                       "controller")
@@ -80,8 +86,13 @@ def run(args) -> int:
                                 "--driver --tuned FILE (the validation on a real base, after "
                                 "twomr excite, identify and tune: identification.md, "
                                 "\"Commissioning a base\")")
-    if args.tuned:
-        raise common.UsageError("--tuned is for --driver; --simulate tunes the settings itself")
+    for option, value in (("--tuned", args.tuned), ("--controllers", args.controllers),
+                          ("--run-duration", args.run_duration), ("--between", args.between),
+                          ("--namespace", args.namespace)):
+        if value is not None:
+            raise common.UsageError(f"{option} is for --driver; --simulate "
+                                    + ("tunes the settings itself" if option == "--tuned"
+                                       else "runs AISMC, ISMC and PI on the simulated robot"))
     spec = tune.parse_spec(args.spec)
     files = common.params_of(args)
     base = load_scenario(files)
@@ -211,7 +222,8 @@ def _driver(args) -> int:
                                 "(tuned.yaml of twomr tune or commission --simulate)")
     common.existing_path(args.tuned)
     files = common.params_of(args) or []
-    laws = common.name_list(args.controllers, "--controllers")
+    laws = common.name_list(args.controllers or ",".join(DRIVER_LAWS), "--controllers")
+    between = BETWEEN if args.between is None else args.between
     runs = driver_runs.plan_runs(files, args.tuned, laws)
     scenarios = {r.setting: load_scenario(list(r.params)) for r in runs}   # checked first
     duration = args.run_duration or scenarios["stock"].trajectory["duration"]
@@ -222,10 +234,10 @@ def _driver(args) -> int:
     with common.staged_folder(out, replace=args.force) as tmp:
         (tmp / "bags").mkdir()
         for i, r in enumerate(runs):
-            if i and args.between:
+            if i and between:
                 print(f"put the base back at a start with room for the U-turn; {r.label} "
-                      f"starts in {args.between:g} s")
-                time.sleep(args.between)
+                      f"starts in {between:g} s")
+                time.sleep(between)
             print(f"{i + 1}/{len(runs)} {r.label}: {r.law} with the {r.setting} settings, "
                   f"{duration:g} s")
             rc, _ = run_system("commission", quiet=True, params=list(r.params),
