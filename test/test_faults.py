@@ -2,6 +2,8 @@
 
 import math
 import multiprocessing
+import os
+import signal
 import subprocess
 import sys
 import time
@@ -11,6 +13,7 @@ import pytest
 
 from twomr_control.param_spec import BOOL, DOUBLE, DOUBLE_ARRAY, INTEGER, STRING
 from twomr_control.params import NODES
+from twomr_sim.system.processes import OVERRAN
 
 from conftest import PAPER_CONFIG
 from ros_helpers import (BIN, controller_peer, next_domain, odom_msg, ros_env, ros_node,
@@ -258,7 +261,8 @@ spin(node, grace=1.0)
 
 @pytest.mark.parametrize("where", ["teardown", "callback"])
 def test_a_node_whose_shutdown_hangs_still_exits_after_the_grace(tmp_path, where):
-    """SIGTERM: a hung DDS teardown or callback ends in exit 1 and a traceback, not a hang."""
+    """SIGTERM: a hung DDS teardown or callback prints where it hangs and ends by SIGALRM
+    at the grace (a supervisor tells it from a crash), not a hang."""
     p = subprocess.Popen([sys.executable, "-c", HANGING_NODE, where], env=ros_env(next_domain()),
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
@@ -268,8 +272,27 @@ def test_a_node_whose_shutdown_hangs_still_exits_after_the_grace(tmp_path, where
         _, err = p.communicate(timeout=30)   # 1 s grace; 30 s bounds a loaded machine
     finally:
         p.kill()
-    assert p.returncode == 1, err
-    assert "Timeout (0:00:01)!" in err and "in <lambda>" in err, err   # where it hung
+    assert p.returncode == -signal.SIGALRM == OVERRAN, (p.returncode, err)
+    assert "Timeout (0:00:00.500000)!" in err and "in <lambda>" in err, err   # where it hung
+
+
+def test_bring_up_counts_a_node_its_shutdown_deadline_ended_as_stopped_not_failed():
+    """After the stop, a node that ended by its own deadline (its DDS teardown hung: seen
+    once in CI, trajectory_node in destroy_node under load) is a warning, not a failure;
+    before the stop the same end is a death."""
+    from twomr_control.ros.node_process import SHUTDOWN_OVERRAN
+    from twomr_sim.system.processes import NodeProcesses
+    assert -SHUTDOWN_OVERRAN == OVERRAN
+    procs = NodeProcesses(dict(os.environ), quiet=True)
+    procs.start({"overran": [sys.executable, "-c", "import os, signal, time; "
+                             "os.kill(os.getpid(), signal.SIGALRM); time.sleep(30)"],
+                 "crashed": [sys.executable, "-c", "raise SystemExit(1)"],
+                 "clean": [sys.executable, "-c", "pass"]})
+    for p in procs.procs.values():
+        p.wait(30)
+    assert procs.overran() == ["overran"]
+    assert procs.deaths(failed_only=True) == ["crashed exited with status 1"]
+    assert len(procs.deaths()) == 3           # during the run every end is a death
 
 
 INTERRUPTED_INSIDE_RCLPY = """

@@ -15,28 +15,37 @@ import threading
 
 from .node_common import help_and_exit_if_asked
 
-__all__ = ["SHUTDOWN_GRACE", "SIGINT_RECEIVED", "node_main", "note_sigint", "spin"]
+__all__ = ["SHUTDOWN_GRACE", "SHUTDOWN_OVERRAN", "SIGINT_RECEIVED", "node_main", "note_sigint",
+           "spin"]
 
 
 #: Time a node has to finish its shutdown once it has begun (Ctrl-C, SIGTERM,
 #: shutdown) [s]; the same as ros2 launch's default ``sigterm_timeout``.
 SHUTDOWN_GRACE = 5.0
+#: How a node that its own shutdown deadline ended dies: by SIGALRM (a supervisor
+#: sees the return code ``-SIGALRM``), so it is told apart from a crash (status 1).
+SHUTDOWN_OVERRAN = signal.SIGALRM
+#: [s] before the deadline, where every thread hangs is printed.
+DUMP_LEAD = 0.5
 
 
 class _ShutdownDeadline:
     """End the process if its shutdown hangs (a DDS teardown that never returns).
 
     Armed once the context stops (a thread watches it, so it is armed even when
-    the executor never wakes) and again before the node is destroyed.  It uses
-    :func:`faulthandler.dump_traceback_later`, whose watchdog is a C thread that
-    needs no GIL: after ``grace`` seconds it prints where every thread hangs
-    (headed ``Timeout (0:00:05)!``) and exits with status 1.
+    the executor never wakes) and again before the node is destroyed.  Neither
+    part needs the GIL (a hung teardown may hold it):
+    :func:`faulthandler.dump_traceback_later`, a C thread, prints where every
+    thread hangs ``DUMP_LEAD`` before the deadline (headed ``Timeout
+    (0:00:04.500000)!``), and an interval timer's SIGALRM, at its default
+    action, ends the process at ``grace`` seconds (:data:`SHUTDOWN_OVERRAN`).
     """
 
     def __init__(self, context, grace: float = SHUTDOWN_GRACE):
-        import threading
         self.context, self.grace = context, grace
         self.armed = threading.Event()
+        if threading.current_thread() is threading.main_thread():
+            signal.signal(SHUTDOWN_OVERRAN, signal.SIG_DFL)
         threading.Thread(target=self._watch, name="shutdown-deadline", daemon=True).start()
 
     def _watch(self) -> None:
@@ -50,7 +59,8 @@ class _ShutdownDeadline:
         import faulthandler
         if not self.armed.is_set():
             self.armed.set()
-            faulthandler.dump_traceback_later(self.grace, exit=True)
+            faulthandler.dump_traceback_later(max(self.grace - DUMP_LEAD, 0.5 * self.grace))
+            signal.setitimer(signal.ITIMER_REAL, self.grace)
 
 
 #: Set once this process got SIGINT (Ctrl-C, or a supervisor stopping it): see
@@ -83,8 +93,9 @@ def spin(node, grace: float = SHUTDOWN_GRACE) -> None:
     """Spin until Ctrl-C, SIGTERM or shutdown; then destroy the node cleanly.
 
     The shutdown is bounded: a node still not ended ``grace`` seconds after it
-    began exits with status 1 and a traceback of where it hung
-    (:class:`_ShutdownDeadline`), so a supervisor never has to SIGKILL it.
+    began prints a traceback of where it hung and ends by SIGALRM
+    (:class:`_ShutdownDeadline`, :data:`SHUTDOWN_OVERRAN`), so a supervisor never
+    has to SIGKILL it and can tell it from a crash.
     For a process's entry point: the deadline stays armed until the process
     ends, interpreter exit included (where a DDS teardown can hang too).
     """

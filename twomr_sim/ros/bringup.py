@@ -112,6 +112,7 @@ class Outcome:
     recorder_error: str | None  #: why the recorder failed, if it did
     wall_time: float            #: [s] from start to the last node stopped
     step_rate: float | None     #: lockstep steps per wall second once stepping [1/s]
+    overran: tuple = ()         #: nodes that stopped as asked, but their own deadline ended
 
     @property
     def interrupted(self) -> bool:
@@ -128,6 +129,9 @@ class Outcome:
                        + (f"; {self.step_rate:.0f} steps/s once stepping" if self.step_rate
                           else ""))
         out += list(self.deaths)
+        out += [f"warning: {name} stopped as asked, but its middleware teardown did not end "
+                "within 5 s and its shutdown deadline ended it (SIGALRM); the run is complete"
+                for name in self.overran]
         if self.recorder_error is not None:
             out.append(f"recorder failed: {self.recorder_error}")
         return out
@@ -399,6 +403,9 @@ class Bringup:
         self.wall_time = time.monotonic() - t_start
         status = 1 if failure is not None or deaths or self.spin_error is not None else 0
         return Outcome(status=status, stop_reason=self.stop_reason, failure=failure,
-                       deaths=tuple(deaths), wall_time=self.wall_time,
+                       deaths=tuple(deaths),
+                       overran=tuple(n for n in self.processes.overran()
+                                     if not any(d.startswith(n + " ") for d in deaths)),
+                       wall_time=self.wall_time,
                        recorder_error=None if self.spin_error is None else str(self.spin_error),
                        step_rate=self.clock.step_rate() if self.lockstep else None)

@@ -13,6 +13,9 @@ import subprocess
 import time
 
 STOP_GRACE = 5.0      # [s] from SIGINT to SIGTERM, and again to SIGKILL
+#: The return code of a node its own shutdown deadline ended (its DDS teardown hung):
+#: killed by twomr_control.ros.node_process.SHUTDOWN_OVERRAN (a test holds them equal).
+OVERRAN = -signal.SIGALRM
 
 
 def process_state(pid: int) -> str:
@@ -47,12 +50,17 @@ class NodeProcesses:
     def deaths(self, failed_only: bool = False) -> list:
         """``"<name> exited with status N"`` for each node that has exited.
 
-        ``failed_only``: only those whose status is not 0 (after :meth:`stop`:
-        a node stopped cleanly exits 0, one that crashed, or needed SIGTERM or
-        SIGKILL, does not).
+        ``failed_only``: only those that failed (after :meth:`stop`: a node
+        stopped cleanly exits 0, one that crashed, or needed SIGTERM or SIGKILL,
+        does not; one whose teardown overran its own deadline, :meth:`overran`,
+        did stop as asked and is not counted).
         """
         return [f"{name} exited with status {p.returncode}" for name, p in self.procs.items()
-                if p.poll() is not None and not (failed_only and p.returncode == 0)]
+                if p.poll() is not None and not (failed_only and p.returncode in (0, OVERRAN))]
+
+    def overran(self) -> list:
+        """Return the nodes their own shutdown deadline ended (return code :data:`OVERRAN`)."""
+        return [name for name, p in self.procs.items() if p.poll() == OVERRAN]
 
     def held(self) -> list:
         """Return the nodes the kernel holds stopped (state T: SIGSTOP)."""
@@ -72,4 +80,4 @@ class NodeProcesses:
                 time.sleep(0.02)
 
 
-__all__ = ["NodeProcesses", "STOP_GRACE", "process_state"]
+__all__ = ["NodeProcesses", "OVERRAN", "STOP_GRACE", "process_state"]
