@@ -81,6 +81,7 @@ def test_the_uturn_through_a_running_driver_with_stock_and_tuned_settings(tmp_pa
         assert row["final_distance_against"] == "the true pose", row
         assert row["profile_time_covered"][1] > 3.0
     assert rows["tuned_aismc"]["params"][-1] == str(tuned)
+    assert all(v is not None for v in rows["stock_aismc"]["rms_e_true"])   # ground truth
     assert (out / "report" / "report.md").is_file()
     md = (out / "summary.md").read_text()
     assert "| tuned_aismc | tuned | aismc |" in md and "No ground truth" not in md

@@ -198,7 +198,7 @@ class Principal(NamedTuple):
     """Something that joins the graph with an identity (an SROS2 enclave) of its own."""
 
     enclave: str      # last part of its enclave path, /twomr[/ns]/<enclave>
-    node: str         # the ROS node name it has on the graph (tools: this plus _<pid>)
+    node: str         # its ROS node name (bring-up's own: this plus _<pid>)
     runs: str         # what runs in it
 
 

@@ -49,7 +49,9 @@ def summary(runs, metrics: dict) -> dict:
 
     Per run: the end's distance from the ideal end [m] and what it was
     measured against, the largest wheel's chattering [V/s], the largest
-    voltage [V], the RMS twist error over the whole run [m/s, m/s, rad/s].
+    voltage [V], the RMS twist error over the whole run [m/s, m/s, rad/s]
+    against the controller's estimate (``rms_e``: what the law saw) and, where
+    the bag has ground truth, against the true twist (``rms_e_true``).
     """
     out = {}
     for r in runs:
@@ -62,6 +64,7 @@ def summary(runs, metrics: dict) -> dict:
             "chattering_max": max(m["chattering_index"]) if m.get("chattering_index") else None,
             "max_abs_voltage": m.get("max_abs_voltage"),
             "rms_e": [whole.get(f"rms_e_{ch}") for ch in ("vx", "vy", "w")],
+            "rms_e_true": [whole.get(f"rms_e_true_{ch}") for ch in ("vx", "vy", "w")],
             "profile_time_covered": m.get("profile_time_covered")}
     return out
 
@@ -77,10 +80,14 @@ def _num(x, fmt: str = ".1f") -> str:
 def table(rows: dict) -> list:
     """Return the summary as a Markdown table, one line per run."""
     lines = ["| run | settings | law | end from ideal end [cm] | measured against | "
-             "chattering, largest wheel [V/s] | max abs voltage [V] | RMS e vx, vy [m/s], "
-             "w [rad/s] |", "|---|---|---|---|---|---|---|---|"]
+             "chattering, largest wheel [V/s] | max abs voltage [V] | RMS error vx, vy [m/s], "
+             "w [rad/s] against the estimate (against the true twist) |",
+             "|---|---|---|---|---|---|---|---|"]
     for label, s in rows.items():
         rms = ", ".join("n/a" if v is None else f"{v:.4f}" for v in s["rms_e"])
+        if any(v is not None for v in s.get("rms_e_true", ())):
+            rms += " (" + ", ".join("n/a" if v is None else f"{v:.4f}"
+                                    for v in s["rms_e_true"]) + ")"
         lines.append(f"| {label} | {s['setting']} | {s['law']} | {_cm(s['final_distance'])} | "
                      f"{s['final_distance_against'] or 'n/a'} | "
                      f"{_num(s['chattering_max'])} | {_num(s['max_abs_voltage'], '.2f')} | "
