@@ -193,8 +193,8 @@ def test_throttled_log_takes_every_severity_from_one_call_site():
 
 
 def test_odometry_covariances_are_the_parameters_plus_the_noise_model():
-    from twomr_sim.ros.plant_topics import _covariance
-    c = _covariance((1e-3, 1e-3, 1e6, 1e6, 1e6, 1e-2), (0.1, 0.2, 0.3))
+    from twomr_control.ros.base_messages import covariance_diagonal
+    c = covariance_diagonal((1e-3, 1e-3, 1e6, 1e6, 1e6, 1e-2), (0.1, 0.2, 0.3))
     assert [c[7 * i] for i in range(6)] == pytest.approx(
         [1e-3 + 0.01, 1e-3 + 0.04, 1e6, 1e6, 1e6, 1e-2 + 0.09])
     assert sum(c) == pytest.approx(sum(c[7 * i] for i in range(6)))    # diagonal

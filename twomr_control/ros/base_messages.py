@@ -54,9 +54,15 @@ def finite(*xs) -> bool:
     return all(math.isfinite(x) for x in xs)
 
 
-def covariance_diagonal(d6) -> list:
-    """Return a 6x6 row-major covariance with diagonal ``d6``."""
+def covariance_diagonal(d6, std3=(0.0, 0.0, 0.0)) -> list:
+    """Return a 6x6 row-major covariance: diagonal ``d6`` plus a noise model's variances.
+
+    ``d6``: (x, y, z, roll, pitch, yaw) [m^2, rad^2 or (m/s)^2, (rad/s)^2], a
+    parameter's diagonal; ``std3``: the noise model's [x, y, yaw] standard
+    deviations, squared and added (none for the controller's wheel odometry).
+    """
+    noise = (std3[0] ** 2, std3[1] ** 2, 0.0, 0.0, 0.0, std3[2] ** 2)
     c = [0.0] * 36
-    for i, x in enumerate(d6):
-        c[7 * i] = float(x)
+    for i in range(6):
+        c[7 * i] = float(d6[i]) + noise[i]
     return c

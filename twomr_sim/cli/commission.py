@@ -225,7 +225,8 @@ def _driver(args) -> int:
     laws = common.name_list(args.controllers or ",".join(DRIVER_LAWS), "--controllers")
     between = BETWEEN if args.between is None else args.between
     runs = driver_runs.plan_runs(files, args.tuned, laws)
-    scenarios = {r.setting: load_scenario(list(r.params)) for r in runs}   # checked first
+    params = {r.setting: r.params for r in runs}           # each setting's files, once
+    scenarios = {s: load_scenario(list(p)) for s, p in params.items()}   # checked first
     duration = args.run_duration or scenarios["stock"].trajectory["duration"]
     out = common.check_out(args.out, args.force, inputs=[*files, args.tuned])
     problem = ros_env_problem()          # (only --driver starts rclpy)

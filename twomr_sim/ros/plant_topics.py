@@ -3,7 +3,8 @@
 :class:`BaseTopics` is the part of :class:`~twomr_sim.ros.plant_node.PlantNode`
 that creates and fills joint_states (as ros2_control's joint_state_broadcaster),
 the odom -> base_link transform, the ground truth and robot_description, and
-the odometry's covariances (the parameters' diagonals plus the noise model's).
+the odometry's covariances (the parameters' diagonals plus the noise model's:
+base_messages.covariance_diagonal).
 """
 
 from __future__ import annotations
@@ -14,23 +15,10 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from twomr_control.description import urdf
-from twomr_control.ros.base_messages import odom_transform
+from twomr_control.ros.base_messages import covariance_diagonal, odom_transform
 from twomr_control.wheel_odometry import wheel_joint_speeds
 
 __all__ = ["BaseTopics"]
-
-
-def _covariance(diagonal6, std3) -> list:
-    """Return a 6x6 row-major covariance: a parameter's diagonal plus the noise model's.
-
-    ``diagonal6``: (x, y, z, roll, pitch, yaw) [m^2, rad^2 or (m/s)^2, (rad/s)^2];
-    ``std3``: the noise model's [x, y, yaw] standard deviations, squared and added.
-    """
-    noise = (std3[0] ** 2, std3[1] ** 2, 0.0, 0.0, 0.0, std3[2] ** 2)
-    c = [0.0] * 36
-    for i in range(6):
-        c[7 * i] = float(diagonal6[i]) + noise[i]
-    return c
 
 
 class BaseTopics:
@@ -57,11 +45,11 @@ class BaseTopics:
 
     def _set_covariances(self):
         v = self.params.values
-        self.odom_msg.pose.covariance = _covariance(v["pose_covariance_diagonal"],
-                                                    v["odom_pose_noise_std"])
+        self.odom_msg.pose.covariance = covariance_diagonal(
+            v["pose_covariance_diagonal"], v["odom_pose_noise_std"])
         # the encoders' quantization as well as the Gaussian noise
-        self.odom_msg.twist.covariance = _covariance(v["twist_covariance_diagonal"],
-                                                     self.plant.twist_std())
+        self.odom_msg.twist.covariance = covariance_diagonal(
+            v["twist_covariance_diagonal"], self.plant.twist_std())
 
     def _publish_joints(self, stamp, twist) -> None:
         """Publish joint_states as joint_state_broadcaster does: position, velocity."""
