@@ -53,15 +53,15 @@ def test_the_edges(name):
 
 @pytest.mark.skipif(not batch_jit.available(), reason="numba is not installed")
 def test_the_compiled_lanes_give_the_same_bits_as_the_pure_functions():
-    from twomr_sim.engine import batch_kernel
+    from twomr_sim.engine import batch_lanes
     import numba
 
     @numba.njit(error_model="numpy")
     def lanes(x, out):
         for i in range(x.shape[0]):
-            out[0, i] = batch_kernel._vmath.atan(x[i])
-            out[1, i] = batch_kernel._vmath.sin(x[i])
-            out[2, i] = batch_kernel._vmath.cos(x[i])
+            out[0, i] = batch_lanes._vmath.atan(x[i])
+            out[1, i] = batch_lanes._vmath.sin(x[i])
+            out[2, i] = batch_lanes._vmath.cos(x[i])
 
     x = np.random.default_rng(3).normal(0.0, 2.0, 1_000_000)
     out = np.empty((3, x.size))

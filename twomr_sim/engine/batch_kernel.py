@@ -9,89 +9,48 @@ took four times longer to compile: 58 s against 16 s here.)
 
 Per control period the kernel first runs each run's measurement, estimator,
 law, metrics and motor driver (one run after another: branchy, cheap), then
-the plant's RK4 sub-steps of :data:`BLOCK` runs at a time with the runs
-innermost, so that the compiler turns them into SIMD code, one lane per run.
-For that the plant's right-hand side is :func:`twomr_control.model.rhs_layout`
-itself (not a copy; it serves any wheel layout, the paper's too) compiled
-with the vectorizable ``atan``, ``sin`` and ``cos`` of
-:mod:`twomr_sim.engine.vmath` in place of the C library's (they differ by at
-most 2 ulp).  A run with fewer sub-steps than the longest of its block keeps
-its state over the others (the driver sorts the runs by sub-steps, so few
-do).  The law is :mod:`twomr_control.law`'s functions compiled (the single
-run's operations in its order); the rest of the arithmetic repeats
-:mod:`twomr_sim.engine.batch_numpy`'s operation for operation.  Measured on
-a Zen 3 core (4 lanes of AVX2): a 50-s paper run of the default study takes
-about 7.5 ms of one core, about 5 ms of it the plant (80-120 ns per run and
-RK4 sub-step).  The index layout of the constant arrays ``F``, ``S``, ``V``, ``M`` is written down
-in :func:`twomr_sim.engine.batch_jit._constants`.
+the plant's RK4 sub-steps of :data:`~.batch_lanes.BLOCK` runs at a time, one
+SIMD lane per run (:mod:`twomr_sim.engine.batch_lanes`: the plant's
+right-hand side is :func:`twomr_control.model.rhs_layout` itself, compiled
+with :mod:`twomr_sim.engine.vmath`).  The law is :mod:`twomr_control.law`'s
+functions compiled (the single run's operations in its order); the rest of
+the arithmetic repeats :mod:`twomr_sim.engine.batch_numpy`'s operation for
+operation.  Measured on a Zen 3 core (4 lanes of AVX2): a 50-s paper run of
+the default study takes about 7.5 ms of one core, about 5 ms of it the plant
+(80-120 ns per run and RK4 sub-step).  The index layout of the constant
+arrays ``F``, ``S``, ``V``, ``M`` is written down in
+:func:`twomr_sim.engine.batch_jit._constants`.
 
 numba's cache sees a change in this file only, not in the functions the
-kernel compiles from others (``vmath``, ``model``, ``integrator``, ``law``): the cached
-functions that hold their code carry a digest of those files in their names
-(:data:`SOURCES_DIGEST`), so an edited model is compiled afresh, not run from
-a stale cache (the old files stay in ``__pycache__``, about 1 MB a set).
+kernel compiles from others (``batch_lanes``, ``vmath``, ``model``,
+``integrator``, ``law``, ``kinematics``): the kernel's cached name carries a
+digest of those files (:data:`SOURCES_DIGEST`), so an edited model is
+compiled afresh, not run from a stale cache (the old files stay in
+``__pycache__``, about 1 MB a set).
 """
 
 from __future__ import annotations
 
-import hashlib
 import math
 import types
-from pathlib import Path
 
 import numba
 import numpy as np
 
 from twomr_control import kinematics, law, model
 
-from . import integrator, vmath
+from . import batch_lanes, integrator, vmath
+from .batch_lanes import (BLOCK, P_H, P_NSUB, P_ROWS, P_U, VECTOR, X_RIM, X_ROWS, X_TRAVEL,
+                          cached, lane_of, sources_digest, substeps, substeps_quiet)
 
-__all__ = ["BLOCK", "SOURCES_DIGEST", "kernel"]
+__all__ = ["SOURCES_DIGEST", "kernel"]
 
 #: The first 12 hex digits of the SHA-256 of the other files whose functions the
-#: kernel compiles, in the cached functions' names (numba checks this file only).
-SOURCES_DIGEST = hashlib.sha256(b"".join(
-    Path(m.__file__).read_bytes() for m in (vmath, model, integrator, law, kinematics))
-).hexdigest()[:12]
-
-#: Runs whose plant sub-steps are vectorized together (the driver sorts runs
-#: by their number of sub-steps, so a block's runs mostly share it) [-].
-BLOCK = 32
-#: Lanes of one vector register (AVX2: 4 doubles): a block's lane loop runs a
-#: multiple of them [-].
-_VECTOR = 4
-#: What :func:`_lanes` sets, per compiled copy of :func:`_substeps_code` [-].
-_QUIET = False
+#: kernel compiles, in the kernel's cached name (numba checks this file only).
+SOURCES_DIGEST = sources_digest(
+    *(m for m in (vmath, model, integrator, law, kinematics, batch_lanes)))
 
 _jit = numba.njit(cache=True)
-# Lane code is compiled with numpy's error model (a division by zero gives inf, not
-# a raised error: a raise is a branch the compiler cannot vectorize).  What the lane
-# loop calls must be inlined into it: the right-hand side and sin, cos by numba
-# ("always": 11 s of compiling here), atan and the reduction by LLVM on its own
-# (inlining them by numba too tripled the compile time for the same code).
-_inlined = numba.njit(inline="always", error_model="numpy")
-_small = numba.njit(error_model="numpy")
-
-
-def _compiled_with(f, name: str, **names):
-    """``f``'s own code, inlined into the lanes, with its globals ``names`` replaced.
-
-    How ``model.rhs_layout`` runs here with ``vmath`` as its ``math``: the
-    function object is new, its code is the model's.
-    """
-    g = types.FunctionType(f.__code__, dict(f.__globals__, **names), name)
-    g.__qualname__ = name        # not the original's name in numba's records
-    return _inlined(g)
-
-
-_reduced = _small(vmath._reduced)
-_vmath = types.ModuleType("vmath_lanes")
-_vmath.atan = _small(vmath.atan)
-_vmath.sin = _compiled_with(vmath.sin, "sin_lanes", _reduced=_reduced)
-_vmath.cos = _compiled_with(vmath.cos, "cos_lanes", _reduced=_reduced)
-_rhs = _compiled_with(model.rhs_layout, "rhs_layout_lanes", math=_vmath)
-
-
 _quiet = _jit(integrator.quiet_period)
 
 
@@ -138,110 +97,6 @@ def _predict(A, B, d, nu0, nu1, nu2, u0, u1, u2, dt):
                         + B[2, 0] * u0 + B[2, 1] * u1 + B[2, 2] * u2 + d[2]))
 
 
-#: Rows of the kernel's lane arrays, each a block of :data:`BLOCK` runs after
-#: another, row by row (flat, so that the compiler sees that rows are BLOCK
-#: apart and vectorizes without checks of overlap): ``P`` (read by the
-#: sub-steps) holds the right-hand side's constants ``c`` (rows 0-24), the RK4
-#: step [s], the number of sub-steps and the held volts [V]; ``X`` (written)
-#: holds the state ``x, y, theta, vx, vy, w``, the rims' travel [m] and the
-#: rims' speeds [m/s].
-P_ROWS, X_ROWS = 30, 12
-_P_H, _P_NSUB, _P_U = 25, 26, 27
-_X_TRAVEL, _X_RIM = 6, 9
-
-
-@_jit
-def _lane_of(r, j, rows):
-    """Index in a lane array of ``rows`` rows of run ``r``'s row ``j``."""
-    return (r // BLOCK) * rows * BLOCK + j * BLOCK + r % BLOCK
-
-
-def _substeps_code(i0, i1, blk, m, tk, P, X, J):
-    """RK4 sub-steps ``i0 .. i1 - 1`` of the ``m`` runs of block ``blk``, one lane each.
-
-    As :meth:`twomr_sim.engine.batch_plants.BatchPlants.step`, on the lane arrays
-    ``P`` and ``X`` (in place): the state, and the rims' travel by the
-    trapezoidal rule (kept whether or not encoders are read: a branch would
-    stop the vectorizing).  A run past its own sub-steps is left as is.
-    Compiled twice: :func:`_substeps` as it reads, and :func:`_substeps_quiet`
-    for a period that no run's disturbance reaches (its amplitude a constant
-    0, so the compiler drops the disturbance's cosine; what ``BatchPlants``
-    does when ``quiet``).
-    """
-    J00, J01, J02, J10, J11, J12, J20, J21, J22 = \
-        J[0, 0], J[0, 1], J[0, 2], J[1, 0], J[1, 1], J[1, 2], J[2, 0], J[2, 1], J[2, 2]
-    L = BLOCK
-    # the block's own views: indices from 0 up, which numba need not wrap around
-    Pb = P[blk * P_ROWS * L:(blk + 1) * P_ROWS * L]
-    Xb = X[blk * X_ROWS * L:(blk + 1) * X_ROWS * L]
-    for i in range(i0, i1):
-        for r in range(m):
-            live = i < Pb[_P_NSUB * L + r]
-            h = Pb[_P_H * L + r]
-            h2, h6 = 0.5 * h, h / 6.0
-            t = tk + i * h
-            c = (Pb[r], Pb[L + r], Pb[2 * L + r], Pb[3 * L + r],
-                 Pb[4 * L + r], Pb[5 * L + r], Pb[6 * L + r], Pb[7 * L + r],
-                 0.0 if _QUIET else Pb[8 * L + r], Pb[9 * L + r], Pb[10 * L + r],
-                 Pb[11 * L + r],
-                 Pb[12 * L + r], Pb[13 * L + r], Pb[14 * L + r],
-                 Pb[15 * L + r], Pb[16 * L + r], Pb[17 * L + r],
-                 Pb[18 * L + r], Pb[19 * L + r], Pb[20 * L + r],
-                 Pb[21 * L + r], Pb[22 * L + r], Pb[23 * L + r],
-                 Pb[24 * L + r])
-            iu = _P_U * L + r
-            u = (Pb[iu], Pb[iu + L], Pb[iu + 2 * L])
-            x0, x1, x2 = Xb[r], Xb[L + r], Xb[2 * L + r]
-            x3, x4, x5 = Xb[3 * L + r], Xb[4 * L + r], Xb[5 * L + r]
-            a = _rhs(c, t, (x0, x1, x2, x3, x4, x5), u)
-            b = _rhs(c, t + h2, (x0 + h2 * a[0], x1 + h2 * a[1], x2 + h2 * a[2],
-                                 x3 + h2 * a[3], x4 + h2 * a[4], x5 + h2 * a[5]), u)
-            d3 = _rhs(c, t + h2, (x0 + h2 * b[0], x1 + h2 * b[1], x2 + h2 * b[2],
-                                  x3 + h2 * b[3], x4 + h2 * b[4], x5 + h2 * b[5]), u)
-            d = _rhs(c, t + h, (x0 + h * d3[0], x1 + h * d3[1], x2 + h * d3[2],
-                                x3 + h * d3[3], x4 + h * d3[4], x5 + h * d3[5]), u)
-            n0 = x0 + h6 * (a[0] + 2.0 * (b[0] + d3[0]) + d[0])
-            n1 = x1 + h6 * (a[1] + 2.0 * (b[1] + d3[1]) + d[1])
-            n2 = x2 + h6 * (a[2] + 2.0 * (b[2] + d3[2]) + d[2])
-            n3 = x3 + h6 * (a[3] + 2.0 * (b[3] + d3[3]) + d[3])
-            n4 = x4 + h6 * (a[4] + 2.0 * (b[4] + d3[4]) + d[4])
-            n5 = x5 + h6 * (a[5] + 2.0 * (b[5] + d3[5]) + d[5])
-            v0 = J00 * n3 + J01 * n4 + J02 * n5
-            v1 = J10 * n3 + J11 * n4 + J12 * n5
-            v2 = J20 * n3 + J21 * n4 + J22 * n5
-            it, im = _X_TRAVEL * L + r, _X_RIM * L + r
-            t0, t1, t2 = Xb[it], Xb[it + L], Xb[it + 2 * L]
-            m0, m1, m2 = Xb[im], Xb[im + L], Xb[im + 2 * L]
-            Xb[r] = n0 if live else x0
-            Xb[L + r] = n1 if live else x1
-            Xb[2 * L + r] = n2 if live else x2
-            Xb[3 * L + r] = n3 if live else x3
-            Xb[4 * L + r] = n4 if live else x4
-            Xb[5 * L + r] = n5 if live else x5
-            Xb[it] = t0 + 0.5 * h * (m0 + v0) if live else t0
-            Xb[it + L] = t1 + 0.5 * h * (m1 + v1) if live else t1
-            Xb[it + 2 * L] = t2 + 0.5 * h * (m2 + v2) if live else t2
-            Xb[im] = v0 if live else m0
-            Xb[im + L] = v1 if live else m1
-            Xb[im + 2 * L] = v2 if live else m2
-
-
-def _cached(f, name: str, **names):
-    """``f`` compiled and cached as ``name`` + the sources' digest, ``names`` its constants."""
-    g = types.FunctionType(f.__code__, dict(f.__globals__, **names), name)
-    g.__qualname__ = f"{name}_{SOURCES_DIGEST}"    # numba's cache file is named by it
-    g.__doc__ = f.__doc__
-    return numba.njit(cache=True, nogil=True, error_model="numpy")(g)
-
-
-def _lanes(quiet: bool):
-    """:func:`_substeps_code` compiled with the global ``_QUIET`` a constant."""
-    return _cached(_substeps_code, "_substeps_quiet" if quiet else "_substeps", _QUIET=quiet)
-
-
-_substeps, _substeps_quiet = _lanes(False), _lanes(True)
-
-
 def _kernel(k0, k1, n_steps, period_ns, F, S, V, M, pc, nsub, hs, zs, zdds, inwin, wfirst, chat,
             noise, pn, tn, xs, enc, phist, ctl, est, ohist,
             sum2, smax, afirst, amax, amaxrun, tv, pose_out):
@@ -272,17 +127,17 @@ def _kernel(k0, k1, n_steps, period_ns, F, S, V, M, pc, nsub, hs, zs, zdds, inwi
     X = np.zeros(nblk * X_ROWS * BLOCK)
     for r in range(n):
         for j in range(6):
-            X[_lane_of(r, j, X_ROWS)] = xs[r, j]
+            X[lane_of(r, j, X_ROWS)] = xs[r, j]
         for j in range(3):
-            X[_lane_of(r, _X_TRAVEL + j, X_ROWS)] = enc[r, j]
+            X[lane_of(r, X_TRAVEL + j, X_ROWS)] = enc[r, j]
         for j in range(pc.shape[1]):
-            P[_lane_of(r, j, P_ROWS)] = pc[r, j]
-        P[_lane_of(r, _P_H, P_ROWS)] = hs[r]
-        P[_lane_of(r, _P_NSUB, P_ROWS)] = nsub[r]
+            P[lane_of(r, j, P_ROWS)] = pc[r, j]
+        P[lane_of(r, P_H, P_ROWS)] = hs[r]
+        P[lane_of(r, P_NSUB, P_ROWS)] = nsub[r]
     dh = np.empty(3)
     for kk in range(k0, k1):
         for r in range(n):
-            ix = _lane_of(r, 0, X_ROWS)
+            ix = lane_of(r, 0, X_ROWS)
             x0, x1, x2 = X[ix], X[ix + BLOCK], X[ix + 2 * BLOCK]
             x3, x4, x5 = X[ix + 3 * BLOCK], X[ix + 4 * BLOCK], X[ix + 5 * BLOCK]
             # ---- measure (Plant.measure / BatchPlants.measure)
@@ -451,9 +306,9 @@ def _kernel(k0, k1, n_steps, period_ns, F, S, V, M, pc, nsub, hs, zs, zdds, inwi
                     w1 = enc[r, 7] + min(max(w1 - enc[r, 7], -slew), slew)
                     w2 = enc[r, 8] + min(max(w2 - enc[r, 8], -slew), slew)
                 enc[r, 6], enc[r, 7], enc[r, 8] = w0, w1, w2
-            iu = _lane_of(r, _P_U, P_ROWS)
+            iu = lane_of(r, P_U, P_ROWS)
             P[iu], P[iu + BLOCK], P[iu + 2 * BLOCK] = w0, w1, w2
-            ir = ix + _X_RIM * BLOCK            # rim speeds at the period's start
+            ir = ix + X_RIM * BLOCK            # rim speeds at the period's start
             X[ir] = J[0, 0] * x3 + J[0, 1] * x4 + J[0, 2] * x5
             X[ir + BLOCK] = J[1, 0] * x3 + J[1, 1] * x4 + J[1, 2] * x5
             X[ir + 2 * BLOCK] = J[2, 0] * x3 + J[2, 1] * x4 + J[2, 2] * x5
@@ -466,13 +321,13 @@ def _kernel(k0, k1, n_steps, period_ns, F, S, V, M, pc, nsub, hs, zs, zdds, inwi
             b0, b1 = blk * BLOCK, min(n, (blk + 1) * BLOCK)
             # whole vectors of 4 lanes (no scalar remainder): the lanes past the last
             # run hold zeros: no sub-steps, so their zeros are kept
-            m = min(BLOCK, (b1 - b0 + _VECTOR - 1) // _VECTOR * _VECTOR)
+            m = min(BLOCK, (b1 - b0 + VECTOR - 1) // VECTOR * VECTOR)
             if quiet:
-                _substeps_quiet(0, np.max(nsub[b0:b1]), blk, m, tk, P, X, J)
+                substeps_quiet(0, np.max(nsub[b0:b1]), blk, m, tk, P, X, J)
             else:
-                _substeps(0, np.max(nsub[b0:b1]), blk, m, tk, P, X, J)
+                substeps(0, np.max(nsub[b0:b1]), blk, m, tk, P, X, J)
         for r in range(n):
-            ix = _lane_of(r, 0, X_ROWS)
+            ix = lane_of(r, 0, X_ROWS)
             x2 = X[ix + 2 * BLOCK]
             if x2 < -math.pi or x2 > math.pi:   # the IEEE remainder, round-half-even
                 x2 = x2 - np.rint(x2 / two_pi) * two_pi
@@ -481,7 +336,7 @@ def _kernel(k0, k1, n_steps, period_ns, F, S, V, M, pc, nsub, hs, zs, zdds, inwi
                 jj = (kk + 1) % (pd + 1)
                 phist[r, jj, 0], phist[r, jj, 1], phist[r, jj, 2] = X[ix], X[ix + BLOCK], x2
                 if counting:
-                    it = ix + _X_TRAVEL * BLOCK
+                    it = ix + X_TRAVEL * BLOCK
                     c0 = np.floor(X[it] / q)
                     c1 = np.floor(X[it + BLOCK] / q)
                     c2 = np.floor(X[it + 2 * BLOCK] / q)
@@ -497,9 +352,9 @@ def _kernel(k0, k1, n_steps, period_ns, F, S, V, M, pc, nsub, hs, zs, zdds, inwi
                         X[ix + 3 * BLOCK], X[ix + 4 * BLOCK], X[ix + 5 * BLOCK]
     for r in range(n):
         for j in range(6):
-            xs[r, j] = X[_lane_of(r, j, X_ROWS)]
+            xs[r, j] = X[lane_of(r, j, X_ROWS)]
         for j in range(3):
-            enc[r, j] = X[_lane_of(r, _X_TRAVEL + j, X_ROWS)]
+            enc[r, j] = X[lane_of(r, X_TRAVEL + j, X_ROWS)]
 
 
-kernel = _cached(_kernel, "kernel")
+kernel = cached(_kernel, "kernel", SOURCES_DIGEST)
