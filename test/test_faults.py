@@ -186,12 +186,21 @@ def _tracking(odom, target=0.05, tol=0.005):
 #: Fast DDS's shared-memory transport can leave a process that outlived a SIGKILLed peer
 #: writing into the dead peer's port when a new process takes the same port: the restarted
 #: controller then receives nothing from the plant (seen once in a CI run: no odometry,
-#: no voltages, for the whole minute). UDP over loopback has no such state, though a
-#: restarted reader can still stay silent there (about one restart in ten under load):
-#: the controller subscribes such an input again, see the test at the end. The nodes'
+#: no voltages, for the whole minute). UDP over loopback has no such state. The nodes'
 #: behaviour under test (dead-man, resume) is the same on either transport;
 #: twomr_msgs_docs/reliability.md tells users who respawn crashed nodes to do the same.
 RESPAWN_SAFE = {"FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"}
+#: Controller processes the test starts after the kill, at most: on UDP too, about one
+#: restarted process in fifteen on a busy machine is never fed by one of the running
+#: publishers (odom or cmd_vel, for a minute and more; three new readers in the same
+#: process did not help). The controller says so 5 s after start, and a supervisor
+#: starts it again, as the test does (reliability.md).
+RESPAWNS = 3
+
+
+def _unfed(log: str) -> bool:
+    """The controller said that a published input never reached it."""
+    return "but nothing arrived" in log
 
 
 def test_controller_killed_and_restarted(tmp_path):
@@ -202,7 +211,8 @@ def test_controller_killed_and_restarted(tmp_path):
                       "    duration: 1000.0\n    constant_twist: [0.05, 0.0, 0.0]\n")
     traj = start_node("trajectory_node", d, tmp_path, params, env=RESPAWN_SAFE)
     ctrl = start_node("controller_node", d, tmp_path, PAPER_CONFIG, env=RESPAWN_SAFE)
-    (tmp_path / "again").mkdir()
+    for i in range(RESPAWNS):
+        (tmp_path / f"again{i}").mkdir()
     odom, plant_status = [], []
     try:
         with ros_node(d) as (node, spin):
@@ -221,21 +231,28 @@ def test_controller_killed_and_restarted(tmp_path):
             assert spin(10.0, until=lambda: plant_status[-1]["dead_man"] == "true")
             misses_after = int(plant_status[-1]["deadline_misses"])
             v_stopped = _track(node, spin, odom, 2.0)
-            ctrl2 = start_node("controller_node", d, tmp_path / "again", PAPER_CONFIG,
-                               env=RESPAWN_SAFE)
-            t_restart = time.monotonic()
+            restarts = []
             try:
                 # a new process on a busy machine: imports, discovery, then the robot
                 # accelerates from rest again (integral and gains start over)
-                assert spin(60.0, until=lambda: _tracking(odom)), (
-                    "no tracking after the restart: " + ctrl2.log()[-1500:]
+                for i in range(RESPAWNS):
+                    ctrl2 = start_node("controller_node", d, tmp_path / f"again{i}",
+                                       PAPER_CONFIG, env=RESPAWN_SAFE)
+                    t_restart = time.monotonic()
+                    restarts.append(ctrl2)
+                    spin(60.0, until=lambda: _tracking(odom) or _unfed(ctrl2.log()))
+                    if _tracking(odom) or not _unfed(ctrl2.log()):
+                        break
+                    ctrl2.stop()                     # what a supervisor does: once more
+                assert _tracking(odom), (
+                    f"no tracking after {len(restarts)} restart(s): " + ctrl2.log()[-1500:]
                     + " | plant: " + plant.log()[-1500:])
-                print(f"tracking {time.monotonic() - t_restart:.1f} s after the restart"
-                      + "".join(" | " + line for line in ctrl2.log().splitlines()
-                                if "subscribed to" in line))
+                print(f"tracking {time.monotonic() - t_restart:.1f} s after restart "
+                      f"{len(restarts)}")
                 v_again = _track(node, spin, odom, 2.0)
             finally:
-                ctrl2.stop()
+                for p in restarts:
+                    p.stop()
     finally:
         for p in (plant, traj, ctrl):
             p.stop()
@@ -426,50 +443,3 @@ def test_cpu_starvation_lockstep_unchanged_real_time_reports_misses(tmp_path, pa
         stop.set()
         for b in burners:
             b.join()
-
-
-@pytest.mark.parametrize("managed", [False, True])
-def test_a_matched_publisher_that_delivers_nothing_is_subscribed_again(managed):
-    """The DDS fault behind a restarted controller that never got cmd_vel (or odom) although
-    the publisher was matched (about one restart in ten under load): forced here by a
-    publisher that is matched and sends nothing. Every 5 s of silence the input is
-    subscribed again (a new reader), three times, then one error line; a message sent
-    afterwards arrives on the new reader with its message info, and the managed node's
-    cleanup removes the new subscriptions, not the old ones."""
-    from twomr_control.ros.controller_node import ControllerNode
-    from twomr_control.ros.managed_controller_node import ManagedControllerNode
-    c = rclpy.Context()
-    rclpy.init(context=c, domain_id=next_domain())
-    try:
-        node = (ManagedControllerNode if managed else ControllerNode)(argv=[], context=c)
-        if managed:
-            assert node.on_configure(None).name == "SUCCESS"
-        peer = rclpy.create_node("silent_peer", context=c)
-        pub = peer.create_publisher(Twist, "cmd_vel", 10)
-        peer.create_publisher(Odometry, "odom", 10)
-        ex = rclpy.executors.SingleThreadedExecutor(context=c)
-        ex.add_node(node)
-        ex.add_node(peer)
-        assert wait_for(lambda: (ex.spin_once(timeout_sec=0.05),
-                                 node.count_publishers("/cmd_vel"))[1] == 1, 10.0)
-        first = dict(node.subs)
-        for k in range(1, node.RESUBSCRIBE_MAX + 2):        # 5, 10, 15 s: again; 20: error
-            node.started -= node.SILENT_START_WARN
-            node._check_silent_start()
-            assert node.resubscribed == {"odom": k, "cmd_vel": k}
-        node.started -= node.SILENT_START_WARN
-        node._check_silent_start()                          # nothing more after the error
-        assert node.resubscribed == {"odom": 4, "cmd_vel": 4}
-        assert all(node.subs[n] is not first[n] for n in first)
-        assert set(node.subs.values()) <= set(node.subscriptions)
-        assert not set(first.values()) & set(node.subscriptions)
-        pub.publish(Twist())
-        assert wait_for(lambda: (ex.spin_once(timeout_sec=0.05), node.refs)[1], 10.0)
-        if managed:
-            node.on_cleanup(None)
-            assert not [s for s in node.subscriptions if s.topic_name in ("/odom", "/cmd_vel")]
-        ex.shutdown()
-        node.destroy_node()
-        peer.destroy_node()
-    finally:
-        c.try_shutdown()

@@ -48,13 +48,12 @@ from .joint_states_input import JointStatesInput
 from .node_common import (Interleave, NodeParameters, PublisherWatch, ThrottledLog,
                           diagnostic_array)
 from .node_process import node_main
-from .silent_inputs import SilentInputs
 
 #: Stamps more than this ahead of the node clock are dropped [ns].
 FUTURE_TOLERANCE_NS = 1_000_000_000
 
 
-class ControllerNode(JointStatesInput, SilentInputs, Node):
+class ControllerNode(JointStatesInput, Node):
     """AISMC / ISMC / PI on ``odom`` and ``cmd_vel``, voltages on ``wheel_voltages``."""
 
     def __init__(self, argv=None, **node_options):
@@ -100,21 +99,18 @@ class ControllerNode(JointStatesInput, SilentInputs, Node):
         self.source = v["measurement"]
         if self.source == "joint_states":
             self._setup_wheel_odometry(v)
-            meas = (JointState, "joint_states", self._on_joint_states, qos)
+            meas_sub = self.create_subscription(
+                JointState, "joint_states", lambda msg, info: self._on_joint_states(msg, info),
+                qos)
         else:
-            meas = (Odometry, "odom", self._on_odom, qos)
-        #: input name -> (type, topic, callback(msg, info), qos): how to subscribe it
-        self.inputs = {self.source: meas,
-                       "cmd_vel": (TwistStamped if self.stamped else Twist, "cmd_vel",
-                                   self._on_cmd_vel, 10)}
-        #: input name -> its subscription (made again by _resubscribe)
-        self.subs = {name: self._subscribe(name) for name in self.inputs}
-        self.resubscribed = {name: 0 for name in self.inputs}
-        #: steady time after start of each input's next silence check [s]
-        self.silent_next = {name: self.SILENT_START_WARN for name in self.inputs}
+            meas_sub = self.create_subscription(
+                Odometry, "odom", lambda msg, info: self._on_odom(msg, info), qos)
+        cmd_sub = self.create_subscription(
+            TwistStamped if self.stamped else Twist, "cmd_vel",
+            lambda msg, info: self._on_cmd_vel(msg, info), 10)
         self.interleave = {self.source: Interleave(), "cmd_vel": Interleave()}
-        self.watch = PublisherWatch(self, {name: sub.topic_name
-                                           for name, sub in self.subs.items()})
+        self.watch = PublisherWatch(self, {self.source: meas_sub.topic_name,
+                                           "cmd_vel": cmd_sub.topic_name})
         self.last_saturated = False
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_timer(v["diagnostics_period"], self._publish_diagnostics)
@@ -272,6 +268,33 @@ class ControllerNode(JointStatesInput, SilentInputs, Node):
         if self.last_odom_rx_ns is not None and self._odom_stale():
             self._hold(self.get_clock().now().nanoseconds, "odometry timed out",
                        answers_odom=False)
+
+    #: Warn once when no measurement has arrived this long after start [s] (steady clock).
+    SILENT_START_WARN = 5.0
+
+    def _check_silent_start(self) -> None:
+        """Say once per input why the robot does not move when that input never arrives.
+
+        Both inputs are watched: the measurement and ``cmd_vel``.  A matched
+        publisher that delivers nothing is a QoS mismatch or a transport fault,
+        e.g. Fast DDS shared memory after a crashed process was restarted
+        (``twomr_msgs_docs/reliability.md``); no publisher is a wiring or naming fault.
+        """
+        waited = time.monotonic() - self.started
+        if waited < self.SILENT_START_WARN:
+            return
+        for name, arrived in ((self.source, self.last_odom_rx_ns is not None),
+                              ("cmd_vel", bool(self.refs))):
+            if arrived or name in self.silent_warned:
+                continue
+            self.silent_warned.add(name)
+            topic = self.watch.topics[name]
+            n = self.count_publishers(topic)
+            self.get_logger().warning(
+                f"no {name} message {waited:.0f} s after start, holding 0 V: " + (
+                    f"{n} publisher(s) on {topic} but nothing arrived (a QoS mismatch, or a "
+                    "DDS transport fault: see twomr_msgs_docs/reliability.md)" if n else
+                    f"nobody publishes {topic} (check the topic name and namespace)"))
 
     def _odom_stale(self) -> bool:
         now = self.get_clock().now().nanoseconds
