@@ -19,6 +19,10 @@ __all__ = ["WHEEL_JOINTS", "covariance_row", "geometry_rows", "joint_names_row",
            "row_double", "row_string", "row_vec3", "tf_prefix_rows"]
 
 
+#: What the physical constants' rows share: fixed for the node's life.
+PHYSICAL = dict(change=FIXED)
+
+
 def row_double(name, default, unit, desc, low=None, high=None, **kw):
     return ParamSpec(name, DOUBLE, default, unit, desc, low, high, **kw)
 
