@@ -59,13 +59,16 @@ def _run_block(lines, cwd, env) -> list:
 
 
 def test_the_readme_examples_run_as_written(tmp_path):
-    """The blocks are independent of each other (the simulator's needs no DDS): they run
-    side by side, each line of a block after the one before."""
+    """The blocks are independent of each other: they run side by side, each on a DDS
+    domain of its own, each line of a block after the one before."""
     from concurrent.futures import ThreadPoolExecutor
     (tmp_path / "config").symlink_to(ROOT / "config")
-    env = dict(ros_env(next_domain()), TWOMR_FOREIGN_CHECK="0.5")
-    with ThreadPoolExecutor(len(readme_blocks())) as pool:
-        failed = [f for res in pool.map(lambda b: _run_block(b, tmp_path, env), readme_blocks())
+    blocks = readme_blocks()
+    # a domain per block: two blocks that bring a system up side by side on one domain
+    # would each see the other as a foreign system and refuse (as bring-up should)
+    envs = [dict(ros_env(next_domain()), TWOMR_FOREIGN_CHECK="0.5") for _ in blocks]
+    with ThreadPoolExecutor(len(blocks)) as pool:
+        failed = [f for res in pool.map(lambda b, e: _run_block(b, tmp_path, e), blocks, envs)
                   for f in res]
     assert not failed, failed
     for made in ("ex/tuned.yaml", "ex/cmp/report.md", "ol/report.md", "noisy/report.md"):
