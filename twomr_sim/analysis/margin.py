@@ -1,7 +1,5 @@
 """The robustness margin of a Monte-Carlo study: how far the ranges can grow.
 
-Pure module (numpy).
-
 The ranges are scaled about the nominal plant by a factor ``f`` (0: every
 run is the params file's robot; 1: the ranges as written; 2: twice as wide,
 clipped to each parameter's accepted range), always from the same draw, so
@@ -11,7 +9,9 @@ passes when at most :data:`MAX_FAIL_RATE` of its runs fail.  The margin is
 where the factor first fails, found by bisection between the last passing
 and the first failing factor, and given as that bracket together with the
 failure rates measured at both ends and their 95 % Wilson intervals (the
-Monte-Carlo error of a rate near 5 %).
+Monte-Carlo error of a rate near 5 %).  :func:`margin_study` runs the whole
+search for ``twomr montecarlo --margin``; the parsing, the pass rule, the
+scaling and the bisection are the pure functions it calls.
 """
 
 from __future__ import annotations
@@ -21,10 +21,14 @@ import re
 
 import numpy as np
 
-from .montecarlo import FIGURE_UNITS
+from ..engine.batch_plants import BatchPlants
+from ..engine.simulator import ideal_path
+from .montecarlo import FIGURE_UNITS, all_judged_hold, evaluate_claims, figures_of
+from .study_plan import param_limits
+from .study_run import run_study
 
 __all__ = ["MAX_FAIL_RATE", "MAX_SUBSTEPS", "DEFAULT_SPEC", "SpecError", "parse_spec",
-           "run_passes", "scaled_table", "wilson_interval", "find_margin"]
+           "run_passes", "scaled_table", "wilson_interval", "find_margin", "margin_study"]
 
 #: A factor fails when more than this share of its runs fails the spec.
 MAX_FAIL_RATE = 0.05
@@ -161,3 +165,46 @@ def find_margin(fail_rate_at, steps: int = 6, max_factor: float = MAX_FACTOR) ->
         else:
             lo = mid
     return {"margin": (lo, hi), "levels": levels, "nominal_fails": False, "beyond": False}
+
+
+def margin_study(scenario, controllers, table: dict, spec: dict, spec_text: str, runs: int,
+                 steps: int, workers: int = 1, dask_address: str | None = None,
+                 engine: str | None = None, log=print) -> dict:
+    """Return ``{controller: find_margin's result}``: each law's robustness margin.
+
+    The draw ``table`` (``runs`` plants, as :func:`.study_plan.draw_table`
+    makes it) is scaled about ``scenario``'s plant (:func:`scaled_table`,
+    clipped to each parameter's accepted range) and bisected by
+    :func:`find_margin` over ``steps`` levels.  A run fails when it misses a
+    bound of ``spec`` (:func:`parse_spec` of ``spec_text``), or, with
+    ``claims`` and AISMC, when a judged claim of the paper does not hold
+    against ISMC on the same plant; a run too stiff to simulate
+    (:data:`MAX_SUBSTEPS`) fails without being run.  ``log`` gets one line per
+    level tried.
+    """
+    limits = param_limits()
+    nominal = {k: scenario.plant[k] for k in table if k != "noise_seed"}
+    limits = {k: limits[k] for k in nominal}
+    end = ideal_path(scenario)[2]          # the same at every level
+    found = {}
+    for c in controllers:
+        laws = [c] + (["ismc"] if spec["claims"] and c == "aismc" else [])
+
+        def fail_rate_at(factor, c=c, laws=laws):
+            t = scaled_table(table, nominal, factor, limits)
+            stiff = BatchPlants(scenario.plant, t, runs).n_sub > MAX_SUBSTEPS
+            keep = np.flatnonzero(~stiff)
+            failures = int(stiff.sum())
+            if len(keep):
+                sub = {k: np.asarray(v)[keep] for k, v in t.items()}
+                results = run_study(scenario, laws, sub, len(keep), workers, dask_address,
+                                    engine=engine, ideal_end=end)
+                claims = evaluate_claims(results) if c == "aismc" else None
+                held = None if claims is None else [all_judged_hold(rc) for rc in claims]
+                failures += int((~run_passes(figures_of(results[c]), spec, held)).sum())
+            log(f"{c}: factor {factor:.4g}: {failures} of {runs} runs fail {spec_text}"
+                + (f" ({int(stiff.sum())} of them not simulated: more than "
+                   f"{MAX_SUBSTEPS} RK4 sub-steps a period)" if stiff.any() else ""))
+            return failures, runs, {"not_simulated": int(stiff.sum())}
+        found[c] = find_margin(fail_rate_at, steps)
+    return found

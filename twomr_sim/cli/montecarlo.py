@@ -7,20 +7,17 @@ import os
 import sys
 import time
 
-import numpy as np
-
 from twomr_control.config import load_scenario
 
 from ..analysis import margin
 from ..analysis import sobol
 from ..analysis.plotting import FigureWorkers
 from ..analysis.study_analysis import MIN_INTERVAL_RUNS
-from ..analysis.montecarlo import all_judged_hold, evaluate_claims, figures_of, write_outputs
+from ..analysis.montecarlo import write_outputs
 from ..analysis.study_plan import RangesError, draw_table, load_ranges, param_limits
 from ..analysis.study_run import run_study
 from ..engine import batch_jit
-from ..engine.batch_plants import VECTOR, BatchPlants
-from ..engine.simulator import ideal_path
+from ..engine.batch_plants import VECTOR
 from . import common
 
 NAME = "montecarlo"
@@ -190,36 +187,11 @@ def _margin(args, names, files, scenario, out, ranges, spec, workers, engine) ->
     """Run ``--margin``: per controller the bisection of the range factor."""
     import json
 
-    from twomr_control.params import spec_map
     table = draw_table(ranges, args.runs, args.seed)
-    specs = spec_map("plant_node")
-    nominal = {k: scenario.plant[k] for k in table if k != "noise_seed"}
-    limits = {k: (-float("inf") if specs[k].low is None else specs[k].low,
-                  float("inf") if specs[k].high is None else specs[k].high) for k in nominal}
     t0 = time.perf_counter()
-    found = {}
-    end = ideal_path(scenario)[2]          # the same at every level
-    for c in names:
-        laws = [c] + (["ismc"] if spec["claims"] and c == "aismc" else [])
-
-        def fail_rate_at(factor, c=c, laws=laws):
-            t = margin.scaled_table(table, nominal, factor, limits)
-            # runs too stiff to simulate (margin.MAX_SUBSTEPS) fail without being run
-            stiff = BatchPlants(scenario.plant, t, args.runs).n_sub > margin.MAX_SUBSTEPS
-            keep = np.flatnonzero(~stiff)
-            failures = int(stiff.sum())
-            if len(keep):
-                sub = {k: np.asarray(v)[keep] for k, v in t.items()}
-                results = run_study(scenario, laws, sub, len(keep), workers, args.dask,
-                                    engine=engine, ideal_end=end)
-                claims = evaluate_claims(results) if c == "aismc" else None
-                held = None if claims is None else [all_judged_hold(rc) for rc in claims]
-                failures += int((~margin.run_passes(figures_of(results[c]), spec, held)).sum())
-            print(f"{c}: factor {factor:.4g}: {failures} of {args.runs} runs fail {args.spec}"
-                  + (f" ({int(stiff.sum())} of them not simulated: more than "
-                     f"{margin.MAX_SUBSTEPS} RK4 sub-steps a period)" if stiff.any() else ""))
-            return failures, args.runs, {"not_simulated": int(stiff.sum())}
-        found[c] = margin.find_margin(fail_rate_at, args.margin_steps)
+    found = margin.margin_study(scenario, names, table, spec, args.spec, args.runs,
+                                args.margin_steps, workers, args.dask, engine,
+                                log=lambda line: print(line, flush=True))
     wall = time.perf_counter() - t0
     text = _margin_md(found, args, files, wall)
     with common.staged_folder(out, replace=args.force) as tmp:
