@@ -190,17 +190,9 @@ def _tracking(odom, target=0.05, tol=0.005):
 #: behaviour under test (dead-man, resume) is the same on either transport;
 #: twomr_msgs_docs/reliability.md tells users who respawn crashed nodes to do the same.
 RESPAWN_SAFE = {"FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"}
-#: Controller processes the test starts after the kill, at most: on UDP too, about one
-#: restarted process in fifteen on a busy machine is never fed by one of the running
-#: publishers (odom or cmd_vel, for a minute and more; three new readers in the same
-#: process did not help). The controller says so 5 s after start, and a supervisor
-#: starts it again, as the test does (reliability.md).
-RESPAWNS = 3
-
-
-def _unfed(log: str) -> bool:
-    """The controller said that a published input never reached it."""
-    return "but nothing arrived" in log
+#: How long the killed controller's participant may stay in the graph [s]: Fast DDS's
+#: default lease is 20 s, and a busy machine announces late.
+LEASE_WAIT = 60.0
 
 
 def test_controller_killed_and_restarted(tmp_path):
@@ -211,8 +203,7 @@ def test_controller_killed_and_restarted(tmp_path):
                       "    duration: 1000.0\n    constant_twist: [0.05, 0.0, 0.0]\n")
     traj = start_node("trajectory_node", d, tmp_path, params, env=RESPAWN_SAFE)
     ctrl = start_node("controller_node", d, tmp_path, PAPER_CONFIG, env=RESPAWN_SAFE)
-    for i in range(RESPAWNS):
-        (tmp_path / f"again{i}").mkdir()
+    (tmp_path / "again").mkdir()
     odom, plant_status = [], []
     try:
         with ros_node(d) as (node, spin):
@@ -231,28 +222,26 @@ def test_controller_killed_and_restarted(tmp_path):
             assert spin(10.0, until=lambda: plant_status[-1]["dead_man"] == "true")
             misses_after = int(plant_status[-1]["deadline_misses"])
             v_stopped = _track(node, spin, odom, 2.0)
-            restarts = []
+            # Fast DDS (2.14, UDP too) can stop feeding new readers of a writer one of whose
+            # readers was SIGKILLed, until that reader's participant is gone: seen in 3 of
+            # 92 restarts 2-5 s after the kill beside two CPU hogs, where 3 restarts in a
+            # row got nothing (reliability.md). So the new process starts once the killed
+            # one's lease has run out, as a supervisor's respawn delay would have it.
+            assert spin(LEASE_WAIT, until=lambda: node.count_publishers("/wheel_voltages") == 0)
+            ctrl2 = start_node("controller_node", d, tmp_path / "again", PAPER_CONFIG,
+                               env=RESPAWN_SAFE)
+            t_restart = time.monotonic()
             try:
                 # a new process on a busy machine: imports, discovery, then the robot
                 # accelerates from rest again (integral and gains start over)
-                for i in range(RESPAWNS):
-                    ctrl2 = start_node("controller_node", d, tmp_path / f"again{i}",
-                                       PAPER_CONFIG, env=RESPAWN_SAFE)
-                    t_restart = time.monotonic()
-                    restarts.append(ctrl2)
-                    spin(60.0, until=lambda: _tracking(odom) or _unfed(ctrl2.log()))
-                    if _tracking(odom) or not _unfed(ctrl2.log()):
-                        break
-                    ctrl2.stop()                     # what a supervisor does: once more
-                assert _tracking(odom), (
-                    f"no tracking after {len(restarts)} restart(s): " + ctrl2.log()[-1500:]
+                assert spin(60.0, until=lambda: _tracking(odom)), (
+                    "no tracking after the restart: " + ctrl2.log()[-1500:]
                     + " | plant: " + plant.log()[-1500:])
-                print(f"tracking {time.monotonic() - t_restart:.1f} s after restart "
-                      f"{len(restarts)}")
+                print(f"tracking {time.monotonic() - t_restart:.1f} s after the restart, "
+                      f"{t_restart - t_kill:.1f} s after the kill")
                 v_again = _track(node, spin, odom, 2.0)
             finally:
-                for p in restarts:
-                    p.stop()
+                ctrl2.stop()
     finally:
         for p in (plant, traj, ctrl):
             p.stop()
