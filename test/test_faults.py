@@ -4,6 +4,7 @@ import math
 import multiprocessing
 import os
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -186,13 +187,33 @@ def _tracking(odom, target=0.05, tol=0.005):
 #: Fast DDS's shared-memory transport can leave a process that outlived a SIGKILLed peer
 #: writing into the dead peer's port when a new process takes the same port: the restarted
 #: controller then receives nothing from the plant (seen once in a CI run: no odometry,
-#: no voltages, for the whole minute). UDP over loopback has no such state. The nodes'
-#: behaviour under test (dead-man, resume) is the same on either transport;
-#: twomr_msgs_docs/reliability.md tells users who respawn crashed nodes to do the same.
+#: no voltages, for the whole minute). On UDP the same can happen, more rarely (see the
+#: test); the nodes' behaviour under test (dead-man, resume) is the same on either
+#: transport. twomr_msgs_docs/reliability.md tells users who respawn crashed nodes.
 RESPAWN_SAFE = {"FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"}
-#: How long the killed controller's participant may stay in the graph [s]: Fast DDS's
-#: default lease is 20 s, and a busy machine announces late.
-LEASE_WAIT = 60.0
+
+
+def _udp_ports(pid: int) -> list:
+    """The UDP ports process ``pid`` has bound (ss), for a failure's message."""
+    out = subprocess.run(["ss", "-uapnH"], capture_output=True, text=True).stdout
+    return sorted({int(line.split()[3].rsplit(":", 1)[1]) for line in out.splitlines()
+                   if f"pid={pid}," in line})
+
+
+def _hold(ports) -> list:
+    """Bind the killed participant's own UDP ports (below the ephemeral range) so that the
+    new process cannot take them over: return the sockets."""
+    socks = []
+    for port in ports:
+        if port < 32768:
+            sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            try:
+                sock.bind(("0.0.0.0", port))
+            except OSError:             # taken again already: nothing to hold
+                sock.close()
+                continue
+            socks.append(sock)
+    return socks
 
 
 def test_controller_killed_and_restarted(tmp_path):
@@ -214,6 +235,7 @@ def test_controller_killed_and_restarted(tmp_path):
             assert spin(20.0, until=lambda: len(odom) > 400 and _tracking(odom)
                         and plant_status), "no tracking at the start"
             misses_before = int(plant_status[-1]["deadline_misses"])
+            ports_killed = _udp_ports(ctrl.p.pid)
             t_kill = time.monotonic()
             ctrl.p.kill()                                # SIGKILL mid-run
             ctrl.p.wait()
@@ -222,12 +244,12 @@ def test_controller_killed_and_restarted(tmp_path):
             assert spin(10.0, until=lambda: plant_status[-1]["dead_man"] == "true")
             misses_after = int(plant_status[-1]["deadline_misses"])
             v_stopped = _track(node, spin, odom, 2.0)
-            # Fast DDS (2.14, UDP too) can stop feeding new readers of a writer one of whose
-            # readers was SIGKILLed, until that reader's participant is gone: seen in 3 of
-            # 92 restarts 2-5 s after the kill beside two CPU hogs, where 3 restarts in a
-            # row got nothing (reliability.md). So the new process starts once the killed
-            # one's lease has run out, as a supervisor's respawn delay would have it.
-            assert spin(LEASE_WAIT, until=lambda: node.count_publishers("/wheel_voltages") == 0)
+            # Fast DDS (2.14, UDP too) can leave the running writers unable to feed a new
+            # participant on the killed one's ports (a new process takes the lowest free
+            # participant id: the killed one's): seen in 5 of 140 restarts beside two CPU
+            # hogs, 20 s after the kill too, and three restarts in a row got nothing
+            # (reliability.md). The test holds those ports, so the new process takes others.
+            held = _hold(ports_killed)
             ctrl2 = start_node("controller_node", d, tmp_path / "again", PAPER_CONFIG,
                                env=RESPAWN_SAFE)
             t_restart = time.monotonic()
@@ -235,13 +257,19 @@ def test_controller_killed_and_restarted(tmp_path):
                 # a new process on a busy machine: imports, discovery, then the robot
                 # accelerates from rest again (integral and gains start over)
                 assert spin(60.0, until=lambda: _tracking(odom)), (
-                    "no tracking after the restart: " + ctrl2.log()[-1500:]
+                    f"no tracking after the restart, {t_restart - t_kill:.1f} s after the kill; "
+                    f"UDP ports of the killed controller {ports_killed}, of the new one "
+                    f"{_udp_ports(ctrl2.p.pid)}, plant {_udp_ports(plant.p.pid)}, trajectory "
+                    f"{_udp_ports(traj.p.pid)}: " + ctrl2.log()[-1500:]
                     + " | plant: " + plant.log()[-1500:])
                 print(f"tracking {time.monotonic() - t_restart:.1f} s after the restart, "
-                      f"{t_restart - t_kill:.1f} s after the kill")
+                      f"{t_restart - t_kill:.1f} s after the kill; ports {ports_killed} -> "
+                      f"{_udp_ports(ctrl2.p.pid)}")
                 v_again = _track(node, spin, odom, 2.0)
             finally:
                 ctrl2.stop()
+                for sock in held:
+                    sock.close()
     finally:
         for p in (plant, traj, ctrl):
             p.stop()

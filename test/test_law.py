@@ -96,4 +96,4 @@ def test_the_law_is_written_in_law_py_only():
 def test_the_kernel_compiles_law_py_and_its_cache_sees_law_py_change():
     kernel = (ROOT / "twomr_sim" / "engine" / "batch_kernel.py").read_text()
     assert "_jit(law.sliding_variable)" in kernel and "law.adapt" in kernel
-    assert re.search(r"for m in \([^)]*\blaw\b", kernel)      # in SOURCES_DIGEST
+    assert re.search(r"sources_digest\([^)]*\blaw\b", kernel)   # in SOURCES_DIGEST

@@ -47,8 +47,7 @@ __all__ = ["SOURCES_DIGEST", "kernel"]
 
 #: The first 12 hex digits of the SHA-256 of the other files whose functions the
 #: kernel compiles, in the kernel's cached name (numba checks this file only).
-SOURCES_DIGEST = sources_digest(
-    *(m for m in (vmath, model, integrator, law, kinematics, batch_lanes)))
+SOURCES_DIGEST = sources_digest(vmath, model, integrator, law, kinematics, batch_lanes)
 
 _jit = numba.njit(cache=True)
 _quiet = _jit(integrator.quiet_period)
