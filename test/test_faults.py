@@ -248,7 +248,8 @@ def test_controller_killed_and_restarted(tmp_path):
             # participant on the killed one's ports (a new process takes the lowest free
             # participant id: the killed one's): seen in 5 of 140 restarts beside two CPU
             # hogs, 20 s after the kill too, and three restarts in a row got nothing
-            # (reliability.md). The test holds those ports, so the new process takes others.
+            # (reliability.md). The test holds those ports, so the new process takes others
+            # (80 of 80 restarts so beside two hogs tracked again).
             held = _hold(ports_killed)
             ctrl2 = start_node("controller_node", d, tmp_path / "again", PAPER_CONFIG,
                                env=RESPAWN_SAFE)
