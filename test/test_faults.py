@@ -194,8 +194,11 @@ RESPAWN_SAFE = {"FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"}
 
 
 def _udp_ports(pid: int) -> list:
-    """The UDP ports process ``pid`` has bound (ss), for a failure's message."""
-    out = subprocess.run(["ss", "-uapnH"], capture_output=True, text=True).stdout
+    """The UDP ports process ``pid`` has bound (ss of iproute2; none without it)."""
+    try:
+        out = subprocess.run(["ss", "-uapnH"], capture_output=True, text=True).stdout
+    except FileNotFoundError:
+        return []
     return sorted({int(line.split()[3].rsplit(":", 1)[1]) for line in out.splitlines()
                    if f"pid={pid}," in line})
 
