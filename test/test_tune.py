@@ -7,6 +7,7 @@ The identification comes from a simulated excitation of the heavy kiwi base
 import json
 import subprocess
 
+import numpy as np
 import pytest
 
 from twomr_control.config import load_scenario
@@ -68,6 +69,31 @@ def test_tune_writes_a_complete_params_file_with_every_reason(identified, tmp_pa
     assert c["ismc_gain"][2] < 0.1 * c["a_max"][2]         # ISMC: friction only
 
 
+@pytest.mark.parametrize("bandwidth,rho_scale", [(10.0, 1.0), (5.0, 2.0), (10.0, 4.0)])
+def test_the_layer_gain_is_at_least_rho_and_its_noise_gain_at_most_pis(
+        identified, bandwidth, rho_scale):
+    """a_min / delta = rho (the integral's poles together), a_max / delta + rho <= Kp_PI."""
+    ident = tuning.Identified.from_json(json.loads(identified.with_suffix(".json")
+                                                   .read_text()))
+    base = load_scenario(ROBOT)
+    c = tuning.as_overrides(tuning.derive(ident, base.controller, base.plant, 5.0, bandwidth,
+                                          rho_scale))
+    rho, delta = np.array(c["rho"]), np.array(c["delta"])
+    kp = np.array(base.controller["pid_kp"], float)
+    room = np.maximum(kp - rho, rho)
+    assert c["twist_filter_bandwidth"] == [bandwidth] * 3
+    assert rho[0] == pytest.approx(bandwidth * tuning.RHO_RATIO[0] * rho_scale)
+    assert rho[2] == pytest.approx(bandwidth * tuning.RHO_RATIO[2])
+    gain_min = np.array(c["a_min"]) / delta
+    np.testing.assert_allclose(gain_min, np.minimum(tuning.LAYER_GAIN_RATIO * rho, room),
+                               rtol=1e-3)
+    assert np.all(np.array(c["a_hat_initial"]) >= np.array(c["a_min"]))
+    assert np.all(np.array(c["a_max"]) >= np.array(c["a_hat_initial"]))
+    # the noise rule: at its largest gain the law's gain on the noise is room + rho at most
+    assert np.all(np.array(c["a_max"]) / delta <= room * (1 + 1e-3))
+    assert np.all(np.array(c["ismc_gain"]) <= np.array(c["a_hat_initial"]))   # friction's
+
+
 def test_tune_verifies_and_exits_1_when_the_spec_is_missed(identified, tmp_path):
     short = tmp_path / "short.yaml"
     short.write_text("trajectory_node:\n  ros__parameters:\n    duration: 12.0\n")
@@ -79,7 +105,7 @@ def test_tune_verifies_and_exits_1_when_the_spec_is_missed(identified, tmp_path)
     assert "miss the spec" in r.stdout and "final_distance_p95<=0" in r.stdout
     text = out.read_text()
     assert "# MISSES THE SPEC" in text and "# Verified by 1 runs per law" in text
-    assert "delta x 0.5" in r.stdout and "delta x 1:" in r.stdout
+    assert "observer 10 rad/s, rho x 1:" in r.stdout and "observer 5 rad/s, rho x 2:" in r.stdout
 
 
 def _bad_json(tmp_path, identified, edit):

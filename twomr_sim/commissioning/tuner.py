@@ -2,10 +2,12 @@
 
 Pure module (numpy, the standard library).  :func:`tune` is what ``twomr tune``
 and ``twomr commission`` run: :func:`~twomr_sim.commissioning.tuning.derive`
-for a few layer widths (:data:`DELTA_SCALES`), each verified on the same
-draw of plants (:mod:`~twomr_sim.commissioning.verification`); it keeps the
-width with the smallest 95th percentile of the final distance among those
-whose AISMC chatters no more than PI (the median); then, while ``a_hat`` ends
+for a few observer bandwidths (:data:`BANDWIDTHS`) and translation ``rho``
+(:data:`RHO_SCALES`), each verified on the same draw of plants
+(:mod:`~twomr_sim.commissioning.verification`); it keeps the one with the
+smallest median of the final distance (then the smallest 95th percentile)
+among those whose AISMC chatters no more than PI (its median, with the derived
+settings); then, while ``a_hat`` ends
 above :data:`A_HAT_ROOM` of its clamp, it raises ``a_max`` once and then
 slows the adaptation (:data:`RATE_STEP`, at most :data:`RATE_STEPS` times):
 a gain that climbs to any clamp is pumped by the noise and the observer's
@@ -23,8 +25,12 @@ from twomr_control.config import load_scenario
 from ..analysis import claims as paper_claims
 from . import tuning, verification
 
-#: The layer widths tried, as multiples of the derived one [-].
-DELTA_SCALES = (0.5, 0.7, 1.0)
+#: The observer bandwidths tried [rad/s]: the derived one, and half of it (less noise
+#: on ``d_hat`` and the voltages, a slower disturbance estimate).
+BANDWIDTHS = (tuning.BANDWIDTH, 0.5 * tuning.BANDWIDTH)
+#: The multiples of the translation ``rho`` tried [-]: a faster pose integral keeps
+#: the noise-driven pose error smaller and costs chattering.
+RHO_SCALES = (1.0, 1.5, 2.0)
 #: ``a_hat / a_max`` above which the clamp is raised (the goal: below 0.8) [-].
 A_HAT_ROOM = 0.8
 #: The adaptation rate's divisor per step, and the most steps, when a raised clamp
@@ -69,11 +75,11 @@ def tune(ident, files, force: float, runs: int, seed: int, spec: list, workers: 
     """
     base = load_scenario(files)
 
-    def derive(scale):
-        return tuning.derive(ident, base.controller, base.plant, force, scale, pose_rest,
-                             integral)
+    def derive(bandwidth=tuning.BANDWIDTH, rho_scale=1.0):
+        return tuning.derive(ident, base.controller, base.plant, force, bandwidth, rho_scale,
+                             pose_rest, integral)
 
-    choices = derive(1.0)
+    choices = derive()
     sc = checked(files, choices)
     if not runs:
         return TuneResult(choices, ["verification skipped (--verify-runs 0)"], {}, [])
@@ -90,17 +96,20 @@ def tune(ident, files, force: float, runs: int, seed: int, spec: list, workers: 
     others = verification.run_laws(world, ("pid", "ismc"), plants, workers)
     pid = verification.percentiles(others["pid"])
     best = None
-    for scale in DELTA_SCALES:
-        cand = derive(scale)
-        rows, st = aismc(cand)
-        calm = st["chattering"][95] <= pid["chattering"][50]
-        log(f"  delta x {scale:g}: AISMC final distance p50/p95 "
-            f"{100 * st['final_distance'][50]:.2f} / {100 * st['final_distance'][95]:.2f} cm, "
-            f"chattering p95 {st['chattering'][95]:.1f} V/s (PI p50 {pid['chattering'][50]:.1f})")
-        key = (not calm, st["final_distance"][95])
-        if best is None or key < best[0]:
-            best = (key, scale, cand, rows, st)
-    _, scale, choices, rows, st = best
+    for bandwidth in BANDWIDTHS:
+        for rho_scale in RHO_SCALES:
+            cand = derive(bandwidth, rho_scale)
+            rows, st = aismc(cand)
+            calm = st["chattering"][95] <= pid["chattering"][50]
+            log(f"  observer {bandwidth:g} rad/s, rho x {rho_scale:g}: AISMC final distance "
+                f"p50/p95 {100 * st['final_distance'][50]:.3f} / "
+                f"{100 * st['final_distance'][95]:.3f} cm, chattering p95 "
+                f"{st['chattering'][95]:.1f} V/s (PI p50 {pid['chattering'][50]:.1f}, "
+                f"final distance p50 {100 * pid['final_distance'][50]:.3f} cm)")
+            key = (not calm, round(st["final_distance"][50], 6), st["final_distance"][95])
+            if best is None or key < best[0]:
+                best = (key, (bandwidth, rho_scale), cand, rows, st)
+    _, (bandwidth, rho_scale), choices, rows, st = best
     ratio = st["a_hat_ratio"][95]
     if ratio > A_HAT_ROOM:
         a_max = list(tuning.as_overrides(choices)["a_max"])
@@ -139,8 +148,9 @@ def tune(ident, files, force: float, runs: int, seed: int, spec: list, workers: 
         notes.append(f"  {law}: {100 * s['final_distance'][50]:.2f} / "
                      f"{100 * s['final_distance'][95]:.2f} cm, {s['chattering'][50]:.1f} / "
                      f"{s['chattering'][95]:.1f} V/s")
-    notes.append(f"AISMC a_hat_w / a_max_w p95 {st['a_hat_ratio'][95]:.2f}; delta x {scale:g} of "
-                 f"the derived layer; the paper's claims all hold in {100 * np.mean(held):.0f} "
+    notes.append(f"AISMC a_hat_w / a_max_w p95 {st['a_hat_ratio'][95]:.2f}; observer "
+                 f"{bandwidth:g} rad/s, translation rho x {rho_scale:g}; the paper's claims "
+                 f"all hold in {100 * np.mean(held):.0f} "
                  "% of the runs" + (f" (claims {', '.join(skipped)} do not apply: the "
                                     "disturbance observer's d_hat is fed forward)"
                                     if skipped else "") + ".")
@@ -154,5 +164,5 @@ def tune(ident, files, force: float, runs: int, seed: int, spec: list, workers: 
     return TuneResult(choices, notes, stats, verification.misses(st, spec))
 
 
-__all__ = ["A_HAT_ROOM", "DELTA_SCALES", "RATE_STEP", "RATE_STEPS", "TuneResult", "checked",
-           "tune", "tuned_blocks"]
+__all__ = ["A_HAT_ROOM", "BANDWIDTHS", "RATE_STEP", "RATE_STEPS", "RHO_SCALES", "TuneResult",
+           "checked", "tune", "tuned_blocks"]

@@ -17,10 +17,14 @@ with (control_design.md section 8 states the rules):
   know: the friction within its interval and the disturbance bound given,
   each through ``M^-1 J_b^T`` into the three channels;
 * ``delta`` keeps the law's gain on the estimate's noise inside the layer,
-  ``D / delta + rho``, at most the PI baseline's ``Kp`` (so AISMC chatters no
-  more than PI), and its dead zone ``delta / 2`` above four times the noise
-  the observer leaves; the adaptation reaches ``D`` within ``T_ADAPT`` at the
-  dead zone; ``a_max`` leaves room over ``D``; ISMC's ``G`` is ``D``;
+  ``a_max / delta + rho``, at most the PI baseline's ``Kp`` (so AISMC chatters no
+  more than PI), and its dead zone ``delta / 2`` above six standard deviations
+  of the noise the observer leaves; the adaptation reaches ``D`` within
+  ``T_ADAPT`` at the dead zone; ``a_max`` leaves room over ``D``;
+* the layer's gain ``a_hat / delta`` never falls below ``rho`` (``a_min =
+  rho delta``): inside the layer the integral's error then has the poles
+  ``-rho`` and ``-a_hat / delta``, together at the floor, as PI's pair;
+* ISMC's ``G`` is the friction's uncertainty;
 * PI keeps its ``Kp`` (the noise it accepts) with ``Ki = Kp^2 / 4``, the
   critically damped pair on the nominal model.
 """
@@ -48,6 +52,9 @@ RHO_RATIO = (0.4, 0.4, 1.2)
 T_ADAPT = 0.05
 #: ``a_max`` over the bound ``D`` [-] (the goal a_hat < 0.8 a_max, with room).
 A_MAX_RATIO = 1.5
+#: The layer's gain floor ``a_min / delta`` as a multiple of ``rho`` [-]: 1 puts the
+#: integral's two poles together (control_design.md section 8, "Layer gain").
+LAYER_GAIN_RATIO = 1.0
 #: Dead zone at least this many standard deviations of the estimate's noise [-].
 NOISE_SIGMAS = 6.0
 #: The constants twomr identify estimates, with the controller's nominal name.
@@ -236,14 +243,16 @@ def integral_choice(integral: str, pose_rest, rho, eps) -> tuple:
 
 
 def derive(ident: Identified, controller: dict, plant: dict, disturbance_force: float,
-           delta_scale: float = 1.0, pose_rest=None, integral: str = "auto") -> list:
+           bandwidth: float = BANDWIDTH, rho_scale: float = 1.0, pose_rest=None,
+           integral: str = "auto") -> list:
     """Every ``controller_node`` setting of the tuned file, as :class:`Choice` objects.
 
     ``controller`` and ``plant`` are the base params' validated blocks (the
     controller's nominal layout, limits and PI baseline's ``Kp``; the plant's
     ``disturbance_direction``);
     ``disturbance_force`` [N per wheel] is the largest disturbance the base must
-    reject; ``delta_scale`` widens or narrows the layer (the verification's search);
+    reject; ``bandwidth`` [rad/s] is the observer's and ``rho_scale`` [-] multiplies
+    :data:`RHO_RATIO` in translation (the verification's search, :mod:`.tuner`);
     ``pose_rest`` and ``integral`` choose the integral (:func:`integral_choice`).
     """
     out = []
@@ -274,47 +283,59 @@ def derive(ident: Identified, controller: dict, plant: dict, disturbance_force: 
         delay = max(0, int(round(ident.lag / T - 0.5)))   # encoder odometry: half a period
         delay_why = (f"measured twist lag {1e3 * ident.lag:.3g} ms = {ident.lag / T:.2f} "
                      "periods; half a period is the encoders' own")
-    omega = BANDWIDTH
+    omega = float(bandwidth)
     if delay:
         omega = min(omega, 1.0 / (4.0 * delay * T))
     add("twist_filter", "observer", "extended-state observer on the identified model "
         "(control_design.md section 3)")
-    add("twist_filter_bandwidth", [omega] * 3, f"{BANDWIDTH:g} rad/s (section 3)"
+    add("twist_filter_bandwidth", [omega] * 3, f"{bandwidth:g} rad/s (section 3"
+        + ("" if bandwidth == BANDWIDTH else f"; {BANDWIDTH:g} derived, {bandwidth:g} chosen "
+           "by the verification") + ")"
         + (f", at most 1 / (4 x the {delay}-period delay)" if delay else ""))
     add("twist_delay_steps", delay, delay_why)
     add("disturbance_compensation", "observer", "the observer's d_hat fed forward; the "
         "switching term covers only its lag (section 7)")
-    rho = [omega * r for r in RHO_RATIO]
-    add("rho", _vec(rho), f"{RHO_RATIO[0]:g} x the observer bandwidth in translation, "
-        f"{RHO_RATIO[2]:g} x in yaw, where the disturbance acts (section 7)")
+    ratio = (RHO_RATIO[0] * rho_scale, RHO_RATIO[1] * rho_scale, RHO_RATIO[2])
+    rho = [omega * r for r in ratio]
+    add("rho", _vec(rho), f"{ratio[0]:g} x the observer bandwidth in translation, "
+        f"{ratio[2]:g} x in yaw, where the disturbance acts (section 7)"
+        + (f"; translation x {rho_scale:g} chosen by the verification"
+           if rho_scale != 1.0 else ""))
     d_fric, d_dist = uncertainty(ident, controller, plant["disturbance_direction"],
                                  disturbance_force)
     D = d_fric + d_dist
     gain = observer_noise_gain(A_hat.tolist(), B_hat.tolist(), [omega] * 3, T)
     noise_hat = gain * np.asarray(ident.noise)
     kp = np.asarray(controller["pid_kp"], float)
-    a0 = np.maximum(d_fric, 0.05 * D)
-    a_max = np.maximum(A_MAX_RATIO * D, 2.0 * a0)
+    a_fric = np.maximum(d_fric, 0.05 * D)
+    a_max = np.maximum(A_MAX_RATIO * D, 2.0 * a_fric)
     room = np.maximum(kp - np.asarray(rho), np.asarray(rho))
-    delta = np.maximum(a_max / room * delta_scale, 2.0 * NOISE_SIGMAS * noise_hat)
+    delta = np.maximum(a_max / room, 2.0 * NOISE_SIGMAS * noise_hat)
+    # the layer's gain a_hat / delta at least rho (at most room): inside the layer the
+    # integral's error has the poles -rho and -a_hat / delta (section 8, "Layer gain")
+    a_min = np.minimum(LAYER_GAIN_RATIO * np.asarray(rho), room) * delta
+    a0 = np.maximum(a_fric, a_min)
+    a_max = np.maximum(a_max, np.minimum(2.0 * a0, room * delta))
     add("delta", _vec(delta), f"a_max / (Kp_PI - rho): at its largest gain the law's gain "
         f"on the estimate's noise is no more than PI's; at least {2 * NOISE_SIGMAS:g} x the "
-        f"estimate's noise {_vec(noise_hat)}"
-        + (f"; x {delta_scale:g} (verification)" if delta_scale != 1.0 else ""))
+        f"estimate's noise {_vec(noise_hat)}")
     eps = delta / 2.0
     add("adaptation_dead_zone", _vec(eps), "delta / 2 (section 4)")
     add("integral_error", *integral_choice(integral, pose_rest, rho, eps))
     add("adaptation_law", "abs", "the law of eq. 21's Lyapunov function")
     add("a_hat_initial", _vec(a0), "the friction's uncertainty (at least 5 % of D): what "
-        "the switching term meets from the start")
-    add("a_min", _vec(0.1 * a0), "a tenth of a_hat(0)")
+        "the switching term meets from the start; at least a_min")
+    add("a_min", _vec(a_min), f"{LAYER_GAIN_RATIO:g} x rho x delta: inside the layer the "
+        "gain a_hat / delta is at least rho, so the integral's error has the poles -rho and "
+        "-a_hat / delta (critically damped at the floor, as PI's Ki = Kp^2 / 4)")
     add("a_max", _vec(a_max), f"{A_MAX_RATIO:g} x D, D = {_vec(D)} the acceleration the "
-        f"model does not know (friction {_vec(d_fric)} + disturbance {_vec(d_dist)}); room: "
+        f"model does not know (friction {_vec(d_fric)} + disturbance {_vec(d_dist)}), at "
+        "least 2 a_hat(0) while a_max / delta + rho stays at most Kp_PI; room: "
         "a_hat < 0.8 a_max")
     add("adaptation_rate", _vec(D / (eps * T_ADAPT)), f"a_hat climbs to D within {T_ADAPT:g} s "
         "while |sigma| sits at the dead zone")
     add("adaptation_leakage", [0.0, 0.0, 0.0], "none: the paper's law")
-    add("ismc_gain", _vec(a0), "the friction's uncertainty, not the disturbance: ISMC "
+    add("ismc_gain", _vec(a_fric), "the friction's uncertainty, not the disturbance: ISMC "
         "without the knowledge of G that AISMC adapts (the paper's comparison)")
     add("pid_kp", _vec(kp), "the base's Kp: the noise-to-volts gain it accepts")
     add("pid_ki", _vec(kp ** 2 / 4.0), "Kp^2 / 4: critically damped on the nominal model")
@@ -378,6 +399,7 @@ def _yaml_value(v) -> str:
     return "[" + ", ".join(_float_text(x) for x in items) + "]"
 
 
-__all__ = ["A_MAX_RATIO", "BANDWIDTH", "Choice", "INTEGRALS", "Identified", "NOISE_SIGMAS",
+__all__ = ["A_MAX_RATIO", "BANDWIDTH", "Choice", "INTEGRALS", "Identified", "LAYER_GAIN_RATIO",
+           "NOISE_SIGMAS",
            "RHO_RATIO", "T_ADAPT", "as_overrides", "derive", "integral_choice",
            "observer_noise_gain", "tuned_yaml", "uncertainty", "wheel_to_body", "with_value"]
