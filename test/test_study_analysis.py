@@ -73,14 +73,17 @@ def test_constant_columns_have_no_rank_and_vectors_split():
 # ------------------------------------------------------------------ the margin
 
 from twomr_sim.analysis import margin as mg  # noqa: E402
+from twomr_sim.analysis.spec import Bound, Spec  # noqa: E402
 
 
 def test_a_spec_is_parsed_or_refused_in_words():
-    assert mg.parse_spec("claims,final_distance<=0.02") == {
-        "bounds": {"final_distance": 0.02}, "claims": True}
-    assert mg.parse_spec(" chattering_max <= 20 ")["bounds"] == {"chattering_max": 20.0}
+    assert mg.parse_spec("claims,final_distance<=0.02") == Spec(
+        (Bound("final_distance", None, 0.02),), claims=True)
+    assert mg.parse_spec(" chattering_max <= 20 ").bounds == (
+        Bound("chattering_max", None, 20.0),)
+    assert mg.parse_spec("claims,final_distance<=0.02").text() == mg.DEFAULT_SPEC
     for bad in ("", "final_distance<0.02", "speed<=1", "final_distance<=inf",
-                "final_distance<=x"):
+                "final_distance<=x", "final_distance_p95<=0.02", "final_distance<=-1"):
         with pytest.raises(mg.SpecError, match="--spec"):
             mg.parse_spec(bad)
 

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from twomr_control.config import load_scenario
+from twomr_sim.analysis.spec import Bound, Spec
 from twomr_sim.commissioning.identification_report import report_json
 from twomr_sim.commissioning import loop, tuning, verification
 from twomr_sim.commissioning.identified_params import params_yaml
@@ -120,7 +121,8 @@ def _bad_json(tmp_path, identified, edit):
     ("no json", "no bad.json beside it"),
     ("not identify's", "not twomr identify's JSON"),
     ("out of range", "inertia"),
-    ("spec", "--spec: spec item 'final_distance<=1'"),
+    ("spec", "--spec item 'final_distance<=1': accepted FIGURE_p50<=NUMBER or "
+             "FIGURE_p95<=NUMBER with FIGURE one of final_distance, chattering, a_hat_ratio"),
     ("out", "expected a .yaml file name"),
     ("noise bag", "--noise-from"),
     ("inverted interval", "estimates.alpha: the interval [1.4, 1.2] must be finite and hold"),
@@ -155,11 +157,11 @@ def test_bad_input_exits_2_with_one_line_and_writes_nothing(identified, tmp_path
 
 
 def test_spec_parsing():
-    assert verification.parse_spec("final_distance_p95<=0.01, chattering_p50<=20") == [
-        verification.Bound("final_distance", 95, 0.01), verification.Bound("chattering", 50,
-                                                                           20.0)]
-    for bad in ("final_distance_p90<=1", "speed_p95<=1", "final_distance_p95<=-1"):
-        with pytest.raises(ValueError, match="spec item"):
+    assert verification.parse_spec("final_distance_p95<=0.01, chattering_p50<=20") == Spec(
+        (Bound("final_distance", 95, 0.01), Bound("chattering", 50, 20.0)))
+    for bad in ("final_distance_p90<=1", "speed_p95<=1", "final_distance_p95<=-1",
+                "final_distance<=1", "claims", ""):
+        with pytest.raises(ValueError, match="--spec"):
             verification.parse_spec(bad)
 
 

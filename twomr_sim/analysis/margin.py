@@ -17,12 +17,12 @@ scaling and the bisection are the pure functions it calls.
 from __future__ import annotations
 
 import math
-import re
 
 import numpy as np
 
 from ..engine.batch_plants import BatchPlants
 from ..engine.simulator import ideal_path
+from . import spec as spec_grammar
 from .montecarlo import FIGURE_UNITS, all_judged_hold, evaluate_claims, figures_of
 from .study_plan import param_limits
 from .study_run import run_study
@@ -45,45 +45,19 @@ MAX_FACTOR = 16.0
 #: average), hours per run.  Such a run is not simulated and counts as failing.
 MAX_SUBSTEPS = 1000
 
-_ITEM = re.compile(r"^\s*([a-z_0-9]+)\s*<=\s*([-+0-9.eE]+)\s*$")
+SpecError = spec_grammar.SpecError
 
 
-class SpecError(ValueError):
-    """A requirement that cannot be parsed; ``str()`` says what is accepted."""
+def parse_spec(text: str) -> spec_grammar.Spec:
+    """``--margin``'s ``--spec``: ``claims`` and per-run ``FIGURE<=NUMBER`` bounds.
 
-
-def parse_spec(text: str) -> dict:
-    """Return ``{"bounds": {figure: bound}, "claims": bool}`` of a ``--spec`` text.
-
-    Items are comma-separated: ``claims`` (every claim of the paper that is
-    judged on the run holds: AISMC against ISMC on the same plant) or
-    ``FIGURE<=NUMBER`` with a figure of :data:`SPEC_FIGURES`.
+    The grammar is :mod:`~twomr_sim.analysis.spec`'s, with the figures of
+    :data:`SPEC_FIGURES`; SpecError names a bad item.
     """
-    bounds, claims = {}, False
-    items = [i for i in str(text).split(",") if i.strip()]
-    if not items:
-        raise SpecError(f"--spec {text!r}: empty; accepted items 'claims' and FIGURE<=NUMBER "
-                        "with FIGURE one of " + ", ".join(SPEC_FIGURES))
-    for item in items:
-        if item.strip() == "claims":
-            claims = True
-            continue
-        m = _ITEM.match(item)
-        if not m or m.group(1) not in SPEC_FIGURES:
-            raise SpecError(f"--spec item {item.strip()!r}: accepted 'claims' or FIGURE<=NUMBER "
-                            "with FIGURE one of " + ", ".join(SPEC_FIGURES))
-        try:
-            bound = float(m.group(2))
-        except ValueError:
-            raise SpecError(f"--spec item {item.strip()!r}: {m.group(2)!r} is not a "
-                            "number") from None
-        if not math.isfinite(bound):
-            raise SpecError(f"--spec item {item.strip()!r}: the bound must be finite")
-        bounds[m.group(1)] = bound
-    return {"bounds": bounds, "claims": claims}
+    return spec_grammar.parse(text, SPEC_FIGURES, claims=True)
 
 
-def run_passes(figures: dict, spec: dict, claims_hold=None) -> np.ndarray:
+def run_passes(figures: dict, spec: spec_grammar.Spec, claims_hold=None) -> np.ndarray:
     """Return one bool per run: every bound of ``spec`` holds (a NaN figure fails it).
 
     ``figures``: ``{figure: array per run}``; ``claims_hold``: per run, whether
@@ -92,10 +66,10 @@ def run_passes(figures: dict, spec: dict, claims_hold=None) -> np.ndarray:
     """
     n = len(next(iter(figures.values())))
     ok = np.ones(n, dtype=bool)
-    for k, bound in spec["bounds"].items():
-        v = np.asarray(figures[k], dtype=float)
-        ok &= np.isfinite(v) & (v <= bound)
-    if spec["claims"] and claims_hold is not None:
+    for bound in spec.bounds:
+        v = np.asarray(figures[bound.figure], dtype=float)
+        ok &= np.isfinite(v) & (v <= bound.limit)
+    if spec.claims and claims_hold is not None:
         ok &= np.asarray(claims_hold, dtype=bool)
     return ok
 
@@ -167,8 +141,8 @@ def find_margin(fail_rate_at, steps: int = 6, max_factor: float = MAX_FACTOR) ->
     return {"margin": (lo, hi), "levels": levels, "nominal_fails": False, "beyond": False}
 
 
-def margin_study(scenario, controllers, table: dict, spec: dict, spec_text: str, runs: int,
-                 steps: int, workers: int = 1, dask_address: str | None = None,
+def margin_study(scenario, controllers, table: dict, spec: spec_grammar.Spec, spec_text: str,
+                 runs: int, steps: int, workers: int = 1, dask_address: str | None = None,
                  engine: str | None = None, log=print) -> dict:
     """Return ``{controller: find_margin's result}``: each law's robustness margin.
 
@@ -188,7 +162,7 @@ def margin_study(scenario, controllers, table: dict, spec: dict, spec_text: str,
     end = ideal_path(scenario)[2]          # the same at every level
     found = {}
     for c in controllers:
-        laws = [c] + (["ismc"] if spec["claims"] and c == "aismc" else [])
+        laws = [c] + (["ismc"] if spec.claims and c == "aismc" else [])
 
         def fail_rate_at(factor, c=c, laws=laws):
             t = scaled_table(table, nominal, factor, limits)

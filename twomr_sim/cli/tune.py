@@ -80,12 +80,12 @@ def add_verification_options(parser) -> None:
                         "section 10) (default: %(default)s)")
 
 
-def parse_spec(text: str) -> list:
-    """``--spec`` as bounds, or UsageError naming the bad item."""
+def parse_spec(text: str):
+    """``--spec`` as a :class:`~twomr_sim.analysis.spec.Spec`, or UsageError naming the item."""
     try:
         return verification.parse_spec(text)
     except ValueError as exc:
-        raise common.UsageError(f"--spec: {exc}") from None
+        raise common.UsageError(str(exc)) from None
 
 
 def read_identified(path: str) -> tuning.Identified:

@@ -12,19 +12,20 @@ lockstep); the figures are the final distance to the ideal end
 largest ``a_hat_w / a_max_w`` [-] (the channel the disturbance bound sizes;
 in translation the bound is the friction's small uncertainty, and the
 ``abs`` law's gain, which only grows, ends at its clamp after any transient).
-A spec is a list of bounds on their percentiles (:func:`parse_spec`).
+A spec bounds their percentiles (:func:`parse_spec`, the grammar of
+:mod:`~twomr_sim.analysis.spec`).
 """
 
 from __future__ import annotations
 
 import math
-import re
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from multiprocessing import get_context
 
 import numpy as np
 
 from ..analysis import metrics
+from ..analysis import spec as spec_grammar
 from ..engine import batch_jit
 from ..engine.batch import PERTURBABLE, run_metrics, simulate_batch
 from ..engine.simulator import ideal_path, simulate
@@ -34,37 +35,16 @@ from .identified_params import ORDER
 FIGURES = {"final_distance": "m", "chattering": "V/s", "a_hat_ratio": "-"}
 #: The default spec: the paper's final-distance goal at the 95th percentile.
 DEFAULT_SPEC = "final_distance_p95<=0.02"
-_ITEM = re.compile(r"^\s*([a-z_]+)_p(50|95)\s*<=\s*([0-9.eE+-]+)\s*$")
 
 
-@dataclass(frozen=True)
-class Bound:
-    """``figure``'s ``percentile`` must be at most ``limit`` (in the figure's unit)."""
+def parse_spec(text: str) -> spec_grammar.Spec:
+    """``"final_distance_p95<=0.01,chattering_p95<=20"``: bounds on the percentiles.
 
-    figure: str
-    percentile: int
-    limit: float
-
-    def text(self) -> str:
-        return f"{self.figure}_p{self.percentile}<={self.limit:g}"
-
-
-def parse_spec(text: str) -> list:
-    """``"final_distance_p95<=0.01,chattering_p95<=20"`` as :class:`Bound` objects.
-
-    ValueError naming the item for anything else (figures: :data:`FIGURES`).
+    The grammar is :mod:`~twomr_sim.analysis.spec`'s, with the figures of
+    :data:`FIGURES` and the percentiles 50 and 95; SpecError (a ValueError)
+    names a bad item.
     """
-    out = []
-    for item in text.split(","):
-        m = _ITEM.match(item)
-        if not m or m.group(1) not in FIGURES:
-            raise ValueError(f"spec item {item.strip()!r}: expected FIGURE_p50<=VALUE or "
-                             f"FIGURE_p95<=VALUE with FIGURE one of {', '.join(FIGURES)}")
-        limit = float(m.group(3))
-        if not (math.isfinite(limit) and limit >= 0.0):
-            raise ValueError(f"spec item {item.strip()!r}: the bound must be finite and >= 0")
-        out.append(Bound(m.group(1), int(m.group(2)), limit))
-    return out
+    return spec_grammar.parse(text, FIGURES, percentiles=(50, 95))
 
 
 #: A constant identify did not fix is drawn uniformly in [v / f, f v] around the
@@ -168,11 +148,12 @@ def percentiles(rows: list) -> dict:
     return out
 
 
-def misses(stats: dict, spec: list) -> list:
+def misses(stats: dict, spec: spec_grammar.Spec) -> list:
     """Return the bounds of ``spec`` that AISMC's percentiles ``stats`` break, as text."""
     return [f"{b.text()} (got {stats[b.figure][b.percentile]:.4g} {FIGURES[b.figure]})"
-            for b in spec if b.figure in stats and stats[b.figure][b.percentile] > b.limit]
+            for b in spec.bounds
+            if b.figure in stats and stats[b.figure][b.percentile] > b.limit]
 
 
-__all__ = ["Bound", "DEFAULT_SPEC", "FIGURES", "UNIDENTIFIED_FACTOR", "draw_plants", "misses",
+__all__ = ["DEFAULT_SPEC", "FIGURES", "UNIDENTIFIED_FACTOR", "draw_plants", "misses",
            "parse_spec", "percentiles", "ranges", "run_laws"]
