@@ -26,6 +26,7 @@ import numpy as np
 
 from ..analysis import metrics
 from ..analysis import spec as spec_grammar
+from ..analysis.study_plan import draw_table
 from ..engine import batch_jit
 from ..engine.batch import PERTURBABLE, run_metrics, simulate_batch
 from ..engine.simulator import ideal_path, simulate
@@ -71,14 +72,16 @@ def ranges(ident, base_plant: dict) -> dict:
 
 
 def draw_plants(intervals: dict, runs: int, seed: int) -> list:
-    """Draw plant overrides: each identified constant uniform in its interval, a seed."""
-    rng = np.random.default_rng(seed)
-    out = []
-    for _ in range(runs):
-        over = {k: float(rng.uniform(lo, hi)) for k, (lo, hi) in sorted(intervals.items())}
-        over["noise_seed"] = int(rng.integers(0, 2**31 - 1))
-        out.append(over)
-    return out
+    """Draw plant overrides: each constant uniform in its interval, and a noise seed per run.
+
+    The sampler is the Monte-Carlo study's (:func:`~twomr_sim.analysis.study_plan.draw_table`,
+    one column per constant in name order, then the seeds); this returns its
+    rows, as ``{constant: value, "noise_seed": seed}`` per run.
+    """
+    table = draw_table({k: ("uniform", {"low": lo, "high": hi})
+                        for k, (lo, hi) in sorted(intervals.items())}, runs, seed)
+    return [dict({k: float(table[k][i]) for k in sorted(intervals)},
+                 noise_seed=int(table["noise_seed"][i])) for i in range(runs)]
 
 
 def _one(job) -> dict:
