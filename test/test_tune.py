@@ -107,6 +107,7 @@ def test_tune_verifies_and_exits_1_when_the_spec_is_missed(identified, tmp_path)
     text = out.read_text()
     assert "# MISSES THE SPEC" in text and "# Verified by 1 runs per law" in text
     assert "observer 10 rad/s, rho x 1:" in r.stdout and "observer 5 rad/s, rho x 2:" in r.stdout
+    assert "the paper's claims hold in" in r.stdout
 
 
 def _bad_json(tmp_path, identified, edit):

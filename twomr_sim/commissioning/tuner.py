@@ -5,9 +5,10 @@ and ``twomr commission`` run: :func:`~twomr_sim.commissioning.tuning.derive`
 for a few observer bandwidths (:data:`BANDWIDTHS`) and translation ``rho``
 (:data:`RHO_SCALES`), each verified on the same draw of plants
 (:mod:`~twomr_sim.commissioning.verification`); it keeps the one with the
-smallest median of the final distance (then the smallest 95th percentile)
-among those whose AISMC chatters no more than PI (its median, with the derived
-settings); then, while ``a_hat`` ends
+largest share of runs on which the paper's claims hold, then the smallest
+median of the final distance (then the smallest 95th percentile), among those
+whose AISMC chatters no more than PI (its median, with the derived settings);
+then, while ``a_hat`` ends
 above :data:`A_HAT_ROOM` of its clamp, it raises ``a_max`` once and then
 slows the adaptation (:data:`RATE_STEP`, at most :data:`RATE_STEPS` times):
 a gain that climbs to any clamp is pumped by the noise and the observer's
@@ -66,6 +67,13 @@ def tuned_blocks(files, ident, choices) -> dict:
         k: v for k, v in ident.values.items() if k in sc.plant}))
 
 
+def claims_held(aismc_rows, ismc_rows, variant: dict) -> float:
+    """Return the share of runs on which every claim judged for ``variant`` holds [-]."""
+    judged = [paper_claims.evaluate(a["metrics"], i["metrics"], variant)
+              for a, i in zip(aismc_rows, ismc_rows)]
+    return float(np.mean([all(c.holds is not False for c in cs) for cs in judged]))
+
+
 def tune(ident, files, force: float, runs: int, seed: int, spec: list, workers: int = 1,
          log=print, pose_rest=None, integral: str = "auto") -> TuneResult:
     """Derive and verify; ``runs`` 0 derives only (``force`` [N]: the disturbance bound).
@@ -101,12 +109,15 @@ def tune(ident, files, force: float, runs: int, seed: int, spec: list, workers: 
             cand = derive(bandwidth, rho_scale)
             rows, st = aismc(cand)
             calm = st["chattering"][95] <= pid["chattering"][50]
+            held = claims_held(rows, others["ismc"], checked(files, cand).controller)
             log(f"  observer {bandwidth:g} rad/s, rho x {rho_scale:g}: AISMC final distance "
                 f"p50/p95 {100 * st['final_distance'][50]:.3f} / "
                 f"{100 * st['final_distance'][95]:.3f} cm, chattering p95 "
                 f"{st['chattering'][95]:.1f} V/s (PI p50 {pid['chattering'][50]:.1f}, "
-                f"final distance p50 {100 * pid['final_distance'][50]:.3f} cm)")
-            key = (not calm, round(st["final_distance"][50], 6), st["final_distance"][95])
+                f"final distance p50 {100 * pid['final_distance'][50]:.3f} cm), the paper's "
+                f"claims hold in {100 * held:.0f} % of the runs")
+            key = (not calm, -round(held, 6), round(st["final_distance"][50], 6),
+                   st["final_distance"][95])
             if best is None or key < best[0]:
                 best = (key, (bandwidth, rho_scale), cand, rows, st)
     _, (bandwidth, rho_scale), choices, rows, st = best
@@ -135,6 +146,11 @@ def tune(ident, files, force: float, runs: int, seed: int, spec: list, workers: 
     judged = [paper_claims.evaluate(a["metrics"], i["metrics"], variant)
               for a, i in zip(rows, others["ismc"])]
     held = [all(c.holds is not False for c in cs) for cs in judged]
+    failing = {}
+    for cs in judged:
+        for c in cs:
+            failing[c.name] = failing.get(c.name, 0) + (c.holds is False)
+    failing = ", ".join(f"{name} in {k}" for name, k in failing.items() if k)
     skipped = sorted(paper_claims.not_applicable(variant))
     stats = {"aismc": st, "ismc": verification.percentiles(others["ismc"]), "pid": pid}
     wide = sorted(k for k in ranges if k not in ident.intervals)
@@ -148,12 +164,12 @@ def tune(ident, files, force: float, runs: int, seed: int, spec: list, workers: 
         notes.append(f"  {law}: {100 * s['final_distance'][50]:.2f} / "
                      f"{100 * s['final_distance'][95]:.2f} cm, {s['chattering'][50]:.1f} / "
                      f"{s['chattering'][95]:.1f} V/s")
+    fails = f" (claim failing: {failing} of {len(judged)} runs)" if failing else ""
+    moot = (f" (claims {', '.join(skipped)} do not apply: the disturbance observer's d_hat "
+            "is fed forward)") if skipped else ""
     notes.append(f"AISMC a_hat_w / a_max_w p95 {st['a_hat_ratio'][95]:.2f}; observer "
                  f"{bandwidth:g} rad/s, translation rho x {rho_scale:g}; the paper's claims "
-                 f"all hold in {100 * np.mean(held):.0f} "
-                 "% of the runs" + (f" (claims {', '.join(skipped)} do not apply: the "
-                                    "disturbance observer's d_hat is fed forward)"
-                                    if skipped else "") + ".")
+                 f"all hold in {100 * np.mean(held):.0f} % of the runs{fails}{moot}.")
     # tune's own constraints, checked on the settings it returns (after any raise of a_max)
     if st["chattering"][95] > pid["chattering"][50]:
         notes.append(f"NOT MET: AISMC chattering p95 {st['chattering'][95]:.1f} V/s is above "
@@ -165,4 +181,4 @@ def tune(ident, files, force: float, runs: int, seed: int, spec: list, workers: 
 
 
 __all__ = ["A_HAT_ROOM", "BANDWIDTHS", "RATE_STEP", "RATE_STEPS", "RHO_SCALES", "TuneResult",
-           "checked", "tune", "tuned_blocks"]
+           "checked", "claims_held", "tune", "tuned_blocks"]
