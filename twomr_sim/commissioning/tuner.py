@@ -30,8 +30,10 @@ from . import tuning, verification
 #: on ``d_hat`` and the voltages, a slower disturbance estimate).
 BANDWIDTHS = (tuning.BANDWIDTH, 0.5 * tuning.BANDWIDTH)
 #: The multiples of the translation ``rho`` tried [-]: a faster pose integral keeps
-#: the noise-driven pose error smaller and costs chattering.
-RHO_SCALES = (1.0, 1.5, 2.0)
+#: the noise-driven pose error smaller and costs chattering; at 2.5 ``rho`` reaches
+#: the observer's bandwidth, and a faster one outruns the estimate (measured on
+#: robot C: x 3 at 5 rad/s doubled the error).
+RHO_SCALES = (1.0, 1.5, 2.0, 2.5)
 #: ``a_hat / a_max`` above which the clamp is raised (the goal: below 0.8) [-].
 A_HAT_ROOM = 0.8
 #: The adaptation rate's divisor per step, and the most steps, when a raised clamp
