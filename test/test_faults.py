@@ -334,7 +334,14 @@ def test_bring_up_counts_a_node_its_shutdown_deadline_ended_as_stopped_not_faile
         p.wait(30)
     assert procs.overran() == ["overran"]
     assert procs.deaths(failed_only=True) == ["crashed exited with status 1"]
+    assert procs.dead(failed_only=True) == {"crashed": 1}
     assert len(procs.deaths()) == 3           # during the run every end is a death
+    from twomr_control.ros.node_process import SHUTDOWN_GRACE
+    from twomr_sim.ros.bringup import Outcome
+    said = Outcome(0, "duration", None, (), None, 1.0, None, overran=("overran",)).lines()
+    assert said[1] == ("warning: overran stopped as asked, but its middleware teardown did "
+                       f"not end within {SHUTDOWN_GRACE:g} s and its shutdown deadline ended "
+                       "it (SIGALRM); the run is complete"), said
 
 
 INTERRUPTED_INSIDE_RCLPY = """

@@ -33,12 +33,13 @@ from twomr_control.config import ConfigError
 from twomr_control.interfaces import expected_graph, resolved
 from twomr_control.params import NODES
 from twomr_control.ros.node_common import OBSERVER_NODES, endpoint_node
+from twomr_control.ros.node_process import SHUTDOWN_GRACE
 
 from ..system.clock import SimClock, clock_from_cdr, diagnose_stall
 from ..system.foreign import (FOREIGN_CHECK, Endpoint, ForeignSystemError, NoDriverError,
                               all_unnamed, foreign_endpoints, refusal)
 from ..system.plan import bag_custom_data, default_ros_env, node_commands, plan
-from ..system.processes import NodeProcesses
+from ..system.processes import NodeProcesses, death_lines
 from .recorder import message_class
 from .session import private_node, stop_signals
 from .unpause import unpause_when_matched
@@ -130,8 +131,8 @@ class Outcome:
                           else ""))
         out += list(self.deaths)
         out += [f"warning: {name} stopped as asked, but its middleware teardown did not end "
-                "within 5 s and its shutdown deadline ended it (SIGALRM); the run is complete"
-                for name in self.overran]
+                f"within {SHUTDOWN_GRACE:g} s and its shutdown deadline ended it (SIGALRM); "
+                "the run is complete" for name in self.overran]
         if self.recorder_error is not None:
             out.append(f"recorder failed: {self.recorder_error}")
         return out
@@ -333,13 +334,16 @@ class Bringup:
         return None
 
     def _supervise(self) -> tuple:
-        """Wait for the end: ``(deaths, failure)``; looks for a second system in lockstep."""
-        deaths, failure = [], None
+        """Wait for the end: ``(dead, failure)``; looks for a second system in lockstep.
+
+        ``dead``: ``{node: return code}`` of the nodes that exited during the run.
+        """
+        dead, failure = {}, None
         next_look = time.monotonic()
         while self.stop_reason is None:
             time.sleep(0.02)
-            deaths = self.processes.deaths()
-            done = "a node died" if deaths else self._done()
+            dead = self.processes.dead()
+            done = "a node died" if dead else self._done()
             if done is None and self.lockstep:
                 done = failure = diagnose_stall(self.clock, self.processes.started_at,
                                                 self.stall_timeout, self.processes.held)
@@ -348,7 +352,7 @@ class Bringup:
                     refuse_foreign(self.node, self.topics, True, self._driver)
             if done is not None:
                 self.stop_reason = self.stop_reason or done
-        return deaths, failure
+        return dead, failure
 
     def run(self) -> Outcome:
         """Start, wait, stop; returns the :class:`Outcome` (prints nothing).
@@ -357,7 +361,7 @@ class Bringup:
         topics, RuntimeError when the recorder never saw a publisher, and
         KeyboardInterrupt on Ctrl-C before any node started.
         """
-        deaths, failure = [], None
+        dead, failure = {}, None
         t_start = time.monotonic()
         discard_bag = False
         try:
@@ -388,24 +392,23 @@ class Bringup:
                         except RuntimeError:
                             discard_bag = True    # nothing of the run was recorded
                             raise
-                    deaths, failure = self._supervise()
-                    if self.recorder is not None and not deaths:
+                    dead, failure = self._supervise()
+                    if self.recorder is not None and not dead:
                         time.sleep(0.3)   # let the last messages of the final step arrive
                 finally:
                     self.processes.stop()
                     # a node that failed as the run ended (before or under the stop) fails it
                     # too: a clean stop exits 0
-                    deaths = self.processes.deaths(failed_only=True) if not deaths else deaths
+                    dead = dead or self.processes.dead(failed_only=True)
                     self._stop_ros()
         finally:
             if discard_bag:
                 shutil.rmtree(self.record, ignore_errors=True)
         self.wall_time = time.monotonic() - t_start
-        status = 1 if failure is not None or deaths or self.spin_error is not None else 0
+        status = 1 if failure is not None or dead or self.spin_error is not None else 0
         return Outcome(status=status, stop_reason=self.stop_reason, failure=failure,
-                       deaths=tuple(deaths),
-                       overran=tuple(n for n in self.processes.overran()
-                                     if not any(d.startswith(n + " ") for d in deaths)),
+                       deaths=tuple(death_lines(dead)),
+                       overran=tuple(n for n in self.processes.overran() if n not in dead),
                        wall_time=self.wall_time,
                        recorder_error=None if self.spin_error is None else str(self.spin_error),
                        step_rate=self.clock.step_rate() if self.lockstep else None)

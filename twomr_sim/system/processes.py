@@ -27,6 +27,11 @@ def process_state(pid: int) -> str:
         return "?"
 
 
+def death_lines(dead: dict) -> list:
+    """``"<name> exited with status N"`` per entry of ``{name: return code}``."""
+    return [f"{name} exited with status {status}" for name, status in dead.items()]
+
+
 class NodeProcesses:
     """The running nodes, by name."""
 
@@ -55,8 +60,12 @@ class NodeProcesses:
         does not; one whose teardown overran its own deadline, :meth:`overran`,
         did stop as asked and is not counted).
         """
-        return [f"{name} exited with status {p.returncode}" for name, p in self.procs.items()
-                if p.poll() is not None and not (failed_only and p.returncode in (0, OVERRAN))]
+        return death_lines(self.dead(failed_only))
+
+    def dead(self, failed_only: bool = False) -> dict:
+        """``{name: return code}`` of the nodes :meth:`deaths` names (the same filter)."""
+        return {name: p.returncode for name, p in self.procs.items()
+                if p.poll() is not None and not (failed_only and p.returncode in (0, OVERRAN))}
 
     def overran(self) -> list:
         """Return the nodes their own shutdown deadline ended (return code :data:`OVERRAN`)."""
@@ -80,4 +89,4 @@ class NodeProcesses:
                 time.sleep(0.02)
 
 
-__all__ = ["NodeProcesses", "OVERRAN", "STOP_GRACE", "process_state"]
+__all__ = ["NodeProcesses", "OVERRAN", "STOP_GRACE", "death_lines", "process_state"]
