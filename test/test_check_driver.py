@@ -11,7 +11,7 @@ import pytest
 
 from twomr_control.kinematics import body_jacobian
 from twomr_sim.commissioning import busy_machine
-from twomr_sim.commissioning import driver_check as dc
+from twomr_sim.commissioning import driver_check
 
 from conftest import PAPER_CONFIG
 from ros_helpers import BIN, Proc, next_domain, ros_env, start_node
@@ -50,7 +50,7 @@ def _response(J_true=J, A=np.eye(3), perm=(0, 1, 2), signs=(1, 1, 1)):
      "[1.0472, 3.1416, 5.2360] rad ([60.0, 180.0, 300.0] deg)"),
 ])
 def test_diagnosis_names_the_fault(case, R, fault):
-    d = dc.diagnose_wiring(R, J)
+    d = driver_check.diagnose_wiring(R, J)
     if fault is None:
         assert d["ok"] and not d["faults"]
     else:
@@ -60,7 +60,7 @@ def test_diagnosis_names_the_fault(case, R, fault):
 def test_a_wrong_vx_sign_and_swapped_wheels_2_3_are_reported_as_alike():
     """On the paper's layout rows 2 and 3 of J_b differ only in vx's sign, so the two
     faults give the same response: the tool says so instead of guessing."""
-    d = dc.diagnose_wiring(_response(A=np.diag([-1.0, 1.0, 1.0])), J)
+    d = driver_check.diagnose_wiring(_response(A=np.diag([-1.0, 1.0, 1.0])), J)
     text = "; ".join(d["faults"] + d["alternatives"])
     assert "wheels 2 and 3 swapped" in text and "vx has the wrong sign" in text
 
@@ -71,7 +71,7 @@ def test_a_wrong_vx_sign_and_swapped_wheels_2_3_are_reported_as_alike():
 ])
 def test_fit_layout_recovers_angles_distances_and_signs(angles, dists, signs):
     R = _response(J_true=body_jacobian(0.17, angles, dists, signs))
-    fit = dc.fit_layout(R)
+    fit = driver_check.fit_layout(R)
     np.testing.assert_allclose(fit["wheel_angles"], angles, atol=1e-9)
     np.testing.assert_allclose(fit["wheel_distances"], dists, atol=1e-12)
     assert fit["wheel_signs"] == list(signs)
@@ -85,13 +85,13 @@ def _samples(n=200, period=0.005, stamp_step=None, frame="odom"):
 
 
 def test_stream_checks_pass_a_good_stream_and_name_what_is_wrong():
-    ok = {c.name: c.ok for c in dc.stream_checks(_samples(), 0.005)}
+    ok = {c.name: c.ok for c in driver_check.stream_checks(_samples(), 0.005)}
     assert all(ok.values()), ok
-    stale = {c.name: c for c in dc.stream_checks(_samples(stamp_step=0), 0.005)}
+    stale = {c.name: c for c in driver_check.stream_checks(_samples(stamp_step=0), 0.005)}
     assert not stale["stamps increase"].ok and "not later" in stale["stamps increase"].detail
-    frames = {c.name: c for c in dc.stream_checks(_samples(frame="map"), 0.005)}
+    frames = {c.name: c for c in driver_check.stream_checks(_samples(frame="map"), 0.005)}
     assert not frames["frame ids"].ok and "'map'" in frames["frame ids"].detail
-    slow = {c.name: c for c in dc.stream_checks(_samples(period=0.02), 0.005)}
+    slow = {c.name: c for c in driver_check.stream_checks(_samples(period=0.02), 0.005)}
     assert not slow["odometry rate"].ok
 
 
@@ -99,10 +99,10 @@ def test_dead_man_check_times_the_stop():
     moving = np.array([0.0, 0.0, 0.01])
     s = [{"rx": 1.0 + 0.01 * k, "twist": (0.0, 0.0, 0.01 if k < 12 else 0.0)}
          for k in range(100)]
-    c = dc.dead_man_check(s, 1.0, moving, 0.3)
+    c = driver_check.dead_man_check(s, 1.0, moving, 0.3)
     assert c.ok and "0.120 s" in c.detail
     never = [{"rx": 1.0 + 0.01 * k, "twist": (0.0, 0.0, 0.01)} for k in range(100)]
-    assert not dc.dead_man_check(never, 1.0, moving, 0.3).ok
+    assert not driver_check.dead_man_check(never, 1.0, moving, 0.3).ok
 
 
 def _phases_and_stream(rx_gap=None, stamp_gap=None, send_gap=None):
@@ -139,9 +139,9 @@ def test_busy_verdict_names_late_sends_bursts_and_sparse_stamps():
 
 
 def test_only_timing_and_motion_failures_are_put_down_to_a_busy_machine():
-    fail = dc.Check("layout fit", False, "")
-    frames = dc.Check("frame ids", False, "")
-    ok = dc.Check("stamps increase", True, "")
+    fail = driver_check.Check("layout fit", False, "")
+    frames = driver_check.Check("frame ids", False, "")
+    ok = driver_check.Check("stamps increase", True, "")
     assert busy_machine.judged_busy([ok, fail], "late sends")
     assert not busy_machine.judged_busy([ok, fail], None)
     assert not busy_machine.judged_busy([ok, fail, frames], "late sends")   # a real fault

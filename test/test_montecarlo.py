@@ -287,7 +287,7 @@ def test_margin_does_not_simulate_plants_too_stiff_to_integrate(tmp_path):
     stable step needs millions of RK4 sub-steps a period (hours a run); those runs
     fail without being simulated, and margin.md says how many at each factor."""
     from twomr_control.params import spec_map
-    from twomr_sim.analysis import margin as mg
+    from twomr_sim.analysis import margin
     from twomr_sim.engine.batch_plants import BatchPlants
     r = subprocess.run([str(BIN / "twomr"), "montecarlo", "--margin", "--runs", "10",
                         "--controllers", "aismc", "-p", "trajectory_node.duration:=0.2",
@@ -308,9 +308,9 @@ def test_margin_does_not_simulate_plants_too_stiff_to_integrate(tmp_path):
     limits = {k: (-np.inf if specs[k].low is None else specs[k].low,
                   np.inf if specs[k].high is None else specs[k].high) for k in nominal}
     lv = stiff[0]
-    n_sub = BatchPlants(sc.plant, mg.scaled_table(table, nominal, lv["factor"], limits),
+    n_sub = BatchPlants(sc.plant, margin.scaled_table(table, nominal, lv["factor"], limits),
                         10).n_sub
-    assert int((n_sub > mg.MAX_SUBSTEPS).sum()) == lv["not_simulated"]
+    assert int((n_sub > margin.MAX_SUBSTEPS).sum()) == lv["not_simulated"]
 
 
 def test_the_numpy_batch_builds_its_subsets_of_stepping_runs_when_needed_once_each():
