@@ -1,4 +1,4 @@
-"""The rows a long run's figure draws (analysis/report.py ``shown_rows``).
+"""The rows a long run's figure draws (analysis/run_report.py ``shown_rows``).
 
 Up to ``4 * bins`` rows every row is drawn; beyond, each bin keeps its first
 and last row, every series' extremes and its first NaN, so the envelope and the
@@ -9,7 +9,7 @@ rows looks like the one drawn from all of them.
 import numpy as np
 import pytest
 
-from twomr_sim.analysis.report import shown_rows
+from twomr_sim.analysis.run_report import shown_rows
 
 
 def test_a_short_run_keeps_every_row():

@@ -12,7 +12,7 @@ from pathlib import Path
 
 from ..engine.timeseries import write_csv
 from . import metrics as run_metrics
-from .report import write_report
+from .run_report import write_report
 
 
 def write_run_outputs(out, runs: dict, walls: dict, ideal, t_end: float, source: str,

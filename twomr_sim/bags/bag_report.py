@@ -15,7 +15,7 @@ import numpy as np
 from twomr_control.config import ConfigError
 
 from ..analysis import metrics as run_metrics
-from ..analysis.report import guides_from, write_report
+from ..analysis.run_report import guides_from, write_report
 from ..engine.simulator import ideal_path
 from ..engine.timeseries import write_csv
 from .bag_source import stored_scenario

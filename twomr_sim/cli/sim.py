@@ -6,7 +6,7 @@ import time
 
 from twomr_control.config import load_scenario
 
-from ..analysis.report import guides_from
+from ..analysis.run_report import guides_from
 from ..analysis.run_outputs import write_open_loop_outputs, write_run_outputs
 from ..engine.simulator import ideal_path, simulate, simulate_open_loop
 from ..engine.timeseries import read_voltage_csv
