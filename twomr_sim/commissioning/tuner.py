@@ -69,17 +69,23 @@ def tuned_blocks(files, ident, choices) -> dict:
         k: v for k, v in ident.values.items() if k in sc.plant}))
 
 
+def judged_claims(aismc_rows, ismc_rows, variant: dict) -> list:
+    """Return the paper's claims per run, AISMC against ISMC, judged for ``variant``."""
+    return [paper_claims.evaluate(a["metrics"], i["metrics"], variant)
+            for a, i in zip(aismc_rows, ismc_rows)]
+
+
 def claims_held(aismc_rows, ismc_rows, variant: dict) -> float:
     """Return the share of runs on which every claim judged for ``variant`` holds [-]."""
-    judged = [paper_claims.evaluate(a["metrics"], i["metrics"], variant)
-              for a, i in zip(aismc_rows, ismc_rows)]
-    return float(np.mean([all(c.holds is not False for c in cs) for cs in judged]))
+    return float(np.mean([all(c.holds is not False for c in cs)
+                          for cs in judged_claims(aismc_rows, ismc_rows, variant)]))
 
 
-def tune(ident, files, force: float, runs: int, seed: int, spec: list, workers: int = 1,
+def tune(ident, files, force: float, runs: int, seed: int, spec, workers: int = 1,
          log=print, pose_rest=None, integral: str = "auto") -> TuneResult:
     """Derive and verify; ``runs`` 0 derives only (``force`` [N]: the disturbance bound).
 
+    ``spec``: the bounds the result is held to (:func:`.verification.parse_spec`);
     ``pose_rest`` and ``integral`` choose the integral
     (:func:`~twomr_sim.commissioning.tuning.integral_choice`).
     """
@@ -145,8 +151,7 @@ def tune(ident, files, force: float, runs: int, seed: int, spec: list, workers: 
             break                  # slower costs tracking: keep the clamp, say NOT MET
         choices, rows, st = slower, rows2, st2
     variant = checked(files, choices).controller
-    judged = [paper_claims.evaluate(a["metrics"], i["metrics"], variant)
-              for a, i in zip(rows, others["ismc"])]
+    judged = judged_claims(rows, others["ismc"], variant)
     held = [all(c.holds is not False for c in cs) for cs in judged]
     failing = {}
     for cs in judged:
@@ -183,4 +188,4 @@ def tune(ident, files, force: float, runs: int, seed: int, spec: list, workers: 
 
 
 __all__ = ["A_HAT_ROOM", "BANDWIDTHS", "RATE_STEP", "RATE_STEPS", "RHO_SCALES", "TuneResult",
-           "checked", "claims_held", "tune", "tuned_blocks"]
+           "checked", "claims_held", "judged_claims", "tune", "tuned_blocks"]

@@ -400,6 +400,5 @@ def _yaml_value(v) -> str:
 
 
 __all__ = ["A_MAX_RATIO", "BANDWIDTH", "Choice", "INTEGRALS", "Identified", "LAYER_GAIN_RATIO",
-           "NOISE_SIGMAS",
-           "RHO_RATIO", "T_ADAPT", "as_overrides", "derive", "integral_choice",
+           "NOISE_SIGMAS", "RHO_RATIO", "T_ADAPT", "as_overrides", "derive", "integral_choice",
            "observer_noise_gain", "tuned_yaml", "uncertainty", "wheel_to_body", "with_value"]
