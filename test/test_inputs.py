@@ -21,7 +21,7 @@ from twomr_control.config import load_scenario
 from twomr_sim.analysis import claims, metrics
 from twomr_sim.bags.pairing import check_pairing, reference_rows, voltage_rows
 from twomr_sim.cli import main
-from twomr_sim.cli.common import MARKER, staged_folder
+from twomr_sim.cli.outputs import MARKER, staged_folder
 
 from conftest import PAPER_CONFIG
 

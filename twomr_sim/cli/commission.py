@@ -15,7 +15,7 @@ from ..commissioning.identification_report import (report_json, report_markdown,
 from ..analysis.noise_floor import noise_floor
 from ..commissioning import loop, tuner, tuning
 from ..commissioning.identified_params import params_yaml
-from . import common, tune
+from . import common, outputs, tune
 
 NAME = "commission"
 #: The laws ``--driver`` runs with each setting unless ``--controllers`` names others.
@@ -96,7 +96,7 @@ def run(args) -> int:
     spec = tune.parse_spec(args.spec)
     files = common.params_of(args)
     base = load_scenario(files)
-    out = common.check_out(args.out, args.force, inputs=files or ())
+    out = outputs.check_out(args.out, args.force, inputs=files or ())
     mass = base.plant["mass"]
     print(f"1/4 excitation: {args.duration:g} s, fastest wheel {loop.WHEEL_SPEED:g} m/s")
     sc, ex = loop.excite(files, args.duration)
@@ -117,7 +117,7 @@ def run(args) -> int:
               *result.notes]
     if result.misses:
         header.append("MISSES THE SPEC: " + "; ".join(result.misses))
-    with common.staged_folder(out, replace=args.force) as tmp:
+    with outputs.staged_folder(out, replace=args.force) as tmp:
         names = {"params": "identified.yaml", "report": "identified.md",
                  "json": "identified.json", "residuals": "identified_residuals.png",
                  "validation": "identified_validation.png"}
@@ -228,11 +228,11 @@ def _driver(args) -> int:
     params = {r.setting: r.params for r in runs}           # each setting's files, once
     scenarios = {s: load_scenario(list(p)) for s, p in params.items()}   # checked first
     duration = args.run_duration or scenarios["stock"].trajectory["duration"]
-    out = common.check_out(args.out, args.force, inputs=[*files, args.tuned])
+    out = outputs.check_out(args.out, args.force, inputs=[*files, args.tuned])
     problem = ros_env_problem()          # (only --driver starts rclpy)
     if problem is not None:
         raise common.UsageError(problem)
-    with common.staged_folder(out, replace=args.force) as tmp:
+    with outputs.staged_folder(out, replace=args.force) as tmp:
         (tmp / "bags").mkdir()
         for i, r in enumerate(runs):
             if i and between:

@@ -24,10 +24,10 @@ import os
 import sys
 from pathlib import Path
 
-from twomr_control.params import CONTROLLERS, NODES
+from twomr_control.params import CONTROLLERS
 
 from ..system.foreign import FOREIGN_CHECK
-from .outputs import MARKER, check_out, staged_file, staged_files, staged_folder
+from .outputs import check_out, staged_file
 
 PACKAGE = "twomr"
 #: The longest run ``twomr sim`` keeps in memory, in control periods [-] (about
@@ -275,7 +275,7 @@ def existing_path(text: str, what="file") -> Path:
 
 
 # ------------------------------------------------------------- outputs
-# (the output rule lives in .outputs; these names are re-exported for the verbs)
+# (the output rule lives in .outputs: the verbs import it from there)
 
 def text_out(args, inputs=()):
     """Return the checked ``--out`` file of a command that prints without it, or None.
@@ -301,11 +301,9 @@ def error(command: str, message) -> None:
     print(f"twomr {command}: error: {text}", file=sys.stderr)
 
 
-__all__ = ["MARKER", "MAX_DURATION", "MAX_ROWS", "NODES", "Parser", "RunFailed", "SIGNAL_STATUS",
-           "UsageError", "signal_status",
-           "add_controllers", "add_namespace", "add_out", "add_overrides", "add_params",
-           "add_storage", "add_topic_options", "check_out", "default_config", "duration",
-           "error", "existing_path", "name_list", "namespace", "number", "one_controller",
-           "overrides_of", "params_label", "params_of", "positive", "share_dir",
-           "staged_file", "staged_files", "staged_folder", "text_out", "topic_names",
-           "write_text_out"]
+__all__ = ["MAX_DURATION", "MAX_ROWS", "Parser", "RunFailed", "SIGNAL_STATUS", "UsageError",
+           "add_controllers", "add_foreign_check", "add_namespace", "add_out", "add_overrides",
+           "add_params", "add_storage", "add_topic_options", "default_config", "duration",
+           "error", "existing_path", "name_list", "namespace", "non_empty", "number",
+           "one_controller", "overrides_of", "params_label", "params_of", "positive", "share_dir",
+           "signal_status", "text_out", "topic_names", "write_text_out"]

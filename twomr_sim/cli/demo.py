@@ -10,7 +10,7 @@ from twomr_control.config import load_scenario
 
 from ..bags.bag_report import report_bags
 from ..system.plan import plan
-from . import common
+from . import common, outputs
 from .system_run import run_system
 
 NAME = "demo"
@@ -40,7 +40,7 @@ def run(args) -> int:
     out = Path(args.out or time.strftime("out/demo-%Y%m%d-%H%M%S"))
     if out.exists():
         raise common.UsageError(f"--out {out}: exists; the demo never overwrites a run")
-    common.check_out(out, force=False, inputs=files or ())
+    outputs.check_out(out, force=False, inputs=files or ())
     duration = load_scenario(files).trajectory["duration"]
     for ctrl in names:
         plan(files, True, duration, {"controller_node": {"controller": ctrl}})
@@ -66,7 +66,7 @@ def run(args) -> int:
               f"{sum(b.recorder.counts.values())} messages recorded", flush=True)
         bags.append(str(bag))
     report_dir = out / "report"
-    with common.staged_folder(report_dir) as tmp:
+    with outputs.staged_folder(report_dir) as tmp:
         _, metrics = report_bags(bags, tmp, None, None, None)
     for label, m in metrics.items():
         d = m.get("final_distance_to_ideal_end")

@@ -18,7 +18,7 @@ from ..commissioning.identified_params import params_yaml
 from ..commissioning.identify import identify
 from ..commissioning.validation import MAX_LAG, identified_model, validate
 from ..engine.plant import robot_params
-from . import common
+from . import common, outputs
 
 NAME = "identify"
 HELP = "estimate the plant's constants from a bag of an excitation"
@@ -63,7 +63,7 @@ def add_arguments(parser) -> None:
     common.add_topic_options(parser)
 
 
-def outputs(out: Path) -> dict:
+def output_files(out: Path) -> dict:
     """Name the files ``twomr identify --out OUT.yaml`` writes, by role."""
     return {"params": out, "report": out.with_suffix(".md"), "json": out.with_suffix(".json"),
             "residuals": out.with_name(out.stem + "_residuals.png"),
@@ -86,11 +86,11 @@ def run(args) -> int:
     out = Path(args.out)
     if out.suffix not in (".yaml", ".yml"):
         raise common.UsageError(f"--out {out}: expected a .yaml file name")
-    files = outputs(out)
+    files = output_files(out)
     common.existing_path(args.bag, "bag")
     params = common.params_of(args)
     for path in files.values():
-        common.check_out(path, args.force, kind="file", inputs=[args.bag, *(params or ())])
+        outputs.check_out(path, args.force, kind="file", inputs=[args.bag, *(params or ())])
     try:
         scenario = load_scenario(params) if params else stored_scenario(args.bag)
         if scenario is None:
@@ -113,7 +113,7 @@ def run(args) -> int:
         files["residuals"]: lambda f: residual_plot(res, f)}
     if val is not None:
         writers[files["validation"]] = lambda f: validation_plot(val, f)
-    common.staged_files(writers, replace=args.force)
+    outputs.staged_files(writers, replace=args.force)
     if val is None:           # --force over an earlier run's figure of a validation not made
         files["validation"].unlink(missing_ok=True)
     print(summary_table(res))

@@ -18,7 +18,7 @@ from ..analysis.study_plan import RangesError, draw_table, load_ranges, param_li
 from ..analysis.study_run import run_study
 from ..engine import batch_jit
 from ..engine.batch_plants import VECTOR
-from . import common
+from . import common, outputs
 
 NAME = "montecarlo"
 HELP = "robustness study: many perturbed plants, simulated in batches"
@@ -86,7 +86,7 @@ def run(args) -> int:
     files = common.params_of(args)
     scenario = load_scenario(files, overrides=common.overrides_of(args),
                              overrides_source="--param")
-    out = common.check_out(args.out, args.force, inputs=[*(files or ()), args.ranges])
+    out = outputs.check_out(args.out, args.force, inputs=[*(files or ()), args.ranges])
     ranges_path = args.ranges or str(common.share_dir() / "config" / "montecarlo.yaml")
     try:
         ranges = load_ranges(ranges_path)
@@ -132,7 +132,7 @@ def run(args) -> int:
             raise common.RunFailed(f"--dask {args.dask}: cannot reach the scheduler "
                                    f"({exc})") from None
         wall = time.perf_counter() - t0
-        with common.staged_folder(out, replace=args.force) as tmp:
+        with outputs.staged_folder(out, replace=args.force) as tmp:
             summary = write_outputs(tmp, results, table, runs, {
                 "config": common.params_label(files), "config_files": [str(f) for f in files],
                 "overrides": list(args.param or ()),
@@ -194,7 +194,7 @@ def _margin(args, names, files, scenario, out, ranges, spec, workers, engine) ->
                                 log=lambda line: print(line, flush=True))
     wall = time.perf_counter() - t0
     text = _margin_md(found, args, files, wall)
-    with common.staged_folder(out, replace=args.force) as tmp:
+    with outputs.staged_folder(out, replace=args.force) as tmp:
         (tmp / "margin.json").write_text(json.dumps(
             {"spec": args.spec, "runs": args.runs, "seed": args.seed,
              "max_fail_rate": margin.MAX_FAIL_RATE, "wall_time_s": wall,

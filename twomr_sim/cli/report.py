@@ -8,7 +8,7 @@ from twomr_control.config import load_scenario
 
 from ..bags.bag_source import BagError
 from ..bags.bag_report import report_bags
-from . import common
+from . import common, outputs
 
 NAME = "report"
 HELP = "metrics and paper-style figures from one or more bags"
@@ -36,9 +36,9 @@ def run(args) -> int:
         common.existing_path(bag, "bag")
     files = common.params_of(args)
     scenario = load_scenario(files) if files else None     # checked first
-    out = common.check_out(args.out, args.force, inputs=[*args.bags, *(files or ())])
+    out = outputs.check_out(args.out, args.force, inputs=[*args.bags, *(files or ())])
     try:
-        with common.staged_folder(out, replace=args.force) as tmp:
+        with outputs.staged_folder(out, replace=args.force) as tmp:
             report, metrics = report_bags(args.bags, tmp, common.topic_names(args), labels,
                                           scenario)
     except BagError as exc:

@@ -7,7 +7,7 @@ import sys
 
 from ..bags.bag_source import BagError
 from ..bags.rerun import compare, controller_values, rerun, steps_from_bag
-from . import common
+from . import common, outputs
 
 NAME = "rerun"
 HELP = "recompute a bag's voltages with the controller core and compare"
@@ -36,8 +36,8 @@ def run(args) -> int:
     """Check the inputs, rerun the core over the bag, compare, write --out last."""
     common.existing_path(args.bag, "bag")
     controller = common.one_controller(args)
-    out = common.check_out(args.out, args.force, kind="file",
-                           inputs=[args.bag, *(common.params_of(args) or ())]) \
+    out = outputs.check_out(args.out, args.force, kind="file",
+                            inputs=[args.bag, *(common.params_of(args) or ())]) \
         if args.out else None
     try:
         steps, info = steps_from_bag(args.bag, common.topic_names(args))
@@ -59,8 +59,8 @@ def run(args) -> int:
               f"RMS diff {res['rms_diff'][i]:.3e} V")
     worst = max(res["max_abs_diff"])
     if out is not None:
-        common.staged_file(out, json.dumps({**res, **info, "tolerance": args.tolerance},
-                                           indent=2) + "\n", replace=args.force)
+        outputs.staged_file(out, json.dumps({**res, **info, "tolerance": args.tolerance},
+                                            indent=2) + "\n", replace=args.force)
     if info["mode"].startswith("approximate"):
         # a record-time pairing is not the node's arithmetic: no verdict at 1e-9 V
         print(f"rerun: approximate (no controller state topics in the bag: cmd_vel and "

@@ -9,7 +9,7 @@ from __future__ import annotations
 from twomr_control.config import load_scenario
 from twomr_control.security_policy import enclave_path, policy_xml
 
-from . import common
+from . import common, outputs
 
 NAME = "security"
 HELP = "write the package's least-privilege SROS2 policy, or a keystore for it"
@@ -65,12 +65,12 @@ def _keystore(args, files, topic) -> int:
     from ..system import keystore
     if not args.out:
         raise common.UsageError("keystore needs --out FOLDER (a new folder for the keystore)")
-    out = common.check_out(args.out, args.force, inputs=files or ())
+    out = outputs.check_out(args.out, args.force, inputs=files or ())
     if not keystore.available():
         raise common.UsageError("keystore needs the cryptography package: .venv/bin/python -m "
                                 "pip install cryptography (requirements/optional.txt), or use "
                                 "ros2 security on a ROS install (security.md)")
-    with common.staged_folder(out, replace=args.force) as tmp:
+    with outputs.staged_folder(out, replace=args.force) as tmp:
         names = keystore.write_keystore(tmp, args.namespace or "/", topic)
         (tmp / "private").chmod(0o700)
     print(f"wrote {out}: enclaves {', '.join(names)}")

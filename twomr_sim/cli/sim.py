@@ -10,7 +10,7 @@ from ..analysis.run_report import guides_from
 from ..analysis.run_outputs import write_open_loop_outputs, write_run_outputs
 from ..engine.simulator import ideal_path, simulate, simulate_open_loop
 from ..engine.timeseries import read_voltage_csv
-from . import common
+from . import common, outputs
 
 NAME = "sim"
 HELP = "run the scenario in-process (no DDS) and write CSV, metrics, figures"
@@ -40,7 +40,7 @@ def run(args) -> int:
     files = common.params_of(args)
     scenario = load_scenario(files, overrides=common.overrides_of(args),
                              overrides_source="--param")
-    out = common.check_out(args.out, args.force, inputs=[*(files or ()), args.open_loop])
+    out = outputs.check_out(args.out, args.force, inputs=[*(files or ()), args.open_loop])
     if args.open_loop:
         t_u, u = read_voltage_csv(args.open_loop)  # all input checked before writing
         t_end = args.duration if args.duration is not None else float(t_u[-1])
@@ -49,7 +49,7 @@ def run(args) -> int:
         t0 = time.perf_counter()
         run_ = simulate_open_loop(scenario, t_u, u, args.duration)
         wall = time.perf_counter() - t0
-        with common.staged_folder(out, replace=args.force) as tmp:
+        with outputs.staged_folder(out, replace=args.force) as tmp:
             write_open_loop_outputs(tmp, run_, wall, f"voltages {args.open_loop}, plant of "
                                     f"{common.params_label(files)}",
                                     f"Open-loop run of {args.open_loop}")
@@ -64,7 +64,7 @@ def run(args) -> int:
         t0 = time.perf_counter()
         runs[name] = simulate(scenario, name, args.duration)
         walls[name] = time.perf_counter() - t0
-    with common.staged_folder(out, replace=args.force) as tmp:
+    with outputs.staged_folder(out, replace=args.force) as tmp:
         metrics, report = write_run_outputs(
             tmp, runs, walls, path, t_end,
             f"offline simulation of {common.params_label(files)}",

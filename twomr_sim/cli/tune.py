@@ -16,7 +16,7 @@ from ..bags.bag_source import BagError
 from ..bags.reader import read_run
 from ..commissioning import tuner, tuning, verification
 from ..commissioning.rest_noise import pose_at_rest, rest_noise
-from . import common
+from . import common, outputs
 
 NAME = "tune"
 HELP = "derive the controller's settings from twomr identify's results, and verify them"
@@ -160,8 +160,8 @@ def run(args) -> int:
     if out.suffix not in (".yaml", ".yml"):
         raise common.UsageError(f"--out {out}: expected a .yaml file name")
     files = common.params_of(args)
-    common.check_out(out, args.force, kind="file",
-                     inputs=[args.identified, args.noise_from, *(files or ())])
+    outputs.check_out(out, args.force, kind="file",
+                      inputs=[args.identified, args.noise_from, *(files or ())])
     spec = parse_spec(args.spec)
     ident = read_identified(args.identified)
     base = load_scenario(files)
@@ -193,7 +193,7 @@ def run(args) -> int:
         header.append("MISSES THE SPEC: " + "; ".join(result.misses))
     blocks = tuner.tuned_blocks(files, ident, result.choices)
     choices, missed = result.choices, result.misses
-    common.staged_file(out, tuning.tuned_yaml(blocks, choices, header), replace=args.force)
+    outputs.staged_file(out, tuning.tuned_yaml(blocks, choices, header), replace=args.force)
     print("\n".join(result.notes))
     print(floor)
     print(f"wrote {out}")
