@@ -131,10 +131,17 @@ def tune(ident, files, force: float, runs: int, seed: int, spec, workers: int = 
     _, (bandwidth, rho_scale), choices, rows, st = best
     ratio = st["a_hat_ratio"][95]
     if ratio > A_HAT_ROOM:
-        a_max = list(tuning.as_overrides(choices)["a_max"])
+        c = tuning.as_overrides(choices)
+        a_max = list(c["a_max"])
         a_max[2] = round(a_max[2] * ratio / 0.7, 4)
+        gain = a_max[2] / c["delta"][2] + c["rho"][2]
+        kp = float(checked(files, choices).controller["pid_kp"][2])
         choices = tuning.with_value(choices, "a_max", a_max, f"yaw raised x {ratio / 0.7:.3g}: "
-                                    f"a_hat_w reached {ratio:.2f} a_max_w in the verification")
+                                    f"a_hat_w reached {ratio:.2f} a_max_w in the verification"
+                                    + (f"; at the raised clamp the yaw's gain on the noise, "
+                                       f"a_max_w / delta_w + rho_w = {gain:.3g}, is above "
+                                       f"PI's Kp_w {kp:g} (the chattering is checked again "
+                                       "with it)" if gain > kp else ""))
         rows, st = aismc(choices)
     for step in range(1, RATE_STEPS + 1):      # the raised clamp is reached too: slow down
         ratio = st["a_hat_ratio"][95]
