@@ -20,7 +20,6 @@ import os
 import statistics
 import sys
 import time
-from dataclasses import replace
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -42,11 +41,11 @@ PEERS = [("scipy solve_ivp LSODA, rtol 1e-5", "run_scipy", dict(method="LSODA", 
 
 def at_rate(scenario, period, step, duration=None):
     """The scenario with plant, controller and reference at ``period`` [s], RK4 ``step``."""
-    plant = dict(scenario.plant, step_period=period, integration_step=step)
-    traj = dict(scenario.trajectory, publish_period=period)
+    traj = {"publish_period": period}
     if duration is not None:
         traj["duration"] = duration
-    return replace(scenario, plant=plant, trajectory=traj)
+    return scenario.with_values(plant={"step_period": period, "integration_step": step},
+                                trajectory=traj)
 
 
 def _twomr(scenario, jit_mode):

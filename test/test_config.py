@@ -4,6 +4,7 @@ import pytest
 
 from twomr_control.config import ConfigError, load_scenario
 from twomr_control.params import NODES, ParamError, defaults, validate_node
+from twomr_control.typed_params import typed
 
 from conftest import PAPER_CONFIG
 
@@ -12,7 +13,7 @@ def test_paper_config_loads_and_equals_spec_defaults(paper_scenario):
     # The spec defaults are the paper scenario, so a node started without a
     # params file behaves like the paper.
     for node, values in paper_scenario.by_node().items():
-        assert values == defaults(node), node
+        assert values == typed(node, defaults(node)), node
 
 
 def test_every_spec_is_self_consistent():

@@ -235,12 +235,11 @@ def _train_scenario(limits: bool, seconds: float = 12.0):
     seg = []
     for k, req in enumerate(_step_train(int(seconds / 0.1), every=1)):
         seg += [round(0.1 * k, 6), float(req[0]), float(req[1]), float(req[2])]
-    sc.trajectory.update(profile="segments", segments=tuple(seg), duration=seconds)
-    sc.plant.update(disturbance_amplitude=0.0)
-    if limits:
-        sc.controller.update(max_velocity=V_MAX, max_acceleration=A_MAX,
-                             max_deceleration=D_MAX, max_jerk=J_MAX)
-    return sc
+    return sc.with_values(
+        trajectory={"profile": "segments", "segments": tuple(seg), "duration": seconds},
+        plant={"disturbance_amplitude": 0.0},
+        controller={"max_velocity": V_MAX, "max_acceleration": A_MAX,
+                    "max_deceleration": D_MAX, "max_jerk": J_MAX} if limits else None)
 
 
 def _rms_error(run):
@@ -261,8 +260,9 @@ def test_a_limited_step_train_is_tracked_as_tightly_as_a_smooth_profile():
     # the smooth profile: a multisine (0.1-1.5 Hz) with the same peaks, which crosses
     # zero as often (friction's sign changes are most of the error on either)
     sc = load_scenario("config/paper_uturn.yaml")
-    sc.plant.update(disturbance_amplitude=0.0)
-    sc.trajectory.update(profile="excitation", duration=12.0, excitation_amplitude=V_MAX)
+    sc = sc.with_values(plant={"disturbance_amplitude": 0.0},
+                        trajectory={"profile": "excitation", "duration": 12.0,
+                                    "excitation_amplitude": V_MAX})
     smooth = _rms_error(simulate(sc))          # 0.010, 0.011, 0.066 here
     assert np.all(_rms_error(limited) <= 1.25 * smooth), (_rms_error(limited), smooth)
     # without the limits the same train is tracked far worse (the steps)

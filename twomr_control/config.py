@@ -12,7 +12,8 @@ from __future__ import annotations
 import yaml
 
 from .param_rules import check_consistency
-from .params import NODES, ParamError, Scenario, defaults, spec_map
+from .params import NODES, ParamError, defaults, spec_map
+from .scenario import Scenario
 
 #: Parameters every ROS 2 node has; accepted in any block, unused offline.
 ROS_COMMON = {"use_sim_time": bool}

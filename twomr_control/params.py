@@ -12,7 +12,6 @@ Pure module: standard library.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 
 # the table's shorthands (param_rows.py builds the rows)
 from .param_rows import (covariance_row as _covariance_diagonal, geometry_rows as _geometry,
@@ -23,7 +22,7 @@ from .param_rows import PHYSICAL as _PHYSICAL
 from .param_rules import check_consistency
 from .param_spec import DOUBLE_ARRAY, FIXED, INTEGER, ParamError, ParamSpec
 
-__all__ = ["CONTROLLER", "CONTROLLERS", "NODES", "PLANT", "PROFILES", "ParamError", "Scenario",
+__all__ = ["CONTROLLER", "CONTROLLERS", "NODES", "PLANT", "PROFILES", "ParamError",
            "TRAJECTORY", "defaults", "spec_map", "validate_node"]
 
 
@@ -267,16 +266,3 @@ def validate_node(node: str, overrides: dict) -> dict:
         values[key] = specs[key].validate(value, node)
     check_consistency(node, values)
     return values
-
-
-@dataclass
-class Scenario:
-    """Validated parameters of the three nodes, as one params file gives them."""
-
-    plant: dict = field(default_factory=lambda: defaults("plant_node"))
-    trajectory: dict = field(default_factory=lambda: defaults("trajectory_node"))
-    controller: dict = field(default_factory=lambda: defaults("controller_node"))
-
-    def by_node(self) -> dict:
-        return {"plant_node": self.plant, "trajectory_node": self.trajectory,
-                "controller_node": self.controller}

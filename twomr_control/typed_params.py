@@ -5,10 +5,12 @@ As ros2_controllers' generate_parameter_library hands its controllers a
 :class:`PlantParams`, :class:`TrajectoryParams` and :class:`ControllerParams`
 from :data:`twomr_control.params.NODES`: one field per parameter, of the
 parameter's Python type (arrays are tuples), with its spec (unit, range,
-change policy) in the field's metadata.  The laws, the plant and the
-reference take these structs; the table stays the one source, so a new
-parameter appears here, in ``--help``, in the ROS descriptors and in
-``parameters.md`` at once.
+change policy) in the field's metadata.  A struct is frozen and reads also
+as a mapping (``p["rho"]``, ``dict(p)``), so code written for the validated
+dicts takes it unchanged.  The laws, the plant and the reference take these
+structs, and :class:`twomr_control.scenario.Scenario` holds one per node;
+the table stays the one source, so a new parameter appears here, in
+``--help``, in the ROS descriptors and in ``parameters.md`` at once.
 
     >>> p = typed("controller_node", defaults("controller_node"))
     >>> p.rho, p.voltage_limit
@@ -20,6 +22,7 @@ Pure module (standard library).
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 
 from .param_spec import BOOL, DOUBLE, DOUBLE_ARRAY, INTEGER, STRING, STRING_ARRAY
 from .params import NODES, defaults
@@ -52,6 +55,21 @@ def _as_dict(self) -> dict:
     return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
 
 
+def _getitem(self, name: str):
+    """Return the value of parameter ``name`` (``KeyError`` for a name the node lacks)."""
+    if name not in self.__dataclass_fields__:
+        raise KeyError(name)
+    return getattr(self, name)
+
+
+def _iter(self):
+    return iter(self.__dataclass_fields__)
+
+
+def _len(self) -> int:
+    return len(self.__dataclass_fields__)
+
+
 def _make(node: str) -> type:
     specs = NODES[node]
     doc = [f"``{node}``'s parameters (generated from the table).", "", "Attributes", "-" * 10]
@@ -61,9 +79,10 @@ def _make(node: str) -> type:
     cls = dataclasses.make_dataclass(
         _class_name(node),
         [(s.name, PY_TYPES[s.type], dataclasses.field(metadata={"spec": s})) for s in specs],
-        frozen=True,
+        bases=(Mapping,), frozen=True,
         namespace={"node": node, "from_values": classmethod(_from_values),
-                   "as_dict": _as_dict, "replace": dataclasses.replace})
+                   "as_dict": _as_dict, "replace": dataclasses.replace,
+                   "__getitem__": _getitem, "__iter__": _iter, "__len__": _len})
     cls.__doc__ = "\n".join(doc)
     cls.__module__ = __name__
     return cls

@@ -65,7 +65,7 @@ def checked(files, choices):
 def tuned_blocks(files, ident, choices) -> dict:
     """Return the tuned file's blocks: the base, its plant with the identified constants."""
     sc = checked(files, choices)
-    return dict(sc.by_node(), plant_node=dict(sc.plant, **{
+    return dict(sc.by_node(), plant_node=sc.plant.replace(**{
         k: v for k, v in ident.values.items() if k in sc.plant}))
 
 
@@ -101,8 +101,7 @@ def tune(ident, files, force: float, runs: int, seed: int, spec, workers: int = 
         return TuneResult(choices, ["verification skipped (--verify-runs 0)"], {}, [])
     ranges = verification.ranges(ident, base.plant)
     plants = verification.draw_plants(ranges, runs, seed)
-    world = replace(sc, plant=dict(sc.plant, **{k: v for k, v in ident.values.items()
-                                                if k in sc.plant}))
+    world = sc.with_values(plant={k: v for k, v in ident.values.items() if k in sc.plant})
 
     def aismc(cand):
         rows = verification.run_laws(replace(world, controller=checked(files, cand).controller),

@@ -19,7 +19,6 @@ A spec bounds their percentiles (:func:`parse_spec`, the grammar of
 from __future__ import annotations
 
 import math
-from dataclasses import replace
 from multiprocessing import get_context
 
 import numpy as np
@@ -86,7 +85,7 @@ def draw_plants(intervals: dict, runs: int, seed: int) -> list:
 
 def _one(job) -> dict:
     scenario, law, plant = job
-    sc = replace(scenario, plant=dict(scenario.plant, **plant))
+    sc = scenario.with_values(plant=plant)
     _, _, end = ideal_path(sc)
     run = simulate(sc, law)
     m = metrics.compute(run, ideal_end=end)

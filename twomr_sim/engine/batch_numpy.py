@@ -176,7 +176,7 @@ def batch_reference(scenario, steps: int, T: float) -> tuple:
 def batch_setup(scenario, controller: str, table: dict, n: int, duration, t_end) -> tuple:
     """``(plants, controllers, steps, t_end)`` of a batch (both engines start here)."""
     plants = BatchPlants(scenario.plant, table, n)
-    ctrl = BatchControllers(dict(scenario.controller, controller=controller), n)
+    ctrl = BatchControllers(scenario.controller.replace(controller=controller), n)
     N = n_steps(duration if duration is not None else scenario.trajectory["duration"],
                 plants.T)
     return plants, ctrl, N, (N * plants.T if t_end is None else t_end)

@@ -15,7 +15,7 @@ import numpy as np
 from twomr_control import trajectory
 from twomr_control.controllers import make_controller
 from twomr_control.kinematics import pose_as_published
-from twomr_control.params import Scenario
+from twomr_control.scenario import Scenario
 
 from .plant import Plant
 from .timeseries import COLUMNS, TRUTH_COLUMNS
@@ -100,9 +100,9 @@ def simulate(scenario: Scenario, controller: str | None = None,
     [s] overrides ``trajectory_node.duration``.  Rows ``k = 0..N`` at
     ``t = k * step_period``; the last row is the state at the end.
     """
-    cvals = dict(scenario.controller)
+    cvals = scenario.controller
     if controller is not None:
-        cvals["controller"] = controller
+        cvals = cvals.replace(controller=controller)
     plant = Plant(scenario.plant)
     ctrl = make_controller(cvals)
     z_d_at = reference_sampler(scenario)

@@ -19,7 +19,8 @@ from typing import NamedTuple
 import yaml
 
 from twomr_control.config import ConfigError, load_scenario, merged_params_text, params_paths
-from twomr_control.params import NODES, Scenario
+from twomr_control.params import NODES
+from twomr_control.scenario import Scenario
 
 #: Where override errors are said to come from (ConfigError's "file").
 OVERRIDES_SOURCE = "overrides"
