@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from twomr_control.model import make_body_rhs
+from twomr_control.model import body_rhs_constants, make_body_rhs
 from twomr_sim.engine.integrator import advance, rk4_step, rk4_step6, substeps
 
 from model_helpers import paper_disturbance, paper_robot
@@ -27,9 +27,10 @@ def test_rk4_exponential_decay_is_fourth_order():
 
 def test_unrolled_step_equals_generic():
     f = make_body_rhs(paper_robot(), paper_disturbance(amplitude=5.0))
+    rhs, c = body_rhs_constants(paper_robot(), paper_disturbance(amplitude=5.0))
     x = (0.1, -0.2, 0.3, 0.05, -0.01, 0.2)
     for t in (0.0, 15.5):
-        assert rk4_step6(f, t, x, (3.0, -2.0, 1.0), 1e-3) == pytest.approx(
+        assert rk4_step6(rhs, c, t, x, (3.0, -2.0, 1.0), 1e-3) == pytest.approx(
             rk4_step(f, t, x, (3.0, -2.0, 1.0), 1e-3), abs=1e-15)
 
 

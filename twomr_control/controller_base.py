@@ -18,7 +18,7 @@ from .model import NominalModel, friction_volts
 from .pose_integral import PoseIntegral
 
 __all__ = ["BodyTwistController", "ControlOutput", "FrictionCompensation", "check_vec",
-           "integrated_error", "model_input", "reference_derivative"]
+           "friction_compensation", "integrated_error", "model_input", "reference_derivative"]
 
 
 class ControlOutput(NamedTuple):
@@ -118,11 +118,22 @@ class FrictionCompensation:
 
     def volts(self, z, z_d) -> tuple:
         """Return ``u_f`` [V] for the estimated twist ``z`` and the reference ``z_d``."""
-        v, J = (z_d if self.source == "reference" else z), self.J
-        rim = (J[0][0] * v[0] + J[0][1] * v[1] + J[0][2] * v[2],
-               J[1][0] * v[0] + J[1][1] * v[1] + J[1][2] * v[2],
-               J[2][0] * v[0] + J[2][1] * v[1] + J[2][2] * v[2])
-        return friction_volts(rim, self.scale, self.k)
+        return friction_compensation(self.J, z_d if self.source == "reference" else z,
+                                     self.scale, self.k)
+
+
+def friction_compensation(J, v, scale: float, k: float) -> tuple:
+    """Return eq. 11's ``u_f`` [V] on the rim speeds ``J v`` of the body twist ``v``.
+
+    ``J``: the nominal ``J_b`` as nested tuples; ``scale`` [V], ``k`` [s/m] as
+    :func:`twomr_control.model.friction_volts`.  :class:`FrictionCompensation`
+    calls it on floats, the numpy batch on arrays, and the compiled batch has
+    numba compile it.
+    """
+    rim = (J[0][0] * v[0] + J[0][1] * v[1] + J[0][2] * v[2],
+           J[1][0] * v[0] + J[1][1] * v[1] + J[1][2] * v[2],
+           J[2][0] * v[0] + J[2][1] * v[1] + J[2][2] * v[2])
+    return friction_volts(rim, scale, k)
 
 
 class BodyTwistController:

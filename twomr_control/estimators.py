@@ -10,13 +10,70 @@ An estimator here gives the law ``z_hat`` instead; its derivation, and what
 its lag costs, are in ``twomr_msgs_docs/control_design.md``.
 
 Both estimators are per channel, discretised exactly for the period ``dt``
-each update is given, and have explicit state (``reset()``).
+each update is given, and have explicit state (``reset()``).  Their
+arithmetic is in plain functions of floats and 3-tuples at the top
+(:func:`low_pass_step`, :func:`observer_predict`, :func:`observer_correct`):
+the classes call them on floats, the numpy batch on ``(N,)`` arrays, and
+the compiled batch (:mod:`twomr_sim.engine.batch_kernel`) has numba compile
+these very functions, so every engine estimates with the same operations.
 """
 
 from __future__ import annotations
 
 import math
 from collections import deque
+
+__all__ = ["LowPass", "TwistObserver", "low_pass_gains", "low_pass_step", "make_estimator",
+           "observer_correct", "observer_gains", "observer_predict"]
+
+
+def low_pass_gains(bandwidth, dt: float) -> tuple:
+    """Return each channel's ``1 - exp(-omega dt)`` [-] for corners ``bandwidth`` [rad/s]."""
+    return (1.0 - math.exp(-bandwidth[0] * dt), 1.0 - math.exp(-bandwidth[1] * dt),
+            1.0 - math.exp(-bandwidth[2] * dt))
+
+
+def low_pass_step(z_hat, z, g) -> tuple:
+    """Return ``z_hat + g (z - z_hat)`` per channel: one exact step of :class:`LowPass`."""
+    return (z_hat[0] + g[0] * (z[0] - z_hat[0]), z_hat[1] + g[1] * (z[1] - z_hat[1]),
+            z_hat[2] + g[2] * (z[2] - z_hat[2]))
+
+
+def observer_gains(A, bandwidth, dt: float) -> tuple:
+    """Return ``(l1, l2)`` of :class:`TwistObserver` for period ``dt`` [s].
+
+    ``l1_i = 1 - lambda_i^2 / (1 + A_ii dt)``, ``l2_i = (1 - lambda_i)^2 / dt``
+    with ``lambda_i = exp(-omega_i dt)``: a double pole at ``-omega_i``.
+    """
+    l1, l2 = [], []
+    for i in (0, 1, 2):
+        lam = math.exp(-bandwidth[i] * dt)
+        f = 1.0 + A[i][i] * dt
+        l1.append(1.0 - lam * lam / f)
+        l2.append((1.0 - lam) ** 2 / dt)
+    return tuple(l1), tuple(l2)
+
+
+def observer_predict(A, B, d, nu, u, dt: float) -> tuple:
+    """One Euler step of the nominal model with ``d_hat``: ``nu + dt (A nu + c(nu) + B u + d)``.
+
+    ``c(nu) = (w vy, -w vx, 0)`` (model.md section 3); ``A``, ``B``: 3x3
+    nested tuples [1/s], [(m/s^2)/V]; ``d`` [m/s^2, m/s^2, rad/s^2]; ``u`` [V].
+    """
+    vx, vy, w = nu[0], nu[1], nu[2]
+    return (vx + dt * (A[0][0] * vx + A[0][1] * vy + A[0][2] * w + w * vy
+                       + B[0][0] * u[0] + B[0][1] * u[1] + B[0][2] * u[2] + d[0]),
+            vy + dt * (A[1][0] * vx + A[1][1] * vy + A[1][2] * w + -w * vx
+                       + B[1][0] * u[0] + B[1][1] * u[1] + B[1][2] * u[2] + d[1]),
+            w + dt * (A[2][0] * vx + A[2][1] * vy + A[2][2] * w + 0.0
+                      + B[2][0] * u[0] + B[2][1] * u[1] + B[2][2] * u[2] + d[2]))
+
+
+def observer_correct(nu_p, d, z, l1, l2) -> tuple:
+    """Return ``(nu_hat, d_hat)`` corrected by the innovation ``z - nu_p``."""
+    y0, y1, y2 = z[0] - nu_p[0], z[1] - nu_p[1], z[2] - nu_p[2]
+    return ((nu_p[0] + l1[0] * y0, nu_p[1] + l1[1] * y1, nu_p[2] + l1[2] * y2),
+            (d[0] + l2[0] * y0, d[1] + l2[1] * y1, d[2] + l2[2] * y2))
 
 
 class LowPass:
@@ -51,10 +108,7 @@ class LowPass:
         if self.z_hat is None:
             self.z_hat = tuple(z)
             return self.z_hat
-        b = self.bandwidth
-        zh = self.z_hat
-        self.z_hat = tuple(zh[i] + (1.0 - math.exp(-b[i] * dt)) * (z[i] - zh[i])
-                           for i in (0, 1, 2))
+        self.z_hat = low_pass_step(self.z_hat, z, low_pass_gains(self.bandwidth, dt))
         return self.z_hat
 
 
@@ -119,23 +173,12 @@ class TwistObserver:
     def gains(self, dt: float) -> tuple:
         """Return ``(l1, l2)``, the correction gains for period ``dt`` [s] (cached)."""
         if self._gains_dt != dt:
-            l1, l2 = [], []
-            for i in (0, 1, 2):
-                lam = math.exp(-self.bandwidth[i] * dt)
-                f = 1.0 + self.A[i][i] * dt
-                l1.append(1.0 - lam * lam / f)
-                l2.append((1.0 - lam) ** 2 / dt)
-            self._gains_dt, self._l = dt, (tuple(l1), tuple(l2))
+            self._gains_dt, self._l = dt, observer_gains(self.A, self.bandwidth, dt)
         return self._l
 
     def _predict(self, nu, u, dt: float) -> tuple:
-        """One Euler step of the nominal model with ``d_hat``."""
-        A, B, d = self.A, self.B, self.d_hat
-        vx, vy, w = nu
-        c = (w * vy, -w * vx, 0.0)                      # c(nu), model.md section 3
-        return tuple(nu[i] + dt * (A[i][0] * vx + A[i][1] * vy + A[i][2] * w + c[i]
-                                   + B[i][0] * u[0] + B[i][1] * u[1] + B[i][2] * u[2] + d[i])
-                     for i in (0, 1, 2))
+        """One Euler step of the nominal model with ``d_hat`` (:func:`observer_predict`)."""
+        return observer_predict(self.A, self.B, self.d_hat, nu, u, dt)
 
     def update(self, z, u_prev, dt: float) -> tuple:
         """Return the twist estimate for now after measurement ``z``.
@@ -154,11 +197,7 @@ class TwistObserver:
             u_then = hist[0] if len(hist) > self.delay_steps else (0.0, 0.0, 0.0)
             l1, l2 = self.gains(dt)
             nu_p = self._predict(self.nu_hat, u_then, dt)
-            y = (z[0] - nu_p[0], z[1] - nu_p[1], z[2] - nu_p[2])
-            self.nu_hat = (nu_p[0] + l1[0] * y[0], nu_p[1] + l1[1] * y[1],
-                           nu_p[2] + l1[2] * y[2])
-            d = self.d_hat
-            self.d_hat = (d[0] + l2[0] * y[0], d[1] + l2[1] * y[1], d[2] + l2[2] * y[2])
+            self.nu_hat, self.d_hat = observer_correct(nu_p, self.d_hat, z, l1, l2)
         if not self.delay_steps:
             return self.nu_hat
         # forward through the voltages applied after the measured instant

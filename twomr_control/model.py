@@ -118,10 +118,15 @@ def friction_volts(v, scale: float, k: float) -> tuple:
 
     ``scale = f_s / alpha`` [V] (:func:`friction_scale` over alpha), ``k`` [s/m].
     ``v``: three floats (a law's step: ``math.atan``) or three arrays (the batch
-    on measured speeds: ``np.arctan``).
+    on measured speeds: ``np.arctan``); the compiled batch has numba compile
+    this function with ``_atan`` its scalar ``math.atan``.
     """
-    atan = math.atan if isinstance(v[0], float) else np.arctan
-    return (scale * atan(k * v[0]), scale * atan(k * v[1]), scale * atan(k * v[2]))
+    return (scale * _atan(k * v[0]), scale * _atan(k * v[1]), scale * _atan(k * v[2]))
+
+
+def _atan(x):
+    """Return ``math.atan(x)`` for a float, ``np.arctan(x)`` for an array."""
+    return math.atan(x) if isinstance(x, float) else np.arctan(x)
 
 
 #: Largest ``|lambda h|`` on the negative real axis for which classical RK4 is

@@ -38,13 +38,12 @@ numbers to 1e-9 m).
 from __future__ import annotations
 
 import importlib.util
-import math
 import os
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
-from twomr_control.estimators import LowPass
+from twomr_control.estimators import LowPass, low_pass_gains
 from twomr_control.typed_params import typed
 
 from .batch_numpy import batch_reference, batch_setup
@@ -135,7 +134,7 @@ def _constants(plants, ctrl, T: float):
                   plants.t_on, plants.t_off], float)
     zero = (0.0, 0.0, 0.0)
     law = ctrl.adaptive if adaptive else None
-    lp = tuple(1.0 - math.exp(-b * T) for b in est.bandwidth) if est_kind == 1 else zero
+    lp = low_pass_gains(est.bandwidth, T) if est_kind == 1 else zero
     l1, l2 = est.gains(T) if est_kind == 2 else (zero, zero)
     V = np.array([_vec3(x) for x in (
         ctrl.kp if not smc else zero, ctrl.ki if not smc else zero,

@@ -12,18 +12,25 @@ law, metrics and motor driver (one run after another: branchy, cheap), then
 the plant's RK4 sub-steps of :data:`~.batch_lanes.BLOCK` runs at a time, one
 SIMD lane per run (:mod:`twomr_sim.engine.batch_lanes`: the plant's
 right-hand side is :func:`twomr_control.model.rhs_layout` itself, compiled
-with :mod:`twomr_sim.engine.vmath`).  The law is :mod:`twomr_control.law`'s
-functions compiled (the single run's operations in its order); the rest of
-the arithmetic repeats :mod:`twomr_sim.engine.batch_numpy`'s operation for
-operation.  Measured on a Zen 3 core (4 lanes of AVX2): a 50-s paper run of
-the default study takes about 7.5 ms of one core, about 5 ms of it the plant
-(80-120 ns per run and RK4 sub-step).  The index layout of the constant
+with :mod:`twomr_sim.engine.vmath`, and its RK4
+:func:`twomr_sim.engine.integrator.rk4_step6` itself).  The law is
+:mod:`twomr_control.law`'s functions compiled, the twist estimators
+:mod:`twomr_control.estimators`' step functions, the friction compensation
+:func:`twomr_control.controller_base.friction_compensation` and the motor
+driver :func:`twomr_sim.engine.plant.motor_driver` (the single run's
+operations in its order); what is left here is the bookkeeping of the
+arrays: the delay lines, the voltage history, the encoder counts and the
+metrics' accumulators, as :mod:`twomr_sim.engine.batch_numpy` keeps them.
+Measured on a Zen 3 core (4 lanes of AVX2): a 50-s paper run of the default
+study takes about 7.5 ms of one core, about 5 ms of it the plant (80-120 ns
+per run and RK4 sub-step).  The index layout of the constant
 arrays ``F``, ``S``, ``V``, ``M`` is written down in
 :func:`twomr_sim.engine.batch_jit._constants`.
 
 numba's cache sees a change in this file only, not in the functions the
 kernel compiles from others (``batch_lanes``, ``vmath``, ``model``,
-``integrator``, ``law``, ``kinematics``): the kernel's cached name carries a
+``integrator``, ``law``, ``kinematics``, ``estimators``, ``controller_base``,
+``plant``): the kernel's cached name carries a
 digest of those files (:data:`SOURCES_DIGEST`), so an edited model is
 compiled afresh, not run from a stale cache (the old files stay in
 ``__pycache__``, about 1 MB a set).
@@ -37,9 +44,9 @@ import types
 import numba
 import numpy as np
 
-from twomr_control import kinematics, law, model
+from twomr_control import controller_base, estimators, kinematics, law, model
 
-from . import batch_lanes, integrator, vmath
+from . import batch_lanes, integrator, plant, vmath
 from .batch_lanes import (BLOCK, P_H, P_NSUB, P_ROWS, P_U, VECTOR, X_RIM, X_ROWS, X_TRAVEL,
                           cached, lane_of, sources_digest, substeps, substeps_quiet)
 
@@ -47,7 +54,8 @@ __all__ = ["SOURCES_DIGEST", "kernel"]
 
 #: The first 12 hex digits of the SHA-256 of the other files whose functions the
 #: kernel compiles, in the kernel's cached name (numba checks this file only).
-SOURCES_DIGEST = sources_digest(vmath, model, integrator, law, kinematics, batch_lanes)
+SOURCES_DIGEST = sources_digest(vmath, model, integrator, law, kinematics, batch_lanes,
+                                estimators, controller_base, plant)
 
 _jit = numba.njit(cache=True)
 _quiet = _jit(integrator.quiet_period)
@@ -77,23 +85,29 @@ _pose_as_published = _law_compiled(kinematics.pose_as_published,
                                    quaternion_yaw=_jit(kinematics.quaternion_yaw))
 
 
+# the twist estimators' steps, the friction compensation and the motor driver:
+# the single run's functions compiled
+_low_pass_step = _jit(estimators.low_pass_step)
+_observer_predict = _jit(estimators.observer_predict)
+_observer_correct = _jit(estimators.observer_correct)
+_motor_driver = _jit(plant.motor_driver)
+
+
+def _scalar_atan(x):
+    """``math.atan``: what :func:`twomr_control.model.friction_volts` calls on a float."""
+    return math.atan(x)
+
+
+_friction_compensation = _law_compiled(
+    controller_base.friction_compensation,
+    friction_volts=_law_compiled(model.friction_volts, _atan=_jit(_scalar_atan)))
+
+
 @_jit
 def _matrix(M):
     """Return a 3x3 array as the 3-tuple of 3-tuples the law's functions take."""
     return ((M[0, 0], M[0, 1], M[0, 2]), (M[1, 0], M[1, 1], M[1, 2]),
             (M[2, 0], M[2, 1], M[2, 2]))
-
-
-@_jit
-def _predict(A, B, d, nu0, nu1, nu2, u0, u1, u2, dt):
-    """TwistObserver._predict: one Euler step of the nominal model with d_hat."""
-    c0, c1 = nu2 * nu1, -nu2 * nu0
-    return (nu0 + dt * (A[0, 0] * nu0 + A[0, 1] * nu1 + A[0, 2] * nu2 + c0
-                        + B[0, 0] * u0 + B[0, 1] * u1 + B[0, 2] * u2 + d[0]),
-            nu1 + dt * (A[1, 0] * nu0 + A[1, 1] * nu1 + A[1, 2] * nu2 + c1
-                        + B[1, 0] * u0 + B[1, 1] * u1 + B[1, 2] * u2 + d[1]),
-            nu2 + dt * (A[2, 0] * nu0 + A[2, 1] * nu1 + A[2, 2] * nu2 + 0.0
-                        + B[2, 0] * u0 + B[2, 1] * u1 + B[2, 2] * u2 + d[2]))
 
 
 def _kernel(k0, k1, n_steps, period_ns, F, S, V, M, pc, nsub, hs, zs, zdds, inwin, wfirst, chat,
@@ -115,10 +129,11 @@ def _kernel(k0, k1, n_steps, period_ns, F, S, V, M, pc, nsub, hs, zs, zdds, inwi
     lim, fscale, fk, q, db, slew, T = S[0], S[1], S[2], S[3], S[4], S[5], S[6]
     t_on, t_off = S[7], S[8]            # the disturbance's window [s]
     A, B, FJ, OA, OB, J, Ji = M[0], M[1], M[2], M[3], M[4], M[5], M[6]
-    At, Bt = _matrix(A), _matrix(B)
+    At, Bt, FJt, OAt, OBt = _matrix(A), _matrix(B), _matrix(FJ), _matrix(OA), _matrix(OB)
     kp, ki, kd, rho, delta = V[0], V[1], V[2], V[3], V[4]
-    rate, dz, amin, amax_l, leak, lp, l1, l2 = V[5], V[6], V[7], V[8], V[9], V[10], \
-        V[11], V[12]
+    rate, dz, amin, amax_l, leak = V[5], V[6], V[7], V[8], V[9]
+    lp, l1, l2 = (V[10, 0], V[10, 1], V[10, 2]), (V[11, 0], V[11, 1], V[11, 2]), \
+        (V[12, 0], V[12, 1], V[12, 2])
     n_win = inwin.shape[0]
     two_pi = 2.0 * math.pi
     nblk = (n + BLOCK - 1) // BLOCK         # the plant's lane arrays (runs innermost)
@@ -133,7 +148,6 @@ def _kernel(k0, k1, n_steps, period_ns, F, S, V, M, pc, nsub, hs, zs, zdds, inwi
             P[lane_of(r, j, P_ROWS)] = pc[r, j]
         P[lane_of(r, P_H, P_ROWS)] = hs[r]
         P[lane_of(r, P_NSUB, P_ROWS)] = nsub[r]
-    dh = np.empty(3)
     for kk in range(k0, k1):
         for r in range(n):
             ix = lane_of(r, 0, X_ROWS)
@@ -162,9 +176,8 @@ def _kernel(k0, k1, n_steps, period_ns, F, S, V, M, pc, nsub, hs, zs, zdds, inwi
                 if kk == 0:
                     v0, v1, v2 = z0, z1, z2
                 else:
-                    v0 = est[r, 0] + lp[0] * (z0 - est[r, 0])
-                    v1 = est[r, 1] + lp[1] * (z1 - est[r, 1])
-                    v2 = est[r, 2] + lp[2] * (z2 - est[r, 2])
+                    v0, v1, v2 = _low_pass_step((est[r, 0], est[r, 1], est[r, 2]),
+                                                (z0, z1, z2), lp)
                 est[r, 0], est[r, 1], est[r, 2] = v0, v1, v2
             else:
                 m = kk                       # voltages appended so far (none at step 0)
@@ -174,48 +187,37 @@ def _kernel(k0, k1, n_steps, period_ns, F, S, V, M, pc, nsub, hs, zs, zdds, inwi
                     ohist[r, jj, 1] = ctl[r, 10]
                     ohist[r, jj, 2] = ctl[r, 11]
                 ln = min(m, od + 1)
-                dh[0], dh[1], dh[2] = est[r, 3], est[r, 4], est[r, 5]
+                dh = (est[r, 3], est[r, 4], est[r, 5])
                 if kk == 0:
-                    nh0, nh1, nh2 = z0, z1, z2
+                    nh = (z0, z1, z2)
                 else:
                     if ln > od:
                         jj = (m - ln) % (od + 1)
-                        ut0, ut1, ut2 = ohist[r, jj, 0], ohist[r, jj, 1], ohist[r, jj, 2]
+                        ut = (ohist[r, jj, 0], ohist[r, jj, 1], ohist[r, jj, 2])
                     else:
-                        ut0, ut1, ut2 = 0.0, 0.0, 0.0
-                    q0, q1, q2 = _predict(OA, OB, dh, est[r, 0], est[r, 1], est[r, 2],
-                                          ut0, ut1, ut2, T)
-                    y0, y1, y2 = z0 - q0, z1 - q1, z2 - q2
-                    nh0, nh1, nh2 = q0 + l1[0] * y0, q1 + l1[1] * y1, q2 + l1[2] * y2
-                    dh[0] = dh[0] + l2[0] * y0
-                    dh[1] = dh[1] + l2[1] * y1
-                    dh[2] = dh[2] + l2[2] * y2
-                    est[r, 3], est[r, 4], est[r, 5] = dh[0], dh[1], dh[2]
-                est[r, 0], est[r, 1], est[r, 2] = nh0, nh1, nh2
-                v0, v1, v2 = nh0, nh1, nh2
+                        ut = (0.0, 0.0, 0.0)
+                    nu_p = _observer_predict(OAt, OBt, dh, (est[r, 0], est[r, 1], est[r, 2]),
+                                             ut, T)
+                    nh, dh = _observer_correct(nu_p, dh, (z0, z1, z2), l1, l2)
+                    est[r, 3], est[r, 4], est[r, 5] = dh
+                est[r, 0], est[r, 1], est[r, 2] = nh
+                v = nh
                 if od > 0:
                     start = m - ln + 1 if ln > od else m - ln
                     for e_i in range(start, m):
                         jj = e_i % (od + 1)
-                        v0, v1, v2 = _predict(OA, OB, dh, v0, v1, v2, ohist[r, jj, 0],
-                                              ohist[r, jj, 1], ohist[r, jj, 2], T)
+                        v = _observer_predict(OAt, OBt, dh, v, (ohist[r, jj, 0],
+                                              ohist[r, jj, 1], ohist[r, jj, 2]), T)
+                v0, v1, v2 = v
             # ---- the law: twomr_control.law's functions, as the single run calls them
             zd = (zs[kk, 0], zs[kk, 1], zs[kk, 2])
             zh = (v0, v1, v2)
             e = _tracking_error(zd, zh)                                  # eq. 14
             e0, e1, e2 = e
             uf0, uf1, uf2 = 0.0, 0.0, 0.0
-            if fric != 0:
-                if fric == 1:
-                    s0, s1, s2 = zd
-                else:
-                    s0, s1, s2 = zh
-                r0 = FJ[0, 0] * s0 + FJ[0, 1] * s1 + FJ[0, 2] * s2
-                r1 = FJ[1, 0] * s0 + FJ[1, 1] * s1 + FJ[1, 2] * s2
-                r2 = FJ[2, 0] * s0 + FJ[2, 1] * s1 + FJ[2, 2] * s2
-                uf0 = fscale * math.atan(fk * r0)
-                uf1 = fscale * math.atan(fk * r1)
-                uf2 = fscale * math.atan(fk * r2)
+            if fric != 0:                 # eq. 11's u_f on the reference or the estimate
+                uf0, uf1, uf2 = _friction_compensation(FJt, zd if fric == 1 else zh,
+                                                       fscale, fk)
             if posei:                     # PoseIntegral.error (started at the first pose)
                 pp = _pose_as_published((p0, p1, p2))
                 if kk == 0:
@@ -296,14 +298,8 @@ def _kernel(k0, k1, n_steps, period_ns, F, S, V, M, pc, nsub, hs, zs, zdds, inwi
                 continue
             # ---- the motor driver (BatchPlants._actuate)
             if db != 0.0 or slew != 0.0:
-                if db != 0.0:
-                    w0 = 0.0 if -db < w0 < db else w0
-                    w1 = 0.0 if -db < w1 < db else w1
-                    w2 = 0.0 if -db < w2 < db else w2
-                if slew != 0.0:
-                    w0 = enc[r, 6] + min(max(w0 - enc[r, 6], -slew), slew)
-                    w1 = enc[r, 7] + min(max(w1 - enc[r, 7], -slew), slew)
-                    w2 = enc[r, 8] + min(max(w2 - enc[r, 8], -slew), slew)
+                w0, w1, w2 = _motor_driver((w0, w1, w2), (enc[r, 6], enc[r, 7], enc[r, 8]),
+                                           db, slew)
                 enc[r, 6], enc[r, 7], enc[r, 8] = w0, w1, w2
             iu = lane_of(r, P_U, P_ROWS)
             P[iu], P[iu + BLOCK], P[iu + 2 * BLOCK] = w0, w1, w2

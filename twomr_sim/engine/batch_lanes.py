@@ -19,7 +19,7 @@ import numba
 
 from twomr_control import model
 
-from . import vmath
+from . import integrator, vmath
 
 __all__ = ["BLOCK", "LANES_DIGEST", "P_H", "P_NSUB", "P_ROWS", "P_U", "VECTOR", "X_RIM",
            "X_ROWS", "X_TRAVEL", "cached", "lane_of", "sources_digest", "substeps",
@@ -60,6 +60,8 @@ _vmath.atan = _small(vmath.atan)
 _vmath.sin = _compiled_with(vmath.sin, "sin_lanes", _reduced=_reduced)
 _vmath.cos = _compiled_with(vmath.cos, "cos_lanes", _reduced=_reduced)
 _rhs = _compiled_with(model.rhs_layout, "rhs_layout_lanes", math=_vmath)
+#: the RK4 step of every engine (integrator.rk4_step6), inlined into the lanes
+_rk4 = _compiled_with(integrator.rk4_step6, "rk4_step6_lanes")
 
 
 #: Rows of the kernel's lane arrays, each a block of :data:`BLOCK` runs after
@@ -102,7 +104,6 @@ def _substeps_code(i0, i1, blk, m, tk, P, X, J):
         for r in range(m):
             live = i < Pb[P_NSUB * L + r]
             h = Pb[P_H * L + r]
-            h2, h6 = 0.5 * h, h / 6.0
             t = tk + i * h
             c = (Pb[r], Pb[L + r], Pb[2 * L + r], Pb[3 * L + r],
                  Pb[4 * L + r], Pb[5 * L + r], Pb[6 * L + r], Pb[7 * L + r],
@@ -117,19 +118,7 @@ def _substeps_code(i0, i1, blk, m, tk, P, X, J):
             u = (Pb[iu], Pb[iu + L], Pb[iu + 2 * L])
             x0, x1, x2 = Xb[r], Xb[L + r], Xb[2 * L + r]
             x3, x4, x5 = Xb[3 * L + r], Xb[4 * L + r], Xb[5 * L + r]
-            a = _rhs(c, t, (x0, x1, x2, x3, x4, x5), u)
-            b = _rhs(c, t + h2, (x0 + h2 * a[0], x1 + h2 * a[1], x2 + h2 * a[2],
-                                 x3 + h2 * a[3], x4 + h2 * a[4], x5 + h2 * a[5]), u)
-            d3 = _rhs(c, t + h2, (x0 + h2 * b[0], x1 + h2 * b[1], x2 + h2 * b[2],
-                                  x3 + h2 * b[3], x4 + h2 * b[4], x5 + h2 * b[5]), u)
-            d = _rhs(c, t + h, (x0 + h * d3[0], x1 + h * d3[1], x2 + h * d3[2],
-                                x3 + h * d3[3], x4 + h * d3[4], x5 + h * d3[5]), u)
-            n0 = x0 + h6 * (a[0] + 2.0 * (b[0] + d3[0]) + d[0])
-            n1 = x1 + h6 * (a[1] + 2.0 * (b[1] + d3[1]) + d[1])
-            n2 = x2 + h6 * (a[2] + 2.0 * (b[2] + d3[2]) + d[2])
-            n3 = x3 + h6 * (a[3] + 2.0 * (b[3] + d3[3]) + d[3])
-            n4 = x4 + h6 * (a[4] + 2.0 * (b[4] + d3[4]) + d[4])
-            n5 = x5 + h6 * (a[5] + 2.0 * (b[5] + d3[5]) + d[5])
+            n0, n1, n2, n3, n4, n5 = _rk4(_rhs, c, t, (x0, x1, x2, x3, x4, x5), u, h)
             v0 = J00 * n3 + J01 * n4 + J02 * n5
             v1 = J10 * n3 + J11 * n4 + J12 * n5
             v2 = J20 * n3 + J21 * n4 + J22 * n5
@@ -157,8 +146,9 @@ def sources_digest(*modules) -> str:
 
 
 #: The digest of the files whose functions the lanes compile (numba checks this file
-#: only): :mod:`twomr_control.model` (the right-hand side) and :mod:`.vmath`.
-LANES_DIGEST = sources_digest(model, vmath)
+#: only): :mod:`twomr_control.model` (the right-hand side), :mod:`.integrator`
+#: (RK4) and :mod:`.vmath`.
+LANES_DIGEST = sources_digest(model, integrator, vmath)
 
 
 def cached(f, name: str, digest: str, **names):

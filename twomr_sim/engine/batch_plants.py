@@ -11,7 +11,6 @@ noise_seed)``).  Both batch engines build their plants here
 
 from __future__ import annotations
 
-import functools
 import math
 import types
 from collections import deque
@@ -43,7 +42,7 @@ def _rk4(plants, t0: float, i: int, x, u):
     (:meth:`BatchPlants._active`), whose ``h`` [s] is a float or one per run.
     """
     h = plants.h
-    return rk4_step6(functools.partial(BatchPlants.rhs, plants), t0 + i * h, x, u, h)
+    return rk4_step6(BatchPlants.rhs, plants, t0 + i * h, x, u, h)
 
 
 class BatchPlants:

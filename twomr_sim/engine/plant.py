@@ -17,7 +17,6 @@ What a real base adds to the paper's perfect sensor, each off by default
 
 from __future__ import annotations
 
-import functools
 import math
 from collections import deque
 
@@ -50,6 +49,27 @@ def disturbance(values) -> Disturbance:
                        t_start=p.disturbance_t_start,
                        t_end=p.disturbance_t_end,
                        direction=tuple(p.disturbance_direction))
+
+
+def motor_driver(u, prev, dead_band: float, slew: float) -> tuple:
+    """Return the voltages a motor driver applies for the command ``u`` [V]: dead band, then slew.
+
+    A command inside ``(-dead_band, dead_band)`` [V] gives 0; then each
+    voltage moves at most ``slew`` [V per period] from ``prev``, the one
+    applied over the last period (0 for either: no effect).  The single run
+    calls it on floats; the compiled batch has numba compile it (the numpy
+    batch's :meth:`~.batch_plants.BatchPlants._actuate` is its twin on arrays).
+    """
+    u0, u1, u2 = u[0], u[1], u[2]
+    if dead_band != 0.0:
+        u0 = 0.0 if -dead_band < u0 < dead_band else u0
+        u1 = 0.0 if -dead_band < u1 < dead_band else u1
+        u2 = 0.0 if -dead_band < u2 < dead_band else u2
+    if slew != 0.0:
+        u0 = prev[0] + min(max(u0 - prev[0], -slew), slew)
+        u1 = prev[1] + min(max(u1 - prev[1], -slew), slew)
+        u2 = prev[2] + min(max(u2 - prev[2], -slew), slew)
+    return (u0, u1, u2)
 
 
 def count_length(values) -> float:
@@ -99,7 +119,8 @@ class Plant:
     def set_disturbance(self, dist: Disturbance) -> None:
         """Change the disturbance (a run-time parameter of the plant node)."""
         rhs, c = body_rhs_constants(self.params, dist)
-        self.rhs = functools.partial(rhs, c)
+        #: the right-hand side ``f(c, t, x, u)`` and its constants (rk4_step6's form)
+        self.rhs, self.rhs_constants = rhs, c
         # the compiled RK4 loop when numba is there (twomr_sim.engine.jit): the same numbers
         self._advance = jit.stepper(rhs, c)
 
@@ -139,14 +160,8 @@ class Plant:
         return tuple(out)
 
     def actuate(self, u) -> tuple:
-        """Voltages the motor driver applies for command ``u`` [V]: dead band, then slew."""
-        db, slew = self.dead_band, self.slew_step
-        if db:
-            u = tuple(0.0 if -db < ui < db else ui for ui in u)
-        if slew:
-            prev = self.u_applied
-            u = tuple(p + min(max(ui - p, -slew), slew) for ui, p in zip(u, prev))
-        self.u_applied = u = tuple(u)
+        """Voltages the motor driver applies for command ``u`` [V] (:func:`motor_driver`)."""
+        self.u_applied = u = motor_driver(u, self.u_applied, self.dead_band, self.slew_step)
         return u
 
     @property
@@ -167,7 +182,7 @@ class Plant:
         """
         if self.dead_band or self.slew_step:
             u = self.actuate(u)
-        x, f, h = self.x, self.rhs, self.h
+        x, f, c, h = self.x, self.rhs, self.rhs_constants, self.h
         t0 = self.k * self.period_ns / 1e9
         if self.count_length:
             x = self._step_counting(x, u, t0)
@@ -175,7 +190,7 @@ class Plant:
             x = self._advance(t0, x, (float(u[0]), float(u[1]), float(u[2])), h, self.n_sub)
         else:
             for i in range(self.n_sub):   # advance() inlined: this runs at 1 kHz and more
-                x = rk4_step6(f, t0 + i * h, x, u, h)
+                x = rk4_step6(f, c, t0 + i * h, x, u, h)
         if not -math.pi <= x[2] <= math.pi:
             # keep theta in [-pi, pi] so long runs do not lose precision
             x = (x[0], x[1], math.remainder(x[2], 2.0 * math.pi), x[3], x[4], x[5])
@@ -190,10 +205,10 @@ class Plant:
 
     def _step_counting(self, x, u, t0) -> tuple:
         """Run the RK4 sub-steps, adding up each wheel's rim travel (trapezoidal rule)."""
-        f, h, travel = self.rhs, self.h, self.travel
+        f, c, h, travel = self.rhs, self.rhs_constants, self.h, self.travel
         v0 = self._rim(x)
         for i in range(self.n_sub):
-            x = rk4_step6(f, t0 + i * h, x, u, h)
+            x = rk4_step6(f, c, t0 + i * h, x, u, h)
             v1 = self._rim(x)
             for j in (0, 1, 2):
                 travel[j] += 0.5 * h * (v0[j] + v1[j])
