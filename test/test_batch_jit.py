@@ -175,3 +175,55 @@ def test_an_edited_model_is_compiled_afresh_not_run_from_a_stale_cache(tmp_path)
     d1, x1 = run()
     assert d1 != d0
     assert 0.0 < x1 < 0.9 * x0          # the edited model ran: the robot got less far
+
+
+def test_every_engine_compiles_the_one_source_not_a_copy():
+    # the formulas the compiled engines run are the single run's own functions: numba
+    # compiles their code objects, so a change to one reaches every engine
+    from twomr_control import controller_base, estimators, law, model
+    from twomr_sim.engine import batch_kernel, batch_lanes, integrator, jit, plant
+    pairs = [(batch_kernel._tracking_error, law.tracking_error),
+             (batch_kernel._sliding_variable, law.sliding_variable),
+             (batch_kernel._equivalent_acceleration, law.equivalent_acceleration),
+             (batch_kernel._switching_acceleration, law.switching_acceleration),
+             (batch_kernel._adapt, law.adapt),
+             (batch_kernel._low_pass_step, estimators.low_pass_step),
+             (batch_kernel._observer_predict, estimators.observer_predict),
+             (batch_kernel._observer_correct, estimators.observer_correct),
+             (batch_kernel._friction_compensation, controller_base.friction_compensation),
+             (batch_kernel._motor_driver, plant.motor_driver),
+             (batch_lanes._rk4, integrator.rk4_step6),
+             (batch_lanes._rhs, model.rhs_layout)]
+    advance = jit._compile()[0]
+    pairs += [(advance.py_func.__globals__["_rk4"], integrator.rk4_step6),
+              (advance.py_func.__globals__["_layout"], model.rhs_layout),
+              (advance.py_func.__globals__["_paper"], model.rhs_paper)]
+    for compiled, source in pairs:
+        assert compiled.py_func.__code__ is source.__code__, source.__name__
+
+
+def test_the_single_run_calls_the_functions_the_kernel_compiles(monkeypatch):
+    # each class's step goes through the module function the kernel compiles: with
+    # the function replaced, the class's step fails
+    from twomr_control import controller_base, estimators
+    from twomr_sim.engine import plant
+
+    def called(*args):
+        raise LookupError("called")
+
+    for module, name in ((estimators, "observer_predict"), (estimators, "low_pass_step"),
+                         (plant, "motor_driver"), (controller_base, "friction_compensation")):
+        monkeypatch.setattr(module, name, called)
+    obs = estimators.TwistObserver(np.eye(3).tolist(), np.eye(3).tolist(), (5.0, 5.0, 5.0))
+    obs.update((0.1, 0.0, 0.0), None, 0.01)
+    lp = estimators.LowPass((5.0, 5.0, 5.0))
+    lp.update((0.1, 0.0, 0.0), None, 0.01)
+    fc = controller_base.FrictionCompensation("reference", 1.0, 100.0, np.eye(3).tolist())
+    p = plant.Plant(load_scenario(PAPER_CONFIG).with_values(
+        plant={"voltage_dead_band": 0.5}).plant)
+    for call in (lambda: obs.update((0.1, 0.0, 0.0), (1.0, 1.0, 1.0), 0.01),
+                 lambda: lp.update((0.2, 0.0, 0.0), None, 0.01),
+                 lambda: fc.volts((0.1, 0.0, 0.0), (0.1, 0.0, 0.0)),
+                 lambda: p.step((1.0, 1.0, 1.0))):
+        with pytest.raises(LookupError, match="called"):
+            call()
