@@ -129,3 +129,18 @@ def test_a_stamp_join_keeps_the_last_message_of_a_stamp():
     found, vals = columns.join(np.array([1, 3, 5, 7, 9, 11]), col)
     assert found.tolist() == [False, True, True, False, True, False]
     assert vals[:, 0].tolist() == [2.0, 3.0, 4.0]
+
+
+def test_a_run_ends_at_its_last_reference_sample():
+    # odometry recorded while the nodes stop is not part of the run: the ideal path of
+    # those rows would go on along the profile while nothing commands the base
+    from twomr_sim.bags.bag_report import until_reference_ends
+    nan = float("nan")
+    run = {"t": np.arange(6) * 0.1, "x": np.arange(6.0),
+           "vx_d": np.array([nan, 0.1, 0.1, 0.1, nan, nan])}
+    cut_run, cut = until_reference_ends(run)
+    assert cut == 2 and list(cut_run["x"]) == [0.0, 1.0, 2.0, 3.0]
+    for vx_d in (np.full(6, nan), np.full(6, 0.1)):   # no reference column; one to the end
+        whole = dict(run, vx_d=vx_d)
+        kept, cut = until_reference_ends(whole)
+        assert kept is whole and cut == 0

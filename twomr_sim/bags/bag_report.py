@@ -61,6 +61,24 @@ def truth_metrics(run, scenario, t_a: float, t_b: float) -> dict | None:
                                                           run["y_true"][i1] - end[1]))}
 
 
+def until_reference_ends(run: dict) -> tuple:
+    """``(run, rows cut)``: ``run`` without the odometry after its last reference sample.
+
+    When a run is stopped mid-profile (``commission --driver --run-duration``,
+    a Ctrl-C), the nodes stop and the base's odometry goes on a while: the
+    ideal path of those rows would run on along the profile while no one
+    commands the base, so the end error would grow with how long the
+    shutdown took, not with how well the base tracked.  The run's end is
+    therefore its last row with a reference (``vx_d``); a run without a
+    reference column is kept whole.
+    """
+    have = np.flatnonzero(np.isfinite(run["vx_d"]))
+    n = len(run["t"]) if not len(have) else int(have[-1]) + 1
+    if n == len(run["t"]):
+        return run, 0
+    return {k: v[:n] for k, v in run.items()}, len(run["t"]) - n
+
+
 def report_bags(bags, out, topics=None, labels=None, scenario=None) -> tuple:
     """Write the report of ``bags`` into ``out``; return ``(report.md path, metrics)``.
 
@@ -81,6 +99,11 @@ def report_bags(bags, out, topics=None, labels=None, scenario=None) -> tuple:
         label = safe_label(labels[i] if labels else (info["controller"] or Path(bag).name))
         if label in runs:
             label = f"{label}-{i + 1}"
+        run, cut = until_reference_ends(run)
+        if cut:
+            notes.append(f"{label}: the reference ends at {float(run['t'][-1]):.3f} s of "
+                         f"profile time; the {cut} odometry rows after it (the nodes "
+                         "stopping) are left out of the figures and the metrics")
         runs[label] = run
         loaded.append((label, bag, info))
     scenario = scenario or stored
