@@ -323,19 +323,23 @@ def test_bring_up_counts_a_node_its_shutdown_deadline_ended_as_stopped_not_faile
     once in CI, trajectory_node in destroy_node under load) is a warning, not a failure;
     before the stop the same end is a death."""
     from twomr_control.ros.node_process import SHUTDOWN_OVERRAN
-    from twomr_sim.system.processes import NodeProcesses
+    from twomr_sim.system.processes import INTERRUPTED, NodeProcesses
     assert -SHUTDOWN_OVERRAN == OVERRAN
     procs = NodeProcesses(dict(os.environ), quiet=True)
     procs.start({"overran": [sys.executable, "-c", "import os, signal, time; "
                              "os.kill(os.getpid(), signal.SIGALRM); time.sleep(30)"],
                  "crashed": [sys.executable, "-c", "raise SystemExit(1)"],
-                 "clean": [sys.executable, "-c", "pass"]})
+                 "clean": [sys.executable, "-c", "pass"],
+                 # the stop's SIGINT reached it while it was being built (seen beside
+                 # three busy loops: plant_node had not logged its start line yet)
+                 "interrupted": [sys.executable, "-c", f"raise SystemExit({INTERRUPTED})"]})
     for p in procs.procs.values():
         p.wait(30)
+    assert INTERRUPTED == 130
     assert procs.overran() == ["overran"]
     assert procs.deaths(failed_only=True) == ["crashed exited with status 1"]
     assert procs.dead(failed_only=True) == {"crashed": 1}
-    assert len(procs.deaths()) == 3           # during the run every end is a death
+    assert len(procs.deaths()) == 4           # during the run every end is a death
     from twomr_control.ros.node_process import SHUTDOWN_GRACE
     from twomr_sim.ros.bringup import Outcome
     said = Outcome(0, "duration", None, (), None, 1.0, None, overran=("overran",)).lines()

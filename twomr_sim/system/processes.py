@@ -16,6 +16,9 @@ STOP_GRACE = 5.0      # [s] from SIGINT to SIGTERM, and again to SIGKILL
 #: The return code of a node its own shutdown deadline ended (its DDS teardown hung):
 #: killed by twomr_control.ros.node_process.SHUTDOWN_OVERRAN (a test holds them equal).
 OVERRAN = -signal.SIGALRM
+#: The return code of a node that the stop's SIGINT reached while it was still being
+#: built (before it spins): twomr_control.ros.node_process ends it so, 128 + SIGINT.
+INTERRUPTED = 128 + signal.SIGINT
 
 
 def process_state(pid: int) -> str:
@@ -56,16 +59,18 @@ class NodeProcesses:
         """``"<name> exited with status N"`` for each node that has exited.
 
         ``failed_only``: only those that failed (after :meth:`stop`: a node
-        stopped cleanly exits 0, one that crashed, or needed SIGTERM or SIGKILL,
-        does not; one whose teardown overran its own deadline, :meth:`overran`,
-        did stop as asked and is not counted).
+        stopped cleanly exits 0, or :data:`INTERRUPTED` when the SIGINT came while
+        it was starting, on a busy machine; one that crashed, or needed SIGTERM or
+        SIGKILL, does not; one whose teardown overran its own deadline,
+        :meth:`overran`, did stop as asked and is not counted).
         """
         return death_lines(self.dead(failed_only))
 
     def dead(self, failed_only: bool = False) -> dict:
         """``{name: return code}`` of the nodes :meth:`deaths` names (the same filter)."""
         return {name: p.returncode for name, p in self.procs.items()
-                if p.poll() is not None and not (failed_only and p.returncode in (0, OVERRAN))}
+                if p.poll() is not None
+                and not (failed_only and p.returncode in (0, INTERRUPTED, OVERRAN))}
 
     def overran(self) -> list:
         """Return the nodes their own shutdown deadline ended (return code :data:`OVERRAN`)."""
@@ -89,4 +94,4 @@ class NodeProcesses:
                 time.sleep(0.02)
 
 
-__all__ = ["NodeProcesses", "OVERRAN", "STOP_GRACE", "death_lines", "process_state"]
+__all__ = ["INTERRUPTED", "NodeProcesses", "OVERRAN", "STOP_GRACE", "death_lines", "process_state"]
