@@ -286,36 +286,53 @@ def test_controller_killed_and_restarted(tmp_path):
 
 
 HANGING_NODE = """
-import sys, time
+import sys, threading, time
 import rclpy
 from rclpy.node import Node
 from twomr_control.ros.node_process import spin
 rclpy.init()
 node = Node("hanging")
-if sys.argv[1] == "teardown":                   # destroy_node never returns
+if sys.argv[1] != "callback":                   # destroy_node never returns
     node.destroy_node = lambda: time.sleep(60)
 else:                                           # a callback that never returns
     node.create_timer(0.05, lambda: time.sleep(60))
+if sys.argv[1] == "late_teardown":
+    # the race a busy machine makes, forced: the main thread reaches the teardown
+    # after the traceback was due (1.5 s after the deadline's watcher armed it, as the
+    # context stopped) and before the deadline (2 s)
+    inner = rclpy.spin
+    def late_spin(node):
+        try:
+            inner(node)
+        finally:
+            while any(t.name == "shutdown-deadline" for t in threading.enumerate()):
+                time.sleep(0.01)                # until the watcher has armed it
+            time.sleep(1.7)
+    rclpy.spin = late_spin
 print("spinning", flush=True)
-spin(node, grace=1.0)
+spin(node, grace=2.0)
 """
 
 
-@pytest.mark.parametrize("where", ["teardown", "callback"])
+@pytest.mark.parametrize("where", ["teardown", "callback", "late_teardown"])
 def test_a_node_whose_shutdown_hangs_still_exits_after_the_grace(tmp_path, where):
     """SIGTERM: a hung DDS teardown or callback prints where it hangs and ends by SIGALRM
-    at the grace (a supervisor tells it from a crash), not a hang."""
+    at the grace (a supervisor tells it from a crash), not a hang; where it hangs is
+    printed even when the main thread got to the teardown after the traceback was due."""
     p = subprocess.Popen([sys.executable, "-c", HANGING_NODE, where], env=ros_env(next_domain()),
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         assert p.stdout.readline().strip() == "spinning"
         time.sleep(0.3)
         p.terminate()
-        _, err = p.communicate(timeout=30)   # 1 s grace; 30 s bounds a loaded machine
+        _, err = p.communicate(timeout=30)   # 2 s grace; 30 s bounds a loaded machine
     finally:
         p.kill()
     assert p.returncode == -signal.SIGALRM == OVERRAN, (p.returncode, err)
-    assert "Timeout (0:00:00.500000)!" in err and "in <lambda>" in err, err   # where it hung
+    dumps = err.split("Timeout (")
+    assert len(dumps) > 1 and "in <lambda>" in dumps[-1], err   # where it hung, last printed
+    if where == "late_teardown":      # the traceback due at 1.5 s came first, then the moved one
+        assert err.count("Timeout (") == 2 and "in late_spin" in dumps[1], err
 
 
 def test_bring_up_counts_a_node_its_shutdown_deadline_ended_as_stopped_not_failed():

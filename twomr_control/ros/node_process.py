@@ -37,8 +37,10 @@ class _ShutdownDeadline:
     part needs the GIL (a hung teardown may hold it):
     :func:`faulthandler.dump_traceback_later`, a C thread, prints where every
     thread hangs ``DUMP_LEAD`` before the deadline (headed ``Timeout
-    (0:00:04.500000)!``), and an interval timer's SIGALRM, at its default
-    action, ends the process at ``grace`` seconds (:data:`SHUTDOWN_OVERRAN`).
+    (0:00:04.500000)!``; later, and headed with a shorter time, when the main
+    thread reaches the teardown after that), and an interval timer's SIGALRM, at
+    its default action, ends the process at ``grace`` seconds
+    (:data:`SHUTDOWN_OVERRAN`).
     """
 
     def __init__(self, context, grace: float = SHUTDOWN_GRACE):
@@ -56,11 +58,25 @@ class _ShutdownDeadline:
             self.armed.wait(0.2)
 
     def arm(self) -> None:
+        """Start the deadline (first call); a later call moves only the traceback's time.
+
+        The deadline is fixed by the first call (the watcher, as the context
+        stops).  The main thread calls again just before ``destroy_node``: on a
+        busy machine it may get there after the traceback was due, which would
+        then show it on its way rather than where it hangs, so the traceback is
+        moved to between that call and the deadline.
+        """
         import faulthandler
+        import time
         if not self.armed.is_set():
             self.armed.set()
+            self.ends = time.monotonic() + self.grace
             faulthandler.dump_traceback_later(max(self.grace - DUMP_LEAD, 0.5 * self.grace))
             signal.setitimer(signal.ITIMER_REAL, self.grace)
+            return
+        left = self.ends - time.monotonic()
+        if 0 < left <= min(DUMP_LEAD, 0.5 * self.grace):  # the traceback was due already
+            faulthandler.dump_traceback_later(0.5 * left)
 
 
 #: Set once this process got SIGINT (Ctrl-C, or a supervisor stopping it): see
