@@ -202,6 +202,24 @@ def test_every_engine_compiles_the_one_source_not_a_copy():
         assert compiled.py_func.__code__ is source.__code__, source.__name__
 
 
+def test_with_globals_shares_the_code_and_replaces_only_the_names_given():
+    # the one rebinding every compiled engine uses (pure: jit.py calls it before numba)
+    from twomr_control import model
+    from twomr_sim.engine import vmath
+    from twomr_sim.engine.rebind import with_globals
+    g = with_globals(model.rhs_layout, "rhs_layout_v", math=vmath)
+    assert g.__code__ is model.rhs_layout.__code__ and g.__doc__ == model.rhs_layout.__doc__
+    assert (g.__name__, g.__qualname__) == ("rhs_layout_v", "rhs_layout_v")
+    assert g.__globals__["math"] is vmath and model.rhs_layout.__globals__["math"] is not vmath
+    assert g.__globals__["np"] is model.rhs_layout.__globals__["np"]
+    assert with_globals(model.rhs_layout, "a", "a_1234").__qualname__ == "a_1234"
+    assert with_globals(model.rhs_layout).__qualname__ == "rhs_layout"
+
+    def scaled(x, k=2.0):
+        return k * factor(x)                            # noqa: F821 (given below)
+    assert with_globals(scaled, factor=lambda x: x + 1)(1.0) == 4.0   # defaults kept
+
+
 def test_the_single_run_calls_the_functions_the_kernel_compiles(monkeypatch):
     # each class's step goes through the module function the kernel compiles: with
     # the function replaced, the class's step fails

@@ -39,7 +39,6 @@ compiled afresh, not run from a stale cache (the old files stay in
 from __future__ import annotations
 
 import math
-import types
 
 import numba
 import numpy as np
@@ -49,6 +48,7 @@ from twomr_control import controller_base, estimators, kinematics, law, model
 from . import batch_lanes, integrator, plant, vmath
 from .batch_lanes import (BLOCK, P_H, P_NSUB, P_ROWS, P_U, VECTOR, X_RIM, X_ROWS, X_TRAVEL,
                           cached, lane_of, sources_digest, substeps, substeps_quiet)
+from .rebind import with_globals
 
 __all__ = ["SOURCES_DIGEST", "kernel"]
 
@@ -63,7 +63,7 @@ _quiet = _jit(integrator.quiet_period)
 
 def _law_compiled(f, **names):
     """``law``'s function ``f`` compiled as it is, the law functions it calls ``names``."""
-    return _jit(types.FunctionType(f.__code__, dict(f.__globals__, **names), f.__name__))
+    return _jit(with_globals(f, **names))
 
 
 # the law (twomr_control.law) compiled: its functions themselves, not copies

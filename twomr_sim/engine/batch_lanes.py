@@ -20,6 +20,7 @@ import numba
 from twomr_control import model
 
 from . import integrator, vmath
+from .rebind import with_globals
 
 __all__ = ["BLOCK", "LANES_DIGEST", "P_H", "P_NSUB", "P_ROWS", "P_U", "VECTOR", "X_RIM",
            "X_ROWS", "X_TRAVEL", "cached", "lane_of", "sources_digest", "substeps",
@@ -49,9 +50,7 @@ def _compiled_with(f, name: str, **names):
     How ``model.rhs_layout`` runs here with ``vmath`` as its ``math``: the
     function object is new, its code is the model's.
     """
-    g = types.FunctionType(f.__code__, dict(f.__globals__, **names), name)
-    g.__qualname__ = name        # not the original's name in numba's records
-    return _inlined(g)
+    return _inlined(with_globals(f, name, **names))   # its own name in numba's records
 
 
 _reduced = _small(vmath._reduced)
@@ -153,9 +152,7 @@ LANES_DIGEST = sources_digest(model, integrator, vmath)
 
 def cached(f, name: str, digest: str, **names):
     """``f`` compiled and cached as ``name`` + ``digest``, ``names`` its constants."""
-    g = types.FunctionType(f.__code__, dict(f.__globals__, **names), name)
-    g.__qualname__ = f"{name}_{digest}"    # numba's cache file is named by it
-    g.__doc__ = f.__doc__
+    g = with_globals(f, name, f"{name}_{digest}", **names)   # numba's cache file's name
     return numba.njit(cache=True, nogil=True, error_model="numpy")(g)
 
 

@@ -22,11 +22,11 @@ Turn it on for sweeps and benchmarks in one process, or to take CPU off a
 from __future__ import annotations
 
 import os
-import types
 
 from twomr_control import model
 
 from . import integrator
+from .rebind import with_globals
 
 ENV = "TWOMR_JIT"
 _compiled = None     # (advance, kinds) once compiled; False if numba is missing
@@ -54,8 +54,7 @@ def _compile():
     # directly; passed on at run time it would keep the loop out of numba's cache
     names = {"_paper": jit(model.rhs_paper), "_layout": jit(model.rhs_layout),
              "_rk4": numba.njit(inline="always")(integrator.rk4_step6)}
-    advance = jit(types.FunctionType(_advance.__code__, dict(_advance.__globals__, **names),
-                                     "_advance"))
+    advance = jit(with_globals(_advance, **names))
 
     _compiled = (advance, {model.rhs_paper: 0, model.rhs_layout: 1})
     return _compiled
