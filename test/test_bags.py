@@ -145,12 +145,21 @@ def test_report_of_a_real_time_recording_covers_the_profile_time_it_ran(tmp_path
     _, _, end = ideal_path(load_scenario(PAPER_CONFIG), t_b, t_a,
                            (run["x"][0], run["y"][0], run["theta"][0]))
     assert (m["ideal_end"]["x"], m["ideal_end"]["y"]) == pytest.approx(end[:2], abs=1e-12)
-    # tracking, judged against the covered time's ideal end: 0.2 m from the start (where a
-    # dead loop stays) and 0.28 m from the 50-s ideal end (a report that ignored the
-    # covered time); a real-time start on a loaded 2-core machine ended 8 cm off once
+    # the end error is the ground truth at the last reference sample against that ideal
+    # end (not the 50-s one, 0.28 m away), computed here from the bag on its own
+    from twomr_sim.bags.bag_report import until_reference_ends
+    ran, _ = until_reference_ends(run)
+    ok = np.flatnonzero(np.isfinite(ran["x_true"]))
+    assert m["final_distance_to_ideal_end"] == pytest.approx(
+        np.hypot(ran["x_true"][ok[-1]] - end[0], ran["y_true"][ok[-1]] - end[1]), abs=1e-12)
+    # how well it tracked depends on the load in real time (8 cm off once on a loaded
+    # 2-core machine, 13.5 cm beside five busy loops: the late answers leave the plant on
+    # stale voltages, as a starved controller would a real base); bounded only by the
+    # robot having moved towards the end (a dead loop stays 0.2 m from it)
     print(f"4 s in real time: {100 * m['final_distance_to_ideal_end']:.1f} cm from the "
           "ideal end")
-    assert m["final_distance_to_ideal_end"] < 0.10
+    assert m["final_distance_to_ideal_end"] < 0.9 * np.hypot(end[0] - run["x"][0],
+                                                             end[1] - run["y"][0])
     text = (out / "report.md").read_text()
     friction_rows = [ln for ln in text.splitlines() if ln.startswith("| friction:")]
     assert friction_rows and not any("n/a" in ln for ln in friction_rows), friction_rows
