@@ -90,7 +90,7 @@ def main(argv=None) -> int:
                 st, tu, pid = s["stock"]["aismc"], s["tuned"]["aismc"], s["tuned"]["pid"]
 
                 def cm(x):
-                    return f"{100 * x['final_distance']:.2f} / {100 * x['final_distance_p95']:.2f}"
+                    return f"{100 * x['final_distance']:.3f} / {100 * x['final_distance_p95']:.3f}"
                 lines.append(
                     f"| {robot} | {list(noise)} | {cm(st)} | {cm(tu)} | {cm(pid)} | "
                     f"{tu['chattering_max']:.1f} / {pid['chattering_max']:.1f} | "

@@ -5,6 +5,7 @@ The identification comes from a simulated excitation of the heavy kiwi base
 """
 
 import json
+import re
 import subprocess
 
 import numpy as np
@@ -13,7 +14,7 @@ import pytest
 from twomr_control.config import load_scenario
 from twomr_sim.analysis.spec import Bound, Spec
 from twomr_sim.commissioning.identification_report import report_json
-from twomr_sim.commissioning import loop, tuning, verification
+from twomr_sim.commissioning import loop, tuner, tuning, verification
 from twomr_sim.commissioning.identified_params import params_yaml
 
 from conftest import PAPER_CONFIG
@@ -70,15 +71,17 @@ def test_tune_writes_a_complete_params_file_with_every_reason(identified, tmp_pa
     assert c["ismc_gain"][2] < 0.1 * c["a_max"][2]         # ISMC: friction only
 
 
-@pytest.mark.parametrize("bandwidth,rho_scale", [(10.0, 1.0), (5.0, 2.0), (10.0, 4.0)])
+@pytest.mark.parametrize("bandwidth,rho_scale,layer", [(10.0, 1.0, 1.0), (5.0, 2.0, 1.0),
+                                                       (10.0, 4.0, 1.0), (5.0, 4.0, 0.5)])
 def test_the_layer_gain_is_at_least_rho_and_its_noise_gain_at_most_pis(
-        identified, bandwidth, rho_scale):
-    """a_min / delta = rho (the integral's poles together), a_max / delta + rho <= Kp_PI."""
+        identified, bandwidth, rho_scale, layer):
+    """a_min / delta = layer x rho (1: the integral's poles together; the search's 0.5 in
+    translation), a_max / delta + rho <= Kp_PI."""
     ident = tuning.Identified.from_json(json.loads(identified.with_suffix(".json")
                                                    .read_text()))
     base = load_scenario(ROBOT)
     c = tuning.as_overrides(tuning.derive(ident, base.controller, base.plant, 5.0, bandwidth,
-                                          rho_scale))
+                                          rho_scale, layer_ratio=layer))
     rho, delta = np.array(c["rho"]), np.array(c["delta"])
     kp = np.array(base.controller["pid_kp"], float)
     room = np.maximum(kp - rho, rho)
@@ -86,8 +89,8 @@ def test_the_layer_gain_is_at_least_rho_and_its_noise_gain_at_most_pis(
     assert rho[0] == pytest.approx(bandwidth * tuning.RHO_RATIO[0] * rho_scale)
     assert rho[2] == pytest.approx(bandwidth * tuning.RHO_RATIO[2])
     gain_min = np.array(c["a_min"]) / delta
-    np.testing.assert_allclose(gain_min, np.minimum(tuning.LAYER_GAIN_RATIO * rho, room),
-                               rtol=1e-3)
+    ratio = np.array([layer, layer, tuning.LAYER_GAIN_RATIO])
+    np.testing.assert_allclose(gain_min, np.minimum(ratio * rho, room), rtol=1e-3)
     assert np.all(np.array(c["a_hat_initial"]) >= np.array(c["a_min"]))
     assert np.all(np.array(c["a_max"]) >= np.array(c["a_hat_initial"]))
     # the noise rule: at its largest gain the law's gain on the noise is room + rho at most
@@ -106,8 +109,23 @@ def test_tune_verifies_and_exits_1_when_the_spec_is_missed(identified, tmp_path)
     assert "miss the spec" in r.stdout and "final_distance_p95<=0" in r.stdout
     text = out.read_text()
     assert "# MISSES THE SPEC" in text and "# Verified by 1 runs per law" in text
-    assert "observer 10 rad/s, rho x 1:" in r.stdout and "observer 5 rad/s, rho x 2:" in r.stdout
+    assert "observer 10 rad/s, rho x 1, layer 1:" in r.stdout
+    assert "observer 5 rad/s, rho x 2, layer 0.5:" in r.stdout
     assert "the paper's claims hold in" in r.stdout
+    # PI verified on each bandwidth's own observer (every law's in the tuned file)
+    pi = set(re.findall(r"observer (\S+) rad/s, rho x 1, layer 1: .*\(PI p50 (\S+),", r.stdout))
+    assert len(pi) == 2 and len({v for _, v in pi}) == 2, pi
+
+
+def test_a_candidate_with_no_room_to_adapt_is_not_tried(identified):
+    """rho up to Kp_PI / 2: a_max / delta + rho <= Kp_PI leaves a_max at a_min (pinned)."""
+    ident = tuning.Identified.from_json(json.loads(identified.with_suffix(".json")
+                                                   .read_text()))
+    base = load_scenario(ROBOT)
+    kp = base.controller["pid_kp"][0]
+    for scale, pinned in ((1.0, []), (kp / 2 / (5.0 * tuning.RHO_RATIO[0]), ["vx", "vy"])):
+        cand = tuning.derive(ident, base.controller, base.plant, 5.0, 5.0, scale)
+        assert tuner.pinned_axes(cand) == pinned, scale
 
 
 def _bad_json(tmp_path, identified, edit):

@@ -2,21 +2,26 @@
 
 Pure module (numpy, the standard library).  :func:`tune` is what ``twomr tune``
 and ``twomr commission`` run: :func:`~twomr_sim.commissioning.tuning.derive`
-for a few observer bandwidths (:data:`BANDWIDTHS`) and translation ``rho``
-(:data:`RHO_SCALES`), each verified on the same draw of plants
-(:mod:`~twomr_sim.commissioning.verification`); it keeps the one with the
-largest share of runs on which the paper's claims hold, then the smallest
-median of the final distance (then the smallest 95th percentile), among those
-whose AISMC chatters no more than PI (its median, with the derived settings);
-then, while ``a_hat`` ends
-above :data:`A_HAT_ROOM` of its clamp, it raises ``a_max`` once and then
-slows the adaptation (:data:`RATE_STEP`, at most :data:`RATE_STEPS` times):
-a gain that climbs to any clamp is pumped by the noise and the observer's
-lag, not set by what the loop needs.
+for a few observer bandwidths (:data:`BANDWIDTHS`), translation ``rho``
+(:data:`RHO_SCALES`) and translation layer gain floors (:data:`LAYER_RATIOS`),
+each verified on the same draw of plants
+(:mod:`~twomr_sim.commissioning.verification`), PI and ISMC on the same draw
+with each bandwidth's observer (the tuned file gives every law the one
+observer).  A candidate whose ``a_min`` leaves ``a_hat`` no room below its
+clamp (:func:`pinned_axes`) is not tried, unless it is a bandwidth's derived
+one.  Of the rest it keeps the one with the largest share of runs on which the
+paper's claims hold, then the smallest median of the final distance (then the
+smallest 95th percentile), among those whose AISMC chatters no more than that
+PI (its median); then, while ``a_hat`` ends above :data:`A_HAT_ROOM` of its
+clamp, it raises ``a_max`` once and then slows the adaptation
+(:data:`RATE_STEP`, at most :data:`RATE_STEPS` times): a gain that climbs to any
+clamp is pumped by the noise and the observer's lag, not set by what the loop
+needs.
 """
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -30,10 +35,15 @@ from . import tuning, verification
 #: on ``d_hat`` and the voltages, a slower disturbance estimate).
 BANDWIDTHS = (tuning.BANDWIDTH, 0.5 * tuning.BANDWIDTH)
 #: The multiples of the translation ``rho`` tried [-]: a faster pose integral keeps
-#: the noise-driven pose error smaller and costs chattering; at 2.5 ``rho`` reaches
-#: the observer's bandwidth, and a faster one outruns the estimate (measured on
-#: robot C: x 3 at 5 rad/s doubled the error).
-RHO_SCALES = (1.0, 1.5, 2.0, 2.5)
+#: the noise-driven pose error smaller and costs chattering (at 2.5 ``rho`` reaches
+#: the observer's bandwidth).  Up to 5, where ``rho`` is half of PI's ``Kp``: the
+#: noise rule ``a_max / delta + rho <= Kp`` then leaves no room to adapt above
+#: ``a_min = rho delta`` unless the layer floor is lowered (:data:`LAYER_RATIOS`).
+RHO_SCALES = (1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0)
+#: The translation's layer gain floors ``a_min / (rho delta)`` tried [-]: 1 puts the
+#: integral's poles together at ``-rho``; 0.5 leaves the second at ``-rho / 2``, which
+#: lets a faster ``rho`` into the search with less of the twist noise in the pose.
+LAYER_RATIOS = (1.0, 0.5)
 #: ``a_hat / a_max`` above which the clamp is raised (the goal: below 0.8) [-].
 A_HAT_ROOM = 0.8
 #: The adaptation rate's divisor per step, and the most steps, when a raised clamp
@@ -81,6 +91,17 @@ def claims_held(aismc_rows, ismc_rows, variant: dict) -> float:
                           for cs in judged_claims(aismc_rows, ismc_rows, variant)]))
 
 
+def pinned_axes(choices) -> list:
+    """Return the axes whose ``a_min`` is above :data:`A_HAT_ROOM` of ``a_max``.
+
+    There ``a_hat`` has no room to adapt: it starts at its clamp, the wind-up
+    the headroom rule exists to prevent.
+    """
+    c = tuning.as_overrides(choices)
+    return [axis for axis, lo, hi in zip(("vx", "vy", "w"), c["a_min"], c["a_max"])
+            if lo > A_HAT_ROOM * hi]
+
+
 def tune(ident, files, force: float, runs: int, seed: int, spec, workers: int = 1,
          log=print, pose_rest=None, integral: str = "auto") -> TuneResult:
     """Derive and verify; ``runs`` 0 derives only (``force`` [N]: the disturbance bound).
@@ -91,9 +112,9 @@ def tune(ident, files, force: float, runs: int, seed: int, spec, workers: int = 
     """
     base = load_scenario(files)
 
-    def derive(bandwidth=tuning.BANDWIDTH, rho_scale=1.0):
+    def derive(bandwidth=tuning.BANDWIDTH, rho_scale=1.0, layer=tuning.LAYER_GAIN_RATIO):
         return tuning.derive(ident, base.controller, base.plant, force, bandwidth, rho_scale,
-                             pose_rest, integral)
+                             pose_rest, integral, layer)
 
     choices = derive()
     sc = checked(files, choices)
@@ -108,16 +129,30 @@ def tune(ident, files, force: float, runs: int, seed: int, spec, workers: int = 
                                      ("aismc",), plants, workers)["aismc"]
         return rows, verification.percentiles(rows)
 
-    others = verification.run_laws(world, ("pid", "ismc"), plants, workers)
-    pid = verification.percentiles(others["pid"])
+    def baselines(bandwidth):
+        # PI and ISMC as the tuned file runs them: on the same observer (its bandwidth is
+        # every law's), so AISMC's chattering is held to the PI it will be compared with
+        return verification.run_laws(replace(world, controller=checked(
+            files, derive(bandwidth)).controller), ("pid", "ismc"), plants, workers)
+
     best = None
     for bandwidth in BANDWIDTHS:
-        for rho_scale in RHO_SCALES:
-            cand = derive(bandwidth, rho_scale)
+        others = baselines(bandwidth)
+        pid = verification.percentiles(others["pid"])
+        for rho_scale, layer in itertools.product(RHO_SCALES, LAYER_RATIOS):
+            cand = derive(bandwidth, rho_scale, layer)
+            what = f"  observer {bandwidth:g} rad/s, rho x {rho_scale:g}, layer {layer:g}"
+            pinned = pinned_axes(cand)
+            derived = rho_scale == 1.0 and layer == tuning.LAYER_GAIN_RATIO
+            if pinned and not derived:   # the derived settings are always verified
+                log(f"{what}: not tried, a_min "
+                    f"above {A_HAT_ROOM:g} a_max on {', '.join(pinned)} (no room to adapt: "
+                    "the gain on the noise, a_max / delta + rho, is held to PI's Kp)")
+                continue
             rows, st = aismc(cand)
             calm = st["chattering"][95] <= pid["chattering"][50]
             held = claims_held(rows, others["ismc"], checked(files, cand).controller)
-            log(f"  observer {bandwidth:g} rad/s, rho x {rho_scale:g}: AISMC final distance "
+            log(f"{what}: AISMC final distance "
                 f"p50/p95 {100 * st['final_distance'][50]:.3f} / "
                 f"{100 * st['final_distance'][95]:.3f} cm, chattering p95 "
                 f"{st['chattering'][95]:.1f} V/s (PI p50 {pid['chattering'][50]:.1f}, "
@@ -126,8 +161,8 @@ def tune(ident, files, force: float, runs: int, seed: int, spec, workers: int = 
             key = (not calm, -round(held, 6), round(st["final_distance"][50], 6),
                    st["final_distance"][95])
             if best is None or key < best[0]:
-                best = (key, (bandwidth, rho_scale), cand, rows, st)
-    _, (bandwidth, rho_scale), choices, rows, st = best
+                best = (key, (bandwidth, rho_scale, layer), cand, rows, st, others, pid)
+    _, (bandwidth, rho_scale, layer), choices, rows, st, others, pid = best
     ratio = st["a_hat_ratio"][95]
     if ratio > A_HAT_ROOM:
         c = tuning.as_overrides(choices)
@@ -181,7 +216,8 @@ def tune(ident, files, force: float, runs: int, seed: int, spec, workers: int = 
     moot = (f" (claims {', '.join(skipped)} do not apply: the disturbance observer's d_hat "
             "is fed forward)") if skipped else ""
     notes.append(f"AISMC a_hat_w / a_max_w p95 {st['a_hat_ratio'][95]:.2f}; observer "
-                 f"{bandwidth:g} rad/s, translation rho x {rho_scale:g}; the paper's claims "
+                 f"{bandwidth:g} rad/s, translation rho x {rho_scale:g}, layer gain floor "
+                 f"{layer:g} rho; the paper's claims "
                  f"all hold in {100 * np.mean(held):.0f} % of the runs{fails}{moot}.")
     # tune's own constraints, checked on the settings it returns (after any raise of a_max)
     if st["chattering"][95] > pid["chattering"][50]:
@@ -193,5 +229,6 @@ def tune(ident, files, force: float, runs: int, seed: int, spec, workers: int = 
     return TuneResult(choices, notes, stats, verification.misses(st, spec))
 
 
-__all__ = ["A_HAT_ROOM", "BANDWIDTHS", "RATE_STEP", "RATE_STEPS", "RHO_SCALES", "TuneResult",
-           "checked", "claims_held", "judged_claims", "tune", "tuned_blocks"]
+__all__ = ["A_HAT_ROOM", "BANDWIDTHS", "LAYER_RATIOS", "RATE_STEP", "RATE_STEPS", "RHO_SCALES",
+           "TuneResult", "checked", "claims_held", "judged_claims", "pinned_axes", "tune",
+           "tuned_blocks"]

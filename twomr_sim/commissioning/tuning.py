@@ -244,7 +244,7 @@ def integral_choice(integral: str, pose_rest, rho, eps) -> tuple:
 
 def derive(ident: Identified, controller: dict, plant: dict, disturbance_force: float,
            bandwidth: float = BANDWIDTH, rho_scale: float = 1.0, pose_rest=None,
-           integral: str = "auto") -> list:
+           integral: str = "auto", layer_ratio: float = LAYER_GAIN_RATIO) -> list:
     """Every ``controller_node`` setting of the tuned file, as :class:`Choice` objects.
 
     ``controller`` and ``plant`` are the base params' validated blocks (the
@@ -252,7 +252,9 @@ def derive(ident: Identified, controller: dict, plant: dict, disturbance_force: 
     ``disturbance_direction``);
     ``disturbance_force`` [N per wheel] is the largest disturbance the base must
     reject; ``bandwidth`` [rad/s] is the observer's and ``rho_scale`` [-] multiplies
-    :data:`RHO_RATIO` in translation (the verification's search, :mod:`.tuner`);
+    :data:`RHO_RATIO` in translation and ``layer_ratio`` [-] is the translation's
+    layer gain floor ``a_min / delta`` over ``rho`` (:data:`LAYER_GAIN_RATIO`; both
+    searched by the verification, :mod:`.tuner`);
     ``pose_rest`` and ``integral`` choose the integral (:func:`integral_choice`).
     """
     out = []
@@ -313,7 +315,8 @@ def derive(ident: Identified, controller: dict, plant: dict, disturbance_force: 
     delta = np.maximum(a_max / room, 2.0 * NOISE_SIGMAS * noise_hat)
     # the layer's gain a_hat / delta at least rho (at most room): inside the layer the
     # integral's error has the poles -rho and -a_hat / delta (section 8, "Layer gain")
-    a_min = np.minimum(LAYER_GAIN_RATIO * np.asarray(rho), room) * delta
+    layer = np.array([layer_ratio, layer_ratio, LAYER_GAIN_RATIO])   # searched in translation
+    a_min = np.minimum(layer * np.asarray(rho), room) * delta
     a0 = np.maximum(a_fric, a_min)
     a_max = np.maximum(a_max, np.minimum(2.0 * a0, room * delta))
     add("delta", _vec(delta), f"a_max / (Kp_PI - rho): at its largest gain the law's gain "
@@ -327,7 +330,10 @@ def derive(ident: Identified, controller: dict, plant: dict, disturbance_force: 
         "the switching term meets from the start; at least a_min")
     add("a_min", _vec(a_min), f"{LAYER_GAIN_RATIO:g} x rho x delta: inside the layer the "
         "gain a_hat / delta is at least rho, so the integral's error has the poles -rho and "
-        "-a_hat / delta (critically damped at the floor, as PI's Ki = Kp^2 / 4)")
+        "-a_hat / delta (critically damped at the floor, as PI's Ki = Kp^2 / 4)"
+        + (f"; {layer_ratio:g} x in translation, chosen by the verification (a slower "
+           "second pole, less of the twist noise in the pose)"
+           if layer_ratio != LAYER_GAIN_RATIO else ""))
     add("a_max", _vec(a_max), f"{A_MAX_RATIO:g} x D, D = {_vec(D)} the acceleration the "
         f"model does not know (friction {_vec(d_fric)} + disturbance {_vec(d_dist)}), at "
         "least 2 a_hat(0) while a_max / delta + rho stays at most Kp_PI; room: "
