@@ -1,6 +1,6 @@
 """Benchmark: ``twomr report`` of long bags (``bench/run_all.py --only bags``).
 
-Goal (issue 20): the report of a one-hour real-time bag with every topic
+Goal: the report of a one-hour real-time bag with every topic
 recorded in at most 2 minutes and 1 GB of memory.  The bag is synthetic but
 shaped as ``twomr bringup --record`` plus ``/tf`` and ``joint_states`` writes
 it: 16 topics, 15 of them at 200 Hz (odometry, ground truth, cmd_vel, the

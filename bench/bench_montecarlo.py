@@ -1,6 +1,6 @@
 """Benchmark: ``twomr montecarlo``'s batch engines (``make bench-montecarlo``).
 
-Goals (issue 20): 1,000 paper runs for one controller in at most 5 s of wall
+Goals: 1,000 paper runs for one controller in at most 5 s of wall
 time here, the 3-controller study in at most 12 s, 10,000 runs in at most 40 s
 (compiled engine); ``twomr montecarlo --runs 20`` finished, outputs written, in
 at most 2 s once the compilation cache is filled; ``--margin`` for one

@@ -28,7 +28,7 @@ from twomr_control.config import load_scenario  # noqa: E402
 
 KIWI = "config/kiwi_encoders.yaml"
 ROBOTS = ("robot_a", "robot_b", "robot_c")
-#: The goal (issue: commissioning that tells the truth), in metres.
+#: The commissioning goal, end distance median and p95 (None: no bound), in metres.
 GOAL = {"noisy": (0.005, 0.01), "quiet": (0.003, None)}
 
 

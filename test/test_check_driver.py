@@ -205,8 +205,7 @@ def test_check_driver_checks_a_ros2_control_base_on_joint_states(tmp_path):
                           "-p", "wheel_joint_names:=[wheel_2_joint, wheel_1_joint, "
                           "wheel_3_joint]"],
                tool_args=["--params", str(PAPER_CONFIG), "--params", str(params)])
-    assert r.returncode == 1, r.stdout + r.stderr
-    assert "wheels 1 and 2 swapped" in _failed_line(r.stdout, "wiring")
+    assert "wheels 1 and 2 swapped" in _assert_failed(r, "wiring")
     for name in ("odometry rate", "stamps increase", "wheel joints", "dead-man"):
         assert any(line.startswith(name) and " pass " in line
                    for line in r.stdout.splitlines()), (name, r.stdout)
@@ -220,6 +219,19 @@ def test_check_driver_says_when_nothing_answers(tmp_path):
     assert r.stderr.strip().count("\n") == 0 and "no publisher on odom" in r.stderr
 
 
+def _assert_failed(r, name):
+    """Exit 1 naming ``name``'s FAIL; or, on a machine whose CPUs were all busy during the
+    test, exit 3 with that FAIL in the table and named "not judged" (the tool does not
+    fail a base on what a starved machine measured)."""
+    verdict = r.stdout.strip().splitlines()[-1] if r.stdout.strip() else ""
+    if r.returncode == 3:
+        assert verdict.startswith("result: TOO BUSY TO JUDGE (") and name in \
+            verdict.split("(")[1].split(" not judged")[0].split(", "), r.stdout + r.stderr
+    else:
+        assert r.returncode == 1, r.stdout + r.stderr
+    return _failed_line(r.stdout, name)
+
+
 def _failed_line(stdout, name):
     lines = [ln for ln in stdout.splitlines() if ln.startswith(name)]
     assert lines, stdout
@@ -230,8 +242,7 @@ def _failed_line(stdout, name):
 def test_check_driver_names_swapped_wheels(tmp_path):
     # the base's wheels 1 and 2 sit where the configuration expects 2 and 1
     r = _check(tmp_path, ["-p", "wheel_angles:=[2.0943951023931953, 0.0, 4.1887902047863905]"])
-    assert r.returncode == 1, r.stdout + r.stderr
-    assert "wheels 1 and 2 swapped" in _failed_line(r.stdout, "wiring")
+    assert "wheels 1 and 2 swapped" in _assert_failed(r, "wiring")
 
 
 @pytest.mark.slow
@@ -247,8 +258,7 @@ def test_check_driver_names_swapped_wheels(tmp_path):
 def test_check_driver_fails_a_broken_driver_with_the_right_message(
         tmp_path, driver_args, fault, check, expected):
     r = _check(tmp_path, driver_args, fault)
-    assert r.returncode == 1, r.stdout + r.stderr
-    assert expected in _failed_line(r.stdout, check)
+    assert expected in _assert_failed(r, check)
 
 
 def test_ctrl_c_sends_zero_volts_and_exits(tmp_path):

@@ -1,6 +1,5 @@
 """System identification: the excitation and its sizing, the regression, the validation on
-held-out data, and twomr excite / identify end to end (issues "real base" and
-"commissioning")."""
+held-out data, and twomr excite / identify end to end."""
 
 import json
 import subprocess

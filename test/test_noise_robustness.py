@@ -1,4 +1,4 @@
-"""Closed-loop tier: AISMC on the odometry a real base gives (issue "real base", part 2).
+"""Closed-loop tier: AISMC on the odometry a real base gives (encoder counts, delay, noise).
 
 Goal, with ``odom_twist_noise_std = [0.003, 0.003, 0.03]`` over several seeds
 and with the encoders of config/kiwi_encoders.yaml: AISMC keeps claims 2, 5
