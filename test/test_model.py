@@ -324,3 +324,27 @@ def test_power_balance_friction_and_damping_take_energy(seed):
     flipped = _add_to_nu_dot(rhs, lambda x, u: 2 * M_inv @ Jb.T @ model.friction(
         Jb @ np.array(x[3:]), p))
     assert power(flipped) != pytest.approx(expected, rel=1e-3)
+
+
+def test_the_disturbance_twin_equals_the_disturbance_forces():
+    # the numpy batch runs rhs_paper / rhs_layout themselves with this twin: each run's
+    # amplitude, frequency and phase, at each run's own sub-step time, at the window's edges
+    from twomr_control.model import (disturbance_forces, disturbance_forces_arrays,
+                                     no_disturbance)
+    rng = np.random.default_rng(11)
+    n = 400
+    f = [rng.normal(0.0, 5.0, n) for _ in range(3)]
+    t = rng.uniform(14.0, 26.0, n)
+    t[:4] = (15.0, 25.0, np.nextafter(15.0, 0.0), np.nextafter(25.0, 0.0))
+    amp, om, ph = rng.uniform(0.0, 6.0, n), rng.uniform(0.5, 2.0, n), rng.uniform(-1, 1, n)
+    amp[4:40] = 0.0
+    d = (1.0, -0.5, 0.25)
+    twin = disturbance_forces_arrays(*f, t, amp, om, ph, 15.0, 25.0, *d)
+    for r in range(n):
+        one = disturbance_forces(f[0][r], f[1][r], f[2][r], t[r], amp[r], om[r], ph[r],
+                                 15.0, 25.0, *d)
+        np.testing.assert_array_max_ulp(np.array([twin[j][r] for j in range(3)]),
+                                        np.array(one), maxulp=2)   # numpy's cos, libm's
+    out = disturbance_forces_arrays(*f, np.full(n, 30.0), amp, om, ph, 15.0, 25.0, *d)
+    assert all(o is g for o, g in zip(out, f))          # none acts: the forces as they came
+    assert no_disturbance(*f, t, amp, om, ph, 15.0, 25.0, *d) == tuple(f)

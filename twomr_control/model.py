@@ -253,6 +253,39 @@ def make_body_rhs(p: RobotParams, disturbance: Disturbance | None = None):
     return functools.partial(rhs, c)
 
 
+def disturbance_forces(f1, f2, f3, t, amp, om, ph, t_on, t_off, d1, d2, d3):
+    """Return the wheel forces ``F - f`` [N] plus the disturbance ``n(t) d`` while it acts.
+
+    ``n(t) = amp cos(om t + ph)`` [N] on ``t_on <= t < t_off`` [s] along the
+    direction ``d = (d1, d2, d3)`` [-] (model.md section 2); 0 elsewhere.  On
+    floats, for :func:`rhs_paper` and :func:`rhs_layout`; the numpy batch runs
+    those with :func:`disturbance_forces_arrays`, its twin on per-run arrays.
+    """
+    if amp != 0.0 and t_on <= t < t_off:
+        n = amp * math.cos(om * t + ph)
+        return f1 + n * d1, f2 + n * d2, f3 + n * d3
+    return f1, f2, f3
+
+
+def disturbance_forces_arrays(f1, f2, f3, t, amp, om, ph, t_on, t_off, d1, d2, d3):
+    """:func:`disturbance_forces` over arrays of runs: each run's own window and amplitude.
+
+    ``t`` [s] and the constants may be floats or (N,) arrays; where a run's
+    disturbance does not act its forces are returned as they came.
+    """
+    on = (t_on <= t) & (t < t_off) & (amp != 0.0)
+    if not np.any(on):
+        return f1, f2, f3
+    n = amp * np.cos(om * t + ph)
+    return (np.where(on, f1 + n * d1, f1), np.where(on, f2 + n * d2, f2),
+            np.where(on, f3 + n * d3, f3))
+
+
+def no_disturbance(f1, f2, f3, t, amp, om, ph, t_on, t_off, d1, d2, d3):
+    """:func:`disturbance_forces` for a period no run's disturbance reaches: the forces."""
+    return f1, f2, f3
+
+
 def rhs_paper(c, t, x, u):
     """Body-form right-hand side for the paper's layout, on floats (model.md section 2).
 
@@ -269,11 +302,7 @@ def rhs_paper(c, t, x, u):
     f1 = alpha * u[0] - beta * v1 - fs * math.atan(k * v1)   # F - f
     f2 = alpha * u[1] - beta * v2 - fs * math.atan(k * v2)
     f3 = alpha * u[2] - beta * v3 - fs * math.atan(k * v3)
-    if amp != 0.0 and t_on <= t < t_off:  # + n(t)
-        n = amp * math.cos(om * t + ph)
-        f1 += n * d1
-        f2 += n * d2
-        f3 += n * d3
+    f1, f2, f3 = disturbance_forces(f1, f2, f3, t, amp, om, ph, t_on, t_off, d1, d2, d3)
     co, si = math.cos(th), math.sin(th)
     return (co * vx - si * vy,            # q_dot = R3 nu
             si * vx + co * vy,
@@ -297,11 +326,7 @@ def rhs_layout(c, t, x, u):
     f1 = alpha * u[0] - beta * v1 - fs * math.atan(k * v1)   # F - f
     f2 = alpha * u[1] - beta * v2 - fs * math.atan(k * v2)
     f3 = alpha * u[2] - beta * v3 - fs * math.atan(k * v3)
-    if amp != 0.0 and t_on <= t < t_off:      # + n(t)
-        n = amp * math.cos(om * t + ph)
-        f1 += n * d1
-        f2 += n * d2
-        f3 += n * d3
+    f1, f2, f3 = disturbance_forces(f1, f2, f3, t, amp, om, ph, t_on, t_off, d1, d2, d3)
     co, si = math.cos(th), math.sin(th)
     return (co * vx - si * vy,                # q_dot = R3 nu
             si * vx + co * vy,

@@ -47,8 +47,8 @@ from twomr_control import controller_base, estimators, kinematics, law, model
 
 from . import batch_lanes, integrator, plant, vmath
 from .batch_lanes import (BLOCK, P_H, P_NSUB, P_ROWS, P_U, VECTOR, X_RIM, X_ROWS, X_TRAVEL,
-                          cached, lane_of, sources_digest, substeps, substeps_quiet)
-from .rebind import with_globals
+                          cached, lane_of, substeps, substeps_quiet)
+from .rebind import sources_digest, with_globals
 
 __all__ = ["SOURCES_DIGEST", "kernel"]
 

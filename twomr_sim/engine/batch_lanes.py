@@ -11,19 +11,17 @@ itself compiled with the vectorizable ``atan``, ``sin`` and ``cos`` of
 
 from __future__ import annotations
 
-import hashlib
 import types
-from pathlib import Path
 
 import numba
 
 from twomr_control import model
 
 from . import integrator, vmath
-from .rebind import with_globals
+from .rebind import sources_digest, with_globals
 
 __all__ = ["BLOCK", "LANES_DIGEST", "P_H", "P_NSUB", "P_ROWS", "P_U", "VECTOR", "X_RIM",
-           "X_ROWS", "X_TRAVEL", "cached", "lane_of", "sources_digest", "substeps",
+           "X_ROWS", "X_TRAVEL", "cached", "lane_of", "substeps",
            "substeps_quiet"]
 
 #: Runs whose plant sub-steps are vectorized together (the driver sorts runs
@@ -58,7 +56,10 @@ _vmath = types.ModuleType("vmath_lanes")
 _vmath.atan = _small(vmath.atan)
 _vmath.sin = _compiled_with(vmath.sin, "sin_lanes", _reduced=_reduced)
 _vmath.cos = _compiled_with(vmath.cos, "cos_lanes", _reduced=_reduced)
-_rhs = _compiled_with(model.rhs_layout, "rhs_layout_lanes", math=_vmath)
+_rhs = _compiled_with(model.rhs_layout, "rhs_layout_lanes", math=_vmath,
+                      disturbance_forces=_compiled_with(model.disturbance_forces,
+                                                        "disturbance_forces_lanes",
+                                                        math=_vmath))
 #: the RK4 step of every engine (integrator.rk4_step6), inlined into the lanes
 _rk4 = _compiled_with(integrator.rk4_step6, "rk4_step6_lanes")
 
@@ -136,12 +137,6 @@ def _substeps_code(i0, i1, blk, m, tk, P, X, J):
             Xb[im] = v0 if live else m0
             Xb[im + L] = v1 if live else m1
             Xb[im + 2 * L] = v2 if live else m2
-
-
-def sources_digest(*modules) -> str:
-    """Return the first 12 hex digits of the SHA-256 of ``modules``' files."""
-    return hashlib.sha256(b"".join(Path(m.__file__).read_bytes() for m in modules)
-                          ).hexdigest()[:12]
 
 
 #: The digest of the files whose functions the lanes compile (numba checks this file

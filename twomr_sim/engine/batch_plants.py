@@ -1,8 +1,9 @@
 """The plants of a batch: N runs of one plant with per-run constants, over numpy arrays.
 
 Pure module (numpy).  Every step repeats :class:`twomr_sim.engine.plant.Plant`'s
-arithmetic operation for operation (RK4 sub-steps under a zero-order hold,
-:func:`twomr_control.model.make_body_rhs`), with the plant's encoders,
+arithmetic operation for operation (RK4 sub-steps under a zero-order hold of
+:func:`twomr_control.model.rhs_paper` / ``rhs_layout`` themselves, run on arrays:
+:func:`_on_arrays`), with the plant's encoders,
 odometry delay, slew limit and dead band, and the noise stream of
 ``Plant.measure`` (six normals per reading from ``numpy.random.default_rng(
 noise_seed)``).  Both batch engines build their plants here
@@ -17,12 +18,14 @@ from collections import deque
 
 import numpy as np
 
+from twomr_control import model
 from twomr_control.model import friction_rate, friction_scale, step_limit
-from twomr_control.kinematics import SQRT3_2, body_jacobian
+from twomr_control.kinematics import body_jacobian
 from twomr_control.typed_params import typed
 
 from .integrator import quiet_period, rk4_step6, substeps
 from .plant import count_length, robot_params
+from .rebind import with_globals
 
 __all__ = ["BatchPlants", "NOISE_BLOCK", "PERTURBABLE", "VECTOR"]
 
@@ -35,14 +38,35 @@ VECTOR = ("odom_twist_noise_std", "odom_pose_noise_std")
 NOISE_BLOCK = 64
 
 
+#: numpy in the place of ``math`` for the model's right-hand sides, on arrays of runs.
+_NUMPY_MATH = types.SimpleNamespace(atan=np.arctan, cos=np.cos, sin=np.sin)
+
+
+def _on_arrays(rhs, disturbance):
+    """The model's right-hand side ``rhs`` itself (its code), run on (N,) arrays of runs."""
+    return with_globals(rhs, rhs.__name__ + "_arrays", math=_NUMPY_MATH,
+                        disturbance_forces=disturbance)
+
+
+#: ``(paper layout, quiet period)`` -> :func:`twomr_control.model.rhs_paper` or
+#: ``rhs_layout`` on arrays, each run's disturbance in its own window
+#: (:func:`~twomr_control.model.disturbance_forces_arrays`), or none in a period no
+#: run's disturbance reaches (:func:`~.integrator.quiet_period`).
+_RHS = {(paper, quiet): _on_arrays(model.rhs_paper if paper else model.rhs_layout,
+                                   model.no_disturbance if quiet
+                                   else model.disturbance_forces_arrays)
+        for paper in (True, False) for quiet in (True, False)}
+
+
 def _rk4(plants, t0: float, i: int, x, u):
     """Sub-step ``i`` of the period from ``t0`` [s]: the single run's :func:`rk4_step6`.
 
     ``plants``: a :class:`BatchPlants` or a subset of its runs
-    (:meth:`BatchPlants._active`), whose ``h`` [s] is a float or one per run.
+    (:meth:`BatchPlants._active`), whose ``h`` [s] is a float or one per run;
+    the right-hand side is the single run's, on the runs' constants ``c``.
     """
     h = plants.h
-    return rk4_step6(BatchPlants.rhs, plants, t0 + i * h, x, u, h)
+    return rk4_step6(_RHS[plants.paper, plants.quiet], plants.c, t0 + i * h, x, u, h)
 
 
 class BatchPlants:
@@ -81,6 +105,10 @@ class BatchPlants:
         self.paper = bool(np.array_equal(Jb, body_jacobian(p.r_o)))
         self.J = tuple(tuple(float(v) for v in row) for row in Jb)
         self.r_o = p.r_o
+        # the constants of twomr_control.model.body_rhs_constants, per run where they vary
+        self.c = (self.inv_m, self.inv_i, self.alpha, self.beta, self.k, self.fs, self.r_o,
+                  self.r_i, self.amp, self.om, self.ph, self.t_on, self.t_off, *self.d,
+                  *(v for row in self.J for v in row))
         self.pn, self.tn = col["odom_pose_noise_std"], col["odom_twist_noise_std"]
         self.noisy = bool(np.any(self.pn) or np.any(self.tn))
         seeds = np.asarray(table.get("noise_seed", np.full(n, c.noise_seed)), int)
@@ -106,9 +134,8 @@ class BatchPlants:
         # distinct set (the set of runs with more than i sub-steps; its size names it)
         self._subsets = {}
 
-    #: What :meth:`rhs` and :func:`_rk4` read, so that a subset of the runs can stand in.
-    _RHS_FIELDS = ("alpha", "beta", "k", "fs", "inv_m", "inv_i", "r_i", "amp", "om", "ph",
-                   "h", "t_on", "t_off", "d", "paper", "J", "r_o", "quiet")
+    #: What :func:`_rk4` reads, so that a subset of the runs can stand in.
+    _RHS_FIELDS = ("c", "h", "paper", "quiet")
 
     def _active(self, i: int):
         """``(idx, plants)``: the runs with more than ``i`` sub-steps, as :meth:`rhs` reads."""
@@ -118,53 +145,13 @@ class BatchPlants:
             idx = np.flatnonzero(left)
 
             def pick(v):
+                if isinstance(v, tuple):
+                    return tuple(pick(x) for x in v)
                 per_run = isinstance(v, np.ndarray) and v.shape[:1] == (self.n,)
                 return v[idx] if per_run else v
             self._subsets[key] = idx, types.SimpleNamespace(
                 **{k: pick(getattr(self, k)) for k in self._RHS_FIELDS})
         return self._subsets[key]
-
-    def rhs(self, t, x, u):
-        """:func:`twomr_control.model.make_body_rhs` over the batch (same operation order)."""
-        th, vx, vy, w = x[2], x[3], x[4], x[5]
-        alpha, beta, k, fs = self.alpha, self.beta, self.k, self.fs
-        if self.paper:
-            s3 = SQRT3_2
-            rw = self.r_o * w
-            v1 = vy + rw
-            v2 = -s3 * vx - 0.5 * vy + rw
-            v3 = s3 * vx - 0.5 * vy + rw
-        else:
-            (a1, b1, c1), (a2, b2, c2), (a3, b3, c3) = self.J
-            v1 = a1 * vx + b1 * vy + c1 * w
-            v2 = a2 * vx + b2 * vy + c2 * w
-            v3 = a3 * vx + b3 * vy + c3 * w
-        f1 = alpha * u[0] - beta * v1 - fs * np.arctan(k * v1)
-        f2 = alpha * u[1] - beta * v2 - fs * np.arctan(k * v2)
-        f3 = alpha * u[2] - beta * v3 - fs * np.arctan(k * v3)
-        if np.ndim(t) == 0:
-            if self.t_on <= t < self.t_off:
-                n = self.amp * np.cos(self.om * t + self.ph)
-                f1 = f1 + n * self.d[0]
-                f2 = f2 + n * self.d[1]
-                f3 = f3 + n * self.d[2]
-        elif not self.quiet:     # per-run sub-step times: the disturbance where it is on
-            on = (self.t_on <= t) & (t < self.t_off)
-            if on.any():
-                n = self.amp * np.cos(self.om * t + self.ph)
-                f1 = np.where(on, f1 + n * self.d[0], f1)
-                f2 = np.where(on, f2 + n * self.d[1], f2)
-                f3 = np.where(on, f3 + n * self.d[2], f3)
-        c, s = np.cos(th), np.sin(th)
-        if self.paper:
-            return (c * vx - s * vy, s * vx + c * vy, w,
-                    s3 * (f3 - f2) * self.inv_m + w * vy,
-                    (f1 - 0.5 * (f2 + f3)) * self.inv_m - w * vx,
-                    self.r_i * (f1 + f2 + f3))
-        return (c * vx - s * vy, s * vx + c * vy, w,
-                (a1 * f1 + a2 * f2 + a3 * f3) * self.inv_m + w * vy,
-                (b1 * f1 + b2 * f2 + b3 * f3) * self.inv_m - w * vx,
-                (c1 * f1 + c2 * f2 + c3 * f3) * self.inv_i)
 
     def step(self, u) -> None:
         """One control period: the RK4 sub-steps of :func:`rk4_step6`, then theta wrapped.

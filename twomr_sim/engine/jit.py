@@ -26,7 +26,7 @@ import os
 from twomr_control import model
 
 from . import integrator
-from .rebind import with_globals
+from .rebind import sources_digest, with_globals
 
 ENV = "TWOMR_JIT"
 _compiled = None     # (advance, kinds) once compiled; False if numba is missing
@@ -52,9 +52,15 @@ def _compile():
     jit = numba.njit(cache=True)
     # RK4 inlined (numba's IR): the right-hand side it is handed is then called
     # directly; passed on at run time it would keep the loop out of numba's cache
-    names = {"_paper": jit(model.rhs_paper), "_layout": jit(model.rhs_layout),
-             "_rk4": numba.njit(inline="always")(integrator.rk4_step6)}
-    advance = jit(with_globals(_advance, **names))
+    inline = numba.njit(inline="always")
+    dist = {"disturbance_forces": inline(model.disturbance_forces)}
+    names = {"_paper": jit(with_globals(model.rhs_paper, **dist)),
+             "_layout": jit(with_globals(model.rhs_layout, **dist)),
+             "_rk4": inline(integrator.rk4_step6)}
+    # numba's cache checks this file only: the loop's name carries a digest of the
+    # files compiled into it (the model's right-hand sides, RK4)
+    advance = jit(with_globals(_advance, qualname="_advance_"
+                               + sources_digest(model, integrator), **names))
 
     _compiled = (advance, {model.rhs_paper: 0, model.rhs_layout: 1})
     return _compiled
