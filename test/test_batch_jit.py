@@ -202,6 +202,24 @@ def test_every_engine_compiles_the_one_source_not_a_copy():
         assert compiled.py_func.__code__ is source.__code__, source.__name__
 
 
+def test_the_numpy_batch_runs_the_single_runs_plant_functions_not_copies():
+    from twomr_control import model
+    from twomr_sim.engine import batch_plants, plant
+    for (paper, quiet), f in batch_plants._RHS.items():
+        assert f.__code__ is (model.rhs_paper if paper else model.rhs_layout).__code__
+        assert f.__globals__["disturbance_forces"] is (
+            model.no_disturbance if quiet else model.disturbance_forces_arrays)
+    assert batch_plants._MOTOR_DRIVER.__code__ is plant.motor_driver.__code__
+    rng = np.random.default_rng(5)
+    v, prev = rng.normal(0.0, 1.0, 300), rng.normal(0.0, 1.0, 300)
+    v[:4] = (0.2, -0.2, np.nextafter(0.2, 0.0), -np.nextafter(0.2, 0.0))   # the band's edges
+    db = plant.dead_band_volts_arrays(v, 0.2)
+    sl = plant.slew_volts_arrays(v, prev, 0.3)
+    for r in range(300):                 # the twins equal the scalar functions exactly
+        assert db[r] == plant.dead_band_volts(float(v[r]), 0.2)
+        assert sl[r] == plant.slew_volts(float(v[r]), float(prev[r]), 0.3)
+
+
 def test_with_globals_shares_the_code_and_replaces_only_the_names_given():
     # the one rebinding every compiled engine uses (pure: jit.py calls it before numba)
     from twomr_control import model

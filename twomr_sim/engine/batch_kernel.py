@@ -90,7 +90,9 @@ _pose_as_published = _law_compiled(kinematics.pose_as_published,
 _low_pass_step = _jit(estimators.low_pass_step)
 _observer_predict = _jit(estimators.observer_predict)
 _observer_correct = _jit(estimators.observer_correct)
-_motor_driver = _jit(plant.motor_driver)
+_motor_driver = _law_compiled(plant.motor_driver,
+                              dead_band_volts=_jit(plant.dead_band_volts),
+                              slew_volts=_jit(plant.slew_volts))
 
 
 def _scalar_atan(x):

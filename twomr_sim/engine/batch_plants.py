@@ -24,7 +24,8 @@ from twomr_control.kinematics import body_jacobian
 from twomr_control.typed_params import typed
 
 from .integrator import quiet_period, rk4_step6, substeps
-from .plant import count_length, robot_params
+from .plant import (count_length, dead_band_volts_arrays, motor_driver, robot_params,
+                    slew_volts_arrays)
 from .rebind import with_globals
 
 __all__ = ["BatchPlants", "NOISE_BLOCK", "PERTURBABLE", "VECTOR"]
@@ -43,7 +44,7 @@ _NUMPY_MATH = types.SimpleNamespace(atan=np.arctan, cos=np.cos, sin=np.sin)
 
 
 def _on_arrays(rhs, disturbance):
-    """The model's right-hand side ``rhs`` itself (its code), run on (N,) arrays of runs."""
+    """Return the model's right-hand side ``rhs`` itself (its code) for (N,) arrays of runs."""
     return with_globals(rhs, rhs.__name__ + "_arrays", math=_NUMPY_MATH,
                         disturbance_forces=disturbance)
 
@@ -56,6 +57,12 @@ _RHS = {(paper, quiet): _on_arrays(model.rhs_paper if paper else model.rhs_layou
                                    model.no_disturbance if quiet
                                    else model.disturbance_forces_arrays)
         for paper in (True, False) for quiet in (True, False)}
+
+
+#: :func:`~.plant.motor_driver` itself, its dead band and slew limit on arrays of runs.
+_MOTOR_DRIVER = with_globals(motor_driver, "motor_driver_arrays",
+                             dead_band_volts=dead_band_volts_arrays,
+                             slew_volts=slew_volts_arrays)
 
 
 def _rk4(plants, t0: float, i: int, x, u):
@@ -199,14 +206,8 @@ class BatchPlants:
             self.history.append((x[:3], self._encoder_twist(x)))
 
     def _actuate(self, u):
-        """:meth:`Plant.actuate` over the batch: dead band, then the slew limit."""
-        db, slew = self.dead_band, self.slew_step
-        if db:
-            u = tuple(np.where((-db < ui) & (ui < db), 0.0, ui) for ui in u)
-        if slew:
-            u = tuple(p + np.minimum(np.maximum(ui - p, -slew), slew)
-                      for ui, p in zip(u, self.u_applied))
-        self.u_applied = u = tuple(u)
+        """:meth:`Plant.actuate` over the batch: the single run's motor driver on arrays."""
+        self.u_applied = u = _MOTOR_DRIVER(u, self.u_applied, self.dead_band, self.slew_step)
         return u
 
     def _rim(self, x):

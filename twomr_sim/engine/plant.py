@@ -51,24 +51,45 @@ def disturbance(values) -> Disturbance:
                        direction=tuple(p.disturbance_direction))
 
 
+def dead_band_volts(v: float, dead_band: float) -> float:
+    """Return ``v`` [V], or 0 inside the dead band ``(-dead_band, dead_band)`` [V]."""
+    return 0.0 if -dead_band < v < dead_band else v
+
+
+def slew_volts(v: float, prev: float, slew: float) -> float:
+    """Return ``v`` [V] moved at most ``slew`` [V per period] from ``prev`` [V]."""
+    return prev + min(max(v - prev, -slew), slew)
+
+
+def dead_band_volts_arrays(v, dead_band: float):
+    """:func:`dead_band_volts` over an array of runs (the numpy batch's twin)."""
+    return np.where((-dead_band < v) & (v < dead_band), 0.0, v)
+
+
+def slew_volts_arrays(v, prev, slew: float):
+    """:func:`slew_volts` over arrays of runs (the numpy batch's twin)."""
+    return prev + np.minimum(np.maximum(v - prev, -slew), slew)
+
+
 def motor_driver(u, prev, dead_band: float, slew: float) -> tuple:
     """Return the voltages a motor driver applies for the command ``u`` [V]: dead band, then slew.
 
     A command inside ``(-dead_band, dead_band)`` [V] gives 0; then each
     voltage moves at most ``slew`` [V per period] from ``prev``, the one
     applied over the last period (0 for either: no effect).  The single run
-    calls it on floats; the compiled batch has numba compile it (the numpy
-    batch's :meth:`~.batch_plants.BatchPlants._actuate` is its twin on arrays).
+    calls it on floats; the compiled batch has numba compile it, and the
+    numpy batch runs it on arrays with :func:`dead_band_volts_arrays` and
+    :func:`slew_volts_arrays` for :func:`dead_band_volts` and :func:`slew_volts`.
     """
     u0, u1, u2 = u[0], u[1], u[2]
     if dead_band != 0.0:
-        u0 = 0.0 if -dead_band < u0 < dead_band else u0
-        u1 = 0.0 if -dead_band < u1 < dead_band else u1
-        u2 = 0.0 if -dead_band < u2 < dead_band else u2
+        u0 = dead_band_volts(u0, dead_band)
+        u1 = dead_band_volts(u1, dead_band)
+        u2 = dead_band_volts(u2, dead_band)
     if slew != 0.0:
-        u0 = prev[0] + min(max(u0 - prev[0], -slew), slew)
-        u1 = prev[1] + min(max(u1 - prev[1], -slew), slew)
-        u2 = prev[2] + min(max(u2 - prev[2], -slew), slew)
+        u0 = slew_volts(u0, prev[0], slew)
+        u1 = slew_volts(u1, prev[1], slew)
+        u2 = slew_volts(u2, prev[2], slew)
     return (u0, u1, u2)
 
 
