@@ -298,8 +298,8 @@ else:                                           # a callback that never returns
     node.create_timer(0.05, lambda: time.sleep(60))
 if sys.argv[1] == "late_teardown":
     # the race a busy machine makes, forced: the main thread reaches the teardown
-    # after the traceback was due (1.5 s after the deadline's watcher armed it, as the
-    # context stopped) and before the deadline (2 s)
+    # after the traceback was due (4.5 s after the deadline's watcher armed it, as the
+    # context stopped) and before the deadline (5 s)
     inner = rclpy.spin
     def late_spin(node):
         try:
@@ -307,10 +307,10 @@ if sys.argv[1] == "late_teardown":
         finally:
             while any(t.name == "shutdown-deadline" for t in threading.enumerate()):
                 time.sleep(0.01)                # until the watcher has armed it
-            time.sleep(1.7)
+            time.sleep(4.7)
     rclpy.spin = late_spin
 print("spinning", flush=True)
-spin(node, grace=2.0)
+spin(node)                                      # the nodes' own grace, 5 s
 """
 
 
@@ -325,13 +325,15 @@ def test_a_node_whose_shutdown_hangs_still_exits_after_the_grace(tmp_path, where
         assert p.stdout.readline().strip() == "spinning"
         time.sleep(0.3)
         p.terminate()
-        _, err = p.communicate(timeout=30)   # 2 s grace; 30 s bounds a loaded machine
+        # 5 s grace: a loaded CI machine once took over 1.5 s to leave rclpy.spin after
+        # the SIGTERM (with a 2-s grace the traceback then showed spin); 30 s bounds it
+        _, err = p.communicate(timeout=30)
     finally:
         p.kill()
     assert p.returncode == -signal.SIGALRM == OVERRAN, (p.returncode, err)
     dumps = err.split("Timeout (")
     assert len(dumps) > 1 and "in <lambda>" in dumps[-1], err   # where it hung, last printed
-    if where == "late_teardown":      # the traceback due at 1.5 s came first, then the moved one
+    if where == "late_teardown":      # the traceback due at 4.5 s came first, then the moved one
         assert err.count("Timeout (") == 2 and "in late_spin" in dumps[1], err
 
 

@@ -172,3 +172,20 @@ def test_a_namespaced_lockstep_bag_reports_and_reruns_without_topic_flags(tmp_pa
     assert m["final_distance_to_ideal_end"] < 0.01 and m["incomplete_rows"] <= 1
     r = subprocess.run([TWOMR, "rerun", str(bag)], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stdout + r.stderr
+
+
+def test_a_stall_blames_the_node_the_kernel_holds_stopped_not_the_arrival_ages():
+    """A starved monitor has not seen the plant's resends: by the ages alone the last
+    wheel_voltages came after the last odometry (the plant's fault). The stopped
+    controller_node is the fact, and the reason names it."""
+    from twomr_sim.system.clock import SimClock, diagnose_stall
+    clock = SimClock(0.005)
+    clock.at(2, 0)
+    now = time.monotonic()
+    clock.seen = now - 4.0                                   # sim time stuck 4 s
+    clock.arrivals = {"/odom": now - 4.0, "/wheel_voltages": now - 3.99}
+    said = diagnose_stall(clock, now - 10.0, 3.0, lambda: ["controller_node"])
+    assert "no wheel_voltages from controller_node answering the odometry at t = 2.000 s" \
+        in said and "controller_node is stopped" in said, said
+    said = diagnose_stall(clock, now - 10.0, 3.0, lambda: [])     # nothing stopped: ages
+    assert "no odometry from plant_node after the last wheel_voltages" in said, said

@@ -76,10 +76,18 @@ def diagnose_stall(clock: SimClock, started_at: float, stall_timeout: float,
     else:
         since, what = clock.seen, f"sim time stuck at {clock.sim_time:.3f} s"
     ages = {n.rsplit("/", 1)[1]: now - t for n, t in clock.arrivals.items()}
-    stopped = [f"{name} is stopped (state T: SIGSTOP?)" for name in stopped_nodes()]
+    held = list(stopped_nodes())
+    stopped = [f"{name} is stopped (state T: SIGSTOP?)" for name in held]
     odom, volts = ages.get("odom"), ages.get("wheel_voltages")
+    # a node the kernel holds stopped is the fact; the arrival ages are a guess that a
+    # starved monitor (the plant's resends processed late) can get the wrong way round
     if odom is None:
         missing = "no odometry from plant_node yet"
+    elif "controller_node" in held and "plant_node" not in held:
+        missing = (f"no wheel_voltages from controller_node answering the odometry at "
+                   f"t = {clock.sim_time:.3f} s")
+    elif "plant_node" in held and "controller_node" not in held:
+        missing = "no odometry from plant_node after the last wheel_voltages"
     elif volts is None or volts > odom + 0.05:
         missing = (f"no wheel_voltages from controller_node answering the odometry at "
                    f"t = {clock.sim_time:.3f} s")
