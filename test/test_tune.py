@@ -110,7 +110,8 @@ def test_tune_verifies_and_exits_1_when_the_spec_is_missed(identified, tmp_path)
     text = out.read_text()
     assert "# MISSES THE SPEC" in text and "# Verified by 1 runs per law" in text
     assert "observer 10 rad/s, rho x 1, layer 1:" in r.stdout
-    assert "observer 5 rad/s, rho x 2, layer 0.5:" in r.stdout
+    assert "observer 5 rad/s, rho x 3, layer 0.5:" in r.stdout
+    assert "rho x 2.5, layer 0.5" not in r.stdout         # the lower floor from x 3 on
     assert "the paper's claims hold in" in r.stdout
     # PI verified on each bandwidth's own observer (every law's in the tuned file)
     pi = set(re.findall(r"observer (\S+) rad/s, rho x 1, layer 1: .*\(PI p50 (\S+),", r.stdout))

@@ -3,7 +3,8 @@
 Pure module (numpy, the standard library).  :func:`tune` is what ``twomr tune``
 and ``twomr commission`` run: :func:`~twomr_sim.commissioning.tuning.derive`
 for a few observer bandwidths (:data:`BANDWIDTHS`), translation ``rho``
-(:data:`RHO_SCALES`) and translation layer gain floors (:data:`LAYER_RATIOS`),
+(:data:`RHO_SCALES`) and translation layer gain floors (:data:`LAYER_RATIOS`,
+the lower from :data:`LOW_LAYER_FROM` on),
 each verified on the same draw of plants
 (:mod:`~twomr_sim.commissioning.verification`), PI and ISMC on the same draw
 with each bandwidth's observer (the tuned file gives every law the one
@@ -44,6 +45,10 @@ RHO_SCALES = (1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0)
 #: integral's poles together at ``-rho``; 0.5 leaves the second at ``-rho / 2``, which
 #: lets a faster ``rho`` into the search with less of the twist noise in the pose.
 LAYER_RATIOS = (1.0, 0.5)
+#: The lower floor is tried from this multiple of ``rho`` on [-]: above the observer's
+#: bandwidth (2.5), where it keeps room to adapt; below, it made the end error larger
+#: on every robot of ``bench/robots/`` (the second pole too slow).
+LOW_LAYER_FROM = 3.0
 #: ``a_hat / a_max`` above which the clamp is raised (the goal: below 0.8) [-].
 A_HAT_ROOM = 0.8
 #: The adaptation rate's divisor per step, and the most steps, when a raised clamp
@@ -140,6 +145,8 @@ def tune(ident, files, force: float, runs: int, seed: int, spec, workers: int = 
         others = baselines(bandwidth)
         pid = verification.percentiles(others["pid"])
         for rho_scale, layer in itertools.product(RHO_SCALES, LAYER_RATIOS):
+            if layer != tuning.LAYER_GAIN_RATIO and rho_scale < LOW_LAYER_FROM:
+                continue
             cand = derive(bandwidth, rho_scale, layer)
             what = f"  observer {bandwidth:g} rad/s, rho x {rho_scale:g}, layer {layer:g}"
             pinned = pinned_axes(cand)
@@ -229,6 +236,6 @@ def tune(ident, files, force: float, runs: int, seed: int, spec, workers: int = 
     return TuneResult(choices, notes, stats, verification.misses(st, spec))
 
 
-__all__ = ["A_HAT_ROOM", "BANDWIDTHS", "LAYER_RATIOS", "RATE_STEP", "RATE_STEPS", "RHO_SCALES",
-           "TuneResult", "checked", "claims_held", "judged_claims", "pinned_axes", "tune",
-           "tuned_blocks"]
+__all__ = ["A_HAT_ROOM", "BANDWIDTHS", "LAYER_RATIOS", "LOW_LAYER_FROM", "RATE_STEP",
+           "RATE_STEPS", "RHO_SCALES", "TuneResult", "checked", "claims_held", "judged_claims",
+           "pinned_axes", "tune", "tuned_blocks"]
