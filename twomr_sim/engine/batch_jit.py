@@ -153,15 +153,12 @@ def _constants(plants, ctrl, T: float):
 
 
 def _plant_constants(plants) -> np.ndarray:
-    """Per-run ``c`` of :func:`twomr_control.model.body_rhs_constants`, one row per run."""
+    """Return the plants' ``c`` (:func:`twomr_control.model.body_rhs_constants`), a row per run."""
     n = plants.n
 
     def col(v):
         return np.broadcast_to(np.asarray(v, float), (n,))
-    dist = (plants.amp, plants.om, plants.ph, plants.t_on, plants.t_off, *plants.d)
-    rows = [plants.inv_m, plants.inv_i, plants.alpha, plants.beta, plants.k, plants.fs,
-            plants.r_o, plants.r_i, *dist, *(v for row in plants.J for v in row)]
-    return np.ascontiguousarray(np.stack([col(v) for v in rows], axis=1))
+    return np.ascontiguousarray(np.stack([col(v) for v in plants.c], axis=1))
 
 
 def _parts(nsub: np.ndarray, threads: int) -> list:

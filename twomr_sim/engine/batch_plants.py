@@ -145,7 +145,7 @@ class BatchPlants:
     _RHS_FIELDS = ("c", "h", "paper", "quiet")
 
     def _active(self, i: int):
-        """``(idx, plants)``: the runs with more than ``i`` sub-steps, as :meth:`rhs` reads."""
+        """``(idx, plants)``: the runs with more than ``i`` sub-steps, as :func:`_rk4` reads."""
         left = self.n_sub > i
         key = int(np.count_nonzero(left))
         if key not in self._subsets:

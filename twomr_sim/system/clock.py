@@ -81,14 +81,13 @@ def diagnose_stall(clock: SimClock, started_at: float, stall_timeout: float,
     odom, volts = ages.get("odom"), ages.get("wheel_voltages")
     # a node the kernel holds stopped is the fact; the arrival ages are a guess that a
     # starved monitor (the plant's resends processed late) can get the wrong way round
+    if ("controller_node" in held) != ("plant_node" in held):
+        controller_silent = "controller_node" in held
+    else:
+        controller_silent = odom is not None and (volts is None or volts > odom + 0.05)
     if odom is None:
         missing = "no odometry from plant_node yet"
-    elif "controller_node" in held and "plant_node" not in held:
-        missing = (f"no wheel_voltages from controller_node answering the odometry at "
-                   f"t = {clock.sim_time:.3f} s")
-    elif "plant_node" in held and "controller_node" not in held:
-        missing = "no odometry from plant_node after the last wheel_voltages"
-    elif volts is None or volts > odom + 0.05:
+    elif controller_silent:
         missing = (f"no wheel_voltages from controller_node answering the odometry at "
                    f"t = {clock.sim_time:.3f} s")
     else:
