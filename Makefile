@@ -64,4 +64,4 @@ clean:
 	rm -rf build install log out .pytest_cache
 
 docs: $(STAMP)
-	$(PY) -m twomr_control.gen_docs
+	$(PY) -m twomr_control.contracts.gen_docs

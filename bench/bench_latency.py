@@ -36,8 +36,8 @@ def percentile(values, q: float) -> float:
 
 def compute_times(n: int = 20000) -> list:
     """Seconds per ``update`` of the paper's AISMC over the paper run's inputs (at most ``n``)."""
-    from twomr_control.config import load_scenario
-    from twomr_control.controllers import make_controller
+    from twomr_control.parameters.config import load_scenario
+    from twomr_control.laws.controllers import make_controller
     from twomr_sim.engine.simulator import simulate
     sc = load_scenario(ROOT / "config" / "paper_uturn.yaml")
     run = simulate(sc)

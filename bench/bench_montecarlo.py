@@ -30,7 +30,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from twomr_control.config import load_scenario  # noqa: E402
+from twomr_control.parameters.config import load_scenario  # noqa: E402
 from twomr_sim.analysis.study_plan import draw_table, load_ranges  # noqa: E402
 from twomr_sim.analysis.study_run import run_study  # noqa: E402
 from twomr_sim.engine import batch_jit  # noqa: E402

@@ -26,7 +26,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "bench"))
 
-from twomr_control.config import load_scenario  # noqa: E402
+from twomr_control.parameters.config import load_scenario  # noqa: E402
 from twomr_sim.engine import jit  # noqa: E402
 from twomr_sim.engine.simulator import simulate  # noqa: E402
 

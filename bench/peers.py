@@ -21,8 +21,8 @@ import math
 
 import numpy as np
 
-from twomr_control import model
-from twomr_control.controllers import make_controller
+from twomr_control.robot import model
+from twomr_control.laws.controllers import make_controller
 from twomr_sim.engine.plant import disturbance, robot_params
 from twomr_sim.engine.simulator import n_steps, reference_sampler
 

@@ -24,7 +24,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from twomr_control.config import load_scenario  # noqa: E402
+from twomr_control.parameters.config import load_scenario  # noqa: E402
 
 KIWI = "config/kiwi_encoders.yaml"
 ROBOTS = ("robot_a", "robot_b", "robot_c")

@@ -21,7 +21,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from twomr_control.config import load_scenario  # noqa: E402
+from twomr_control.parameters.config import load_scenario  # noqa: E402
 from twomr_sim.commissioning.excitation import size_for  # noqa: E402
 from twomr_sim.commissioning.identify import NotIdentifiable, identify  # noqa: E402
 from twomr_sim.commissioning.validation import identified_model, validate  # noqa: E402

@@ -24,7 +24,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from twomr_control.config import load_scenario  # noqa: E402
+from twomr_control.parameters.config import load_scenario  # noqa: E402
 from twomr_sim.analysis import claims, metrics  # noqa: E402
 from twomr_sim.engine.simulator import ideal_path, simulate  # noqa: E402
 
@@ -55,7 +55,7 @@ def identified_nominal() -> dict:
     fastest wheel, 120 s) with the kiwi encoders and noise [0.003, 0.003, 0.03], fitted
     on the first 75 % (identify's default holdout); every constant it identifies.
     """
-    from twomr_control.kinematics import layout_jacobian
+    from twomr_control.robot.kinematics import layout_jacobian
     from twomr_sim.commissioning.excitation import size_for
     from twomr_sim.commissioning.identify import identify
     plant = dict(COMBINED, disturbance_amplitude=0.0,

@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<!-- twomr's least-privilege SROS2 policy, written by twomr security policy from twomr_control/interfaces.py (twomr_msgs_docs/security.md) -->
+<!-- twomr's least-privilege SROS2 policy, written by twomr security policy from twomr_control/contracts/interfaces.py (twomr_msgs_docs/security.md) -->
 <policy version="0.2.0">
   <enclaves>
     <enclave path="/twomr/plant_node">

@@ -17,7 +17,7 @@ from launch_ros.substitutions import FindPackageShare
 
 
 def _nodes(context):
-    from twomr_control.params import NODES
+    from twomr_control.parameters.table import NODES
     from twomr_sim.system.plan import plan
     params = LaunchConfiguration("params_file").perform(context)
     lockstep = LaunchConfiguration("lockstep").perform(context).lower() == "true"

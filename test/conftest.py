@@ -43,7 +43,7 @@ def pytest_terminal_summary(terminalreporter):
 
 @pytest.fixture(scope="session")
 def paper_scenario():
-    from twomr_control.config import load_scenario
+    from twomr_control.parameters.config import load_scenario
     return load_scenario(PAPER_CONFIG)
 
 

@@ -6,8 +6,8 @@ of truth), so tests take the table's values and change what they need.
 
 from dataclasses import replace
 
-from twomr_control.model import NominalModel
-from twomr_control.params import defaults
+from twomr_control.robot.model import NominalModel
+from twomr_control.parameters.table import defaults
 from twomr_sim.engine.plant import disturbance, robot_params
 
 PLANT_DEFAULTS = defaults("plant_node")

@@ -215,7 +215,7 @@ def stop_processes(pids, grace: float = 5.0) -> list:
 
 def node_children(pid: int):
     """``{node name: pid}`` of a bring-up's node processes (children of ``pid``)."""
-    from twomr_control.params import NODES
+    from twomr_control.parameters.table import NODES
     found = {}
     for kid, args in child_processes(pid).items():
         for n in NODES:

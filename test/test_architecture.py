@@ -1,21 +1,24 @@
 """The house's import graph: no circles, and every import goes down the layers.
 
 Read from the source (``ast``), imports inside functions included: a lazy
-import is still a dependency.  The layers, bottom up (README's layout table):
+import is still a dependency.  The layers, bottom up (``twomr_msgs_docs/layout.md``):
 
-==========================================  =====
-room                                        rank
-==========================================  =====
-``twomr_control`` (the pure law and model)  0
-``twomr_control/ros``, ``engine``, ``system`` 1
-``analysis``                                2
-``commissioning``, ``bags``                 3
-``twomr_sim/ros``                           4
-``cli``                                     5
-==========================================  =====
+===============================================================  =====
+room                                                             rank
+===============================================================  =====
+``twomr_control.robot`` (layout, dynamics, odometry, URDF)       0
+``twomr_control.parameters`` (the table, typed structs, YAML)    1
+``twomr_control.laws``, ``.reference``, ``.contracts``           2
+``twomr_control.ros``, ``twomr_sim.engine``, ``twomr_sim.system``  3
+``twomr_sim.analysis``                                           4
+``twomr_sim.commissioning``, ``twomr_sim.bags``                  5
+``twomr_sim.ros``                                                6
+``twomr_sim.cli``                                                7
+===============================================================  =====
 
 A module may import its own room and any room of a lower rank, never a room
-of its own rank or above (the engine needs nothing of what reads its results).
+of its own rank or above (the engine needs nothing of what reads its results;
+the laws know the parameter table, the table knows no law).
 """
 
 import ast
@@ -25,10 +28,11 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 
-RANKS = {"twomr_control": 0, "twomr_control.ros": 1, "twomr_sim.engine": 1,
-         "twomr_sim.system": 1, "twomr_sim": 0, "twomr_sim.analysis": 2,
-         "twomr_sim.commissioning": 3, "twomr_sim.bags": 3, "twomr_sim.ros": 4,
-         "twomr_sim.cli": 5}
+RANKS = {"twomr_control": 0, "twomr_control.robot": 0, "twomr_control.parameters": 1,
+         "twomr_control.laws": 2, "twomr_control.reference": 2, "twomr_control.contracts": 2,
+         "twomr_control.ros": 3, "twomr_sim.engine": 3, "twomr_sim.system": 3,
+         "twomr_sim": 0, "twomr_sim.analysis": 4, "twomr_sim.commissioning": 5,
+         "twomr_sim.bags": 5, "twomr_sim.ros": 6, "twomr_sim.cli": 7}
 
 
 def _modules(folders=("twomr_control", "twomr_sim", "bench")) -> dict:
@@ -125,7 +129,7 @@ def test_the_circle_finder_finds_circles_and_nothing_else():
     edges = {"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}, "e": {"e"}}
     assert circles(edges) == [["a", "b", "c"]]
     assert upward({"twomr_sim.engine.batch": {"twomr_sim.analysis.metrics",
-                                              "twomr_control.model"}}) == \
+                                              "twomr_control.robot.model"}}) == \
         [("twomr_sim.engine.batch", "twomr_sim.analysis.metrics")]
     assert room("twomr_control.ros.node_common") == "twomr_control.ros"
     assert room("twomr_sim") == "twomr_sim" and room("run_all") is None
@@ -144,3 +148,17 @@ def test_every_package_module_has_a_room(folder):
 
 def test_every_import_goes_down_the_layers():
     assert upward(graph()) == []
+
+
+@pytest.mark.parametrize("folder", ["twomr_control", "twomr_sim"])
+def test_no_module_sits_outside_a_room(folder):
+    """Only the package's ``__init__.py`` stands at its top; every module is in a room."""
+    loose = [p.name for p in (ROOT / folder).glob("*.py") if p.name not in ("__init__.py",)]
+    assert loose == []
+
+
+def test_the_laws_know_the_table_and_the_table_knows_no_law():
+    edges = graph()
+    assert "twomr_control.parameters.typed" in edges["twomr_control.laws.controllers"]
+    assert not [b for a, bs in edges.items() if a.startswith("twomr_control.parameters")
+                for b in bs if b.startswith(("twomr_control.laws", "twomr_control.ros"))]

@@ -117,7 +117,7 @@ def test_rerun_with_other_gains_reports_the_difference(lockstep_bag, tmp_path):
 def test_report_of_a_real_time_recording_covers_the_profile_time_it_ran(tmp_path):
     """Real time: --duration is profile time; the report uses the complete rows and
     compares the run with the ideal path over the profile time it covered."""
-    from twomr_control.config import load_scenario
+    from twomr_control.parameters.config import load_scenario
     from twomr_sim.engine.simulator import ideal_path
     d = next_domain()
     bag, out = tmp_path / "rt", tmp_path / "report"

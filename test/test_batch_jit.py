@@ -8,7 +8,7 @@ of the two engines is compared: final poses, the window metrics, chattering, a_h
 import numpy as np
 import pytest
 
-from twomr_control.config import load_scenario
+from twomr_control.parameters.config import load_scenario
 from twomr_sim.engine import batch_jit
 from twomr_sim.engine.batch import simulate_batch
 
@@ -138,7 +138,7 @@ def test_the_threads_get_slices_of_about_equal_work():
 
 _RUN = """
 import sys
-from twomr_control.config import load_scenario
+from twomr_control.parameters.config import load_scenario
 from twomr_sim.engine import batch_kernel
 from twomr_sim.engine.batch import simulate_batch
 sc = load_scenario(sys.argv[1], overrides={"trajectory_node": {"duration": 0.5}})
@@ -167,7 +167,7 @@ def test_an_edited_model_is_compiled_afresh_not_run_from_a_stale_cache(tmp_path)
         digest, x = out.stdout.split()
         return digest, float(x)
     d0, x0 = run()
-    model = src / "twomr_control" / "model.py"
+    model = src / "twomr_control" / "robot" / "model.py"
     text = model.read_text()
     line = "    v1 = a1 * vx + b1 * vy + c1 * w           # v = J_b nu\n"   # rhs_layout
     assert text.count(line) == 1
@@ -180,7 +180,8 @@ def test_an_edited_model_is_compiled_afresh_not_run_from_a_stale_cache(tmp_path)
 def test_every_engine_compiles_the_one_source_not_a_copy():
     # the formulas the compiled engines run are the single run's own functions: numba
     # compiles their code objects, so a change to one reaches every engine
-    from twomr_control import controller_base, estimators, law, model
+    from twomr_control.laws import controller_base, estimators, law
+    from twomr_control.robot import model
     from twomr_sim.engine import batch_kernel, batch_lanes, integrator, jit, plant
     pairs = [(batch_kernel._tracking_error, law.tracking_error),
              (batch_kernel._sliding_variable, law.sliding_variable),
@@ -203,7 +204,7 @@ def test_every_engine_compiles_the_one_source_not_a_copy():
 
 
 def test_the_numpy_batch_runs_the_single_runs_plant_functions_not_copies():
-    from twomr_control import model
+    from twomr_control.robot import model
     from twomr_sim.engine import batch_plants, plant
     for (paper, quiet), f in batch_plants._RHS.items():
         assert f.__code__ is (model.rhs_paper if paper else model.rhs_layout).__code__
@@ -222,7 +223,7 @@ def test_the_numpy_batch_runs_the_single_runs_plant_functions_not_copies():
 
 def test_with_globals_shares_the_code_and_replaces_only_the_names_given():
     # the one rebinding every compiled engine uses (pure: jit.py calls it before numba)
-    from twomr_control import model
+    from twomr_control.robot import model
     from twomr_sim.engine import vmath
     from twomr_sim.engine.rebind import with_globals
     g = with_globals(model.rhs_layout, "rhs_layout_v", math=vmath)
@@ -241,7 +242,7 @@ def test_with_globals_shares_the_code_and_replaces_only_the_names_given():
 def test_the_single_run_calls_the_functions_the_kernel_compiles(monkeypatch):
     # each class's step goes through the module function the kernel compiles: with
     # the function replaced, the class's step fails
-    from twomr_control import controller_base, estimators
+    from twomr_control.laws import controller_base, estimators
     from twomr_sim.engine import plant
 
     def called(*args):

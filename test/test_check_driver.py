@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from twomr_control.kinematics import body_jacobian
+from twomr_control.robot.kinematics import body_jacobian
 from twomr_sim.commissioning import busy_machine
 from twomr_sim.commissioning import driver_check
 

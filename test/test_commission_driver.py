@@ -11,7 +11,7 @@ import subprocess
 import numpy as np
 import pytest
 
-from twomr_control.config import load_scenario
+from twomr_control.parameters.config import load_scenario
 from twomr_sim.bags.bag_report import until_reference_ends
 from twomr_sim.bags.reader import read_run
 from twomr_sim.commissioning.driver_runs import plan_runs, summary, summary_markdown, table

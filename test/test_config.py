@@ -2,9 +2,9 @@
 
 import pytest
 
-from twomr_control.config import ConfigError, load_scenario
-from twomr_control.params import NODES, ParamError, defaults, validate_node
-from twomr_control.typed_params import typed
+from twomr_control.parameters.config import ConfigError, load_scenario
+from twomr_control.parameters.table import NODES, ParamError, defaults, validate_node
+from twomr_control.parameters.typed import typed
 
 from conftest import PAPER_CONFIG
 
@@ -68,7 +68,7 @@ def test_namespaced_blocks_and_wildcard_use_sim_time(tmp_path):
 
 def test_blocks_apply_by_fully_qualified_name_as_ros_2_matches_them(tmp_path):
     """A normal multi-robot file: each robot's block, shared ones by wildcard, in order."""
-    from twomr_control.config import matches
+    from twomr_control.parameters.config import matches
     f = write(tmp_path, "controller_node:\n  ros__parameters:\n    rho: [1.0, 1.0, 1.0]\n"
                         "/robot1/controller_node:\n  ros__parameters:\n"
                         "    rho: [2.0, 2.0, 2.0]\n"

@@ -5,11 +5,11 @@ import math
 import numpy as np
 import pytest
 
-from twomr_control import model
-from twomr_control.controllers import make_controller
-from twomr_control.pid import PidController
-from twomr_control.sliding_mode import AdaptiveGain, SlidingModeController, switching_function
-from twomr_control.params import defaults
+from twomr_control.robot import model
+from twomr_control.laws.controllers import make_controller
+from twomr_control.laws.pid import PidController
+from twomr_control.laws.sliding_mode import AdaptiveGain, SlidingModeController, switching_function
+from twomr_control.parameters.table import defaults
 
 from model_helpers import CONTROLLER_DEFAULTS as V
 from model_helpers import paper_nominal_model
@@ -171,8 +171,8 @@ def test_make_controller_kinds():
 
 
 def test_state_extremes_keep_the_gain_range_and_the_largest_integral_term():
-    from twomr_control.controller_base import ControlOutput
-    from twomr_control.extremes import StateExtremes
+    from twomr_control.laws.controller_base import ControlOutput
+    from twomr_control.laws.extremes import StateExtremes
     ex = StateExtremes()
     assert ex.as_values()["steps"] == 0 and ex.as_values()["gain_max"] == ""
 
@@ -189,7 +189,7 @@ def test_state_extremes_keep_the_gain_range_and_the_largest_integral_term():
 
 
 def _estimated(kind, **kw):
-    from twomr_control.estimators import LowPass, TwistObserver
+    from twomr_control.laws.estimators import LowPass, TwistObserver
     est = LowPass((5.0, 5.0, 5.0)) if kind == "lowpass" else TwistObserver(
         NM.A_hat.tolist(), NM.B_hat.tolist(), (10.0, 10.0, 10.0))
     return SlidingModeController(NM, (4.0, 4.0, 8.0), (0.05, 0.05, 0.6), (0.0, 0.0, 0.0),
@@ -225,7 +225,7 @@ def test_disturbance_compensation_subtracts_the_observers_estimate():
     np.testing.assert_allclose(np.array(b.u_eq) - np.array(a.u_eq), NM.B_hat_inv @ d_hat,
                                atol=1e-12)
     assert np.abs(d_hat).max() > 0.1
-    from twomr_control.estimators import LowPass
+    from twomr_control.laws.estimators import LowPass
     with pytest.raises(ValueError, match="observer"):
         SlidingModeController(NM, (4.0, 4.0, 8.0), (0.05, 0.05, 0.6), (0.0, 0.0, 0.0),
                               "sat", None, 24.0, (1.0, 1.0, 4.0),

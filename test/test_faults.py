@@ -12,8 +12,8 @@ import time
 import numpy as np
 import pytest
 
-from twomr_control.param_spec import BOOL, DOUBLE, DOUBLE_ARRAY, INTEGER, STRING
-from twomr_control.params import NODES
+from twomr_control.parameters.spec import BOOL, DOUBLE, DOUBLE_ARRAY, INTEGER, STRING
+from twomr_control.parameters.table import NODES
 from twomr_sim.system.processes import OVERRAN
 
 from conftest import PAPER_CONFIG

@@ -11,11 +11,11 @@ runs it as the single-run law does.
 import numpy as np
 import pytest
 
-from twomr_control import model
-from twomr_control.config import load_scenario
-from twomr_control.controllers import make_controller, make_friction_compensation
-from twomr_control.params import defaults, validate_node
-from twomr_control.typed_params import typed
+from twomr_control.robot import model
+from twomr_control.parameters.config import load_scenario
+from twomr_control.laws.controllers import make_controller, make_friction_compensation
+from twomr_control.parameters.table import defaults, validate_node
+from twomr_control.parameters.typed import typed
 from twomr_sim.analysis import metrics
 from twomr_sim.engine.batch import simulate_batch
 from twomr_sim.engine.plant import robot_params

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 import yaml
 
-from twomr_control import trajectory
-from twomr_control.config import load_scenario
-from twomr_control.kinematics import body_jacobian
-from twomr_control.params import validate_node
+from twomr_control.reference import trajectory
+from twomr_control.parameters.config import load_scenario
+from twomr_control.robot.kinematics import body_jacobian
+from twomr_control.parameters.table import validate_node
 from twomr_sim.commissioning.excitation import path_extent, peak_wheel_speed, size_excitation
 from twomr_sim.commissioning.identified_params import params_yaml
 from twomr_sim.commissioning.identify import NotIdentifiable, identify, wheel_windows

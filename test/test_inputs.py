@@ -17,7 +17,7 @@ import pytest
 import yaml
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-from twomr_control.config import load_scenario
+from twomr_control.parameters.config import load_scenario
 from twomr_sim.analysis import claims, metrics
 from twomr_sim.bags.pairing import check_pairing, reference_rows, voltage_rows
 from twomr_sim.cli import main

@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from twomr_control.model import body_rhs_constants, make_body_rhs
+from twomr_control.robot.model import body_rhs_constants, make_body_rhs
 from twomr_sim.engine.integrator import advance, rk4_step, rk4_step6, substeps
 
 from model_helpers import paper_disturbance, paper_robot
@@ -50,7 +50,7 @@ def test_zero_order_hold_holds_input_and_time():
 
 
 def test_plant_noise_can_be_switched_on_and_off():
-    from twomr_control.params import defaults
+    from twomr_control.parameters.table import defaults
     from twomr_sim.engine.plant import Plant
     p = Plant(defaults("plant_node"))
     p.step((3.0, -2.0, 1.0))

@@ -1,4 +1,4 @@
-"""The control law written once (twomr_control/law.py): its twins, and that nobody copies it."""
+"""The control law written once (twomr_control/laws/law.py): its twins; nobody copies it."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from twomr_control import law
+from twomr_control.laws import law
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -89,7 +89,7 @@ def test_the_law_is_written_in_law_py_only():
         text = path.read_text()
         found += [f"{path.relative_to(ROOT)}: {p}" for p in _THE_LAW if re.search(p, text)]
     assert not found, found
-    text = (ROOT / "twomr_control" / "law.py").read_text()
+    text = (ROOT / "twomr_control" / "laws" / "law.py").read_text()
     assert all(re.search(p, text) for p in _THE_LAW)          # the patterns find the law
 
 

@@ -1,5 +1,6 @@
 """Packaging and style: flake8 and pep257 clean, package.xml and setup.py agree."""
 
+import re
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
@@ -74,7 +75,8 @@ def test_ci_runs_exactly_the_readme_test_command():
 
 
 def test_generated_docs_are_up_to_date():
-    r = subprocess.run([sys.executable, "-m", "twomr_control.gen_docs", "--check"], cwd=ROOT,
+    r = subprocess.run([sys.executable, "-m", "twomr_control.contracts.gen_docs", "--check"],
+                       cwd=ROOT,
                        capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
 
@@ -128,9 +130,21 @@ def test_launch_file_starts_what_bringup_starts(monkeypatch):
 
 
 def test_launch_file_refuses_a_bad_override_before_starting(monkeypatch):
-    from twomr_control.config import ConfigError
+    from twomr_control.parameters.config import ConfigError
     cfg = str(ROOT / "config" / "paper_uturn.yaml")
     with pytest.raises(ConfigError, match=r"controller_node.controller = 'bogus' is refused: "
                        r"expected one of 'aismc', 'ismc', 'pid'"):
         _launch_with_stand_ins(monkeypatch, {"params_file": cfg, "lockstep": "false",
                                              "controller": "bogus"})
+
+
+def test_the_readme_is_a_front_door():
+    """Short, with the two commands, one figure that exists, and links into the docs;
+    the detail lives in ``twomr_msgs_docs/`` (whose paths test_layout.py checks)."""
+    text = (ROOT / "README.md").read_text()
+    assert len(text.splitlines()) <= 160
+    figures = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", text)
+    assert len(figures) == 1 and (ROOT / figures[0]).is_file(), figures
+    links = re.findall(r"\]\((twomr_msgs_docs/[^)]+\.md)\)", text)
+    assert "twomr_msgs_docs/usage.md" in links and "twomr_msgs_docs/layout.md" in links
+    assert all((ROOT / link).is_file() for link in links), links

@@ -15,7 +15,7 @@ import time
 import numpy as np
 import pytest
 
-from twomr_control.trajectory import PAPER_UTURN, Profile, integrate_path
+from twomr_control.reference.trajectory import PAPER_UTURN, Profile, integrate_path
 
 from conftest import PAPER_CONFIG
 from ros_helpers import (BIN, child_processes, next_domain, node_children, ros_env, ros_node,
@@ -108,7 +108,7 @@ def test_lockstep_soak(tmp_path):
     """Memory, the adaptive gain and the integral term over a long lockstep run.
 
     Every step counts: the controller's /diagnostics report the extremes of a_hat and
-    of the integral term since start (twomr_control.extremes), so this test listens at
+    of the integral term since start (twomr_control.laws.extremes), so this test listens at
     1 Hz instead of to every 200-Hz state message (which cost a third of the run).
     """
     minutes = float(os.environ.get("TWOMR_SOAK_MINUTES", "1.5"))

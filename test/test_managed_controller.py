@@ -2,8 +2,8 @@
 
 import pytest
 
-from twomr_control.controllers import make_controller
-from twomr_control.params import defaults
+from twomr_control.laws.controllers import make_controller
+from twomr_control.parameters.table import defaults
 
 from conftest import PAPER_CONFIG
 from ros_helpers import (controller_peer, next_domain, odom_msg, ros_node, service_answer,

@@ -62,7 +62,7 @@ def test_the_final_distance_is_the_true_poses_and_says_so():
     """A run with the true state (a simulation) ends where the robot is, not where its
     noisy odometry says; the errors name the controller's estimate and the true twist."""
     from pathlib import Path
-    from twomr_control.config import load_scenario
+    from twomr_control.parameters.config import load_scenario
     from twomr_sim.engine.simulator import ideal_path, simulate
     paper = Path(__file__).resolve().parents[1] / "config" / "paper_uturn.yaml"
     noise = {"odom_pose_noise_std": [0.02, 0.02, 0.0],

@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from twomr_control import kinematics, model
-from twomr_control.model import NominalModel
+from twomr_control.robot import kinematics, model
+from twomr_control.robot.model import NominalModel
 
 from model_helpers import paper_disturbance, paper_robot
 
@@ -162,7 +162,7 @@ def test_paper_eq11_form():
 # mistake it is for: the test applies that mistake to the model as a wrapper (a
 # mutant) and asserts that the check rejects it.
 
-from twomr_control.sliding_mode import SlidingModeController  # noqa: E402
+from twomr_control.laws.sliding_mode import SlidingModeController  # noqa: E402
 from twomr_sim.engine.integrator import rk4_step  # noqa: E402
 
 
@@ -329,8 +329,8 @@ def test_power_balance_friction_and_damping_take_energy(seed):
 def test_the_disturbance_twin_equals_the_disturbance_forces():
     # the numpy batch runs rhs_paper / rhs_layout themselves with this twin: each run's
     # amplitude, frequency and phase, at each run's own sub-step time, at the window's edges
-    from twomr_control.model import (disturbance_forces, disturbance_forces_arrays,
-                                     no_disturbance)
+    from twomr_control.robot.model import (disturbance_forces, disturbance_forces_arrays,
+                                           no_disturbance)
     rng = np.random.default_rng(11)
     n = 400
     f = [rng.normal(0.0, 5.0, n) for _ in range(3)]

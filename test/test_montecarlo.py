@@ -11,7 +11,7 @@ import subprocess
 import numpy as np
 import pytest
 
-from twomr_control.config import load_scenario
+from twomr_control.parameters.config import load_scenario
 from twomr_sim.analysis import metrics, sobol
 from twomr_sim.engine import batch_jit
 from twomr_sim.engine.batch import run_metrics, simulate_batch
@@ -286,7 +286,7 @@ def test_margin_does_not_simulate_plants_too_stiff_to_integrate(tmp_path):
     """Far out the default ranges reach plants of near-zero mass or inertia, whose
     stable step needs millions of RK4 sub-steps a period (hours a run); those runs
     fail without being simulated, and margin.md says how many at each factor."""
-    from twomr_control.params import spec_map
+    from twomr_control.parameters.table import spec_map
     from twomr_sim.analysis import margin
     from twomr_sim.engine.batch_plants import BatchPlants
     r = subprocess.run([str(BIN / "twomr"), "montecarlo", "--margin", "--runs", "10",

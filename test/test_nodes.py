@@ -8,8 +8,8 @@ import math
 
 import pytest
 
-from twomr_control.controllers import make_controller
-from twomr_control.params import defaults
+from twomr_control.laws.controllers import make_controller
+from twomr_control.parameters.table import defaults
 from twomr_sim.engine.plant import Plant
 
 from conftest import PAPER_CONFIG

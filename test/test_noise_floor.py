@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from twomr_control.config import load_scenario
+from twomr_control.parameters.config import load_scenario
 from twomr_sim.analysis.noise_floor import noise_floor
 
 from conftest import PAPER_CONFIG

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from twomr_control.config import load_scenario
+from twomr_control.parameters.config import load_scenario
 from twomr_sim.analysis import claims, metrics
 from twomr_sim.engine.simulator import ideal_path, simulate
 

@@ -61,7 +61,7 @@ def test_claim5_gain_rises_with_disturbance(paper_runs):
 
 
 def test_claim6_return_to_start(paper_runs):
-    from twomr_control.trajectory import PAPER_UTURN, Profile, integrate_path
+    from twomr_control.reference.trajectory import PAPER_UTURN, Profile, integrate_path
     _, xs, ys, _ = integrate_path(Profile(PAPER_UTURN, 50.0), 50.0, 0.001)
     d = {k: np.hypot(r[0]["x"][-1] - xs[-1], r[0]["y"][-1] - ys[-1])
          for k, r in paper_runs.items()}

@@ -8,10 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from twomr_control import law
-from twomr_control.controllers import make_controller
-from twomr_control.kinematics import pose_as_published, quaternion_yaw, yaw_quaternion
-from twomr_control.pose_integral import PoseIntegral
+from twomr_control.laws import law
+from twomr_control.laws.controllers import make_controller
+from twomr_control.robot.kinematics import pose_as_published, quaternion_yaw, yaw_quaternion
+from twomr_control.laws.pose_integral import PoseIntegral
 
 ROOT = Path(__file__).resolve().parents[1]
 KIWI = ROOT / "config" / "kiwi_encoders.yaml"
@@ -81,7 +81,7 @@ def test_a_saturated_step_moves_the_reference_with_the_robot():
 
 
 def _values(**over):
-    from twomr_control.config import load_scenario
+    from twomr_control.parameters.config import load_scenario
     return dict(load_scenario(KIWI).controller, **over)
 
 
@@ -93,7 +93,7 @@ def test_the_law_refuses_a_pose_integral_it_cannot_hold():
 
 
 def test_the_table_refuses_the_combination_in_one_line():
-    from twomr_control.config import ConfigError, load_scenario
+    from twomr_control.parameters.config import ConfigError, load_scenario
     with pytest.raises(ConfigError, match="integral_error .*friction_compensation or "
                        "disturbance_compensation"):
         load_scenario(ROOT / "config" / "paper_uturn.yaml",
@@ -130,7 +130,7 @@ def _end_error(run, scenario) -> float:
 def test_the_pose_integral_ends_on_the_path_where_the_twist_integral_misses_it():
     """kiwi_encoders.yaml without noise: the shipped estimate integral ends 5 mm off the
     U-turn's end; the pose integral with the observer's d_hat ends within 0.5 mm."""
-    from twomr_control.config import load_scenario
+    from twomr_control.parameters.config import load_scenario
     from twomr_sim.engine.simulator import simulate
     stock = load_scenario(KIWI)
     pose = load_scenario(KIWI, overrides={"controller_node": {
@@ -149,7 +149,7 @@ def test_a_batch_with_the_pose_integral_ends_where_the_single_run_ends(engine):
     Without encoders: with quantized counts, an ulp of difference in the plant (the
     kernel's own sin and cos) can flip one count in 50 s, and the pose integral, which
     reads the simulator's continuous pose, then carries that count to micrometres."""
-    from twomr_control.config import load_scenario
+    from twomr_control.parameters.config import load_scenario
     from twomr_sim.engine.batch import simulate_batch
     from twomr_sim.engine.simulator import simulate
     if engine == "numba":

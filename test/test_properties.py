@@ -7,10 +7,10 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from twomr_control.controllers import make_controller
-from twomr_control.param_spec import BOOL, DOUBLE, DOUBLE_ARRAY, INTEGER, STRING, ParamError
-from twomr_control.param_rules import check_consistency
-from twomr_control.params import spec_map
+from twomr_control.laws.controllers import make_controller
+from twomr_control.parameters.spec import BOOL, DOUBLE, DOUBLE_ARRAY, INTEGER, STRING, ParamError
+from twomr_control.parameters.rules import check_consistency
+from twomr_control.parameters.table import spec_map
 
 SPECS = spec_map("controller_node")
 
@@ -102,7 +102,7 @@ def test_any_finite_input_gives_bounded_output_or_a_clean_refusal(values, steps)
 @given(st.sampled_from(["aismc", "ismc", "pid"]),
        st.lists(st.tuples(mvec, mvec), min_size=1, max_size=50))
 def test_physical_inputs_with_paper_gains_are_never_refused(kind, steps):
-    from twomr_control.params import defaults
+    from twomr_control.parameters.table import defaults
     c = make_controller({**defaults("controller_node"), "controller": kind})
     for z, z_d in steps:
         out = c.update(z, z_d, 0.005)

@@ -1,4 +1,5 @@
-"""The README's examples run as written: the blocks between readme-examples markers.
+"""The usage page's examples run as written: the blocks between readme-examples markers
+of ``twomr_msgs_docs/usage.md`` (the README links there).
 
 Each line is run in order with bash, as a user would from the repository's folder
 (here a fresh folder whose ``config`` is the repository's, ``.venv/bin/`` this
@@ -15,13 +16,14 @@ import pytest
 from ros_helpers import BIN, ROOT, next_domain, ros_env
 
 pytestmark = [pytest.mark.dds, pytest.mark.slow]
+USAGE = ROOT / "twomr_msgs_docs" / "usage.md"
 
 
 def readme_blocks() -> list:
-    """The command lines of each of README.md's examples blocks (comments cut off)."""
-    text = (ROOT / "README.md").read_text()
+    """The command lines of each of usage.md's examples blocks (comments cut off)."""
+    text = USAGE.read_text()
     blocks = re.findall(r"<!-- readme-examples: run -->\s*```sh\n(.*?)```", text, re.S)
-    assert blocks, "README.md has no readme-examples block"
+    assert blocks, "twomr_msgs_docs/usage.md has no readme-examples block"
     return [[ln for ln in (line.split("  #")[0].strip() for line in b.splitlines()) if ln]
             for b in blocks]
 

@@ -9,11 +9,11 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from twomr_control import kinematics, model
-from twomr_control.controllers import make_controller
-from twomr_control.sliding_mode import AdaptiveGain
-from twomr_control.estimators import LowPass, TwistObserver
-from twomr_control.params import ParamError, defaults, validate_node
+from twomr_control.robot import kinematics, model
+from twomr_control.laws.controllers import make_controller
+from twomr_control.laws.sliding_mode import AdaptiveGain
+from twomr_control.laws.estimators import LowPass, TwistObserver
+from twomr_control.parameters.table import ParamError, defaults, validate_node
 from twomr_sim.engine.plant import Plant
 
 from conftest import PAPER_CONFIG
@@ -330,7 +330,7 @@ def test_the_paper_robot_keeps_its_step_and_a_stiffer_one_gets_a_shorter_one():
 def _encoder_heading_drift(monkeypatch, shorten: bool) -> float:
     """Heading [rad] the stiff robot's encoders miss over 10 s of the U-turn's straight."""
     import twomr_sim.engine.plant as plant_module
-    from twomr_control.config import load_scenario
+    from twomr_control.parameters.config import load_scenario
     from twomr_sim.engine.simulator import simulate
     if not shorten:
         monkeypatch.setattr(plant_module, "stable_step", lambda p: math.inf)

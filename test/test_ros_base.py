@@ -13,13 +13,13 @@ import time
 import numpy as np
 import pytest
 
-from twomr_control.config import load_scenario
-from twomr_control.description import urdf
-from twomr_control.kinematics import layout_jacobian
-from twomr_control.params import defaults
-from twomr_control.reference_limits import ReferenceLimiter
-from twomr_control.wheel_odometry import (WheelOdometry, arc_step, twist_from_joint_speeds,
-                                          wheel_joint_speeds)
+from twomr_control.parameters.config import load_scenario
+from twomr_control.robot.description import urdf
+from twomr_control.robot.kinematics import layout_jacobian
+from twomr_control.parameters.table import defaults
+from twomr_control.laws.reference_limits import ReferenceLimiter
+from twomr_control.robot.wheel_odometry import (WheelOdometry, arc_step,
+                                                twist_from_joint_speeds, wheel_joint_speeds)
 
 from ros_helpers import next_domain, ros_node, start_node, write_params
 
@@ -332,7 +332,7 @@ def test_a_ros2_control_shaped_base_is_tracked_as_the_odometry_fed_run(
     assert math.hypot(x - off["x"][-1], y - off["y"][-1]) < 0.01
     assert wheel_odom.header.frame_id == "odom" and wheel_odom.child_frame_id == "base_link"
     if feedback == "open_loop":                   # the reference path, not the robot's
-        from twomr_control.wheel_odometry import arc_step
+        from twomr_control.robot.wheel_odometry import arc_step
         pose = (0.0, 0.0, 0.0)
         for k in range(1, len(off["t"])):         # the reference in force over each step
             pose = arc_step(pose, (off["vx_d"][k - 1], off["vy_d"][k - 1], off["w_d"][k - 1]),
@@ -514,7 +514,7 @@ def test_report_tells_odometry_error_from_control_error_with_ground_truth(tmp_pa
 def test_a_driver_base_may_publish_joint_states_ground_truth_and_tf():
     """bringup --driver: what a base publishes beside odom is its own, not another
     system's; without --driver a second plant on joint_states is foreign."""
-    from twomr_control.interfaces import expected_graph
+    from twomr_control.contracts.interfaces import expected_graph
     from twomr_sim.system.foreign import Endpoint, foreign_endpoints
     topics = expected_graph("/", description=True)
     base = {"/odom", "/joint_states", "/ground_truth/odom", "/robot_description", "/tf"}
@@ -552,9 +552,9 @@ def test_rerun_of_a_limited_run_takes_the_recorded_reference_as_it_is(tmp_path):
 
 def test_wheel_odometry_never_moves_time_back_nor_takes_a_nan_nor_integrates_a_gap():
     import math
-    from twomr_control.kinematics import layout_jacobian
-    from twomr_control.params import defaults
-    from twomr_control.wheel_odometry import WheelOdometry
+    from twomr_control.robot.kinematics import layout_jacobian
+    from twomr_control.parameters.table import defaults
+    from twomr_control.robot.wheel_odometry import WheelOdometry
     v = defaults("controller_node")
     odo = WheelOdometry(layout_jacobian(v, "nominal_"), 0.05, max_gap=0.5)
     odo.update(0, (10.0, 10.0, 10.0))                  # spinning in place

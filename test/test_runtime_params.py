@@ -14,8 +14,8 @@ import math
 
 import pytest
 
-from twomr_control.param_spec import FIXED
-from twomr_control.params import NODES, spec_map
+from twomr_control.parameters.spec import FIXED
+from twomr_control.parameters.table import NODES, spec_map
 
 from ros_helpers import next_domain, odom_msg
 

@@ -5,9 +5,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from twomr_control import typed_params
-from twomr_control.config import load_scenario
-from twomr_control.scenario import Scenario
+from twomr_control.parameters import typed as typed_params
+from twomr_control.parameters.config import load_scenario
+from twomr_control.parameters.scenario import Scenario
 from twomr_sim.engine.batch import simulate_batch
 from twomr_sim.engine.simulator import simulate
 

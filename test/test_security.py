@@ -7,8 +7,8 @@ import xml.etree.ElementTree as ET
 
 import pytest
 
-from twomr_control.interfaces import NODES, PRINCIPALS, node_interfaces
-from twomr_control.security_policy import enclave_path, policy_xml
+from twomr_control.contracts.interfaces import NODES, PRINCIPALS, node_interfaces
+from twomr_control.contracts.security_policy import enclave_path, policy_xml
 
 from conftest import PAPER_CONFIG
 from ros_helpers import BIN, next_domain, ros_env, ros_node, start_node, stop_bringup, write_params

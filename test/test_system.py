@@ -9,7 +9,7 @@ import time
 import numpy as np
 import pytest
 
-from twomr_control.interfaces import ROS_INFRASTRUCTURE, expected_graph
+from twomr_control.contracts.interfaces import ROS_INFRASTRUCTURE, expected_graph
 from twomr_sim.analysis import metrics
 from twomr_sim.bags.bag_source import custom_data
 from twomr_sim.bags.reader import read_run
@@ -232,7 +232,7 @@ KIWI_OVERRIDES = {
 def test_lockstep_real_base_sensors_match_offline(tmp_path):
     """Encoders, delay, slew, dead band, layout and observer through the three nodes
     (5 s of config/kiwi_encoders.yaml): the nodes' arithmetic equals the offline run's."""
-    from twomr_control.config import load_scenario
+    from twomr_control.parameters.config import load_scenario
     d = next_domain()
     bag = tmp_path / "bag"
     kiwi = PAPER_CONFIG.parent / "kiwi_encoders.yaml"
@@ -262,7 +262,7 @@ def test_executables_help():
                            timeout=30)
         assert r.returncode == 0 and "parameters:" in r.stdout, name
         # one notion of read-only: what the descriptor, the callback and the docs use
-        from twomr_control.params import NODES
+        from twomr_control.parameters.table import NODES
         text = " ".join(r.stdout.split())
         for spec in NODES[name]:
             assert f"{spec.name} ({spec.type}, default {spec.default!r}; run-time change: " \
@@ -310,7 +310,7 @@ def test_namespaced_blocks_mean_the_same_offline_and_in_lockstep(tmp_path):
     """One multi-robot file: root nodes take the controller_node block, /robot1's nodes
     the /robot1/controller_node block (ROS 2 matches blocks by fully qualified name),
     in lockstep as offline; rerun of each bag agrees exactly."""
-    from twomr_control.config import load_scenario
+    from twomr_control.parameters.config import load_scenario
     f = tmp_path / "robots.yaml"
     f.write_text(PAPER_CONFIG.read_text() + "\n/robot1/controller_node:\n  ros__parameters:\n"
                  "    rho: [2.0, 2.0, 5.0]\n")

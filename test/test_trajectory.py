@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from twomr_control import trajectory
-from twomr_control.params import defaults
-from twomr_control.trajectory import PAPER_UTURN, Profile
+from twomr_control.reference import trajectory
+from twomr_control.parameters.table import defaults
+from twomr_control.reference.trajectory import PAPER_UTURN, Profile
 
 
 def test_paper_uturn_values():
@@ -106,7 +106,7 @@ def test_the_ideal_path_of_a_steady_profile_is_the_stage_by_stage_one(t_start, t
 
 
 def test_an_excitation_with_a_rest_is_zero_then_the_same_multisine_shifted():
-    from twomr_control.params import ParamError, validate_node
+    from twomr_control.parameters.table import ParamError, validate_node
     args = ((0.2, 0.1, 0.8), (0.1, 1.5), 4)
     plain = trajectory.Excitation(*args, 10.0)
     rested = trajectory.Excitation(*args, 13.0, rest=3.0)

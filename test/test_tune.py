@@ -11,7 +11,7 @@ import subprocess
 import numpy as np
 import pytest
 
-from twomr_control.config import load_scenario
+from twomr_control.parameters.config import load_scenario
 from twomr_sim.analysis.spec import Bound, Spec
 from twomr_sim.commissioning.identification_report import report_json
 from twomr_sim.commissioning import loop, tuner, tuning, verification

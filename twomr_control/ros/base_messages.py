@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 
-from ..kinematics import yaw_quaternion
+from ..robot.kinematics import yaw_quaternion
 
 
 def set_planar_odometry(msg, stamp, pose, twist) -> None:

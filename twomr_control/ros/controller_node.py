@@ -13,7 +13,7 @@ Out: ``wheel_voltages`` (std_msgs/Float64MultiArray, 3 values [V]; the topic
      ``~/status``; with ``measurement: joint_states`` its wheel odometry on
      ``odom`` and, with ``publish_tf``, ``/tf``.
 
-The math is :func:`twomr_control.controllers.make_controller`; this node
+The math is :func:`twomr_control.laws.controllers.make_controller`; this node
 converts messages, decides *when* to compute and what to do without data:
 until it has valid odometry and a reference that is not stale it holds 0 V.
 
@@ -37,11 +37,11 @@ from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from ..controllers import event_dt, make_controller
-from ..extremes import StateExtremes
-from ..interfaces import stamped_commands_topic
-from ..kinematics import quaternion_yaw
-from ..param_spec import REBUILD, RESET
+from ..laws.controllers import event_dt, make_controller
+from ..laws.extremes import StateExtremes
+from ..contracts.interfaces import stamped_commands_topic
+from ..robot.kinematics import quaternion_yaw
+from ..parameters.spec import REBUILD, RESET
 from .base_messages import finite, stamp_ns
 from .controller_state import ZERO3, StateTopics
 from .joint_states_input import JointStatesInput
@@ -383,7 +383,7 @@ class ControllerNode(JointStatesInput, Node):
 
         Keys: controller, holding (the reason, or empty), saturated (last step),
         dropped, extra_publishers (empty, or who publishes on odom / cmd_vel), and
-        since start (:class:`~twomr_control.extremes.StateExtremes`): steps,
+        since start (:class:`~twomr_control.laws.extremes.StateExtremes`): steps,
         gain_min, gain_max, integral_term_max.
         """
         extra = self.watch.describe()

@@ -17,9 +17,9 @@ from nav_msgs.msg import Odometry
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from ..interfaces import frame_ids
-from ..kinematics import layout_jacobian, quaternion_yaw
-from ..wheel_odometry import WheelOdometry, speeds_from_positions, twist_from_joint_speeds
+from ..contracts.interfaces import frame_ids
+from ..robot.kinematics import layout_jacobian, quaternion_yaw
+from ..robot.wheel_odometry import WheelOdometry, speeds_from_positions, twist_from_joint_speeds
 from .base_messages import (covariance_diagonal, finite, odom_transform, set_planar_odometry,
                             set_transform_from, stamp_ns)
 from .controller_state import ZERO3

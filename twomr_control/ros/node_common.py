@@ -2,7 +2,7 @@
 
 A node's process (entry point, spin, bounded shutdown) is :mod:`.node_process`.
 
-Parameters (:class:`NodeParameters`) come from :mod:`twomr_control.params`.
+Parameters (:class:`NodeParameters`) come from :mod:`twomr_control.parameters.table`.
 
 Every node declares its parameters from the specs (description with unit,
 range, read-only flag in the ``ParameterDescriptor``), checks the values
@@ -23,10 +23,10 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.parameter import Parameter
 
-from .. import config as params_file
-from ..param_spec import BOOL, DOUBLE, DOUBLE_ARRAY, INTEGER, STRING, STRING_ARRAY, ParamError
-from ..param_rules import check_consistency
-from ..params import NODES, spec_map
+from ..parameters import config as params_file
+from ..parameters.spec import BOOL, DOUBLE, DOUBLE_ARRAY, INTEGER, STRING, STRING_ARRAY, ParamError
+from ..parameters.rules import check_consistency
+from ..parameters.table import NODES, spec_map
 
 _ROS_TYPE = {DOUBLE: ParameterType.PARAMETER_DOUBLE,
              DOUBLE_ARRAY: ParameterType.PARAMETER_DOUBLE_ARRAY,

@@ -144,7 +144,7 @@ def node_main(node_cls, name: str, description: str):
     """Make the ``main(args=None)`` of a node executable: ``--help``, init, spin, shutdown.
 
     What the node cannot start with is one line on stderr and exit 2: an
-    environment rclpy cannot use (:func:`~twomr_control.environment.ros_env_problem`),
+    environment rclpy cannot use (:func:`~twomr_control.contracts.environment.ros_env_problem`),
     ROS arguments rcl cannot parse (a list mixing ints and floats, say).
     Ctrl-C while the node is being built ends it with 130, no traceback.
     """
@@ -152,7 +152,7 @@ def node_main(node_cls, name: str, description: str):
         import rclpy
         from rclpy._rclpy_pybind11 import RCLInvalidROSArgsError
 
-        from ..environment import ros_env_problem
+        from ..contracts.environment import ros_env_problem
         argv = sys.argv if args is None else args
         problem = ros_env_problem()
         if problem is not None:

@@ -1,7 +1,7 @@
 """``trajectory_node``: publishes the desired body twist on ``cmd_vel``.
 
 Out: ``cmd_vel`` (geometry_msgs/Twist, or TwistStamped with ``stamped``).
-The profile is :mod:`twomr_control.trajectory`; after ``duration`` it
+The profile is :mod:`twomr_control.reference.trajectory`; after ``duration`` it
 publishes a zero twist (stop) unless ``loop`` restarts it.
 
 Timing: on a timer of ``publish_period`` the profile runs from the first
@@ -23,7 +23,7 @@ from geometry_msgs.msg import Twist, TwistStamped
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
-from .. import trajectory
+from ..reference import trajectory
 from .node_common import OBSERVER_NODES, NodeParameters
 from .node_process import node_main
 

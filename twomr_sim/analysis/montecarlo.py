@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from twomr_control.params import spec_map
+from twomr_control.parameters.table import spec_map
 
 from . import claims as paper_claims
 from . import sobol

@@ -5,7 +5,7 @@ and tracks it perfectly (``z = z_d`` at every sample) drives the true twist
 ``nu = z_d - n``: the true pose integrates the noise and random-walks away
 from the reference path.  With white noise of standard deviation ``std`` per
 sample, held over each control period ``T``, this module integrates that
-true twist (exact arcs, :func:`twomr_control.wheel_odometry.arc_step`'s
+true twist (exact arcs, :func:`twomr_control.robot.wheel_odometry.arc_step`'s
 formula on arrays) for many seeds and gives the distribution of the end's
 distance to the noise-free end: a floor no twist-feedback law can beat on
 average, and the yardstick ``twomr tune`` and ``twomr commission`` hold

@@ -99,7 +99,7 @@ def readable_name(column: str) -> str:
     components are named as its meaning has them (twist vx, vy, w; pose x, y,
     theta; direction x, y, w; wheels 1, 2, 3).
     """
-    from twomr_control.params import spec_map
+    from twomr_control.parameters.table import spec_map
     base, _, index = column.partition("[")
     spec = spec_map("plant_node").get(base)
     if spec is None:

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from twomr_control.params import ParamError, spec_map
+from twomr_control.parameters.table import ParamError, spec_map
 
 from ..engine.batch import PERTURBABLE, VECTOR
 
@@ -75,7 +75,7 @@ def _entry_values(spec, entry: dict, key: str, where: str):
 
 def load_ranges(path) -> dict:
     """``{name: (distribution, {low, high} | {mean, std})}`` from a ranges YAML file."""
-    from twomr_control.config import TextFileError, read_utf8
+    from twomr_control.parameters.config import TextFileError, read_utf8
     path = Path(path)
     try:
         doc = yaml.safe_load(read_utf8(path))

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from twomr_control.config import ConfigError
+from twomr_control.parameters.config import ConfigError
 
 from ..analysis import metrics as run_metrics
 from ..analysis.run_report import guides_from, write_report

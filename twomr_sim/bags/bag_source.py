@@ -42,12 +42,12 @@ def custom_data(path) -> dict:
 def stored_scenario(path, meta: dict | None = None):
     """Return the scenario a twomr bag was recorded with (params file, overrides), or None.
 
-    Raises :class:`twomr_control.config.ConfigError` if they are stored but not
+    Raises :class:`twomr_control.parameters.config.ConfigError` if they are stored but not
     valid for this version of the package.
     """
     import json
 
-    from twomr_control.config import load_scenario
+    from twomr_control.parameters.config import load_scenario
     meta = custom_data(path) if meta is None else meta
     if "twomr.params" not in meta:
         return None

@@ -19,7 +19,7 @@ import numpy as np
 
 from ..engine.timeseries import COLUMNS, TRUTH_COLUMNS
 from . import columns
-from twomr_control.interfaces import stamped_commands_topic
+from twomr_control.contracts.interfaces import stamped_commands_topic
 
 from .bag_source import BagError, BagSource, custom_data
 from .pairing import PairingError, check_pairing, reference_rows, voltage_rows

@@ -1,8 +1,8 @@
 """``twomr rerun``: feed a bag's odometry and references through the controller core.
 
 No DDS: the recorded inputs go straight into
-:func:`twomr_control.controllers.make_controller`, step by step, with the
-node's own timing rule (:func:`twomr_control.controllers.event_dt`), and the
+:func:`twomr_control.laws.controllers.make_controller`, step by step, with the
+node's own timing rule (:func:`twomr_control.laws.controllers.event_dt`), and the
 voltages it computes are compared with the recorded ones.
 
 With a bag of this project the controller's state topics say, for every
@@ -20,8 +20,8 @@ import math
 
 import numpy as np
 
-from twomr_control.controllers import event_dt, make_controller
-from twomr_control.kinematics import quaternion_yaw
+from twomr_control.laws.controllers import event_dt, make_controller
+from twomr_control.robot.kinematics import quaternion_yaw
 
 from .pairing import reference_rows, voltage_rows
 from .reader import load_messages, twist3, vector3, controller_kind, status_values
@@ -129,10 +129,10 @@ def controller_values(bag, info: dict, params=None, controller=None) -> tuple:
     In order: ``params`` (a file, to try other gains on recorded data), else
     the params file and overrides bring-up stored in the bag's metadata, with
     the controller kind the bag recorded; ``controller`` overrides the kind.
-    Raises :class:`twomr_control.config.ConfigError` (bad params) or
+    Raises :class:`twomr_control.parameters.config.ConfigError` (bad params) or
     :class:`BagError` (nothing stored and no ``params``).
     """
-    from twomr_control.config import load_scenario, params_paths
+    from twomr_control.parameters.config import load_scenario, params_paths
 
     from .bag_source import BagError, stored_scenario
     if params:

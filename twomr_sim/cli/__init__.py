@@ -52,7 +52,7 @@ def build_parser(only: str | None = None) -> common.Parser:
 
 def _usage_errors() -> tuple:
     """Return the exceptions that mean bad input (exit 2), imported only when one is raised."""
-    from twomr_control.config import ConfigError
+    from twomr_control.parameters.config import ConfigError
 
     from ..bags.bag_source import BagError
     from ..engine.timeseries import InputFileError
@@ -70,7 +70,7 @@ def main(argv=None) -> int:
     except SystemExit as exc:          # --help, or a bad option (one line printed)
         return int(exc.code or 0)
     if getattr(verb(args.func.__module__.rsplit(".", 1)[1]), "USES_ROS", False):
-        from twomr_control.environment import ros_env_problem
+        from twomr_control.contracts.environment import ros_env_problem
         problem = ros_env_problem()
         if problem is not None:           # before rclpy or Fast DDS print a screenful
             common.error(args.command, problem)

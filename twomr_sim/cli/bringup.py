@@ -8,7 +8,7 @@ from .security import check_secure
 from .system_run import run_system
 
 NAME = "bringup"
-#: It starts rclpy: the environment is checked first (twomr_control.environment).
+#: It starts rclpy: the environment is checked first (twomr_control.contracts.environment).
 USES_ROS = True
 HELP = "start plant, trajectory and controller nodes as ros2 run would"
 DESCRIPTION = ("Start plant_node, trajectory_node and controller_node as separate processes "

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import sys
 
-from twomr_control.config import load_scenario
-from twomr_control.interfaces import frame_ids
+from twomr_control.parameters.config import load_scenario
+from twomr_control.contracts.interfaces import frame_ids
 
 from ..commissioning.busy_machine import judged_busy
 from ..commissioning.driver_check import format_table, options_from
@@ -13,7 +13,7 @@ from . import common
 from .security import check_secure
 
 NAME = "check-driver"
-#: It starts rclpy: the environment is checked first (twomr_control.environment).
+#: It starts rclpy: the environment is checked first (twomr_control.contracts.environment).
 USES_ROS = True
 #: Exit status when a check failed while the machine or the driver was too busy to judge.
 BUSY = 3

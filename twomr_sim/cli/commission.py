@@ -7,7 +7,7 @@ import os
 
 import numpy as np
 
-from twomr_control.config import load_scenario
+from twomr_control.parameters.config import load_scenario
 
 from ..commissioning.identification_report import (report_json, report_markdown,
                                                    residual_plot, summary_table,
@@ -215,7 +215,7 @@ def _driver(args) -> int:
     from ..bags.bag_report import report_bags
     from ..bags.bag_source import BagError
     from ..commissioning import driver_runs
-    from twomr_control.environment import ros_env_problem
+    from twomr_control.contracts.environment import ros_env_problem
     from .system_run import run_system
     if not args.tuned:
         raise common.UsageError("--driver needs --tuned FILE: the settings to validate "

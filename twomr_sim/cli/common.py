@@ -24,7 +24,7 @@ import os
 import sys
 from pathlib import Path
 
-from twomr_control.params import CONTROLLERS
+from twomr_control.parameters.table import CONTROLLERS
 
 from ..system.foreign import FOREIGN_CHECK
 from .outputs import check_out, staged_file

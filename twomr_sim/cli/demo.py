@@ -6,7 +6,7 @@ import sys
 import time
 from pathlib import Path
 
-from twomr_control.config import load_scenario
+from twomr_control.parameters.config import load_scenario
 
 from ..bags.bag_report import report_bags
 from ..system.plan import plan
@@ -14,7 +14,7 @@ from . import common, outputs
 from .system_run import run_system
 
 NAME = "demo"
-#: It starts rclpy: the environment is checked first (twomr_control.environment).
+#: It starts rclpy: the environment is checked first (twomr_control.contracts.environment).
 USES_ROS = True
 HELP = "the main job: paper U-turn over ROS (AISMC, ISMC), bags and report"
 DESCRIPTION = ("Run the paper's U-turn through the three ROS nodes in lockstep, once per "

@@ -2,16 +2,16 @@
 
 from __future__ import annotations
 
-from twomr_control import trajectory
-from twomr_control.config import load_scenario
-from twomr_control.kinematics import layout_jacobian
+from twomr_control.reference import trajectory
+from twomr_control.parameters.config import load_scenario
+from twomr_control.robot.kinematics import layout_jacobian
 
 from ..commissioning.excitation import path_extent, peak_wheel_speed, size_for
 from . import common
 from .system_run import run_system
 
 NAME = "excite"
-#: It starts rclpy: the environment is checked first (twomr_control.environment).
+#: It starts rclpy: the environment is checked first (twomr_control.contracts.environment).
 USES_ROS = True
 HELP = "record an excitation run for twomr identify"
 DESCRIPTION = (

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
-from twomr_control.config import load_scenario
-from twomr_control.kinematics import layout_jacobian
+from twomr_control.parameters.config import load_scenario
+from twomr_control.robot.kinematics import layout_jacobian
 
 from ..commissioning.identification_report import (
     report_json, report_markdown, residual_plot, summary_table, validation_plot,

@@ -7,7 +7,7 @@ import os
 import sys
 import time
 
-from twomr_control.config import load_scenario
+from twomr_control.parameters.config import load_scenario
 
 from ..analysis import margin
 from ..analysis import sobol

@@ -6,7 +6,7 @@ from ..bags.bag_source import BagError
 from . import common
 
 NAME = "replay"
-#: It starts rclpy: the environment is checked first (twomr_control.environment).
+#: It starts rclpy: the environment is checked first (twomr_control.contracts.environment).
 USES_ROS = True
 HELP = "publish a bag's messages with their original timing"
 DESCRIPTION = ("Publish the messages of a bag (mcap or sqlite3) on their topics with their "

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from twomr_control.config import load_scenario
+from twomr_control.parameters.config import load_scenario
 
 from ..bags.bag_source import BagError
 from ..bags.bag_report import report_bags

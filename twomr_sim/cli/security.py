@@ -6,8 +6,8 @@ check-driver --secure`` call before they start anything.
 
 from __future__ import annotations
 
-from twomr_control.config import load_scenario
-from twomr_control.security_policy import enclave_path, policy_xml
+from twomr_control.parameters.config import load_scenario
+from twomr_control.contracts.security_policy import enclave_path, policy_xml
 
 from . import common, outputs
 
@@ -19,7 +19,7 @@ DESCRIPTION = (
     "bringup's supervisor and recorder (twomr_bringup) and twomr check-driver "
     "(twomr_check_driver) publish, subscribe and serve exactly "
     "the topics and services it uses, in --namespace and with the params file's "
-    "commands_topic, written from the interface table (twomr_control/interfaces.py). "
+    "commands_topic, written from the interface table (twomr_control/contracts/interfaces.py). "
     "Feed it to `ros2 security create_permission` on a ROS install with security "
     "(twomr_msgs_docs/security.md). Prints to stdout unless --out is given. "
     "keystore: write a keystore in sros2's layout into the new folder --out (what ros2 "

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import time
 
-from twomr_control.config import load_scenario
+from twomr_control.parameters.config import load_scenario
 
 from ..analysis.run_report import guides_from
 from ..analysis.run_outputs import write_open_loop_outputs, write_run_outputs

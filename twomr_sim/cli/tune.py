@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from twomr_control.config import load_scenario
+from twomr_control.parameters.config import load_scenario
 
 from ..analysis.noise_floor import noise_floor
 from ..bags.bag_source import BagError

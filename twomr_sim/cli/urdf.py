@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from twomr_control.config import load_scenario
-from twomr_control.description import urdf
+from twomr_control.parameters.config import load_scenario
+from twomr_control.robot.description import urdf
 
 from . import common
 

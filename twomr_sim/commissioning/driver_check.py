@@ -34,7 +34,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from twomr_control.kinematics import layout_jacobian
+from twomr_control.robot.kinematics import layout_jacobian
 
 #: A full turn [rad].
 TWO_PI = 2.0 * math.pi

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from twomr_control.trajectory import Excitation
+from twomr_control.reference.trajectory import Excitation
 
 #: The grid the sizing evaluates the profile on [s] (the control period of the examples).
 GRID = 0.005
@@ -50,7 +50,7 @@ def size_for(scenario, wheel_speed: float, duration: float) -> tuple:
     has: the driver replaces ``plant_node``); band and tones are
     ``trajectory_node``'s.
     """
-    from twomr_control.kinematics import layout_jacobian
+    from twomr_control.robot.kinematics import layout_jacobian
     tr = scenario.trajectory
     return size_excitation(wheel_speed, layout_jacobian(scenario.controller, "nominal_"),
                            tr["excitation_band"], tr["excitation_tones"], duration)

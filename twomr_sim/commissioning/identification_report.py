@@ -15,7 +15,7 @@ import math
 
 import numpy as np
 
-from twomr_control.params import spec_map
+from twomr_control.parameters.table import spec_map
 
 from .identified_params import ORDER
 from .identify import MAX_K_RATIO, MAX_REL_SE, MAX_REL_SE_BETA

@@ -1,6 +1,6 @@
 """The params file ``twomr identify`` writes: the estimates as plant and nominal values.
 
-Names come from the parameter table (:mod:`twomr_control.params`): each
+Names come from the parameter table (:mod:`twomr_control.parameters.table`): each
 estimate sets the ``plant_node`` parameter of its name and, where the
 controller has one, the matching ``controller_node`` ``nominal_<name>``.
 Constants the data did not fix are written as comments, so the user's own
@@ -9,7 +9,7 @@ values stay in force when the file is read after theirs.
 
 from __future__ import annotations
 
-from twomr_control.params import spec_map
+from twomr_control.parameters.table import spec_map
 
 #: The estimates in the order the file lists them.
 ORDER = ("inertia", "alpha", "beta", "mu_max", "k_friction")

@@ -34,7 +34,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from twomr_control.model import friction_scale
+from twomr_control.robot.model import friction_scale
 
 #: Relative standard error above which a constant is "not identifiable" [-].
 MAX_REL_SE = 0.2

@@ -17,8 +17,8 @@ from dataclasses import replace
 
 import numpy as np
 
-from twomr_control.config import load_scenario
-from twomr_control.kinematics import layout_jacobian
+from twomr_control.parameters.config import load_scenario
+from twomr_control.robot.kinematics import layout_jacobian
 
 from ..analysis import claims as paper_claims
 from .identification_report import report_json

@@ -27,7 +27,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from twomr_control.config import load_scenario
+from twomr_control.parameters.config import load_scenario
 
 from ..analysis import claims as paper_claims
 from . import tuning, verification

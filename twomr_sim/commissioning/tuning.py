@@ -36,8 +36,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from twomr_control.estimators import TwistObserver
-from twomr_control.kinematics import layout_jacobian
+from twomr_control.laws.estimators import TwistObserver
+from twomr_control.robot.kinematics import layout_jacobian
 
 from .identified_params import ORDER, WRITTEN_DIGITS
 from .rest_noise import FOLLOWS
@@ -159,7 +159,7 @@ def observer_noise_gain(A_hat, B_hat, bandwidth, dt: float, n: int = 4000,
                         seed: int = 0) -> np.ndarray:
     """Return the observer estimate's standard deviation per unit of white noise.
 
-    Measured on the observer itself (:class:`~twomr_control.estimators.TwistObserver`)
+    Measured on the observer itself (:class:`~twomr_control.laws.estimators.TwistObserver`)
     fed ``n`` samples of unit white noise at rest: about 0.25 at 10 rad/s and 200 Hz.
     """
     obs = TwistObserver(A_hat, B_hat, bandwidth)

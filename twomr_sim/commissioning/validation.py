@@ -24,7 +24,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from twomr_control.model import RobotParams, make_body_rhs, stable_step
+from twomr_control.robot.model import RobotParams, make_body_rhs, stable_step
 
 from ..engine.integrator import advance, substeps
 from .identify import delayed
@@ -35,7 +35,7 @@ MAX_LAG = 25
 #: correlation is Z99 / sqrt(N) [-].
 Z99 = 2.5758
 #: Longest RK4 sub-step of the simulation [s], shortened as the plant shortens it
-#: for a stiff friction (:func:`twomr_control.model.stable_step`).
+#: for a stiff friction (:func:`twomr_control.robot.model.stable_step`).
 SIM_STEP = 0.001
 
 

@@ -11,12 +11,12 @@ Per control period the kernel first runs each run's measurement, estimator,
 law, metrics and motor driver (one run after another: branchy, cheap), then
 the plant's RK4 sub-steps of :data:`~.batch_lanes.BLOCK` runs at a time, one
 SIMD lane per run (:mod:`twomr_sim.engine.batch_lanes`: the plant's
-right-hand side is :func:`twomr_control.model.rhs_layout` itself, compiled
+right-hand side is :func:`twomr_control.robot.model.rhs_layout` itself, compiled
 with :mod:`twomr_sim.engine.vmath`, and its RK4
 :func:`twomr_sim.engine.integrator.rk4_step6` itself).  The law is
-:mod:`twomr_control.law`'s functions compiled, the twist estimators
-:mod:`twomr_control.estimators`' step functions, the friction compensation
-:func:`twomr_control.controller_base.friction_compensation` and the motor
+:mod:`twomr_control.laws.law`'s functions compiled, the twist estimators
+:mod:`twomr_control.laws.estimators`' step functions, the friction compensation
+:func:`twomr_control.laws.controller_base.friction_compensation` and the motor
 driver :func:`twomr_sim.engine.plant.motor_driver` (the single run's
 operations in its order); what is left here is the bookkeeping of the
 arrays: the delay lines, the voltage history, the encoder counts and the
@@ -43,7 +43,8 @@ import math
 import numba
 import numpy as np
 
-from twomr_control import controller_base, estimators, kinematics, law, model
+from twomr_control.laws import controller_base, estimators, law
+from twomr_control.robot import kinematics, model
 
 from . import batch_lanes, integrator, plant, vmath
 from .batch_lanes import (BLOCK, P_H, P_NSUB, P_ROWS, P_U, VECTOR, X_RIM, X_ROWS, X_TRAVEL,
@@ -66,7 +67,7 @@ def _law_compiled(f, **names):
     return _jit(with_globals(f, **names))
 
 
-# the law (twomr_control.law) compiled: its functions themselves, not copies
+# the law (twomr_control.laws.law) compiled: its functions themselves, not copies
 _tracking_error = _jit(law.tracking_error)
 _sliding_variable = _jit(law.sliding_variable)
 _equivalent_acceleration = _jit(law.equivalent_acceleration)
@@ -96,7 +97,7 @@ _motor_driver = _law_compiled(plant.motor_driver,
 
 
 def _scalar_atan(x):
-    """``math.atan``: what :func:`twomr_control.model.friction_volts` calls on a float."""
+    """``math.atan``: what :func:`twomr_control.robot.model.friction_volts` calls on a float."""
     return math.atan(x)
 
 
@@ -211,7 +212,7 @@ def _kernel(k0, k1, n_steps, period_ns, F, S, V, M, pc, nsub, hs, zs, zdds, inwi
                         v = _observer_predict(OAt, OBt, dh, v, (ohist[r, jj, 0],
                                               ohist[r, jj, 1], ohist[r, jj, 2]), T)
                 v0, v1, v2 = v
-            # ---- the law: twomr_control.law's functions, as the single run calls them
+            # ---- the law: twomr_control.laws.law's functions, as the single run calls them
             zd = (zs[kk, 0], zs[kk, 1], zs[kk, 2])
             zh = (v0, v1, v2)
             e = _tracking_error(zd, zh)                                  # eq. 14

@@ -3,7 +3,7 @@
 :mod:`twomr_sim.engine.batch_kernel` runs each period's law, sensors and
 motor driver run after run, then calls :data:`substeps` for :data:`BLOCK` runs
 at a time with the runs innermost, so that the compiler turns them into SIMD
-code.  The plant's right-hand side is :func:`twomr_control.model.rhs_layout`
+code.  The plant's right-hand side is :func:`twomr_control.robot.model.rhs_layout`
 itself compiled with the vectorizable ``atan``, ``sin`` and ``cos`` of
 :mod:`twomr_sim.engine.vmath` (they differ from the C library's by at most
 2 ulp).  Imports numba: imported only when the compiled engine runs.
@@ -15,7 +15,7 @@ import types
 
 import numba
 
-from twomr_control import model
+from twomr_control.robot import model
 
 from . import integrator, vmath
 from .rebind import sources_digest, with_globals
@@ -140,7 +140,7 @@ def _substeps_code(i0, i1, blk, m, tk, P, X, J):
 
 
 #: The digest of the files whose functions the lanes compile (numba checks this file
-#: only): :mod:`twomr_control.model` (the right-hand side), :mod:`.integrator`
+#: only): :mod:`twomr_control.robot.model` (the right-hand side), :mod:`.integrator`
 #: (RK4) and :mod:`.vmath`.
 LANES_DIGEST = sources_digest(model, integrator, vmath)
 

@@ -4,12 +4,12 @@ Pure module (numpy).  A batch is ``N`` runs of one scenario that differ in the
 plant's constants, disturbance and sensor noise (the controller keeps its
 nominal model: the robustness the paper's claims are about).  Every step
 repeats the single-run code's arithmetic operation for operation: the plants of
-:mod:`twomr_sim.engine.batch_plants`, the law of :mod:`twomr_control.law` (its
+:mod:`twomr_sim.engine.batch_plants`, the law of :mod:`twomr_control.laws.law` (its
 functions on ``(N,)`` arrays, the three element-wise rules by their twins there), and
-:class:`twomr_control.sliding_mode.SlidingModeController` and
-:class:`~twomr_control.pid.PidController` (voltage limit by one
+:class:`twomr_control.laws.sliding_mode.SlidingModeController` and
+:class:`~twomr_control.laws.pid.PidController` (voltage limit by one
 common factor, anti-windup, the adaptive law, the twist estimator of
-:mod:`twomr_control.estimators` run on the arrays as it is).
+:mod:`twomr_control.laws.estimators` run on the arrays as it is).
 ``test_montecarlo.py`` checks a batch against ``simulate`` run by run.  No time
 series are kept: the metrics the claims need are accumulated as the runs go.
 :func:`batch_setup` and :func:`batch_reference` are where both engines start
@@ -21,11 +21,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from twomr_control import law
-from twomr_control.kinematics import pose_as_published
-from twomr_control.controller_base import integrated_error, model_input, reference_derivative
-from twomr_control.controllers import make_controller, make_reference_limiter
-from twomr_control.typed_params import typed
+from twomr_control.laws import law
+from twomr_control.robot.kinematics import pose_as_published
+from twomr_control.laws.controller_base import integrated_error, model_input, reference_derivative
+from twomr_control.laws.controllers import make_controller, make_reference_limiter
+from twomr_control.parameters.typed import typed
 
 from .batch_plants import BatchPlants
 from .simulator import n_steps, reference_sampler
@@ -103,7 +103,7 @@ class BatchControllers:
                        for r, d in enumerate(self.pose_d)]
 
     def _law(self, z, z_measured, z_d, zdd, dt, pose=None):
-        """Run the single run's law on the arrays: :mod:`twomr_control.law`'s functions."""
+        """Run the single run's law on the arrays: :mod:`twomr_control.laws.law`'s functions."""
         ie = self._integral(pose)
         e = law.tracking_error(z_d, z)                                   # eq. 14
         uf = None

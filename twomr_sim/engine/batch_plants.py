@@ -2,7 +2,7 @@
 
 Pure module (numpy).  Every step repeats :class:`twomr_sim.engine.plant.Plant`'s
 arithmetic operation for operation (RK4 sub-steps under a zero-order hold of
-:func:`twomr_control.model.rhs_paper` / ``rhs_layout`` themselves, run on arrays:
+:func:`twomr_control.robot.model.rhs_paper` / ``rhs_layout`` themselves, run on arrays:
 :func:`_on_arrays`), with the plant's encoders,
 odometry delay, slew limit and dead band, and the noise stream of
 ``Plant.measure`` (six normals per reading from ``numpy.random.default_rng(
@@ -18,10 +18,10 @@ from collections import deque
 
 import numpy as np
 
-from twomr_control import model
-from twomr_control.model import friction_rate, friction_scale, step_limit
-from twomr_control.kinematics import body_jacobian
-from twomr_control.typed_params import typed
+from twomr_control.robot import model
+from twomr_control.robot.model import friction_rate, friction_scale, step_limit
+from twomr_control.robot.kinematics import body_jacobian
+from twomr_control.parameters.typed import typed
 
 from .integrator import quiet_period, rk4_step6, substeps
 from .plant import (count_length, dead_band_volts_arrays, motor_driver, robot_params,
@@ -49,9 +49,9 @@ def _on_arrays(rhs, disturbance):
                         disturbance_forces=disturbance)
 
 
-#: ``(paper layout, quiet period)`` -> :func:`twomr_control.model.rhs_paper` or
+#: ``(paper layout, quiet period)`` -> :func:`twomr_control.robot.model.rhs_paper` or
 #: ``rhs_layout`` on arrays, each run's disturbance in its own window
-#: (:func:`~twomr_control.model.disturbance_forces_arrays`), or none in a period no
+#: (:func:`~twomr_control.robot.model.disturbance_forces_arrays`), or none in a period no
 #: run's disturbance reaches (:func:`~.integrator.quiet_period`).
 _RHS = {(paper, quiet): _on_arrays(model.rhs_paper if paper else model.rhs_layout,
                                    model.no_disturbance if quiet
@@ -112,7 +112,7 @@ class BatchPlants:
         self.paper = bool(np.array_equal(Jb, body_jacobian(p.r_o)))
         self.J = tuple(tuple(float(v) for v in row) for row in Jb)
         self.r_o = p.r_o
-        # the constants of twomr_control.model.body_rhs_constants, per run where they vary
+        # the constants of twomr_control.robot.model.body_rhs_constants, per run where they vary
         self.c = (self.inv_m, self.inv_i, self.alpha, self.beta, self.k, self.fs, self.r_o,
                   self.r_i, self.amp, self.om, self.ph, self.t_on, self.t_off, *self.d,
                   *(v for row in self.J for v in row))

@@ -3,7 +3,7 @@
 The plant's RK4 sub-steps are most of an offline run's time in pure Python
 (about 5 us per 1-ms step: four right-hand-side calls and the tuples between
 them).  When `numba <https://numba.pydata.org>`_ is installed, :func:`stepper`
-compiles :func:`twomr_control.model.rhs_paper` / ``rhs_layout`` and
+compiles :func:`twomr_control.robot.model.rhs_paper` / ``rhs_layout`` and
 :func:`twomr_sim.engine.integrator.rk4_step6` themselves (not copies) into
 one loop, about 1 us per step.  Numba compiles without fast-math, so the
 results are bit-for-bit those of the pure path (``test_jit`` holds it on the
@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import os
 
-from twomr_control import model
+from twomr_control.robot import model
 
 from . import integrator
 from .rebind import sources_digest, with_globals

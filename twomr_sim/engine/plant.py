@@ -1,6 +1,6 @@
 """The simulated TWOMR plant: true dynamics, zero-order hold, sensors and motor driver.
 
-Pure module (standard library, numpy and :mod:`twomr_control.model`).  Used
+Pure module (standard library, numpy and :mod:`twomr_control.robot.model`).  Used
 as it is by the offline simulator and by ``plant_node``, so both integrate
 the same way.
 
@@ -22,8 +22,8 @@ from collections import deque
 
 import numpy as np
 
-from twomr_control.model import Disturbance, RobotParams, body_rhs_constants, stable_step
-from twomr_control.typed_params import typed
+from twomr_control.robot.model import Disturbance, RobotParams, body_rhs_constants, stable_step
+from twomr_control.parameters.typed import typed
 
 from . import jit
 from .integrator import rk4_step6, substeps

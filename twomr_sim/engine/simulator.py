@@ -12,10 +12,10 @@ import math
 
 import numpy as np
 
-from twomr_control import trajectory
-from twomr_control.controllers import make_controller
-from twomr_control.kinematics import pose_as_published
-from twomr_control.scenario import Scenario
+from twomr_control.reference import trajectory
+from twomr_control.laws.controllers import make_controller
+from twomr_control.robot.kinematics import pose_as_published
+from twomr_control.parameters.scenario import Scenario
 
 from .plant import Plant
 from .timeseries import COLUMNS, TRUTH_COLUMNS

@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from twomr_control.config import TextFileError, read_utf8
+from twomr_control.parameters.config import TextFileError, read_utf8
 
 #: Column order of ``timeseries.csv``; SI units: s, m, rad, m/s, rad/s, V.
 COLUMNS = ("t", "x", "y", "theta", "vx", "vy", "w", "vx_d", "vy_d", "w_d",

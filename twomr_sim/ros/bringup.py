@@ -29,9 +29,9 @@ import threading
 import time
 from dataclasses import dataclass
 
-from twomr_control.config import ConfigError
-from twomr_control.interfaces import expected_graph, resolved
-from twomr_control.params import NODES
+from twomr_control.parameters.config import ConfigError
+from twomr_control.contracts.interfaces import expected_graph, resolved
+from twomr_control.parameters.table import NODES
 from twomr_control.ros.node_common import OBSERVER_NODES, endpoint_node
 from twomr_control.ros.node_process import SHUTDOWN_GRACE
 
@@ -141,7 +141,7 @@ class Outcome:
 class Bringup:
     """Runs the nodes (and optionally a recorder) until the duration, a signal or a death.
 
-    Raises :class:`twomr_control.config.ConfigError` for a bad params file or
+    Raises :class:`twomr_control.parameters.config.ConfigError` for a bad params file or
     override and :class:`twomr_sim.ros.recorder.RecordError` for a bag target
     that cannot be written, both before anything starts.  ``nodes``: the
     nodes to start, all three by default, or all but the plant when a running

@@ -37,8 +37,8 @@ class _Runner:
         qos = qos_profile_sensor_data if opts.best_effort else QoSProfile(depth=50)
         if opts.measurement == driver_check.JOINT_STATES:
             from sensor_msgs.msg import JointState
-            from twomr_control.kinematics import layout_jacobian
-            from twomr_control.wheel_odometry import WheelOdometry
+            from twomr_control.robot.kinematics import layout_jacobian
+            from twomr_control.robot.wheel_odometry import WheelOdometry
             self.odometry = WheelOdometry(layout_jacobian(opts.layout), opts.wheel_radius)
             node.create_subscription(JointState, opts.odom_topic, self._on_joints, qos)
         else:

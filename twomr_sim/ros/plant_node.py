@@ -38,7 +38,7 @@ from std_msgs.msg import Float64MultiArray
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 
-from twomr_control.interfaces import frame_ids, stamped_commands_topic
+from twomr_control.contracts.interfaces import frame_ids, stamped_commands_topic
 from twomr_control.ros.base_messages import set_planar_odometry, set_transform_from
 from twomr_control.ros.node_common import (Interleave, NodeParameters, PublisherWatch,
                                            ThrottledLog, diagnostic_array)

@@ -14,9 +14,9 @@ from rclpy.qos import DurabilityPolicy, QoSProfile
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from twomr_control.description import urdf
+from twomr_control.robot.description import urdf
 from twomr_control.ros.base_messages import covariance_diagonal, odom_transform
-from twomr_control.wheel_odometry import wheel_joint_speeds
+from twomr_control.robot.wheel_odometry import wheel_joint_speeds
 
 __all__ = ["BaseTopics"]
 

@@ -1,7 +1,7 @@
 """An SROS2 keystore for the policy's enclaves, in sros2's layout, written with ``cryptography``.
 
 What ``ros2 security create_keystore`` and ``create_enclave`` make, for the
-policy's enclaves (:mod:`twomr_control.security_policy`)::
+policy's enclaves (:mod:`twomr_control.contracts.security_policy`)::
 
     public/ca.cert.pem, identity_ca.cert.pem, permissions_ca.cert.pem
     private/ca.key.pem, identity_ca.key.pem, permissions_ca.key.pem     (0600)
@@ -25,8 +25,8 @@ import sys
 from pathlib import Path
 from typing import NamedTuple
 
-from twomr_control.interfaces import NODES, PRINCIPALS, node_interfaces
-from twomr_control.security_policy import enclave_path, governance_xml, permissions_xml
+from twomr_control.contracts.interfaces import NODES, PRINCIPALS, node_interfaces
+from twomr_control.contracts.security_policy import enclave_path, governance_xml, permissions_xml
 
 __all__ = ["BRINGUP_ENCLAVES", "Security", "VALID_DAYS", "available", "check_keystore",
            "middleware_security", "security_env", "write_keystore"]

@@ -4,7 +4,7 @@ Pure module (standard library and :mod:`twomr_control`): no rclpy.  Both
 ``twomr bringup`` (:mod:`twomr_sim.ros.bringup`) and the launch file
 (``launch/twomr.launch.py``) call :func:`plan`, so the two start the same
 system, and both refuse a bad override before any node starts, through the
-same validation as the params file (:func:`twomr_control.config.load_scenario`).
+same validation as the params file (:func:`twomr_control.parameters.config.load_scenario`).
 """
 
 from __future__ import annotations
@@ -18,9 +18,10 @@ from typing import NamedTuple
 
 import yaml
 
-from twomr_control.config import ConfigError, load_scenario, merged_params_text, params_paths
-from twomr_control.params import NODES
-from twomr_control.scenario import Scenario
+from twomr_control.parameters.config import (ConfigError, load_scenario, merged_params_text,
+                                             params_paths)
+from twomr_control.parameters.table import NODES
+from twomr_control.parameters.scenario import Scenario
 
 #: Where override errors are said to come from (ConfigError's "file").
 OVERRIDES_SOURCE = "overrides"

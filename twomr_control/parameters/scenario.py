@@ -1,9 +1,9 @@
 """The scenario: the three nodes' typed parameters, built once from the params files.
 
-:func:`twomr_control.config.load_scenario` validates the files against the
+:func:`twomr_control.parameters.config.load_scenario` validates the files against the
 table and hands the result here; from then on every layer (the single run,
 the batch, the commissioning loop, the bring-up) reads the same three frozen
-structs of :mod:`.typed_params`, by attribute (``scenario.plant.mass``) or by
+structs of :mod:`.typed`, by attribute (``scenario.plant.mass``) or by
 name (``scenario.plant["mass"]``), and none converts a dict again.  A changed
 scenario is a new one (:meth:`Scenario.with_values`); nothing edits one in
 place, so a scenario handed to a worker, a bag's metadata or a report cannot
@@ -20,7 +20,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, fields, replace
 
-from .typed_params import ControllerParams, PlantParams, TrajectoryParams, default_params, typed
+from .typed import ControllerParams, PlantParams, TrajectoryParams, default_params, typed
 
 __all__ = ["Scenario"]
 
@@ -36,7 +36,7 @@ class Scenario:
     Parameters
     ----------
     plant, trajectory, controller : typed struct or mapping
-        Each node's parameters: its struct of :mod:`.typed_params`, or a
+        Each node's parameters: its struct of :mod:`.typed`, or a
         complete ``{name: value}`` (every name of the node's table), typed
         here once.  Omitted: the table's defaults.
 

@@ -2,7 +2,7 @@
 
 Pure module (standard library only).  With ``integral_error: pose`` the laws'
 ``integral(e)`` (eq. 15's sigma, the PI baseline's integral) is replaced by
-the body-frame pose error ``E`` of :func:`twomr_control.law.pose_error`
+the body-frame pose error ``E`` of :func:`twomr_control.laws.law.pose_error`
 between a reference pose, which this object integrates from the references
 the law tracked, and the measured pose (the odometry's, or the wheel odometry
 from encoder counts).  Integrating the measured *twist* sums its noise into a

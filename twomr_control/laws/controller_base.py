@@ -1,6 +1,6 @@
 """What every body-twist law shares: the step's output, the reference, the limit.
 
-Pure module (numpy only through :mod:`twomr_control.model`).  The laws
+Pure module (numpy only through :mod:`twomr_control.robot.model`).  The laws
 (:mod:`.sliding_mode`: ISMC and AISMC; :mod:`.pid`: the PI baseline) derive
 from :class:`BodyTwistController`, which holds the nominal model, the twist
 estimate, the reference derivative and its limits, the friction term, the
@@ -14,7 +14,7 @@ import math
 from typing import NamedTuple
 
 from . import law
-from .model import NominalModel, friction_volts
+from ..robot.model import NominalModel, friction_volts
 from .pose_integral import PoseIntegral
 
 __all__ = ["BodyTwistController", "ControlOutput", "FrictionCompensation", "check_vec",
@@ -126,7 +126,7 @@ def friction_compensation(J, v, scale: float, k: float) -> tuple:
     """Return eq. 11's ``u_f`` [V] on the rim speeds ``J v`` of the body twist ``v``.
 
     ``J``: the nominal ``J_b`` as nested tuples; ``scale`` [V], ``k`` [s/m] as
-    :func:`twomr_control.model.friction_volts`.  :class:`FrictionCompensation`
+    :func:`twomr_control.robot.model.friction_volts`.  :class:`FrictionCompensation`
     calls it on floats, the numpy batch on arrays, and the compiled batch has
     numba compile it.
     """
@@ -142,14 +142,15 @@ class BodyTwistController:
     def __init__(self, model: NominalModel, voltage_limit: float, max_reference_accel,
                  estimator=None, friction=None, integral_error: str = "estimate",
                  limiter=None):
-        #: :class:`~twomr_control.reference_limits.ReferenceLimiter`, or None (no limits)
+        #: :class:`~twomr_control.laws.reference_limits.ReferenceLimiter`, or None (no limits)
         self.limiter = limiter if limiter is not None and limiter.enabled else None
         if integral_error not in ("estimate", "measurement", "pose"):
             raise ValueError(f"integral_error {integral_error!r}: use estimate, measurement "
                              "or pose")
         #: True: the integral sums the measured twist's error (``integral_error``)
         self.integrate_measured = integral_error == "measurement" and estimator is not None
-        #: :class:`~twomr_control.pose_integral.PoseIntegral` (``integral_error: pose``) or None
+        #: :class:`~twomr_control.laws.pose_integral.PoseIntegral`
+        #: (``integral_error: pose``) or None
         self.pose_integral = PoseIntegral(getattr(estimator, "delay_steps", 0)) \
             if integral_error == "pose" else None
         if not voltage_limit > 0.0:
@@ -287,7 +288,7 @@ class BodyTwistController:
     def _limit(self, u_raw: tuple) -> tuple:
         """Scale all three voltages by one factor so that max |u_i| <= limit.
 
-        Returns ``(u, saturated, scale)`` (:func:`twomr_control.law.limit`).
+        Returns ``(u, saturated, scale)`` (:func:`twomr_control.laws.law.limit`).
         Raises ValueError (before any state changes) if the law gave a
         non-finite voltage: finite but huge inputs (1e308) can overflow on the way.
         """

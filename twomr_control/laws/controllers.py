@@ -1,11 +1,11 @@
 """Body-twist controllers built from ``controller_node``'s parameters: AISMC, ISMC, PI.
 
 Pure module.  :func:`make_controller` builds the law the parameters ask for:
-:class:`~twomr_control.sliding_mode.SlidingModeController` (ISMC, eq. 18; AISMC,
-eqs. 19-20, with :class:`~twomr_control.sliding_mode.AdaptiveGain`) or
-:class:`~twomr_control.pid.PidController`, on
-:class:`~twomr_control.controller_base.BodyTwistController`.  The laws'
-arithmetic is :mod:`twomr_control.law` (which the batch engines call too);
+:class:`~twomr_control.laws.sliding_mode.SlidingModeController` (ISMC, eq. 18; AISMC,
+eqs. 19-20, with :class:`~twomr_control.laws.sliding_mode.AdaptiveGain`) or
+:class:`~twomr_control.laws.pid.PidController`, on
+:class:`~twomr_control.laws.controller_base.BodyTwistController`.  The laws'
+arithmetic is :mod:`twomr_control.laws.law` (which the batch engines call too);
 those modules hold each law's state and the rules around it.  Every
 controller has explicit state that can be inspected and reset
 (``integral_e``, ``a_hat``, ``z_d_prev``) and one method,
@@ -13,7 +13,7 @@ controller has explicit state that can be inspected and reset
 voltages from the measured body twist ``z = [vx, vy, w]`` and the reference
 ``z_d`` held over the last control period ``dt`` [s] (``pose``, the measured
 pose, is read only with ``integral_error: pose``:
-:mod:`twomr_control.pose_integral`).
+:mod:`twomr_control.laws.pose_integral`).
 
 Shared practical rules (model.md section 4, "what the paper leaves open"):
 
@@ -31,7 +31,7 @@ Shared practical rules (model.md section 4, "what the paper leaves open"):
   enters through the error ``e`` and the sliding variable, where the
   boundary layer keeps the voltage bounded and smooth.
 
-* **Twist estimate.**  With an ``estimator`` (:mod:`twomr_control.estimators`)
+* **Twist estimate.**  With an ``estimator`` (:mod:`twomr_control.laws.estimators`)
   the law acts on its estimate ``z_hat`` of the measured twist ``z``
   (low-pass, or an observer on the nominal model fed with the voltages this
   controller applied); ``e`` and ``sigma`` are then computed from ``z_hat``.
@@ -45,12 +45,12 @@ from __future__ import annotations
 
 from .controller_base import FrictionCompensation
 from .estimators import make_estimator
-from .kinematics import layout_jacobian
-from .model import NominalModel, friction_scale
+from ..robot.kinematics import layout_jacobian
+from ..robot.model import NominalModel, friction_scale
 from .pid import PidController
 from .reference_limits import ReferenceLimiter
 from .sliding_mode import AdaptiveGain, SlidingModeController
-from .typed_params import typed
+from ..parameters.typed import typed
 
 __all__ = ["event_dt", "make_controller", "make_friction_compensation",
            "make_reference_limiter"]
@@ -89,7 +89,7 @@ def make_reference_limiter(p):
 def make_controller(values):
     """Build the controller ``controller_node``'s parameters ask for.
 
-    ``values``: a :class:`~twomr_control.typed_params.ControllerParams`, or a
+    ``values``: a :class:`~twomr_control.parameters.typed.ControllerParams`, or a
     validated parameter dict (turned into one first).
     """
     p = typed("controller_node", values)

@@ -1,4 +1,4 @@
-"""The controller_node's rows of the parameter table (:mod:`.params` holds the whole).
+"""The controller_node's rows of the parameter table (:mod:`.table` holds the whole).
 
 The law and its gains (eqs. 18-20 and the PI baseline), the nominal model
 the law is built on, the estimators, the reference limits, the measurement
@@ -8,11 +8,11 @@ Pure module: standard library.
 
 from __future__ import annotations
 
-from .param_rows import PHYSICAL as _PHYSICAL
-from .param_rows import (covariance_row as _covariance_diagonal, geometry_rows as _geometry,
-                         joint_names_row as _joint_names, row_bool as _b, row_double as _d,
-                         row_string as _s, row_vec3 as _v3, tf_prefix_rows as _tf_prefix)
-from .param_spec import FIXED, INTEGER, REBUILD, RESET, ParamSpec
+from .rows import PHYSICAL as _PHYSICAL
+from .rows import (covariance_row as _covariance_diagonal, geometry_rows as _geometry,
+                   joint_names_row as _joint_names, row_bool as _b, row_double as _d,
+                   row_string as _s, row_vec3 as _v3, tf_prefix_rows as _tf_prefix)
+from .spec import FIXED, INTEGER, REBUILD, RESET, ParamSpec
 
 __all__ = ["CONTROLLER", "CONTROLLERS"]
 

@@ -2,7 +2,7 @@
 
 The same file configures the three nodes (``ros2 run ... --params-file``)
 and the offline simulator, and is checked here against the specs of
-:mod:`twomr_control.params`, so that a mistake is reported before anything
+:mod:`twomr_control.parameters.table`, so that a mistake is reported before anything
 runs.  Errors name the file, the line, the key, the value and what would
 be accepted.
 """
@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import yaml
 
-from .param_rules import check_consistency
-from .params import NODES, ParamError, defaults, spec_map
+from .rules import check_consistency
+from .table import NODES, ParamError, defaults, spec_map
 from .scenario import Scenario
 
 #: Parameters every ROS 2 node has; accepted in any block, unused offline.

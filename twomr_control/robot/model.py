@@ -10,8 +10,8 @@ Conventions
   ``nu = [vx, vy, w]`` [m/s, m/s, rad/s] (forward, left, yaw rate; REP 103).
 - Wheel order and drive directions default to the paper's: wheel 1 at the
   body's +x axis driving along +y, wheels 2 and 3 at +2 pi/3 and +4 pi/3 rad.
-  Any other layout is a :func:`~twomr_control.kinematics.body_jacobian` with each wheel's angle,
-  distance and drive sign (:class:`RobotParams` carries them).
+  Any other layout is a :func:`~twomr_control.robot.kinematics.body_jacobian` with each
+  wheel's angle, distance and drive sign (:class:`RobotParams` carries them).
 - Plant state for simulation ``x = [x, y, theta, vx, vy, w]`` (body form) or
   ``[x, y, theta, x_dot, y_dot, theta_dot]`` (world form).
 - Right-hand sides follow python-control's ``f(t, x, u, params)`` order.
@@ -34,7 +34,7 @@ class RobotParams:
 
     No defaults here: the values (the paper's Sect. 4, and the published
     alpha, beta, k of ``model.md`` section 5) live in the parameter table,
-    :data:`twomr_control.params.PLANT`; build one with
+    :data:`twomr_control.parameters.table.PLANT`; build one with
     :func:`twomr_sim.engine.plant.robot_params` from validated ``plant_node`` values.
     """
 

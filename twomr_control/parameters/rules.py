@@ -1,14 +1,14 @@
-"""The rules that involve more than one parameter of a node (the table is :mod:`.params`).
+"""The rules that involve more than one parameter of a node (the table is :mod:`.table`).
 
-Pure module (standard library; :mod:`.kinematics` for the layout's rows and
-:mod:`.description` for the body's inertia, imported where a rule needs them).
-Each rule raises :class:`~twomr_control.param_spec.ParamError` saying what was
+Pure module (standard library; :mod:`twomr_control.robot.kinematics` for the layout's rows and
+:mod:`twomr_control.robot.description` for the body's inertia, imported where a rule needs them).
+Each rule raises :class:`~twomr_control.parameters.spec.ParamError` saying what was
 given and what is expected.
 """
 
 from __future__ import annotations
 
-from .param_spec import ParamError
+from .spec import ParamError
 
 __all__ = ["check_consistency"]
 
@@ -18,7 +18,7 @@ def _check_layout(node: str, values: dict, prefix: str) -> None:
     signs = values[prefix + "wheel_signs"]
     if any(s not in (1.0, -1.0) for s in signs):
         raise ParamError(prefix + "wheel_signs", list(signs), "each entry 1.0 or -1.0", node)
-    from .kinematics import wheel_rows  # the one statement of J_b's rows
+    from ..robot.kinematics import wheel_rows  # the one statement of J_b's rows
     r_o = values[prefix + "r_o"]
     (a, b, c), (d, e, f), (g, h, i) = wheel_rows(
         r_o, values[prefix + "wheel_angles"], values[prefix + "wheel_distances"], signs)
@@ -48,7 +48,7 @@ def _commands_topic(node: str, values: dict) -> None:
 
 def _plant(values: dict, node: str = "plant_node") -> None:
     """plant_node: a body that weighs something, a disturbance window, an output."""
-    from .description import body_inertia
+    from ..robot.description import body_inertia
     m_body, i_body = body_inertia(values)
     if not (m_body > 0.0 and i_body > 0.0):
         raise ParamError("wheel_mass", values["wheel_mass"],

@@ -185,7 +185,7 @@ class Excitation:
 
 def from_params(values):
     """Build the profile ``trajectory_node``'s parameters describe (struct or validated dict)."""
-    from .typed_params import typed
+    from ..parameters.typed import typed
     p = typed("trajectory_node", values)
     kind = p.profile
     if kind == "excitation":

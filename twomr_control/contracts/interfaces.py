@@ -269,7 +269,7 @@ def node_interfaces(namespace: str = "/", commands_topic: str = "wheel_voltages"
     services and topic; bring-up's supervisor and recorder reads every topic a
     node publishes (what it records); check-driver reads odometry or joint
     states and commands the wheels.  The least-privilege policy
-    (:mod:`twomr_control.security_policy`) is written from it, and tests
+    (:mod:`twomr_control.contracts.security_policy`) is written from it, and tests
     compare it with the live graph.
     """
     out = {p.enclave: {"publish": {}, "subscribe": {}, "reply": {}, "request": {}}

@@ -7,7 +7,7 @@ controller, bring-up's supervisor and recorder, check-driver), one ``profile`` i
 qualified ROS names) is what ``ros2 security create_permission`` and
 ``twomr security`` turn into DDS permissions (topics as ``rt/...``, services as
 ``rq/...Request`` / ``rr/...Reply``).  Every name comes from
-:func:`twomr_control.interfaces.node_interfaces`, the single list of what each
+:func:`twomr_control.contracts.interfaces.node_interfaces`, the single list of what each
 node creates; nothing is listed here by hand (security.md).
 """
 
@@ -36,7 +36,7 @@ _KINDS = (("topics", "publish"), ("topics", "subscribe"), ("services", "reply"),
 def enclave_path(enclave: str, namespace: str = "/") -> str:
     """Return the path of ``enclave`` in ``namespace``: ``/twomr[/ns]/enclave``.
 
-    ``enclave`` is a :data:`~twomr_control.interfaces.PRINCIPALS` enclave name.
+    ``enclave`` is a :data:`~twomr_control.contracts.interfaces.PRINCIPALS` enclave name.
     """
     ns = namespace.strip("/")
     return "/twomr/" + (f"{ns}/" if ns else "") + enclave
@@ -48,13 +48,13 @@ def policy_xml(namespace: str = "/", commands_topic: str = "wheel_voltages") -> 
     ``commands_topic`` is the voltages' topic (controller_node's and
     plant_node's parameter of that name); each principal may publish,
     subscribe, offer and call exactly what
-    :func:`~twomr_control.interfaces.node_interfaces` lists for it.
+    :func:`~twomr_control.contracts.interfaces.node_interfaces` lists for it.
     """
     ns = "/" + namespace.strip("/")
     table = node_interfaces(ns, commands_topic)
     lines = ['<?xml version="1.0" encoding="UTF-8"?>',
              "<!-- twomr's least-privilege SROS2 policy, written by twomr security policy from "
-             "twomr_control/interfaces.py (twomr_msgs_docs/security.md) -->",
+             "twomr_control/contracts/interfaces.py (twomr_msgs_docs/security.md) -->",
              f"<policy version={quoteattr(POLICY_VERSION)}>", "  <enclaves>"]
     for p in PRINCIPALS:
         lines += [f"    <enclave path={quoteattr(enclave_path(p.enclave, ns))}>",
@@ -77,7 +77,7 @@ def dds_topics(table: dict) -> tuple:
     """Return ``(publish, subscribe)``: one node's DDS topic names from its ``table``.
 
     ``table`` is one node's entry of
-    :func:`~twomr_control.interfaces.node_interfaces`.  ROS topics become
+    :func:`~twomr_control.contracts.interfaces.node_interfaces`.  ROS topics become
     ``rt<name>``; a service the node offers is a subscription to
     ``rq<name>Request`` and a publication of ``rr<name>Reply`` (a service it
     calls, the reverse); every node also publishes and reads the rmw's graph
@@ -133,7 +133,7 @@ def permissions_xml(enclave: str, subject: str, table: dict, not_before: str,
     """Return one enclave's permissions document (OMG DDS Security), default DENY.
 
     ``subject`` is its certificate's subject (``CN=<enclave>``), ``table``
-    the node's entry of :func:`~twomr_control.interfaces.node_interfaces`,
+    the node's entry of :func:`~twomr_control.contracts.interfaces.node_interfaces`,
     ``not_before`` / ``not_after`` the grant's validity (``YYYY-MM-DDTHH:MM:SS``).
     """
     pub, sub = dds_topics(table)

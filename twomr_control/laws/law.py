@@ -4,7 +4,7 @@ Pure module (numpy only for the array twins at the end).  Plain functions of
 floats and 3-tuples (a matrix is a 3-tuple of 3-tuples, or a 3x3 array), in
 the order of operations every engine keeps:
 
-* :mod:`twomr_control.controllers` (the controller node, ``twomr sim``,
+* :mod:`twomr_control.laws.controllers` (the controller node, ``twomr sim``,
   ``twomr rerun``) calls them on floats;
 * the compiled batch (:mod:`twomr_sim.engine.batch_kernel`) has numba
   compile these very functions (not a copy), so a batch run does the single

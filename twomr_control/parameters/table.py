@@ -1,11 +1,11 @@
 """The one source of truth for every parameter of every twomr node: the table.
 
-Each :class:`~twomr_control.param_spec.ParamSpec` holds a parameter's name, default, unit, accepted
-range and description.  The ROS nodes declare their parameters from these
+Each :class:`~twomr_control.parameters.spec.ParamSpec` holds a parameter's name, default,
+unit, accepted range and description.  The ROS nodes declare their parameters from these
 specs (with ``ParameterDescriptor`` ranges), the offline simulator validates
 the same YAML file against them, and ``twomr_msgs_docs/parameters.md`` is
-generated from them.  The controller's rows are in :mod:`.param_controller`;
-the rules that involve more than one parameter are in :mod:`.param_rules`.
+generated from them.  The controller's rows are in :mod:`.controller_rows`;
+the rules that involve more than one parameter are in :mod:`.rules`.
 Pure module: standard library.
 """
 
@@ -13,14 +13,14 @@ from __future__ import annotations
 
 import math
 
-# the table's shorthands (param_rows.py builds the rows)
-from .param_rows import (covariance_row as _covariance_diagonal, geometry_rows as _geometry,
-                         joint_names_row as _joint_names, row_bool as _b, row_double as _d,
-                         row_string as _s, row_vec3 as _v3, tf_prefix_rows as _tf_prefix)
-from .param_controller import CONTROLLER, CONTROLLERS
-from .param_rows import PHYSICAL as _PHYSICAL
-from .param_rules import check_consistency
-from .param_spec import DOUBLE_ARRAY, FIXED, INTEGER, ParamError, ParamSpec
+# the table's shorthands (rows.py builds the rows)
+from .rows import (covariance_row as _covariance_diagonal, geometry_rows as _geometry,
+                   joint_names_row as _joint_names, row_bool as _b, row_double as _d,
+                   row_string as _s, row_vec3 as _v3, tf_prefix_rows as _tf_prefix)
+from .controller_rows import CONTROLLER, CONTROLLERS
+from .rows import PHYSICAL as _PHYSICAL
+from .rules import check_consistency
+from .spec import DOUBLE_ARRAY, FIXED, INTEGER, ParamError, ParamSpec
 
 __all__ = ["CONTROLLER", "CONTROLLERS", "NODES", "PLANT", "PROFILES", "ParamError",
            "TRAJECTORY", "defaults", "spec_map", "validate_node"]
@@ -72,7 +72,7 @@ PLANT = (
        "and publishes odometry once per period.", 1e-4, 1.0, change=FIXED),
     _d("integration_step", 0.001, "s",
        "Largest RK4 sub-step inside one step_period; the plant shortens it where the "
-       "friction at rest is too stiff for it (twomr_control.model.stable_step: 1.03 ms for "
+       "friction at rest is too stiff for it (twomr_control.robot.model.stable_step: 1.03 ms for "
        "the paper's robot).", 1e-5, 0.1, change=FIXED),
     _d("voltage_limit", 24.0, "V", "Largest |voltage| the motor driver accepts per wheel.",
        0.1, 1000.0, change=FIXED),

@@ -2,7 +2,7 @@
 
 :class:`ParamSpec` validates a value against all of that and says in words
 what it accepts; :class:`ParamError` is what it raises.  The table of every
-node's parameters is :mod:`twomr_control.params`.  Pure module (standard
+node's parameters is :mod:`twomr_control.parameters.table`.  Pure module (standard
 library).
 """
 

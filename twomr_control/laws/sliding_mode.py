@@ -2,7 +2,7 @@
 
 Pure module.  :class:`SlidingModeController` is the law with a fixed gain
 (ISMC) or with :class:`AdaptiveGain` (AISMC); the arithmetic is
-:mod:`twomr_control.law`'s, the state and the rules around it
+:mod:`twomr_control.laws.law`'s, the state and the rules around it
 :mod:`.controller_base`'s.
 """
 
@@ -12,7 +12,7 @@ import functools
 
 from . import law
 from .controller_base import BodyTwistController, ControlOutput, check_vec, model_input
-from .model import NominalModel
+from ..robot.model import NominalModel
 
 __all__ = ["AdaptiveGain", "SlidingModeController", "switching_function"]
 
@@ -22,7 +22,7 @@ def switching_function(kind: str):
 
     ``sat`` and ``tanh`` take ``s = sigma / delta``; ``sign`` ignores delta's
     scale (``sign(sigma / delta) = sign(sigma)``) and chatters in discrete time.
-    :func:`twomr_control.law.switching` is the formula.
+    :func:`twomr_control.laws.law.switching` is the formula.
     """
     if kind not in law.SWITCHING:
         raise ValueError(f"unknown switching function {kind!r}: use sat, tanh or sign")
@@ -49,12 +49,12 @@ class SlidingModeController(BodyTwistController):
     adaptive : None for ISMC, else an :class:`AdaptiveGain`
     voltage_limit : largest |u_i| [V], > 0
     max_reference_accel : clip of the reference derivative [m/s^2, m/s^2, rad/s^2]
-    estimator : None (use ``z`` as measured) or a :mod:`twomr_control.estimators` object
+    estimator : None (use ``z`` as measured) or a :mod:`twomr_control.laws.estimators` object
     friction : None or a :class:`FrictionCompensation` (eq. 11's ``u_f``)
     integral_error : 'estimate' (the paper's), 'measurement': the integral in sigma
         sums ``z_d - z`` of the measured twist instead of the estimate's, or 'pose':
         the pose error against the reference path takes its place
-        (:mod:`twomr_control.pose_integral`; needs friction or disturbance compensation)
+        (:mod:`twomr_control.laws.pose_integral`; needs friction or disturbance compensation)
     disturbance_compensation : subtract the observer's ``d_hat`` in the equivalent
         control, ``u_eq = B_hat^-1 [... - d_hat]`` (needs the observer)
 
@@ -71,7 +71,7 @@ class SlidingModeController(BodyTwistController):
         self.gain0 = check_vec("gain", gain)
         self.switching = switching
         self.psi = switching_function(switching)
-        #: the switching function's code in :data:`twomr_control.law.SWITCHING`
+        #: the switching function's code in :data:`twomr_control.laws.law.SWITCHING`
         self.psi_kind = law.SWITCHING[switching]
         self.adaptive = adaptive
         if disturbance_compensation and not hasattr(estimator, "d_hat"):

@@ -3,12 +3,12 @@
 As ros2_controllers' generate_parameter_library hands its controllers a
 ``Params`` struct built from one YAML table, this module builds
 :class:`PlantParams`, :class:`TrajectoryParams` and :class:`ControllerParams`
-from :data:`twomr_control.params.NODES`: one field per parameter, of the
+from :data:`twomr_control.parameters.table.NODES`: one field per parameter, of the
 parameter's Python type (arrays are tuples), with its spec (unit, range,
 change policy) in the field's metadata.  A struct is frozen and reads also
 as a mapping (``p["rho"]``, ``dict(p)``), so code written for the validated
 dicts takes it unchanged.  The laws, the plant and the reference take these
-structs, and :class:`twomr_control.scenario.Scenario` holds one per node;
+structs, and :class:`twomr_control.parameters.scenario.Scenario` holds one per node;
 the table stays the one source, so a new parameter appears here, in
 ``--help``, in the ROS descriptors and in ``parameters.md`` at once.
 
@@ -24,8 +24,8 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Mapping
 
-from .param_spec import BOOL, DOUBLE, DOUBLE_ARRAY, INTEGER, STRING, STRING_ARRAY
-from .params import NODES, defaults
+from .spec import BOOL, DOUBLE, DOUBLE_ARRAY, INTEGER, STRING, STRING_ARRAY
+from .table import NODES, defaults
 
 #: Python type of each parameter kind of the table.
 PY_TYPES = {DOUBLE: float, DOUBLE_ARRAY: tuple, STRING: str, BOOL: bool, INTEGER: int,

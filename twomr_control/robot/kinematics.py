@@ -6,7 +6,7 @@ pose ``q = [x, y, theta]`` [m, m, rad], body twist ``nu = [vx, vy, w]``
 order and drive directions default to the paper's (wheel 1 on the body's +x
 axis driving along +y, wheels 2 and 3 at 2 pi/3 and 4 pi/3 rad); any other
 layout is a :func:`body_jacobian` of each wheel's angle, distance and drive
-sign.  :mod:`twomr_control.model` builds the dynamics on it.
+sign.  :mod:`twomr_control.robot.model` builds the dynamics on it.
 """
 
 from __future__ import annotations

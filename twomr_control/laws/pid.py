@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from . import law
 from .controller_base import BodyTwistController, ControlOutput, check_vec, model_input
-from .model import NominalModel
+from ..robot.model import NominalModel
 
 __all__ = ["PidController"]
 

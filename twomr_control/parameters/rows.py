@@ -1,7 +1,7 @@
 """How a row of the parameter table is written: shorthands, and the rows two nodes share.
 
-Pure module (standard library).  :mod:`.params` is the table; these build its
-:class:`~twomr_control.param_spec.ParamSpec` rows: one per type
+Pure module (standard library).  :mod:`.table` is the table; these build its
+:class:`~twomr_control.parameters.spec.ParamSpec` rows: one per type
 (``row_double``, ``row_vec3``, ``row_string``, ``row_bool``), and the groups
 the plant (the true robot) and the controller (its nominal model, its wheel
 odometry) both have: the wheel layout, the joint names, the frame prefix,
@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import math
 
-from .kinematics import PAPER_WHEEL_ANGLES
-from .param_spec import BOOL, DOUBLE, DOUBLE_ARRAY, FIXED, STRING, STRING_ARRAY, ParamSpec
+from ..robot.kinematics import PAPER_WHEEL_ANGLES
+from .spec import BOOL, DOUBLE, DOUBLE_ARRAY, FIXED, STRING, STRING_ARRAY, ParamSpec
 
 __all__ = ["WHEEL_JOINTS", "covariance_row", "geometry_rows", "joint_names_row", "row_bool",
            "row_double", "row_string", "row_vec3", "tf_prefix_rows"]

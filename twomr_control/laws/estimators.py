@@ -1,7 +1,7 @@
 """Twist estimators between the odometry and the control law: low-pass and observer.
 
 Pure module (standard library; the model's matrices come in as numbers).
-The control laws of :mod:`twomr_control.controllers` see the measured body
+The control laws of :mod:`twomr_control.laws.controllers` see the measured body
 twist ``z``; on a real base ``z`` comes from wheel encoders, quantized,
 noisy and late (model.md section 7).  The laws feed ``z`` back through the
 gain ``a_hat / delta`` (inside the boundary layer) or ``Kp``, so its noise
