@@ -170,6 +170,10 @@
             <topic>/wheel_voltages</topic>
             <topic>/wheel_voltages_stamped</topic>
           </topics>
+          <services request="ALLOW">
+            <service>/plant_node/set_parameters</service>
+            <service>/trajectory_node/set_parameters</service>
+          </services>
         </profile>
       </profiles>
     </enclave>

@@ -14,8 +14,9 @@ from conftest import PAPER_CONFIG
 from ros_helpers import BIN, next_domain, ros_env, ros_node, start_node, stop_bringup, write_params
 
 ROOT = PAPER_CONFIG.parents[1]
-KINDS = ("publish", "subscribe", "reply")
-VERB = {"publish": "publishes", "subscribe": "subscribes to", "reply": "offers"}
+KINDS = ("publish", "subscribe", "reply", "request")
+VERB = {"publish": "publishes", "subscribe": "subscribes to", "reply": "offers",
+        "request": "calls"}
 
 
 #: Who may publish the wheel voltages: the controller (either kind) and check-driver.
@@ -82,7 +83,8 @@ def _endpoints(node, name: str, ns: str) -> dict:
     """What node ``ns``/``name`` has on the graph: ``{kind: set of names}``."""
     return {"publish": {n for n, _ in node.get_publisher_names_and_types_by_node(name, ns)},
             "subscribe": {n for n, _ in node.get_subscriber_names_and_types_by_node(name, ns)},
-            "reply": {n for n, _ in node.get_service_names_and_types_by_node(name, ns)}}
+            "reply": {n for n, _ in node.get_service_names_and_types_by_node(name, ns)},
+            "request": {n for n, _ in node.get_client_names_and_types_by_node(name, ns)}}
 
 
 def _supervisor(node) -> str | None:
@@ -91,8 +93,12 @@ def _supervisor(node) -> str | None:
                  if n.startswith("twomr_bringup_")), None)
 
 
-def _used(node, spin, namespace: str) -> dict:
-    """What the three nodes and the supervisor have: ``{enclave name: {kind: names}}``."""
+def _used(node, spin, namespace: str, calls: int) -> dict:
+    """What the three nodes and the supervisor have: ``{enclave name: {kind: names}}``.
+
+    ``calls``: the services the supervisor calls once it is matched (it un-pauses
+    the plant, and in real time the trajectory, through their set_parameters).
+    """
     ns = "/" + namespace.strip("/") if namespace.strip("/") else "/"
 
     def read():
@@ -111,7 +117,7 @@ def _used(node, spin, namespace: str) -> dict:
         # the recorder subscribes to the controller's state topics last of all
         return r.get("controller_node", {}).get("publish") and any(
             t.endswith("controller_node/u") for t in r.get("twomr_bringup", {}).get(
-                "subscribe", ()))
+                "subscribe", ())) and len(r["twomr_bringup"].get("request", ())) >= calls
 
     assert spin(30.0, until=ready), "the nodes did not appear on the graph"
     spin(2.0)                             # every endpoint discovered
@@ -164,7 +170,7 @@ def test_every_node_uses_exactly_what_the_policy_allows(tmp_path):
                              stderr=subprocess.PIPE, text=True)
         try:
             with ros_node(d) as (node, spin):
-                used = _used(node, spin, ns)
+                used = _used(node, spin, ns, calls=1 if ns == "/" else 2)
                 enclaves = {(n, space): e for n, space, e in
                             node.get_node_names_and_namespaces_with_enclaves()}
                 sup = _supervisor(node)
@@ -198,7 +204,7 @@ def test_check_driver_and_the_managed_controller_use_exactly_their_policy(tmp_pa
                           {"controller_node": {"measurement": "joint_states"}})
     d = next_domain()
     plant = start_node("plant_node", d, tmp_path, PAPER_CONFIG)
-    used = {"publish": set(), "subscribe": set(), "reply": set()}
+    used = {kind: set() for kind in KINDS}
     try:
         with ros_node(d) as (node, spin):
             for params, until in ((PAPER_CONFIG, "publish"), (joints, "subscribe")):

@@ -182,6 +182,9 @@ PARAMETER_SERVICES = {
 
 #: The three nodes of a twomr system.
 NODES = ("plant_node", "trajectory_node", "controller_node")
+#: The nodes a recording bring-up starts paused and un-pauses through their
+#: ``set_parameters`` service once its recorder is matched (twomr_sim/ros/unpause.py).
+UNPAUSED = ("plant_node", "trajectory_node")
 
 #: What rclpy's lifecycle state machine gives a managed node (managed_controller_node).
 LIFECYCLE_SERVICES = {
@@ -261,13 +264,14 @@ def node_interfaces(namespace: str = "/", commands_topic: str = "wheel_voltages"
 
     Keys are the ``enclave`` names of :data:`PRINCIPALS` (the three nodes under
     their own names).  ``kind`` is ``publish``, ``subscribe`` (topics), ``reply``
-    (services it offers) and ``request`` (services it calls; none): for the
+    (services it offers) and ``request`` (services it calls): for the
     nodes every topic and service of :data:`TOPICS` and :data:`SERVICES` under
     any condition, the voltages on ``commands_topic``, and what every rclpy
     node creates by itself (``/rosout``, ``/parameter_events``,
     :data:`PARAMETER_SERVICES`); the managed controller adds the lifecycle's
     services and topic; bring-up's supervisor and recorder reads every topic a
-    node publishes (what it records); check-driver reads odometry or joint
+    node publishes (what it records) and calls the ``set_parameters`` service of
+    the nodes it starts paused (:data:`UNPAUSED`); check-driver reads odometry or joint
     states and commands the wheels.  The least-privilege policy
     (:mod:`twomr_control.contracts.security_policy`) is written from it, and tests
     compare it with the live graph.
@@ -298,6 +302,9 @@ def node_interfaces(namespace: str = "/", commands_topic: str = "wheel_voltages"
         managed["reply"][resolved(name, namespace)] = typ
     for name, typ in LIFECYCLE_TOPICS.items():
         managed["publish"][resolved(name, namespace)] = typ
+    for n in UNPAUSED:
+        out["twomr_bringup"]["request"][resolved("~/set_parameters", namespace, n)] = \
+            PARAMETER_SERVICES["~/set_parameters"]
     driver = out["twomr_check_driver"]
     for name in ("odom", "joint_states"):
         driver["subscribe"][resolved(name, namespace)] = out["controller_node"]["subscribe"][

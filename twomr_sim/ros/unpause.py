@@ -4,15 +4,18 @@ DDS discovery between processes can take seconds; starting the simulation
 before the recorder sees every publisher would lose the first messages, so
 bring-up starts the plant (and in real time the trajectory) with
 ``paused:=true`` and sets it false through each node's parameter service
-once the recorder is matched.
+once the recorder is matched.  It calls that one service and nothing else (no
+``AsyncParameterClient``, whose six clients the SROS2 policy would have to allow):
+the supervisor's ``request`` permissions are exactly these
+(:func:`twomr_control.contracts.interfaces.node_interfaces`).
 """
 
 from __future__ import annotations
 
 import time
 
+from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
-from rclpy.parameter_client import AsyncParameterClient
 
 from .session import MATCH_SETTLE
 
@@ -41,13 +44,15 @@ def unpause_when_matched(node, recorder, processes, paused: tuple, namespace: st
     # readers in the same endpoint exchange, a moment later: give it that moment.
     time.sleep(MATCH_SETTLE)
     for name in paused:     # the plant first: it must step
-        client = AsyncParameterClient(node, f"{namespace}/{name}")
-        while going() and not client.wait_for_services(timeout_sec=0.5):
+        client = node.create_client(SetParameters,
+                                    f"{namespace.rstrip('/')}/{name}/set_parameters")
+        while going() and not client.wait_for_service(timeout_sec=0.5):
             if processes.any_exited():
                 return
             if time.monotonic() > deadline:
                 raise RuntimeError(f"{name}'s parameter service did not appear")
-        future = client.set_parameters([Parameter("paused", value=False)])
+        future = client.call_async(SetParameters.Request(
+            parameters=[Parameter("paused", value=False).to_parameter_msg()]))
         while going() and not future.done():
             if processes.any_exited():   # a node died before answering: no answer comes
                 return
