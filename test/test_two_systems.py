@@ -189,3 +189,14 @@ def test_a_stall_blames_the_node_the_kernel_holds_stopped_not_the_arrival_ages()
         in said and "controller_node is stopped" in said, said
     said = diagnose_stall(clock, now - 10.0, 3.0, lambda: [])     # nothing stopped: ages
     assert "no odometry from plant_node after the last wheel_voltages" in said, said
+
+
+def test_the_refusal_says_a_namespace_cannot_separate_the_global_clock():
+    """Two lockstep robots, each already in its own namespace, still share /clock: the
+    advice is a domain each, not the namespace they already have."""
+    from twomr_sim.system.foreign import refusal
+    clock = str(refusal([("/clock", "publisher", "/robot2/plant_node")], False))
+    assert "/clock is global" in clock and "ROS_DOMAIN_ID" in clock
+    assert "--namespace or domain" not in clock
+    odom = str(refusal([("/robot1/odom", "publisher", "/robot1/plant_node")], False))
+    assert "--namespace or domain" in odom

@@ -27,6 +27,11 @@ class ForeignSystemError(RuntimeError):
     """Another system publishes on this system's topics (or drives wheel_voltages)."""
 
 
+#: Topics a system uses outside its namespace (ROS time): a namespace cannot separate
+#: two systems on them.
+GLOBAL_TOPICS = ("/clock",)
+
+
 class NoDriverError(RuntimeError):
     """A run against a real base found no driver publishing its odometry."""
 
@@ -68,10 +73,15 @@ def refusal(found: list, started: bool) -> ForeignSystemError:
     more = f" (and {len(found) - 1} more endpoint(s))" if len(found) > 1 else ""
     what = "another system is on this run's topics" if not started else \
         "a second publisher appeared on this run's topics"
-    return ForeignSystemError(
-        f"{what}: {kind} {who} on {topic}{more}; on one ROS_DOMAIN_ID "
-        "(now " + os.environ.get("ROS_DOMAIN_ID", "0") + ") give each system its "
-        "own --namespace or domain, or stop the other one")
+    domain = os.environ.get("ROS_DOMAIN_ID", "0")
+    if topic in GLOBAL_TOPICS:         # no namespace separates these: only a domain does
+        advice = (f"{topic} is global, so a namespace does not separate two systems that "
+                  f"both use it (two lockstep runs, say): give each its own ROS_DOMAIN_ID "
+                  f"(now {domain}), or stop the other one")
+    else:
+        advice = (f"on one ROS_DOMAIN_ID (now {domain}) give each system its own "
+                  "--namespace or domain, or stop the other one")
+    return ForeignSystemError(f"{what}: {kind} {who} on {topic}{more}; {advice}")
 
 
 def all_unnamed(found: list) -> bool:
@@ -79,6 +89,7 @@ def all_unnamed(found: list) -> bool:
     return bool(found) and all(UNKNOWN in f[2] for f in found)
 
 
-__all__ = ["Endpoint", "FOREIGN_CHECK", "ForeignSystemError", "NoDriverError", "SHARED",
+__all__ = ["Endpoint", "FOREIGN_CHECK", "ForeignSystemError", "GLOBAL_TOPICS", "NoDriverError",
+           "SHARED",
            "UNKNOWN", "all_unnamed",
            "foreign_endpoints", "refusal"]
