@@ -13,7 +13,7 @@ STAMP  := $(VENV)/.twomr-installed
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export ROS_DOMAIN_ID ?= 57
 
-.PHONY: demo test test-fast bench bench-sim bench-dds bench-montecarlo bench-lockstep bench-bags lint docs venv clean
+.PHONY: demo test test-fast bench bench-sim bench-mujoco bench-dds bench-montecarlo bench-lockstep bench-bags lint docs venv clean
 
 venv: $(STAMP)
 
@@ -44,6 +44,9 @@ bench: $(STAMP)
 
 bench-sim: $(STAMP)
 	$(PY) bench/run_all.py --only sim
+
+bench-mujoco: $(STAMP)
+	$(PY) bench/run_all.py --only mujoco,sim_to_sim
 
 bench-montecarlo: $(STAMP)
 	$(PY) bench/run_all.py --only montecarlo

@@ -33,7 +33,8 @@ os.environ.setdefault("ROS_DOMAIN_ID", "78")
 
 from sections import print_section  # noqa: E402  (bench/, on the path above)
 
-SECTIONS = ("sim", "montecarlo", "latency", "lockstep", "realtime", "recorder", "bags")
+SECTIONS = ("sim", "mujoco", "sim_to_sim", "montecarlo", "latency", "lockstep", "realtime",
+            "recorder", "bags")
 
 
 def _section(name: str, quick: bool, scratch: Path) -> dict:
@@ -42,6 +43,12 @@ def _section(name: str, quick: bool, scratch: Path) -> dict:
         import bench_sim
         return bench_sim.measure(repeat=1 if quick else 3, peer_repeat=1 if quick else 2,
                                  duration=0.2 if quick else None)
+    if name == "mujoco":
+        import bench_mujoco
+        return bench_mujoco.measure(repeat=1 if quick else 5, duration=1.0 if quick else None)
+    if name == "sim_to_sim":
+        import study_sim_to_sim
+        return study_sim_to_sim.section(quick, scratch)
     if name == "montecarlo":
         import bench_montecarlo
         argv = (["--runs", "4", "--scaling", "1,4", "--duration", "0.2", "--margin-runs", "10",

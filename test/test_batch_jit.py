@@ -70,9 +70,10 @@ def _assert_same(a, b):
         np.testing.assert_allclose(b[k], a[k], rtol=0, atol=1e-9, err_msg=k)
     for i in range(3):
         np.testing.assert_allclose(b["chattering"][i], a["chattering"][i], rtol=1e-9)
-    assert (a["a_hat_w_max"] is None) == (b["a_hat_w_max"] is None)
-    if a["a_hat_w_max"] is not None:
-        np.testing.assert_allclose(b["a_hat_w_max"], a["a_hat_w_max"], rtol=1e-9)
+    for key in ("a_hat_w_max", "a_hat_max"):
+        assert (a[key] is None) == (b[key] is None), key
+        if a[key] is not None:
+            np.testing.assert_allclose(b[key], a[key], rtol=1e-9, err_msg=key)
     assert a["windows"].keys() == b["windows"].keys()
     for w, wa in a["windows"].items():
         wb = b["windows"][w]

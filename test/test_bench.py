@@ -28,8 +28,8 @@ def test_every_section_runs_at_a_tiny_size(tmp_path):
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
     res = json.loads(out.with_suffix(".json").read_text())
     sections = res["sections"]
-    assert set(sections) == {"sim", "montecarlo", "latency", "lockstep", "realtime",
-                             "recorder", "bags"}
+    assert set(sections) == {"sim", "mujoco", "sim_to_sim", "montecarlo", "latency",
+                             "lockstep", "realtime", "recorder", "bags"}
     for name, sec in sections.items():
         assert sec["goals"] and all(isinstance(g["met"], bool) for g in sec["goals"]), name
         assert len(sec["table"]) >= 2, name
@@ -45,6 +45,9 @@ def test_every_section_runs_at_a_tiny_size(tmp_path):
         assert f"## {sec['title']}" in md
     # a quick run must not touch the repository's own results
     assert not (ROOT / "bench" / "montecarlo_quick.md").exists()
+    # the MuJoCo plant beside the paper's, and the sim-to-sim rows on both plants
+    assert [row[0] for row in sections["mujoco"]["table"][1:]] == ["paper", "mujoco"]
+    assert [row[0] for row in sections["sim_to_sim"]["table"][1:]] == ["paper", "mujoco"]
 
 
 def test_an_out_path_in_a_missing_folder_is_one_line_exit_2(tmp_path):

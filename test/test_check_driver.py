@@ -179,6 +179,16 @@ def test_check_driver_passes_the_simulated_plant(tmp_path):
                    for line in r.stdout.splitlines()), (name, r.stdout)
 
 
+def test_check_driver_passes_the_mujoco_plant(tmp_path):
+    """The contract holds on physics nobody here wrote: plant_node on MuJoCo in real
+    time, its odometry wheel odometry from the joints, checked as a real driver is."""
+    r = _check(tmp_path, driver_args=["-p", "physics:=mujoco"])
+    assert r.returncode in (0, 3), r.stdout + r.stderr       # 3: too busy to judge
+    assert "wiring" in r.stdout and "FAIL" not in r.stdout.replace("result: ", ""), r.stdout
+    if r.returncode == 0:
+        assert "result: PASS" in r.stdout
+
+
 @pytest.mark.slow
 def test_check_driver_beside_a_hog_passes_or_says_too_busy(tmp_path):
     """Three busy loops beside a good plant: PASS, or "too busy" with exit 3; never a

@@ -67,6 +67,10 @@ def test_batch_equals_single_runs(controller, engine):
         assert bm["final_distance_to_ideal_end"] == pytest.approx(
             m["final_distance_to_ideal_end"], abs=1e-9)
         np.testing.assert_allclose(bm["chattering_index"], m["chattering_index"], rtol=1e-9)
+        if b["a_hat_max"] is not None:      # every axis' largest gain, as the run's own
+            # (the gain used at each step: the last row's update is never used)
+            used = [np.nanmax(run["a_hat_" + a][:-1]) for a in ("vx", "vy", "w")]
+            np.testing.assert_allclose(b["a_hat_max"][r], used, rtol=1e-9)
         for w in ("friction", "disturbance", "late_disturbance"):
             for key in ("rms_e_vx", "rms_e_w", "max_sigma_w", "a_hat_w_first", "a_hat_w_max"):
                 a, e = bm["windows"][w][key], m["windows"][w][key]

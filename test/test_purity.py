@@ -25,7 +25,7 @@ ALLOWED = {
     # scheduler and progress bar, the compiled plant stepper (twomr_sim/engine/jit.py),
     # Sobol' indices (twomr_sim/analysis/sobol.py), the SROS2 keystore (system/keystore.py)
     "twomr_sim": {"numpy", "yaml", "matplotlib", "rosbags", "ament_index_python", "dask",
-                  "tqdm", "numba", "SALib", "cryptography"},
+                  "tqdm", "numba", "SALib", "cryptography", "mujoco"},
 }
 OURS = set(PACKAGES)
 

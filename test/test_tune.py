@@ -142,7 +142,8 @@ def _bad_json(tmp_path, identified, edit):
     ("not identify's", "not twomr identify's JSON"),
     ("out of range", "inertia"),
     ("spec", "--spec item 'final_distance<=1': accepted FIGURE_p50<=NUMBER or "
-             "FIGURE_p95<=NUMBER with FIGURE one of final_distance, chattering, a_hat_ratio"),
+             "FIGURE_p95<=NUMBER with FIGURE one of final_distance, chattering, a_hat_ratio, "
+             "a_hat_ratio_vx, a_hat_ratio_vy, a_hat_ratio_w"),
     ("out", "expected a .yaml file name"),
     ("noise bag", "--noise-from"),
     ("inverted interval", "estimates.alpha: the interval [1.4, 1.2] must be finite and hold"),
@@ -384,3 +385,71 @@ def test_the_verification_draws_unidentified_constants_over_a_wide_range():
     plants = verification.draw_plants(r, 200, 1)
     betas = [p["beta"] for p in plants]
     assert 0.4 <= min(betas) < 0.5 and 1.5 < max(betas) <= 1.6
+
+
+def test_the_headroom_is_judged_on_every_axis():
+    """A gain at its clamp on vx (not on w) is what the verification reports and tune
+    acts on: ``a_hat_ratio`` is the largest axis', each axis has its own figure."""
+    m = {"final_distance_to_ideal_end": 0.001, "chattering_index": [1.0, 2.0, 3.0]}
+    row = verification._figures("aismc", m, lambda: [0.98, 0.1, 30.0], [1.0, 1.0, 60.0])
+    assert row["a_hat_ratio"] == pytest.approx(0.98)
+    assert (row["a_hat_ratio_vx"], row["a_hat_ratio_vy"], row["a_hat_ratio_w"]) == \
+        pytest.approx((0.98, 0.1, 0.5))
+    pid = verification._figures("pid", m, lambda: 1 / 0, [1.0, 1.0, 60.0])
+    assert np.isnan(pid["a_hat_ratio"]) and np.isnan(pid["a_hat_ratio_vx"])
+
+
+ROTATED = "[0.5235987755982988, 2.6179938779914944, 4.71238898038469]"   # 30, 150, 270 deg
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("rotated", [False, True], ids=["paper-layout", "rotated-30-150-270"])
+def test_a_noisy_base_is_tuned_with_room_on_every_axis(tmp_path, rotated):
+    """The new user's cases: kiwi_encoders.yaml with twist noise [0.005, 0.005, 0.035],
+    on the paper's layout and with the wheels at 30, 150, 270 deg (nominal layout told).
+    In translation the abs law's gain was pumped to its clamp by the noise while the
+    verification looked at the yaw's only; now every axis ends below 0.8 of its clamp
+    in the verification (leakage where raising and slowing did not do it), and the
+    tuned AISMC ends no farther than the tuned PI, chattering less."""
+    noise = tmp_path / "noise.yaml"
+    text = "plant_node:\n  ros__parameters:\n    odom_twist_noise_std: [0.005, 0.005, 0.035]\n"
+    if rotated:
+        text += (f"    wheel_angles: {ROTATED}\ncontroller_node:\n  ros__parameters:\n"
+                 f"    nominal_wheel_angles: {ROTATED}\n")
+    noise.write_text(text)
+    out = tmp_path / "c"
+    r = twomr("commission", "--simulate", "--params", KIWI, "--params", noise, "--seeds", "2",
+              "--out", out, timeout=900)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    tuned = json.loads((out / "summary.json").read_text())["tuned"]
+    assert tuned["aismc"]["final_distance_p95"] <= tuned["pid"]["final_distance_p95"]
+    assert tuned["aismc"]["chattering_max"] <= tuned["pid"]["chattering_max"]
+    text = (out / "tuned.yaml").read_text()
+    got = re.search(r"# AISMC a_hat / a_max p95 vx (\S+), vy (\S+), w (\S+);", text)
+    assert got, text[:2000]
+    assert all(float(v) <= tuner.A_HAT_ROOM for v in got.groups()), got.group(0)
+    assert "NOT MET" not in text
+
+
+@pytest.mark.slow
+def test_a_commission_that_misses_leads_with_the_verdict_and_exits_1(tmp_path):
+    """On a robot without odometry noise (kiwi_encoders.yaml alone) and a spec no run can
+    meet: summary.md opens with the NOT MET verdict, the exit status is 1, the table
+    says the seeds give one run instead of a p95 equal to its p50, no noise floor is
+    stated, and claims that do not apply are named in the claims' own column."""
+    out = tmp_path / "c"
+    r = twomr("commission", "--simulate", "--params", KIWI, "--duration", "30",
+              "--verify-runs", "2", "--seeds", "3", "--spec", "final_distance_p95<=0.0",
+              "--out", out, timeout=900)
+    assert r.returncode == 1, r.stdout[-3000:] + r.stderr[-3000:]
+    md = (out / "summary.md").read_text()
+    table = md[md.index("**Verdict"):]
+    assert table.startswith("**Verdict: NOT MET: the spec's final_distance_p95<=0"), table
+    assert "every seed gives the same run" in table and "noise floor" not in md
+    assert "p50 / p95" not in table.split("\n\n## ")[0]      # the table, not the verification
+    assert "once: the robot has no odometry noise" in md
+    tuned = next(line for line in table.splitlines() if line.startswith("| tuned"))
+    assert "held on every seed" in tuned and "of 9" in tuned
+    s = json.loads((out / "summary.json").read_text())
+    assert s["verdict"].startswith("NOT MET") and s["seeds_differ"] is False
+    assert "NOT MET" in r.stdout.splitlines()[-1]

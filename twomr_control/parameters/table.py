@@ -37,9 +37,10 @@ PLANT = (
     _d("inertia", 0.17, "kg m^2", "Yaw moment of inertia I (paper Sect. 4).",
        1e-6, 1e4, **_PHYSICAL),
     _d("wheel_mass", 0.2, "kg",
-       "Mass of one wheel, for the robot description only (twomr urdf, "
-       "robot_description): part of mass, which the model takes whole; the URDF's body "
-       "gets the rest, and the wheels' share of the yaw inertia.", 1e-6, 100.0,
+       "Mass of one wheel (hub and rollers), for the robot description (twomr urdf, "
+       "robot_description) and the MuJoCo model (physics mujoco): part of mass, which the "
+       "paper's model takes whole; their body gets the rest, and the wheels' share of the "
+       "yaw inertia.", 1e-6, 100.0,
        change=FIXED),
     _d("r_o", 0.17, "m", "Distance from the geometric centre to each wheel (paper Sect. 4).",
        1e-3, 10.0, **_PHYSICAL),
@@ -70,6 +71,21 @@ PLANT = (
     _d("step_period", 0.005, "s",
        "Control period: the plant holds each voltage command this long (zero-order hold) "
        "and publishes odometry once per period.", 1e-4, 1.0, change=FIXED),
+    _s("physics", "paper",
+       "What integrates the plant: paper (the paper's rim-force model, eq. 7-13, by RK4; the "
+       "odometry pose is the true one) or mujoco (the MJCF of twomr mjcf in MuJoCo: a free "
+       "body on wheels with passive rollers, contacts, wheel inertia and joint friction; "
+       "the odometry is wheel odometry from the wheel joints' angles, the true pose on "
+       "ground_truth/odom; twomr_msgs_docs/mujoco.md).", ("paper", "mujoco"), change=FIXED),
+    ParamSpec("mujoco_rollers", INTEGER, 12, "-",
+              "physics mujoco: passive rollers per wheel, in one plane.", 6, 64, change=FIXED),
+    _d("mujoco_floor_friction", 1.0, "-",
+       "physics mujoco: sliding friction coefficient of the roller-floor contact (traction).",
+       0.05, 5.0, change=FIXED),
+    _d("mujoco_rim_friction_fraction", 1.0, "-",
+       "physics mujoco: Coulomb friction torque on each wheel's hinge, as a fraction of the "
+       "paper's saturated rim friction mass gravity mu_max / 3 times wheel_radius (0: a "
+       "frictionless hinge).", 0.0, 10.0, change=FIXED),
     _d("integration_step", 0.001, "s",
        "Largest RK4 sub-step inside one step_period; the plant shortens it where the "
        "friction at rest is too stiff for it (twomr_control.robot.model.stable_step: 1.03 ms for "

@@ -171,6 +171,11 @@ def node_main(node_cls, name: str, description: str):
         except KeyboardInterrupt:          # Ctrl-C while the node was being built
             rclpy.try_shutdown()
             sys.exit(130)
+        except Exception as exc:           # a part the node needs says what to do
+            if not getattr(exc, "refuse_start", False):
+                raise
+            rclpy.try_shutdown()
+            _refuse(f"{name}: {exc}")
         spin(node)
     main.__doc__ = f"Entry point of ``{name}``."
     return main

@@ -156,6 +156,9 @@ def compute(run: dict, ideal_end=None, windows=None, t_end=None) -> dict:
     true = _true_end(run)
     if true is not None:
         res["final_true_pose"] = {"t": true[0], "x": true[1], "y": true[2], "theta": true[3]}
+        # where the odometry thinks the robot ended, against where it did (0 where the
+        # odometry pose is the true one; wheel odometry on a physics plant drifts)
+        res["final_odometry_drift"] = float(np.hypot(final[0] - true[1], final[1] - true[2]))
     res["errors_against"] = AGAINST["e"] + ("; " + AGAINST["e_true"] if true else "")
     if ideal_end is not None:
         res["ideal_end"] = {"x": ideal_end[0], "y": ideal_end[1], "theta": ideal_end[2]}

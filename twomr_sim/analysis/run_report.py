@@ -229,6 +229,7 @@ def metrics_table(metrics: dict) -> str:
     for ch in CHANNELS:
         add(f"whole run: IAE e_{ch} [{dist[ch]}]", lambda m, c=ch: m["whole_run"]["iae_" + c])
     add("final distance to ideal end [m]", lambda m: m.get("final_distance_to_ideal_end"))
+    add("odometry's end from the true end [m]", lambda m: m.get("final_odometry_drift"))
     for i in range(3):
         add(f"chattering index u{i + 1} [V/s]", lambda m, i=i: m["chattering_index"][i])
     add("control energy [V^2 s]", lambda m: m["control_energy_total"])

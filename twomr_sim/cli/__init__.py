@@ -26,7 +26,7 @@ from .outputs import Terminated
 #: The verbs' modules, in the order of ``twomr --help``; a verb's name is its
 #: module's with ``-`` for ``_`` (each module's ``NAME``; a test checks).
 VERBS = ("sim", "bringup", "report", "replay", "rerun", "demo", "check_driver", "montecarlo",
-         "excite", "identify", "tune", "commission", "urdf", "security")
+         "excite", "identify", "tune", "commission", "urdf", "mjcf", "security")
 
 
 def verb(module: str):
@@ -55,9 +55,11 @@ def _usage_errors() -> tuple:
     from twomr_control.parameters.config import ConfigError
 
     from ..bags.bag_source import BagError
+    from ..engine.mujoco_plant import MujocoUnavailable
     from ..engine.timeseries import InputFileError
     from .outputs import OutputError
-    return ConfigError, InputFileError, BagError, OutputError, common.UsageError
+    return ConfigError, InputFileError, BagError, OutputError, common.UsageError, \
+        MujocoUnavailable
 
 
 def main(argv=None) -> int:

@@ -9,7 +9,8 @@ import numpy as np
 
 from twomr_control.parameters.config import load_scenario
 
-from ..commissioning.identification_report import (report_json, report_markdown,
+from ..commissioning.identification_report import (against_robot, against_robot_table,
+                                                   report_json, report_markdown,
                                                    residual_plot, summary_table,
                                                    validation_plot)
 from ..analysis.noise_floor import noise_floor
@@ -103,6 +104,9 @@ def run(args) -> int:
     print("2/4 identify (first 75 %) and validate (last 25 %)")
     res, val = loop.identify_run(sc, ex, mass)
     print(summary_table(res))
+    truth = against_robot(res, base.plant)
+    print(f"against the simulated robot's own constants (physics: {base.plant['physics']}):")
+    print(against_robot_table(truth))
     ident = loop.as_identified(res, val, "the simulated excitation")
     print("3/4 tune and verify")
     force = base.plant["disturbance_amplitude"]
@@ -135,21 +139,60 @@ def run(args) -> int:
                 "tuned": loop.final_runs(loop.robot_with(files, [str(tuned)]), seeds,
                                          workers)}
         summary = _summary(runs)
-        floor = noise_floor(base, base.plant["odom_twist_noise_std"])
-        summary["noise_floor"] = {"p50": floor.p50, "p95": floor.p95, "seeds": floor.seeds,
-                                  "noise": list(floor.noise),
-                                  "line": floor.describe(summary["tuned"]["aismc"][
-                                      "final_distance"], "the tuned AISMC's p50")}
+        summary["verdict"] = verdict(result)
+        summary["seeds_differ"] = noisy(base.plant)
+        summary["identified_vs_robot"] = {
+            "physics": base.plant["physics"],
+            "constants": {n: {"identified": e, "robot": t, "ratio": r, "meaning": m}
+                          for n, e, t, r, m in truth}}
+        if any(base.plant["odom_twist_noise_std"]):
+            floor = noise_floor(base, base.plant["odom_twist_noise_std"])
+            summary["noise_floor"] = {"p50": floor.p50, "p95": floor.p95,
+                                      "seeds": floor.seeds, "noise": list(floor.noise),
+                                      "line": floor.describe(summary["tuned"]["aismc"][
+                                          "final_distance"], "the tuned AISMC's p50")}
+        else:                                # no twist noise: no floor to state
+            summary["noise_floor"] = {"p50": 0.0, "p95": 0.0, "seeds": 0, "noise": [0.0] * 3,
+                                      "line": ""}
         (tmp / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
         (tmp / "summary.md").write_text(_summary_md(summary, files, result))
     print("\n".join(_table(summary)))
-    print(summary["noise_floor"]["line"])
+    if summary["noise_floor"]["line"]:
+        print(summary["noise_floor"]["line"])
     print(f"wrote {out}")
-    if result.misses:
-        print("twomr commission: the predicted figures miss the spec: "
-              + "; ".join(result.misses))
+    if summary["verdict"] != "met":
+        print(f"twomr commission: {summary['verdict']}")
         return 1
     return 0
+
+
+def verdict(result) -> str:
+    """Return ``met``, or ``NOT MET: ...`` naming what the tuned settings miss.
+
+    Every bound of the spec, and every constraint of tune's own (chattering
+    against PI, room for a_hat on each axis).
+    """
+    missed = [f"the spec's {m}" for m in result.misses]
+    missed += [n[len("NOT MET: "):] for n in result.notes if n.startswith("NOT MET: ")]
+    return "met" if not missed else "NOT MET: " + "; ".join(missed)
+
+
+def noisy(plant) -> bool:
+    """Tell whether the noise seeds give different runs (twist or pose noise on the odometry)."""
+    return any(plant["odom_twist_noise_std"]) or any(plant["odom_pose_noise_std"])
+
+
+def _claims_cell(claims: dict) -> str:
+    """Return the claims cell of one setting: held, failed and not judged, of one total."""
+    held = [k for k, v in claims.items() if v and all(x is True for x in v)]
+    failed = [k for k, v in claims.items() if any(x is False for x in v)]
+    unjudged = [k for k, v in claims.items() if all(x is None for x in v)]
+    cell = f"{len(held)} of {len(claims)} held on every seed"
+    if failed:
+        cell += f"; failed on some seed: {', '.join(failed)}"
+    if unjudged:
+        cell += f"; not judged: {', '.join(unjudged)} (they do not apply to these settings)"
+    return cell
 
 
 def _summary(runs: dict) -> dict:
@@ -160,7 +203,9 @@ def _summary(runs: dict) -> dict:
         for law in ("aismc", "ismc", "pid"):
             d = np.array([m["final_distance_to_ideal_end"] for m in r[law]], float)
             c = np.array([max(m["chattering_index"]) for m in r[law]], float)
+            drift = np.array([m.get("final_odometry_drift", np.nan) for m in r[law]], float)
             out[which][law] = {"final_distance": float(np.median(d)),
+                               "odometry_drift": float(np.median(drift)),
                                "final_distance_p95": float(np.percentile(d, 95)),
                                "final_distance_runs": d.tolist(),
                                "chattering_max": float(np.median(c))}
@@ -171,40 +216,54 @@ def _summary(runs: dict) -> dict:
 
 
 def _table(summary: dict) -> list:
-    lines = ["| settings | AISMC end p50 / p95 [cm] | ISMC end p50 / p95 [cm] | PI end p50 / "
-             "p95 [cm] | chattering AISMC / PI p50 [V/s] | claims held on every seed |",
+    """Return the summary's table: the verdict first, then one row per setting.
+
+    With noise, each end figure is ``p50 / p95`` over the seeds; without it the seeds
+    give one run, and the table says so instead of a p95 equal to its p50.
+    """
+    spread = summary.get("seeds_differ", True)
+    end_head = "p50 / p95 [cm]" if spread else "[cm]"
+    lines = [f"**Verdict: {summary.get('verdict', 'met')}**", "",
+             *([] if spread else ["One run per setting: the robot has no odometry noise, so "
+                                  "every seed gives the same run.", ""]),
+             f"| settings | AISMC end {end_head} | ISMC end {end_head} | PI end {end_head} | "
+             "chattering AISMC / PI p50 [V/s] | the paper's claims |",
              "|---|---|---|---|---|---|"]
 
     def end(s):
+        if not spread:
+            return f"{100 * s['final_distance']:.2f}"
         return f"{100 * s['final_distance']:.2f} / {100 * s['final_distance_p95']:.2f}"
     for which, s in ((k, summary[k]) for k in ("stock", "tuned")):
-        held = sum(1 for v in s["claims"].values() if all(x is True for x in v))
-        failed = [k for k, v in s["claims"].items() if any(x is False for x in v)]
-        unjudged = [k for k, v in s["claims"].items() if all(x is None for x in v)]
-        notes = ([f"fail on some seed: {', '.join(failed)}"] if failed else []) + \
-            ([f"not judged: {', '.join(unjudged)}"] if unjudged else [])
         lines.append(f"| {which} | {end(s['aismc'])} | {end(s['ismc'])} | {end(s['pid'])} | "
                      f"{s['aismc']['chattering_max']:.1f} / {s['pid']['chattering_max']:.1f} "
-                     f"| {held}/{len(s['claims']) - len(unjudged)}"
-                     + (f" ({'; '.join(notes)})" if notes else "") + " |")
+                     f"| {_claims_cell(s['claims'])} |")
     return lines
 
 
 def _summary_md(summary: dict, files, result) -> str:
+    n = len(summary['stock']['aismc']['final_distance_runs'])
+    over = (f"over {n} noise seeds (final distance to the ideal end, median and 95th "
+            "percentile; chattering the largest wheel's, median)") if summary.get(
+        "seeds_differ", True) else ("once: the robot has no odometry noise, so every seed "
+                                    "gives the same run")
+    floor = summary["noise_floor"]["line"]
     lines = [f"# twomr commission --simulate: {common.params_label(files)}", "",
              "The robot of the params file, excited, identified, tuned and run on the U-turn: "
              "both rows on the robot itself (its plant_node block, not the identified "
-             f"model), over {len(summary['stock']['aismc']['final_distance_runs'])} "
-             "noise seeds (final distance to the ideal end, median and 95th percentile; "
-             "chattering the largest wheel's, median).", "",
-             *_table(summary), "", summary["noise_floor"]["line"][0].upper()
-             + summary["noise_floor"]["line"][1:] + " (twomr_msgs_docs/identification.md).",
-             "", "## The tuning's verification", "",
+             f"model), {over}.", "",
+             *_table(summary), "",
+             *([floor[0].upper() + floor[1:] + " (twomr_msgs_docs/identification.md).", ""]
+               if floor else []), "## Identified against the robot's own constants", "",
+             f"Known here (physics: {summary['identified_vs_robot']['physics']}); on a real "
+             "base only the identification exists.", "",
+             against_robot_table([(n, c["identified"], c["robot"], c["ratio"], c["meaning"])
+                                  for n, c in summary["identified_vs_robot"]["constants"]
+                                  .items()]),
+             "## The tuning's verification", "",
              *[f"    {n}" for n in result.notes], "",
              "Files: identified.yaml (and .md, .json, figures), tuned.yaml (every choice with "
              "its reason), summary.json."]
-    if result.misses:
-        lines += ["", "**Misses the spec:** " + "; ".join(result.misses)]
     return "\n".join(lines) + "\n"
 
 

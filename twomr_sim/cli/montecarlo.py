@@ -86,6 +86,11 @@ def run(args) -> int:
     files = common.params_of(args)
     scenario = load_scenario(files, overrides=common.overrides_of(args),
                              overrides_source="--param")
+    if scenario.plant["physics"] != "paper":
+        raise common.UsageError(
+            f"montecarlo batches the paper's physics only, not physics: "
+            f"{scenario.plant['physics']}; run the MuJoCo plant seed by seed with twomr sim "
+            "-p plant_node.noise_seed:=N, or bench/study_sim_to_sim.py")
     out = outputs.check_out(args.out, args.force, inputs=[*(files or ()), args.ranges])
     ranges_path = args.ranges or str(common.share_dir() / "config" / "montecarlo.yaml")
     try:

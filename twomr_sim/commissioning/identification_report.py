@@ -54,6 +54,47 @@ FIT_OK = 90.0
 CROSS_OK = 0.05
 
 
+#: What an identified constant means on each physics: on MuJoCo the friction is a Coulomb
+#: torque on each hinge plus the contacts, not the paper's atan law (mujoco.md).
+MEANING = {
+    "paper": {},
+    "mujoco": {"mu_max": "the hinge's Coulomb torque as m g mu_max / 3 at the rim "
+                         "(mujoco_rim_friction_fraction x mu_max), plus contact losses",
+               "k_friction": "none: a Coulomb torque is infinitely sharp, so k runs to its "
+                             "bound",
+               "inertia": "the body's plus what the wheels and rollers add as they turn",
+               "beta": "the back-EMF, plus the rollers' and contacts' losses"},
+}
+
+
+def against_robot(res, plant) -> list:
+    """Return ``[(name, estimate, the robot's value, ratio, meaning)]`` for a simulated robot.
+
+    ``plant``: the robot's ``plant_node`` parameters (known in simulation); the
+    ratio is estimate / robot's value (NaN where the robot's is 0).
+    """
+    meaning = MEANING.get(plant["physics"], {})
+    out = []
+    for name in ("inertia", "alpha", "beta", "mu_max", "k_friction"):
+        if name not in res.estimates:
+            continue
+        est, true = float(res.estimates[name].value), float(plant[name])
+        if name == "mu_max" and plant["physics"] == "mujoco":
+            true *= float(plant["mujoco_rim_friction_fraction"])
+        out.append((name, est, true, est / true if true else math.nan,
+                    meaning.get(name, "the paper's constant")))
+    return out
+
+
+def against_robot_table(rows) -> str:
+    """Markdown table of :func:`against_robot`'s rows."""
+    lines = ["| constant | identified | the robot's | ratio | what it is on this physics |",
+             "|---|---|---|---|---|"]
+    lines += [f"| {n} [{unit(n)}] | {e:.4g} | {t:.4g} | {r:.3f} | {m} |"
+              for n, e, t, r, m in rows]
+    return "\n".join(lines) + "\n"
+
+
 def channel_verdict(v, c: int) -> str:
     """Return the held-out verdict of channel ``c``, in words: the fit, then the voltages.
 

@@ -13,9 +13,10 @@ clamp (:func:`pinned_axes`) is not tried, unless it is a bandwidth's derived
 one.  Of the rest it keeps the one with the largest share of runs on which the
 paper's claims hold, then the smallest median of the final distance (then the
 smallest 95th percentile), among those whose AISMC chatters no more than that
-PI (its median); then, while ``a_hat`` ends above :data:`A_HAT_ROOM` of its
+PI (its median); then, while ``a_hat`` on any axis ends above :data:`A_HAT_ROOM` of its
 clamp, it raises ``a_max`` once and then slows the adaptation
-(:data:`RATE_STEP`, at most :data:`RATE_STEPS` times): a gain that climbs to any
+(:data:`RATE_STEP`, at most :data:`RATE_STEPS` times), then, on an axis still at
+its clamp, lets it leak back (:data:`LEAKAGES`): a gain that climbs to any
 clamp is pumped by the noise and the observer's lag, not set by what the loop
 needs.
 """
@@ -54,6 +55,9 @@ A_HAT_ROOM = 0.8
 #: The adaptation rate's divisor per step, and the most steps, when a raised clamp
 #: is still reached [-].
 RATE_STEP, RATE_STEPS = 4.0, 3
+#: The leakages tried, in turn, on the axes whose gain still reaches its clamp after
+#: that [1/s] (time constants 10 s, 2 s, 0.5 s).
+LEAKAGES = (0.1, 0.5, 2.0)
 
 
 @dataclass(frozen=True)
@@ -107,6 +111,11 @@ def pinned_axes(choices) -> list:
             if lo > A_HAT_ROOM * hi]
 
 
+def _ratios(st: dict) -> str:
+    """Each axis' ``a_hat / a_max`` at the 95th percentile, as text."""
+    return ", ".join(f"{a} {st[f'a_hat_ratio_{a}'][95]:.2f}" for a in verification.AXES)
+
+
 def tune(ident, files, force: float, runs: int, seed: int, spec, workers: int = 1,
          log=print, pose_rest=None, integral: str = "auto") -> TuneResult:
     """Derive and verify; ``runs`` 0 derives only (``force`` [N]: the disturbance bound).
@@ -127,7 +136,9 @@ def tune(ident, files, force: float, runs: int, seed: int, spec, workers: int = 
         return TuneResult(choices, ["verification skipped (--verify-runs 0)"], {}, [])
     ranges = verification.ranges(ident, base.plant)
     plants = verification.draw_plants(ranges, runs, seed)
-    world = sc.with_values(plant={k: v for k, v in ident.values.items() if k in sc.plant})
+    # the identified model is the paper's, whatever physics the robot itself runs on
+    world = sc.with_values(plant={**{k: v for k, v in ident.values.items() if k in sc.plant},
+                                  "physics": "paper"})
 
     def aismc(cand):
         rows = verification.run_laws(replace(world, controller=checked(files, cand).controller),
@@ -170,19 +181,24 @@ def tune(ident, files, force: float, runs: int, seed: int, spec, workers: int = 
             if best is None or key < best[0]:
                 best = (key, (bandwidth, rho_scale, layer), cand, rows, st, others, pid)
     _, (bandwidth, rho_scale, layer), choices, rows, st, others, pid = best
-    ratio = st["a_hat_ratio"][95]
-    if ratio > A_HAT_ROOM:
+    high = [(i, a, st[f"a_hat_ratio_{a}"][95]) for i, a in enumerate(verification.AXES)
+            if st[f"a_hat_ratio_{a}"][95] > A_HAT_ROOM]
+    if high:                    # a gain at its clamp has no room to adapt: raise that clamp
         c = tuning.as_overrides(choices)
         a_max = list(c["a_max"])
-        a_max[2] = round(a_max[2] * ratio / 0.7, 4)
-        gain = a_max[2] / c["delta"][2] + c["rho"][2]
-        kp = float(checked(files, choices).controller["pid_kp"][2])
-        choices = tuning.with_value(choices, "a_max", a_max, f"yaw raised x {ratio / 0.7:.3g}: "
-                                    f"a_hat_w reached {ratio:.2f} a_max_w in the verification"
-                                    + (f"; at the raised clamp the yaw's gain on the noise, "
-                                       f"a_max_w / delta_w + rho_w = {gain:.3g}, is above "
-                                       f"PI's Kp_w {kp:g} (the chattering is checked again "
-                                       "with it)" if gain > kp else ""))
+        kp_all = checked(files, choices).controller["pid_kp"]
+        said = []
+        for i, axis, ratio in high:
+            a_max[i] = round(a_max[i] * ratio / 0.7, 4)
+            gain = a_max[i] / c["delta"][i] + c["rho"][i]
+            kp = float(kp_all[i])
+            said.append(f"{axis} raised x {ratio / 0.7:.3g}: a_hat_{axis} reached {ratio:.2f} "
+                        f"a_max_{axis} in the verification"
+                        + (f"; at the raised clamp its gain on the noise, a_max_{axis} / "
+                           f"delta_{axis} + rho_{axis} = {gain:.3g}, is above PI's Kp_{axis} "
+                           f"{kp:g} (the chattering is checked again with it)"
+                           if gain > kp else ""))
+        choices = tuning.with_value(choices, "a_max", a_max, "; ".join(said))
         rows, st = aismc(choices)
     for step in range(1, RATE_STEPS + 1):      # the raised clamp is reached too: slow down
         ratio = st["a_hat_ratio"][95]
@@ -190,14 +206,34 @@ def tune(ident, files, force: float, runs: int, seed: int, spec, workers: int = 
             break
         rate = [round(g / RATE_STEP, 4) for g in tuning.as_overrides(choices)["adaptation_rate"]]
         slower = tuning.with_value(choices, "adaptation_rate", rate, f"/ {RATE_STEP:g}: "
-                                   f"a_hat_w reached {ratio:.2f} of its raised clamp")
+                                   f"a_hat reached {ratio:.2f} of its raised clamp "
+                                   f"({_ratios(st)})")
         rows2, st2 = aismc(slower)
-        log(f"  adaptation rate / {RATE_STEP ** step:g}: a_hat_w / a_max_w p95 "
-            f"{st2['a_hat_ratio'][95]:.2f}, final distance p95 "
+        log(f"  adaptation rate / {RATE_STEP ** step:g}: a_hat / a_max p95 "
+            f"{_ratios(st2)}, final distance p95 "
             f"{100 * st2['final_distance'][95]:.2f} cm")
         if st2["final_distance"][95] > 1.1 * st["final_distance"][95] + 1e-4:
             break                  # slower costs tracking: keep the clamp, say NOT MET
         choices, rows, st = slower, rows2, st2
+    for leak in LEAKAGES:          # still at the clamp: let the gains come back down
+        high = [i for i, a in enumerate(verification.AXES)
+                if st[f"a_hat_ratio_{a}"][95] > A_HAT_ROOM]
+        if not high:
+            break
+        now = list(tuning.as_overrides(choices)["adaptation_leakage"])
+        for i in high:
+            now[i] = leak
+        leaky = tuning.with_value(choices, "adaptation_leakage", now, (
+            f"{leak:g} 1/s on {', '.join(verification.AXES[i] for i in high)}: the gain "
+            f"still reached its clamp ({_ratios(st)}); the noise's |sigma| above the dead "
+            "zone pumps the abs law, which never comes down without it"))
+        rows2, st2 = aismc(leaky)
+        log(f"  leakage {leak:g} 1/s on {', '.join(verification.AXES[i] for i in high)}: "
+            f"a_hat / a_max p95 {_ratios(st2)}, final distance p95 "
+            f"{100 * st2['final_distance'][95]:.2f} cm")
+        if st2["final_distance"][95] > 1.1 * st["final_distance"][95] + 1e-4:
+            break                  # leakier costs tracking: keep it, say NOT MET
+        choices, rows, st = leaky, rows2, st2
     variant = checked(files, choices).controller
     judged = judged_claims(rows, others["ismc"], variant)
     held = [all(c.holds is not False for c in cs) for cs in judged]
@@ -209,8 +245,10 @@ def tune(ident, files, force: float, runs: int, seed: int, spec, workers: int = 
     skipped = sorted(paper_claims.not_applicable(variant))
     stats = {"aismc": st, "ismc": verification.percentiles(others["ismc"]), "pid": pid}
     wide = sorted(k for k in ranges if k not in ident.intervals)
+    fixed = sorted(k for k, (lo, hi) in ranges.items() if lo == hi)
     notes = [f"Verified by {len(plants)} runs per law (seed {seed}; identified constants "
              "uniform in their 95 % intervals"
+             + (f" ({', '.join(fixed)} fixed: an interval of zero width)" if fixed else "")
              + (f", {', '.join(wide)} (not identified) uniform in [1/"
                 f"{verification.UNIDENTIFIED_FACTOR:g}, {verification.UNIDENTIFIED_FACTOR:g}] "
                 "x the base's value" if wide else "")
@@ -222,7 +260,7 @@ def tune(ident, files, force: float, runs: int, seed: int, spec, workers: int = 
     fails = f" (claim failing: {failing} of {len(judged)} runs)" if failing else ""
     moot = (f" (claims {', '.join(skipped)} do not apply: the disturbance observer's d_hat "
             "is fed forward)") if skipped else ""
-    notes.append(f"AISMC a_hat_w / a_max_w p95 {st['a_hat_ratio'][95]:.2f}; observer "
+    notes.append(f"AISMC a_hat / a_max p95 {_ratios(st)}; observer "
                  f"{bandwidth:g} rad/s, translation rho x {rho_scale:g}, layer gain floor "
                  f"{layer:g} rho; the paper's claims "
                  f"all hold in {100 * np.mean(held):.0f} % of the runs{fails}{moot}.")
@@ -230,12 +268,14 @@ def tune(ident, files, force: float, runs: int, seed: int, spec, workers: int = 
     if st["chattering"][95] > pid["chattering"][50]:
         notes.append(f"NOT MET: AISMC chattering p95 {st['chattering'][95]:.1f} V/s is above "
                      f"PI's median {pid['chattering'][50]:.1f} V/s with the settings chosen")
-    if st["a_hat_ratio"][95] > A_HAT_ROOM:
-        notes.append(f"NOT MET: a_hat_w reaches {st['a_hat_ratio'][95]:.2f} a_max_w (p95) "
-                     f"after raising a_max; the goal is below {A_HAT_ROOM:g}")
+    for axis in verification.AXES:
+        if st[f"a_hat_ratio_{axis}"][95] > A_HAT_ROOM:
+            notes.append(f"NOT MET: a_hat_{axis} reaches {st[f'a_hat_ratio_{axis}'][95]:.2f} "
+                         f"a_max_{axis} (p95) after raising a_max; the goal is below "
+                         f"{A_HAT_ROOM:g}")
     return TuneResult(choices, notes, stats, verification.misses(st, spec))
 
 
-__all__ = ["A_HAT_ROOM", "BANDWIDTHS", "LAYER_RATIOS", "LOW_LAYER_FROM", "RATE_STEP",
+__all__ = ["A_HAT_ROOM", "BANDWIDTHS", "LAYER_RATIOS", "LEAKAGES", "LOW_LAYER_FROM", "RATE_STEP",
            "RATE_STEPS", "RHO_SCALES", "TuneResult", "checked", "claims_held", "judged_claims",
            "pinned_axes", "tune", "tuned_blocks"]

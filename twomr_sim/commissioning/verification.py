@@ -8,10 +8,11 @@ simulated offline: in one compiled batch when numba is installed
 (:func:`twomr_sim.engine.batch.simulate_batch`, equal to single runs), else
 run by run (:func:`twomr_sim.engine.simulator.simulate`, what the nodes do in
 lockstep); the figures are the final distance to the ideal end
-[m], the largest wheel's chattering [V/s] and, for AISMC, the yaw gain's
-largest ``a_hat_w / a_max_w`` [-] (the channel the disturbance bound sizes;
-in translation the bound is the friction's small uncertainty, and the
-``abs`` law's gain, which only grows, ends at its clamp after any transient).
+[m], the largest wheel's chattering [V/s] and, for AISMC, each gain's largest
+``a_hat / a_max`` [-] per axis (``a_hat_ratio_vx``, ``_vy``, ``_w``) and over the
+three (``a_hat_ratio``): a gain at its clamp has no room left to adapt, on
+whichever axis it is (the disturbance bound sizes the yaw's; in translation a
+noisy twist can wind the ``abs`` law's gain up as far).
 A spec bounds their percentiles (:func:`parse_spec`, the grammar of
 :mod:`~twomr_sim.analysis.spec`).
 """
@@ -32,7 +33,10 @@ from ..engine.simulator import ideal_path, simulate
 from .identified_params import ORDER
 
 #: Figures a spec can bound, with their unit.
-FIGURES = {"final_distance": "m", "chattering": "V/s", "a_hat_ratio": "-"}
+FIGURES = {"final_distance": "m", "chattering": "V/s", "a_hat_ratio": "-",
+           "a_hat_ratio_vx": "-", "a_hat_ratio_vy": "-", "a_hat_ratio_w": "-"}
+#: The axes of the gains, in the order of ``a_max``.
+AXES = ("vx", "vy", "w")
 #: The default spec: the paper's final-distance goal at the 95th percentile.
 DEFAULT_SPEC = "final_distance_p95<=0.02"
 
@@ -89,17 +93,25 @@ def _one(job) -> dict:
     _, _, end = ideal_path(sc)
     run = simulate(sc, law)
     m = metrics.compute(run, ideal_end=end)
-    return _figures(law, m, lambda: float(np.nanmax(run["a_hat_w"])), sc.controller["a_max"][2])
+    return _figures(law, m, lambda: [float(np.nanmax(run["a_hat_" + a])) for a in AXES],
+                    sc.controller["a_max"])
 
 
-def _figures(law, m: dict, a_hat_w_max, a_max_w: float) -> dict:
-    """One run's row: final distance, the largest wheel's chattering, a_hat_w / a_max_w.
+def _figures(law, m: dict, a_hat_max, a_max) -> dict:
+    """One run's row: final distance, the largest wheel's chattering, a_hat / a_max.
 
-    ``a_hat_w_max()`` gives the run's largest yaw gain (asked only for AISMC).
+    ``a_hat_max()`` gives the run's largest gain per axis (asked only for AISMC);
+    ``a_max``: the clamps, per axis.
     """
-    ratio = a_hat_w_max() / a_max_w if law == "aismc" and a_max_w > 0.0 else math.nan
-    return {"final_distance": m["final_distance_to_ideal_end"],
-            "chattering": max(m["chattering_index"]), "a_hat_ratio": ratio, "metrics": m}
+    ratios = [math.nan] * 3
+    if law == "aismc":
+        ratios = [g / c if c > 0.0 else math.nan for g, c in zip(a_hat_max(), a_max)]
+    row = {"final_distance": m["final_distance_to_ideal_end"],
+           "chattering": max(m["chattering_index"]),
+           "a_hat_ratio": max((x for x in ratios if x == x), default=math.nan),
+           "metrics": m}
+    row.update({f"a_hat_ratio_{a}": r for a, r in zip(AXES, ratios)})
+    return row
 
 
 def _batch(scenario, law, plants: list, workers: int) -> list:
@@ -114,19 +126,19 @@ def _batch(scenario, law, plants: list, workers: int) -> list:
     table = {k: np.array([p[k] for p in plants]) for k in plants[0]}
     batch_jit.set_threads(workers)
     b = simulate_batch(scenario, law, table, len(plants), ideal_end=end)
-    a_max = scenario.controller["a_max"][2]
-    return [_figures(law, run_metrics(b, r), lambda r=r: float(b["a_hat_w_max"][r]), a_max)
-            for r in range(len(plants))]
+    a_max = scenario.controller["a_max"]
+    return [_figures(law, run_metrics(b, r), lambda r=r: [float(v) for v in b["a_hat_max"][r]],
+                     a_max) for r in range(len(plants))]
 
 
 def run_laws(scenario, laws, plants: list, workers: int = 1) -> dict:
     """``{law: [figures per run]}`` for the plants of :func:`draw_plants` (checked scenario).
 
-    Many plants that differ only in constants a batch can vary go through the
-    compiled batch (numba installed); otherwise single runs, in ``workers``
-    processes.
+    Many plants of the paper's physics that differ only in constants a batch can
+    vary go through the compiled batch (numba installed); otherwise (MuJoCo
+    among them) single runs, in ``workers`` processes.
     """
-    if (len(plants) > 1 and batch_jit.engine() == "numba"
+    if (len(plants) > 1 and batch_jit.engine() == "numba" and scenario.plant["physics"] == "paper"
             and all(set(p) == set(plants[0]) <= set(PERTURBABLE) for p in plants)):
         return {law: _batch(scenario, law, plants, workers) for law in laws}
     jobs = [(scenario, law, p) for law in laws for p in plants]
@@ -157,5 +169,5 @@ def misses(stats: dict, spec: spec_grammar.Spec) -> list:
             if b.figure in stats and stats[b.figure][b.percentile] > b.limit]
 
 
-__all__ = ["DEFAULT_SPEC", "FIGURES", "UNIDENTIFIED_FACTOR", "draw_plants", "misses",
+__all__ = ["AXES", "DEFAULT_SPEC", "FIGURES", "UNIDENTIFIED_FACTOR", "draw_plants", "misses",
            "parse_spec", "percentiles", "ranges", "run_laws"]

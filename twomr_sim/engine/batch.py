@@ -57,4 +57,8 @@ def run_metrics(batch: dict, r: int) -> dict:
     out = {"windows": windows, "chattering_index": [float(c[r]) for c in batch["chattering"]]}
     if "final_distance" in batch:
         out["final_distance_to_ideal_end"] = float(batch["final_distance"][r])
+    if "true_final_x" in batch:          # the odometry's end from the true end, as metrics
+        out["final_odometry_drift"] = float(np.hypot(
+            batch["final_x"][r] - batch["true_final_x"][r],
+            batch["final_y"][r] - batch["true_final_y"][r]))
     return out

@@ -246,7 +246,7 @@ def simulate_batch_jit(scenario, controller: str, table: dict, n: int,
     ohist = np.zeros((n, int(F[_F_ODELAY]) + 1, 3))
     W = len(names)
     sum2, smax = np.zeros((n, W, 3)), np.zeros((n, W, 3))
-    afirst, amax, amaxrun = np.zeros((n, W)), np.zeros((n, W)), np.zeros(n)
+    afirst, amax, amaxrun = np.zeros((n, W)), np.zeros((n, W)), np.zeros((n, 3))
     tv, pose = np.zeros((n, 6)), np.zeros((n, 3))
     pn = np.ascontiguousarray(plants.pn, float).reshape(n, 3)
     tn = np.ascontiguousarray(plants.tn, float).reshape(n, 3)
@@ -283,7 +283,8 @@ def simulate_batch_jit(scenario, controller: str, table: dict, n: int,
     out = {"final_x": pose[:, 0].copy(), "final_y": pose[:, 1].copy(),
            "final_theta": pose[:, 2].copy(),
            "chattering": [tv[:, i] / span for i in range(3)],
-           "a_hat_w_max": amaxrun.copy() if adaptive else None,
+           "a_hat_w_max": amaxrun[:, 2].copy() if adaptive else None,
+           "a_hat_max": amaxrun.copy() if adaptive else None,
            "windows": acc, "n": n, "controller": controller, "t_rows": (0.0, N * T, T)}
     out["true_final_x"], out["true_final_y"] = true[:, 0].copy(), true[:, 1].copy()
     if ideal_end is not None:          # the true pose's, as metrics.compute measures it

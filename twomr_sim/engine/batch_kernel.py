@@ -269,6 +269,7 @@ def _kernel(k0, k1, n_steps, period_ns, F, S, V, M, pc, nsub, hs, zs, zdds, inwi
                     ei = e
                 ctl[r, 0], ctl[r, 1], ctl[r, 2] = _integral_step(ie, ei, T)
             a_used = ctl[r, 5]
+            a_used0, a_used1 = ctl[r, 3], ctl[r, 4]      # the gains in translation
             if kind == 2 and adaptive and not sat:                       # eqs. 19-20
                 ctl[r, 3], ctl[r, 4], ctl[r, 5] = \
                     _adapt(k, sg, T, rate, dz, decay, leak, amin, amax_l)
@@ -290,7 +291,12 @@ def _kernel(k0, k1, n_steps, period_ns, F, S, V, M, pc, nsub, hs, zs, zdds, inwi
                         else:
                             amax[r, wi] = max(amax[r, wi], a_used)
             if kind == 2 and adaptive:
-                amaxrun[r] = a_used if kk == 0 else max(amaxrun[r], a_used)
+                if kk == 0:
+                    amaxrun[r, 0], amaxrun[r, 1], amaxrun[r, 2] = a_used0, a_used1, a_used
+                else:
+                    amaxrun[r, 0] = max(amaxrun[r, 0], a_used0)
+                    amaxrun[r, 1] = max(amaxrun[r, 1], a_used1)
+                    amaxrun[r, 2] = max(amaxrun[r, 2], a_used)
             if chat[kk]:
                 if kk > 0:
                     tv[r, 0] = tv[r, 0] + abs(w0 - tv[r, 3])

@@ -216,8 +216,8 @@ def simulate_batch_numpy(scenario, controller: str, table: dict, n: int,
                 w["a_max"] = a_used[2].copy() if w["a_max"] is None else \
                     np.maximum(w["a_max"], a_used[2])
         if a_used is not None:
-            a_max_run = a_used[2].copy() if a_max_run is None else \
-                np.maximum(a_max_run, a_used[2])
+            now = np.column_stack([np.broadcast_to(a, (n,)) for a in a_used])
+            a_max_run = now.copy() if a_max_run is None else np.maximum(a_max_run, now)
         if chat[kk]:                          # chattering over the profile, as metrics do
             if u_prev is not None:
                 for i in (0, 1, 2):
@@ -229,7 +229,9 @@ def simulate_batch_numpy(scenario, controller: str, table: dict, n: int,
             progress(kk)
     span = chattering_span(chat, plants.period_ns)
     out = {"final_x": pose[0], "final_y": pose[1], "final_theta": pose[2],
-           "chattering": [x / span for x in tv], "a_hat_w_max": a_max_run,
+           "chattering": [x / span for x in tv],
+           "a_hat_w_max": None if a_max_run is None else a_max_run[:, 2].copy(),
+           "a_hat_max": a_max_run,
            "windows": acc, "n": n, "controller": controller, "t_rows": (0.0, N * T, T)}
     true = plants.x                       # the plant's state at the last row
     out["true_final_x"], out["true_final_y"] = np.array(true[0]), np.array(true[1])

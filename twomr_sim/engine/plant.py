@@ -108,6 +108,9 @@ class Plant:
     of ``step_period`` (``t = k * step_period``, counted in nanoseconds: no drift).
     """
 
+    #: the wheel joints' angles [rad] where the physics has them (MuJoCo), else None
+    wheel_positions = None
+
     def __init__(self, values):
         #: the ``plant_node`` parameters (a PlantParams; a validated dict is turned into one)
         self.config = c = typed("plant_node", values)

@@ -17,7 +17,7 @@ from twomr_control.laws.controllers import make_controller
 from twomr_control.robot.kinematics import pose_as_published
 from twomr_control.parameters.scenario import Scenario
 
-from .plant import Plant
+from .physics import make_plant
 from .timeseries import COLUMNS, TRUTH_COLUMNS
 
 _NAN3 = (math.nan, math.nan, math.nan)
@@ -103,7 +103,7 @@ def simulate(scenario: Scenario, controller: str | None = None,
     cvals = scenario.controller
     if controller is not None:
         cvals = cvals.replace(controller=controller)
-    plant = Plant(scenario.plant)
+    plant = make_plant(scenario.plant)
     ctrl = make_controller(cvals)
     z_d_at = reference_sampler(scenario)
     T = plant.period
@@ -131,7 +131,7 @@ def simulate_open_loop(scenario: Scenario, t_u, u, duration: float | None = None
     Before ``t_u[0]`` the voltages are 0.  ``duration`` defaults to the last
     time in ``t_u``.  Controller and reference columns are NaN.
     """
-    plant = Plant(scenario.plant)
+    plant = make_plant(scenario.plant)
     T = plant.period
     N = n_steps(duration if duration is not None else float(t_u[-1]), T)
     rows, truth = [], []

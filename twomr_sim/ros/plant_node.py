@@ -44,7 +44,8 @@ from twomr_control.ros.node_common import (Interleave, NodeParameters, Publisher
                                            ThrottledLog, diagnostic_array)
 from twomr_control.ros.node_process import node_main
 
-from ..engine.plant import Plant, disturbance
+from ..engine.physics import make_plant
+from ..engine.plant import disturbance
 from .plant_topics import BaseTopics
 
 
@@ -68,7 +69,7 @@ class PlantNode(BaseTopics, Node):
         super().__init__("plant_node", **node_options)   # context=, parameter_overrides=
         self.params = NodeParameters(self, "plant_node", self._on_change, argv)
         v = self.params.values
-        self.plant = Plant(v)
+        self.plant = make_plant(v)
         self.limit = v["voltage_limit"]
         self.lockstep = v["lockstep"]
         self.log = ThrottledLog(self.get_logger())
@@ -123,7 +124,9 @@ class PlantNode(BaseTopics, Node):
                 f"on {sub.topic_name})") if self.lockstep else "real time"
         self.get_logger().info(
             f"plant_node: {mode}, step_period {self.plant.period:g} s, "
-            f"{self.plant.n_sub} RK4 sub-steps, voltage limit {self.limit:g} V, "
+            + (f"{self.plant.n_sub} MuJoCo steps" if v["physics"] == "mujoco" else
+               f"{self.plant.n_sub} RK4 sub-steps")
+            + f", voltage limit {self.limit:g} V, "
             f"input timeout {v['input_timeout']:g} s")
 
     # ------------------------------------------------------------ parameters

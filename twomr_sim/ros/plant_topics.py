@@ -71,6 +71,9 @@ class BaseTopics:
         """
         if self.joint_msg is None or self.plant.count_length:
             return
+        if self.plant.wheel_positions is not None:      # the physics turns real joints
+            self.joint_positions = list(self.plant.wheel_positions)
+            return
         r = self.plant.config.wheel_radius
         w0 = wheel_joint_speeds(before[3:], self.plant.Jb, r)
         w1 = wheel_joint_speeds(self.plant.x[3:], self.plant.Jb, r)
