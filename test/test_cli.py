@@ -202,3 +202,46 @@ def test_bringup_override_reaches_the_node_command_lines():
     assert p.scenario.plant["stop_time"] == 3.0 and p.scenario.plant["lockstep"] is True
     argv = node_commands(p)["controller_node"]
     assert "rho:=[2.0, 2.0, 2.0]" in argv and "use_sim_time:=true" in argv
+
+
+@pytest.mark.parametrize("verb", ["demo", "check-driver", "tune", "commission"])
+def test_every_verb_that_reads_params_takes_p_and_checks_it_first(tmp_path, capsys, verb):
+    """One vocabulary: -p NODE.NAME:=VALUE on top of the params files, checked with them
+    before any work (a bad one: one line naming it, exit 2, nothing written)."""
+    extra = {"tune": ["--identified", str(tmp_path / "none.yaml")],
+             "commission": ["--simulate"]}.get(verb, [])
+    out = tmp_path / ("out.yaml" if verb == "tune" else "out")
+    outs = [] if verb == "check-driver" else ["--out", str(out)]
+    assert main([verb, *extra, "-p", "plant_node.mass:=-1.0", *outs]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"twomr {verb}:") and len(err.splitlines()) == 1, err
+    assert "mass" in err and not out.exists()
+
+
+def test_a_p_file_is_read_last_and_named_by_its_items(capsys):
+    import argparse
+
+    from twomr_control.parameters.config import load_scenario
+    from twomr_sim.cli import common
+    args = argparse.Namespace(params=None, params_default=True,
+                              param=["controller_node.pid_kp:=[15.0,15.0,30.0]"])
+    files = common.params_with_overrides(args)
+    assert list(load_scenario(files).controller["pid_kp"]) == [15.0, 15.0, 30.0]
+    assert common.params_label(files).endswith(
+        "paper_uturn.yaml + -p controller_node.pid_kp:=[15.0,15.0,30.0]")
+
+
+def test_an_unknown_option_is_said_by_its_verb(tmp_path, capsys):
+    assert main(["report", "--out", str(tmp_path / "r"), "x", "--bogus"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("twomr report: error: unrecognized arguments: --bogus") and \
+        "(see twomr report --help)" in err
+
+
+def test_the_namespace_message_matches_what_is_accepted():
+    import argparse
+
+    from twomr_sim.cli.common import namespace
+    assert namespace("robot1") == namespace("/robot1") == "/robot1"
+    with pytest.raises(argparse.ArgumentTypeError, match="with or without a leading /"):
+        namespace("1robot")

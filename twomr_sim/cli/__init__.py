@@ -40,11 +40,13 @@ def build_parser(only: str | None = None) -> common.Parser:
                       "control: offline simulation, bring-up, bags and real-base tools.")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND",
                            parser_class=common.Parser)
+    p.verbs = {}                       # name -> the verb's own parser (its errors)
     for module in VERBS:
         if only is not None and module != only.replace("-", "_"):
             continue
         v_mod = verb(module)
         v = sub.add_parser(v_mod.NAME, help=v_mod.HELP, description=v_mod.DESCRIPTION)
+        p.verbs[v_mod.NAME] = v
         v_mod.add_arguments(v)
         v.set_defaults(func=v_mod.run)
     return p
@@ -67,8 +69,10 @@ def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     first = argv[0] if argv else ""
     try:
-        args = build_parser(first if first.replace("-", "_") in VERBS else None) \
-            .parse_args(argv)
+        parser = build_parser(first if first.replace("-", "_") in VERBS else None)
+        args, extra = parser.parse_known_args(argv)
+        if extra:                      # said by the verb, pointing at its own --help
+            parser.verbs[args.command].error(f"unrecognized arguments: {' '.join(extra)}")
     except SystemExit as exc:          # --help, or a bad option (one line printed)
         return int(exc.code or 0)
     if getattr(verb(args.func.__module__.rsplit(".", 1)[1]), "USES_ROS", False):

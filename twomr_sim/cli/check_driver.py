@@ -36,6 +36,7 @@ def add_arguments(parser) -> None:
     """Declare ``twomr check-driver``'s options."""
     common.add_params(parser, what="params file whose controller_node block gives the layout "
                       "(nominal_wheel_*), control_period and odom_qos")
+    common.add_overrides(parser, example="controller_node.voltage_limit:=12.0")
     common.add_namespace(parser, "the robot's namespace, e.g. /robot1")
     parser.add_argument("--odom-topic", help="the base's odometry (default: <namespace>/odom; "
                         "with controller_node.measurement joint_states the base's "
@@ -69,7 +70,7 @@ def add_arguments(parser) -> None:
 def run(args) -> int:
     """Check the protocol against the params, run it, print the table."""
     from ..ros.check_driver import check_driver
-    files = common.params_of(args)
+    files = common.params_with_overrides(args)
     c = load_scenario(files).controller
     if args.volts > c["voltage_limit"]:
         raise common.UsageError(f"--volts {args.volts}: above controller_node.voltage_limit "

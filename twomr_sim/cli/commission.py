@@ -66,6 +66,7 @@ def add_arguments(parser) -> None:
     common.add_namespace(parser, "--driver: the robot's namespace, e.g. /robot1")
     common.add_params(parser, what="params file of the robot (plant_node) and its stock "
                       "controller")
+    common.add_overrides(parser, example="plant_node.odom_twist_noise_std:=[0.005,0.005,0.035]")
     parser.add_argument("--duration", type=common.number(float, 10.0, 3600.0, unit="s"),
                         default=loop.DURATION,
                         help="--simulate: length of the excitation [s] (default: "
@@ -95,7 +96,7 @@ def run(args) -> int:
                                     + ("tunes the settings itself" if option == "--tuned"
                                        else "runs AISMC, ISMC and PI on the simulated robot"))
     spec = tune.parse_spec(args.spec)
-    files = common.params_of(args)
+    files = common.params_with_overrides(args)
     base = load_scenario(files)
     out = outputs.check_out(args.out, args.force, inputs=files or ())
     mass = base.plant["mass"]
@@ -280,7 +281,7 @@ def _driver(args) -> int:
         raise common.UsageError("--driver needs --tuned FILE: the settings to validate "
                                 "(tuned.yaml of twomr tune or commission --simulate)")
     common.existing_path(args.tuned)
-    files = common.params_of(args) or []
+    files = common.params_with_overrides(args) or []
     laws = common.name_list(args.controllers or ",".join(DRIVER_LAWS), "--controllers")
     between = BETWEEN if args.between is None else args.between
     runs = driver_runs.plan_runs(files, args.tuned, laws)

@@ -154,8 +154,50 @@ def params_of(args) -> list | None:
 
 
 def params_label(files) -> str:
-    """How a report names the params files: ``a.yaml`` or ``a.yaml + b.yaml``."""
-    return " + ".join(str(f) for f in files)
+    """How a report names the params files: ``a.yaml`` or ``a.yaml + b.yaml``.
+
+    The file :func:`params_with_overrides` writes for ``-p`` items is named by them.
+    """
+    return " + ".join(_OVERRIDE_FILES.get(str(f), str(f)) for f in files)
+
+
+#: ``{path: "-p a.b:=v ..."}`` of the files :func:`params_with_overrides` wrote.
+_OVERRIDE_FILES: dict = {}
+
+
+def params_with_overrides(args) -> list | None:
+    """Return :func:`params_of`'s files, with a last one holding the ``-p`` items if any.
+
+    For the commands that hand their params files on to library code that reads
+    them again (tune, commission, demo, check-driver): the items become one more
+    params file, read last as ``--ros-args -p`` is, and checked with the others
+    before any work (a bad one: UsageError naming it).  The file lives in a
+    temporary folder removed when the command ends; reports name it by its items.
+    """
+    import atexit
+    import shutil
+    import tempfile
+
+    import yaml
+
+    from twomr_control.parameters.config import ConfigError, load_scenario
+    files = params_of(args)
+    over = overrides_of(args)
+    if not over:
+        return files
+    items = " ".join(f"-p {p}" for p in args.param)
+    try:
+        load_scenario(files or [str(default_config())], overrides=over,
+                      overrides_source="-p")
+    except ConfigError as exc:
+        raise UsageError(str(exc)) from None
+    folder = tempfile.mkdtemp(prefix="twomr-p-")
+    atexit.register(shutil.rmtree, folder, True)
+    path = Path(folder) / "overrides.yaml"
+    path.write_text(yaml.safe_dump({node: {"ros__parameters": values}
+                                    for node, values in over.items()}, sort_keys=False))
+    _OVERRIDE_FILES[str(path)] = items
+    return [*(files or [str(default_config())]), str(path)]
 
 
 def add_overrides(parser, example="controller_node.rho:=[4.0,4.0,6.0]") -> None:
@@ -221,8 +263,9 @@ def namespace(text: str) -> str:
         if not part or not (part[0].isalpha() or part[0] == "_") or \
                 not all(c.isalnum() or c == "_" for c in part):
             raise argparse.ArgumentTypeError(
-                f"{text!r} is not a ROS namespace: expected /name[/name...] with letters, "
-                "digits and _ (a name does not start with a digit)")
+                f"{text!r} is not a ROS namespace: expected name[/name...], with or "
+                "without a leading /, of letters, digits and _ (a name does not start with "
+                "a digit)")
     return ns.rstrip("/")
 
 

@@ -25,6 +25,7 @@ DESCRIPTION = ("Run the paper's U-turn through the three ROS nodes in lockstep, 
 def add_arguments(parser) -> None:
     """Declare ``twomr demo``'s options."""
     common.add_params(parser)
+    common.add_overrides(parser, example="plant_node.physics:=mujoco")
     common.add_controllers(parser, default="aismc,ismc")
     parser.add_argument("--out", type=common.non_empty,
                         help="new output folder (default: out/demo-<date>-<time>)")
@@ -36,7 +37,7 @@ def add_arguments(parser) -> None:
 def run(args) -> int:
     """Check every run's plan, then run, record and report them one by one."""
     names = common.name_list(args.controllers, "--controllers")   # all checked up front
-    files = common.params_of(args)
+    files = common.params_with_overrides(args)
     out = Path(args.out or time.strftime("out/demo-%Y%m%d-%H%M%S"))
     if out.exists():
         raise common.UsageError(f"--out {out}: exists; the demo never overwrites a run")

@@ -43,6 +43,7 @@ def add_arguments(parser) -> None:
     common.add_params(parser, what="params file of the base: the robot (plant_node: its "
                       "sensor, delay, disturbance), the reference and the controller to start "
                       "from")
+    common.add_overrides(parser, example="controller_node.pid_kp:=[15.0,15.0,30.0]")
     parser.add_argument("--out", required=True, type=common.non_empty,
                         help="tuned params file to write, e.g. out/tuned.yaml (new, unless "
                         "--force)")
@@ -159,7 +160,7 @@ def run(args) -> int:
     out = Path(args.out)
     if out.suffix not in (".yaml", ".yml"):
         raise common.UsageError(f"--out {out}: expected a .yaml file name")
-    files = common.params_of(args)
+    files = common.params_with_overrides(args)
     outputs.check_out(out, args.force, kind="file",
                       inputs=[args.identified, args.noise_from, *(files or ())])
     spec = parse_spec(args.spec)
