@@ -333,3 +333,36 @@ def test_bringup_secure_refuses_where_the_middleware_cannot_enforce_it(tmp_path)
                        env=ros_env(d), capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert "nothing was started" in r.stderr
+
+
+@pytest.mark.dds
+def test_the_environment_route_into_security_is_refused_the_same_way(tmp_path):
+    """The ``use:`` line of ``twomr security keystore`` (ROS_SECURITY_ENABLE=true and the
+    keystore in the environment) on this middleware without security: bring-up and
+    check-driver exit 2 with one line and start nothing; a node started by hand so
+    exits 2 with its one line, no traceback."""
+    pytest.importorskip("cryptography")
+    from twomr_sim.system.keystore import env_security_problem, middleware_security
+    ks = tmp_path / "ks"
+    subprocess.run([str(BIN / "twomr"), "security", "keystore", "--out", str(ks)],
+                   check=True, capture_output=True, timeout=120)
+    if middleware_security(ks, "/twomr/plant_node")[0]:
+        pytest.skip("this middleware has DDS security: nothing to refuse")
+    env = dict(ros_env(next_domain()), ROS_SECURITY_ENABLE="true",
+               ROS_SECURITY_KEYSTORE=str(ks), ROS_SECURITY_STRATEGY="Enforce")
+    assert "has none" in env_security_problem(env)
+    assert env_security_problem(dict(env, ROS_SECURITY_ENABLE="false")) is None
+    bag = tmp_path / "bag"
+    for argv in (["bringup", "--lockstep", "--duration", "1", "--record", str(bag)],
+                 ["check-driver"]):
+        r = subprocess.run([str(BIN / "twomr"), *argv], env=env, capture_output=True,
+                           text=True, timeout=120)
+        assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+        assert "nothing was started" in r.stderr and "Traceback" not in r.stderr
+    assert not bag.exists()
+    r = subprocess.run([str(BIN / "plant_node"), "--ros-args", "--enclave",
+                        "/twomr/plant_node"], env=env, capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+    ours = [ln for ln in r.stderr.splitlines() if ln.startswith("plant_node:")]
+    assert len(ours) == 1 and "the node did not start" in ours[0], r.stderr

@@ -12,6 +12,7 @@ from __future__ import annotations
 import signal
 import sys
 import threading
+import warnings
 
 from .node_common import help_and_exit_if_asked
 
@@ -134,6 +135,22 @@ def spin(node, grace: float = SHUTDOWN_GRACE) -> None:
         rclpy.try_shutdown()
 
 
+#: What the PyPI Fast DDS (built without DDS security) says when a node is given an enclave.
+NO_SECURITY = "doesn't have the security libraries"
+
+
+def node_refusal(error: str) -> str:
+    """Say in one line why the middleware refused to create a node (rclpy's ``error``)."""
+    said = " ".join(error.split()).replace("error creating node: ", "")
+    if NO_SECURITY in said:
+        return ("DDS security was asked for (ROS_SECURITY_ENABLE=true, or --enclave), but this "
+                "middleware has none (Fast DDS: \"This Fast DDS version doesn't have the "
+                "security libraries\"); unset ROS_SECURITY_ENABLE to run unsecured on a "
+                "network you trust, or run on a ROS install whose middleware has security; "
+                "the node did not start")
+    return f"the middleware refused to create the node: {said.split(', at ')[0]}"
+
+
 def _refuse(line: str) -> None:
     """One line on stderr, exit 2: the node cannot start as it was asked to."""
     print(line, file=sys.stderr)
@@ -167,15 +184,21 @@ def node_main(node_cls, name: str, description: str):
                 " (a list is all floats, e.g. [1.0, 2.0, 3.0], or all integers)"
                 if "same type" in text else ""))
         try:
-            node = node_cls(argv)
+            with warnings.catch_warnings():  # rclpy's own, after a refused node: ours says it
+                warnings.filterwarnings("ignore", "Failed to fini rosout publisher",
+                                        RuntimeWarning)
+                node = node_cls(argv)
         except KeyboardInterrupt:          # Ctrl-C while the node was being built
             rclpy.try_shutdown()
             sys.exit(130)
         except Exception as exc:           # a part the node needs says what to do
-            if not getattr(exc, "refuse_start", False):
-                raise
-            rclpy.try_shutdown()
-            _refuse(f"{name}: {exc}")
+            if getattr(exc, "refuse_start", False):
+                rclpy.try_shutdown()
+                _refuse(f"{name}: {exc}")
+            if type(exc).__name__ == "RCLError" and "error creating node" in str(exc):
+                rclpy.try_shutdown()       # the middleware refused the node: say why
+                _refuse(f"{name}: {node_refusal(str(exc))}")
+            raise
         spin(node)
     main.__doc__ = f"Entry point of ``{name}``."
     return main

@@ -78,6 +78,9 @@ def main(argv=None) -> int:
     if getattr(verb(args.func.__module__.rsplit(".", 1)[1]), "USES_ROS", False):
         from twomr_control.contracts.environment import ros_env_problem
         problem = ros_env_problem()
+        if problem is None and not getattr(args, "secure", None):
+            from ..system.keystore import env_security_problem
+            problem = env_security_problem()     # the environment's route into security
         if problem is not None:           # before rclpy or Fast DDS print a screenful
             common.error(args.command, problem)
             return 2

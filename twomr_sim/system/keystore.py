@@ -29,7 +29,7 @@ from twomr_control.contracts.interfaces import NODES, PRINCIPALS, node_interface
 from twomr_control.contracts.security_policy import enclave_path, governance_xml, permissions_xml
 
 __all__ = ["BRINGUP_ENCLAVES", "Security", "VALID_DAYS", "available", "check_keystore",
-           "middleware_security", "security_env", "write_keystore"]
+           "env_security_problem", "middleware_security", "security_env", "write_keystore"]
 
 #: Validity of the CA, the certificates and the grants [days].
 VALID_DAYS = 3650
@@ -185,6 +185,45 @@ class Security(NamedTuple):
 
 #: What the PyPI Fast DDS (built without DDS security) says when a node gets an enclave.
 NO_SECURITY = "doesn't have the security libraries"
+
+
+def env_security_problem(env=None, timeout: float = 30.0) -> str | None:
+    """Say why the environment's route into DDS security cannot work here, or None.
+
+    ``ROS_SECURITY_ENABLE=true`` with ``ROS_SECURITY_KEYSTORE`` (sros2's route,
+    and the ``use:`` line ``twomr security keystore`` prints) asks every node
+    for security. Where the middleware has none, rclpy would fail each node
+    with a traceback; this tries one node in an enclave of that keystore first
+    (a process of its own) and returns the one line to refuse with.
+    """
+    env = os.environ if env is None else env
+    if env.get("ROS_SECURITY_ENABLE", "").strip().lower() != "true":
+        return None
+    root = env.get("ROS_SECURITY_KEYSTORE", "").strip()
+    if not root:
+        return ("ROS_SECURITY_ENABLE=true but ROS_SECURITY_KEYSTORE is not set: point it at "
+                "a keystore (twomr security keystore --out DIR), or unset ROS_SECURITY_ENABLE")
+    enclaves = sorted(p.parent for p in Path(root, "enclaves").rglob("cert.pem"))
+    if not enclaves:
+        return (f"ROS_SECURITY_KEYSTORE={root}: no enclave in it (expected "
+                "enclaves/<enclave>/cert.pem): write one with twomr security keystore")
+    enclave = "/" + str(enclaves[0].relative_to(Path(root, "enclaves")))
+    code = ("import rclpy\n"
+            f"rclpy.init(args=['--ros-args', '--enclave', {enclave!r}])\n"
+            "rclpy.create_node('twomr_security_probe').destroy_node()\n"
+            "rclpy.shutdown()\n")
+    r = subprocess.run([sys.executable, "-c", code], env=dict(env), capture_output=True,
+                       text=True, timeout=timeout)
+    if r.returncode == 0:
+        return None
+    if NO_SECURITY in r.stderr:
+        return ("ROS_SECURITY_ENABLE=true asks for DDS security, but this middleware has none "
+                "(Fast DDS: \"This Fast DDS version doesn't have the security libraries\"): "
+                "unset ROS_SECURITY_ENABLE to run unsecured on a network you trust, or run on "
+                "a ROS install whose middleware has security; nothing was started")
+    said = next((ln for ln in r.stderr.strip().splitlines() if "rror" in ln),
+                (r.stderr.strip().splitlines() or ["(no message)"])[-1])
+    return f"ROS_SECURITY_ENABLE=true, but a node cannot join with this keystore: {said}"
 
 
 def middleware_security(root, enclave: str, timeout: float = 30.0) -> tuple:
