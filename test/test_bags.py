@@ -669,3 +669,20 @@ def test_a_bag_with_two_robots_asks_which(tmp_path):
     assert topics == ["/robot2/odom"]
     with pytest.raises(BagError, match="no topic under /robot3"):
         open_bag(bag, namespace="/robot3")
+
+
+def test_p_goes_on_top_of_the_params_the_bag_stores(lockstep_bag, tmp_path):
+    """rerun, report and identify take -p as every verb does: with no --params, on top of
+    what the bag was recorded with (the label says so)."""
+    same = twomr("rerun", lockstep_bag, "-p", "controller_node.rho:=[4.0,4.0,8.0]")
+    assert same.returncode == 0 and "max |diff| 0.000e+00 V" in same.stdout, same.stdout
+    assert "[metadata twomr.params]" in same.stdout and \
+        "+ -p controller_node.rho:=[4.0,4.0,8.0]" in same.stdout
+    other = twomr("rerun", lockstep_bag, "-p", "controller_node.rho:=[2.0,2.0,4.0]")
+    assert other.returncode == 1, other.stdout + other.stderr    # other gains, other volts
+    bad = twomr("report", lockstep_bag, "--out", tmp_path / "r", "-p", "plant_node.mass:=-1.0")
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1, bad.stderr
+    assert not (tmp_path / "r").exists()
+    ok = twomr("report", lockstep_bag, "--out", tmp_path / "r2", "-p",
+               "trajectory_node.duration:=10.0")
+    assert ok.returncode == 0, ok.stderr[-2000:]

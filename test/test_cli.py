@@ -245,3 +245,31 @@ def test_the_namespace_message_matches_what_is_accepted():
     assert namespace("robot1") == namespace("/robot1") == "/robot1"
     with pytest.raises(argparse.ArgumentTypeError, match="with or without a leading /"):
         namespace("1robot")
+
+
+@pytest.mark.dds
+@pytest.mark.slow
+def test_demo_force_replaces_only_an_earlier_demo(tmp_path):
+    """--out as every command has it: refused when it exists, replaced with --force once the
+    new runs are complete, never a folder twomr did not write; the report names the bags
+    where they lie."""
+    from ros_helpers import BIN, next_domain, ros_env
+    out, env = tmp_path / "demo", ros_env(next_domain())
+    argv = [str(BIN / "twomr"), "demo", "-p", "trajectory_node.duration:=1.0",
+            "--controllers", "aismc", "--out", str(out)]
+    first = subprocess.run(argv, env=env, capture_output=True, text=True, timeout=300)
+    assert first.returncode == 0, first.stderr[-2000:]
+    again = subprocess.run(argv, env=env, capture_output=True, text=True, timeout=300)
+    assert again.returncode == 2 and "--force" in again.stderr
+    forced = subprocess.run(argv + ["--force"], env=env, capture_output=True, text=True,
+                            timeout=300)
+    assert forced.returncode == 0, forced.stderr[-2000:]
+    report = (out / "report" / "report.md").read_text()
+    assert str(out / "bags" / "aismc") in report
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]   # no staging left
+    other = tmp_path / "mine"
+    other.mkdir()
+    (other / "notes.txt").write_text("not twomr's\n")
+    refused = subprocess.run(argv[:-1] + [str(other), "--force"], env=env,
+                             capture_output=True, text=True, timeout=300)
+    assert refused.returncode == 2 and (other / "notes.txt").is_file()

@@ -165,8 +165,13 @@ def params_label(files) -> str:
 _OVERRIDE_FILES: dict = {}
 
 
-def params_with_overrides(args) -> list | None:
+def params_with_overrides(args, bag=None) -> list | None:
     """Return :func:`params_of`'s files, with a last one holding the ``-p`` items if any.
+
+    ``bag``: for the commands whose params default to a bag's own (report,
+    rerun, identify): with ``-p`` and no ``--params``, the items go on top of the
+    params and overrides the bag stores (written out as two more files first);
+    a bag that stores none is a UsageError.
 
     For the commands that hand their params files on to library code that reads
     them again (tune, commission, demo, check-driver): the items become one more
@@ -186,14 +191,33 @@ def params_with_overrides(args) -> list | None:
     if not over:
         return files
     items = " ".join(f"-p {p}" for p in args.param)
+    folder = Path(tempfile.mkdtemp(prefix="twomr-p-"))
+    atexit.register(shutil.rmtree, folder, True)
+    if not files and bag is not None:   # on top of what the bag was recorded with
+        import json
+
+        from ..bags.bag_source import custom_data
+        meta = custom_data(bag)
+        if "twomr.params" not in meta:
+            raise UsageError(f"-p: {bag} stores no params file to put the items on: give "
+                             "--params FILE")
+        stored = folder / "bag_params.yaml"
+        stored.write_text(meta["twomr.params"])
+        _OVERRIDE_FILES[str(stored)] = f"{bag}[metadata twomr.params]"
+        files = [str(stored)]
+        kept = json.loads(meta.get("twomr.overrides", "{}") or "{}")
+        if kept:
+            path = folder / "bag_overrides.yaml"
+            path.write_text(yaml.safe_dump({n: {"ros__parameters": v} for n, v in kept.items()},
+                                           sort_keys=False))
+            _OVERRIDE_FILES[str(path)] = f"{bag}[metadata twomr.overrides]"
+            files.append(str(path))
     try:
         load_scenario(files or [str(default_config())], overrides=over,
                       overrides_source="-p")
     except ConfigError as exc:
         raise UsageError(str(exc)) from None
-    folder = tempfile.mkdtemp(prefix="twomr-p-")
-    atexit.register(shutil.rmtree, folder, True)
-    path = Path(folder) / "overrides.yaml"
+    path = folder / "overrides.yaml"
     path.write_text(yaml.safe_dump({node: {"ros__parameters": values}
                                     for node, values in over.items()}, sort_keys=False))
     _OVERRIDE_FILES[str(path)] = items

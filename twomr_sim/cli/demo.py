@@ -29,6 +29,9 @@ def add_arguments(parser) -> None:
     common.add_controllers(parser, default="aismc,ismc")
     parser.add_argument("--out", type=common.non_empty,
                         help="new output folder (default: out/demo-<date>-<time>)")
+    parser.add_argument("--force", action="store_true",
+                        help="replace an existing --out that an earlier twomr demo wrote "
+                        "(never another folder; the old one stays until the new run is done)")
     common.add_storage(parser)
     parser.add_argument("--verbose", action="store_true", help="show the nodes' logs")
     common.add_foreign_check(parser)
@@ -39,36 +42,15 @@ def run(args) -> int:
     names = common.name_list(args.controllers, "--controllers")   # all checked up front
     files = common.params_with_overrides(args)
     out = Path(args.out or time.strftime("out/demo-%Y%m%d-%H%M%S"))
-    if out.exists():
-        raise common.UsageError(f"--out {out}: exists; the demo never overwrites a run")
-    outputs.check_out(out, force=False, inputs=files or ())
+    outputs.check_out(out, force=args.force, inputs=files or ())
     duration = load_scenario(files).trajectory["duration"]
     for ctrl in names:
         plan(files, True, duration, {"controller_node": {"controller": ctrl}})
-    bags = []
-    for ctrl in names:
-        bag = out / "bags" / ctrl
-        print(f"demo: {ctrl} through plant_node, trajectory_node and controller_node "
-              f"in lockstep, {duration:g} s simulated, recording {bag}", flush=True)
-        rc, b = run_system("demo", quiet=not args.verbose, params=files, lockstep=True,
-                           duration=duration, record=bag, storage=args.storage,
-                           foreign_check=args.foreign_check,
-                           extra={"controller_node": {"controller": ctrl}})
-        if rc == 2:
-            return 2
-        if rc == 130:
-            raise KeyboardInterrupt
-        if rc != 0:
-            print(f"demo: the {ctrl} run failed; run with --verbose to see the node logs",
-                  file=sys.stderr)
-            return 1
-        print(f"demo: {ctrl}: {duration:g} s simulated in {b.wall_time:.1f} s wall "
-              f"({duration / b.wall_time:.1f}x real time, start-up included), "
-              f"{sum(b.recorder.counts.values())} messages recorded", flush=True)
-        bags.append(str(bag))
+    try:
+        metrics = _runs(args, names, files, duration, out)
+    except _Stopped as stop:            # the reason is said already; nothing is left
+        return stop.status
     report_dir = out / "report"
-    with outputs.staged_folder(report_dir) as tmp:
-        _, metrics = report_bags(bags, tmp, None, None, None)
     for label, m in metrics.items():
         d = m.get("final_distance_to_ideal_end")
         print(f"{label}: final distance to ideal end "
@@ -76,3 +58,46 @@ def run(args) -> int:
     print(f"report: {report_dir / 'report.md'}")
     print(f"demo output: {out.resolve()} (report: {(report_dir / 'report.md').resolve()})")
     return 0
+
+
+class _Stopped(Exception):
+    """A run of the demo failed (its reason already said): the exit status to return."""
+
+    def __init__(self, status: int):
+        super().__init__(status)
+        self.status = status
+
+
+def _runs(args, names, files, duration: float, out: Path) -> dict:
+    """Run and record every controller into a staging folder renamed to ``out``, then report.
+
+    A failed or interrupted run leaves nothing; ``--force`` replaces an earlier
+    demo's folder only once the new runs are complete.  Returns the report's metrics.
+    """
+    bags = []
+    with outputs.staged_folder(out, replace=args.force) as stage:
+        for ctrl in names:
+            bag = stage / "bags" / ctrl
+            print(f"demo: {ctrl} through plant_node, trajectory_node and controller_node "
+                  f"in lockstep, {duration:g} s simulated, recording {out / 'bags' / ctrl}",
+                  flush=True)
+            rc, b = run_system("demo", quiet=not args.verbose, params=files, lockstep=True,
+                               duration=duration, record=bag, storage=args.storage,
+                               foreign_check=args.foreign_check,
+                               extra={"controller_node": {"controller": ctrl}})
+            if rc == 2:
+                raise _Stopped(2)
+            if rc == 130:
+                raise KeyboardInterrupt
+            if rc != 0:
+                print(f"demo: the {ctrl} run failed; run with --verbose to see the node logs",
+                      file=sys.stderr)
+                raise _Stopped(1)
+            print(f"demo: {ctrl}: {duration:g} s simulated in {b.wall_time:.1f} s wall "
+                  f"({duration / b.wall_time:.1f}x real time, start-up included), "
+                  f"{sum(b.recorder.counts.values())} messages recorded", flush=True)
+            bags.append(str(out / "bags" / ctrl))
+    # the report from the bags where they now lie, so that it names their real paths
+    with outputs.staged_folder(out / "report") as tmp:
+        _, metrics = report_bags(bags, tmp, None, None, None)
+    return metrics

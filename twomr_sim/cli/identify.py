@@ -55,6 +55,7 @@ def add_arguments(parser) -> None:
     common.add_params(parser, default=False, what="params file with the base's layout "
                       "(wheel_*, r_o) and gravity (default: the one stored in the bag, else "
                       "the paper's)")
+    common.add_overrides(parser, example="plant_node.wheel_radius:=0.03")
     parser.add_argument("--window", type=common.positive("s", 60.0), default=0.5,
                         help="integration window [s] (default: %(default)s)")
     parser.add_argument("--min-wheel-speed", type=common.positive("m/s", 100.0), default=0.04,
@@ -88,7 +89,7 @@ def run(args) -> int:
         raise common.UsageError(f"--out {out}: expected a .yaml file name")
     files = output_files(out)
     common.existing_path(args.bag, "bag")
-    params = common.params_of(args)
+    params = common.params_with_overrides(args, bag=args.bag)
     for path in files.values():
         outputs.check_out(path, args.force, kind="file", inputs=[args.bag, *(params or ())])
     try:

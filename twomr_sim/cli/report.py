@@ -24,6 +24,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--labels", help="comma-separated names for the runs "
                         "(default: the controller recorded in each bag, else its folder name)")
     common.add_params(parser, default=False, what="params file for the ideal path")
+    common.add_overrides(parser, example="trajectory_node.duration:=20.0")
     common.add_topic_options(parser)
 
 
@@ -34,7 +35,10 @@ def run(args) -> int:
         raise common.UsageError(f"--labels names {len(labels)} runs for {len(args.bags)} bags")
     for bag in args.bags:
         common.existing_path(bag, "bag")
-    files = common.params_of(args)
+    if args.param and not args.params and len(args.bags) > 1:
+        raise common.UsageError("-p with several bags: give --params FILE to put the items on "
+                                "(each bag stores its own params)")
+    files = common.params_with_overrides(args, bag=args.bags[0])
     scenario = load_scenario(files) if files else None     # checked first
     out = outputs.check_out(args.out, args.force, inputs=[*args.bags, *(files or ())])
     try:

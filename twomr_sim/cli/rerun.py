@@ -21,6 +21,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("bag", metavar="BAG")
     common.add_params(parser, default=False, what="params file (use it to try other gains "
                       "on recorded data)")
+    common.add_overrides(parser, example="controller_node.rho:=[4.0,4.0,6.0]")
     common.add_controllers(parser, one=True)
     parser.add_argument("--tolerance", type=common.number(float, 0.0, 1e3, unit="V"),
                         default=1e-9,
@@ -36,15 +37,18 @@ def run(args) -> int:
     """Check the inputs, rerun the core over the bag, compare, write --out last."""
     common.existing_path(args.bag, "bag")
     controller = common.one_controller(args)
+    params = common.params_with_overrides(args, bag=args.bag)
     out = outputs.check_out(args.out, args.force, kind="file",
-                            inputs=[args.bag, *(common.params_of(args) or ())]) \
+                            inputs=[args.bag, *(params or ())]) \
         if args.out else None
     try:
         steps, info = steps_from_bag(args.bag, common.topic_names(args))
         if not steps:
             raise common.UsageError(f"{args.bag}: no control steps to rerun (no odometry "
                                     "with answers)")
-        values, source = controller_values(args.bag, info, common.params_of(args), controller)
+        values, source = controller_values(args.bag, info, params, controller)
+        if params:
+            source = common.params_label(params)
     except BagError as exc:
         raise common.UsageError(str(exc)) from None
     info["controller"] = info["controller"] or values["controller"]   # (the law rerun)
