@@ -186,6 +186,7 @@
             <topic>/wheel_voltages</topic>
           </topics>
           <topics subscribe="ALLOW">
+            <topic>/applied_voltages</topic>
             <topic>/joint_states</topic>
             <topic>/odom</topic>
           </topics>

@@ -260,7 +260,7 @@ def test_check_driver_names_swapped_wheels(tmp_path):
     (["-p", "wheel_signs:=[1.0, 1.0, -1.0]"], None, "wiring", "wheel 3 inverted"),
     (["-p", "wheel_angles:=[1.0471975511965976, 3.141592653589793, 5.235987755982989]"], None,
      "wiring", "[1.0472, 3.1416, 5.2360] rad"),
-    (["-p", "input_timeout:=60.0"], None, "dead-man", "still moving"),
+    (["-p", "input_timeout:=60.0"], None, "dead-man", "applied_voltages never went to 0 V"),
     (["-p", "odom_frame:=map"], None, "frame ids", "'map'"),
     ([], "stale_stamps", "stamps increase", "not later than the one before"),
     ([], "vy_sign", "wiring", "vy has the wrong sign"),
@@ -297,3 +297,39 @@ def test_ctrl_c_sends_zero_volts_and_exits(tmp_path):
     assert tool.returncode == 130, out + err
     assert "sent 0 V" in err
     assert seen[-1] == [0.0, 0.0, 0.0]
+
+
+def _stream(t0, t1, speed, dt=0.005):
+    return [{"rx": t, "twist": (speed, 0.0, 0.0)} for t in np.arange(t0, t1, dt)]
+
+
+def test_the_dead_man_is_judged_by_what_the_driver_says_it_applied():
+    """A base pushed on by an outside force after the last command: the driver that says it
+    applied 0 V (applied_voltages) passes; without that, the check says it cannot tell
+    when the base also moved unbidden, and blames the driver only when it did not."""
+    from twomr_sim.commissioning.driver_check import dead_man_check
+    moving = np.array([0.1, 0.0, 0.0])
+    samples = _stream(10.0, 11.5, 0.08)                       # still moving at 80 %
+    applied = [{"rx": t, "u": (4.0,) * 3 if t < 10.1 else (0.0,) * 3}
+               for t in np.arange(10.0, 11.5, 0.005)]
+    c = dead_man_check(samples, 10.0, moving, 0.3, applied)
+    assert c.ok and "applied 0 V 0.10" in c.detail and "outside force" in c.detail, c
+    held = [{"rx": t, "u": (4.0,) * 3} for t in np.arange(10.0, 11.5, 0.005)]
+    c = dead_man_check(samples, 10.0, moving, 0.3, held)
+    assert not c.ok and "never went to 0 V" in c.detail, c
+    c = dead_man_check(samples, 10.0, moving, 0.3, (), unbidden=0.05)
+    assert not c.ok and "cannot tell" in c.detail and "must apply" not in c.detail, c
+    c = dead_man_check(samples, 10.0, moving, 0.3, (), unbidden=0.001)
+    assert not c.ok and "the driver must apply 0 V" in c.detail, c
+    stops = _stream(10.0, 10.1, 0.1) + _stream(10.1, 11.5, 0.0)
+    assert dead_man_check(stops, 10.0, moving, 0.3).ok
+
+
+def test_check_driver_judges_the_stop_of_a_pushed_plant_by_its_applied_voltages(tmp_path):
+    """The package's own plant with its disturbance acting all along (a slope, a push):
+    the dead-man passes by the voltages the plant says it applied, whatever the motion."""
+    r = _check(tmp_path, driver_args=["-p", "disturbance_t_start:=0.0", "-p",
+                                      "disturbance_t_end:=1000.0", "-p",
+                                      "disturbance_omega:=0.0"])
+    line = next(ln for ln in r.stdout.splitlines() if ln.startswith("dead-man"))
+    assert " pass " in line and "by its applied_voltages" in line, r.stdout

@@ -310,6 +310,8 @@ def node_interfaces(namespace: str = "/", commands_topic: str = "wheel_voltages"
         driver["subscribe"][resolved(name, namespace)] = out["controller_node"]["subscribe"][
             resolved(name, namespace)]
     driver["publish"][resolved(commands_topic, namespace)] = "std_msgs/msg/Float64MultiArray"
+    driver["subscribe"][resolved("applied_voltages", namespace)] = \
+        "geometry_msgs/msg/Vector3Stamped"       # what the driver says it applied
     for d in out.values():
         d["publish"]["/rosout"] = "rcl_interfaces/msg/Log"
         d["publish"]["/parameter_events"] = "rcl_interfaces/msg/ParameterEvent"

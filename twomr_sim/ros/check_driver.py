@@ -43,10 +43,20 @@ class _Runner:
             node.create_subscription(JointState, opts.odom_topic, self._on_joints, qos)
         else:
             node.create_subscription(Odometry, opts.odom_topic, self._on_odom, qos)
+        from geometry_msgs.msg import Vector3Stamped
+        # what the driver says it applied, where it says so (plant_node does): the dead-man
+        # is then judged by it, not by a motion an outside force could make
+        self.applied = []
+        base = opts.odom_topic.rsplit("/", 1)[0] + "/" if "/" in opts.odom_topic else ""
+        node.create_subscription(Vector3Stamped, f"{base}applied_voltages",
+                                 self._on_applied, QoSProfile(depth=50))
         self.msg_type = Float64MultiArray
         self.pub = None
         self.phases = {}
         self.sends = []         #: monotonic times of the voltage messages sent [s]
+
+    def _on_applied(self, m) -> None:
+        self.applied.append({"rx": time.monotonic(), "u": (m.vector.x, m.vector.y, m.vector.z)})
 
     def _on_odom(self, m) -> None:
         tw, p = m.twist.twist, m.pose.pose
@@ -180,7 +190,7 @@ def _sequence(r: _Runner, opts: Options, should_stop) -> tuple:
     if should_stop():
         return [], True, None
     cpu = busy_machine.cpu_busy_fraction(r.cpu_before, _cpu_times())
-    return (driver_check.analyse(r.samples, r.phases, opts, t_last), False,
+    return (driver_check.analyse(r.samples, r.phases, opts, t_last, r.applied), False,
             busy_machine.busy_verdict(r.samples, r.phases, r.sends, opts.period, cpu))
 
 
