@@ -300,8 +300,10 @@ def superposition_check(R: np.ndarray, u, measured, tolerance: float = 0.25) -> 
 
 
 def applied_stop(applied, t_last_command: float) -> float | None:
-    """Return when [s after the last command] the driver's own ``applied_voltages`` went to
-    0 V on every wheel and stayed there, or None (never, or nothing said after it)."""
+    """Return when [s after the last command] the driver's applied voltages went to 0 V.
+
+    On every wheel, and stayed there; None: never, or nothing said after it.
+    """
     after = [a for a in applied if a["rx"] >= t_last_command]
     stop = None
     for a in after:
@@ -486,5 +488,5 @@ def analyse(samples, phases, opts: Options, t_last_command: float, applied=()) -
 
 
 def _second_half(samples) -> list:
-    """The samples of a phase's second half (by arrival)."""
+    """Return the samples of a phase's second half (by arrival)."""
     return samples[len(samples) // 2:]
