@@ -686,3 +686,32 @@ def test_p_goes_on_top_of_the_params_the_bag_stores(lockstep_bag, tmp_path):
     ok = twomr("report", lockstep_bag, "--out", tmp_path / "r2", "-p",
                "trajectory_node.duration:=10.0")
     assert ok.returncode == 0, ok.stderr[-2000:]
+
+
+def test_a_pose_set_mid_run_is_shown_as_such_and_the_odometry_judged_after_it():
+    """A set_pose halfway (the odometry jumps 5 m while the truth moves on): the jump is
+    found, and the odometry is judged against the truth's motion since then, in its new
+    frame (its drift, not the 5 m)."""
+    from twomr_control.parameters.config import load_scenario
+    from twomr_sim.bags.bag_report import pose_jumps, truth_metrics
+    t = np.arange(0.0, 2.0, 0.005)
+    vx = np.full_like(t, 0.1)
+    x_true = 0.1 * t
+    x = x_true + 0.001 * t                    # odometry 1 mm/s too fast
+    k = len(t) // 2
+    x[k:] += 5.0                              # set to a pose 5 m away
+    run = {"t": t, "x": x, "y": np.zeros_like(t), "theta": np.zeros_like(t),
+           "vx": vx, "vy": np.zeros_like(t), "w": np.zeros_like(t),
+           "x_true": x_true, "y_true": np.zeros_like(t), "theta_true": np.zeros_like(t)}
+    assert pose_jumps(run) == [k]
+    m = truth_metrics(run, load_scenario(PAPER_CONFIG), 0.0, float(t[-1]))
+    assert m["pose_set_at"] == [pytest.approx(t[k])]
+    assert m["final_odometry_error"] == pytest.approx(0.001 * (t[-1] - t[k]), abs=1e-9)
+    run["x"] = x_true + 0.001 * t             # no set: judged over the whole run
+    assert pose_jumps(run) == [] and truth_metrics(run, load_scenario(PAPER_CONFIG), 0.0,
+                                                   float(t[-1]))["pose_set_at"] == []
+    noisy = np.random.default_rng(0).normal(0.0, 0.01, (2, len(t)))   # 1-cm pose noise
+    run["x"], run["y"] = x_true + noisy[0], noisy[1]
+    assert pose_jumps(run) == []                                      # is no set
+    run["x"][k:] += 0.5
+    assert pose_jumps(run) == [k]

@@ -641,6 +641,19 @@ def test_reset_odometry_and_set_pose_move_the_wheel_odometry():
             math.cos(0.25)
         node._on_set_pose(pose)
         assert node.wheel_odometry.pose == pytest.approx((1.0, -2.0, 0.5))
+        # a NaN x, then a NaN yaw at once: each refused and said, none throttled
+        said = []
+        node.get_logger().warning = said.append          # (rclpy's Logger takes it)
+        for bad in ("x", "yaw"):
+            p = PoseWithCovarianceStamped()
+            p.pose.pose.orientation.w = 1.0
+            if bad == "x":
+                p.pose.pose.position.x = float("nan")
+            else:
+                p.pose.pose.orientation.z = p.pose.pose.orientation.w = float("nan")
+            node._on_set_pose(p)
+            assert node.wheel_odometry.pose == pytest.approx((1.0, -2.0, 0.5))
+        assert len(said) == 2 and "x not finite" in said[0] and "yaw" in said[1], said
     finally:
         node.destroy_node()
         ctx.try_shutdown()

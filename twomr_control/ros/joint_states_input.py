@@ -12,6 +12,8 @@ node hands each reading on to its ``_on_measurement``.
 
 from __future__ import annotations
 
+import math
+
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import JointState
@@ -66,11 +68,14 @@ class JointStatesInput:
         """``~/set_pose`` (PoseWithCovarianceStamped): put the wheel odometry at that pose."""
         p, q = msg.pose.pose.position, msg.pose.pose.orientation
         theta = quaternion_yaw(q.x, q.y, q.z, q.w)
-        try:
-            self.wheel_odometry.set_pose((p.x, p.y, theta))
-        except ValueError as exc:
-            self.log("set-pose", f"ignoring ~/set_pose: {exc}")
+        fields = (("x", p.x), ("y", p.y), ("the yaw of its orientation", theta))
+        bad = [name for name, v in fields if not math.isfinite(v)]
+        if bad:       # an operator's request, rare: every refusal is said, none throttled
+            self.get_logger().warning(f"ignoring ~/set_pose: {', '.join(bad)} not finite "
+                                      f"(x {p.x}, y {p.y}, orientation [{q.x}, {q.y}, {q.z}, "
+                                      f"{q.w}]); the wheel odometry keeps its pose")
             return
+        self.wheel_odometry.set_pose((p.x, p.y, theta))
         self.get_logger().info(f"wheel odometry set to x = {p.x:.3f} m, y = {p.y:.3f} m, "
                                f"theta = {theta:.3f} rad (~/set_pose)")
 

@@ -41,6 +41,38 @@ def looked_for(info: dict) -> str:
             + ", ".join(info["topics_present"]))
 
 
+#: A pose step counts as set (``~/set_pose``, ``~/reset_odometry``) beyond this many times
+#: what the twist moves in the step, plus a floor [m] / [rad].
+JUMP_FACTOR, JUMP_FLOOR_M, JUMP_FLOOR_RAD = 5.0, 0.01, 0.05
+#: ... and beyond this many standard deviations of the steps' scatter [-].
+JUMP_SIGMAS = 10.0
+
+
+def pose_jumps(run) -> list:
+    """Return the rows where the odometry's pose was set, not moved.
+
+    A step the twist does not explain: beyond :data:`JUMP_FACTOR` times its
+    motion, plus a floor and :data:`JUMP_SIGMAS` times the steps' own scatter (a
+    robust estimate: pose noise makes every step jitter, and is no set).
+    """
+    t, x, y, th = run["t"], run["x"], run["y"], run["theta"]
+    if len(t) < 3:
+        return []
+    dt = np.abs(np.diff(t))
+    speed = np.nan_to_num(np.hypot(run["vx"][:-1], run["vy"][:-1]))
+    step = np.nan_to_num(np.hypot(np.diff(x), np.diff(y)))
+    turn = np.nan_to_num(np.abs(np.remainder(np.diff(th) + np.pi, 2 * np.pi) - np.pi))
+    spin = np.abs(np.nan_to_num(run["w"][:-1]))
+
+    def scatter(r):                      # 1.4826 MAD: a standard deviation, outliers aside
+        return 1.4826 * float(np.median(np.abs(r - np.median(r))))
+    moved = step > JUMP_FACTOR * speed * dt + JUMP_FLOOR_M + \
+        JUMP_SIGMAS * scatter(step - speed * dt)
+    turned = turn > JUMP_FACTOR * spin * dt + JUMP_FLOOR_RAD + \
+        JUMP_SIGMAS * scatter(turn - spin * dt)
+    return [int(i) + 1 for i in np.flatnonzero(moved | turned)]
+
+
 def truth_metrics(run, scenario, t_a: float, t_b: float) -> dict | None:
     """Odometry error and control error from a run's ground-truth columns (or None).
 
@@ -48,17 +80,32 @@ def truth_metrics(run, scenario, t_a: float, t_b: float) -> dict | None:
     measured pose from the true one at the end and at worst;
     ``final_distance_to_ideal_end``: the true end's distance [m] from the
     ideal end integrated over ``[t_a, t_b]`` from the true first pose.
+    Where the odometry's pose was set mid-run (:func:`pose_jumps`,
+    ``pose_set_at`` [s]), the odometry is judged from the last such row on: how
+    far it drifted from the truth since then, in its new frame.
     """
     ok = np.isfinite(run["x_true"])
     if not ok.any():
         return None
-    gap = np.hypot(run["x"][ok] - run["x_true"][ok], run["y"][ok] - run["y_true"][ok])
+    jumps = pose_jumps(run)
+    if jumps:
+        k = jumps[-1]
+        rot = float(run["theta"][k] - run["theta_true"][k])   # the new frame's heading offset
+        c, s = np.cos(rot), np.sin(rot)
+        dxt, dyt = run["x_true"] - run["x_true"][k], run["y_true"] - run["y_true"][k]
+        ex = (run["x"] - run["x"][k]) - (c * dxt - s * dyt)
+        ey = (run["y"] - run["y"][k]) - (s * dxt + c * dyt)
+        since = ok & (np.arange(len(ok)) >= k)
+        gap = np.hypot(ex[since], ey[since])
+    else:
+        gap = np.hypot(run["x"][ok] - run["x_true"][ok], run["y"][ok] - run["y_true"][ok])
     i0, i1 = np.flatnonzero(ok)[[0, -1]]
     end = ideal_path(scenario, t_b, t_a, (float(run["x_true"][i0]), float(run["y_true"][i0]),
                                           float(run["theta_true"][i0])))[2]
     return {"final_odometry_error": float(gap[-1]), "max_odometry_error": float(gap.max()),
             "final_distance_to_ideal_end": float(np.hypot(run["x_true"][i1] - end[0],
-                                                          run["y_true"][i1] - end[1]))}
+                                                          run["y_true"][i1] - end[1])),
+            "pose_set_at": [float(run["t"][j]) for j in jumps]}
 
 
 def until_reference_ends(run: dict) -> tuple:
@@ -123,7 +170,18 @@ def report_bags(bags, out, topics=None, labels=None, scenario=None) -> tuple:
         metrics[label]["profile_time_covered"] = [t_a, t_b]
         if info["ground_truth"] and scenario is not None:
             truth = truth_metrics(run, scenario, t_a, t_b)
-            if truth is not None:
+            if truth is not None and truth["pose_set_at"]:
+                metrics[label]["ground_truth"] = truth
+                at = ", ".join(f"{t:.3f}" for t in truth["pose_set_at"])
+                notes.append(
+                    f"{label}: the odometry's pose was set (set_pose, reset_odometry) at t = "
+                    f"{at} s: from the last set on, the odometry drifted "
+                    f"{100 * truth['final_odometry_error']:.2f} cm from the true motion (at "
+                    f"most {100 * truth['max_odometry_error']:.2f} cm); its pose before and "
+                    "after the set are in different frames, so its own distance from the "
+                    "ideal end is no tracking figure: the true robot ends "
+                    f"{100 * truth['final_distance_to_ideal_end']:.2f} cm from the ideal end")
+            elif truth is not None:
                 metrics[label]["ground_truth"] = truth
                 notes.append(
                     f"{label}: ground truth in the bag: the odometry ends "
@@ -131,7 +189,8 @@ def report_bags(bags, out, topics=None, labels=None, scenario=None) -> tuple:
                     f"{100 * truth['max_odometry_error']:.2f} cm on the way); the true robot "
                     f"ends {100 * truth['final_distance_to_ideal_end']:.2f} cm from the ideal "
                     "end (control error), the odometry says "
-                    f"{100 * metrics[label]['final_distance_to_ideal_end']:.2f} cm")
+                    f"{100 * float(np.hypot(run['x'][-1] - end[0], run['y'][-1] - end[1])):.2f}"
+                    " cm")
         sources[label] = (f"bag {bag} ({info['rows']} steps over profile time "
                           f"[{t_a:.3f}, {t_b:.3f}] s; {info['source']})")
         missing = [c for c in ("vx_d", "e_vx", "sigma_vx", "u1")
