@@ -140,7 +140,8 @@ def test_bringup_stops_everything_on_sigint_and_reports_a_death(tmp_path):
     kids = _children(b.pid)
     time.sleep(2.0)
     b.send_signal(signal.SIGINT)
-    assert b.wait(30) == 130             # Ctrl-C: every node stopped, then 128 + SIGINT
+    rc = b.wait(30)                      # Ctrl-C: every node stopped, then 128 + SIGINT
+    assert rc == 130, b.stderr.read()[-3000:]     # (which death bring-up counted, if any)
     assert not any(_alive(k) for k in kids)
     # a node that dies makes bring-up stop the rest and fail, naming it
     b = subprocess.Popen(argv, env=ros_env(d), stdout=subprocess.DEVNULL,
