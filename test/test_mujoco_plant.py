@@ -168,3 +168,14 @@ def test_lockstep_on_mujoco_equals_the_offline_run_and_reruns_exactly(tmp_path):
                            text=True, timeout=120)
     assert again.returncode == 0 and "max |diff| 0.000e+00 V" in again.stdout, \
         again.stdout + again.stderr
+
+
+def test_twomr_mjcf_writes_the_model_mujoco_loads(tmp_path, capsys):
+    from twomr_sim.cli import main
+    out = tmp_path / "base.xml"
+    assert main(["mjcf", "--params", str(PAPER_CONFIG.parent / "kiwi_encoders.yaml"),
+                 "-p", "plant_node.mujoco_rollers:=8", "--out", str(out)]) == 0
+    m = mujoco.MjModel.from_xml_path(str(out))
+    assert m.njnt == 1 + 3 + 3 * 8 and m.nu == 3
+    assert main(["mjcf", "--out", str(out)]) == 2              # exists: --force to replace
+    assert "--force" in capsys.readouterr().err

@@ -353,6 +353,35 @@ def text_out(args, inputs=()):
     return check_out(args.out, args.force, kind="file", inputs=inputs) if args.out else None
 
 
+def add_model_options(parser, example: str, suffix: str, model: str) -> None:
+    """Declare the options of a verb that writes the base's model (urdf, mjcf)."""
+    add_params(parser, what="params file whose plant_node block gives the base")
+    add_overrides(parser, example=example)
+    parser.add_argument("--out", type=non_empty, metavar=f"FILE.{suffix}",
+                        help=f"write the {model} to this new file (refused if it exists "
+                        "unless --force) instead of stdout")
+    parser.add_argument("--force", action="store_true", help="replace an existing --out")
+    parser.add_argument("--name", default="twomr", type=non_empty,
+                        help=f"the model's name in the {model} (default: %(default)s)")
+
+
+def write_model(args, make) -> int:
+    """Check the params (and the output), then write ``make(plant values, name)``'s text.
+
+    ``make`` may raise ValueError for params that make no base (wheels heavier than
+    the robot, say): a UsageError then.
+    """
+    from twomr_control.parameters.config import load_scenario
+    files = params_of(args)
+    scenario = load_scenario(files, overrides=overrides_of(args))
+    try:
+        text = make(scenario.plant, args.name)
+    except ValueError as exc:
+        raise UsageError(f"the params do not make a base: {exc}") from None
+    write_text_out(text_out(args, files or ()), text, args.force)
+    return 0
+
+
 def write_text_out(out, text: str, force: bool) -> None:
     """Write ``text`` to ``out`` (staged; says so), or to stdout when ``out`` is None."""
     if out is None:

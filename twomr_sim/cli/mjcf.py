@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from twomr_control.parameters.config import load_scenario
 from twomr_control.robot.mjcf import mjcf
 
 from . import common
@@ -22,24 +21,9 @@ DESCRIPTION = (
 
 def add_arguments(parser) -> None:
     """Declare ``twomr mjcf``'s options."""
-    common.add_params(parser, what="params file whose plant_node block gives the base")
-    common.add_overrides(parser, example="plant_node.mujoco_rollers:=24")
-    parser.add_argument("--out", type=common.non_empty, metavar="FILE.xml",
-                        help="write the MJCF to this new file (refused if it exists unless "
-                        "--force) instead of stdout")
-    parser.add_argument("--force", action="store_true", help="replace an existing --out")
-    parser.add_argument("--name", default="twomr", type=common.non_empty,
-                        help="the model's name in the MJCF (default: %(default)s)")
+    common.add_model_options(parser, "plant_node.mujoco_rollers:=24", "xml", "MJCF")
 
 
 def run(args) -> int:
     """Check the params (and the output), then write the MJCF."""
-    files = common.params_of(args)
-    scenario = load_scenario(files, overrides=common.overrides_of(args))
-    try:
-        text = mjcf(scenario.plant.as_dict(), model_name=args.name)
-    except ValueError as exc:           # wheels heavier than the robot, say
-        raise common.UsageError(f"the params do not make a base: {exc}") from None
-    out = common.text_out(args, files or ())
-    common.write_text_out(out, text, args.force)
-    return 0
+    return common.write_model(args, lambda plant, name: mjcf(plant.as_dict(), model_name=name))

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from twomr_control.parameters.config import load_scenario
 from twomr_control.robot.description import urdf
 
 from . import common
@@ -23,20 +22,9 @@ DESCRIPTION = (
 
 def add_arguments(parser) -> None:
     """Declare ``twomr urdf``'s options."""
-    common.add_params(parser, what="params file whose plant_node block gives the base")
-    common.add_overrides(parser, example="plant_node.wheel_radius:=0.03")
-    parser.add_argument("--out", type=common.non_empty, metavar="FILE.urdf",
-                        help="write the URDF to this new file (refused if it exists unless "
-                        "--force) instead of stdout")
-    parser.add_argument("--force", action="store_true", help="replace an existing --out")
-    parser.add_argument("--name", default="twomr", type=common.non_empty,
-                        help="the robot's name in the URDF (default: %(default)s)")
+    common.add_model_options(parser, "plant_node.wheel_radius:=0.03", "urdf", "URDF")
 
 
 def run(args) -> int:
     """Check the params (and the output), then write the URDF."""
-    files = common.params_of(args)
-    scenario = load_scenario(files, overrides=common.overrides_of(args))
-    out = common.text_out(args, files or ())
-    common.write_text_out(out, urdf(scenario.plant, robot_name=args.name), args.force)
-    return 0
+    return common.write_model(args, lambda plant, name: urdf(plant, robot_name=name))
