@@ -715,3 +715,88 @@ def test_a_pose_set_mid_run_is_shown_as_such_and_the_odometry_judged_after_it():
     assert pose_jumps(run) == []                                      # is no set
     run["x"][k:] += 0.5
     assert pose_jumps(run) == [k]
+
+
+def _chunk_spans(mcap: Path) -> list:
+    """``(record start, crc at, records start, records end)`` of each chunk of ``mcap``."""
+    import struct
+    data, at, out = mcap.read_bytes(), 8, []
+    while at < len(data):
+        op, n = struct.unpack_from("<BQ", data, at)
+        if op == 0x06:
+            (clen,) = struct.unpack_from("<I", data, at + 9 + 28)
+            rec = at + 9 + 28 + 4 + clen
+            (rlen,) = struct.unpack_from("<Q", data, rec)
+            out.append((at, at + 9 + 24, rec + 8, rec + 8 + rlen))
+        if op in (0x0F, 0x02):
+            break
+        at += 9 + n
+    return out
+
+
+def test_a_recorded_bag_carries_every_chunks_crc_and_refuses_damage(lockstep_bag, tmp_path):
+    """Every chunk the recorder writes has its CRC-32 (rosbags still opens it, and checks
+    it); one flipped bit anywhere in a chunk's records, and a file cut inside a chunk,
+    are refused before any message is used (50 random damages), by the library and, in
+    one line with exit 1, by report, rerun and replay."""
+    import shutil
+    import struct
+    import zlib
+    from twomr_sim.bags.bag_source import BagDamaged, BagSource
+    mcap = next(Path(lockstep_bag).glob("*.mcap"))
+    spans = _chunk_spans(mcap)
+    data = mcap.read_bytes()
+    assert spans
+    for _, crc_at, lo, hi in spans:
+        (crc,) = struct.unpack_from("<I", data, crc_at)
+        assert crc != 0 and crc == zlib.crc32(data[lo:hi])
+    src = BagSource(lockstep_bag)
+    assert src.verified.checked == len(spans) and src.verified.unverified == 0
+    src.close()
+    copy = tmp_path / "damaged"
+    shutil.copytree(lockstep_bag, copy)
+    target = next(copy.glob("*.mcap"))
+    rng = np.random.default_rng(7)
+    for _ in range(50):
+        _, _, lo, hi = spans[rng.integers(len(spans))]
+        at = int(rng.integers(lo, hi))
+        b = bytearray(data)
+        b[at] ^= 1 << int(rng.integers(8))
+        target.write_bytes(bytes(b))
+        with pytest.raises(BagDamaged, match="CRC does not match"):
+            BagSource(copy)
+    for argv in (["report", copy, "--out", tmp_path / "r"], ["rerun", copy],
+                 ["replay", copy, "--wait", "0"]):
+        r = twomr(*argv)
+        assert r.returncode == 1 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+        assert "chunk" in r.stderr and "the bag was not used" in r.stderr
+    assert not (tmp_path / "r").exists()
+    _, _, lo, hi = spans[0]
+    target.write_bytes(data[:(lo + hi) // 2])                   # cut inside a chunk
+    from twomr_sim.bags.bag_source import BagError
+    try:                  # refused, or read up to the cut as a recovered bag, and said so
+        src = BagSource(copy)
+    except BagError:
+        pass
+    else:
+        assert src.recovered and "truncated" in src.note, src.note
+        src.close()
+
+
+def test_a_bag_without_crcs_still_reads_and_says_it_was_not_verified(lockstep_bag, tmp_path):
+    import shutil
+    import struct
+    from twomr_sim.bags.bag_source import BagSource
+    copy = tmp_path / "old"
+    shutil.copytree(lockstep_bag, copy)
+    mcap = next(copy.glob("*.mcap"))
+    b = bytearray(mcap.read_bytes())
+    for _, crc_at, _, _ in _chunk_spans(mcap):
+        struct.pack_into("<I", b, crc_at, 0)                     # as rosbags writes them
+    mcap.write_bytes(bytes(b))
+    src = BagSource(copy)
+    assert src.verified.checked == 0 and "not verified" in src.verified.describe()
+    src.close()
+    r = twomr("report", copy, "--out", tmp_path / "r")
+    assert r.returncode == 0, r.stderr
+    assert "not verified" in (tmp_path / "r" / "report.md").read_text()

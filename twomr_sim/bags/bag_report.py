@@ -192,7 +192,8 @@ def report_bags(bags, out, topics=None, labels=None, scenario=None) -> tuple:
                     f"{100 * float(np.hypot(run['x'][-1] - end[0], run['y'][-1] - end[1])):.2f}"
                     " cm")
         sources[label] = (f"bag {bag} ({info['rows']} steps over profile time "
-                          f"[{t_a:.3f}, {t_b:.3f}] s; {info['source']})")
+                          f"[{t_a:.3f}, {t_b:.3f}] s; {info['source']}; "
+                          f"{info['verified']})")
         missing = [c for c in ("vx_d", "e_vx", "sigma_vx", "u1")
                    if not np.isfinite(run[c]).any()]
         if missing:

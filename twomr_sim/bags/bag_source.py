@@ -15,11 +15,15 @@ from pathlib import Path
 
 from .mcap_blocks import Unsupported, blocks
 
-__all__ = ["BagError", "BagSource", "custom_data", "stored_scenario"]
+__all__ = ["BagDamaged", "BagError", "BagSource", "custom_data", "stored_scenario"]
 
 
 class BagError(ValueError):
     """A bag that cannot be read as asked; ``str()`` names the file and the problem."""
+
+
+class BagDamaged(BagError):
+    """A bag whose storage does not prove itself (a chunk's CRC, sqlite3's check): exit 1."""
 
 
 def custom_data(path) -> dict:
@@ -99,6 +103,16 @@ class BagSource:
                 self.decode = self._reader.deserialize
                 self.recovered = False
                 self.note = str(path)
+        from .integrity import Damaged, verify_bag
+        try:          # before any message is used: a damaged chunk still decodes
+            #: what the storage's checksums said (:class:`~twomr_sim.bags.integrity.Verified`)
+            self.verified = verify_bag(path, unfinished=self.recovered)
+        except Damaged as exc:
+            self.close()
+            raise BagDamaged(f"{exc}; the bag was not used") from None
+        except OSError as exc:
+            self.close()
+            raise BagError(f"{path}: cannot read its storage: {exc.strerror}") from None
         unknown = sorted({t for t in self.topics.values() if t not in store.types and (
             self._reader is None or t not in self._reader.typestore.types)})
         if unknown:

@@ -159,7 +159,7 @@ def load_messages(path, topics: dict | None = None) -> dict:
             "applied": applied,
             "odom_rec": odom_rec, "state": state, "cmd": cmd, "volts": volts, "truth": truth,
             "cmd_start": cmd_start,
-            "source": bag.note}
+            "source": bag.note, "verified": bag.verified.describe()}
 
 
 def controller_kind(state: dict):
@@ -231,7 +231,8 @@ def load_run_columns(path, topics: dict | None = None) -> dict:
             "status": status if status is not None and status.status else None,
             "truth": cols.get(names["ground_truth"]),
             "cmd": cols.get(names["cmd_vel"], empty),
-            "volts": cols.get(names["wheel_voltages"], empty), "source": bag.note}
+            "volts": cols.get(names["wheel_voltages"], empty), "source": bag.note,
+            "verified": bag.verified.describe()}
 
 
 def read_run(path, topics: dict | None = None):
@@ -262,7 +263,8 @@ def read_run(path, topics: dict | None = None):
     info = {"bag": str(path), "topics_found": sorted(wanted), "rows": len(stamps),
             "topics_looked_for": dict(b["names"]), "topics_present": sorted(b["present"]),
             "rows_before_profile": len(all_stamps) - len(stamps),
-            "storage": b["source"], "recovered": b["source"].startswith("recovered")}
+            "storage": b["source"], "recovered": b["source"].startswith("recovered"),
+            "verified": b["verified"]}
     kind = None if b["status"] is None else status_values(b["status"]).get("controller")
     info["controller"] = kind
     run = {c: np.full(len(stamps), np.nan) for c in COLUMNS}

@@ -129,9 +129,13 @@ def _signals_unwind():
 
 def _expected(command: str, exc: Exception) -> int:
     """Exit status 2 and one line for the exceptions that mean bad input; re-raise others."""
+    from ..bags.bag_source import BagDamaged
     from ..bags.pairing import PairingError
     from ..commissioning.driver_check import NothingAnswers
     from ..commissioning.identify import NotIdentifiable
+    if isinstance(exc, BagDamaged):       # the bag's bytes fail their own check: exit 1
+        common.error(command, exc)
+        return 1
     if isinstance(exc, PairingError):     # the bag's data, not the command line: exit 1
         common.error(command, exc)
         return 1

@@ -273,7 +273,7 @@ def _driver(args) -> int:
     import time
 
     from ..bags.bag_report import report_bags
-    from ..bags.bag_source import BagError
+    from ..bags.bag_source import BagDamaged, BagError
     from ..commissioning import driver_runs
     from twomr_control.contracts.environment import ros_env_problem
     from .system_run import run_system
@@ -315,6 +315,8 @@ def _driver(args) -> int:
             _, metrics = report_bags([str(tmp / "bags" / r.label) for r in runs],
                                      tmp / "report", None, [r.label for r in runs],
                                      scenarios["stock"])
+        except BagDamaged:
+            raise                         # exit 1, said as it is
         except BagError as exc:
             raise common.RunFailed(f"the runs' bags cannot be read: {exc}") from None
         rows = driver_runs.summary(runs, metrics)

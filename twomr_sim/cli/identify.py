@@ -12,7 +12,7 @@ from twomr_control.robot.kinematics import layout_jacobian
 from ..commissioning.identification_report import (
     report_json, report_markdown, residual_plot, summary_table, validation_plot,
     validation_table)
-from ..bags.bag_source import BagError, stored_scenario
+from ..bags.bag_source import BagDamaged, BagError, stored_scenario
 from ..bags.samples import samples_from_bag
 from ..commissioning.identified_params import params_yaml
 from ..commissioning.identify import identify
@@ -98,6 +98,8 @@ def run(args) -> int:
             scenario = load_scenario(common.default_config())
         p = scenario.plant
         t, z, u = samples_from_bag(args.bag, common.topic_names(args))
+    except BagDamaged:
+        raise                         # exit 1, said as it is
     except BagError as exc:
         raise common.UsageError(str(exc)) from None
     n = _split(t, args.holdout)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from ..bags.bag_source import BagError
+from ..bags.bag_source import BagDamaged, BagError
 from . import common
 
 NAME = "replay"
@@ -47,6 +47,8 @@ def run(args) -> int:
         sent, topics, signal_name = replay_bag(
             args.bag, args.topics, args.remap or (), args.namespace, rate=args.rate,
             loop=args.loop, start=args.start, end=args.end, clock=args.clock, wait=args.wait)
+    except BagDamaged:
+        raise                             # exit 1: nothing of it was published
     except (BagError, ValueError) as exc:
         raise common.UsageError(str(exc)) from None
     except OverflowError as exc:       # a corrupted record's length or time

@@ -6,7 +6,7 @@ import sys
 
 from twomr_control.parameters.config import load_scenario
 
-from ..bags.bag_source import BagError
+from ..bags.bag_source import BagDamaged, BagError
 from ..bags.bag_report import report_bags
 from . import common, outputs
 
@@ -45,6 +45,8 @@ def run(args) -> int:
         with outputs.staged_folder(out, replace=args.force) as tmp:
             report, metrics = report_bags(args.bags, tmp, common.topic_names(args), labels,
                                           scenario)
+    except BagDamaged:
+        raise                         # exit 1, said as it is
     except BagError as exc:
         raise common.UsageError(str(exc)) from None
     for label, m in metrics.items():

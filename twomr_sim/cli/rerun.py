@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import sys
 
-from ..bags.bag_source import BagError
+from ..bags.bag_source import BagDamaged, BagError
 from ..bags.rerun import compare, controller_values, rerun, steps_from_bag
 from . import common, outputs
 
@@ -49,6 +49,8 @@ def run(args) -> int:
         values, source = controller_values(args.bag, info, params, controller)
         if params:
             source = common.params_label(params)
+    except BagDamaged:
+        raise                         # exit 1, said as it is
     except BagError as exc:
         raise common.UsageError(str(exc)) from None
     info["controller"] = info["controller"] or values["controller"]   # (the law rerun)

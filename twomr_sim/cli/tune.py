@@ -12,7 +12,7 @@ import yaml
 from twomr_control.parameters.config import load_scenario
 
 from ..analysis.noise_floor import noise_floor
-from ..bags.bag_source import BagError
+from ..bags.bag_source import BagDamaged, BagError
 from ..bags.reader import read_run
 from ..commissioning import tuner, tuning, verification
 from ..commissioning.rest_noise import pose_at_rest, rest_noise
@@ -133,6 +133,8 @@ def standstill_noise(bag: str):
         raise common.UsageError(f"--noise-from {exc}") from None
     try:
         run, _ = read_run(bag)
+    except BagDamaged:
+        raise                         # exit 1, said as it is
     except BagError as exc:
         raise common.UsageError(f"--noise-from {bag}: {exc}") from None
     ref = np.column_stack([run["vx_d"], run["vy_d"], run["w_d"]])

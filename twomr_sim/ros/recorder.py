@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import importlib
 import shutil
+import struct
+import zlib
 from pathlib import Path
 
 from rclpy.qos import QoSProfile
@@ -27,6 +29,38 @@ FLUSH_PERIOD = 1.0   # [s] wall: at most this much is lost if the recorder is SI
 
 class RecordError(RuntimeError):
     """The bag cannot be written where asked (exists, not writable)."""
+
+
+#: Where a chunk record's CRC lies [bytes from the record's start]: opcode (1) and length
+#: (8), then message start and end time and the uncompressed size (8 each) (MCAP spec).
+CHUNK_CRC_AT = 1 + 8 + 3 * 8
+
+
+def with_chunk_crcs(writer) -> bool:
+    """Have rosbags' mcap storage ``writer`` write each chunk's CRC-32; True where it does.
+
+    rosbags writes every chunk with CRC 0 ("not available"), so a bag damaged on
+    disk could not be told from a good one. Each chunk's CRC is that of its
+    uncompressed records (MCAP spec), known when the chunk closes: it is written
+    into the chunk record just written, before the next one. Guarded: a rosbags
+    whose storage writer lacks these attributes keeps writing CRC 0 (the readers
+    then say the bag could not be verified).
+    """
+    storage = getattr(writer, "storage", None)
+    close_chunk = getattr(storage, "close_chunk", None)
+    if close_chunk is None or not hasattr(storage, "chunk") or not hasattr(storage, "bio"):
+        return False
+
+    def close_chunk_with_crc():
+        crc = zlib.crc32(storage.chunk.bio.getbuffer())
+        start = storage.bio.tell()
+        close_chunk()
+        end = storage.bio.tell()
+        storage.bio.seek(start + CHUNK_CRC_AT)
+        storage.bio.write(struct.pack("<I", crc))
+        storage.bio.seek(end)
+    storage.close_chunk = close_chunk_with_crc
+    return True
 
 
 def message_class(type_name: str):
@@ -76,6 +110,7 @@ class BagRecorder:
         self.store = get_typestore(Stores.ROS2_JAZZY)
         self.writer = Writer(self.path, version=9, storage_plugin=STORAGE[storage])
         self.writer.open()
+        with_chunk_crcs(self.writer)
         for key, value in (custom_data or {}).items():
             self.writer.set_custom_data(key, value)
         self.counts = {}

@@ -1,0 +1,144 @@
+"""What a bag offers to prove itself: each mcap chunk's CRC-32, sqlite3's integrity check.
+
+Pure module (standard library).  A bag damaged on disk (a bad sector, a copy
+cut short, a partial write) still decodes where the damage falls inside a
+message's payload; only a checksum tells it from a good one.  The recorder
+writes every mcap chunk's CRC (:func:`twomr_sim.ros.recorder`); this checks
+them, walking the file's records (MCAP spec: opcode, length, content) up to
+its DataEnd, before any reader uses a message.  Chunks whose CRC is 0 (older
+bags, other recorders) cannot be verified and are counted as such; compressed
+chunks are verified by rosbags as it decompresses them.  A sqlite3 bag is
+checked with ``PRAGMA quick_check``.
+"""
+
+from __future__ import annotations
+
+import sqlite3
+import struct
+import zlib
+from pathlib import Path
+from typing import NamedTuple
+
+__all__ = ["Damaged", "Verified", "verify_file", "verify_bag"]
+
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+_HEAD = struct.Struct("<BQ")                   # opcode, record length
+_CHUNK = struct.Struct("<QQQI")                # start, end, uncompressed size, crc
+_U32, _U64 = struct.Struct("<I"), struct.Struct("<Q")
+_CHUNK_OP, _DATA_END, _FOOTER = 0x06, 0x0F, 0x02
+
+
+class Damaged(ValueError):
+    """A storage file whose bytes do not prove themselves; ``str()`` says where and what."""
+
+
+class Verified(NamedTuple):
+    """What a bag's check found: chunks whose CRC matched, chunks with none."""
+
+    checked: int          #: chunks (or sqlite3 files) whose check passed
+    unverified: int       #: chunks that carry no CRC (0) or are compressed
+
+    def describe(self) -> str:
+        """One phrase for a report."""
+        if not self.unverified:
+            return f"verified: all {self.checked} chunks' CRCs match"
+        if not self.checked:
+            return (f"not verified: its {self.unverified} chunks carry no CRC (a bag of an "
+                    "older recorder)")
+        return (f"{self.checked} chunks verified by their CRC, {self.unverified} without "
+                "one not verified")
+
+
+def _mcap(path: Path, unfinished: bool = False) -> Verified:
+    """Check every chunk of the mcap file ``path``.
+
+    ``unfinished``: a last record may be partial (a killed recorder's file);
+    everything before it is checked.
+    """
+    checked = unverified = 0
+    with open(path, "rb") as f:
+        data = f.read()
+    if not data.startswith(MCAP_MAGIC):
+        raise Damaged(f"{path}: not an mcap file (no magic bytes at its start)")
+    at, index, first = len(MCAP_MAGIC), 0, None
+    while at < len(data):
+        if at + _HEAD.size > len(data):
+            if unfinished:
+                break                   # an unfinished file: its last record is partial
+            raise Damaged(f"{path}: a record header overruns the file at byte {at} (cut "
+                          "short?)")
+        op, n = _HEAD.unpack_from(data, at)
+        body = at + _HEAD.size
+        if body + n > len(data):
+            if unfinished:
+                break
+            raise Damaged(f"{path}: the record at byte {at} (opcode 0x{op:02x}, {n} bytes) "
+                          "overruns the file (cut short, or a damaged length)")
+        if op == _CHUNK_OP:
+            index += 1
+            start, end, size, crc = _CHUNK.unpack_from(data, body)
+            (clen,) = _U32.unpack_from(data, body + _CHUNK.size)
+            off = body + _CHUNK.size + 4
+            compression = data[off:off + clen]
+            off += clen
+            (rlen,) = _U64.unpack_from(data, off)
+            records = data[off + 8:off + 8 + rlen]
+            first = start if first is None else first
+            where = (f"{path}: chunk {index} (byte {at}, messages {(start - first) / 1e9:.3f} "
+                     f"to {(end - first) / 1e9:.3f} s after the first chunk's)")
+            if off + 8 + rlen > body + n:
+                raise Damaged(f"{where}: its records overrun the chunk (a damaged length)")
+            if crc == 0 or compression:
+                unverified += 1
+            elif len(records) != size:
+                raise Damaged(f"{where}: {len(records)} bytes of records, the header says "
+                              f"{size}")
+            elif zlib.crc32(records) != crc:
+                raise Damaged(f"{where}: its CRC does not match its records (damaged on "
+                              "disk?)")
+            else:
+                checked += 1
+        elif op in (_DATA_END, _FOOTER):
+            break
+        at = body + n
+    return Verified(checked, unverified)
+
+
+def _sqlite3(path: Path) -> Verified:
+    """Run sqlite3's ``PRAGMA quick_check`` on ``path``."""
+    try:
+        con = sqlite3.connect(f"file:{path}?mode=ro", uri=True)
+        try:
+            rows = con.execute("PRAGMA quick_check").fetchall()
+        finally:
+            con.close()
+    except sqlite3.DatabaseError as exc:
+        raise Damaged(f"{path}: sqlite3 cannot check it: {exc}") from None
+    if [r[0] for r in rows] != ["ok"]:
+        raise Damaged(f"{path}: sqlite3's integrity check failed: "
+                      + "; ".join(str(r[0]) for r in rows[:3]))
+    return Verified(1, 0)
+
+
+def verify_file(path, unfinished: bool = False) -> Verified:
+    """Check one storage file (``.mcap`` or ``.db3``); raises :class:`Damaged`.
+
+    ``unfinished``: a file whose recorder was killed: its last record may be
+    partial (the recovery reads up to it), every whole chunk before is checked.
+    """
+    path = Path(path)
+    if path.suffix == ".db3":
+        return _sqlite3(path)
+    return _mcap(path, unfinished)
+
+
+def verify_bag(path, unfinished: bool = False) -> Verified:
+    """Check every storage file of the bag at ``path`` (a folder, or one file)."""
+    path = Path(path)
+    files = [path] if path.is_file() else sorted(path.glob("*.mcap")) + sorted(
+        path.glob("*.db3"))
+    total = Verified(0, 0)
+    for f in files:
+        v = verify_file(f, unfinished)
+        total = Verified(total.checked + v.checked, total.unverified + v.unverified)
+    return total
