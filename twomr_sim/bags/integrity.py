@@ -50,57 +50,65 @@ class Verified(NamedTuple):
 
 
 def _mcap(path: Path, unfinished: bool = False) -> Verified:
-    """Check every chunk of the mcap file ``path``.
+    """Check every chunk of the mcap file ``path``, one record in memory at a time.
 
     ``unfinished``: a last record may be partial (a killed recorder's file);
     everything before it is checked.
     """
     checked = unverified = 0
+    size = path.stat().st_size
     with open(path, "rb") as f:
-        data = f.read()
-    if not data.startswith(MCAP_MAGIC):
-        raise Damaged(f"{path}: not an mcap file (no magic bytes at its start)")
-    at, index, first = len(MCAP_MAGIC), 0, None
-    while at < len(data):
-        if at + _HEAD.size > len(data):
-            if unfinished:
-                break                   # an unfinished file: its last record is partial
-            raise Damaged(f"{path}: a record header overruns the file at byte {at} (cut "
-                          "short?)")
-        op, n = _HEAD.unpack_from(data, at)
-        body = at + _HEAD.size
-        if body + n > len(data):
-            if unfinished:
+        if f.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
+            raise Damaged(f"{path}: not an mcap file (no magic bytes at its start)")
+        at, index, first = len(MCAP_MAGIC), 0, None
+        while at < size:
+            head = f.read(_HEAD.size)
+            if len(head) < _HEAD.size:
+                if unfinished:
+                    break               # an unfinished file: its last record is partial
+                raise Damaged(f"{path}: a record header overruns the file at byte {at} "
+                              "(cut short?)")
+            op, n = _HEAD.unpack(head)
+            if at + _HEAD.size + n > size:
+                if unfinished:
+                    break
+                raise Damaged(f"{path}: the record at byte {at} (opcode 0x{op:02x}, {n} "
+                              "bytes) overruns the file (cut short, or a damaged length)")
+            if op in (_DATA_END, _FOOTER):
                 break
-            raise Damaged(f"{path}: the record at byte {at} (opcode 0x{op:02x}, {n} bytes) "
-                          "overruns the file (cut short, or a damaged length)")
-        if op == _CHUNK_OP:
+            if op != _CHUNK_OP:
+                f.seek(n, 1)
+                at += _HEAD.size + n
+                continue
             index += 1
-            start, end, size, crc = _CHUNK.unpack_from(data, body)
-            (clen,) = _U32.unpack_from(data, body + _CHUNK.size)
-            off = body + _CHUNK.size + 4
-            compression = data[off:off + clen]
-            off += clen
-            (rlen,) = _U64.unpack_from(data, off)
-            records = data[off + 8:off + 8 + rlen]
+            body = f.read(n)
+            try:
+                start, end, length, crc = _CHUNK.unpack_from(body, 0)
+                (clen,) = _U32.unpack_from(body, _CHUNK.size)
+                off = _CHUNK.size + 4
+                compression = body[off:off + clen]
+                off += clen
+                (rlen,) = _U64.unpack_from(body, off)
+            except struct.error:
+                raise Damaged(f"{path}: chunk {index} (byte {at}) is shorter than its own "
+                              "fields (a damaged length)") from None
+            records = body[off + 8:off + 8 + rlen]
             first = start if first is None else first
             where = (f"{path}: chunk {index} (byte {at}, messages {(start - first) / 1e9:.3f} "
                      f"to {(end - first) / 1e9:.3f} s after the first chunk's)")
-            if off + 8 + rlen > body + n:
+            if off + 8 + rlen > n:
                 raise Damaged(f"{where}: its records overrun the chunk (a damaged length)")
             if crc == 0 or compression:
                 unverified += 1
-            elif len(records) != size:
+            elif len(records) != length:
                 raise Damaged(f"{where}: {len(records)} bytes of records, the header says "
-                              f"{size}")
+                              f"{length}")
             elif zlib.crc32(records) != crc:
                 raise Damaged(f"{where}: its CRC does not match its records (damaged on "
                               "disk?)")
             else:
                 checked += 1
-        elif op in (_DATA_END, _FOOTER):
-            break
-        at = body + n
+            at += _HEAD.size + n
     return Verified(checked, unverified)
 
 
