@@ -56,8 +56,8 @@ A_HAT_ROOM = 0.8
 #: is still reached [-].
 RATE_STEP, RATE_STEPS = 4.0, 3
 #: The leakages tried, in turn, on the axes whose gain still reaches its clamp after
-#: that [1/s] (time constants 10 s, 2 s, 0.5 s).
-LEAKAGES = (0.1, 0.5, 2.0)
+#: that [1/s] (time constants 10 s down to 30 ms).
+LEAKAGES = (0.1, 0.5, 2.0, 8.0, 32.0)
 
 
 @dataclass(frozen=True)
