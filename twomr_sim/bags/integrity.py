@@ -136,7 +136,10 @@ def verify_file(path, unfinished: bool = False) -> Verified:
     """
     path = Path(path)
     if path.suffix == ".db3":
-        return _sqlite3(path)
+        # a killed recorder's database may hold a hot journal: until it is rolled back the
+        # file is not whole, so sqlite's check would blame it; the recovery reads what
+        # was committed, and says so (not verified here)
+        return Verified(0, 1) if unfinished else _sqlite3(path)
     return _mcap(path, unfinished)
 
 
