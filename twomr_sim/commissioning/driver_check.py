@@ -30,11 +30,13 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
 
 import numpy as np
 
 from twomr_control.robot.kinematics import layout_jacobian
+
+from .checks import Check, format_table
+from .dead_man import dead_man_check, unbidden_motion
 
 #: A full turn [rad].
 TWO_PI = 2.0 * math.pi
@@ -42,14 +44,6 @@ TWO_PI = 2.0 * math.pi
 
 class NothingAnswers(RuntimeError):
     """No driver within the discovery timeout, or the bus is not free; exit 2."""
-
-
-class Check(NamedTuple):
-    """One line of the pass/fail table."""
-
-    name: str
-    ok: bool
-    detail: str
 
 
 # ------------------------------------------------------------------- stream
@@ -299,90 +293,6 @@ def superposition_check(R: np.ndarray, u, measured, tolerance: float = 0.25) -> 
                  f"{100 * tolerance:.0f} %)")
 
 
-def applied_stop(applied, t_last_command: float) -> float | None:
-    """Return when [s after the last command] the driver's applied voltages went to 0 V.
-
-    On every wheel, and stayed there; None: never, or nothing said after it.
-    """
-    after = [a for a in applied if a["rx"] >= t_last_command]
-    stop = None
-    for a in after:
-        zero = all(abs(v) < 1e-9 for v in a["u"])
-        if zero and stop is None:
-            stop = a["rx"] - t_last_command
-        elif not zero:
-            stop = None
-    return stop
-
-
-def dead_man_check(samples, t_last_command: float, moving: np.ndarray, limit: float,
-                   applied=(), unbidden: float = 0.0) -> Check:
-    """Check that the driver applies 0 V within ``limit`` [s] after the last command.
-
-    Where the driver says what it applied (``applied``: its ``applied_voltages``,
-    as plant_node publishes them), that decides: a base that moves on under
-    0 V applied is coasting or pushed by an outside force (a slope, a person,
-    a scripted disturbance), not held by the driver.  Otherwise the motion
-    does: stopped when the twist fell below 20 % of ``moving`` (its norm while
-    pushed) and stayed below.  ``unbidden``: the largest twist norm the base
-    showed with no command, in the rest phases; when the base still moves and it
-    moved unbidden too, the motion cannot tell a held voltage from an outside
-    force, and the check says so instead of blaming the driver.
-    """
-    ref = float(np.linalg.norm(moving))
-    after = [s for s in samples if s["rx"] >= t_last_command]
-    if applied:
-        stop = applied_stop(applied, t_last_command)
-        if stop is None:
-            return Check("dead-man", False, "the driver's applied_voltages never went to 0 V "
-                         f"after the last command (contract: within input_timeout; limit here "
-                         f"{limit:g} s)")
-        detail = (f"applied 0 V {stop:.3f} s after the last command, by its applied_voltages "
-                  f"(limit {limit:g} s)")
-        moved = _motion_stop(after, ref) is None if ref > 0.0 and after else False
-        if moved:
-            detail += ("; the base moved on under 0 V applied: coasting or an outside force, "
-                       "not the driver's voltage")
-        return Check("dead-man", stop <= limit, detail)
-    if ref == 0.0 or not after:
-        return Check("dead-man", False, "no motion or no odometry to judge the stop by")
-    stop_t = _motion_stop(after, ref)
-    if stop_t is None:
-        still = f"still moving {after[-1]['rx'] - t_last_command:.2f} s after the last command"
-        if unbidden >= 0.2 * ref:
-            return Check("dead-man", False, (
-                f"{still}, but it also moved with no command in the rest phases (|twist| up "
-                f"to {unbidden:.3g}, {100 * unbidden / ref:.0f} % of a push): an outside force "
-                "would do the same, so the motion cannot tell whether the driver applied 0 V; "
-                "have the driver publish what it applied (applied_voltages), or repeat with "
-                "the base on level ground, untouched"))
-        return Check("dead-man", False, f"{still}: the driver must apply 0 V when commands "
-                     f"stop (contract: within input_timeout; limit here {limit:g} s)")
-    dt = stop_t - t_last_command
-    return Check("dead-man", dt <= limit, f"stopped {dt:.3f} s after the last command "
-                 f"(limit {limit:g} s)")
-
-
-def _motion_stop(after, ref: float) -> float | None:
-    """Return when [monotonic s] the twist fell below 20 % of ``ref`` for good, or None."""
-    stop_t = None
-    for s in after:
-        slow = float(np.linalg.norm(s["twist"])) < 0.2 * ref
-        if slow and stop_t is None:
-            stop_t = s["rx"]
-        elif not slow:
-            stop_t = None
-    return stop_t
-
-
-def format_table(checks) -> str:
-    """Make the pass/fail table ``check-driver`` prints."""
-    w = max(len(c.name) for c in checks)
-    lines = [f"{'check':<{w}}  result  detail", f"{'-' * w}  ------  ------"]
-    lines += [f"{c.name:<{w}}  {'pass' if c.ok else 'FAIL':<6}  {c.detail}" for c in checks]
-    return "\n".join(lines)
-
-
 @dataclass
 class Options:
     """What to test and how hard (``twomr check-driver --help`` has the units)."""
@@ -476,17 +386,14 @@ def analyse(samples, phases, opts: Options, t_last_command: float, applied=()) -
         checks.append(Check("wiring", False, "not judged: a wheel did not move"))
     t0, t1 = phases["dead-man push"]
     moving = steady_twist(samples, t0, t1)
-    rests = [s for name in phases if name.endswith(" rest") for s in during(name)]
-    # the rest phases' last half: the base settled, whatever still moves it is not a push
-    unbidden = max((float(np.linalg.norm(s["twist"])) for name in phases
-                    if name.endswith(" rest") for s in _second_half(during(name))),
-                   default=0.0) if rests else 0.0
+    rests = [during(name) for name in phases if name.endswith(" rest")]
     checks.append(dead_man_check(samples, t_last_command,
                                  moving if moving is not None else np.zeros(3),
-                                 opts.dead_man_limit, applied, unbidden))
+                                 opts.dead_man_limit, applied, unbidden_motion(rests)))
     return checks
 
 
-def _second_half(samples) -> list:
-    """Return the samples of a phase's second half (by arrival)."""
-    return samples[len(samples) // 2:]
+__all__ = ["Check", "JOINT_STATES", "NothingAnswers", "ODOM_AXES", "Options", "TWO_PI",
+           "analyse", "dead_man_check", "diagnose_wiring", "fit_layout", "format_table",
+           "joint_key", "layout_check", "options_from", "response_matrix", "stamp_check",
+           "steady_twist", "stream_checks", "superposition_check"]
