@@ -35,4 +35,19 @@ def ros_env_problem(env=None) -> str | None:
     return None
 
 
-__all__ = ["MAX_DOMAIN_ID", "SAFE_DOMAIN_IDS", "ros_env_problem"]
+#: What the PyPI Fast DDS (built without DDS security) says when a node is given an enclave.
+NO_SECURITY = "doesn't have the security libraries"
+
+
+def no_security_advice(outcome: str) -> str:
+    """Say that this middleware has no DDS security, and what to do.
+
+    ``outcome``: what was (not) started, the line's end.
+    """
+    return ("this middleware has none (Fast DDS: \"This Fast DDS version doesn't have the "
+            "security libraries\"): unset ROS_SECURITY_ENABLE to run unsecured on a network "
+            f"you trust, or run on a ROS install whose middleware has security; {outcome}")
+
+
+__all__ = ["MAX_DOMAIN_ID", "NO_SECURITY", "SAFE_DOMAIN_IDS", "no_security_advice",
+           "ros_env_problem"]

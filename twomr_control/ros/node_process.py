@@ -14,6 +14,7 @@ import sys
 import threading
 import warnings
 
+from ..contracts.environment import NO_SECURITY, no_security_advice
 from .node_common import help_and_exit_if_asked
 
 __all__ = ["SHUTDOWN_GRACE", "SHUTDOWN_OVERRAN", "SIGINT_RECEIVED", "node_main", "note_sigint",
@@ -135,19 +136,12 @@ def spin(node, grace: float = SHUTDOWN_GRACE) -> None:
         rclpy.try_shutdown()
 
 
-#: What the PyPI Fast DDS (built without DDS security) says when a node is given an enclave.
-NO_SECURITY = "doesn't have the security libraries"
-
-
 def node_refusal(error: str) -> str:
     """Say in one line why the middleware refused to create a node (rclpy's ``error``)."""
     said = " ".join(error.split()).replace("error creating node: ", "")
     if NO_SECURITY in said:
-        return ("DDS security was asked for (ROS_SECURITY_ENABLE=true, or --enclave), but this "
-                "middleware has none (Fast DDS: \"This Fast DDS version doesn't have the "
-                "security libraries\"); unset ROS_SECURITY_ENABLE to run unsecured on a "
-                "network you trust, or run on a ROS install whose middleware has security; "
-                "the node did not start")
+        return ("DDS security was asked for (ROS_SECURITY_ENABLE=true, or --enclave), but "
+                + no_security_advice("the node did not start"))
     return f"the middleware refused to create the node: {said.split(', at ')[0]}"
 
 

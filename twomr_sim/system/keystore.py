@@ -25,6 +25,7 @@ import sys
 from pathlib import Path
 from typing import NamedTuple
 
+from twomr_control.contracts.environment import NO_SECURITY, no_security_advice
 from twomr_control.contracts.interfaces import NODES, PRINCIPALS, node_interfaces
 from twomr_control.contracts.security_policy import enclave_path, governance_xml, permissions_xml
 
@@ -183,10 +184,6 @@ class Security(NamedTuple):
         return enclave_path(name, self.namespace)
 
 
-#: What the PyPI Fast DDS (built without DDS security) says when a node gets an enclave.
-NO_SECURITY = "doesn't have the security libraries"
-
-
 def env_security_problem(env=None, timeout: float = 30.0) -> str | None:
     """Say why the environment's route into DDS security cannot work here, or None.
 
@@ -208,22 +205,28 @@ def env_security_problem(env=None, timeout: float = 30.0) -> str | None:
         return (f"ROS_SECURITY_KEYSTORE={root}: no enclave in it (expected "
                 "enclaves/<enclave>/cert.pem): write one with twomr security keystore")
     enclave = "/" + str(enclaves[0].relative_to(Path(root, "enclaves")))
+    works, said = _probe(dict(env), enclave, timeout)
+    if works:
+        return None
+    if NO_SECURITY in said:
+        return ("ROS_SECURITY_ENABLE=true asks for DDS security, but "
+                + no_security_advice("nothing was started"))
+    return f"ROS_SECURITY_ENABLE=true, but a node cannot join with this keystore: {said}"
+
+
+def _probe(env: dict, enclave: str, timeout: float) -> tuple:
+    """Start one node in ``enclave`` in a process of its own: ``(works, what it said)``.
+
+    What it said: the middleware's line with an error in it, else its last one.
+    """
     code = ("import rclpy\n"
             f"rclpy.init(args=['--ros-args', '--enclave', {enclave!r}])\n"
             "rclpy.create_node('twomr_security_probe').destroy_node()\n"
             "rclpy.shutdown()\n")
-    r = subprocess.run([sys.executable, "-c", code], env=dict(env), capture_output=True,
+    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
                        text=True, timeout=timeout)
-    if r.returncode == 0:
-        return None
-    if NO_SECURITY in r.stderr:
-        return ("ROS_SECURITY_ENABLE=true asks for DDS security, but this middleware has none "
-                "(Fast DDS: \"This Fast DDS version doesn't have the security libraries\"): "
-                "unset ROS_SECURITY_ENABLE to run unsecured on a network you trust, or run on "
-                "a ROS install whose middleware has security; nothing was started")
-    said = next((ln for ln in r.stderr.strip().splitlines() if "rror" in ln),
-                (r.stderr.strip().splitlines() or ["(no message)"])[-1])
-    return f"ROS_SECURITY_ENABLE=true, but a node cannot join with this keystore: {said}"
+    lines = r.stderr.strip().splitlines() or [""]
+    return r.returncode == 0, next((ln for ln in lines if "rror" in ln), lines[-1])
 
 
 def middleware_security(root, enclave: str, timeout: float = 30.0) -> tuple:
@@ -233,12 +236,4 @@ def middleware_security(root, enclave: str, timeout: float = 30.0) -> tuple:
     caller's rclpy), with the keystore enforced; False with the middleware's
     own words when it refused (e.g. a Fast DDS built without security).
     """
-    code = ("import rclpy\n"
-            f"rclpy.init(args=['--ros-args', '--enclave', {enclave!r}])\n"
-            "rclpy.create_node('twomr_security_probe').destroy_node()\n"
-            "rclpy.shutdown()\n")
-    r = subprocess.run([sys.executable, "-c", code], env=security_env(root),
-                       capture_output=True, text=True, timeout=timeout)
-    said = (r.stderr.strip().splitlines() or [""])
-    said = next((line for line in said if "rror" in line), said[-1])
-    return r.returncode == 0, said
+    return _probe(security_env(root), enclave, timeout)
