@@ -1,6 +1,7 @@
 """What a bag offers to prove itself: each mcap chunk's CRC-32, sqlite3's integrity check.
 
-Pure module (standard library).  A bag damaged on disk (a bad sector, a copy
+Pure module (standard library; the chunk's fields read by
+:func:`twomr_sim.bags.mcap_blocks.chunk_fields`).  A bag damaged on disk (a bad sector, a copy
 cut short, a partial write) still decodes where the damage falls inside a
 message's payload; only a checksum tells it from a good one.  The recorder
 writes every mcap chunk's CRC (:func:`twomr_sim.ros.recorder`); this checks
@@ -19,12 +20,12 @@ import zlib
 from pathlib import Path
 from typing import NamedTuple
 
+from .mcap_blocks import chunk_fields
+from .recovery import MCAP_MAGIC
+
 __all__ = ["Damaged", "Verified", "verify_file", "verify_bag"]
 
-MCAP_MAGIC = b"\x89MCAP0\r\n"
 _HEAD = struct.Struct("<BQ")                   # opcode, record length
-_CHUNK = struct.Struct("<QQQI")                # start, end, uncompressed size, crc
-_U32, _U64 = struct.Struct("<I"), struct.Struct("<Q")
 _CHUNK_OP, _DATA_END, _FOOTER = 0x06, 0x0F, 0x02
 
 
@@ -81,23 +82,13 @@ def _mcap(path: Path, unfinished: bool = False) -> Verified:
                 at += _HEAD.size + n
                 continue
             index += 1
-            body = f.read(n)
             try:
-                start, end, length, crc = _CHUNK.unpack_from(body, 0)
-                (clen,) = _U32.unpack_from(body, _CHUNK.size)
-                off = _CHUNK.size + 4
-                compression = body[off:off + clen]
-                off += clen
-                (rlen,) = _U64.unpack_from(body, off)
-            except struct.error:
-                raise Damaged(f"{path}: chunk {index} (byte {at}) is shorter than its own "
-                              "fields (a damaged length)") from None
-            records = body[off + 8:off + 8 + rlen]
+                start, end, length, crc, compression, records = chunk_fields(f.read(n))
+            except ValueError as exc:
+                raise Damaged(f"{path}: chunk {index} (byte {at}): {exc}") from None
             first = start if first is None else first
             where = (f"{path}: chunk {index} (byte {at}, messages {(start - first) / 1e9:.3f} "
                      f"to {(end - first) / 1e9:.3f} s after the first chunk's)")
-            if off + 8 + rlen > n:
-                raise Damaged(f"{where}: its records overrun the chunk (a damaged length)")
             if crc == 0 or compression:
                 unverified += 1
             elif len(records) != length:

@@ -30,7 +30,7 @@ import numpy as np
 
 from .recovery import MCAP_MAGIC
 
-__all__ = ["Unsupported", "blocks", "gather"]
+__all__ = ["Unsupported", "blocks", "chunk_fields", "gather"]
 
 _HEAD = struct.Struct("<BQ")                  # opcode, record length
 _CHUNK = struct.Struct("<QQQI")               # start, end, uncompressed size, crc
@@ -87,15 +87,32 @@ def _walk(b: bytes, lo: int, hi: int, names: _Names, extra: list) -> None:
         lo += 9 + n
 
 
+def chunk_fields(content: bytes) -> tuple:
+    """Return a Chunk record's ``(start, end, uncompressed size, crc, compression, records)``.
+
+    ``content``: the record after its opcode and length (MCAP spec); the times
+    [ns], the records' bytes as they lie (compressed when ``compression`` is not
+    empty).  Raises ValueError when the record is shorter than its own fields.
+    """
+    try:
+        start, end, size, crc = _CHUNK.unpack_from(content, 0)
+        compression, off = _string(content, _CHUNK.size)
+        (n,) = _U64.unpack_from(content, off)
+    except (struct.error, UnicodeDecodeError):
+        raise ValueError("a chunk record shorter than its own fields") from None
+    records = content[off + 8:off + 8 + n]
+    if len(records) != n:
+        raise ValueError("a chunk's records overrun the chunk (a damaged length)")
+    return start, end, size, crc, compression, records
+
+
 def _chunk(content: bytes, indexes: list, names: _Names) -> tuple:
     """``(buf, channel, log_time, record start, record end)`` of each message of a chunk."""
-    _start, _end, size, crc = _CHUNK.unpack_from(content, 0)
-    compression, off = _string(content, _CHUNK.size)
+    _start, _end, size, crc, compression, b = chunk_fields(content)
     if compression:
         raise Unsupported(f"{compression}-compressed chunks")
-    (n,) = _U64.unpack_from(content, off)
-    b = content[off + 8:off + 8 + n]
-    if len(b) != n or n != size:
+    n = len(b)
+    if n != size:
         raise ValueError("a chunk shorter than its header says")
     if crc and zlib.crc32(b) != crc:
         raise ValueError("a chunk's CRC does not match its records")
