@@ -180,16 +180,12 @@ class MujocoPlant(Plant):
     def _odometry_pose_twist(self) -> tuple:
         """Return this period's wheel odometry ``(pose, twist)`` from the wheel joints' angles."""
         angles, rw = self.wheel_positions, self.config.wheel_radius
-        if self.count_length:
-            q = self.count_length
-            counts = tuple(math.floor(a * rw / q) for a in angles)
-            v = tuple((n - n0) * q / self.period for n, n0 in zip(counts, self.counts))
-            self.counts = counts
+        if self.count_length:        # the rims' travel counted, as on the paper's plant
+            v = self._counted_rim_speeds(tuple(a * rw for a in angles))
         else:
             v = tuple((a - a0) * rw / self.period for a, a0 in zip(angles, self._angles))
         self._angles = angles
-        Ji = self.Jb_inv
-        nu = tuple(Ji[i][0] * v[0] + Ji[i][1] * v[1] + Ji[i][2] * v[2] for i in (0, 1, 2))
+        nu = self._body_twist(v)
         pose = arc_step(self._pose, nu, self.period)
         if not -math.pi <= pose[2] <= math.pi:
             pose = (pose[0], pose[1], math.remainder(pose[2], 2.0 * math.pi))

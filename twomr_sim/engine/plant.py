@@ -243,10 +243,22 @@ class Plant:
         """Return the twist a driver computes from this period's count differences."""
         if not self.count_length:
             return (x[3], x[4], x[5])
+        return self._body_twist(self._counted_rim_speeds(self.travel))
+
+    def _counted_rim_speeds(self, travel) -> tuple:
+        """Return the rim speeds [m/s] the encoders give for the rims' ``travel`` [m].
+
+        Each wheel's count is ``floor(travel / count_length)``; the speed is this
+        period's count difference times one count's travel over the period.
+        """
         q = self.count_length
-        counts = tuple(math.floor(s / q) for s in self.travel)
+        counts = tuple(math.floor(s / q) for s in travel)
         v = tuple((n - n0) * q / self.period for n, n0 in zip(counts, self.counts))
         self.counts = counts
+        return v
+
+    def _body_twist(self, v) -> tuple:
+        """Return the body twist ``J_b^-1 v`` [m/s, m/s, rad/s] of the rim speeds ``v``."""
         Ji = self.Jb_inv
         return tuple(Ji[i][0] * v[0] + Ji[i][1] * v[1] + Ji[i][2] * v[2] for i in (0, 1, 2))
 
