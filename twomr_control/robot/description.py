@@ -25,7 +25,7 @@ from __future__ import annotations
 import math
 from xml.sax.saxutils import quoteattr
 
-__all__ = ["body_link", "urdf", "wheel_placements"]
+__all__ = ["body_link", "joint_stem", "urdf", "wheel_placements"]
 
 #: Body thickness [m] and wheel width [m] of the drawn shapes (visual only).
 BODY_HEIGHT = 0.05
@@ -44,6 +44,14 @@ def wheel_placements(values) -> list:
         a = float(phi)                                   # [rad]
         out.append((name, r * math.cos(a), r * math.sin(a), a, float(s)))
     return out
+
+
+def joint_stem(name: str) -> str:
+    """Return a wheel joint's name without its ``_joint`` ending.
+
+    Its link is ``<stem>_link`` (URDF and MJCF), its motor ``<stem>_motor`` (MJCF).
+    """
+    return name[:-len("_joint")] if name.endswith("_joint") else name
 
 
 def body_link(base_frame: str) -> str:
@@ -109,7 +117,7 @@ def urdf(values, robot_name: str = "twomr") -> str:
         "  </link>",
     ]
     for name, x, y, yaw, sign in wheel_placements(values):
-        link = name[:-len("_joint")] + "_link" if name.endswith("_joint") else name + "_link"
+        link = joint_stem(name) + "_link"
         # a solid cylinder about its axis (the frame's x) and across it
         axial, across = mw * rw ** 2 / 2, mw * (3 * rw ** 2 + WHEEL_WIDTH ** 2) / 12
         shape = [f"      <origin rpy=\"0 {_f(math.pi / 2)} 0\"/>",

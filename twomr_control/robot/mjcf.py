@@ -34,7 +34,7 @@ import functools
 import math
 from xml.sax.saxutils import quoteattr
 
-from .description import wheel_placements
+from .description import joint_stem, wheel_placements
 
 __all__ = ["ROLLER_MASS_FRACTION", "HUB_WIDTH", "body_share", "mjcf", "roller_shape",
            "rim_friction_torque", "wheel_parts"]
@@ -233,7 +233,7 @@ def mjcf(values, timestep: float | None = None, model_name: str = "twomr") -> st
     ]
     friction = rim_friction_torque(values)
     for i, (name, x, y, yaw, sign) in enumerate(wheel_placements(values)):
-        link = name[:-len("_joint")] + "_link" if name.endswith("_joint") else name + "_link"
+        link = joint_stem(name) + "_link"
         lines += [
             f'      <body name={quoteattr(link)} pos="{_v(x, y, 0.0)}" euler="{_v(0, 0, yaw)}">',
             f'        <joint name={quoteattr(name)} type="hinge" axis="{_v(-sign, 0, 0)}" '
@@ -264,8 +264,7 @@ def mjcf(values, timestep: float | None = None, model_name: str = "twomr") -> st
         lines.append("      </body>")
     lines += ["    </body>", "  </worldbody>", "  <actuator>"]
     for name, *_ in wheel_placements(values):
-        stem = name[:-len("_joint")] if name.endswith("_joint") else name
-        motor = stem + "_motor"
+        motor = joint_stem(name) + "_motor"
         lines.append(
             f'    <general name={quoteattr(motor)} joint={quoteattr(name)} '
             f'gainprm="{_f(rw * alpha)}" biastype="affine" '
