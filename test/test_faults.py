@@ -351,20 +351,79 @@ def test_bring_up_counts_a_node_its_shutdown_deadline_ended_as_stopped_not_faile
                  "clean": [sys.executable, "-c", "pass"],
                  # the stop's SIGINT reached it while it was being built (seen beside
                  # three busy loops: plant_node had not logged its start line yet)
-                 "interrupted": [sys.executable, "-c", f"raise SystemExit({INTERRUPTED})"]})
+                 "interrupted": [sys.executable, "-c", f"raise SystemExit({INTERRUPTED})"],
+                 # ... or while its interpreter was still importing (no handler of ours yet)
+                 "importing": [sys.executable, "-c", "raise KeyboardInterrupt"]})
     for p in procs.procs.values():
         p.wait(30)
     assert INTERRUPTED == 130
+    assert procs.procs["importing"].returncode == -signal.SIGINT
     assert procs.overran() == ["overran"]
     assert procs.deaths(failed_only=True) == ["crashed exited with status 1"]
     assert procs.dead(failed_only=True) == {"crashed": 1}
-    assert len(procs.deaths()) == 4           # during the run every end is a death
+    assert len(procs.deaths()) == 5           # during the run every end is a death
     from twomr_control.ros.node_process import SHUTDOWN_GRACE
     from twomr_sim.ros.bringup import Outcome
     said = Outcome(0, "duration", None, (), None, 1.0, None, overran=("overran",)).lines()
     assert said[1] == ("warning: overran stopped as asked, but its middleware teardown did "
                        f"not end within {SHUTDOWN_GRACE:g} s and its shutdown deadline ended "
                        "it (SIGALRM); the run is complete"), said
+
+
+INTERRUPTED_BEFORE_SPIN = """
+import os, signal, sys, threading
+import rclpy
+from rclpy.node import Node as RclpyNode
+from twomr_control.ros import node_process
+where = sys.argv[1]
+class Node(RclpyNode):
+    def __init__(self, argv):
+        super().__init__("interrupted_before_spin")
+    def destroy_node(self):
+        print("destroyed", flush=True)
+        super().destroy_node()
+def ctrl_c_here():
+    os.kill(os.getpid(), signal.SIGINT)
+    for _ in range(10000000):
+        pass                       # the KeyboardInterrupt is raised in here
+    raise AssertionError("no KeyboardInterrupt")
+if where == "deadline":            # as the spin's deadline starts its watcher thread
+    start = threading.Thread.start
+    def start_then_ctrl_c(self):
+        start(self)
+        if self.name == "shutdown-deadline":
+            threading.Thread.start = start
+            ctrl_c_here()
+    threading.Thread.start = start_then_ctrl_c
+elif where == "before_spin":       # between the node's construction and the spin
+    inner = node_process.spin
+    def late(node, *a):
+        node_process.spin = inner
+        ctrl_c_here()
+    node_process.spin = late
+elif where == "init":              # inside rclpy.init
+    inner_init = rclpy.init
+    def init(*a, **k):
+        inner_init(*a, **k)
+        ctrl_c_here()
+    rclpy.init = init
+node_process.node_main(Node, "trajectory_node", "a test node")([sys.argv[0]])
+print("returned", flush=True)
+"""
+
+
+@pytest.mark.parametrize("where,status", [("deadline", 0), ("before_spin", 130), ("init", 130)])
+def test_a_ctrl_c_before_the_spin_guards_itself_is_a_clean_stop(where, status):
+    """The stop's SIGINT, forced into each instant between rclpy.init and the spin's own
+    guard (seen beside three busy loops: bring-up ended 1, not 130, counting controller_node,
+    killed by the SIGINT as its spin started its deadline thread, as a death): the node
+    ends 0 (it was spinning: destroyed) or 130 (before it spun), never by the signal."""
+    p = subprocess.run([sys.executable, "-c", INTERRUPTED_BEFORE_SPIN, where],
+                       env=ros_env(next_domain()), capture_output=True, text=True, timeout=60)
+    assert p.returncode == status, (p.returncode, p.stderr)
+    assert "Traceback" not in p.stderr, p.stderr
+    if where == "deadline":
+        assert p.stdout.split() == ["destroyed", "returned"], p.stdout
 
 
 INTERRUPTED_INSIDE_RCLPY = """

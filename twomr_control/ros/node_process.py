@@ -2,8 +2,9 @@
 
 ``main = node_main(NodeClass, name, description)`` gives a node executable
 ``--help`` (its parameters with units and ranges), one-line refusals of an
-environment or ``--ros-args`` rclpy cannot use, Ctrl-C during construction
-as exit 130, and :func:`spin`: Ctrl-C, SIGTERM or a shutdown end the node
+environment or ``--ros-args`` rclpy cannot use, Ctrl-C before the node
+spins as exit 130 (wherever it lands: init, construction, the instant
+before the spin), and :func:`spin`: Ctrl-C, SIGTERM or a shutdown end the node
 cleanly within :data:`SHUTDOWN_GRACE`, whatever the callbacks were doing.
 """
 
@@ -119,8 +120,10 @@ def spin(node, grace: float = SHUTDOWN_GRACE) -> None:
     """
     import rclpy
     from rclpy.executors import ExternalShutdownException
-    deadline = _ShutdownDeadline(node.context, grace)
+    deadline = None
     try:
+        # made inside the guard: a Ctrl-C that lands while its thread starts is a stop too
+        deadline = _ShutdownDeadline(node.context, grace)
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -131,6 +134,8 @@ def spin(node, grace: float = SHUTDOWN_GRACE) -> None:
         if node.context.ok() and not SIGINT_RECEIVED.is_set():
             raise
     finally:
+        if deadline is None:               # the Ctrl-C came before the deadline was made
+            deadline = _ShutdownDeadline(node.context, grace)
         deadline.arm()
         node.destroy_node()
         rclpy.try_shutdown()
@@ -172,6 +177,9 @@ def node_main(node_cls, name: str, description: str):
             help_and_exit_if_asked(argv, name, description, name)
             note_sigint()
             rclpy.init(args=argv)
+        except KeyboardInterrupt:          # Ctrl-C before the node was begun
+            rclpy.try_shutdown()
+            sys.exit(130)
         except RCLInvalidROSArgsError as exc:
             text = " ".join(str(exc).split()).split(", at ")[0]
             _refuse(f"{name}: bad --ros-args: {text}" + (
@@ -193,6 +201,11 @@ def node_main(node_cls, name: str, description: str):
                 rclpy.try_shutdown()       # the middleware refused the node: say why
                 _refuse(f"{name}: {node_refusal(str(exc))}")
             raise
-        spin(node)
+        try:
+            spin(node)
+        except KeyboardInterrupt:          # Ctrl-C in the instant before spin guarded itself
+            _ShutdownDeadline(node.context).arm()
+            rclpy.try_shutdown()
+            sys.exit(130)
     main.__doc__ = f"Entry point of ``{name}``."
     return main

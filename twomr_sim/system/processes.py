@@ -19,6 +19,11 @@ OVERRAN = -signal.SIGALRM
 #: The return code of a node that the stop's SIGINT reached while it was still being
 #: built (before it spins): twomr_control.ros.node_process ends it so, 128 + SIGINT.
 INTERRUPTED = 128 + signal.SIGINT
+#: The return code of a node the stop's SIGINT reached before Python ran any of its
+#: code (still importing): SIGINT's own action ended it, as asked.
+KILLED_BY_STOP = -signal.SIGINT
+#: The return codes of a node that stopped as the stop asked (after :meth:`NodeProcesses.stop`).
+STOPPED_AS_ASKED = (0, INTERRUPTED, KILLED_BY_STOP, OVERRAN)
 
 
 def process_state(pid: int) -> str:
@@ -60,7 +65,8 @@ class NodeProcesses:
 
         ``failed_only``: only those that failed (after :meth:`stop`: a node
         stopped cleanly exits 0, or :data:`INTERRUPTED` when the SIGINT came while
-        it was starting, on a busy machine; one that crashed, or needed SIGTERM or
+        it was starting, on a busy machine, or :data:`KILLED_BY_STOP` when it came
+        while the interpreter was still importing; one that crashed, or needed SIGTERM or
         SIGKILL, does not; one whose teardown overran its own deadline,
         :meth:`overran`, did stop as asked and is not counted).
         """
@@ -70,7 +76,7 @@ class NodeProcesses:
         """``{name: return code}`` of the nodes :meth:`deaths` names (the same filter)."""
         return {name: p.returncode for name, p in self.procs.items()
                 if p.poll() is not None
-                and not (failed_only and p.returncode in (0, INTERRUPTED, OVERRAN))}
+                and not (failed_only and p.returncode in STOPPED_AS_ASKED)}
 
     def overran(self) -> list:
         """Return the nodes their own shutdown deadline ended (return code :data:`OVERRAN`)."""
@@ -94,4 +100,5 @@ class NodeProcesses:
                 time.sleep(0.02)
 
 
-__all__ = ["INTERRUPTED", "NodeProcesses", "OVERRAN", "STOP_GRACE", "death_lines", "process_state"]
+__all__ = ["INTERRUPTED", "KILLED_BY_STOP", "NodeProcesses", "OVERRAN", "STOPPED_AS_ASKED",
+           "STOP_GRACE", "death_lines", "process_state"]
