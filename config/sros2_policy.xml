@@ -1,5 +1,6 @@
 <?xml version="1.0" encoding="UTF-8"?>
 <!-- twomr's least-privilege SROS2 policy, written by twomr security policy from twomr_control/contracts/interfaces.py (twomr_msgs_docs/security.md) -->
+<!-- written for: real time, not recording, measurement odom; params config/paper_uturn.yaml -->
 <policy version="0.2.0">
   <enclaves>
     <enclave path="/twomr/plant_node">
@@ -7,19 +8,16 @@
         <profile ns="/" node="plant_node">
           <topics publish="ALLOW">
             <topic>/applied_voltages</topic>
-            <topic>/clock</topic>
             <topic>/diagnostics</topic>
             <topic>/ground_truth/odom</topic>
             <topic>/joint_states</topic>
             <topic>/odom</topic>
             <topic>/parameter_events</topic>
-            <topic>/robot_description</topic>
             <topic>/rosout</topic>
             <topic>/tf</topic>
           </topics>
           <topics subscribe="ALLOW">
             <topic>/wheel_voltages</topic>
-            <topic>/wheel_voltages_stamped</topic>
           </topics>
           <services reply="ALLOW">
             <service>/plant_node/describe_parameters</service>
@@ -40,9 +38,6 @@
             <topic>/cmd_vel</topic>
             <topic>/parameter_events</topic>
             <topic>/rosout</topic>
-          </topics>
-          <topics subscribe="ALLOW">
-            <topic>/clock</topic>
           </topics>
           <services reply="ALLOW">
             <service>/trajectory_node/describe_parameters</service>
@@ -69,18 +64,13 @@
             <topic>/controller_node/u_eq</topic>
             <topic>/controller_node/u_sw</topic>
             <topic>/diagnostics</topic>
-            <topic>/odom</topic>
             <topic>/parameter_events</topic>
             <topic>/rosout</topic>
-            <topic>/tf</topic>
             <topic>/wheel_voltages</topic>
             <topic>/wheel_voltages_stamped</topic>
           </topics>
           <topics subscribe="ALLOW">
-            <topic>/clock</topic>
             <topic>/cmd_vel</topic>
-            <topic>/controller_node/set_pose</topic>
-            <topic>/joint_states</topic>
             <topic>/odom</topic>
           </topics>
           <services reply="ALLOW">
@@ -89,7 +79,6 @@
             <service>/controller_node/get_parameters</service>
             <service>/controller_node/get_type_description</service>
             <service>/controller_node/list_parameters</service>
-            <service>/controller_node/reset_odometry</service>
             <service>/controller_node/set_parameters</service>
             <service>/controller_node/set_parameters_atomically</service>
           </services>
@@ -110,18 +99,13 @@
             <topic>/controller_node/u_eq</topic>
             <topic>/controller_node/u_sw</topic>
             <topic>/diagnostics</topic>
-            <topic>/odom</topic>
             <topic>/parameter_events</topic>
             <topic>/rosout</topic>
-            <topic>/tf</topic>
             <topic>/wheel_voltages</topic>
             <topic>/wheel_voltages_stamped</topic>
           </topics>
           <topics subscribe="ALLOW">
-            <topic>/clock</topic>
             <topic>/cmd_vel</topic>
-            <topic>/controller_node/set_pose</topic>
-            <topic>/joint_states</topic>
             <topic>/odom</topic>
           </topics>
           <services reply="ALLOW">
@@ -135,7 +119,6 @@
             <service>/controller_node/get_transition_graph</service>
             <service>/controller_node/get_type_description</service>
             <service>/controller_node/list_parameters</service>
-            <service>/controller_node/reset_odometry</service>
             <service>/controller_node/set_parameters</service>
             <service>/controller_node/set_parameters_atomically</service>
           </services>
@@ -150,30 +133,8 @@
             <topic>/rosout</topic>
           </topics>
           <topics subscribe="ALLOW">
-            <topic>/applied_voltages</topic>
-            <topic>/clock</topic>
             <topic>/cmd_vel</topic>
-            <topic>/controller_node/error</topic>
-            <topic>/controller_node/gain</topic>
-            <topic>/controller_node/reference</topic>
-            <topic>/controller_node/sigma</topic>
-            <topic>/controller_node/status</topic>
-            <topic>/controller_node/u</topic>
-            <topic>/controller_node/u_eq</topic>
-            <topic>/controller_node/u_sw</topic>
-            <topic>/diagnostics</topic>
-            <topic>/ground_truth/odom</topic>
-            <topic>/joint_states</topic>
-            <topic>/odom</topic>
-            <topic>/robot_description</topic>
-            <topic>/tf</topic>
-            <topic>/wheel_voltages</topic>
-            <topic>/wheel_voltages_stamped</topic>
           </topics>
-          <services request="ALLOW">
-            <service>/plant_node/set_parameters</service>
-            <service>/trajectory_node/set_parameters</service>
-          </services>
         </profile>
       </profiles>
     </enclave>
@@ -187,7 +148,6 @@
           </topics>
           <topics subscribe="ALLOW">
             <topic>/applied_voltages</topic>
-            <topic>/joint_states</topic>
             <topic>/odom</topic>
           </topics>
         </profile>

@@ -7,8 +7,8 @@ import xml.etree.ElementTree as ET
 
 import pytest
 
-from twomr_control.contracts.interfaces import NODES, PRINCIPALS, node_interfaces
-from twomr_control.contracts.security_policy import enclave_path, policy_xml
+from twomr_control.contracts.interfaces import NODES, PRINCIPALS, describe_mode, node_interfaces
+from twomr_control.contracts.security_policy import dds_topics, enclave_path, policy_xml
 
 from conftest import PAPER_CONFIG
 from ros_helpers import BIN, next_domain, ros_env, ros_node, start_node, stop_bringup, write_params
@@ -37,10 +37,21 @@ def _allowed(text: str) -> dict:
     return out
 
 
+def _run(params=(PAPER_CONFIG,), extra=None, namespace="/", lockstep=False, record=False):
+    """What ``twomr security policy`` writes the policy of such a run for."""
+    from twomr_sim.cli.security import written_for
+    return written_for([str(p) for p in params], extra, namespace, lockstep, record)
+
+
 def test_the_shipped_policy_is_the_generated_one():
     shipped = (ROOT / "config" / "sros2_policy.xml").read_text()
-    assert shipped == policy_xml(), "run: twomr security policy --out config/sros2_policy.xml"
-    allowed = _allowed(shipped)
+    w = _run()
+    assert shipped == policy_xml(w.namespace, w.commands_topic, w.mode,
+                                 "config/paper_uturn.yaml"), \
+        "run: twomr security policy --params config/paper_uturn.yaml --out " \
+        "config/sros2_policy.xml --force"
+    assert "written for: real time, not recording, measurement odom" in shipped
+    allowed = _allowed(policy_xml())      # the union of every mode
     assert list(allowed) == [p.enclave for p in PRINCIPALS]
     # who may command the wheels: the controller (plain or managed) and check-driver
     for name, d in allowed.items():
@@ -56,6 +67,73 @@ def test_the_shipped_policy_is_the_generated_one():
                                        "/controller_node/get_available_transitions",
                                        "/controller_node/get_transition_graph"}
     assert m["publish"] - c["publish"] == {"/controller_node/transition_event"}
+
+
+def test_a_policy_grants_its_runs_mode_not_every_mode():
+    """Written for measurement odom, the controller may not publish /odom or /tf (its keys
+    could spoof the plant's odometry), nor read joint_states or serve reset_odometry; the
+    plant publishes /clock only in lockstep; the supervisor calls set_parameters only when
+    it records (the plant; in real time the trajectory too), and reads /clock (lockstep)
+    or cmd_vel (real time); check-driver reads the measurement's topic only."""
+    odom = _allowed(_run().policy())
+    c, p, sup = odom["controller_node"], odom["plant_node"], odom["twomr_bringup"]
+    assert "/odom" not in c["publish"] and "/tf" not in c["publish"]
+    assert "/joint_states" not in c["subscribe"] and "/odom" in c["subscribe"]
+    assert "/controller_node/reset_odometry" not in c["reply"]
+    assert "/controller_node/set_pose" not in c["subscribe"] and "/clock" not in c["subscribe"]
+    assert "/clock" not in p["publish"] and "/wheel_voltages_stamped" not in p["subscribe"]
+    assert not sup["request"] and sup["subscribe"] == {"/cmd_vel"}
+    assert odom["twomr_check_driver"]["subscribe"] == {"/odom", "/applied_voltages"}
+    assert odom["managed_controller_node"]["publish"] - c["publish"] == {
+        "/controller_node/transition_event"}
+    lock = _allowed(_run(lockstep=True, record=True).policy())
+    assert "/clock" in lock["plant_node"]["publish"]
+    assert {"/clock"} <= lock["controller_node"]["subscribe"] & \
+        lock["trajectory_node"]["subscribe"]
+    assert lock["plant_node"]["subscribe"] == {"/wheel_voltages_stamped"}
+    assert lock["twomr_bringup"]["request"] == {"/plant_node/set_parameters"}
+    assert "/controller_node/u" in lock["twomr_bringup"]["subscribe"]
+    joints = {"controller_node": {"measurement": "joint_states", "publish_tf": True},
+              "plant_node": {"publish_tf": False}}
+    real = _allowed(_run(extra=joints, namespace="/robot1", record=True).policy())
+    c = real["controller_node"]
+    assert {"/robot1/odom", "/tf"} <= c["publish"] and "/robot1/odom" not in c["subscribe"]
+    assert "/robot1/controller_node/reset_odometry" in c["reply"]
+    assert "/tf" not in real["plant_node"]["publish"]
+    assert real["twomr_bringup"]["request"] == {"/robot1/plant_node/set_parameters",
+                                                "/robot1/trajectory_node/set_parameters"}
+    assert real["twomr_check_driver"]["subscribe"] == {
+        "/robot1/joint_states", "/robot1/applied_voltages"}
+    # every mode's grants are within the union's (what policy_xml() writes by default)
+    union = _allowed(policy_xml("/robot1"))
+    for name, d in real.items():
+        for kind in KINDS:
+            assert d[kind] <= union[name][kind], (name, kind)
+
+
+def test_the_cli_says_the_mode_and_bringup_refuses_a_keystore_of_another(tmp_path):
+    """twomr security policy --lockstep --record writes that mode's policy and says so; a
+    keystore written for real time refuses a lockstep bring-up in one line naming both
+    modes and the options to write the right one, before anything starts."""
+    r = subprocess.run([str(BIN / "twomr"), "security", "policy", "--lockstep", "--record",
+                        "--out", str(tmp_path / "p.xml")], capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip().endswith("the policy for lockstep, recording, measurement odom")
+    assert (tmp_path / "p.xml").read_text() == _run(lockstep=True, record=True).policy()
+    pytest.importorskip("cryptography")
+    ks = tmp_path / "ks"
+    r = subprocess.run([str(BIN / "twomr"), "security", "keystore", "--out", str(ks)],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0 and "for real time, not recording" in r.stdout, r.stderr
+    bag = tmp_path / "bag"
+    r = subprocess.run([str(BIN / "twomr"), "bringup", "--secure", str(ks), "--lockstep",
+                        "--record", str(bag)], env=ros_env(next_domain()),
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert ("its permissions are for real time, not recording, measurement odom, this run "
+            "is lockstep, recording, measurement odom") in r.stderr, r.stderr
+    assert "--lockstep, --record" in r.stderr and not bag.exists()
 
 
 def test_a_namespace_and_a_remapped_command_topic_are_in_the_policy():
@@ -138,15 +216,28 @@ def _within(used: dict, allowed: dict, where: str) -> None:
 #: A recorded real-time bring-up in /robot1 with a ros2_control shaped measurement, every
 #: process in its enclave of KEYSTORE's names (security off: this middleware has none).
 _SECURE_RUN = """
-import sys
+import json, sys
 from twomr_sim.ros.bringup import Bringup
 from twomr_sim.system.keystore import Security
-extra = {"controller_node": {"measurement": "joint_states", "publish_tf": True},
-         "plant_node": {"publish_tf": False, "publish_robot_description": True}}
+extra = json.loads(sys.argv[4])
 b = Bringup([sys.argv[1]], namespace="/robot1", record=sys.argv[2], extra=extra,
             security=Security(sys.argv[3], "/robot1", enforce=False), quiet=True)
 sys.exit(b.run().status)
 """
+
+
+#: The second run's overrides: a ros2_control shaped measurement and the URDF.
+_JOINTS = {"controller_node": {"measurement": "joint_states", "publish_tf": True},
+           "plant_node": {"publish_tf": False, "publish_robot_description": True}}
+
+
+def _exactly(used: dict, allowed: dict, where: str, unseen=()) -> None:
+    """``used`` is ``allowed`` both ways: nothing outside it, nothing of it unused
+    (but ``unseen``: what exists only at moments the test does not make)."""
+    _within(used, allowed, where)
+    for kind in KINDS:
+        unused = set(allowed[kind]) - used[kind] - set(unseen)
+        assert not unused, f"{where} is allowed {sorted(unused)} ({kind}) but never used it"
 
 
 @pytest.mark.dds
@@ -154,17 +245,20 @@ def test_every_node_uses_exactly_what_the_policy_allows(tmp_path):
     """Two recorded bring-ups: lockstep at the root, and real time in /robot1 with a
     ros2_control shaped measurement (joint_states, the controller's /tf and odometry,
     reset service, set-pose topic) and the URDF, started through bring-up's security
-    plumbing.  Each node's and the recorder's publishers, subscriptions and services are
-    within the policy in each run, the two runs together use all of it, and in the second
-    every process sits in the enclave the policy names for it."""
+    plumbing.  In each, every node's and the supervisor's publishers, subscriptions,
+    services and clients are exactly what the policy written for that run's mode grants
+    (nothing more, nothing unused), and in the second every process sits in the enclave
+    the policy names for it."""
+    import json
     import sys
     runs = (("/", [str(BIN / "twomr"), "bringup", "--params", str(PAPER_CONFIG),
-                   "--lockstep", "--record", str(tmp_path / "b1")]),
+                   "--lockstep", "--record", str(tmp_path / "b1")],
+             _run(lockstep=True, record=True)),
             ("/robot1", [sys.executable, "-c", _SECURE_RUN, str(PAPER_CONFIG),
-                         str(tmp_path / "b2"), str(tmp_path / "keystore")]))
+                         str(tmp_path / "b2"), str(tmp_path / "keystore"), json.dumps(_JOINTS)],
+             _run(extra=_JOINTS, namespace="/robot1", record=True)))
     watched = (*NODES, "twomr_bringup")
-    union = {n: {k: set() for k in KINDS} for n in watched}
-    for ns, argv in runs:
+    for ns, argv, run in runs:
         d = next_domain()
         b = subprocess.Popen(argv, env=ros_env(d), stdout=subprocess.DEVNULL,
                              stderr=subprocess.PIPE, text=True)
@@ -176,35 +270,27 @@ def test_every_node_uses_exactly_what_the_policy_allows(tmp_path):
                 sup = _supervisor(node)
         finally:
             stop_bringup(b)
-        allowed = node_interfaces(ns)
+        allowed = node_interfaces(ns, run.commands_topic, run.mode)
         for name in watched:
-            _within(used[name], allowed[name], f"{ns} {name}")
-            for kind in KINDS:
-                union[name][kind] |= _strip(used[name][kind], ns)
+            _exactly(used[name], allowed[name], f"{ns} {name}")
         if ns != "/":
             for name in NODES:
                 assert enclaves[(name, ns)] == enclave_path(name, ns), enclaves
             assert enclaves[(sup, "/")] == enclave_path("twomr_bringup", ns), enclaves
-    root = node_interfaces("/")
-    for name in watched:
-        for kind in KINDS:
-            unused = set(root[name][kind]) - union[name][kind]
-            assert not unused, f"{name} is allowed {sorted(unused)} ({kind}) but never used it"
 
 
 @pytest.mark.dds
 def test_check_driver_and_the_managed_controller_use_exactly_their_policy(tmp_path):
     """check-driver against a real-time plant (odometry), and against nothing with
     joint_states (it subscribes before it looks for a driver); the managed controller
-    once configured: each within its enclave's policy, and together all of it."""
+    once configured: each exactly what the policy of its params file grants its enclave
+    (without a driver check-driver makes no publisher yet: its subscriptions then)."""
     from lifecycle_msgs.msg import Transition
     from lifecycle_msgs.srv import ChangeState
-    allowed = node_interfaces("/")
     joints = write_params(tmp_path / "joints.yaml",
                           {"controller_node": {"measurement": "joint_states"}})
     d = next_domain()
     plant = start_node("plant_node", d, tmp_path, PAPER_CONFIG)
-    used = {kind: set() for kind in KINDS}
     try:
         with ros_node(d) as (node, spin):
             for params, until in ((PAPER_CONFIG, "publish"), (joints, "subscribe")):
@@ -226,14 +312,16 @@ def test_check_driver_and_the_managed_controller_use_exactly_their_policy(tmp_pa
                 finally:
                     c.send_signal(2)
                     c.wait(30)
-                _within(got, allowed["twomr_check_driver"], "check-driver")
-                for kind in KINDS:
-                    used[kind] |= got[kind]
+                mode = _run([params]).mode
+                allowed = node_interfaces("/", mode=mode)["twomr_check_driver"]
+                where = f"check-driver ({describe_mode(mode)})"
+                if until == "publish":
+                    _exactly(got, allowed, where)
+                else:
+                    _within(got, allowed, where)
+                    assert got["subscribe"] == set(allowed["subscribe"]), got
     finally:
         plant.stop()
-    for kind in KINDS:
-        unused = set(allowed["twomr_check_driver"][kind]) - used[kind]
-        assert not unused, f"check-driver is allowed {sorted(unused)} ({kind}), never used"
 
     d = next_domain()
     ctrl = start_node("managed_controller_node", d, tmp_path, PAPER_CONFIG)
@@ -250,13 +338,12 @@ def test_check_driver_and_the_managed_controller_use_exactly_their_policy(tmp_pa
             got = _endpoints(node, "controller_node", "/")
     finally:
         ctrl.stop()
+    allowed = node_interfaces("/", mode=_run().mode)
     m, c = allowed["managed_controller_node"], allowed["controller_node"]
-    _within(got, m, "managed_controller_node")
-    for kind in KINDS:                    # the lifecycle's own part is all used
-        lifecycle = set(m[kind]) - set(c[kind])
-        assert lifecycle <= got[kind], (kind, sorted(lifecycle - got[kind]))
-        # and what a configured controller on odometry uses is all allowed to it
-        assert got[kind] - lifecycle <= set(c[kind])
+    _exactly(got, m, "managed_controller_node")
+    for kind in KINDS:                    # the lifecycle's own part, and the controller's
+        assert set(m[kind]) - set(c[kind]) <= got[kind]
+        assert set(c[kind]) <= set(m[kind])
 
 
 def _openssl(*args):
@@ -278,7 +365,9 @@ def test_the_keystore_is_sros2s_layout_signed_by_its_ca(tmp_path):
     for f in ("public/ca.cert.pem", "private/ca.key.pem", "enclaves/governance.p7s"):
         assert (ks / f).is_file(), f
     assert (ks / "private" / "ca.key.pem").stat().st_mode & 0o077 == 0
-    table = node_interfaces("/robot1")
+    run = _run(namespace="/robot1")       # the keystore's mode: real time, not recording
+    table = node_interfaces("/robot1", mode=run.mode)
+    assert (ks / "policy.xml").read_text() == run.policy()
     for node in (p.enclave for p in PRINCIPALS):
         enclave = enclave_path(node, "/robot1")
         d = ks / "enclaves" / enclave.strip("/")
@@ -299,8 +388,7 @@ def test_the_keystore_is_sros2s_layout_signed_by_its_ca(tmp_path):
         assert grant.findtext("default") == "DENY"
         pub = {t.text for t in grant.iterfind("allow_rule/publish/topics/topic")}
         sub = {t.text for t in grant.iterfind("allow_rule/subscribe/topics/topic")}
-        assert {"rt" + n for n in table[node]["publish"]} <= pub
-        assert {"rt" + n for n in table[node]["subscribe"]} <= sub
+        assert (sorted(pub), sorted(sub)) == dds_topics(table[node])   # exactly its mode's
         assert ("rt/robot1/wheel_voltages" in pub) == (node in COMMANDERS)
         assert all(n.startswith(("rt/", "rq/", "rr/")) for n in pub | sub)
     gov = ET.parse(str(ks / "enclaves" / "governance.xml")).getroot()

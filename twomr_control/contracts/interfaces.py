@@ -259,39 +259,142 @@ def expected_graph(namespace: str = "/", stamped_cmd_vel: bool = False,
     return out
 
 
-def node_interfaces(namespace: str = "/", commands_topic: str = "wheel_voltages") -> dict:
+#: What a run's graph depends on besides its namespace and commands_topic: each flag of
+#: a mode (:func:`graph_mode`), and the setting that turns it on.
+MODE_FLAGS = {
+    "lockstep": "twomr bringup --lockstep (plant_node.lockstep)",
+    "real_time": "a run without --lockstep",
+    "record": "twomr bringup --record (its recorder, and the nodes it starts paused)",
+    "odom_measurement": "controller_node.measurement odom",
+    "joint_states": "controller_node.measurement joint_states",
+    "plant_odom": "plant_node.publish_odom",
+    "plant_joint_states": "plant_node.publish_joint_states",
+    "plant_tf": "plant_node.publish_tf",
+    "ground_truth": "plant_node.publish_ground_truth",
+    "description": "plant_node.publish_robot_description",
+    "stamped_answers": "plant_node.lockstep_answers stamped, in lockstep",
+    "plain_answers": "the plant reads the plain voltages (real time, or lockstep_answers "
+                     "plain)",
+    "controller_tf": "controller_node.publish_tf (with measurement joint_states)",
+    "publish_state": "controller_node.publish_state",
+    "controller_clock": "controller_node.use_sim_time (lockstep sets it)",
+    "trajectory_clock": "trajectory_node.publish_on_clock or use_sim_time (lockstep sets "
+                        "publish_on_clock)",
+}
+
+#: A node's topics and services that exist only in some modes:
+#: ``(node, kind, name as the node creates it) -> flags that must all hold``.
+#: Everything of :data:`TOPICS` and :data:`SERVICES` not listed here a node has in
+#: every mode; ``~/`` topics the controller publishes need ``publish_state``.
+ENDPOINT_WHEN = {
+    ("plant_node", "publish", "odom"): ("plant_odom",),
+    ("plant_node", "publish", "joint_states"): ("plant_joint_states",),
+    ("plant_node", "publish", "/tf"): ("plant_tf",),
+    ("plant_node", "publish", "ground_truth/odom"): ("ground_truth",),
+    ("plant_node", "publish", "robot_description"): ("description",),
+    ("plant_node", "publish", "/clock"): ("lockstep",),
+    ("plant_node", "subscribe", "wheel_voltages"): ("plain_answers",),
+    ("plant_node", "subscribe", "wheel_voltages_stamped"): ("stamped_answers",),
+    ("controller_node", "publish", "odom"): ("joint_states",),
+    ("controller_node", "publish", "/tf"): ("controller_tf",),
+    ("controller_node", "subscribe", "odom"): ("odom_measurement",),
+    ("controller_node", "subscribe", "joint_states"): ("joint_states",),
+    ("controller_node", "subscribe", "~/set_pose"): ("joint_states",),
+    ("controller_node", "subscribe", "/clock"): ("controller_clock",),
+    ("controller_node", "reply", "~/reset_odometry"): ("joint_states",),
+    ("trajectory_node", "subscribe", "/clock"): ("trajectory_clock",),
+}
+
+#: What bring-up's supervisor subscribes to in lockstep only while /clock is quiet (a
+#: stall: it then times which input still arrives); allowed in lockstep, seen only then.
+STALL_WATCH = ("odom", "wheel_voltages", "cmd_vel")
+
+
+def graph_mode(plant, controller, trajectory, lockstep: bool = False, record: bool = False,
+               controller_sim_time: bool = False, trajectory_sim_time: bool = False
+               ) -> frozenset:
+    """Return the :data:`MODE_FLAGS` that hold for a run of these parameter values.
+
+    ``plant``, ``controller``, ``trajectory``: each node's values as the run
+    gives them (a bring-up's lockstep overrides included); ``lockstep`` and
+    ``record``: the bring-up's ``--lockstep`` and ``--record``;
+    ``*_sim_time``: a node's rclpy ``use_sim_time`` (not in the table).
+    """
+    lockstep = bool(lockstep or plant["lockstep"])
+    joints = controller["measurement"] == "joint_states"
+    on = {"lockstep": lockstep, "real_time": not lockstep, "record": bool(record),
+          "odom_measurement": not joints, "joint_states": joints,
+          "plant_odom": plant["publish_odom"], "plant_joint_states": plant["publish_joint_states"],
+          "plant_tf": plant["publish_tf"], "ground_truth": plant["publish_ground_truth"],
+          "description": plant["publish_robot_description"],
+          "stamped_answers": lockstep and plant["lockstep_answers"] == "stamped",
+          "controller_tf": joints and controller["publish_tf"],
+          "publish_state": controller["publish_state"],
+          "controller_clock": controller_sim_time or lockstep,
+          "trajectory_clock": trajectory["publish_on_clock"] or trajectory_sim_time}
+    on["plain_answers"] = not on["stamped_answers"]
+    return frozenset(f for f, value in on.items() if value)
+
+
+#: Every flag: the mode whose interfaces are the union of every run's.
+EVERY_MODE = frozenset(MODE_FLAGS)
+
+
+def describe_mode(mode) -> str:
+    """Say a mode in a few words: ``lockstep, recording, measurement odom``."""
+    if mode == EVERY_MODE:
+        return "every mode (the union)"
+    return ", ".join(("lockstep" if "lockstep" in mode else "real time",
+                      "recording" if "record" in mode else "not recording",
+                      "measurement " + ("joint_states" if "joint_states" in mode else "odom")))
+
+
+def _holds(flags, mode) -> bool:
+    return all(f in mode for f in flags)
+
+
+def node_interfaces(namespace: str = "/", commands_topic: str = "wheel_voltages",
+                    mode=EVERY_MODE) -> dict:
     """Return what each principal may use: ``{enclave: {kind: {resolved name: type}}}``.
 
     Keys are the ``enclave`` names of :data:`PRINCIPALS` (the three nodes under
     their own names).  ``kind`` is ``publish``, ``subscribe`` (topics), ``reply``
-    (services it offers) and ``request`` (services it calls): for the
-    nodes every topic and service of :data:`TOPICS` and :data:`SERVICES` under
-    any condition, the voltages on ``commands_topic``, and what every rclpy
-    node creates by itself (``/rosout``, ``/parameter_events``,
-    :data:`PARAMETER_SERVICES`); the managed controller adds the lifecycle's
-    services and topic; bring-up's supervisor and recorder reads every topic a
-    node publishes (what it records) and calls the ``set_parameters`` service of
-    the nodes it starts paused (:data:`UNPAUSED`); check-driver reads odometry or joint
-    states and commands the wheels.  The least-privilege policy
-    (:mod:`twomr_control.contracts.security_policy`) is written from it, and tests
-    compare it with the live graph.
+    (services it offers) and ``request`` (services it calls).  ``mode``
+    (:func:`graph_mode`; default: every mode at once) keeps what a run of that
+    mode creates: for the nodes the topics and services of :data:`TOPICS` and
+    :data:`SERVICES` that :data:`ENDPOINT_WHEN` keeps, the voltages on
+    ``commands_topic``, and what every rclpy node creates by itself
+    (``/rosout``, ``/parameter_events``, :data:`PARAMETER_SERVICES`); the
+    managed controller adds the lifecycle's services and topic.  Bring-up's
+    supervisor reads ``/clock`` in lockstep (and :data:`STALL_WATCH` during a
+    stall), ``cmd_vel`` in real time; recording, its recorder reads every topic
+    of the run's graph (:func:`expected_graph`, what it records) and it calls the
+    ``set_parameters`` service of the nodes it starts paused (:data:`UNPAUSED`:
+    the plant; in real time the trajectory too).  check-driver reads the
+    measurement's topic and ``applied_voltages`` and commands the wheels.  The
+    least-privilege policy (:mod:`twomr_control.contracts.security_policy`) is
+    written from it, and tests compare it with the live graph in each mode.
     """
     out = {p.enclave: {"publish": {}, "subscribe": {}, "reply": {}, "request": {}}
            for p in PRINCIPALS}
     rename = {"wheel_voltages": commands_topic,
               "wheel_voltages_stamped": stamped_commands_topic(commands_topic)}
-    recorder = out["twomr_bringup"]["subscribe"]
+    types = {}
     for t in TOPICS:
-        types = [t.type] + (["geometry_msgs/msg/TwistStamped"] if t.name == "cmd_vel" else [])
-        typ = " or ".join(types)
+        typ = " or ".join([t.type] + (["geometry_msgs/msg/TwistStamped"]
+                                      if t.name == "cmd_vel" else []))
+        types[t.name] = typ
         for kind, nodes in (("publish", publishers(t)), ("subscribe", t.subscribers)):
             for n in nodes:
-                name = resolved(rename.get(t.name, t.name), namespace, n)
-                out[n][kind].setdefault(name, typ)
-                if kind == "publish":
-                    recorder.setdefault(name, typ)
+                when = ENDPOINT_WHEN.get((n, kind, t.name), ())
+                if kind == "publish" and n == "controller_node" and t.name.startswith("~/"):
+                    when = ("publish_state",)
+                if _holds(when, mode):
+                    out[n][kind].setdefault(resolved(rename.get(t.name, t.name), namespace, n),
+                                            typ)
     for s in SERVICES:
-        out[s.server]["reply"][resolved(s.name, namespace, s.server)] = s.type
+        if _holds(ENDPOINT_WHEN.get((s.server, "reply", s.name), ()), mode):
+            out[s.server]["reply"][resolved(s.name, namespace, s.server)] = s.type
     for n in NODES:
         for name, typ in PARAMETER_SERVICES.items():
             out[n]["reply"][resolved(name, namespace, n)] = typ
@@ -302,13 +405,11 @@ def node_interfaces(namespace: str = "/", commands_topic: str = "wheel_voltages"
         managed["reply"][resolved(name, namespace)] = typ
     for name, typ in LIFECYCLE_TOPICS.items():
         managed["publish"][resolved(name, namespace)] = typ
-    for n in UNPAUSED:
-        out["twomr_bringup"]["request"][resolved("~/set_parameters", namespace, n)] = \
-            PARAMETER_SERVICES["~/set_parameters"]
+    _supervisor(out["twomr_bringup"], namespace, commands_topic, mode, types, rename)
     driver = out["twomr_check_driver"]
-    for name in ("odom", "joint_states"):
-        driver["subscribe"][resolved(name, namespace)] = out["controller_node"]["subscribe"][
-            resolved(name, namespace)]
+    for name, flag in (("odom", "odom_measurement"), ("joint_states", "joint_states")):
+        if flag in mode:
+            driver["subscribe"][resolved(name, namespace)] = types[name]
     driver["publish"][resolved(commands_topic, namespace)] = "std_msgs/msg/Float64MultiArray"
     driver["subscribe"][resolved("applied_voltages", namespace)] = \
         "geometry_msgs/msg/Vector3Stamped"       # what the driver says it applied
@@ -316,6 +417,44 @@ def node_interfaces(namespace: str = "/", commands_topic: str = "wheel_voltages"
         d["publish"]["/rosout"] = "rcl_interfaces/msg/Log"
         d["publish"]["/parameter_events"] = "rcl_interfaces/msg/ParameterEvent"
     return out
+
+
+def _supervisor(sup: dict, namespace: str, commands_topic: str, mode, types, rename) -> None:
+    """Fill bring-up's supervisor's (and recorder's) entry of :func:`node_interfaces`."""
+    if "lockstep" in mode:
+        sup["subscribe"]["/clock"] = types["/clock"]
+        for name in STALL_WATCH:
+            sup["subscribe"][resolved(rename.get(name, name), namespace)] = types[name]
+    if "real_time" in mode:
+        sup["subscribe"][resolved("cmd_vel", namespace)] = types["cmd_vel"]
+    if "record" not in mode:
+        return
+    for lockstep in (True, False):
+        if ("lockstep" if lockstep else "real_time") not in mode:
+            continue
+        for descr in (True, False):
+            if descr and "description" not in mode:
+                continue
+            for name in expected_graph(namespace, lockstep=lockstep, description=descr,
+                                       commands_topic=commands_topic):
+                sup["subscribe"].setdefault(name, types[_table_name(name, namespace,
+                                                                    commands_topic)])
+    for n in UNPAUSED:
+        if n == "trajectory_node" and "real_time" not in mode:
+            continue                      # in lockstep it follows /clock: never paused
+        sup["request"][resolved("~/set_parameters", namespace, n)] = \
+            PARAMETER_SERVICES["~/set_parameters"]
+
+
+def _table_name(name: str, namespace: str, commands_topic: str) -> str:
+    """Return the :data:`TOPICS` name of a resolved topic name of :func:`expected_graph`."""
+    for t in TOPICS:
+        mine = {"wheel_voltages": commands_topic,
+                "wheel_voltages_stamped": stamped_commands_topic(commands_topic)}.get(
+                    t.name, t.name)
+        if resolved(mine, namespace) == name:
+            return t.name
+    raise KeyError(name)
 
 
 def frame_ids(values: dict, namespace: str) -> tuple:

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from xml.sax.saxutils import escape, quoteattr
 
-from .interfaces import PRINCIPALS, node_interfaces
+from .interfaces import EVERY_MODE, PRINCIPALS, describe_mode, node_interfaces
 
 __all__ = ["DOMAINS", "POLICY_VERSION", "dds_topics", "enclave_path", "governance_xml",
            "permissions_xml", "policy_xml"]
@@ -42,19 +42,25 @@ def enclave_path(enclave: str, namespace: str = "/") -> str:
     return "/twomr/" + (f"{ns}/" if ns else "") + enclave
 
 
-def policy_xml(namespace: str = "/", commands_topic: str = "wheel_voltages") -> str:
+def policy_xml(namespace: str = "/", commands_topic: str = "wheel_voltages",
+               mode=EVERY_MODE, written_for: str = "") -> str:
     """Return the policy file of every principal in ``namespace`` (sros2's XML).
 
     ``commands_topic`` is the voltages' topic (controller_node's and
-    plant_node's parameter of that name); each principal may publish,
-    subscribe, offer and call exactly what
-    :func:`~twomr_control.contracts.interfaces.node_interfaces` lists for it.
+    plant_node's parameter of that name), ``mode`` the run's
+    (:func:`~twomr_control.contracts.interfaces.graph_mode`; default: the union
+    of every mode); each principal may publish, subscribe, offer and call
+    exactly what :func:`~twomr_control.contracts.interfaces.node_interfaces`
+    lists for it in that mode.  ``written_for`` (the params files, say) goes
+    into the header comment beside the mode.
     """
     ns = "/" + namespace.strip("/")
-    table = node_interfaces(ns, commands_topic)
+    table = node_interfaces(ns, commands_topic, mode)
+    said = describe_mode(mode) + (f"; params {written_for}" if written_for else "")
     lines = ['<?xml version="1.0" encoding="UTF-8"?>',
              "<!-- twomr's least-privilege SROS2 policy, written by twomr security policy from "
              "twomr_control/contracts/interfaces.py (twomr_msgs_docs/security.md) -->",
+             f"<!-- written for: {escape(said)} -->",
              f"<policy version={quoteattr(POLICY_VERSION)}>", "  <enclaves>"]
     for p in PRINCIPALS:
         lines += [f"    <enclave path={quoteattr(enclave_path(p.enclave, ns))}>",

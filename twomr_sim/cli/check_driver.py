@@ -10,7 +10,7 @@ from twomr_control.contracts.interfaces import frame_ids
 from ..commissioning.busy_machine import judged_busy
 from ..commissioning.driver_check import format_table, options_from
 from . import common
-from .security import check_secure
+from .security import check_secure, written_for
 
 NAME = "check-driver"
 #: It starts rclpy: the environment is checked first (twomr_control.contracts.environment).
@@ -76,7 +76,9 @@ def run(args) -> int:
         raise common.UsageError(f"--volts {args.volts}: above controller_node.voltage_limit "
                                 f"({c['voltage_limit']:g} V) of {common.params_label(files)}")
     ns = args.namespace or ""
-    security = check_secure(args.secure, ns, ("twomr_check_driver",)) if args.secure else None
+    security = check_secure(args.secure, ns, ("twomr_check_driver",),
+                            written_for(files, None, ns, False, False)) \
+        if args.secure else None
 
     def under_ns(name):
         return name if name.startswith("/") or not ns else f"{ns}/{name}"

@@ -224,7 +224,9 @@ class Bringup:
         # in lockstep the subscriptions that tell a stall's cause are made only once
         # /clock has been quiet for a while (_watch_arrivals): on every step they would
         # cost this process three callbacks, a fifth of the lockstep rate on two cores
-        if not self.lockstep and self.duration is not None:
+        if not self.lockstep:
+            # the first cmd_vel starts a --duration; made without one too, so every
+            # real-time bring-up has the same endpoints (the policy of its mode)
             from geometry_msgs.msg import Twist, TwistStamped
             stamped = self.scenario.trajectory["stamped"]
             node.create_subscription(TwistStamped if stamped else Twist,

@@ -6,6 +6,7 @@ policy's enclaves (:mod:`twomr_control.contracts.security_policy`)::
     public/ca.cert.pem, identity_ca.cert.pem, permissions_ca.cert.pem
     private/ca.key.pem, identity_ca.key.pem, permissions_ca.key.pem     (0600)
     enclaves/governance.xml, governance.p7s
+    policy.xml (the policy the permissions come from, with its mode: twomr's own)
     enclaves/<enclave>/cert.pem, key.pem (0600), identity_ca.cert.pem,
         permissions_ca.cert.pem, governance.p7s, permissions.xml, permissions.p7s
 
@@ -26,11 +27,12 @@ from pathlib import Path
 from typing import NamedTuple
 
 from twomr_control.contracts.environment import NO_SECURITY, no_security_advice
-from twomr_control.contracts.interfaces import NODES, PRINCIPALS, node_interfaces
+from twomr_control.contracts.interfaces import EVERY_MODE, NODES, PRINCIPALS, node_interfaces
 from twomr_control.contracts.security_policy import enclave_path, governance_xml, permissions_xml
 
-__all__ = ["BRINGUP_ENCLAVES", "Security", "VALID_DAYS", "available", "check_keystore",
-           "env_security_problem", "middleware_security", "security_env", "write_keystore"]
+__all__ = ["BRINGUP_ENCLAVES", "POLICY_FILE", "Security", "VALID_DAYS", "available",
+           "check_keystore", "env_security_problem", "middleware_security", "policy_mismatch",
+           "security_env", "write_keystore"]
 
 #: Validity of the CA, the certificates and the grants [days].
 VALID_DAYS = 3650
@@ -91,12 +93,15 @@ def _write(path: Path, data: bytes, private: bool = False) -> None:
 
 
 def write_keystore(root: Path, namespace: str = "/", commands_topic: str = "wheel_voltages",
-                   now=None) -> list:
+                   mode=EVERY_MODE, now=None, policy: str | None = None) -> list:
     """Write the keystore into the new, empty folder ``root``; return the enclaves' names.
 
-    ``namespace`` and ``commands_topic`` choose the policy (as ``twomr
-    security policy``); ``now`` (a UTC datetime) is the start of every
-    validity (default: now, a minute back).
+    ``namespace``, ``commands_topic`` and ``mode`` (the run's graph mode,
+    :func:`twomr_control.contracts.interfaces.graph_mode`) choose the
+    permissions (as ``twomr security policy``); ``policy``, the policy XML they
+    come from, is kept as :data:`POLICY_FILE` so a bring-up can tell a keystore
+    of another mode (:func:`policy_mismatch`); ``now`` (a UTC datetime) is the
+    start of every validity (default: now, a minute back).
     """
     from cryptography.hazmat.primitives.asymmetric import ec
     root = Path(root)
@@ -113,7 +118,9 @@ def write_keystore(root: Path, namespace: str = "/", commands_topic: str = "whee
     gov_signed = _smime(gov, ca, ca_key)
     _write(root / "enclaves" / "governance.xml", gov.encode())
     _write(root / "enclaves" / "governance.p7s", gov_signed)
-    table = node_interfaces("/" + namespace.strip("/"), commands_topic)
+    table = node_interfaces("/" + namespace.strip("/"), commands_topic, mode)
+    if policy is not None:
+        _write(root / POLICY_FILE, policy.encode())
     stamp = "%Y-%m-%dT%H:%M:%S"
     names = []
     for p in PRINCIPALS:
@@ -134,13 +141,54 @@ def write_keystore(root: Path, namespace: str = "/", commands_topic: str = "whee
     return names
 
 
+#: The enclaves twomr bringup runs its processes in: the three nodes, its own node.
+BRINGUP_ENCLAVES = (*NODES, "twomr_bringup")
+
+
+#: The policy a keystore's permissions were written from, at its root (twomr's own file:
+#: sros2 keeps none).
+POLICY_FILE = "policy.xml"
+
+
+def policy_mismatch(root, policy: str, enclaves=BRINGUP_ENCLAVES) -> str | None:
+    """Say how the keystore ``root`` was written for another run than ``policy``'s, or None.
+
+    Compares the grants of ``enclaves`` (the principals the run puts in the
+    keystore) in the kept :data:`POLICY_FILE` with those the run needs (the
+    header line ``written for: ...`` names each one's mode); a keystore without
+    one (written by hand, or by sros2) is not judged.
+    """
+    kept = Path(root, POLICY_FILE)
+    if not kept.is_file():
+        return None
+    text = kept.read_text()
+    if _grants(text, enclaves) == _grants(policy, enclaves):
+        return None
+    return (f"its permissions are for {_written_for(text)}, this run is "
+            f"{_written_for(policy)}")
+
+
+def _grants(policy: str, enclaves) -> dict:
+    """``{enclave name: its XML}`` of the policy's ``enclaves`` (comments aside)."""
+    import xml.etree.ElementTree as ET
+    out = {}
+    for e in ET.fromstring(policy).iter("enclave"):
+        name = e.get("path", "").rsplit("/", 1)[-1]
+        if name in enclaves:
+            out[name] = ET.tostring(e)
+    return out
+
+
+def _written_for(policy: str) -> str:
+    for ln in policy.splitlines():
+        if "written for: " in ln:
+            return ln.split("written for: ", 1)[1].split(";", 1)[0].rstrip(" ->")
+    return "another mode"
+
+
 #: The files each enclave of a keystore must hold.
 ENCLAVE_FILES = ("cert.pem", "key.pem", "identity_ca.cert.pem", "permissions_ca.cert.pem",
                  "governance.p7s", "permissions.p7s")
-
-
-#: The enclaves twomr bringup runs its processes in: the three nodes, its own node.
-BRINGUP_ENCLAVES = (*NODES, "twomr_bringup")
 
 
 def check_keystore(root, namespace: str = "/", enclaves=BRINGUP_ENCLAVES) -> list:

@@ -100,6 +100,19 @@ def plan(params, lockstep: bool = False, duration: float | None = None,
                       duration)
 
 
+def run_mode(p: SystemPlan, record: bool = False) -> frozenset:
+    """Return the graph mode of a bring-up of ``p`` (interfaces.graph_mode's flags).
+
+    ``record``: the bring-up records (``--record``).  What decides which
+    topics and services each process creates, so which policy it needs.
+    """
+    from twomr_control.contracts.interfaces import graph_mode
+    s = p.scenario
+    return graph_mode(s.plant, s.controller, s.trajectory, p.lockstep, record,
+                      bool(p.overrides["controller_node"].get("use_sim_time", False)),
+                      bool(p.overrides["trajectory_node"].get("use_sim_time", False)))
+
+
 def ros_arg_text(value) -> str:
     """Write a parameter value as ``-p name:=TEXT`` needs it (ROS reads TEXT as YAML)."""
     if isinstance(value, bool):
