@@ -111,14 +111,17 @@ def _templates():
     return st, out, diag
 
 
-def write_bag(path: Path, minutes: float) -> int:
-    """Write the synthetic bag; return its message count."""
-    from rosbags.rosbag2 import StoragePlugin, Writer
+def write_bag(path: Path, minutes: float, zstd: bool = False) -> int:
+    """Write the synthetic bag (``zstd``: its chunks compressed); return its message count."""
+    from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
     st, topics, diag = _templates()
     stamp = struct.Struct("<iI")
     n_steps = int(minutes * 60 * RATE)
     count = 0
-    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+    w = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
+    if zstd:
+        w.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+    with w:
         conns = [(w.add_connection(t, typ, typestore=st), bytearray(raw), stamped)
                  for t, typ, raw, stamped in topics]
         dconn = w.add_connection(diag[0], diag[1], typestore=st)
@@ -186,10 +189,35 @@ def measure(minutes: float = 60.0, compare_minutes: float = 5.0, quick: bool = F
     return res
 
 
+def measure_compression(minutes: float = 15.0) -> dict:
+    """Size and ``twomr report`` time of one bag written plain and with zstd chunks.
+
+    The same synthetic messages both ways (twomr bringup --record --compression
+    zstd compresses the chunks the same way, through rosbags); the report reads
+    a compressed chunk after decompressing it, on the same column path.
+    """
+    res = {"minutes": minutes}
+    with tempfile.TemporaryDirectory(dir="/tmp") as tmp:
+        for kind in ("plain", "zstd"):
+            bag = Path(tmp) / kind
+            t0 = time.perf_counter()
+            res[f"{kind}_messages"] = write_bag(bag, minutes, zstd=kind == "zstd")
+            res[f"{kind}_write_s"] = time.perf_counter() - t0
+            res[f"{kind}_mb"] = sum(f.stat().st_size for f in bag.iterdir()) / 1e6
+            res[f"{kind}_report_s"], res[f"{kind}_report_mb"], _ = _child(
+                "from twomr_sim.cli import main; import sys; sys.exit(main(['report', "
+                f"{str(bag)!r}, '--out', {str(Path(tmp) / ('r' + kind))!r}]))")
+            print(f"{minutes:g}-min bag, {kind}: {res[f'{kind}_mb']:.0f} MB, report "
+                  f"{res[f'{kind}_report_s']:.1f} s", flush=True)
+    return res
+
+
 def section(argv=None) -> dict:
     """Run :func:`measure` and return its figures as a section of bench/run_all.py."""
     quick = bool(argv) and "--quick" in argv
     res = measure(0.05, 0.02, quick=True) if quick else measure()
+    comp = measure_compression(0.05 if quick else 15.0)
+    res["compression"] = comp
     m, c = res["minutes"], res["compare_minutes"]
     table = [["case", "wall [s]", "peak memory [MB]"],
              [f"{c:g}-min bag ({res['compare_messages']} messages): message objects "
@@ -200,13 +228,22 @@ def section(argv=None) -> dict:
               f"{res['write_s']:.1f}", ""],
              [f"{m:g}-min bag: twomr report (columns)", f"{res['report_s']:.1f}",
               f"{res['report_mb']:.0f}"]]
+    cm = comp["minutes"]
+    for kind in ("plain", "zstd"):
+        table.append([f"{cm:g}-min bag, {kind} chunks ({comp[kind + '_mb']:.0f} MB): twomr "
+                      "report", f"{comp[kind + '_report_s']:.1f}",
+                      f"{comp[kind + '_report_mb']:.0f}"])
     goals = [{"goal": f"twomr report of a {m:g}-min bag <= 120 s",
               "value": f"{res['report_s']:.1f} s", "met": res["report_s"] <= 120.0},
              {"goal": f"twomr report of a {m:g}-min bag <= 1 GB",
               "value": f"{res['report_mb']:.0f} MB", "met": res["report_mb"] <= 1024.0}]
     return {"title": "Long bags (twomr report)", "table": table, "goals": goals, "raw": res,
             "notes": ["synthetic bag shaped as twomr bringup --record with /tf and "
-                      "joint_states (16 topics, 200 Hz); peak memory = the child's max RSS"]}
+                      "joint_states (16 topics, 200 Hz); peak memory = the child's max RSS",
+                      "zstd: the same bag with its chunks compressed (rosbags' zstd, as "
+                      "--compression zstd writes them); the synthetic messages repeat "
+                      "more than a robot's, so a real bag shrinks less (a 10-s lockstep "
+                      "bag of twomr bringup: 6.7 MB plain, 1.1 MB zstd, 1.5 MB lz4)"]}
 
 
 def main(argv=None) -> int:

@@ -559,20 +559,30 @@ def _bad_bags(tmp_path, lockstep_bag):
     return cases
 
 
-def test_a_truncated_mcap_is_recovered_with_its_metadata_there(tmp_path, lockstep_bag):
-    """A bag whose storage file was cut short (its metadata.yaml beside it): what the file
-    holds up to the cut is used, and every command says it was recovered."""
+def test_a_bag_cut_short_beside_its_metadata_is_damage_and_salvage_reads_up_to_the_cut(
+        tmp_path, lockstep_bag):
+    """A storage file cut short while its metadata.yaml says the recorder closed it is
+    damage, not a killed recorder's bag: refused in one line, exit 1; with --salvage, what
+    the file holds up to the cut is used and every command says so."""
     trunc = tmp_path / "truncated"
     shutil.copytree(lockstep_bag, trunc)
     f = next(trunc.glob("*.mcap"))
     f.write_bytes(f.read_bytes()[: f.stat().st_size // 2])
-    r = twomr("rerun", trunc, timeout=120)
+    for argv in (["rerun", trunc], ["report", trunc, "--out", tmp_path / "rep"]):
+        r = twomr(*argv, timeout=120)
+        assert r.returncode == 1 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+        assert "says the recorder closed it" in r.stderr and "--salvage" in r.stderr
+    assert not (tmp_path / "rep").exists()
+    r = twomr("rerun", trunc, "--salvage", timeout=120)
     assert r.returncode == 0, r.stdout + r.stderr
-    assert "warning" in r.stderr and "recovered" in r.stderr and "truncated?" in r.stderr
-    r = twomr("report", trunc, "--out", tmp_path / "rep", timeout=120)
+    assert "salvaged" in r.stderr and "cut short" in r.stderr, r.stderr
+    r = twomr("report", trunc, "--salvage", "--out", tmp_path / "rep", timeout=120)
     assert r.returncode == 0, r.stdout + r.stderr
-    assert "recovered" in (tmp_path / "rep" / "report.md").read_text()
-    run, info = read_run(trunc)
+    text = (tmp_path / "rep" / "report.md").read_text()
+    assert "salvaged" in text and "left out" in text
+    from twomr_sim.bags.bag_source import salvaging
+    with salvaging():
+        run, info = read_run(trunc)
     assert info["recovered"] and 50 < run["t"].size < 2001
 
 
@@ -773,14 +783,94 @@ def test_a_recorded_bag_carries_every_chunks_crc_and_refuses_damage(lockstep_bag
     assert not (tmp_path / "r").exists()
     _, _, lo, hi = spans[0]
     target.write_bytes(data[:(lo + hi) // 2])                   # cut inside a chunk
-    from twomr_sim.bags.bag_source import BagError
-    try:                  # refused, or read up to the cut as a recovered bag, and said so
-        src = BagSource(copy)
-    except BagError:
-        pass
-    else:
-        assert src.recovered and "truncated" in src.note, src.note
-        src.close()
+    with pytest.raises(BagDamaged, match="says the recorder closed it"):
+        BagSource(copy)
+
+
+def _random_damages(data: bytes, n: int, seed: int):
+    """``n`` damaged copies of ``data``: random bytes, a flipped bit, or a cut, anywhere."""
+    rng = np.random.default_rng(seed)
+    for k in range(n):
+        b = bytearray(data)
+        at = int(rng.integers(len(b) - 8))
+        kind = ("bytes", "bit", "cut")[k % 3]
+        if kind == "bytes":
+            b[at:at + 8] = rng.integers(0, 256, 8, dtype=np.uint8).tobytes()
+        elif kind == "bit":
+            b[at] ^= 1 << int(rng.integers(8))
+        else:
+            b = b[:at]
+        if bytes(b) != data:
+            yield kind, at, bytes(b)
+
+
+def test_any_damage_anywhere_in_a_recorded_bag_is_refused_by_the_library(lockstep_bag,
+                                                                         tmp_path):
+    """Beside every chunk's CRC the recorder seals the data section's and the summary's
+    (rosbags writes 0): 300 random damages anywhere in the file (8 random bytes, a flipped
+    bit, a cut), schemas, channels, indexes and footer included, are each refused before
+    a message is used (28 of 300 passed with chunk CRCs alone)."""
+    import shutil
+    import struct
+    from twomr_sim.bags.bag_source import BagDamaged, BagSource
+    mcap = next(Path(lockstep_bag).glob("*.mcap"))
+    data = mcap.read_bytes()
+    summary_start = struct.unpack_from("<Q", data, len(data) - 8 - 29 + 9)[0]
+    assert struct.unpack_from("<I", data, summary_start - 4)[0] != 0      # DataEnd's CRC
+    assert struct.unpack_from("<I", data, len(data) - 8 - 4)[0] != 0      # the summary's
+    src = BagSource(lockstep_bag)
+    assert "and the data section's and summary's" in src.verified.describe()
+    src.close()
+    from mcap.stream_reader import StreamReader          # the mcap library, checking every CRC
+    with open(mcap, "rb") as f:
+        kinds = [type(r).__name__ for r in StreamReader(f, validate_crcs=True).records]
+    assert "DataEnd" in kinds and kinds[-1] == "Footer", kinds[-3:]
+    copy = tmp_path / "damaged"
+    shutil.copytree(lockstep_bag, copy)
+    target = next(copy.glob("*.mcap"))
+    for kind, at, damaged in _random_damages(data, 300, seed=11):
+        target.write_bytes(damaged)
+        with pytest.raises(BagDamaged):
+            BagSource(copy).close()
+            raise AssertionError(f"{kind} at byte {at} of {len(data)} was not noticed")
+
+
+def test_fifty_random_damages_are_refused_by_every_command_and_salvaged_on_request(
+        lockstep_bag, tmp_path, capsys):
+    """50 random damages of a recorded bag: report, rerun and replay (the twomr command
+    line, run in this process) each exit 1 with one line every time, nothing written;
+    with --salvage, report says what it used and left out (or refuses in one line what
+    it cannot use)."""
+    import shutil
+    from twomr_sim.cli import main
+    mcap = next(Path(lockstep_bag).glob("*.mcap"))
+    data = mcap.read_bytes()
+    copy = tmp_path / "damaged"
+    shutil.copytree(lockstep_bag, copy)
+    target = next(copy.glob("*.mcap"))
+    salvaged = 0
+    for k, (kind, at, damaged) in enumerate(_random_damages(data, 50, seed=5)):
+        target.write_bytes(damaged)
+        for argv in (["report", str(copy), "--out", str(tmp_path / "r")],
+                     ["rerun", str(copy)], ["replay", str(copy), "--wait", "0"]):
+            capsys.readouterr()
+            rc = main(argv)
+            err = capsys.readouterr().err
+            assert rc == 1, (kind, at, argv[0], err)
+            assert len(err.strip().splitlines()) == 1, (kind, at, argv[0], err)
+            assert err.startswith(f"twomr {argv[0]}: error: "), err
+        assert not (tmp_path / "r").exists()
+        if k % 5:
+            continue                      # salvage every fifth: a report takes a while
+        rc = main(["report", str(copy), "--salvage", "--out", str(tmp_path / f"s{k}")])
+        err = capsys.readouterr().err
+        if rc == 0:
+            salvaged += 1
+            text = (tmp_path / f"s{k}" / "report.md").read_text()
+            assert "salvaged" in text, text[:2000]
+        else:
+            assert len(err.strip().splitlines()) == 1, err
+    assert salvaged >= 5, salvaged
 
 
 def test_a_bag_without_crcs_still_reads_and_says_it_was_not_verified(lockstep_bag, tmp_path):
@@ -793,6 +883,9 @@ def test_a_bag_without_crcs_still_reads_and_says_it_was_not_verified(lockstep_ba
     b = bytearray(mcap.read_bytes())
     for _, crc_at, _, _ in _chunk_spans(mcap):
         struct.pack_into("<I", b, crc_at, 0)                     # as rosbags writes them
+    summary_start = struct.unpack_from("<Q", b, len(b) - 8 - 29 + 9)[0]
+    struct.pack_into("<I", b, summary_start - 4, 0)              # DataEnd's CRC
+    struct.pack_into("<I", b, len(b) - 8 - 4, 0)                 # and the summary's
     mcap.write_bytes(bytes(b))
     src = BagSource(copy)
     assert src.verified.checked == 0 and "not verified" in src.verified.describe()
@@ -800,3 +893,43 @@ def test_a_bag_without_crcs_still_reads_and_says_it_was_not_verified(lockstep_ba
     r = twomr("report", copy, "--out", tmp_path / "r")
     assert r.returncode == 0, r.stderr
     assert "not verified" in (tmp_path / "r" / "report.md").read_text()
+
+
+def test_a_zstd_bag_reads_with_the_same_numbers_and_lz4_too(lockstep_bag, tmp_path):
+    """bringup --record --compression zstd (and lz4): every chunk compressed and carrying
+    the CRC of its records (the mcap library checks each), the file much smaller, and the
+    report's numbers equal to those of the uncompressed bag of the same lockstep run,
+    read by the fast column reader (no fallback); a compression the storage cannot take,
+    or one without a recording, is refused in one line."""
+    import json
+    from mcap.stream_reader import StreamReader
+    from twomr_sim.bags.bag_source import BagSource
+    assert twomr("report", lockstep_bag, "--out", tmp_path / "plain").returncode == 0
+    (plain,) = json.loads((tmp_path / "plain" / "metrics.json").read_text()).values()
+    for kind in ("zstd", "lz4"):
+        bag = tmp_path / kind
+        r = twomr("bringup", "--lockstep", "--duration", "10.0", "--params", PAPER_CONFIG,
+                  "--record", bag, "--compression", kind)
+        assert r.returncode == 0, r.stderr[-2000:]
+        mcap = next(bag.glob("*.mcap"))
+        with open(mcap, "rb") as f:
+            chunks = [rec for rec in StreamReader(f, validate_crcs=True,
+                                                  emit_chunks=True).records
+                      if type(rec).__name__ == "Chunk"]
+        with open(mcap, "rb") as f:                     # and every CRC it can check holds
+            assert sum(1 for _ in StreamReader(f, validate_crcs=True).records)
+        assert chunks and all(c.compression == kind and c.uncompressed_crc for c in chunks)
+        size = sum(f.stat().st_size for f in bag.glob("*.mcap"))
+        assert size < 0.4 * next(lockstep_bag.glob("*.mcap")).stat().st_size, size
+        src = BagSource(bag)
+        assert src.verified.checked == len(chunks) and not src.verified.unverified
+        assert sum(1 for _ in src.chunk_blocks({"/odom"})) == len(chunks)  # the fast path
+        src.close()
+        assert twomr("report", bag, "--out", tmp_path / f"r-{kind}").returncode == 0
+        (got,) = json.loads((tmp_path / f"r-{kind}" / "metrics.json").read_text()).values()
+        assert got == plain, kind             # the run's label (its folder) aside
+    for argv in (["--storage", "sqlite3", "--record", tmp_path / "s"], []):
+        r = twomr("bringup", "--lockstep", "--duration", "1", "--compression", "zstd", *argv)
+        assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+        assert "--compression zstd" in r.stderr
+    assert not (tmp_path / "s").exists()

@@ -10,12 +10,36 @@ the bag's metadata.  Every problem is a :class:`BagError` naming the file.
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import sqlite3
 from pathlib import Path
 
 from .mcap_blocks import Unsupported, blocks
 
-__all__ = ["BagDamaged", "BagError", "BagSource", "custom_data", "stored_scenario"]
+__all__ = ["BagDamaged", "BagError", "BagSource", "SALVAGE_HINT", "custom_data", "salvaging",
+           "stored_scenario"]
+
+#: Whether bags opened now are salvaged (``--salvage``): see :func:`salvaging`.
+_SALVAGE = contextvars.ContextVar("twomr_salvage", default=False)
+#: What a refusal of a damaged bag adds: the way to use what is intact.
+SALVAGE_HINT = "(--salvage uses what is intact and says what it left out)"
+
+
+@contextlib.contextmanager
+def salvaging(on: bool = True):
+    """Within it, a damaged bag is salvaged instead of refused (a command's ``--salvage``).
+
+    Every :class:`BagSource` opened inside then takes the intact chunks of a
+    damaged mcap file (a chunk whose CRC fails is left out, as is a tail cut
+    short) and says in its ``note`` what it left out; without it a damaged
+    bag is refused (:class:`BagDamaged`).
+    """
+    token = _SALVAGE.set(bool(on))
+    try:
+        yield
+    finally:
+        _SALVAGE.reset(token)
 
 
 class BagError(ValueError):
@@ -79,9 +103,10 @@ class BagSource:
         self._reader = None
         if not path.exists():
             raise BagError(f"{path}: no such bag (file or folder)")
+        salvage = _SALVAGE.get()
         if path.is_dir() and not (path / "metadata.yaml").exists():
             self._recover(path, "no metadata.yaml: the recorder was killed before closing "
-                          "the bag")
+                          "the bag", salvage=salvage)
         else:
             try:
                 self._reader = AnyReader([path], default_typestore=store)
@@ -92,10 +117,22 @@ class BagSource:
                 from .recovery import storage_file
                 if not path.is_dir() or storage_file(path) is None:
                     raise BagError(why) from None
-                # a metadata.yaml beside a storage file that does not open (truncated, a
-                # copy cut short): what the file holds up to the damage, said so
-                self._recover(path, "its metadata.yaml is there, but the storage file "
-                              "does not open as a whole (truncated?)", why)
+                # a metadata.yaml says the recorder closed the bag: a storage file that
+                # does not open and fails its checks (a copy cut short) is damage, not a
+                # killed recorder's bag; one that passes them holds what rosbags cannot
+                # read (an unknown type, say), which the scan finds and says
+                from .integrity import Damaged, verify_bag
+                try:
+                    verify_bag(path)
+                except Damaged as damage:
+                    if not salvage:
+                        raise BagDamaged(f"{damage}; its metadata.yaml says the recorder "
+                                         f"closed it, so this is damage {SALVAGE_HINT}"
+                                         ) from None
+                    self._recover(path, f"salvaged: {damage}", why, salvage=True)
+                else:
+                    self._recover(path, "its storage file passes its checks, but rosbags "
+                                  "cannot open it", why)
             else:
                 self.topics = {c.topic: c.msgtype for c in self._reader.connections}
                 self.start_time = self._reader.start_time
@@ -103,13 +140,23 @@ class BagSource:
                 self.decode = self._reader.deserialize
                 self.recovered = False
                 self.note = str(path)
-        from .integrity import Damaged, verify_bag
+        from .integrity import Damaged, Salvaged, verify_bag
         try:          # before any message is used: a damaged chunk still decodes
-            #: what the storage's checksums said (:class:`~twomr_sim.bags.integrity.Verified`)
-            self.verified = verify_bag(path, unfinished=self.recovered)
+            #: what the storage's checksums said (:class:`~twomr_sim.bags.integrity.Verified`,
+            #: or :class:`~twomr_sim.bags.integrity.Salvaged`)
+            self.verified = Salvaged(tuple(self.salvage.left_out), self.salvage.unchecked) \
+                if self.salvage is not None else verify_bag(path, unfinished=self.recovered)
         except Damaged as exc:
             self.close()
-            raise BagDamaged(f"{exc}; the bag was not used") from None
+            self._reader = None
+            from .recovery import storage_file
+            if not salvage:
+                raise BagDamaged(f"{exc}; the bag was not used {SALVAGE_HINT}") from None
+            if storage_file(path) is None or storage_file(path).suffix != ".mcap":
+                raise BagDamaged(f"{exc}; the bag was not used (only mcap bags are "
+                                 "salvaged)") from None
+            self._recover(path, f"salvaged: {exc}", salvage=True)
+            self.verified = Salvaged(tuple(self.salvage.left_out), self.salvage.unchecked)
         except OSError as exc:
             self.close()
             raise BagError(f"{path}: cannot read its storage: {exc.strerror}") from None
@@ -119,11 +166,20 @@ class BagSource:
             self.close()
             raise BagError(f"{path}: unknown message type(s) " + ", ".join(unknown))
 
-    def _recover(self, path, how: str, refused: str | None = None) -> None:
-        """Take the messages a storage file holds up to where it ends or is damaged."""
-        from .recovery import scan
+    #: a salvage's :class:`~twomr_sim.bags.recovery.Salvage`, or None when not salvaged
+    salvage = None
+
+    def _recover(self, path, how: str, refused: str | None = None,
+                 salvage: bool = False) -> None:
+        """Take the messages a storage file holds up to where it ends or is damaged.
+
+        ``salvage``: leave out each chunk whose CRC fails (:func:`recovery.scan_mcap`)
+        and say so in ``note``.
+        """
+        from .recovery import Salvage, scan
+        found = Salvage() if salvage else None
         try:
-            f, self._msgs = scan(path)
+            f, self._msgs = scan(path, found)
         except (ValueError, OSError, sqlite3.DatabaseError) as exc:
             why = " ".join(str(exc).split())
             raise BagError(refused or (why if why.startswith(str(path)) else
@@ -136,6 +192,10 @@ class BagSource:
         self.end_time = max(m[2] for m in self._msgs)
         self.recovered = True
         self.note = f"recovered {len(self._msgs)} messages from {f.name} ({how})"
+        if found is not None:
+            self.salvage = found
+            self.note += ("; left out: " + "; ".join(found.left_out)) if found.left_out \
+                else "; nothing left out"
 
     def messages(self, wanted, start=None, stop=None):
         if self._reader is None:
@@ -145,10 +205,10 @@ class BagSource:
         return self._checked(self._reader.messages(connections=conns, start=start, stop=stop))
 
     def chunk_blocks(self, wanted):
-        """Blocks of the uncompressed mcap chunks (:func:`twomr_sim.bags.mcap_blocks.blocks`).
+        """Blocks of the mcap chunks, decompressed (:func:`twomr_sim.bags.mcap_blocks.blocks`).
 
         Raises :class:`~twomr_sim.bags.mcap_blocks.Unsupported` for a bag
-        that is not read that way (recovered, sqlite3, compressed files):
+        that is not read that way (recovered, sqlite3 files):
         read :meth:`messages` instead.
         """
         from rosbags.rosbag2.storage_mcap import McapReader

@@ -8,7 +8,7 @@ a pose, a twist, three floats.  Here those are read straight from the CDR
 bytes at the offsets the message definitions fix, for a whole block of
 messages at once (:func:`fields_block`: numpy gathers; the strings' lengths
 move the offsets, so those are read first, row by row in the same gathers).
-A block comes from an uncompressed mcap chunk as it lies on disk
+A block comes from an mcap chunk as it lies on disk (decompressed if it is)
 (:mod:`twomr_sim.bags.mcap_blocks`) or, for every other bag, from the
 messages rosbags yields, joined.  A message the fast path cannot read
 (big-endian CDR, a short buffer, more than eight array dimensions) goes
@@ -259,8 +259,8 @@ def read_blocks(source, wanted: dict, deserialize, first=()) -> tuple:
 def load_columns(bag, wanted: dict, deserialize, first=()) -> tuple:
     """Read the topics of ``wanted`` (``{topic: type}``) from ``bag`` as columns.
 
-    ``bag``: a :class:`twomr_sim.bags.bag_source.BagSource`; its uncompressed
-    mcap chunks are read as blocks (``bag.chunk_blocks``), anything else
+    ``bag``: a :class:`twomr_sim.bags.bag_source.BagSource`; its mcap chunks
+    (compressed or not) are read as blocks (``bag.chunk_blocks``), anything else
     message by message and joined.  Returns what :func:`read_blocks` returns.
     """
     chunk_blocks = getattr(bag, "chunk_blocks", None)

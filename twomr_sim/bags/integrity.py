@@ -1,15 +1,21 @@
 """What a bag offers to prove itself: each mcap chunk's CRC-32, sqlite3's integrity check.
 
 Pure module (standard library; the chunk's fields read by
-:func:`twomr_sim.bags.mcap_blocks.chunk_fields`).  A bag damaged on disk (a bad sector, a copy
+:func:`twomr_sim.bags.mcap_blocks.chunk_fields`, compressed chunks opened by its
+:func:`~twomr_sim.bags.mcap_blocks.uncompressed`).  A bag damaged on disk (a bad sector, a copy
 cut short, a partial write) still decodes where the damage falls inside a
 message's payload; only a checksum tells it from a good one.  The recorder
 writes every mcap chunk's CRC (:func:`twomr_sim.ros.recorder`); this checks
 them, walking the file's records (MCAP spec: opcode, length, content) up to
-its DataEnd, before any reader uses a message.  Chunks whose CRC is 0 (older
-bags, other recorders) cannot be verified and are counted as such; compressed
-chunks are verified by rosbags as it decompresses them.  A sqlite3 bag is
-checked with ``PRAGMA quick_check``.
+its DataEnd, before any reader uses a message, and in a finished file the
+data section's CRC (every byte before DataEnd: schemas, channels, message
+indexes too) and the summary's (indexes and statistics up to the footer),
+which the recorder writes when it closes the file (:func:`seal_mcap`); a
+finished file must end in its footer and magic, so a copy cut short is
+damage.  Chunks whose CRC is 0 (older bags, other recorders) cannot be
+verified and are counted as such; a compressed chunk (zstd, lz4) is
+decompressed and its records checked.  A sqlite3 bag is checked with
+``PRAGMA quick_check``.
 """
 
 from __future__ import annotations
@@ -20,13 +26,80 @@ import zlib
 from pathlib import Path
 from typing import NamedTuple
 
-from .mcap_blocks import chunk_fields
+from .mcap_blocks import chunk_fields, uncompressed
 from .recovery import MCAP_MAGIC
 
-__all__ = ["Damaged", "Verified", "verify_file", "verify_bag"]
+__all__ = ["Damaged", "Salvaged", "Verified", "seal_mcap", "verify_file", "verify_bag"]
 
 _HEAD = struct.Struct("<BQ")                   # opcode, record length
 _CHUNK_OP, _DATA_END, _FOOTER = 0x06, 0x0F, 0x02
+#: The footer record (opcode, length 20, summary_start, summary_offset_start,
+#: summary_crc) and the magic after it: a finished file's last bytes (MCAP spec).
+_FOOTER_REC = struct.Struct("<BQQQI")
+_TAIL = _FOOTER_REC.size + len(MCAP_MAGIC)
+#: A DataEnd record: opcode, length 4, data_section_crc.
+_DATA_END_REC = struct.Struct("<BQI")
+#: Bytes read at a time for a section's CRC [bytes].
+_BLOCK = 1 << 20
+
+
+def _crc_of(f, start: int, end: int) -> int:
+    """CRC-32 of the file's bytes ``[start, end)``, read a block at a time."""
+    f.seek(start)
+    crc, left = 0, end - start
+    while left > 0:
+        block = f.read(min(left, _BLOCK))
+        if not block:
+            break
+        crc = zlib.crc32(block, crc)
+        left -= len(block)
+    return crc
+
+
+def _tail(f, path: Path, size: int) -> tuple:
+    """``(summary_start, data_end_at)`` of a finished mcap file; Damaged if it has no footer."""
+    if size < len(MCAP_MAGIC) + _DATA_END_REC.size + _TAIL:
+        raise Damaged(f"{path}: {size} bytes, too short for a finished mcap file (cut short?)")
+    f.seek(size - _TAIL)
+    tail = f.read(_TAIL)
+    op, n, summary_start, _, _ = _FOOTER_REC.unpack(tail[:_FOOTER_REC.size])
+    if tail[_FOOTER_REC.size:] != MCAP_MAGIC or op != _FOOTER or n != 20:
+        raise Damaged(f"{path}: its last {_TAIL} bytes are not an mcap footer and magic (cut "
+                      "short, or damaged at its end)")
+    data_end_at = (summary_start or size - _TAIL) - _DATA_END_REC.size
+    if summary_start and not len(MCAP_MAGIC) < summary_start <= size - _TAIL:
+        raise Damaged(f"{path}: its footer puts the summary at byte {summary_start}, outside "
+                      "the file (damaged footer)")
+    return summary_start, data_end_at
+
+
+def seal_mcap(path) -> None:
+    """Write a finished mcap file's data-section and summary CRCs where rosbags left 0.
+
+    The data section's CRC (in DataEnd) covers every byte from the file's
+    start to the DataEnd record; the summary's (in the footer) every byte from
+    the summary's start through the footer's ``summary_offset_start`` (MCAP
+    spec).  Each is computed from the file as written and patched in place (4
+    bytes each); a file that already carries them is left as it is.
+    """
+    path = Path(path)
+    with open(path, "r+b") as f:
+        size = path.stat().st_size
+        summary_start, data_end_at = _tail(f, path, size)
+        f.seek(data_end_at)
+        op, n, crc = _DATA_END_REC.unpack(f.read(_DATA_END_REC.size))
+        if op != _DATA_END or n != 4:
+            raise Damaged(f"{path}: no DataEnd record where its footer says the data ends")
+        if crc == 0:
+            crc = _crc_of(f, 0, data_end_at)
+            f.seek(data_end_at + 9)
+            f.write(struct.pack("<I", crc))
+        f.seek(size - _TAIL + _FOOTER_REC.size - 4)
+        if summary_start and struct.unpack("<I", f.read(4))[0] == 0:
+            crc = _crc_of(f, summary_start, size - len(MCAP_MAGIC) - 4)
+            f.seek(size - _TAIL + _FOOTER_REC.size - 4)
+            f.write(struct.pack("<I", crc))
+        f.flush()
 
 
 class Damaged(ValueError):
@@ -37,17 +110,41 @@ class Verified(NamedTuple):
     """What a bag's check found: chunks whose CRC matched, chunks with none."""
 
     checked: int          #: chunks (or sqlite3 files) whose check passed
-    unverified: int       #: chunks that carry no CRC (0) or are compressed
+    unverified: int       #: chunks that carry no CRC (0)
+    sealed: int = 0       #: mcap files whose data-section and summary CRCs matched too
 
     def describe(self) -> str:
         """One phrase for a report."""
         if not self.unverified:
-            return f"verified: all {self.checked} chunks' CRCs match"
+            return f"verified: all {self.checked} chunks' CRCs match" + (
+                ", and the data section's and summary's" if self.sealed else "")
+        if self.sealed:
+            return (f"verified by the data section's and summary's CRCs ({self.unverified} "
+                    "chunks carry none of their own)")
         if not self.checked:
             return (f"not verified: its {self.unverified} chunks carry no CRC (a bag of an "
                     "older recorder)")
         return (f"{self.checked} chunks verified by their CRC, {self.unverified} without "
                 "one not verified")
+
+
+class Salvaged(NamedTuple):
+    """What a salvaged bag's reading left out (``--salvage``): each chunk used had its CRC."""
+
+    left_out: tuple       #: one phrase per chunk or tail left out
+    unchecked: int = 0    #: chunks used without a CRC of their own (not verified)
+
+    def describe(self) -> str:
+        """One phrase for a report."""
+        said = ("salvaged: " + (f"{len(self.left_out)} part(s) left out: "
+                                + "; ".join(self.left_out) if self.left_out
+                                else "nothing left out"))
+        if self.unchecked:
+            said += (f"; {self.unchecked} chunks used carry no CRC, so where the damage lies "
+                     "in them is not known (they were used unverified)")
+        else:
+            said += "; every chunk used matched its CRC"
+        return said
 
 
 def _mcap(path: Path, unfinished: bool = False) -> Verified:
@@ -89,9 +186,15 @@ def _mcap(path: Path, unfinished: bool = False) -> Verified:
             first = start if first is None else first
             where = (f"{path}: chunk {index} (byte {at}, messages {(start - first) / 1e9:.3f} "
                      f"to {(end - first) / 1e9:.3f} s after the first chunk's)")
-            if crc == 0 or compression:
+            if crc == 0:
                 unverified += 1
-            elif len(records) != length:
+                at += _HEAD.size + n
+                continue
+            try:
+                records = uncompressed(compression, records, length)
+            except ValueError as exc:
+                raise Damaged(f"{where}: {exc}") from None
+            if len(records) != length:
                 raise Damaged(f"{where}: {len(records)} bytes of records, the header says "
                               f"{length}")
             elif zlib.crc32(records) != crc:
@@ -100,7 +203,33 @@ def _mcap(path: Path, unfinished: bool = False) -> Verified:
             else:
                 checked += 1
             at += _HEAD.size + n
-    return Verified(checked, unverified)
+        # then what the chunks' own CRCs do not cover (a chunk's damage is said as such)
+        sections = None if unfinished else _sections(f, path, size)
+    return Verified(checked, unverified, int(sections is not None and all(sections)))
+
+
+def _sections(f, path: Path, size: int) -> tuple:
+    """Check a finished file's data-section and summary CRCs: ``(data, summary)`` checked.
+
+    Every byte outside the chunks is covered so (a damaged schema, channel,
+    index or footer): each CRC that is not 0 must match; Damaged says which.
+    """
+    summary_start, data_end_at = _tail(f, path, size)
+    f.seek(data_end_at)
+    op, n, data_crc = _DATA_END_REC.unpack(f.read(_DATA_END_REC.size))
+    if op != _DATA_END or n != 4:
+        raise Damaged(f"{path}: no DataEnd record at byte {data_end_at}, where its footer "
+                      "says the data section ends (damaged, or cut and re-joined)")
+    if data_crc and _crc_of(f, 0, data_end_at) != data_crc:
+        raise Damaged(f"{path}: the data section's CRC (bytes 0 to {data_end_at}) does not "
+                      "match (damaged on disk?)")
+    f.seek(size - _TAIL + _FOOTER_REC.size - 4)
+    summary_crc = struct.unpack("<I", f.read(4))[0]
+    if summary_start and summary_crc and \
+            _crc_of(f, summary_start, size - len(MCAP_MAGIC) - 4) != summary_crc:
+        raise Damaged(f"{path}: the summary's CRC (bytes {summary_start} to the footer) does "
+                      "not match (a damaged index?)")
+    return bool(data_crc), bool(summary_start and summary_crc)
 
 
 def _sqlite3(path: Path) -> Verified:
@@ -142,5 +271,5 @@ def verify_bag(path, unfinished: bool = False) -> Verified:
     total = Verified(0, 0)
     for f in files:
         v = verify_file(f, unfinished)
-        total = Verified(total.checked + v.checked, total.unverified + v.unverified)
+        total = Verified(*(a + b for a, b in zip(total, v)))
     return total

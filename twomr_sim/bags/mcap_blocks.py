@@ -1,10 +1,11 @@
-"""The messages of an mcap file as blocks: one uncompressed chunk, its offsets per topic.
+"""The messages of an mcap file as blocks: one chunk (decompressed), its offsets per topic.
 
 Pure module (numpy, the standard library).  rosbags reads an mcap file
 message by message, in Python, at about 10 us a message, so an hour of a
 robot at 200 Hz on 16 topics (10.8 million messages) costs two minutes before
 any number is read.  A run's numbers need no message objects
-(:mod:`twomr_sim.bags.columns`): here each chunk is read as it lies on disk,
+(:mod:`twomr_sim.bags.columns`): here each chunk is read as it lies on disk
+(a zstd or lz4 chunk decompressed first, :func:`uncompressed`),
 and the positions of its message records come from the chunk's message
 indexes (MCAP spec: one ``MessageIndex`` record per channel after each
 chunk, ``(log_time, offset)`` pairs), gathered with numpy.  Every byte of the
@@ -16,7 +17,7 @@ not tile it is refused.  The chunk's CRC is checked when it has one.
 :func:`blocks` yields ``(topic, msgtype, buf, log_time, start, end)``:
 ``buf`` the chunk's records as uint8, the CDR bytes of each message at
 ``buf[start[i]:end[i]]``.  Raises :class:`Unsupported` for what this reader
-does not read (compressed chunks, a file that is not mcap): the caller reads
+does not read (messages outside chunks, a file that is not mcap): the caller reads
 the bag through rosbags instead.  Within a topic, messages come in file order;
 sorted stably by ``log_time`` they are in rosbags' order.
 """
@@ -30,7 +31,7 @@ import numpy as np
 
 from .recovery import MCAP_MAGIC
 
-__all__ = ["Unsupported", "blocks", "chunk_fields", "gather"]
+__all__ = ["COMPRESSIONS", "Unsupported", "blocks", "chunk_fields", "gather", "uncompressed"]
 
 _HEAD = struct.Struct("<BQ")                  # opcode, record length
 _CHUNK = struct.Struct("<QQQI")               # start, end, uncompressed size, crc
@@ -106,11 +107,36 @@ def chunk_fields(content: bytes) -> tuple:
     return start, end, size, crc, compression, records
 
 
+#: The chunk compressions a recorder writes (``--compression``; rosbag2's mcap names).
+COMPRESSIONS = ("zstd", "lz4")
+
+
+def uncompressed(compression: str, records, size: int) -> bytes:
+    """Return a chunk's records as they were before ``compression`` ("" for none).
+
+    zstd and lz4 go through rosbags' own decompressors (the library that reads the
+    bag); ValueError for another compression, data that does not decompress, or a
+    result whose length is not ``size`` [bytes], the chunk header's.
+    """
+    if not compression:
+        return records
+    from rosbags.rosbag2.storage_mcap import DECOMPRESSORS
+    if compression not in DECOMPRESSORS:
+        raise ValueError(f"a chunk compressed with {compression!r}, which rosbags does not "
+                         "read")
+    try:
+        raw = DECOMPRESSORS[compression](bytes(records), size)
+    except Exception as exc:      # each decompressor raises its own kind
+        raise ValueError(f"its {compression} data does not decompress ({exc})") from None
+    if len(raw) != size:
+        raise ValueError(f"{len(raw)} bytes decompressed, the chunk's header says {size}")
+    return raw
+
+
 def _chunk(content: bytes, indexes: list, names: _Names) -> tuple:
     """``(buf, channel, log_time, record start, record end)`` of each message of a chunk."""
     _start, _end, size, crc, compression, b = chunk_fields(content)
-    if compression:
-        raise Unsupported(f"{compression}-compressed chunks")
+    b = uncompressed(compression, b, size)
     n = len(b)
     if n != size:
         raise ValueError("a chunk shorter than its header says")

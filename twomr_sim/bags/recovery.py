@@ -1,7 +1,8 @@
 """Read what a killed recorder left: a bag folder without ``metadata.yaml``.
 
-Pure module (standard library only).  An mcap file is scanned record by
-record (schemas, channels and messages, inside uncompressed chunks) up to
+Pure module (standard library; a compressed chunk is opened by
+:func:`twomr_sim.bags.mcap_blocks.uncompressed`).  An mcap file is scanned record by
+record (schemas, channels and messages, inside its chunks) up to
 the first incomplete record; an sqlite3 file is read with SQL (every
 committed message, a hot journal rolled back on a copy).  Each yields
 ``(topic, msgtype, timestamp_ns, data)``.
@@ -13,6 +14,7 @@ import shutil
 import sqlite3
 import struct
 import tempfile
+import zlib
 from pathlib import Path
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
@@ -42,20 +44,41 @@ class _Buf:
         return self.take(self.u32()).decode()
 
 
-def _records(data: bytes):
-    """``(opcode, content)`` of each complete record; stops at a truncated one."""
-    b = _Buf(data)
+def _records(data: bytes, ends=None):
+    """``(opcode, content)`` of each complete record; stops at a truncated one.
+
+    ``ends`` (a list): gets the offset where the last complete record ended.
+    """
+    b, ok = _Buf(data), 0
     while True:
         try:
             op = b.take(1)[0]
             content = b.take(b.u64())
         except EOFError:
+            if ends is not None:
+                ends.append(ok)
             return
+        ok = b.i
         yield op, content
 
 
-def scan_mcap(path):
-    """Messages of an mcap file that may have no footer (writer killed)."""
+class Salvage:
+    """What a salvaging scan left out and what it used unchecked (:func:`scan_mcap`)."""
+
+    def __init__(self):
+        self.left_out = []      #: one phrase per chunk or tail left out
+        self.unchecked = 0      #: chunks used that carry no CRC (older recorders)
+
+
+def scan_mcap(path, salvage: Salvage | None = None):
+    """Messages of an mcap file that may have no footer (writer killed).
+
+    ``salvage`` (a :class:`Salvage`): a chunk whose CRC does not match its
+    records is skipped, and what was skipped (each such chunk, and the bytes
+    after the last complete record when the file does not end at its DataEnd)
+    is said in its ``left_out``; chunks without a CRC are used and counted.
+    Without it, chunks are not checked.
+    """
     data = Path(path).read_bytes()
     if not data.startswith(MCAP_MAGIC):
         raise ValueError(f"{path}: not an mcap file (bad magic)")
@@ -78,22 +101,45 @@ def scan_mcap(path):
                 topic, msgtype = channels[cid]
                 yield topic, msgtype, log_time, content[b.i:]
 
-    for op, content in _records(data[len(MCAP_MAGIC):]):
+    ends, index, first = [], 0, None
+    for op, content in _records(data[len(MCAP_MAGIC):], ends):
+        if op == 0x0F:                                  # DataEnd: the summary follows
+            return
         if op == 0x06:                                  # Chunk
+            index += 1
             b = _Buf(content)
-            b.u64(), b.u64(), b.u64(), b.u32()
+            start, end, size, crc = b.u64(), b.u64(), b.u64(), b.u32()
+            first = start if first is None else first
             compression = b.string()
-            if compression:
-                raise ValueError(f"{path}: compressed chunks ({compression}) cannot be "
-                                 "recovered")
             try:
                 inner = b.take(b.u64())
             except EOFError:
                 return
+            if compression:
+                from .mcap_blocks import uncompressed
+                try:
+                    inner = uncompressed(compression, inner, size)
+                except ValueError as exc:
+                    if salvage is None:
+                        raise ValueError(f"{path}: chunk {index}: {exc}") from None
+                    salvage.left_out.append(f"chunk {index}: {exc}")
+                    continue
+            if salvage is not None and not crc:
+                salvage.unchecked += 1
+            elif salvage is not None and zlib.crc32(inner) != crc:
+                salvage.left_out.append(
+                    f"chunk {index} (messages {(start - first) / 1e9:.3f} to "
+                    f"{(end - first) / 1e9:.3f} s after the first chunk's): its CRC does "
+                    "not match")
+                continue
             for iop, icontent in _records(inner):
                 yield from handle(iop, icontent)
         else:
             yield from handle(op, content)
+    at = len(MCAP_MAGIC) + ends[0]
+    if salvage is not None and at < len(data):
+        salvage.left_out.append(f"bytes {at} to {len(data)}: no complete record there "
+                                "(the file is cut short, or a record's length is damaged)")
 
 
 #: What sqlite keeps beside a database while a transaction is open: a recorder
@@ -143,11 +189,14 @@ def storage_file(folder):
     return files[0] if files else None
 
 
-def scan(folder):
-    """Messages of an unfinished bag folder, in time order."""
+def scan(folder, salvage: Salvage | None = None):
+    """Messages of an unfinished bag folder, in time order.
+
+    ``salvage``: (:func:`scan_mcap`): damaged chunks are skipped and said.
+    """
     f = storage_file(folder)
     if f is None:
         raise ValueError(f"{folder}: no metadata.yaml and no .mcap or .db3 file: not a bag")
-    msgs = list(scan_mcap(f) if f.suffix == ".mcap" else scan_sqlite3(f))
+    msgs = list(scan_mcap(f, salvage) if f.suffix == ".mcap" else scan_sqlite3(f))
     msgs.sort(key=lambda m: m[2])
     return f, msgs

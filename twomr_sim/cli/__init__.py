@@ -85,7 +85,8 @@ def main(argv=None) -> int:
             common.error(args.command, problem)
             return 2
     try:
-        with _signals_unwind():
+        from ..bags.bag_source import salvaging
+        with _signals_unwind(), salvaging(getattr(args, "salvage", False)):
             return args.func(args)
     except common.RunFailed as exc:
         common.error(args.command, exc)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from ..system.keystore import BRINGUP_ENCLAVES
 from . import common
-from .security import check_secure
+from .security import check_secure, written_for
 from .system_run import run_system
 
 NAME = "bringup"
@@ -56,12 +56,18 @@ def add_arguments(parser) -> None:
 
 def run(args) -> int:
     """Start the nodes, wait for the end, report the bag."""
-    security = check_secure(args.secure, args.namespace or "", BRINGUP_ENCLAVES) \
-        if args.secure else None
+    if common.compression_of(args) and not args.record:
+        raise common.UsageError(f"--compression {args.compression}: needs --record DIR (it "
+                                "compresses the bag's chunks)")
     extra = common.overrides_of(args, common.one_controller(args))
+    security = check_secure(args.secure, args.namespace or "", BRINGUP_ENCLAVES,
+                            written_for(common.params_of(args), extra, args.namespace,
+                                        args.lockstep, args.record is not None)) \
+        if args.secure else None
     rc, b = run_system("bringup", report_interrupted=True, params=common.params_of(args),
                        lockstep=args.lockstep, duration=args.duration, record=args.record,
-                       storage=args.storage, namespace=args.namespace or "", extra=extra,
+                       storage=args.storage, compression=common.compression_of(args),
+                       namespace=args.namespace or "", extra=extra,
                        stall_timeout=args.stall_timeout, foreign_check=args.foreign_check,
                        nodes=("trajectory_node", "controller_node") if args.driver else None,
                        security=security)

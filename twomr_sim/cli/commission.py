@@ -76,6 +76,9 @@ def add_arguments(parser) -> None:
                         "law on the same ones (plant_node.noise_seed, +1, ...; default: "
                         "%(default)s)")
     tune.add_verification_options(parser)
+    parser.add_argument("--compression", choices=("none", "zstd", "lz4"), default="none",
+                        help="--driver: compress the recorded runs' mcap chunks (as twomr "
+                        "bringup --record; default: %(default)s)")
     common.add_out(parser)
 
 
@@ -303,6 +306,7 @@ def _driver(args) -> int:
                   f"{duration:g} s")
             rc, _ = run_system("commission", quiet=True, params=list(r.params),
                                duration=duration, record=str(tmp / "bags" / r.label),
+                               compression=common.compression_of(args),
                                namespace=args.namespace or "",
                                extra={"controller_node": {"controller": r.law}},
                                nodes=("trajectory_node", "controller_node"))

@@ -231,6 +231,14 @@ def add_overrides(parser, example="controller_node.rho:=[4.0,4.0,6.0]") -> None:
                         f"{example} (repeatable; checked like the file, before any work)")
 
 
+def add_salvage(parser) -> None:
+    """Declare ``--salvage``: use a damaged bag's intact chunks, and say what was left out."""
+    parser.add_argument("--salvage", action="store_true",
+                        help="a damaged mcap bag (a chunk whose CRC fails, a file cut short) "
+                        "is refused by default (exit 1); with this, its intact chunks are "
+                        "used and what was left out is said (twomr_msgs_docs/reliability.md)")
+
+
 def overrides_of(args, controller=None) -> dict | None:
     """``-p`` items (and a controller) as ``{node: {name: value}}``; UsageError if malformed."""
     from ..system.plan import parse_param_override
@@ -258,9 +266,19 @@ def add_controllers(parser, default=None, one=False) -> None:
 
 
 def add_storage(parser) -> None:
-    """``--storage mcap|sqlite3``."""
+    """``--storage mcap|sqlite3`` and ``--compression zstd|lz4`` (mcap chunks)."""
     parser.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap",
                         help="bag storage (default: %(default)s)")
+    parser.add_argument("--compression", choices=("none", "zstd", "lz4"), default="none",
+                        help="compress the mcap bag's chunks, as rosbag2's mcap presets do "
+                        "(zstd: smaller, lz4: faster to write; indexes stay uncompressed, "
+                        "every reader of twomr reads both; default: %(default)s)")
+
+
+def compression_of(args) -> str | None:
+    """Return ``--compression`` as the recorder takes it: None for none."""
+    c = getattr(args, "compression", "none")
+    return None if c in (None, "none") else c
 
 
 #: Environment variable that sets the default of ``--foreign-check`` [s].
@@ -399,7 +417,8 @@ def error(command: str, message) -> None:
 
 __all__ = ["MAX_DURATION", "MAX_ROWS", "Parser", "RunFailed", "SIGNAL_STATUS", "UsageError",
            "add_controllers", "add_foreign_check", "add_namespace", "add_out", "add_overrides",
-           "add_params", "add_storage", "add_topic_options", "default_config", "duration",
-           "error", "existing_path", "name_list", "namespace", "non_empty", "number",
+           "add_params", "add_salvage", "add_storage", "add_topic_options", "compression_of",
+           "default_config", "duration", "error", "existing_path", "name_list", "namespace",
+           "non_empty", "number",
            "one_controller", "overrides_of", "params_label", "params_of", "positive", "share_dir",
            "signal_status", "text_out", "topic_names", "write_text_out"]

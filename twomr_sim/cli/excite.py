@@ -97,6 +97,7 @@ def run(args) -> int:
     _size(args, extra)
     rc, _ = run_system("excite", params=common.params_of(args), lockstep=args.simulate,
                        duration=traj["duration"], record=args.record, storage=args.storage,
+                       compression=common.compression_of(args),
                        namespace=args.namespace or "", extra=extra,
                        foreign_check=args.foreign_check,
                        nodes=None if args.simulate else ("trajectory_node", "controller_node"))

@@ -39,6 +39,7 @@ DESCRIPTION = (
 def add_arguments(parser) -> None:
     """Declare ``twomr identify``'s options."""
     parser.add_argument("bag", help="rosbag2 folder")
+    common.add_salvage(parser)
     parser.add_argument("--mass", type=common.positive("kg", 1e4), required=True,
                         help="the robot's mass [kg] (weigh it)")
     parser.add_argument("--inertia", type=common.positive("kg m^2", 1e4),

@@ -16,6 +16,7 @@ DESCRIPTION = ("Publish the messages of a bag (mcap or sqlite3) on their topics 
 def add_arguments(parser) -> None:
     """Declare ``twomr replay``'s options."""
     parser.add_argument("bag", metavar="BAG")
+    common.add_salvage(parser)
     parser.add_argument("--rate", type=common.positive("", 1000.0), default=1.0,
                         help="speed factor (default: 1)")
     parser.add_argument("--loop", action="store_true", help="start again at the end")
@@ -44,7 +45,7 @@ def run(args) -> int:
         raise common.UsageError(f"--start {args.start:g} --end {args.end:g}: expected an "
                                 "end after the start")
     try:
-        sent, topics, signal_name = replay_bag(
+        sent, topics, signal_name, verified = replay_bag(
             args.bag, args.topics, args.remap or (), args.namespace, rate=args.rate,
             loop=args.loop, start=args.start, end=args.end, clock=args.clock, wait=args.wait)
     except BagDamaged:
@@ -55,4 +56,6 @@ def run(args) -> int:
         raise common.UsageError(f"{args.bag}: corrupted ({exc})") from None
     print(f"replay: {sent} messages from {args.bag} on " + ", ".join(topics)
           + (f" (stopped by {signal_name})" if signal_name else ""))
+    if args.salvage:
+        print(f"replay: {verified}")
     return common.signal_status(signal_name)

@@ -20,6 +20,7 @@ DESCRIPTION = ("Read bags (mcap or sqlite3; written by twomr bringup --record or
 def add_arguments(parser) -> None:
     """Declare ``twomr report``'s options."""
     parser.add_argument("bags", nargs="+", metavar="BAG")
+    common.add_salvage(parser)
     common.add_out(parser)
     parser.add_argument("--labels", help="comma-separated names for the runs "
                         "(default: the controller recorded in each bag, else its folder name)")

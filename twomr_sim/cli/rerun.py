@@ -19,6 +19,7 @@ DESCRIPTION = ("Feed the bag's odometry and references into the controller core 
 def add_arguments(parser) -> None:
     """Declare ``twomr rerun``'s options."""
     parser.add_argument("bag", metavar="BAG")
+    common.add_salvage(parser)
     common.add_params(parser, default=False, what="params file (use it to try other gains "
                       "on recorded data)")
     common.add_overrides(parser, example="controller_node.rho:=[4.0,4.0,6.0]")

@@ -153,7 +153,7 @@ class Bringup:
 
     def __init__(self, params, lockstep=False, duration=None, record=None, storage="mcap",
                  namespace="", extra=None, quiet=False, stall_timeout=5.0, nodes=None,
-                 foreign_check=FOREIGN_CHECK, security=None):
+                 foreign_check=FOREIGN_CHECK, security=None, compression=None):
         ns = namespace.rstrip("/") if namespace not in ("", "/") else ""
         self.plan = plan(params, lockstep, duration, extra, namespace=ns)
         self.nodes = tuple(NODES) if nodes is None else tuple(nodes)
@@ -170,7 +170,7 @@ class Bringup:
         if security is not None:           # argv ends inside its --ros-args section
             self.cmds = {n: argv + ["--enclave", security.enclave(n)]
                          for n, argv in self.cmds.items()}
-        self.record, self.storage = record, storage
+        self.record, self.storage, self.compression = record, storage, compression
         self.node_name = f"twomr_bringup_{os.getpid()}"
         commands = self.scenario.controller["commands_topic"]
         if "plant_node" in self.nodes and self.scenario.plant["commands_topic"] != commands:
@@ -187,8 +187,13 @@ class Bringup:
                                      description=self.scenario.plant["publish_robot_description"],
                                      commands_topic=commands)
         if record is not None:
-            from .recorder import check_target
+            from .recorder import check_compression, check_target
+            check_compression(storage, compression)
             check_target(record)                         # refuse before anything runs
+        elif compression is not None:
+            from .recorder import RecordError
+            raise RecordError(f"--compression {compression}: needs --record DIR (it "
+                              "compresses the bag's chunks)")
         env = default_ros_env()
         self.processes = NodeProcesses(env if security is None else security.env(env), quiet)
         self.clock = SimClock(self.scenario.plant["step_period"])
@@ -252,7 +257,8 @@ class Bringup:
                 self.recorder = BagRecorder(self.node, self.record,
                                             sorted(self.topics.items()),
                                             self.storage,
-                                            bag_custom_data(self.plan, self.namespace), taps)
+                                            bag_custom_data(self.plan, self.namespace), taps,
+                                            self.compression)
         except Exception as exc:
             self.spin_error = exc
             return

@@ -20,8 +20,10 @@ import zlib
 from pathlib import Path
 
 from rclpy.qos import QoSProfile
-from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
+
+from ..bags.mcap_blocks import COMPRESSIONS
 
 STORAGE = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
 FLUSH_PERIOD = 1.0   # [s] wall: at most this much is lost if the recorder is SIGKILLed
@@ -61,6 +63,38 @@ def with_chunk_crcs(writer) -> bool:
         storage.bio.seek(end)
     storage.close_chunk = close_chunk_with_crc
     return True
+
+
+def check_compression(storage: str, compression: str | None) -> None:
+    """Refuse a compression the storage cannot take (RecordError), before anything is written.
+
+    mcap bags compress their chunks (``zstd`` or ``lz4``, what rosbag2's mcap
+    plugin writes with its ``zstd_fast`` / ``fastwrite`` presets); the indexes
+    and the summary stay as they are, so a reader still seeks by time.
+    """
+    if compression is None:
+        return
+    if compression not in COMPRESSIONS:
+        raise RecordError(f"--compression {compression}: expected one of "
+                          + ", ".join(COMPRESSIONS))
+    if storage != "mcap":
+        raise RecordError(f"--compression {compression}: compresses mcap chunks; use "
+                          f"--storage mcap (not {storage})")
+
+
+def compress_chunks_lz4(writer) -> None:
+    """Have rosbags' mcap storage ``writer`` compress its chunks with lz4 (its zstd: built in).
+
+    rosbags' own chunk compression is zstd; lz4 (the ``lz4`` package rosbags reads
+    with) takes its place in the same two attributes.  RecordError where this
+    rosbags lacks them.
+    """
+    import lz4.frame
+    storage = getattr(writer, "storage", None)
+    if not hasattr(storage, "compressor") or not hasattr(storage, "compression"):
+        raise RecordError("--compression lz4: this rosbags cannot be made to write lz4 "
+                          "chunks; use --compression zstd")
+    storage.compression, storage.compressor = "lz4", lz4.frame.compress
 
 
 def message_class(type_name: str):
@@ -105,11 +139,17 @@ class BagRecorder:
     without a second subscription.
     """
 
-    def __init__(self, node, path, topics, storage: str = "mcap", custom_data=None, taps=None):
+    def __init__(self, node, path, topics, storage: str = "mcap", custom_data=None, taps=None,
+                 compression: str | None = None):
         self.path = check_target(path)
+        check_compression(storage, compression)
         self.store = get_typestore(Stores.ROS2_JAZZY)
         self.writer = Writer(self.path, version=9, storage_plugin=STORAGE[storage])
+        if compression:
+            self.writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
         self.writer.open()
+        if compression == "lz4":
+            compress_chunks_lz4(self.writer)
         with_chunk_crcs(self.writer)
         for key, value in (custom_data or {}).items():
             self.writer.set_custom_data(key, value)
@@ -168,3 +208,6 @@ class BagRecorder:
         if not self.closed:
             self.closed = True
             self.writer.close()
+            from ..bags.integrity import seal_mcap
+            for f in sorted(self.path.glob("*.mcap")):
+                seal_mcap(f)      # the data section's and summary's CRCs (rosbags: 0)

@@ -91,6 +91,17 @@ def open_bag(path, topics=None, namespace=None):
     return bag, sorted(topics)
 
 
+def settle_time(discovered_in: float) -> float:
+    """[s] to wait, once our writers see every reader, before the first message.
+
+    Discovery is one exchange seen from both ends: a reader's process learns of
+    our writers about as late as we learned of it (``discovered_in`` [s], from our
+    publishers' creation), and later still when its process is the busier one;
+    so as long again, and at least :data:`~twomr_sim.ros.session.MATCH_SETTLE`.
+    """
+    return max(MATCH_SETTLE, float(discovered_in))
+
+
 def replay(node, bag, topics, rate=1.0, loop=False, start=None, end=None, clock=False,
            remaps=None, should_stop=lambda: False, qos_depth=1000, wait=2.0) -> int:
     """Publish until the end (or ``should_stop()``); returns the number of messages sent.
@@ -107,14 +118,16 @@ def replay(node, bag, topics, rate=1.0, loop=False, start=None, end=None, clock=
     pubs = {t: node.create_publisher(message_class(bag.topics[t]), remaps.get(t, t),
                                      QoSProfile(depth=qos_depth)) for t in topics}
     clock_pub = node.create_publisher(Clock, "/clock", 10) if clock else None
-    deadline = time.monotonic() + wait
+    began = time.monotonic()
+    deadline = began + wait
     while time.monotonic() < deadline and not should_stop() and \
             any(p.get_subscription_count() == 0 for p in pubs.values()):
         time.sleep(0.05)
     if any(p.get_subscription_count() > 0 for p in pubs.values()):
         # our writers see the readers; the readers learn of our writers in the same
-        # exchange a moment later, and a volatile reader drops what came before that
-        time.sleep(MATCH_SETTLE)
+        # exchange, later on a busy machine (a volatile reader drops what came before
+        # that): as long again as our side took, and never less than MATCH_SETTLE
+        time.sleep(settle_time(time.monotonic() - began))
     t_begin = bag.start_time + int((start or 0.0) * 1e9)
     t_stop = bag.start_time + int(end * 1e9) if end is not None else None
     sent = 0
@@ -147,8 +160,9 @@ def replay(node, bag, topics, rate=1.0, loop=False, start=None, end=None, clock=
 def replay_bag(path, topics=None, remaps=(), namespace=None, **options) -> tuple:
     """``twomr replay``: open the bag, publish it from a node of its own.
 
-    Returns ``(sent, topics, signal)``: ``signal`` is the name of the signal
-    that stopped it (``"SIGINT"``, ``"SIGTERM"``), or None when it ran out.
+    Returns ``(sent, topics, signal, verified)``: ``signal`` is the name of the
+    signal that stopped it (``"SIGINT"``, ``"SIGTERM"``), or None when it ran
+    out; ``verified`` what the bag's checks said (a salvage: what it left out).
 
     ``remaps``: ``OLD:=NEW`` strings; ``options`` go to :func:`replay`.
     Ctrl-C / SIGTERM stop it cleanly.  Raises :class:`BagError` or ValueError
@@ -173,4 +187,5 @@ def replay_bag(path, topics=None, remaps=(), namespace=None, **options) -> tuple
                           **options)
     finally:
         bag.close()
-    return sent, sorted({remap.get(t, t) for t in names}), stop[0] if stop else None
+    return sent, sorted({remap.get(t, t) for t in names}), stop[0] if stop else None, \
+        bag.verified.describe()
