@@ -318,7 +318,7 @@ def test_the_dead_man_is_judged_by_what_the_driver_says_it_applied():
     c = dead_man_check(samples, 10.0, moving, 0.3, held)
     assert not c.ok and "never went to 0 V" in c.detail, c
     c = dead_man_check(samples, 10.0, moving, 0.3, (), unbidden=0.05)
-    assert not c.ok and "cannot tell" in c.detail and "must apply" not in c.detail, c
+    assert c.ok is None and "cannot tell" in c.detail and "must apply" not in c.detail, c
     c = dead_man_check(samples, 10.0, moving, 0.3, (), unbidden=0.001)
     assert not c.ok and "the driver must apply 0 V" in c.detail, c
     stops = _stream(10.0, 10.1, 0.1) + _stream(10.1, 11.5, 0.0)
@@ -333,3 +333,61 @@ def test_check_driver_judges_the_stop_of_a_pushed_plant_by_its_applied_voltages(
                                       "disturbance_omega:=0.0"])
     line = next(ln for ln in r.stdout.splitlines() if ln.startswith("dead-man"))
     assert " pass " in line and "by its applied_voltages" in line, r.stdout
+    # and nothing is blamed on the driver: what the force spoils is not judged (exit 3)
+    assert r.returncode in (0, 3) and "result: FAIL" not in r.stdout, r.stdout
+
+
+def _protocol(response, unbidden_at=lambda t: np.zeros(3), dt=0.005):
+    """Samples and phases of check-driver's sequence on a synthetic base.
+
+    ``response(u)``: the steady twist a push ``u`` gives; ``unbidden_at(t)``: the twist
+    the base has with no command at time t (an outside force), added everywhere.
+    """
+    V, pulse, rest = 4.0, 1.0, 0.5
+    seq = [("stream", (0.0, 0.0, 0.0), 2.0)]
+    for name, u in (("wheel 1", (V, 0, 0)), ("wheel 2", (0, V, 0)), ("wheel 3", (0, 0, V)),
+                    ("combination a", (V, V, V)), ("combination b", (V, -V, 0))):
+        seq += [(name, u, pulse), (name + " rest", (0.0, 0.0, 0.0), rest)]
+    seq += [("dead-man push", (V, V, V), pulse), ("dead-man silence", None, 1.5)]
+    phases, samples, t = {}, [], 100.0
+    for name, u, length in seq:
+        phases[name] = (t, t + length)
+        for k in range(int(round(length / dt))):
+            tk = t + k * dt
+            tw = np.zeros(3) if u is None or not any(u) else np.asarray(response(u), float)
+            samples.append({"rx": tk, "stamp": int(tk * 1e9), "twist": tw + unbidden_at(tk),
+                            "pose": (0.0, 0.0, 0.0), "frame": "odom", "child": "base_link"})
+        t += length
+    return samples, phases, phases["dead-man push"][1]
+
+
+def test_an_outside_force_makes_failed_motion_checks_not_judged_never_a_fault():
+    """A base pushed by an outside force (its motion with no command in the rests) whose
+    pushes do not add up: the motion checks are not judged (n/j), never FAIL; a steady
+    force on a linear base is judged against the rests and passes; the same broken
+    superposition without any outside force is a FAIL, as before."""
+    from twomr_sim.commissioning.checks import failed, unjudged
+    from twomr_control.parameters.config import load_scenario
+    opts = driver_check.options_from(load_scenario(PAPER_CONFIG).controller, "odom",
+                                     "wheel_voltages", 4.0, 1.0, 5.0, 0.3,
+                                     ("odom", "base_link"))
+    from twomr_control.robot.kinematics import layout_jacobian
+    J = np.asarray(layout_jacobian(opts.layout), float)
+    linear = lambda u: 0.05 * np.linalg.pinv(J) @ np.asarray(u, float)   # noqa: E731
+    broken = lambda u: linear(u) * (2.0 if sum(1 for x in u if x) > 1 else 1.0)  # noqa: E731
+    steady = lambda t: np.array([0.0, 0.0, 0.02])                         # noqa: E731
+    varying = lambda t: np.array([0.0, 0.0, 0.3 * np.cos(t)])             # noqa: E731
+
+    def analyse(response, unbidden_at=lambda t: np.zeros(3)):
+        samples, phases, t_last = _protocol(response, unbidden_at)
+        return driver_check.analyse(samples, phases, opts, t_last)
+
+    names = {c.name: c for c in analyse(linear, steady)}
+    assert not failed(names.values()) and not unjudged(names.values()), names
+    assert "judged against the motion with no command" in names["wiring"].detail
+    checks = analyse(broken, varying)
+    assert not failed(checks) and unjudged(checks), checks
+    assert all("outside force" in c.detail for c in checks if c.ok is None)
+    checks = analyse(broken)
+    assert [n for n in failed(checks) if n.startswith("combination")] == [
+        "combination [4.0, 4.0, 4.0] V", "combination [4.0, -4.0, 0.0] V"], checks

@@ -8,6 +8,7 @@ from twomr_control.parameters.config import load_scenario
 from twomr_control.contracts.interfaces import frame_ids
 
 from ..commissioning.busy_machine import judged_busy
+from ..commissioning.checks import failed, unjudged
 from ..commissioning.driver_check import format_table, options_from
 from . import common
 from .security import check_secure, written_for
@@ -95,11 +96,16 @@ def run(args) -> int:
     print(f"check-driver: {opts.odom_topic} / {opts.voltage_topic}, test voltage "
           f"{opts.volts:g} V, layout of {common.params_label(files)}")
     print(format_table(checks))
-    failed = [ch.name for ch in checks if not ch.ok]
+    bad, open_ = failed(checks), unjudged(checks)
     if judged_busy(checks, busy):
         # a starved test (or driver) makes pushes short and stops late: not a wiring fault
-        print("result: TOO BUSY TO JUDGE (" + ", ".join(failed) + " not judged): " + busy
-              + "; run it again with the machine less loaded")
+        print("result: TOO BUSY TO JUDGE (" + ", ".join(bad + open_) + " not judged): "
+              + busy + "; run it again with the machine less loaded")
         return BUSY
-    print("result: " + ("PASS" if not failed else "FAIL (" + ", ".join(failed) + ")"))
-    return 1 if failed else 0
+    if not bad and open_:
+        print("result: NOT JUDGED (" + ", ".join(open_) + "): the base moved with no "
+              "command while it was tested, so the data cannot tell an outside force from a "
+              "fault; run it again with the base untouched, on level ground")
+        return BUSY
+    print("result: " + ("PASS" if not bad else "FAIL (" + ", ".join(bad) + ")"))
+    return 1 if bad else 0

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .checks import failed, unjudged
+
 __all__ = ["BUSY_CPU", "BUSY_RECEIVE_GAP", "BUSY_SEND_GAP", "BUSY_STAMP_PERIODS",
            "JUDGED_PHASES", "LOAD_SENSITIVE", "busy_verdict", "cpu_busy_fraction",
            "judged_busy", "proc_stat_times"]
@@ -42,9 +44,9 @@ LOAD_SENSITIVE = ("odometry rate", "stamp jitter", "wheel ", "wiring", "layout f
 
 def judged_busy(checks, busy: str | None) -> bool:
     """Tell whether the failed ``checks`` are all ones that ``busy`` (a verdict) explains."""
-    failed = [c.name for c in checks if not c.ok]
-    return busy is not None and bool(failed) and all(
-        n.startswith(LOAD_SENSITIVE) for n in failed)
+    names = failed(checks) + unjudged(checks)
+    return busy is not None and bool(names) and all(
+        n.startswith(LOAD_SENSITIVE) for n in names)
 
 
 def cpu_busy_fraction(before: tuple, after: tuple) -> float | None:

@@ -43,7 +43,7 @@ def dead_man_check(samples, t_last_command: float, moving: np.ndarray, limit: fl
     pushed) and stayed below.  ``unbidden``: the largest twist norm the base
     showed with no command, in the rest phases; when the base still moves and it
     moved unbidden too, the motion cannot tell a held voltage from an outside
-    force, and the check says so instead of blaming the driver.
+    force, and the check is not judged (``ok`` None) instead of blaming the driver.
     """
     ref = float(np.linalg.norm(moving))
     after = [s for s in samples if s["rx"] >= t_last_command]
@@ -66,7 +66,7 @@ def dead_man_check(samples, t_last_command: float, moving: np.ndarray, limit: fl
     if stop_t is None:
         still = f"still moving {after[-1]['rx'] - t_last_command:.2f} s after the last command"
         if unbidden >= 0.2 * ref:
-            return Check("dead-man", False, (
+            return Check("dead-man", None, (
                 f"{still}, but it also moved with no command in the rest phases (|twist| up "
                 f"to {unbidden:.3g}, {100 * unbidden / ref:.0f} % of a push): an outside force "
                 "would do the same, so the motion cannot tell whether the driver applied 0 V; "

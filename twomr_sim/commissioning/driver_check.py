@@ -125,6 +125,42 @@ def steady_twist(samples, t0: float, t1: float, settle: float = 0.5) -> np.ndarr
     return np.mean(tw, axis=0) if tw else None
 
 
+#: Motion with no command in the rests above this share of a single push [-] makes a
+#: failed motion check unjudgeable: an outside force (or coasting) acts.
+UNBIDDEN_SHARE = 0.05
+
+
+def unbidden_twist(samples, phases: dict, name: str) -> np.ndarray:
+    """Return the twist the base would have had in push ``name`` with no command.
+
+    [m/s, m/s, rad/s].
+
+    A push is judged by what it adds: a base that moves with no command (still
+    coasting, on a slope, pushed by a person or a scripted disturbance) moves so
+    under the push too.  That motion is the steady twist of the 0-V phases
+    before and after the push (``phases`` in the order they ran), taken at the
+    push's steady window by a straight line between the two, so a force that
+    changes slowly is followed; zero when no 0-V phase has odometry.
+    """
+    names = list(phases)
+    i = names.index(name)
+    points = []
+    for j in (i - 1, i + 1):
+        if 0 <= j < len(names) and (names[j] == "stream" or names[j].endswith(" rest")):
+            t0, t1 = phases[names[j]]
+            tw = steady_twist(samples, t0, t1)
+            if tw is not None:
+                points.append((t0 + 0.75 * (t1 - t0), tw))
+    if not points:
+        return np.zeros(3)
+    if len(points) == 1:
+        return points[0][1]
+    (ta, a), (tb, b) = points
+    t0, t1 = phases[name]
+    t = t0 + 0.75 * (t1 - t0)                   # the middle of steady_twist's window
+    return a + (b - a) * (t - ta) / (tb - ta)
+
+
 def response_matrix(responses, volts: float) -> np.ndarray:
     """``R``: twist per volt [(m/s)/V ...], column i from the push of wheel i alone."""
     return np.column_stack([np.asarray(r, float) / volts for r in responses])
@@ -353,17 +389,43 @@ def analyse(samples, phases, opts: Options, t_last_command: float, applied=()) -
                            stamps_of=samples)
     rest = np.array([s["twist"] for s in during("stream")] or [[0.0, 0.0, 0.0]])
     floor = 10.0 * float(np.linalg.norm(rest.std(axis=0))) / np.sqrt(max(len(rest), 1)) + 1e-7
+    pushes = {"wheel 1": (opts.volts, 0.0, 0.0), "wheel 2": (0.0, opts.volts, 0.0),
+              "wheel 3": (0.0, 0.0, opts.volts), "combination a": (opts.volts,) * 3,
+              "combination b": (opts.volts, -opts.volts, 0.0)}
+    pushed = {}                 # each push's steady twist less the motion with no command
+    for name in pushes:
+        tw = steady_twist(samples, *phases[name])
+        pushed[name] = None if tw is None else tw - unbidden_twist(samples, phases, name)
+    rests = [during(name) for name in phases if name.endswith(" rest")]
+    unbidden = unbidden_motion(rests)
+    sizes = [float(np.linalg.norm(pushed[f"wheel {i + 1}"])) for i in range(3)
+             if pushed[f"wheel {i + 1}"] is not None]
+    # motion with no command beside the pushes: an outside force (a slope, a person, a
+    # scripted disturbance), or a base still coasting when a rest ends; friction that
+    # holds the base at 0 V lets such a force act in full once the wheels turn, so the
+    # pushes' motion then says nothing sure about the wiring
+    typical = float(np.median(sizes)) if sizes else 0.0
+    forced = unbidden > max(floor, UNBIDDEN_SHARE * typical)
+    why = (f"the base moved with no command in the rests (|twist| up to {unbidden:.2e}"
+           + (f", {100 * unbidden / typical:.0f} % of a single push" if typical else "")
+           + "): an outside force, or a base still coasting (a longer --pulse gives longer "
+           "rests), would do the same, so the motion cannot judge this")
+
+    def judged(c: Check) -> Check:
+        """Return ``c``, or not judged when it failed while the base moved unbidden."""
+        return Check(c.name, None, f"not judged: {c.detail}; {why}") \
+            if forced and c.ok is not None and not c.ok else c
+
     resp, moved = [], True
     for i in range(3):
-        t0, t1 = phases[f"wheel {i + 1}"]
-        tw = steady_twist(samples, t0, t1)
+        tw = pushed[f"wheel {i + 1}"]
         ok = tw is not None and float(np.linalg.norm(tw)) > floor
         moved &= ok
         resp.append(tw if tw is not None else np.zeros(3))
-        checks.append(Check(f"wheel {i + 1} moves", ok, (
+        checks.append(judged(Check(f"wheel {i + 1} moves", ok, (
             f"{opts.volts:g} V alone: twist [{tw[0]:.2e}, {tw[1]:.2e}, {tw[2]:.2e}]" if ok else
             f"no measurable motion at {opts.volts:g} V (|twist| below {floor:.1e}): raise "
-            "--volts, or check that the driver applies the voltages")))
+            "--volts, or check that the driver applies the voltages"))))
     if moved:
         R = response_matrix(resp, opts.volts)
         L = opts.layout
@@ -373,27 +435,31 @@ def analyse(samples, phases, opts: Options, t_last_command: float, applied=()) -
             "; ".join(d["faults"]) + ". Likely fix: " + "; ".join(d["fixes"]) + (
                 " (the test cannot tell it from: " + " / ".join(d["alternatives"]) + ")"
                 if d["alternatives"] else "")
-        checks.append(Check("wiring", d["ok"], detail))
+        if unbidden > floor:
+            detail += (f"; each push judged against the motion with no command around it "
+                       f"(|twist| up to {unbidden:.2e} at 0 V)")
+        checks.append(judged(Check("wiring", d["ok"], detail)))
         dist = [x if x > 0 else L["r_o"] for x in L["wheel_distances"]]
-        checks.append(layout_check(d["layout"], L["wheel_angles"], dist, L["wheel_signs"]))
-        for name, u in (("combination a", (opts.volts,) * 3),
-                        ("combination b", (opts.volts, -opts.volts, 0.0))):
-            t0, t1 = phases[name]
-            tw = steady_twist(samples, t0, t1)
-            checks.append(superposition_check(R, u, tw) if tw is not None else
+        checks.append(judged(layout_check(d["layout"], L["wheel_angles"], dist,
+                                          L["wheel_signs"])))
+        for name in ("combination a", "combination b"):
+            u, tw = pushes[name], pushed[name]
+            checks.append(judged(superposition_check(R, u, tw)) if tw is not None else
                           Check(f"combination {list(u)} V", False, "no odometry"))
     else:
-        checks.append(Check("wiring", False, "not judged: a wheel did not move"))
+        checks.append(Check("wiring", None if forced else False,
+                            "not judged: a wheel did not move" + (f"; {why}" if forced
+                                                                  else "")))
     t0, t1 = phases["dead-man push"]
     moving = steady_twist(samples, t0, t1)
-    rests = [during(name) for name in phases if name.endswith(" rest")]
     checks.append(dead_man_check(samples, t_last_command,
                                  moving if moving is not None else np.zeros(3),
-                                 opts.dead_man_limit, applied, unbidden_motion(rests)))
+                                 opts.dead_man_limit, applied, unbidden))
     return checks
 
 
 __all__ = ["Check", "JOINT_STATES", "NothingAnswers", "ODOM_AXES", "Options", "TWO_PI",
+           "UNBIDDEN_SHARE",
            "analyse", "dead_man_check", "diagnose_wiring", "fit_layout", "format_table",
            "joint_key", "layout_check", "options_from", "response_matrix", "stamp_check",
-           "steady_twist", "stream_checks", "superposition_check"]
+           "steady_twist", "stream_checks", "superposition_check", "unbidden_twist"]
