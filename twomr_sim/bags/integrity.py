@@ -1,8 +1,8 @@
 """What a bag offers to prove itself: each mcap chunk's CRC-32, sqlite3's integrity check.
 
 Pure module (standard library; the chunk's fields read by
-:func:`twomr_sim.bags.mcap_blocks.chunk_fields`, compressed chunks opened by its
-:func:`~twomr_sim.bags.mcap_blocks.uncompressed`).  A bag damaged on disk (a bad sector, a copy
+:func:`twomr_sim.bags.mcap_blocks.chunk_fields`, compressed chunks opened by
+:func:`twomr_sim.bags.recovery.uncompressed`).  A bag damaged on disk (a bad sector, a copy
 cut short, a partial write) still decodes where the damage falls inside a
 message's payload; only a checksum tells it from a good one.  The recorder
 writes every mcap chunk's CRC (:func:`twomr_sim.ros.recorder`); this checks
@@ -26,8 +26,8 @@ import zlib
 from pathlib import Path
 from typing import NamedTuple
 
-from .mcap_blocks import chunk_fields, uncompressed
-from .recovery import MCAP_MAGIC
+from .mcap_blocks import chunk_fields
+from .recovery import MCAP_MAGIC, uncompressed
 
 __all__ = ["Damaged", "Salvaged", "Verified", "seal_mcap", "verify_file", "verify_bag"]
 

@@ -5,7 +5,8 @@ message by message, in Python, at about 10 us a message, so an hour of a
 robot at 200 Hz on 16 topics (10.8 million messages) costs two minutes before
 any number is read.  A run's numbers need no message objects
 (:mod:`twomr_sim.bags.columns`): here each chunk is read as it lies on disk
-(a zstd or lz4 chunk decompressed first, :func:`uncompressed`),
+(a zstd or lz4 chunk decompressed first,
+:func:`twomr_sim.bags.recovery.uncompressed`),
 and the positions of its message records come from the chunk's message
 indexes (MCAP spec: one ``MessageIndex`` record per channel after each
 chunk, ``(log_time, offset)`` pairs), gathered with numpy.  Every byte of the
@@ -29,9 +30,9 @@ import zlib
 
 import numpy as np
 
-from .recovery import MCAP_MAGIC
+from .recovery import MCAP_MAGIC, uncompressed
 
-__all__ = ["COMPRESSIONS", "Unsupported", "blocks", "chunk_fields", "gather", "uncompressed"]
+__all__ = ["Unsupported", "blocks", "chunk_fields", "gather"]
 
 _HEAD = struct.Struct("<BQ")                  # opcode, record length
 _CHUNK = struct.Struct("<QQQI")               # start, end, uncompressed size, crc
@@ -105,32 +106,6 @@ def chunk_fields(content: bytes) -> tuple:
     if len(records) != n:
         raise ValueError("a chunk's records overrun the chunk (a damaged length)")
     return start, end, size, crc, compression, records
-
-
-#: The chunk compressions a recorder writes (``--compression``; rosbag2's mcap names).
-COMPRESSIONS = ("zstd", "lz4")
-
-
-def uncompressed(compression: str, records, size: int) -> bytes:
-    """Return a chunk's records as they were before ``compression`` ("" for none).
-
-    zstd and lz4 go through rosbags' own decompressors (the library that reads the
-    bag); ValueError for another compression, data that does not decompress, or a
-    result whose length is not ``size`` [bytes], the chunk header's.
-    """
-    if not compression:
-        return records
-    from rosbags.rosbag2.storage_mcap import DECOMPRESSORS
-    if compression not in DECOMPRESSORS:
-        raise ValueError(f"a chunk compressed with {compression!r}, which rosbags does not "
-                         "read")
-    try:
-        raw = DECOMPRESSORS[compression](bytes(records), size)
-    except Exception as exc:      # each decompressor raises its own kind
-        raise ValueError(f"its {compression} data does not decompress ({exc})") from None
-    if len(raw) != size:
-        raise ValueError(f"{len(raw)} bytes decompressed, the chunk's header says {size}")
-    return raw
 
 
 def _chunk(content: bytes, indexes: list, names: _Names) -> tuple:

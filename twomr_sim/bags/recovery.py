@@ -1,11 +1,11 @@
 """Read what a killed recorder left: a bag folder without ``metadata.yaml``.
 
 Pure module (standard library; a compressed chunk is opened by
-:func:`twomr_sim.bags.mcap_blocks.uncompressed`).  An mcap file is scanned record by
-record (schemas, channels and messages, inside its chunks) up to
-the first incomplete record; an sqlite3 file is read with SQL (every
-committed message, a hot journal rolled back on a copy).  Each yields
-``(topic, msgtype, timestamp_ns, data)``.
+:func:`uncompressed` with rosbags' decompressors, which every reader here
+uses).  An mcap file is scanned record by record (schemas, channels and
+messages, inside its chunks) up to the first incomplete record; an sqlite3
+file is read with SQL (every committed message, a hot journal rolled back on
+a copy).  Each yields ``(topic, msgtype, timestamp_ns, data)``.
 """
 
 from __future__ import annotations
@@ -18,6 +18,32 @@ import zlib
 from pathlib import Path
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+
+#: The chunk compressions a recorder writes (``--compression``; rosbag2's mcap names).
+COMPRESSIONS = ("zstd", "lz4")
+
+
+def uncompressed(compression: str, records, size: int) -> bytes:
+    """Return a chunk's records as they were before ``compression`` ("" for none).
+
+    zstd and lz4 go through rosbags' own decompressors (the library that reads the
+    bag); ValueError for another compression, data that does not decompress, or a
+    result whose length is not ``size`` [bytes], the chunk header's.
+    """
+    if not compression:
+        return records
+    from rosbags.rosbag2.storage_mcap import DECOMPRESSORS
+    if compression not in DECOMPRESSORS:
+        raise ValueError(f"a chunk compressed with {compression!r}, which rosbags does not "
+                         "read")
+    try:
+        raw = DECOMPRESSORS[compression](bytes(records), size)
+    except Exception as exc:      # each decompressor raises its own kind
+        raise ValueError(f"its {compression} data does not decompress ({exc})") from None
+    if len(raw) != size:
+        raise ValueError(f"{len(raw)} bytes decompressed, the chunk's header says {size}")
+    return raw
 
 
 class _Buf:
@@ -116,7 +142,6 @@ def scan_mcap(path, salvage: Salvage | None = None):
             except EOFError:
                 return
             if compression:
-                from .mcap_blocks import uncompressed
                 try:
                     inner = uncompressed(compression, inner, size)
                 except ValueError as exc:

@@ -23,7 +23,7 @@ from rclpy.qos import QoSProfile
 from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
-from ..bags.mcap_blocks import COMPRESSIONS
+from ..bags.recovery import COMPRESSIONS
 
 STORAGE = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
 FLUSH_PERIOD = 1.0   # [s] wall: at most this much is lost if the recorder is SIGKILLed
