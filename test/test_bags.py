@@ -933,3 +933,30 @@ def test_a_zstd_bag_reads_with_the_same_numbers_and_lz4_too(lockstep_bag, tmp_pa
         assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
         assert "--compression zstd" in r.stderr
     assert not (tmp_path / "s").exists()
+
+
+def test_replay_salvage_publishes_only_intact_chunks_and_says_what_it_left_out(
+        lockstep_bag, tmp_path):
+    """One chunk of a recorded bag damaged: replay refuses it (exit 1, nothing published);
+    with --salvage it publishes the other chunks' messages only and says which it left
+    out."""
+    import shutil
+    from twomr_sim.bags.bag_source import BagSource
+    copy = tmp_path / "damaged"
+    shutil.copytree(lockstep_bag, copy)
+    target = next(copy.glob("*.mcap"))
+    spans = _chunk_spans(target)
+    data = bytearray(target.read_bytes())
+    _, _, lo, hi = spans[len(spans) // 2]
+    data[(lo + hi) // 2] ^= 0x04
+    target.write_bytes(bytes(data))
+    src = BagSource(lockstep_bag)
+    total = sum(1 for _ in src.messages(set(src.topics)))
+    src.close()
+    r = twomr("replay", copy, "--wait", "0", "--rate", "100")
+    assert r.returncode == 1 and "--salvage" in r.stderr and "replay:" not in r.stdout
+    r = twomr("replay", copy, "--wait", "0", "--rate", "100", "--salvage")
+    assert r.returncode == 0, r.stderr
+    sent = int(re.search(r"replay: (\d+) messages", r.stdout).group(1))
+    assert 0 < sent < total, (sent, total)
+    assert f"chunk {len(spans) // 2 + 1} " in r.stdout and "CRC does not match" in r.stdout
