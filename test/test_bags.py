@@ -960,3 +960,49 @@ def test_replay_salvage_publishes_only_intact_chunks_and_says_what_it_left_out(
     sent = int(re.search(r"replay: (\d+) messages", r.stdout).group(1))
     assert 0 < sent < total, (sent, total)
     assert f"chunk {len(spans) // 2 + 1} " in r.stdout and "CRC does not match" in r.stdout
+
+
+def test_an_sqlite3_bag_proves_its_messages_too(tmp_path):
+    """sqlite's own check covers the file's structure, not the bytes inside a message: the
+    recorder stores each topic's message CRC in metadata.yaml and every reader checks it.
+    30 random damages of a recorded sqlite3 bag (8 random bytes or a flipped bit): each is
+    refused, or (damage where sqlite keeps no message) reads the very same messages."""
+    import shutil
+    from twomr_sim.bags.bag_source import BagError, BagSource
+    from twomr_sim.bags.integrity import MESSAGES_CRC
+    bag = tmp_path / "sq"
+    r = twomr("bringup", "--lockstep", "--duration", "2.0", "--params", PAPER_CONFIG,
+              "--storage", "sqlite3", "--record", bag)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert MESSAGES_CRC in (bag / "metadata.yaml").read_text()
+
+    def messages(path):
+        src = BagSource(path)
+        try:
+            return src.verified.describe(), list(src.messages(set(src.topics)))
+        finally:
+            src.close()
+    said, good = messages(bag)
+    assert "every message against the CRCs the recorder stored" in said, said
+    db = next(bag.glob("*.db3"))
+    data = db.read_bytes()
+    copy = tmp_path / "damaged"
+    shutil.copytree(bag, copy)
+    target = next(copy.glob("*.db3"))
+    rng = np.random.default_rng(3)
+    refused = 0
+    for k in range(30):
+        b = bytearray(data)
+        at = int(rng.integers(len(b) - 8))
+        if k % 2:
+            b[at:at + 8] = rng.integers(0, 256, 8, dtype=np.uint8).tobytes()
+        else:
+            b[at] ^= 1 << int(rng.integers(8))
+        target.write_bytes(bytes(b))
+        try:
+            _, got = messages(copy)
+        except BagError:
+            refused += 1
+            continue
+        assert got == good, (k, at)               # never silent wrong data
+    assert refused >= 10, refused

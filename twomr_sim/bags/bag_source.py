@@ -67,6 +67,20 @@ def custom_data(path) -> dict:
     return {str(k): str(v) for k, v in data.items()}
 
 
+def _messages_crc(path) -> dict | None:
+    """Return the message CRCs an sqlite3 bag's recorder stored (integrity.MESSAGES_CRC)."""
+    import json
+    from .integrity import MESSAGES_CRC
+    text = custom_data(path).get(MESSAGES_CRC) if Path(path).is_dir() else None
+    if text is None:
+        return None
+    try:
+        return {str(k): (int(v[0]), int(v[1])) for k, v in json.loads(text).items()}
+    except (ValueError, TypeError, IndexError, AttributeError):
+        raise BagDamaged(f"{path}/metadata.yaml: its {MESSAGES_CRC} is not the recorder's "
+                         "JSON (damaged?)") from None
+
+
 def stored_scenario(path, meta: dict | None = None):
     """Return the scenario a twomr bag was recorded with (params file, overrides), or None.
 
@@ -145,7 +159,8 @@ class BagSource:
             #: what the storage's checksums said (:class:`~twomr_sim.bags.integrity.Verified`,
             #: or :class:`~twomr_sim.bags.integrity.Salvaged`)
             self.verified = Salvaged(tuple(self.salvage.left_out), self.salvage.unchecked) \
-                if self.salvage is not None else verify_bag(path, unfinished=self.recovered)
+                if self.salvage is not None else verify_bag(
+                    path, unfinished=self.recovered, messages_crc=_messages_crc(path))
         except Damaged as exc:
             self.close()
             self._reader = None

@@ -15,7 +15,10 @@ finished file must end in its footer and magic, so a copy cut short is
 damage.  Chunks whose CRC is 0 (older bags, other recorders) cannot be
 verified and are counted as such; a compressed chunk (zstd, lz4) is
 decompressed and its records checked.  A sqlite3 bag is checked with
-``PRAGMA quick_check``.
+``PRAGMA integrity_check`` (quick_check's pages and records, and every index
+against its table: a reader that orders by time reads the timestamp index) and,
+where the recorder stored them (:data:`MESSAGES_CRC`),
+every message against its topic's CRC.
 """
 
 from __future__ import annotations
@@ -29,7 +32,8 @@ from typing import NamedTuple
 from .mcap_blocks import chunk_fields
 from .recovery import MCAP_MAGIC, uncompressed
 
-__all__ = ["Damaged", "Salvaged", "Verified", "seal_mcap", "verify_file", "verify_bag"]
+__all__ = ["Damaged", "MESSAGES_CRC", "Salvaged", "TABLES_KEY", "Verified", "message_crc",
+           "seal_mcap", "tables_crc", "verify_file", "verify_bag"]
 
 _HEAD = struct.Struct("<BQ")                   # opcode, record length
 _CHUNK_OP, _DATA_END, _FOOTER = 0x06, 0x0F, 0x02
@@ -112,9 +116,18 @@ class Verified(NamedTuple):
     checked: int          #: chunks (or sqlite3 files) whose check passed
     unverified: int       #: chunks that carry no CRC (0)
     sealed: int = 0       #: mcap files whose data-section and summary CRCs matched too
+    #: sqlite3 files checked by sqlite's integrity_check, and of them those whose messages
+    #: matched the CRCs the recorder stored (:data:`MESSAGES_CRC`)
+    sqlite: int = 0
+    sqlite_messages: int = 0
 
     def describe(self) -> str:
         """One phrase for a report."""
+        if self.sqlite:
+            return ("verified: sqlite3's integrity check, and every message against the "
+                    "CRCs the recorder stored" if self.sqlite_messages == self.sqlite else
+                    "sqlite3's integrity check passed (the file's structure; the bytes "
+                    "inside a message are not covered: a bag of an older recorder)")
         if not self.unverified:
             return f"verified: all {self.checked} chunks' CRCs match" + (
                 ", and the data section's and summary's" if self.sealed else "")
@@ -232,44 +245,106 @@ def _sections(f, path: Path, size: int) -> tuple:
     return bool(data_crc), bool(summary_start and summary_crc)
 
 
-def _sqlite3(path: Path) -> Verified:
-    """Run sqlite3's ``PRAGMA quick_check`` on ``path``."""
+#: The ``custom_data`` key of metadata.yaml where the recorder stores, for an sqlite3
+#: bag, each topic's message count and the CRC-32 of its messages (:func:`message_crc`)
+#: in the order written: JSON ``{topic: [count, crc]}``.  sqlite's own check covers the
+#: file's structure, not the bytes inside a message.
+MESSAGES_CRC = "twomr.messages_crc32"
+
+
+def message_crc(crc: int, timestamp: int, data) -> int:
+    """Return the running CRC-32 of a topic's messages after one more (``timestamp`` [ns])."""
+    return zlib.crc32(data, zlib.crc32(struct.pack("<q", timestamp), crc))
+
+
+#: The entry of :data:`MESSAGES_CRC` that covers the tables besides the messages (not a
+#: topic name: ROS names cannot start with ``#``).
+TABLES_KEY = "#tables"
+#: The tables :data:`TABLES_KEY` covers, whole: what names the topics, their types and
+#: definitions (``metadata`` holds metadata.yaml itself, written after).
+_TABLES = ("schema", "topics", "message_definitions")
+
+
+def tables_crc(con) -> tuple:
+    """Return ``(rows, crc)`` of the :data:`_TABLES` an sqlite3 bag has, row by row.
+
+    ``con``: an open ``sqlite3`` connection to the bag's database.
+    """
+    import json
+    have = {r[0] for r in con.execute("SELECT name FROM sqlite_master WHERE type='table'")}
+    n = crc = 0
+    for table in _TABLES:
+        if table not in have:
+            continue
+        for row in con.execute(f"SELECT * FROM {table} ORDER BY rowid"):
+            crc = zlib.crc32(json.dumps([table, *row]).encode(), crc)
+            n += 1
+    return n, crc
+
+
+def _sqlite3(path: Path, expected: dict | None = None) -> Verified:
+    """Run sqlite3's ``PRAGMA integrity_check`` on ``path``; then its messages' CRCs if stored.
+
+    ``expected``: ``{topic: (count, crc)}`` as the recorder stored them
+    (:data:`MESSAGES_CRC`), compared with the messages read in the order written.
+    """
     try:
         con = sqlite3.connect(f"file:{path}?mode=ro", uri=True)
         try:
-            rows = con.execute("PRAGMA quick_check").fetchall()
+            rows = con.execute("PRAGMA integrity_check").fetchall()
+            if [r[0] for r in rows] != ["ok"]:
+                raise Damaged(f"{path}: sqlite3's integrity check failed: "
+                              + "; ".join(str(r[0]) for r in rows[:3]))
+            if expected is None:
+                return Verified(1, 0, sqlite=1)
+            got = {TABLES_KEY: tables_crc(con)} if TABLES_KEY in expected else {}
+            for topic, t, data in con.execute(
+                    "SELECT topics.name, messages.timestamp, messages.data FROM messages "
+                    "JOIN topics ON messages.topic_id = topics.id ORDER BY messages.id"):
+                n, crc = got.get(topic, (0, 0))
+                got[topic] = (n + 1, message_crc(crc, int(t), bytes(data)))
         finally:
             con.close()
     except sqlite3.DatabaseError as exc:
-        raise Damaged(f"{path}: sqlite3 cannot check it: {exc}") from None
-    if [r[0] for r in rows] != ["ok"]:
-        raise Damaged(f"{path}: sqlite3's integrity check failed: "
-                      + "; ".join(str(r[0]) for r in rows[:3]))
-    return Verified(1, 0)
+        raise Damaged(f"{path}: sqlite3 cannot read it: {exc}") from None
+    for topic in sorted(set(expected) | set(got)):
+        want, have = tuple(expected.get(topic, (0, 0))), got.get(topic, (0, 0))
+        if want != have and topic == TABLES_KEY:
+            raise Damaged(f"{path}: its topics, types or message definitions do not match "
+                          "the CRC the recorder stored (damaged on disk?)")
+        if want != have:
+            raise Damaged(f"{path}: topic {topic}: {have[0]} messages whose CRC does not "
+                          f"match the one the recorder stored for its {want[0]} (damaged "
+                          "on disk?)")
+    return Verified(1, 0, sqlite=1, sqlite_messages=1)
 
 
-def verify_file(path, unfinished: bool = False) -> Verified:
+def verify_file(path, unfinished: bool = False, messages_crc: dict | None = None) -> Verified:
     """Check one storage file (``.mcap`` or ``.db3``); raises :class:`Damaged`.
 
     ``unfinished``: a file whose recorder was killed: its last record may be
     partial (the recovery reads up to it), every whole chunk before is checked.
+    ``messages_crc``: an sqlite3 file's stored message CRCs (:data:`MESSAGES_CRC`).
     """
     path = Path(path)
     if path.suffix == ".db3":
         # a killed recorder's database may hold a hot journal: until it is rolled back the
         # file is not whole, so sqlite's check would blame it; the recovery reads what
         # was committed, and says so (not verified here)
-        return Verified(0, 1) if unfinished else _sqlite3(path)
+        return Verified(0, 1) if unfinished else _sqlite3(path, messages_crc)
     return _mcap(path, unfinished)
 
 
-def verify_bag(path, unfinished: bool = False) -> Verified:
-    """Check every storage file of the bag at ``path`` (a folder, or one file)."""
+def verify_bag(path, unfinished: bool = False, messages_crc: dict | None = None) -> Verified:
+    """Check every storage file of the bag at ``path`` (a folder, or one file).
+
+    ``messages_crc``: what the recorder stored for an sqlite3 bag (one file).
+    """
     path = Path(path)
     files = [path] if path.is_file() else sorted(path.glob("*.mcap")) + sorted(
         path.glob("*.db3"))
     total = Verified(0, 0)
     for f in files:
-        v = verify_file(f, unfinished)
+        v = verify_file(f, unfinished, messages_crc if len(files) == 1 else None)
         total = Verified(*(a + b for a, b in zip(total, v)))
     return total

@@ -14,6 +14,7 @@ storage file (``twomr report`` says it recovered it).
 from __future__ import annotations
 
 import importlib
+import json
 import shutil
 import struct
 import zlib
@@ -23,6 +24,7 @@ from rclpy.qos import QoSProfile
 from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
+from ..bags.integrity import MESSAGES_CRC, TABLES_KEY, message_crc, tables_crc
 from ..bags.recovery import COMPRESSIONS
 
 STORAGE = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
@@ -154,6 +156,9 @@ class BagRecorder:
         for key, value in (custom_data or {}).items():
             self.writer.set_custom_data(key, value)
         self.counts = {}
+        #: sqlite3: each topic's running CRC of its messages (integrity.MESSAGES_CRC), since
+        #: sqlite's own check does not cover the bytes inside a message
+        self.crcs = {} if storage == "sqlite3" else None
         self.clock = node.get_clock()
         self._subs = []
         for name, type_name in topics:
@@ -194,12 +199,15 @@ class BagRecorder:
         return not self.unmatched()
 
     def _callback(self, conn, name, tap=None):
-        write, now = self.writer.write, self.clock.now
+        write, now, crcs = self.writer.write, self.clock.now, self.crcs
 
         def on_message(data: bytes) -> None:
             if not self.closed:
-                write(conn, now().nanoseconds, data)
+                t = now().nanoseconds
+                write(conn, t, data)
                 self.counts[name] += 1
+                if crcs is not None:
+                    crcs[name] = message_crc(crcs.get(name, 0), t, data)
                 if tap is not None:
                     tap(data)
         return on_message
@@ -207,6 +215,14 @@ class BagRecorder:
     def close(self) -> None:
         if not self.closed:
             self.closed = True
+            if self.crcs is not None:
+                stored = {n: [self.counts[n], self.crcs.get(n, 0)] for n in self.counts
+                          if self.counts[n]}
+                conn = getattr(getattr(self.writer, "storage", None), "conn", None)
+                if conn is not None:       # the topics, types and definitions as written
+                    conn.commit()
+                    stored[TABLES_KEY] = list(tables_crc(conn))
+                self.writer.set_custom_data(MESSAGES_CRC, json.dumps(stored, sort_keys=True))
             self.writer.close()
             from ..bags.integrity import seal_mcap
             for f in sorted(self.path.glob("*.mcap")):
