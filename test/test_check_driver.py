@@ -391,3 +391,42 @@ def test_an_outside_force_makes_failed_motion_checks_not_judged_never_a_fault():
     checks = analyse(broken)
     assert [n for n in failed(checks) if n.startswith("combination")] == [
         "combination [4.0, 4.0, 4.0] V", "combination [4.0, -4.0, 0.0] V"], checks
+
+
+def test_the_sequence_runs_again_while_an_outside_force_leaves_checks_not_judged(monkeypatch):
+    """Run 1 not judged (the base moved with no command), run 2 judged: the table is run
+    2's with an 'attempts' row; a failed check, a busy verdict or the last attempt ends
+    the runs at once."""
+    from dataclasses import replace
+    from twomr_control.parameters.config import load_scenario
+    from twomr_sim.commissioning.checks import Check
+    from twomr_sim.ros import check_driver as ros_check
+    opts = replace(driver_check.options_from(load_scenario(PAPER_CONFIG).controller, "odom",
+                                             "wheel_voltages", 4.0, 1.0, 5.0, 0.3,
+                                             ("odom", "base_link")), attempts=3)
+    n_j, ok, bad = (Check("wiring", None, "not judged"), Check("wiring", True, ""),
+                    Check("wiring", False, "wheels 1 and 2 swapped"))
+
+    def runs(*results):
+        it = iter(results)
+        calls = []
+        monkeypatch.setattr(ros_check, "_one_run",
+                            lambda r, o, s: calls.append(1) or next(it))
+        monkeypatch.setattr(ros_check, "_cpu_times", lambda: None)
+        return calls
+
+    class Runner:
+        phases = {}
+    calls = runs(([n_j], False, None), ([ok], False, None))
+    checks, stopped, busy = ros_check._sequence(Runner(), opts, lambda: False)
+    assert len(calls) == 2 and [c.name for c in checks] == ["attempts", "wiring"]
+    assert checks[0].ok and "run 2 of at most 3" in checks[0].detail
+    for first in (([bad], False, None), ([n_j], False, "the CPUs were 100% busy"),
+                  ([ok], False, None)):
+        calls = runs(first, ([ok], False, None))
+        checks, _, _ = ros_check._sequence(Runner(), opts, lambda: False)
+        assert len(calls) == 1 and checks == first[0]
+    calls = runs(*[([n_j], False, None)] * 3)
+    checks, _, _ = ros_check._sequence(Runner(), opts, lambda: False)
+    assert len(calls) == 3 and checks[-1].ok is None and "run 3 of at most 3" in \
+        checks[0].detail

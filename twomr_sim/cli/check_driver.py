@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 
 from twomr_control.parameters.config import load_scenario
@@ -51,6 +52,12 @@ def add_arguments(parser) -> None:
     parser.add_argument("--pulse", type=common.number(float, 0.1, 60.0, low_open=True,
                                                       unit="s"), default=0.8,
                         help="length of each push [s] (default: %(default)s)")
+    parser.add_argument("--attempts", type=common.number(int, 1, 10, unit="runs"), default=3,
+                        help="when the base moves with no command during the test (a slope, "
+                        "a person, the simulated plant's scripted disturbance), so that a "
+                        "motion check cannot be judged, run the whole sequence again, up to "
+                        "this many runs in all; the table is the last run's (default: "
+                        "%(default)s)")
     parser.add_argument("--discovery-timeout", type=common.positive("s", 600.0), default=5.0,
                         help="wait this long for the driver [s] (default: %(default)s)")
     parser.add_argument("--dead-man-limit", type=common.positive("s", 60.0), default=0.3,
@@ -89,6 +96,7 @@ def run(args) -> int:
                         args.voltage_topic or under_ns(c["commands_topic"]),
                         args.volts, args.pulse, args.discovery_timeout, args.dead_man_limit,
                         (args.odom_frame or frames[0], args.base_frame or frames[1]))
+    opts = dataclasses.replace(opts, attempts=args.attempts)
     checks, stopped, busy = check_driver(opts, security)  # NothingAnswers: exit 2
     if stopped:
         print("check-driver: stopped; sent 0 V", file=sys.stderr)

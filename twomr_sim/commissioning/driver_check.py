@@ -349,6 +349,9 @@ class Options:
     measurement: str = "odom"
     joint_names: tuple = ()
     wheel_radius: float = 0.05
+    #: runs of the whole sequence at most, the next one only while an outside force left
+    #: checks not judged (``--attempts``)
+    attempts: int = 3
 
 
 def options_from(controller: dict, odom_topic: str, voltage_topic: str, volts: float,

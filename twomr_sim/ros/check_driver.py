@@ -10,6 +10,8 @@ The sequence (wall time, commands re-sent every :data:`COMMAND_PERIOD`):
 4. ``[V, V, V]``, then no commands at all: the base must stop (dead-man);
 5. 0 V.
 
+When the base moved with no command (an outside force) so that a motion check
+could not be judged, the sequence runs again, up to ``attempts`` runs in all.
 Ctrl-C at any point sends 0 V and ends.  The analysis is
 :mod:`twomr_sim.commissioning.driver_check`; this module only sends, listens and keeps time.
 """
@@ -21,6 +23,7 @@ import time
 import numpy as np
 
 from ..commissioning import busy_machine, driver_check
+from ..commissioning.checks import Check, failed, unjudged
 from ..commissioning.driver_check import NothingAnswers, Options
 
 #: [s] between two voltage messages: well inside the contract's input_timeout (0.1 s).
@@ -177,6 +180,30 @@ def _cpu_times():
 
 
 def _sequence(r: _Runner, opts: Options, should_stop) -> tuple:
+    """Run the sequence, again while an outside force leaves checks not judged.
+
+    At most ``opts.attempts`` runs; a run with a failed check, a busy verdict or
+    every check judged is the last.  The table is the last run's, with a row
+    ``attempts`` saying why the earlier ones did not count.
+    """
+    for attempt in range(1, opts.attempts + 1):
+        r.phases, r.cpu_before = {}, _cpu_times()
+        checks, stopped, busy = _one_run(r, opts, should_stop)
+        if stopped or busy is not None or failed(checks) or not unjudged(checks) \
+                or attempt == opts.attempts:
+            break
+        print(f"check-driver: run {attempt} of {opts.attempts}: the base moved with no "
+              "command (" + ", ".join(unjudged(checks)) + " not judged); running the "
+              "sequence again", flush=True)
+    if attempt > 1 and not stopped:
+        checks = [Check("attempts", True, f"run {attempt} of at most {opts.attempts}: in "
+                        "the earlier runs the base moved with no command (an outside force, "
+                        "or coasting), so their motion checks could not be judged"),
+                  *checks]
+    return checks, stopped, busy
+
+
+def _one_run(r: _Runner, opts: Options, should_stop) -> tuple:
     V = opts.volts
     r.phase("stream", (0.0, 0.0, 0.0), opts.stream)
     pushes = {"wheel 1": (V, 0.0, 0.0), "wheel 2": (0.0, V, 0.0), "wheel 3": (0.0, 0.0, V),
