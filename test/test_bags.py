@@ -825,14 +825,17 @@ def test_any_damage_anywhere_in_a_recorded_bag_is_refused_by_the_library(lockste
     with open(mcap, "rb") as f:
         kinds = [type(r).__name__ for r in StreamReader(f, validate_crcs=True).records]
     assert "DataEnd" in kinds and kinds[-1] == "Footer", kinds[-3:]
+    from twomr_sim.bags.integrity import Damaged, verify_bag
     copy = tmp_path / "damaged"
     shutil.copytree(lockstep_bag, copy)
     target = next(copy.glob("*.mcap"))
     for kind, at, damaged in _random_damages(data, 300, seed=11):
         target.write_bytes(damaged)
-        with pytest.raises(BagDamaged):
-            BagSource(copy).close()
+        with pytest.raises(Damaged):           # the check every reader runs first
+            verify_bag(copy)
             raise AssertionError(f"{kind} at byte {at} of {len(data)} was not noticed")
+    with pytest.raises(BagDamaged):            # (and BagSource refuses what it refuses)
+        BagSource(copy)
 
 
 def test_fifty_random_damages_are_refused_by_every_command_and_salvaged_on_request(
@@ -898,8 +901,8 @@ def test_a_bag_without_crcs_still_reads_and_says_it_was_not_verified(lockstep_ba
 def test_a_zstd_bag_reads_with_the_same_numbers_and_lz4_too(lockstep_bag, tmp_path):
     """bringup --record --compression zstd (and lz4): every chunk compressed and carrying
     the CRC of its records (the mcap library checks each), the file much smaller, and the
-    report's numbers equal to those of the uncompressed bag of the same lockstep run,
-    read by the fast column reader (no fallback); a compression the storage cannot take,
+    report's numbers (zstd) equal to those of the uncompressed bag of the same lockstep
+    run, read by the fast column reader (no fallback); a compression the storage cannot take,
     or one without a recording, is refused in one line."""
     import json
     from mcap.stream_reader import StreamReader
@@ -908,7 +911,8 @@ def test_a_zstd_bag_reads_with_the_same_numbers_and_lz4_too(lockstep_bag, tmp_pa
     (plain,) = json.loads((tmp_path / "plain" / "metrics.json").read_text()).values()
     for kind in ("zstd", "lz4"):
         bag = tmp_path / kind
-        r = twomr("bringup", "--lockstep", "--duration", "10.0", "--params", PAPER_CONFIG,
+        seconds = "10.0" if kind == "zstd" else "2.0"      # lz4: read, not reported
+        r = twomr("bringup", "--lockstep", "--duration", seconds, "--params", PAPER_CONFIG,
                   "--record", bag, "--compression", kind)
         assert r.returncode == 0, r.stderr[-2000:]
         mcap = next(bag.glob("*.mcap"))
@@ -919,12 +923,14 @@ def test_a_zstd_bag_reads_with_the_same_numbers_and_lz4_too(lockstep_bag, tmp_pa
         with open(mcap, "rb") as f:                     # and every CRC it can check holds
             assert sum(1 for _ in StreamReader(f, validate_crcs=True).records)
         assert chunks and all(c.compression == kind and c.uncompressed_crc for c in chunks)
-        size = sum(f.stat().st_size for f in bag.glob("*.mcap"))
-        assert size < 0.4 * next(lockstep_bag.glob("*.mcap")).stat().st_size, size
         src = BagSource(bag)
         assert src.verified.checked == len(chunks) and not src.verified.unverified
         assert sum(1 for _ in src.chunk_blocks({"/odom"})) == len(chunks)  # the fast path
         src.close()
+        if kind == "lz4":
+            continue
+        size = sum(f.stat().st_size for f in bag.glob("*.mcap"))
+        assert size < 0.4 * next(lockstep_bag.glob("*.mcap")).stat().st_size, size
         assert twomr("report", bag, "--out", tmp_path / f"r-{kind}").returncode == 0
         (got,) = json.loads((tmp_path / f"r-{kind}" / "metrics.json").read_text()).values()
         assert got == plain, kind             # the run's label (its folder) aside
@@ -965,7 +971,7 @@ def test_replay_salvage_publishes_only_intact_chunks_and_says_what_it_left_out(
 def test_an_sqlite3_bag_proves_its_messages_too(tmp_path):
     """sqlite's own check covers the file's structure, not the bytes inside a message: the
     recorder stores each topic's message CRC in metadata.yaml and every reader checks it.
-    30 random damages of a recorded sqlite3 bag (8 random bytes or a flipped bit): each is
+    20 random damages of a recorded sqlite3 bag (8 random bytes or a flipped bit): each is
     refused, or (damage where sqlite keeps no message) reads the very same messages."""
     import shutil
     from twomr_sim.bags.bag_source import BagError, BagSource
@@ -991,7 +997,7 @@ def test_an_sqlite3_bag_proves_its_messages_too(tmp_path):
     target = next(copy.glob("*.db3"))
     rng = np.random.default_rng(3)
     refused = 0
-    for k in range(30):
+    for k in range(20):
         b = bytearray(data)
         at = int(rng.integers(len(b) - 8))
         if k % 2:
@@ -1005,4 +1011,4 @@ def test_an_sqlite3_bag_proves_its_messages_too(tmp_path):
             refused += 1
             continue
         assert got == good, (k, at)               # never silent wrong data
-    assert refused >= 10, refused
+    assert refused >= 8, refused

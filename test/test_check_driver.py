@@ -328,13 +328,16 @@ def test_the_dead_man_is_judged_by_what_the_driver_says_it_applied():
 def test_check_driver_judges_the_stop_of_a_pushed_plant_by_its_applied_voltages(tmp_path):
     """The package's own plant with its disturbance acting all along (a slope, a push):
     the dead-man passes by the voltages the plant says it applied, whatever the motion."""
+    # one run: a force that never stops leaves every run as unjudged as the first (the
+    # runs again have their own test)
     r = _check(tmp_path, driver_args=["-p", "disturbance_t_start:=0.0", "-p",
                                       "disturbance_t_end:=1000.0", "-p",
-                                      "disturbance_omega:=0.0"])
+                                      "disturbance_omega:=0.0"], tool_args=["--attempts", "1"])
     line = next(ln for ln in r.stdout.splitlines() if ln.startswith("dead-man"))
     assert " pass " in line and "by its applied_voltages" in line, r.stdout
     # and nothing is blamed on the driver: what the force spoils is not judged (exit 3)
     assert r.returncode in (0, 3) and "result: FAIL" not in r.stdout, r.stdout
+    assert "running the sequence again" not in r.stdout
 
 
 def _protocol(response, unbidden_at=lambda t: np.zeros(3), dt=0.005):
