@@ -118,6 +118,7 @@ class BagSource:
         if not path.exists():
             raise BagError(f"{path}: no such bag (file or folder)")
         salvage = _SALVAGE.get()
+        verified = None          # the storage's checks, where they ran already
         if path.is_dir() and not (path / "metadata.yaml").exists():
             self._recover(path, "no metadata.yaml: the recorder was killed before closing "
                           "the bag", salvage=salvage)
@@ -137,7 +138,7 @@ class BagSource:
                 # read (an unknown type, say), which the scan finds and says
                 from .integrity import Damaged, verify_bag
                 try:
-                    verify_bag(path)
+                    verified = verify_bag(path, messages_crc=_messages_crc(path))
                 except Damaged as damage:
                     if not salvage:
                         raise BagDamaged(f"{damage}; its metadata.yaml says the recorder "
@@ -154,24 +155,28 @@ class BagSource:
                 self.decode = self._reader.deserialize
                 self.recovered = False
                 self.note = str(path)
-        from .integrity import Damaged, Salvaged, verify_bag
+        from .integrity import Damaged, verify_bag
         try:          # before any message is used: a damaged chunk still decodes
             #: what the storage's checksums said (:class:`~twomr_sim.bags.integrity.Verified`,
-            #: or :class:`~twomr_sim.bags.integrity.Salvaged`)
-            self.verified = Salvaged(tuple(self.salvage.left_out), self.salvage.unchecked) \
-                if self.salvage is not None else verify_bag(
-                    path, unfinished=self.recovered, messages_crc=_messages_crc(path))
+            #: or for a salvaged bag its :class:`~twomr_sim.bags.recovery.Salvage`)
+            if self.salvage is not None:
+                verified = self.salvage
+            elif verified is None:
+                verified = verify_bag(path, unfinished=self.recovered,
+                                      messages_crc=_messages_crc(path))
+            self.verified = verified
         except Damaged as exc:
             self.close()
             self._reader = None
             from .recovery import storage_file
             if not salvage:
                 raise BagDamaged(f"{exc}; the bag was not used {SALVAGE_HINT}") from None
-            if storage_file(path) is None or storage_file(path).suffix != ".mcap":
+            f = storage_file(path)
+            if f is None or f.suffix != ".mcap":
                 raise BagDamaged(f"{exc}; the bag was not used (only mcap bags are "
                                  "salvaged)") from None
             self._recover(path, f"salvaged: {exc}", salvage=True)
-            self.verified = Salvaged(tuple(self.salvage.left_out), self.salvage.unchecked)
+            self.verified = self.salvage
         except OSError as exc:
             self.close()
             raise BagError(f"{path}: cannot read its storage: {exc.strerror}") from None

@@ -32,7 +32,7 @@ from typing import NamedTuple
 from .mcap_blocks import chunk_fields
 from .recovery import MCAP_MAGIC, uncompressed
 
-__all__ = ["Damaged", "MESSAGES_CRC", "Salvaged", "TABLES_KEY", "Verified", "message_crc",
+__all__ = ["Damaged", "MESSAGES_CRC", "TABLES_KEY", "Verified", "message_crc",
            "seal_mcap", "tables_crc", "verify_file", "verify_bag"]
 
 _HEAD = struct.Struct("<BQ")                   # opcode, record length
@@ -60,21 +60,37 @@ def _crc_of(f, start: int, end: int) -> int:
     return crc
 
 
-def _tail(f, path: Path, size: int) -> tuple:
-    """``(summary_start, data_end_at)`` of a finished mcap file; Damaged if it has no footer."""
+#: Where the footer's summary_crc lies, counted back from the file's end [bytes]: the
+#: field, then the magic.  The summary's CRC covers the bytes from the summary's start
+#: up to the field.
+_SUMMARY_CRC_BACK = 4 + len(MCAP_MAGIC)
+
+
+def _sections_at(f, path: Path, size: int) -> tuple:
+    """Return ``(data_end_at, data_crc, summary_start, summary_crc)`` of a finished file.
+
+    As its footer and DataEnd record them (a CRC of 0: not written); Damaged
+    when the file does not end in a footer and magic, or no DataEnd lies where
+    the footer says the data section ends.
+    """
     if size < len(MCAP_MAGIC) + _DATA_END_REC.size + _TAIL:
         raise Damaged(f"{path}: {size} bytes, too short for a finished mcap file (cut short?)")
     f.seek(size - _TAIL)
     tail = f.read(_TAIL)
-    op, n, summary_start, _, _ = _FOOTER_REC.unpack(tail[:_FOOTER_REC.size])
+    op, n, summary_start, _, summary_crc = _FOOTER_REC.unpack(tail[:_FOOTER_REC.size])
     if tail[_FOOTER_REC.size:] != MCAP_MAGIC or op != _FOOTER or n != 20:
         raise Damaged(f"{path}: its last {_TAIL} bytes are not an mcap footer and magic (cut "
                       "short, or damaged at its end)")
-    data_end_at = (summary_start or size - _TAIL) - _DATA_END_REC.size
     if summary_start and not len(MCAP_MAGIC) < summary_start <= size - _TAIL:
         raise Damaged(f"{path}: its footer puts the summary at byte {summary_start}, outside "
                       "the file (damaged footer)")
-    return summary_start, data_end_at
+    data_end_at = (summary_start or size - _TAIL) - _DATA_END_REC.size
+    f.seek(data_end_at)
+    op, n, data_crc = _DATA_END_REC.unpack(f.read(_DATA_END_REC.size))
+    if op != _DATA_END or n != 4:
+        raise Damaged(f"{path}: no DataEnd record at byte {data_end_at}, where its footer "
+                      "says the data section ends (damaged, or cut and re-joined)")
+    return data_end_at, data_crc, summary_start, summary_crc
 
 
 def seal_mcap(path) -> None:
@@ -89,19 +105,14 @@ def seal_mcap(path) -> None:
     path = Path(path)
     with open(path, "r+b") as f:
         size = path.stat().st_size
-        summary_start, data_end_at = _tail(f, path, size)
-        f.seek(data_end_at)
-        op, n, crc = _DATA_END_REC.unpack(f.read(_DATA_END_REC.size))
-        if op != _DATA_END or n != 4:
-            raise Damaged(f"{path}: no DataEnd record where its footer says the data ends")
-        if crc == 0:
+        data_end_at, data_crc, summary_start, summary_crc = _sections_at(f, path, size)
+        if data_crc == 0:
             crc = _crc_of(f, 0, data_end_at)
-            f.seek(data_end_at + 9)
+            f.seek(data_end_at + _HEAD.size)
             f.write(struct.pack("<I", crc))
-        f.seek(size - _TAIL + _FOOTER_REC.size - 4)
-        if summary_start and struct.unpack("<I", f.read(4))[0] == 0:
-            crc = _crc_of(f, summary_start, size - len(MCAP_MAGIC) - 4)
-            f.seek(size - _TAIL + _FOOTER_REC.size - 4)
+        if summary_start and summary_crc == 0:
+            crc = _crc_of(f, summary_start, size - _SUMMARY_CRC_BACK)
+            f.seek(size - _SUMMARY_CRC_BACK)
             f.write(struct.pack("<I", crc))
         f.flush()
 
@@ -139,25 +150,6 @@ class Verified(NamedTuple):
                     "older recorder)")
         return (f"{self.checked} chunks verified by their CRC, {self.unverified} without "
                 "one not verified")
-
-
-class Salvaged(NamedTuple):
-    """What a salvaged bag's reading left out (``--salvage``): each chunk used had its CRC."""
-
-    left_out: tuple       #: one phrase per chunk or tail left out
-    unchecked: int = 0    #: chunks used without a CRC of their own (not verified)
-
-    def describe(self) -> str:
-        """One phrase for a report."""
-        said = ("salvaged: " + (f"{len(self.left_out)} part(s) left out: "
-                                + "; ".join(self.left_out) if self.left_out
-                                else "nothing left out"))
-        if self.unchecked:
-            said += (f"; {self.unchecked} chunks used carry no CRC, so where the damage lies "
-                     "in them is not known (they were used unverified)")
-        else:
-            said += "; every chunk used matched its CRC"
-        return said
 
 
 def _mcap(path: Path, unfinished: bool = False) -> Verified:
@@ -227,19 +219,12 @@ def _sections(f, path: Path, size: int) -> tuple:
     Every byte outside the chunks is covered so (a damaged schema, channel,
     index or footer): each CRC that is not 0 must match; Damaged says which.
     """
-    summary_start, data_end_at = _tail(f, path, size)
-    f.seek(data_end_at)
-    op, n, data_crc = _DATA_END_REC.unpack(f.read(_DATA_END_REC.size))
-    if op != _DATA_END or n != 4:
-        raise Damaged(f"{path}: no DataEnd record at byte {data_end_at}, where its footer "
-                      "says the data section ends (damaged, or cut and re-joined)")
+    data_end_at, data_crc, summary_start, summary_crc = _sections_at(f, path, size)
     if data_crc and _crc_of(f, 0, data_end_at) != data_crc:
         raise Damaged(f"{path}: the data section's CRC (bytes 0 to {data_end_at}) does not "
                       "match (damaged on disk?)")
-    f.seek(size - _TAIL + _FOOTER_REC.size - 4)
-    summary_crc = struct.unpack("<I", f.read(4))[0]
     if summary_start and summary_crc and \
-            _crc_of(f, summary_start, size - len(MCAP_MAGIC) - 4) != summary_crc:
+            _crc_of(f, summary_start, size - _SUMMARY_CRC_BACK) != summary_crc:
         raise Damaged(f"{path}: the summary's CRC (bytes {summary_start} to the footer) does "
                       "not match (a damaged index?)")
     return bool(data_crc), bool(summary_start and summary_crc)

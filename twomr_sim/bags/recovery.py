@@ -89,11 +89,26 @@ def _records(data: bytes, ends=None):
 
 
 class Salvage:
-    """What a salvaging scan left out and what it used unchecked (:func:`scan_mcap`)."""
+    """What a salvaging scan left out and what it used unchecked (:func:`scan_mcap`).
+
+    A salvaged bag's :attr:`~twomr_sim.bags.bag_source.BagSource.verified` is this.
+    """
 
     def __init__(self):
         self.left_out = []      #: one phrase per chunk or tail left out
         self.unchecked = 0      #: chunks used that carry no CRC (older recorders)
+
+    def describe(self) -> str:
+        """One phrase for a report."""
+        said = ("salvaged: " + (f"{len(self.left_out)} part(s) left out: "
+                                + "; ".join(self.left_out) if self.left_out
+                                else "nothing left out"))
+        if self.unchecked:
+            said += (f"; {self.unchecked} chunks used carry no CRC, so where the damage lies "
+                     "in them is not known (they were used unverified)")
+        else:
+            said += "; every chunk used matched its CRC"
+        return said
 
 
 def scan_mcap(path, salvage: Salvage | None = None):
