@@ -12,7 +12,7 @@ import numpy as np
 
 from .checks import Check
 
-__all__ = ["applied_stop", "dead_man_check", "unbidden_motion"]
+__all__ = ["applied_stop", "dead_man_check"]
 
 
 def applied_stop(applied, t_last_command: float) -> float | None:
@@ -89,13 +89,3 @@ def _motion_stop(after, ref: float) -> float | None:
         elif not slow:
             stop_t = None
     return stop_t
-
-
-def unbidden_motion(rests) -> float:
-    """Return the largest twist norm in the second half of each rest phase.
-
-    ``rests``: each rest phase's samples.  By its second half the base has
-    settled, so whatever still moves it is no push.
-    """
-    return max((float(np.linalg.norm(s["twist"])) for phase in rests
-                for s in phase[len(phase) // 2:]), default=0.0)

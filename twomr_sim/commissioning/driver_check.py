@@ -36,7 +36,8 @@ import numpy as np
 from twomr_control.robot.kinematics import layout_jacobian
 
 from .checks import Check, format_table
-from .dead_man import dead_man_check, unbidden_motion
+from .dead_man import dead_man_check
+from .motion import outside_force, pushed_twists, steady_twist, unbidden_motion
 
 #: A full turn [rad].
 TWO_PI = 2.0 * math.pi
@@ -117,49 +118,6 @@ def stream_checks(samples, period: float, frames=("odom", "base_link"),
 
 
 # ---------------------------------------------------------------- responses
-
-def steady_twist(samples, t0: float, t1: float, settle: float = 0.5) -> np.ndarray | None:
-    """Mean twist of the samples received in the last ``1 - settle`` of ``[t0, t1)``."""
-    a = t0 + settle * (t1 - t0)
-    tw = [s["twist"] for s in samples if a <= s["rx"] < t1]
-    return np.mean(tw, axis=0) if tw else None
-
-
-#: Motion with no command in the rests above this share of a single push [-] makes a
-#: failed motion check unjudgeable: an outside force (or coasting) acts.
-UNBIDDEN_SHARE = 0.05
-
-
-def unbidden_twist(samples, phases: dict, name: str) -> np.ndarray:
-    """Return the twist the base would have had in push ``name`` with no command.
-
-    [m/s, m/s, rad/s].
-
-    A push is judged by what it adds: a base that moves with no command (still
-    coasting, on a slope, pushed by a person or a scripted disturbance) moves so
-    under the push too.  That motion is the steady twist of the 0-V phases
-    before and after the push (``phases`` in the order they ran), taken at the
-    push's steady window by a straight line between the two, so a force that
-    changes slowly is followed; zero when no 0-V phase has odometry.
-    """
-    names = list(phases)
-    i = names.index(name)
-    points = []
-    for j in (i - 1, i + 1):
-        if 0 <= j < len(names) and (names[j] == "stream" or names[j].endswith(" rest")):
-            t0, t1 = phases[names[j]]
-            tw = steady_twist(samples, t0, t1)
-            if tw is not None:
-                points.append((t0 + 0.75 * (t1 - t0), tw))
-    if not points:
-        return np.zeros(3)
-    if len(points) == 1:
-        return points[0][1]
-    (ta, a), (tb, b) = points
-    t0, t1 = phases[name]
-    t = t0 + 0.75 * (t1 - t0)                   # the middle of steady_twist's window
-    return a + (b - a) * (t - ta) / (tb - ta)
-
 
 def response_matrix(responses, volts: float) -> np.ndarray:
     """``R``: twist per volt [(m/s)/V ...], column i from the push of wheel i alone."""
@@ -329,6 +287,17 @@ def superposition_check(R: np.ndarray, u, measured, tolerance: float = 0.25) -> 
                  f"{100 * tolerance:.0f} %)")
 
 
+def push_voltages(volts: float) -> dict:
+    """Return the test's pushes in the order they run: ``{name: wheel voltages [V]}``.
+
+    Each wheel alone, then ``[V, V, V]`` and ``[V, -V, 0]`` (superposition);
+    the sequence (:mod:`twomr_sim.ros.check_driver`) rests at 0 V after each.
+    """
+    v = float(volts)
+    return {"wheel 1": (v, 0.0, 0.0), "wheel 2": (0.0, v, 0.0), "wheel 3": (0.0, 0.0, v),
+            "combination a": (v, v, v), "combination b": (v, -v, 0.0)}
+
+
 @dataclass
 class Options:
     """What to test and how hard (``twomr check-driver --help`` has the units)."""
@@ -392,27 +361,10 @@ def analyse(samples, phases, opts: Options, t_last_command: float, applied=()) -
                            stamps_of=samples)
     rest = np.array([s["twist"] for s in during("stream")] or [[0.0, 0.0, 0.0]])
     floor = 10.0 * float(np.linalg.norm(rest.std(axis=0))) / np.sqrt(max(len(rest), 1)) + 1e-7
-    pushes = {"wheel 1": (opts.volts, 0.0, 0.0), "wheel 2": (0.0, opts.volts, 0.0),
-              "wheel 3": (0.0, 0.0, opts.volts), "combination a": (opts.volts,) * 3,
-              "combination b": (opts.volts, -opts.volts, 0.0)}
-    pushed = {}                 # each push's steady twist less the motion with no command
-    for name in pushes:
-        tw = steady_twist(samples, *phases[name])
-        pushed[name] = None if tw is None else tw - unbidden_twist(samples, phases, name)
-    rests = [during(name) for name in phases if name.endswith(" rest")]
-    unbidden = unbidden_motion(rests)
-    sizes = [float(np.linalg.norm(pushed[f"wheel {i + 1}"])) for i in range(3)
-             if pushed[f"wheel {i + 1}"] is not None]
-    # motion with no command beside the pushes: an outside force (a slope, a person, a
-    # scripted disturbance), or a base still coasting when a rest ends; friction that
-    # holds the base at 0 V lets such a force act in full once the wheels turn, so the
-    # pushes' motion then says nothing sure about the wiring
-    typical = float(np.median(sizes)) if sizes else 0.0
-    forced = unbidden > max(floor, UNBIDDEN_SHARE * typical)
-    why = (f"the base moved with no command in the rests (|twist| up to {unbidden:.2e}"
-           + (f", {100 * unbidden / typical:.0f} % of a single push" if typical else "")
-           + "): an outside force, or a base still coasting (a longer --pulse gives longer "
-           "rests), would do the same, so the motion cannot judge this")
+    pushes = push_voltages(opts.volts)
+    pushed = pushed_twists(samples, phases, pushes)
+    unbidden = unbidden_motion([during(name) for name in phases if name.endswith(" rest")])
+    forced, why = outside_force(unbidden, floor, [pushed[f"wheel {i + 1}"] for i in range(3)])
 
     def judged(c: Check) -> Check:
         """Return ``c``, or not judged when it failed while the base moved unbidden."""
@@ -462,7 +414,7 @@ def analyse(samples, phases, opts: Options, t_last_command: float, applied=()) -
 
 
 __all__ = ["Check", "JOINT_STATES", "NothingAnswers", "ODOM_AXES", "Options", "TWO_PI",
-           "UNBIDDEN_SHARE",
            "analyse", "dead_man_check", "diagnose_wiring", "fit_layout", "format_table",
-           "joint_key", "layout_check", "options_from", "response_matrix", "stamp_check",
-           "steady_twist", "stream_checks", "superposition_check", "unbidden_twist"]
+           "joint_key", "layout_check", "options_from", "push_voltages", "response_matrix",
+           "stamp_check",
+           "stream_checks", "superposition_check"]

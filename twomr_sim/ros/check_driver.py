@@ -206,9 +206,7 @@ def _sequence(r: _Runner, opts: Options, should_stop) -> tuple:
 def _one_run(r: _Runner, opts: Options, should_stop) -> tuple:
     V = opts.volts
     r.phase("stream", (0.0, 0.0, 0.0), opts.stream)
-    pushes = {"wheel 1": (V, 0.0, 0.0), "wheel 2": (0.0, V, 0.0), "wheel 3": (0.0, 0.0, V),
-              "combination a": (V, V, V), "combination b": (V, -V, 0.0)}
-    for name, u in pushes.items():
+    for name, u in driver_check.push_voltages(V).items():
         r.phase(name, u, opts.pulse)
         r.phase(name + " rest", (0.0, 0.0, 0.0), opts.rest)
     r.phase("dead-man push", (V, V, V), opts.pulse)
