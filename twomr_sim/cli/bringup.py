@@ -56,9 +56,6 @@ def add_arguments(parser) -> None:
 
 def run(args) -> int:
     """Start the nodes, wait for the end, report the bag."""
-    if common.compression_of(args) and not args.record:
-        raise common.UsageError(f"--compression {args.compression}: needs --record DIR (it "
-                                "compresses the bag's chunks)")
     extra = common.overrides_of(args, common.one_controller(args))
     security = check_secure(args.secure, args.namespace or "", BRINGUP_ENCLAVES,
                             written_for(common.params_of(args), extra, args.namespace,

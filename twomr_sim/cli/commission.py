@@ -76,9 +76,7 @@ def add_arguments(parser) -> None:
                         "law on the same ones (plant_node.noise_seed, +1, ...; default: "
                         "%(default)s)")
     tune.add_verification_options(parser)
-    parser.add_argument("--compression", choices=("none", "zstd", "lz4"), default="none",
-                        help="--driver: compress the recorded runs' mcap chunks (as twomr "
-                        "bringup --record; default: %(default)s)")
+    common.add_compression(parser, where="--driver, its recorded runs: ")
     common.add_out(parser)
 
 

@@ -269,10 +269,17 @@ def add_storage(parser) -> None:
     """``--storage mcap|sqlite3`` and ``--compression zstd|lz4`` (mcap chunks)."""
     parser.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap",
                         help="bag storage (default: %(default)s)")
-    parser.add_argument("--compression", choices=("none", "zstd", "lz4"), default="none",
-                        help="compress the mcap bag's chunks, as rosbag2's mcap presets do "
-                        "(zstd: smaller, lz4: faster to write; indexes stay uncompressed, "
-                        "every reader of twomr reads both; default: %(default)s)")
+    add_compression(parser)
+
+
+def add_compression(parser, where: str = "") -> None:
+    """``--compression none|zstd|lz4``: the recorder's mcap chunks (``where``: when it applies)."""
+    from ..bags.recovery import COMPRESSIONS
+    parser.add_argument("--compression", choices=("none", *COMPRESSIONS), default="none",
+                        help=where + "compress the mcap bag's chunks, as rosbag2's mcap "
+                        "presets do (zstd: smaller, lz4: faster to write; indexes stay "
+                        "uncompressed, every reader of twomr reads both; default: "
+                        "%(default)s)")
 
 
 def compression_of(args) -> str | None:
@@ -417,7 +424,8 @@ def error(command: str, message) -> None:
 
 __all__ = ["MAX_DURATION", "MAX_ROWS", "Parser", "RunFailed", "SIGNAL_STATUS", "UsageError",
            "add_controllers", "add_foreign_check", "add_namespace", "add_out", "add_overrides",
-           "add_params", "add_salvage", "add_storage", "add_topic_options", "compression_of",
+           "add_compression", "add_params", "add_salvage", "add_storage", "add_topic_options",
+           "compression_of",
            "default_config", "duration", "error", "existing_path", "name_list", "namespace",
            "non_empty", "number",
            "one_controller", "overrides_of", "params_label", "params_of", "positive", "share_dir",
