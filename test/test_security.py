@@ -7,7 +7,8 @@ import xml.etree.ElementTree as ET
 
 import pytest
 
-from twomr_control.contracts.interfaces import NODES, PRINCIPALS, describe_mode, node_interfaces
+from twomr_control.contracts.interfaces import NODES, PRINCIPALS, node_interfaces
+from twomr_control.contracts.modes import describe_mode
 from twomr_control.contracts.security_policy import dds_topics, enclave_path, policy_xml
 
 from conftest import PAPER_CONFIG

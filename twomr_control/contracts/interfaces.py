@@ -11,6 +11,8 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+from .modes import ENDPOINT_WHEN, EVERY_MODE, STALL_WATCH, holds
+
 
 class Topic(NamedTuple):
     name: str           # as the node creates it
@@ -259,100 +261,6 @@ def expected_graph(namespace: str = "/", stamped_cmd_vel: bool = False,
     return out
 
 
-#: What a run's graph depends on besides its namespace and commands_topic: each flag of
-#: a mode (:func:`graph_mode`), and the setting that turns it on.
-MODE_FLAGS = {
-    "lockstep": "twomr bringup --lockstep (plant_node.lockstep)",
-    "real_time": "a run without --lockstep",
-    "record": "twomr bringup --record (its recorder, and the nodes it starts paused)",
-    "odom_measurement": "controller_node.measurement odom",
-    "joint_states": "controller_node.measurement joint_states",
-    "plant_odom": "plant_node.publish_odom",
-    "plant_joint_states": "plant_node.publish_joint_states",
-    "plant_tf": "plant_node.publish_tf",
-    "ground_truth": "plant_node.publish_ground_truth",
-    "description": "plant_node.publish_robot_description",
-    "stamped_answers": "plant_node.lockstep_answers stamped, in lockstep",
-    "plain_answers": "the plant reads the plain voltages (real time, or lockstep_answers "
-                     "plain)",
-    "controller_tf": "controller_node.publish_tf (with measurement joint_states)",
-    "publish_state": "controller_node.publish_state",
-    "controller_clock": "controller_node.use_sim_time (lockstep sets it)",
-    "trajectory_clock": "trajectory_node.publish_on_clock or use_sim_time (lockstep sets "
-                        "publish_on_clock)",
-}
-
-#: A node's topics and services that exist only in some modes:
-#: ``(node, kind, name as the node creates it) -> flags that must all hold``.
-#: Everything of :data:`TOPICS` and :data:`SERVICES` not listed here a node has in
-#: every mode; ``~/`` topics the controller publishes need ``publish_state``.
-ENDPOINT_WHEN = {
-    ("plant_node", "publish", "odom"): ("plant_odom",),
-    ("plant_node", "publish", "joint_states"): ("plant_joint_states",),
-    ("plant_node", "publish", "/tf"): ("plant_tf",),
-    ("plant_node", "publish", "ground_truth/odom"): ("ground_truth",),
-    ("plant_node", "publish", "robot_description"): ("description",),
-    ("plant_node", "publish", "/clock"): ("lockstep",),
-    ("plant_node", "subscribe", "wheel_voltages"): ("plain_answers",),
-    ("plant_node", "subscribe", "wheel_voltages_stamped"): ("stamped_answers",),
-    ("controller_node", "publish", "odom"): ("joint_states",),
-    ("controller_node", "publish", "/tf"): ("controller_tf",),
-    ("controller_node", "subscribe", "odom"): ("odom_measurement",),
-    ("controller_node", "subscribe", "joint_states"): ("joint_states",),
-    ("controller_node", "subscribe", "~/set_pose"): ("joint_states",),
-    ("controller_node", "subscribe", "/clock"): ("controller_clock",),
-    ("controller_node", "reply", "~/reset_odometry"): ("joint_states",),
-    ("trajectory_node", "subscribe", "/clock"): ("trajectory_clock",),
-}
-
-#: What bring-up's supervisor subscribes to in lockstep only while /clock is quiet (a
-#: stall: it then times which input still arrives); allowed in lockstep, seen only then.
-STALL_WATCH = ("odom", "wheel_voltages", "cmd_vel")
-
-
-def graph_mode(plant, controller, trajectory, lockstep: bool = False, record: bool = False,
-               controller_sim_time: bool = False, trajectory_sim_time: bool = False
-               ) -> frozenset:
-    """Return the :data:`MODE_FLAGS` that hold for a run of these parameter values.
-
-    ``plant``, ``controller``, ``trajectory``: each node's values as the run
-    gives them (a bring-up's lockstep overrides included); ``lockstep`` and
-    ``record``: the bring-up's ``--lockstep`` and ``--record``;
-    ``*_sim_time``: a node's rclpy ``use_sim_time`` (not in the table).
-    """
-    lockstep = bool(lockstep or plant["lockstep"])
-    joints = controller["measurement"] == "joint_states"
-    on = {"lockstep": lockstep, "real_time": not lockstep, "record": bool(record),
-          "odom_measurement": not joints, "joint_states": joints,
-          "plant_odom": plant["publish_odom"], "plant_joint_states": plant["publish_joint_states"],
-          "plant_tf": plant["publish_tf"], "ground_truth": plant["publish_ground_truth"],
-          "description": plant["publish_robot_description"],
-          "stamped_answers": lockstep and plant["lockstep_answers"] == "stamped",
-          "controller_tf": joints and controller["publish_tf"],
-          "publish_state": controller["publish_state"],
-          "controller_clock": controller_sim_time or lockstep,
-          "trajectory_clock": trajectory["publish_on_clock"] or trajectory_sim_time}
-    on["plain_answers"] = not on["stamped_answers"]
-    return frozenset(f for f, value in on.items() if value)
-
-
-#: Every flag: the mode whose interfaces are the union of every run's.
-EVERY_MODE = frozenset(MODE_FLAGS)
-
-
-def describe_mode(mode) -> str:
-    """Say a mode in a few words: ``lockstep, recording, measurement odom``."""
-    if mode == EVERY_MODE:
-        return "every mode (the union)"
-    return ", ".join(("lockstep" if "lockstep" in mode else "real time",
-                      "recording" if "record" in mode else "not recording",
-                      "measurement " + ("joint_states" if "joint_states" in mode else "odom")))
-
-
-def _holds(flags, mode) -> bool:
-    return all(f in mode for f in flags)
-
-
 def node_interfaces(namespace: str = "/", commands_topic: str = "wheel_voltages",
                     mode=EVERY_MODE) -> dict:
     """Return what each principal may use: ``{enclave: {kind: {resolved name: type}}}``.
@@ -389,11 +297,11 @@ def node_interfaces(namespace: str = "/", commands_topic: str = "wheel_voltages"
                 when = ENDPOINT_WHEN.get((n, kind, t.name), ())
                 if kind == "publish" and n == "controller_node" and t.name.startswith("~/"):
                     when = ("publish_state",)
-                if _holds(when, mode):
+                if holds(when, mode):
                     out[n][kind].setdefault(resolved(rename.get(t.name, t.name), namespace, n),
                                             typ)
     for s in SERVICES:
-        if _holds(ENDPOINT_WHEN.get((s.server, "reply", s.name), ()), mode):
+        if holds(ENDPOINT_WHEN.get((s.server, "reply", s.name), ()), mode):
             out[s.server]["reply"][resolved(s.name, namespace, s.server)] = s.type
     for n in NODES:
         for name, typ in PARAMETER_SERVICES.items():
@@ -429,32 +337,17 @@ def _supervisor(sup: dict, namespace: str, commands_topic: str, mode, types, ren
         sup["subscribe"][resolved("cmd_vel", namespace)] = types["cmd_vel"]
     if "record" not in mode:
         return
-    for lockstep in (True, False):
-        if ("lockstep" if lockstep else "real_time") not in mode:
-            continue
-        for descr in (True, False):
-            if descr and "description" not in mode:
-                continue
-            for name in expected_graph(namespace, lockstep=lockstep, description=descr,
-                                       commands_topic=commands_topic):
-                sup["subscribe"].setdefault(name, types[_table_name(name, namespace,
-                                                                    commands_topic)])
+    by_name = {resolved(rename.get(t.name, t.name), namespace): types[t.name] for t in TOPICS}
+    for lockstep in [v for v, flag in ((True, "lockstep"), (False, "real_time")) if flag in mode]:
+        for name in expected_graph(namespace, lockstep=lockstep,
+                                   description="description" in mode,
+                                   commands_topic=commands_topic):
+            sup["subscribe"].setdefault(name, by_name[name])
     for n in UNPAUSED:
         if n == "trajectory_node" and "real_time" not in mode:
             continue                      # in lockstep it follows /clock: never paused
         sup["request"][resolved("~/set_parameters", namespace, n)] = \
             PARAMETER_SERVICES["~/set_parameters"]
-
-
-def _table_name(name: str, namespace: str, commands_topic: str) -> str:
-    """Return the :data:`TOPICS` name of a resolved topic name of :func:`expected_graph`."""
-    for t in TOPICS:
-        mine = {"wheel_voltages": commands_topic,
-                "wheel_voltages_stamped": stamped_commands_topic(commands_topic)}.get(
-                    t.name, t.name)
-        if resolved(mine, namespace) == name:
-            return t.name
-    raise KeyError(name)
 
 
 def frame_ids(values: dict, namespace: str) -> tuple:

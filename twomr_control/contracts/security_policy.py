@@ -15,7 +15,8 @@ from __future__ import annotations
 
 from xml.sax.saxutils import escape, quoteattr
 
-from .interfaces import EVERY_MODE, PRINCIPALS, describe_mode, node_interfaces
+from .interfaces import PRINCIPALS, node_interfaces
+from .modes import EVERY_MODE, describe_mode
 
 __all__ = ["DOMAINS", "POLICY_VERSION", "dds_topics", "enclave_path", "governance_xml",
            "permissions_xml", "policy_xml"]
@@ -48,7 +49,7 @@ def policy_xml(namespace: str = "/", commands_topic: str = "wheel_voltages",
 
     ``commands_topic`` is the voltages' topic (controller_node's and
     plant_node's parameter of that name), ``mode`` the run's
-    (:func:`~twomr_control.contracts.interfaces.graph_mode`; default: the union
+    (:func:`~twomr_control.contracts.modes.graph_mode`; default: the union
     of every mode); each principal may publish, subscribe, offer and call
     exactly what :func:`~twomr_control.contracts.interfaces.node_interfaces`
     lists for it in that mode.  ``written_for`` (the params files, say) goes

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-from twomr_control.contracts.interfaces import describe_mode
+from twomr_control.contracts.modes import describe_mode
 from twomr_control.contracts.security_policy import enclave_path, policy_xml
 
 from . import common, outputs

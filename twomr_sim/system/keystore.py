@@ -27,7 +27,8 @@ from pathlib import Path
 from typing import NamedTuple
 
 from twomr_control.contracts.environment import NO_SECURITY, no_security_advice
-from twomr_control.contracts.interfaces import EVERY_MODE, NODES, PRINCIPALS, node_interfaces
+from twomr_control.contracts.interfaces import NODES, PRINCIPALS, node_interfaces
+from twomr_control.contracts.modes import EVERY_MODE
 from twomr_control.contracts.security_policy import enclave_path, governance_xml, permissions_xml
 
 __all__ = ["BRINGUP_ENCLAVES", "POLICY_FILE", "Security", "VALID_DAYS", "available",
@@ -97,7 +98,7 @@ def write_keystore(root: Path, namespace: str = "/", commands_topic: str = "whee
     """Write the keystore into the new, empty folder ``root``; return the enclaves' names.
 
     ``namespace``, ``commands_topic`` and ``mode`` (the run's graph mode,
-    :func:`twomr_control.contracts.interfaces.graph_mode`) choose the
+    :func:`twomr_control.contracts.modes.graph_mode`) choose the
     permissions (as ``twomr security policy``); ``policy``, the policy XML they
     come from, is kept as :data:`POLICY_FILE` so a bring-up can tell a keystore
     of another mode (:func:`policy_mismatch`); ``now`` (a UTC datetime) is the

@@ -101,12 +101,12 @@ def plan(params, lockstep: bool = False, duration: float | None = None,
 
 
 def run_mode(p: SystemPlan, record: bool = False) -> frozenset:
-    """Return the graph mode of a bring-up of ``p`` (interfaces.graph_mode's flags).
+    """Return the graph mode of a bring-up of ``p`` (modes.graph_mode's flags).
 
     ``record``: the bring-up records (``--record``).  What decides which
     topics and services each process creates, so which policy it needs.
     """
-    from twomr_control.contracts.interfaces import graph_mode
+    from twomr_control.contracts.modes import graph_mode
     s = p.scenario
     return graph_mode(s.plant, s.controller, s.trajectory, p.lockstep, record,
                       bool(p.overrides["controller_node"].get("use_sim_time", False)),
