@@ -51,6 +51,11 @@ def _message(kind, rng, n):
         return T[kind](header=_header(rng, n), vector=_v3(rng))
     if kind == "geometry_msgs/msg/Twist":
         return _twist(rng)
+    if kind == "sensor_msgs/msg/JointState":        # N wheels' voltages (2 and 9: not)
+        wheels = (2, 3, 4, 5, 8, 9)[n % 6]
+        return T[kind](header=_header(rng, n), name=["j" * (k + n % 4) for k in range(wheels)],
+                       position=rng.normal(size=n % 3), velocity=rng.normal(size=(n + 1) % 4),
+                       effort=rng.normal(size=wheels))
     dims = [T["std_msgs/msg/MultiArrayDimension"](label="w" * k, size=3, stride=3)
             for k in range(n % 3)]
     return T[kind](layout=T["std_msgs/msg/MultiArrayLayout"](dim=dims, data_offset=n),
@@ -86,7 +91,7 @@ def test_the_fast_path_reads_what_the_deserializer_reads(kind):
                 assert state[i] == columns.SKIP, (kind, i)
                 continue
             assert state[i] == columns.READ, (kind, i)             # not by the fallback
-            assert tuple(vals[i]) == want, (kind, i)
+            assert np.array_equal(vals[i], want, equal_nan=True), (kind, i)  # NaN: no wheel
             assert (stamp is None) == (want_stamp is None)
             assert stamp is None or stamp[i] == want_stamp
         # and the reader of blocks gives the same columns whichever path read a row
@@ -94,7 +99,8 @@ def test_the_fast_path_reads_what_the_deserializer_reads(kind):
                                       {"/t": kind}, STORE.deserialize_cdr)
         rows = [columns._slow(STORE.deserialize_cdr(r, kind), kind) for r in raws]
         kept = [(i, s, v) for i, (s, v) in enumerate(rows) if v is not None]
-        assert cols["/t"]["vals"].tolist() == [list(v) for _, _, v in kept]
+        assert np.array_equal(cols["/t"]["vals"], np.array([v for _, _, v in kept]).reshape(
+            len(kept), -1), equal_nan=True)
         assert cols["/t"]["stamp"].tolist() == [i if s is None else s for i, s, _ in kept]
 
 

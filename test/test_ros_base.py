@@ -165,9 +165,20 @@ def test_the_urdf_has_the_layouts_joints_and_drive_directions(tmp_path):
         assert push[:2] == pytest.approx(drive, abs=1e-9)
 
 
-@pytest.mark.parametrize("root,body", [("base_link", "base_link_inertia"),
-                                       ("base_footprint", "base_link")])
-def test_the_urdf_is_what_urdfdom_and_mujoco_accept(tmp_path, root, body):
+#: A four-wheel X-drive, its wheel 2 mounted the other way round (model.md section 8).
+XDRIVE_LAYOUT = {"wheel_angles": tuple(math.pi / 4 + k * math.pi / 2 for k in range(4)),
+                 "wheel_distances": (0.0,) * 4, "wheel_signs": (1.0, -1.0, 1.0, 1.0),
+                 "wheel_joint_names": tuple(f"wheel_{i}_joint" for i in range(1, 5)),
+                 "disturbance_direction": (1.0,) * 4}
+
+
+@pytest.mark.parametrize("root,body,layout", [
+    ("base_link", "base_link_inertia", {"wheel_angles": KIWI_ANGLES,
+                                        "wheel_signs": (1.0, -1.0, 1.0)}),
+    ("base_footprint", "base_link", {"wheel_angles": KIWI_ANGLES,
+                                     "wheel_signs": (1.0, -1.0, 1.0)}),
+    ("base_link", "base_link_inertia", XDRIVE_LAYOUT)], ids=["kiwi", "footprint", "x-drive"])
+def test_the_urdf_is_what_urdfdom_and_mujoco_accept(tmp_path, root, body, layout):
     """urdfdom's check_urdf parses it with a massless root (base_frame; REP 120's
     base_footprint -> base_link when base_frame is base_footprint); MuJoCo loads it (every
     moving body with mass and inertia), its total mass is the model's, and spinning each
@@ -177,8 +188,8 @@ def test_the_urdf_is_what_urdfdom_and_mujoco_accept(tmp_path, root, body):
     import sys
     from pathlib import Path
     import mujoco                      # requirements/dev.txt: both are test dependencies
-    v = dict(defaults("plant_node"), wheel_angles=KIWI_ANGLES,
-             wheel_signs=(1.0, -1.0, 1.0), base_frame=root)
+    v = dict(defaults("plant_node"), base_frame=root, **layout)
+    n = len(v["wheel_angles"])
     text = urdf(v)
     path = tmp_path / "base.urdf"
     path.write_text(text)
@@ -187,14 +198,14 @@ def test_the_urdf_is_what_urdfdom_and_mujoco_accept(tmp_path, root, body):
     check = prefix / "bin" / "check_urdf"
     r = subprocess.run([str(check), str(path)], capture_output=True, text=True, timeout=60,
                        env=dict(os.environ, LD_LIBRARY_PATH=str(prefix / "lib")))
-    assert r.returncode == 0 and f"root Link: {root} has 4 child(ren)" in r.stdout, \
+    assert r.returncode == 0 and f"root Link: {root} has {n + 1} child(ren)" in r.stdout, \
         r.stdout + r.stderr
     # the root has no inertial, the body link has; every wheel link has inertial and collision
     import xml.etree.ElementTree as ET
     links = {link.get("name"): link for link in ET.fromstring(text).iter("link")}
     assert links[root].find("inertial") is None
     assert links[body].find("inertial") is not None
-    for i in (1, 2, 3):
+    for i in range(1, n + 1):
         wheel = links[f"wheel_{i}_link"]
         assert wheel.find("inertial") is not None and wheel.find("collision") is not None
     # MuJoCo, static bodies kept apart so the body's mass is counted

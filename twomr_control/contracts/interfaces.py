@@ -49,12 +49,15 @@ TOPICS = (
           RELIABLE,
           "Exactly 3 values u1, u2, u3 in the wheel order of model.md (wheel 1 on the body's "
           "+x axis, drive direction +y; wheels 2, 3 at 2 pi/3, 4 pi/3 rad); "
-          "layout.dim[0] = {label: wheel, size: 3, stride: 3}."),
+          "layout.dim[0] = {label: wheel, size: 3, stride: 3}. A base of N wheels "
+          "(model.md section 8): N values in the order of wheel_angles, size and stride N."),
     Topic("wheel_voltages_stamped", "geometry_msgs/msg/Vector3Stamped", "controller_node",
           ("plant_node",), "V",
           "one per odometry message answered, while subscribed (a lockstep plant, a "
           "recording)", RELIABLE,
-          "The same voltages as wheel_voltages, x, y, z = u1, u2, u3, with header.stamp = "
+          "The same voltages as wheel_voltages, x, y, z = u1, u2, u3 (N != 3 wheels: "
+          "sensor_msgs/msg/JointState, name = wheel_joint_names, effort = u1 .. uN), "
+          "with header.stamp = "
           "the stamp of the odometry (or joint_states) they answer and frame_id wheels; "
           "the topic is <commands_topic>_stamped. A lockstep plant steps only on the answer "
           "stamped with the step it waits for (plant_node.lockstep_answers), so resends "
@@ -66,7 +69,8 @@ TOPICS = (
           "What the plant held over the step that starts at header.stamp (the stamp of "
           "the odometry published at its start): the accepted command, or 0 V under the "
           "dead-man or a second publisher, before the driver's dead band and slew. "
-          "x, y, z = wheels 1, 2, 3. Bags check and use it: twomr rerun, identify and "
+          "x, y, z = wheels 1, 2, 3 (N != 3: JointState effort, as wheel_voltages_stamped). "
+          "Bags check and use it: twomr rerun, identify and "
           "report refuse a lockstep bag whose applied voltages differ from the answers "
           "stamped with the same step."),
     Topic("odom", "nav_msgs/msg/Odometry", "plant_node, controller_node", ("controller_node",),
@@ -147,13 +151,15 @@ TOPICS = (
           "Switching gain in use: a_hat (aismc, eq. 19) or G (ismc); zeros for pid."),
     Topic("~/u_eq", "geometry_msgs/msg/Vector3Stamped", "controller_node", (), "V",
           "one per control step while subscribed", RELIABLE,
-          "Equivalent control (eq. 17) before limiting; x, y, z = wheels 1, 2, 3."),
+          "Equivalent control (eq. 17) before limiting; x, y, z = wheels 1, 2, 3 (N != 3 "
+          "wheels: JointState effort)."),
     Topic("~/u_sw", "geometry_msgs/msg/Vector3Stamped", "controller_node", (), "V",
           "one per control step while subscribed", RELIABLE,
           "Switching part (eqs. 18, 20; pid: the PI part) before limiting; x, y, z = wheels."),
     Topic("~/u", "geometry_msgs/msg/Vector3Stamped", "controller_node", (), "V",
           "one per control step while subscribed", RELIABLE,
-          "The voltages published on wheel_voltages, stamped with the odometry they answer."),
+          "The voltages published on wheel_voltages, stamped with the odometry they answer "
+          "(N != 3 wheels: JointState effort)."),
     Topic("~/set_pose", "geometry_msgs/msg/PoseWithCovarianceStamped", "",
           ("controller_node",), "m, rad", "when a user sets the pose", RELIABLE,
           "Puts the wheel odometry at this pose (rviz's 2D Pose Estimate can be remapped "
@@ -237,14 +243,26 @@ def resolved(name: str, namespace: str = "/", node: str = "controller_node") -> 
     return f"{ns}/{name}"
 
 
+#: The topics of stamped wheel voltages: Vector3Stamped for three wheels, JointState
+#: (effort = the N voltages) for N != 3 (twomr_control.ros.voltage_messages).
+STAMPED_VOLTAGES = ("wheel_voltages_stamped", "applied_voltages", "~/u_eq", "~/u_sw", "~/u")
+
+
+def voltages_type(n_wheels: int) -> str:
+    """Return the ROS type of the stamped voltages of ``n_wheels`` wheels."""
+    return "geometry_msgs/msg/Vector3Stamped" if n_wheels == 3 else \
+        "sensor_msgs/msg/JointState"
+
+
 def expected_graph(namespace: str = "/", stamped_cmd_vel: bool = False,
                    lockstep: bool = False, description: bool = False,
-                   commands_topic: str = "wheel_voltages") -> dict:
+                   commands_topic: str = "wheel_voltages", n_wheels: int = 3) -> dict:
     """Return ``{resolved name: type}`` of what the three nodes create (not /rosout etc.).
 
     The default system's: ``/clock`` with ``lockstep``, ``robot_description``
     with ``description`` (plant_node.publish_robot_description), the voltages
-    on ``commands_topic`` (the nodes' parameter of that name).
+    on ``commands_topic`` (the nodes' parameter of that name), the stamped
+    voltages (:data:`STAMPED_VOLTAGES`) of ``n_wheels`` wheels.
     """
     out = {}
     on = {"lockstep": lockstep, "description": description, "joint_states": False}
@@ -254,6 +272,8 @@ def expected_graph(namespace: str = "/", stamped_cmd_vel: bool = False,
         typ = t.type
         if t.name == "cmd_vel" and stamped_cmd_vel:
             typ = "geometry_msgs/msg/TwistStamped"
+        if t.name in STAMPED_VOLTAGES:
+            typ = voltages_type(n_wheels)
         name = {"wheel_voltages": commands_topic,
                 "wheel_voltages_stamped": stamped_commands_topic(commands_topic)}.get(
                     t.name, t.name)

@@ -14,11 +14,12 @@ import math
 from typing import NamedTuple
 
 from . import law
-from ..robot.model import NominalModel, friction_volts
+from ..robot.model import NominalModel, friction_volts, friction_volts_wheels
 from .pose_integral import PoseIntegral
 
 __all__ = ["BodyTwistController", "ControlOutput", "FrictionCompensation", "check_vec",
-           "friction_compensation", "integrated_error", "model_input", "reference_derivative"]
+           "friction_compensation", "friction_compensation_wheels", "integrated_error",
+           "model_input", "reference_derivative"]
 
 
 class ControlOutput(NamedTuple):
@@ -87,6 +88,8 @@ def model_input(u, u_f) -> tuple:
     """
     if u_f is None:
         return u
+    if len(u) != 3:                     # N wheels
+        return tuple(a - b for a, b in zip(u, u_f))
     return (u[0] - u_f[0], u[1] - u_f[1], u[2] - u_f[2])
 
 
@@ -118,8 +121,10 @@ class FrictionCompensation:
 
     def volts(self, z, z_d) -> tuple:
         """Return ``u_f`` [V] for the estimated twist ``z`` and the reference ``z_d``."""
-        return friction_compensation(self.J, z_d if self.source == "reference" else z,
-                                     self.scale, self.k)
+        v = z_d if self.source == "reference" else z
+        if len(self.J) != 3:
+            return friction_compensation_wheels(self.J, v, self.scale, self.k)
+        return friction_compensation(self.J, v, self.scale, self.k)
 
 
 def friction_compensation(J, v, scale: float, k: float) -> tuple:
@@ -134,6 +139,12 @@ def friction_compensation(J, v, scale: float, k: float) -> tuple:
            J[1][0] * v[0] + J[1][1] * v[1] + J[1][2] * v[2],
            J[2][0] * v[0] + J[2][1] * v[1] + J[2][2] * v[2])
     return friction_volts(rim, scale, k)
+
+
+def friction_compensation_wheels(J, v, scale: float, k: float) -> tuple:
+    """:func:`friction_compensation` for N wheels (``J`` N x 3), in its order of operations."""
+    rim = tuple(r[0] * v[0] + r[1] * v[1] + r[2] * v[2] for r in J)
+    return friction_volts_wheels(rim, scale, k)
 
 
 class BodyTwistController:
@@ -159,6 +170,13 @@ class BodyTwistController:
         self.a_mat = tuple(tuple(float(x) for x in row) for row in model.A_hat)
         self.estimator = estimator
         self.b_inv = tuple(tuple(float(x) for x in row) for row in model.B_hat_inv)
+        #: N, the wheels the voltages drive (rows of ``B_hat_inv``)
+        self.n_wheels = len(self.b_inv)
+        # three wheels: the unrolled forms the compiled batch compiles too; N: their twins
+        three = self.n_wheels == 3
+        self._volts = law.body_volts if three else law.wheel_volts
+        self._add = _add3 if three else law.wheel_sum
+        self._clip = law.limit if three else law.limit_wheels
         self.voltage_limit = float(voltage_limit)
         self.max_reference_accel = tuple(float(a) for a in max_reference_accel)
         #: :class:`FrictionCompensation`, or None (the paper's laws)
@@ -282,16 +300,21 @@ class BodyTwistController:
         return reference_derivative(z_d, self.z_d_prev, dt, self.max_reference_accel)
 
     def _to_volts(self, acc) -> tuple:
-        """``B_hat^-1 acc``: body acceleration [m/s^2, m/s^2, rad/s^2] to volts."""
-        return law.body_volts(self.b_inv, acc)
+        """``B_hat^-1 acc``: body acceleration [m/s^2, m/s^2, rad/s^2] to volts (N wheels)."""
+        return self._volts(self.b_inv, acc)
 
     def _limit(self, u_raw: tuple) -> tuple:
-        """Scale all three voltages by one factor so that max |u_i| <= limit.
+        """Scale all N voltages by one factor so that max |u_i| <= limit.
 
         Returns ``(u, saturated, scale)`` (:func:`twomr_control.laws.law.limit`).
         Raises ValueError (before any state changes) if the law gave a
         non-finite voltage: finite but huge inputs (1e308) can overflow on the way.
         """
-        if (u_raw[0] - u_raw[0]) + (u_raw[1] - u_raw[1]) + (u_raw[2] - u_raw[2]) != 0.0:
+        if sum(x - x for x in u_raw) != 0.0:
             raise ValueError(f"the control law overflowed to {u_raw} V; input refused")
-        return law.limit(u_raw, self.voltage_limit)
+        return self._clip(u_raw, self.voltage_limit)
+
+
+def _add3(a, b) -> tuple:
+    """Return ``a + b`` of three wheels' voltages [V] (:func:`~.law.wheel_sum` unrolled)."""
+    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])

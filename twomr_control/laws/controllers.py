@@ -73,8 +73,8 @@ def make_friction_compensation(p):
     """Eq. 11's ``u_f`` from ``controller_node``'s parameters, or None when it is off."""
     if p.friction_compensation == "none":
         return None
-    scale = friction_scale(p.nominal_mass, p.nominal_gravity, p.nominal_mu_max) / \
-        p.nominal_alpha
+    scale = friction_scale(p.nominal_mass, p.nominal_gravity, p.nominal_mu_max,
+                           len(p.nominal_wheel_angles)) / p.nominal_alpha
     return FrictionCompensation(p.friction_compensation, scale, p.nominal_k_friction,
                                 layout_jacobian(p, "nominal_"))
 

@@ -54,6 +54,10 @@ def observer_gains(A, bandwidth, dt: float) -> tuple:
     return tuple(l1), tuple(l2)
 
 
+#: The 3 x 3 identity, as nested tuples.
+_IDENTITY = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+
+
 def observer_predict(A, B, d, nu, u, dt: float) -> tuple:
     """One Euler step of the nominal model with ``d_hat``: ``nu + dt (A nu + c(nu) + B u + d)``.
 
@@ -141,7 +145,7 @@ class TwistObserver:
 
     Parameters
     ----------
-    A_hat, B_hat : 3x3 nested sequences of the nominal model [1/s], [(m/s^2)/V]
+    A_hat, B_hat : 3 x 3 and 3 x N nested sequences of the nominal model [1/s], [(m/s^2)/V]
     bandwidth : 3 observer bandwidths ``omega`` [rad/s], > 0
     delay_steps : int >= 0
 
@@ -150,6 +154,8 @@ class TwistObserver:
     def __init__(self, A_hat, B_hat, bandwidth, delay_steps: int = 0):
         self.A = tuple(tuple(float(v) for v in row) for row in A_hat)
         self.B = tuple(tuple(float(v) for v in row) for row in B_hat)
+        #: N, the wheels (columns of B_hat); for N != 3 a prediction sums B u first
+        self.n_wheels = len(self.B[0])
         self.bandwidth = tuple(float(b) for b in bandwidth)
         if len(self.bandwidth) != 3 or min(self.bandwidth) <= 0.0:
             raise ValueError(f"bandwidth must be 3 values > 0 rad/s, got {bandwidth}")
@@ -177,7 +183,16 @@ class TwistObserver:
         return self._l
 
     def _predict(self, nu, u, dt: float) -> tuple:
-        """One Euler step of the nominal model with ``d_hat`` (:func:`observer_predict`)."""
+        """One Euler step of the nominal model with ``d_hat`` (:func:`observer_predict`).
+
+        N != 3 wheels: ``B u`` (3 x N times N) is the body acceleration the
+        voltages give, handed on with ``B = I`` (``1.0 x + 0.0 y + 0.0 z`` is
+        ``x`` exactly).
+        """
+        if self.n_wheels != 3:
+            B = self.B
+            u = tuple(sum(b * ui for b, ui in zip(row, u)) for row in B)
+            return observer_predict(self.A, _IDENTITY, self.d_hat, nu, u, dt)
         return observer_predict(self.A, self.B, self.d_hat, nu, u, dt)
 
     def update(self, z, u_prev, dt: float) -> tuple:
@@ -194,7 +209,7 @@ class TwistObserver:
         else:
             # the measurement is delay_steps old: the voltage that moved the
             # estimate to its instant is the oldest of the history
-            u_then = hist[0] if len(hist) > self.delay_steps else (0.0, 0.0, 0.0)
+            u_then = hist[0] if len(hist) > self.delay_steps else (0.0,) * self.n_wheels
             l1, l2 = self.gains(dt)
             nu_p = self._predict(self.nu_hat, u_then, dt)
             self.nu_hat, self.d_hat = observer_correct(nu_p, self.d_hat, z, l1, l2)

@@ -30,9 +30,10 @@ import math
 import numpy as np
 
 __all__ = ["SWITCHING", "adapt", "adapt_array", "body_volts", "equivalent_acceleration",
-           "integral_step", "limit", "limit_array", "pid_acceleration", "pose_error",
-           "reference_pose_step", "sliding_variable", "switching", "switching_acceleration",
-           "switching_array", "tracking_error", "wrap_angle"]
+           "integral_step", "limit", "limit_array", "limit_wheels", "pid_acceleration",
+           "pose_error", "reference_pose_step", "sliding_variable", "switching",
+           "switching_acceleration", "switching_array", "tracking_error", "wheel_sum",
+           "wheel_volts", "wrap_angle"]
 
 #: One turn [rad].
 _TWO_PI = 2.0 * math.pi
@@ -75,6 +76,19 @@ def body_volts(M, a) -> tuple:
     return (M[0][0] * a[0] + M[0][1] * a[1] + M[0][2] * a[2],
             M[1][0] * a[0] + M[1][1] * a[1] + M[1][2] * a[2],
             M[2][0] * a[0] + M[2][1] * a[1] + M[2][2] * a[2])
+
+
+def wheel_volts(M, a) -> tuple:
+    """:func:`body_volts` for N wheels: ``M`` (N x 3, ``B_hat``'s right inverse) times ``a``.
+
+    Each row's sum in :func:`body_volts`' order, so three rows give its numbers.
+    """
+    return tuple(r[0] * a[0] + r[1] * a[1] + r[2] * a[2] for r in M)
+
+
+def wheel_sum(a, b) -> tuple:
+    """Return ``a + b`` per wheel [V] (N wheels; the laws' ``u_eq + u_sw`` and ``u_f``)."""
+    return tuple(x + y for x, y in zip(a, b))
 
 
 def switching(kind: int, s: float) -> float:
@@ -122,6 +136,18 @@ def limit(u, lim: float) -> tuple:
     if peak <= lim:
         return (u[0], u[1], u[2]), False, 1.0
     return ((u[0] / peak) * lim, (u[1] / peak) * lim, (u[2] / peak) * lim), True, lim / peak
+
+
+def limit_wheels(u, lim: float) -> tuple:
+    """Return :func:`limit` of N wheels' voltages: one factor for all, as on three.
+
+    The body force ``J_b^T alpha u`` keeps its direction; three voltages give
+    :func:`limit`'s numbers.
+    """
+    peak = max(abs(x) for x in u)
+    if peak <= lim:
+        return tuple(u), False, 1.0
+    return tuple((x / peak) * lim for x in u), True, lim / peak
 
 
 def integral_step(ie, ei, dt: float) -> tuple:
@@ -201,8 +227,13 @@ def switching_array(kind: int, s):
 
 
 def limit_array(u, lim: float) -> tuple:
-    """:func:`limit` on three ``(N,)`` arrays: ``(u, saturated)``, ``saturated`` per run."""
+    """:func:`limit` on the wheels' ``(N,)`` arrays: ``(u, saturated)``, ``saturated`` per run.
+
+    Three wheels or more (:func:`limit_wheels`'s rule on arrays).
+    """
     peak = np.maximum(np.maximum(np.abs(u[0]), np.abs(u[1])), np.abs(u[2]))
+    for uj in u[3:]:
+        peak = np.maximum(peak, np.abs(uj))
     sat = peak > lim
     if not sat.any():
         return u, sat

@@ -54,10 +54,10 @@ class PidController(BodyTwistController):
         uf, u_in = None, u_fb
         if self.friction is not None:
             uf = self.friction.volts(z, z_d)
-            u_in = (uf[0] + u_fb[0], uf[1] + u_fb[1], uf[2] + u_fb[2])
+            u_in = self._add(uf, u_fb)
         u, saturated, scale = self._limit(u_in)
         self._commit_integral(ie, e, z_measured, z_d, dt, saturated, pose)
         self.z_d_prev, self.z_prev, self.u_prev = z_d, z, model_input(u, uf)
         self._commit_reference(ref_state)
-        return ControlOutput(u, e, None, None, uf or (0.0, 0.0, 0.0), u_fb, z_d_dot,
+        return ControlOutput(u, e, None, None, uf or (0.0,) * self.n_wheels, u_fb, z_d_dot,
                              saturated, scale, z, z_d)

@@ -121,10 +121,9 @@ class SlidingModeController(BodyTwistController):
         u_eq, uf = self._to_volts(acc_eq), None
         if self.friction is not None:                    # eq. 11: + u_f, known friction
             uf = self.friction.volts(z, z_d)
-            u_eq = (u_eq[0] + uf[0], u_eq[1] + uf[1], u_eq[2] + uf[2])
+            u_eq = self._add(u_eq, uf)
         u_sw = self._to_volts(acc_sw)
-        u, saturated, scale = self._limit(
-            (u_eq[0] + u_sw[0], u_eq[1] + u_sw[1], u_eq[2] + u_sw[2]))
+        u, saturated, scale = self._limit(self._add(u_eq, u_sw))
         a_used = k if self.adaptive is not None else None
         self._commit_integral(ie, e, z_measured, z_d, dt, saturated, pose)  # anti-windup
         if not saturated and self.adaptive is not None:

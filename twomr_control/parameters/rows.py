@@ -2,7 +2,7 @@
 
 Pure module (standard library).  :mod:`.table` is the table; these build its
 :class:`~twomr_control.parameters.spec.ParamSpec` rows: one per type
-(``row_double``, ``row_vec3``, ``row_string``, ``row_bool``), and the groups
+(``row_double``, ``row_vec3``, ``row_wheels``, ``row_string``, ``row_bool``), and the groups
 the plant (the true robot) and the controller (its nominal model, its wheel
 odometry) both have: the wheel layout, the joint names, the frame prefix,
 an odometry covariance.
@@ -15,8 +15,9 @@ import math
 from ..robot.kinematics import PAPER_WHEEL_ANGLES
 from .spec import BOOL, DOUBLE, DOUBLE_ARRAY, FIXED, STRING, STRING_ARRAY, ParamSpec
 
-__all__ = ["WHEEL_JOINTS", "covariance_row", "geometry_rows", "joint_names_row", "row_bool",
-           "row_double", "row_string", "row_vec3", "tf_prefix_rows"]
+__all__ = ["MIN_WHEELS", "WHEEL_JOINTS", "WHEEL_ROWS", "covariance_row", "geometry_rows",
+           "joint_names_row", "row_bool", "row_double", "row_string", "row_vec3", "row_wheels",
+           "tf_prefix_rows"]
 
 
 #: What the physical constants' rows share: fixed for the node's life.
@@ -32,6 +33,16 @@ def row_vec3(name, default, unit, desc, low=None, high=None, **kw):
                      length=3, **kw)
 
 
+#: Fewest wheels an omni base can have and still produce every body twist [-].
+MIN_WHEELS = 3
+
+
+def row_wheels(name, default, unit, desc, low=None, high=None, **kw):
+    """Return a row with one float per wheel: N >= :data:`MIN_WHEELS` entries, N of the layout."""
+    return ParamSpec(name, DOUBLE_ARRAY, tuple(default), unit, desc, low, high,
+                     min_length=MIN_WHEELS, **kw)
+
+
 def row_string(name, default, desc, choices=(), **kw):
     return ParamSpec(name, STRING, default, "", desc, choices=tuple(choices), **kw)
 
@@ -43,11 +54,19 @@ def row_bool(name, default, desc, **kw):
 #: ros2_control's usual names of the three wheel joints (wheel 1, 2, 3 of model.md).
 WHEEL_JOINTS = ("wheel_1_joint", "wheel_2_joint", "wheel_3_joint")
 
+#: The rows of a node that hold one entry per wheel, by the prefix of its layout:
+#: every one must have as many entries as ``wheel_angles`` (:mod:`.rules`).
+WHEEL_ROWS = {"": ("wheel_distances", "wheel_signs", "disturbance_direction",
+                   "wheel_joint_names"),
+              "nominal_": ("nominal_wheel_distances", "nominal_wheel_signs",
+                           "wheel_joint_names")}
+
 
 def joint_names_row(what: str) -> ParamSpec:
     return ParamSpec("wheel_joint_names", STRING_ARRAY, WHEEL_JOINTS, "",
-                     f"Names of the joints of wheels 1, 2, 3 on joint_states{what}.",
-                     length=3, change=FIXED)
+                     f"Names of the joints of wheels 1, 2, 3 (one per wheel of the layout, "
+                     f"in its order) on joint_states{what}.",
+                     min_length=MIN_WHEELS, change=FIXED)
 
 
 def tf_prefix_rows() -> tuple:
@@ -74,21 +93,24 @@ def covariance_row(name: str, default, what: str,
 
 
 def geometry_rows(prefix: str, what: str) -> tuple:
-    """Make the three wheel-layout parameters of the plant (the true robot) or nominal model."""
+    """Make the wheel-layout parameters of the plant (the true robot) or nominal model."""
     return (
-        row_vec3(prefix + "wheel_angles", PAPER_WHEEL_ANGLES, "rad",
-                 f"Angular position of wheels 1, 2, 3 in the body frame{what}, counter-clockwise "
-                 "from +x (forward), in radians (REP 103). The paper's layout is [0, 2 pi/3, "
-                 "4 pi/3] = [0.0, 2.0944, 4.1888]; a base whose wheel 1 is at the front-left with "
-                 "the others 2 pi/3 on: [1.0472, 3.1416, 5.236] (one offset angle phi0: [phi0, "
-                 "phi0 + 2 pi/3, phi0 + 4 pi/3]). Within 1e-12 rad of a multiple of pi/6 an angle "
-                 "counts as that multiple exactly.", -2.0 * math.pi, 2.0 * math.pi, angle=True,
-                 change=FIXED),
-        row_vec3(prefix + "wheel_distances", (0.0, 0.0, 0.0), "m",
-                 f"Centre-to-wheel distance per wheel{what} where they differ; 0 = "
-                 f"{prefix}r_o.", 0.0, 10.0, change=FIXED),
-        row_vec3(prefix + "wheel_signs", (1.0, 1.0, 1.0), "-",
-                 f"Drive direction per wheel{what}: +1 if a positive voltage drives it "
-                 "along the counter-clockwise tangent (the paper's), -1 if along the clockwise "
-                 "one (a motor mounted the other way round).", -1.0, 1.0, change=FIXED),
+        row_wheels(prefix + "wheel_angles", PAPER_WHEEL_ANGLES, "rad",
+                   f"Angular position of wheels 1, 2, 3 in the body frame{what}, "
+                   "counter-clockwise from +x (forward), in radians (REP 103). The paper's "
+                   "layout is [0, 2 pi/3, 4 pi/3] = [0.0, 2.0944, 4.1888]; a base whose wheel 1 "
+                   "is at the front-left with the others 2 pi/3 on: [1.0472, 3.1416, 5.236] "
+                   "(one offset angle phi0: [phi0, phi0 + 2 pi/3, phi0 + 4 pi/3]). Within "
+                   "1e-12 rad of a multiple of pi/6 an angle counts as that multiple exactly. "
+                   "Any omni base of N >= 3 wheels: N angles (an X-drive [0.7854, 2.3562, "
+                   "3.927, 5.4978]), and every per-wheel array of the node N entries too.",
+                   -2.0 * math.pi, 2.0 * math.pi, angle=True, change=FIXED),
+        row_wheels(prefix + "wheel_distances", (0.0, 0.0, 0.0), "m",
+                   f"Centre-to-wheel distance per wheel{what} where they differ; 0 = "
+                   f"{prefix}r_o.", 0.0, 10.0, change=FIXED),
+        row_wheels(prefix + "wheel_signs", (1.0, 1.0, 1.0), "-",
+                   f"Drive direction per wheel{what}: +1 if a positive voltage drives it "
+                   "along the counter-clockwise tangent (the paper's), -1 if along the "
+                   "clockwise one (a motor mounted the other way round).", -1.0, 1.0,
+                   change=FIXED),
     )

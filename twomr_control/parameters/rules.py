@@ -14,22 +14,48 @@ __all__ = ["check_consistency"]
 
 
 def _check_layout(node: str, values: dict, prefix: str) -> None:
-    """Wheel signs are +-1 and the layout can produce every twist (``det J_b != 0``)."""
+    """N >= 3 wheels with one entry each, signs +-1, and a layout of rank 3.
+
+    Every per-wheel array (:data:`~.rows.WHEEL_ROWS`) has as many entries as
+    ``wheel_angles``.  Rank 3: ``det(J_b^T J_b)`` (the sum of the squares of
+    the 3x3 minors of ``J_b``, Cauchy-Binet) is not 0, so some voltages
+    produce every body twist; for three wheels its root is ``|det J_b|``.
+    """
+    from .rows import WHEEL_ROWS
+    angles = values[prefix + "wheel_angles"]
+    n = len(angles)
+    for name in WHEEL_ROWS[prefix]:
+        if len(values[name]) != n:
+            raise ParamError(name, list(values[name]),
+                             f"{n} entries, one per wheel of {prefix}wheel_angles ({n} "
+                             "wheels); every per-wheel array of the node has the same length",
+                             node)
     signs = values[prefix + "wheel_signs"]
     if any(s not in (1.0, -1.0) for s in signs):
         raise ParamError(prefix + "wheel_signs", list(signs), "each entry 1.0 or -1.0", node)
     from ..robot.kinematics import wheel_rows  # the one statement of J_b's rows
     r_o = values[prefix + "r_o"]
-    (a, b, c), (d, e, f), (g, h, i) = wheel_rows(
-        r_o, values[prefix + "wheel_angles"], values[prefix + "wheel_distances"], signs)
-    det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
+    rows = wheel_rows(r_o, angles, values[prefix + "wheel_distances"], signs)
+    size = _rank3_size(rows)
     # the paper's layout has |det| = 3 sqrt(3)/2 r_o; far below that the wheels
     # (nearly) share drive directions and some twist needs unbounded voltages
-    if abs(det) < 1e-3 * r_o:
-        raise ParamError(prefix + "wheel_angles", list(values[prefix + "wheel_angles"]),
-                         "a layout whose three drive directions can produce every body "
-                         f"twist (|det J_b| = {abs(det):.3g} m here: are two wheels at the "
-                         "same or opposite angles?)", node)
+    if size < 1e-3 * r_o:
+        raise ParamError(prefix + "wheel_angles", list(angles),
+                         f"a layout whose {n} drive directions can produce every body "
+                         f"twist (rank 3: sqrt det(J_b^T J_b) = {size:.3g} m here: are the "
+                         "wheels at the same or opposite angles?)", node)
+
+
+def _rank3_size(rows) -> float:
+    """Return ``sqrt(det(J_b^T J_b))`` [m] of J_b's rows: ``|det J_b|`` for three wheels."""
+    from itertools import combinations
+    if len(rows) == 3:
+        (a, b, c), (d, e, f), (g, h, i) = rows
+        return abs(a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g))
+    total = 0.0
+    for (a, b, c), (d, e, f), (g, h, i) in combinations(rows, 3):
+        total += (a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)) ** 2
+    return total ** 0.5
 
 
 def check_consistency(node: str, values: dict) -> None:
@@ -52,7 +78,8 @@ def _plant(values: dict, node: str = "plant_node") -> None:
     m_body, i_body = body_inertia(values)
     if not (m_body > 0.0 and i_body > 0.0):
         raise ParamError("wheel_mass", values["wheel_mass"],
-                         f"three wheels lighter than mass ({values['mass']:g} kg) and "
+                         f"{len(values['wheel_angles'])} wheels lighter than mass "
+                         f"({values['mass']:g} kg) and "
                          f"with less yaw inertia than inertia ({values['inertia']:g} kg "
                          "m^2)", node)
     if values["disturbance_t_end"] < values["disturbance_t_start"]:

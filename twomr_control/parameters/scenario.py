@@ -52,6 +52,22 @@ class Scenario:
         for f in fields(self):
             object.__setattr__(self, f.name, typed(_FIELDS[f.name], getattr(self, f.name)))
 
+    def wheel_mismatch(self) -> str | None:
+        """Say why the plant and the controller cannot drive each other's wheels, or None.
+
+        The simulated plant's layout (``wheel_angles``) and the controller's
+        (``nominal_wheel_angles``) must have as many wheels: the controller sends
+        one voltage per wheel of its own.  Checked wherever both run (a real
+        base's driver replaces the plant: its block is not read then).
+        """
+        n_p = len(self.plant.wheel_angles)
+        n_c = len(self.controller.nominal_wheel_angles)
+        if n_p == n_c:
+            return None
+        return (f"plant_node.wheel_angles has {n_p} wheels and "
+                f"controller_node.nominal_wheel_angles {n_c}: the controller would send "
+                f"{n_c} voltages to a base of {n_p} wheels")
+
     def by_node(self) -> dict:
         """Return ``{node: struct}`` in the table's node order."""
         return {node: getattr(self, name) for name, node in _FIELDS.items()}

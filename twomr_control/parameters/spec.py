@@ -48,7 +48,8 @@ class ParamSpec:
 
     ``low``/``high`` bound a number (or every element of an array);
     ``low_open`` makes the lower bound strict (``> low``).  ``length`` fixes
-    an array's length (``multiple_of`` asks for a multiple instead).
+    an array's length (``multiple_of`` asks for a multiple instead, ``min_length``
+    a shortest one: a wheel array takes one entry per wheel, three or more).
     ``change`` says what a run-time change does (:data:`FIXED`: refused, the
     parameter is read-only; :data:`LIVE`, :data:`REBUILD`, :data:`RESET`).
     ``laws`` names the controllers that use a controller parameter (empty:
@@ -69,6 +70,7 @@ class ParamSpec:
     choices: tuple = ()
     length: int | None = None
     multiple_of: int | None = None
+    min_length: int | None = None
     change: str = LIVE
     laws: tuple = ()
     angle: bool = False
@@ -107,10 +109,14 @@ class ParamSpec:
         kind = {DOUBLE: "a float", INTEGER: "an integer", DOUBLE_ARRAY: "a list of floats",
                 STRING: "a string", STRING_ARRAY: "a list of strings"}[self.type]
         if self.type == STRING_ARRAY:
+            if self.min_length is not None:
+                return f"a list of {self.min_length} or more different, non-empty strings"
             return kind if self.length is None else \
                 f"a list of {self.length} different, non-empty strings"
         if self.length is not None:
             kind = f"a list of {self.length} floats"
+        elif self.min_length is not None:
+            kind = f"a list of {self.min_length} or more floats"
         elif self.multiple_of is not None:
             kind = f"a list of floats, length a multiple of {self.multiple_of}"
         if parts:
@@ -149,7 +155,8 @@ class ParamSpec:
         if self.type == STRING_ARRAY:
             if not isinstance(value, (list, tuple)) or not all(
                     isinstance(v, str) and v for v in value) or len(set(value)) != len(value) \
-                    or (self.length is not None and len(value) != self.length):
+                    or (self.length is not None and len(value) != self.length) \
+                    or len(value) < (self.min_length or 0):
                 raise err
             return tuple(value)
         # DOUBLE_ARRAY
@@ -158,7 +165,8 @@ class ParamSpec:
             raise ParamError(self.name, value, self.accepted()
                              + " (every element a float with a decimal point, e.g. [1.0, 0.0])",
                              node)
-        if self.length is not None and len(value) != self.length:
+        if (self.length is not None and len(value) != self.length) \
+                or len(value) < (self.min_length or 0):
             raise err
         if self.multiple_of is not None and len(value) % self.multiple_of:
             raise err

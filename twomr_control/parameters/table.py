@@ -16,7 +16,8 @@ import math
 # the table's shorthands (rows.py builds the rows)
 from .rows import (covariance_row as _covariance_diagonal, geometry_rows as _geometry,
                    joint_names_row as _joint_names, row_bool as _b, row_double as _d,
-                   row_string as _s, row_vec3 as _v3, tf_prefix_rows as _tf_prefix)
+                   row_string as _s, row_vec3 as _v3, row_wheels as _w,
+                   tf_prefix_rows as _tf_prefix)
 from .controller_rows import CONTROLLER, CONTROLLERS
 from .rows import PHYSICAL as _PHYSICAL
 from .rules import check_consistency
@@ -61,8 +62,9 @@ PLANT = (
     _d("disturbance_t_start", 15.0, "s", "Disturbance is on for t_start <= t < t_end.",
        0.0, 1e7),
     _d("disturbance_t_end", 25.0, "s", "End of the disturbance window.", 0.0, 1e7),
-    _v3("disturbance_direction", (1.0, 1.0, 1.0), "-",
-        "Per-wheel weights of the disturbance; equal weights make a pure yaw torque.",
+    _w("disturbance_direction", (1.0, 1.0, 1.0), "-",
+        "Per-wheel weights of the disturbance, one per wheel; equal weights on wheels of "
+        "one circle make a pure yaw torque.",
         -10.0, 10.0),
     _v3("initial_pose", (0.0, 0.0, 0.0), "m, m, rad", "Initial pose [x, y, theta] in odom.",
         -1e6, 1e6, change=FIXED),

@@ -68,7 +68,7 @@ def _f(x: float) -> str:
 
 
 def body_inertia(values) -> tuple:
-    """``(mass [kg], yaw inertia [kg m^2])`` of the body without its three wheels.
+    """``(mass [kg], yaw inertia [kg m^2])`` of the body without its wheels (N of the layout).
 
     The model's ``mass`` and ``inertia`` are the whole robot's; each wheel
     (``wheel_mass``, a solid cylinder of ``wheel_radius`` at its distance)
@@ -78,7 +78,7 @@ def body_inertia(values) -> tuple:
     mw, rw = values["wheel_mass"], values["wheel_radius"]
     wheels = sum(mw * (d or values["r_o"]) ** 2 + mw * (3 * rw ** 2 + WHEEL_WIDTH ** 2) / 12
                  for d in values["wheel_distances"])
-    return values["mass"] - 3 * mw, values["inertia"] - wheels
+    return values["mass"] - len(values["wheel_distances"]) * mw, values["inertia"] - wheels
 
 
 def _inertial(indent: str, mass: float, ixx: float, iyy: float, izz: float,
@@ -98,7 +98,7 @@ def urdf(values, robot_name: str = "twomr") -> str:
     body = body_link(base)
     lines = [
         '<?xml version="1.0"?>',
-        "<!-- twomr: kiwi-drive base from its layout parameters (twomr urdf) -->",
+        "<!-- twomr: omni base from its layout parameters (twomr urdf) -->",
         f"<robot name={quoteattr(robot_name)}>",
         f"  <link name={quoteattr(base)}/>",
         f"  <joint name={quoteattr(body + '_joint')} type=\"fixed\">",

@@ -5,8 +5,9 @@ pose ``q = [x, y, theta]`` [m, m, rad], body twist ``nu = [vx, vy, w]``
 [m/s, m/s, rad/s] (REP 103), rim speeds ``v = J_b nu`` [m/s].  The wheel
 order and drive directions default to the paper's (wheel 1 on the body's +x
 axis driving along +y, wheels 2 and 3 at 2 pi/3 and 4 pi/3 rad); any other
-layout is a :func:`body_jacobian` of each wheel's angle, distance and drive
-sign.  :mod:`twomr_control.robot.model` builds the dynamics on it.
+layout, of three wheels or more (N), is a :func:`body_jacobian` of each
+wheel's angle, distance and drive sign: ``J_b`` is N x 3.
+:mod:`twomr_control.robot.model` builds the dynamics on it.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import numpy as np
 
 __all__ = ["EXACT_ANGLE_TOL", "PAPER_WHEEL_ANGLES", "SQRT3_2", "body_jacobian", "body_twist",
            "jacobian", "layout_jacobian", "pose_as_published", "quaternion_yaw", "rotation",
-           "unit_vector", "wheel_rows", "wheel_speeds", "yaw_quaternion"]
+           "twist_map", "unit_vector", "wheel_rows", "wheel_speeds", "yaw_quaternion"]
 
 #: sqrt(3) / 2 [-], the sine of the paper's wheel angles.
 SQRT3_2 = math.sqrt(3.0) / 2.0
@@ -111,9 +112,28 @@ def wheel_speeds(nu, r_o: float, **layout) -> np.ndarray:
     return body_jacobian(r_o, **layout) @ np.asarray(nu, dtype=float)
 
 
+def twist_map(Jb) -> np.ndarray:
+    """Return the 3 x N matrix that takes N rim speeds to the body twist [m/s] (model.md s. 1).
+
+    Three wheels: ``J_b^-1``.  More: the least-squares twist
+    ``(J_b^T J_b)^-1 J_b^T`` (the left inverse), the twist whose rim speeds
+    are nearest the N measured ones: N > 3 rim speeds of a rigid body agree
+    with one twist only up to slip and quantization, and this map spreads
+    their disagreement evenly.  ``J_b`` must have rank 3 (the parameter rules
+    refuse a layout that has not).
+    """
+    J = np.asarray(Jb, dtype=float)
+    if J.shape[0] == 3:
+        return np.linalg.inv(J)
+    return np.linalg.solve(J.T @ J, J.T)
+
+
 def body_twist(v, r_o: float, **layout) -> np.ndarray:
-    """Body twist ``nu = J_b^-1 v`` from the three rim speeds [m/s]."""
-    return np.linalg.solve(body_jacobian(r_o, **layout), np.asarray(v, dtype=float))
+    """Body twist from the N rim speeds [m/s]: ``J_b^-1 v``, least squares for N > 3."""
+    J = body_jacobian(r_o, **layout)
+    if J.shape[0] == 3:
+        return np.linalg.solve(J, np.asarray(v, dtype=float))
+    return twist_map(J) @ np.asarray(v, dtype=float)
 
 
 def yaw_quaternion(theta: float) -> tuple:

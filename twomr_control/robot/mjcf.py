@@ -186,9 +186,10 @@ def rim_friction_torque(values) -> float:
     """Return the Coulomb friction torque [N m] on each wheel's hinge.
 
     ``mujoco_rim_friction_fraction`` times the paper's saturated rim friction
-    ``m g mu_max / 3`` (eq. 10 at large ``|v|``) times ``wheel_radius``.
+    ``m g mu_max / N`` (eq. 10 at large ``|v|``, N wheels: ``/ 3`` for the paper's)
+    times ``wheel_radius``.
     """
-    rim = values["mass"] * values["gravity"] * values["mu_max"] / 3.0
+    rim = values["mass"] * values["gravity"] * values["mu_max"] / len(values["wheel_angles"])
     return values["mujoco_rim_friction_fraction"] * rim * values["wheel_radius"]
 
 

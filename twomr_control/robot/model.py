@@ -57,8 +57,8 @@ class RobotParams:
 
     @property
     def friction_scale(self) -> float:
-        """``(2 / (3 pi)) m g mu_max`` [N], the factor in front of atan (eq. 10)."""
-        return friction_scale(self.mass, self.gravity, self.mu_max)
+        """``(2 / (N pi)) m g mu_max`` [N], the factor in front of atan (eq. 10; N = 3: paper)."""
+        return friction_scale(self.mass, self.gravity, self.mu_max, len(self.wheel_angles))
 
 
 @dataclass(frozen=True)
@@ -80,22 +80,25 @@ class Disturbance:
     direction: tuple       #: per wheel [-]
 
     def __call__(self, t: float) -> tuple:
-        """Disturbance force on the three wheels at time ``t`` [N]."""
+        """Disturbance force on each wheel at time ``t`` [N] (one per entry of ``direction``)."""
         if self.amplitude == 0.0 or not (self.t_start <= t < self.t_end):
-            return (0.0, 0.0, 0.0)
+            return (0.0,) * len(self.direction)
         s = self.amplitude * math.cos(self.omega * t + self.phase)
-        d = self.direction
-        return (s * d[0], s * d[1], s * d[2])
+        return tuple(s * d for d in self.direction)
 
 
 # ------------------------------------------------------------------ forces
 
-def friction_scale(mass, gravity, mu_max):
+def friction_scale(mass, gravity, mu_max, wheels: int = 3):
     """``f_s = (2 / (3 pi)) m g mu_max`` [N], the friction law's factor (eq. 10).
 
-    Works on floats and on numpy arrays alike (the batch passes one per run).
+    ``(2 / pi) atan`` tends to 1 at speed, so the peak friction of a wheel is
+    ``mu_max`` times its load ``m g / 3``; a base of N wheels on level ground
+    loads each with ``m g / N``, so ``f_s = (2 / (N pi)) m g mu_max`` (model.md
+    section 8).  Works on floats and on numpy arrays alike (the batch passes
+    one per run).
     """
-    return 2.0 / (3.0 * math.pi) * mass * gravity * mu_max
+    return 2.0 / (float(wheels) * math.pi) * mass * gravity * mu_max
 
 
 def friction(v, p: RobotParams) -> np.ndarray:
@@ -122,6 +125,11 @@ def friction_volts(v, scale: float, k: float) -> tuple:
     this function with ``_atan`` its scalar ``math.atan``.
     """
     return (scale * _atan(k * v[0]), scale * _atan(k * v[1]), scale * _atan(k * v[2]))
+
+
+def friction_volts_wheels(v, scale: float, k: float) -> tuple:
+    """:func:`friction_volts` on the rim speeds of any number of wheels (the same numbers)."""
+    return tuple(scale * _atan(k * vi) for vi in v)
 
 
 def _atan(x):
@@ -217,17 +225,20 @@ def _is_paper_layout(Jb: np.ndarray, r_o: float) -> bool:
 def body_rhs_constants(p: RobotParams, disturbance: Disturbance | None = None):
     """Return ``(rhs, c)``: the scalar right-hand side for ``p``'s layout and its constants.
 
-    ``rhs(c, t, x, u) -> tuple`` is :func:`rhs_paper` for the paper's layout
-    and :func:`rhs_layout` otherwise; ``c`` is the flat tuple of floats they
-    read (masses, motor, friction, disturbance, then the nine entries of
-    ``J_b``, which only :func:`rhs_layout` reads).  Plain functions of plain
-    floats, so that the optional compiled stepper (:mod:`twomr_sim.engine.jit`)
-    compiles these very functions instead of a copy.  The constants come
-    first (not python-control's last ``params``) so that
+    ``rhs(c, t, x, u) -> tuple`` is :func:`rhs_paper` for the paper's layout,
+    :func:`rhs_layout` for another of three wheels and :func:`rhs_wheels` for
+    N != 3 wheels; ``c`` is the flat tuple of floats they read (masses, motor,
+    friction, disturbance with one direction per wheel, then the 3 N entries
+    of ``J_b``, which only :func:`rhs_layout` and :func:`rhs_wheels` read).
+    Plain functions of plain floats, so that the optional compiled stepper
+    (:mod:`twomr_sim.engine.jit`) compiles these very functions instead of a
+    copy.  The constants come first (not python-control's last ``params``) so that
     ``functools.partial`` binds them at C speed.
     """
+    Jb = p.body_jacobian()
+    n_wheels = len(Jb)
     if disturbance is None:                 # no disturbance: n = 0
-        dist = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        dist = (0.0, 0.0, 0.0, 0.0, 0.0) + (0.0,) * n_wheels
     else:
         d = disturbance
         dist = (float(d.amplitude), float(d.omega), float(d.phase), float(d.t_start),
@@ -235,8 +246,12 @@ def body_rhs_constants(p: RobotParams, disturbance: Disturbance | None = None):
     base = (1.0 / p.mass, 1.0 / p.inertia, float(p.alpha), float(p.beta),
             float(p.k_friction), float(p.friction_scale), float(p.r_o),
             p.r_o / p.inertia, *dist)
-    Jb = p.body_jacobian()
     c = base + tuple(float(v) for row in Jb for v in row)
+    if n_wheels != 3:
+        if disturbance is not None and len(disturbance.direction) != n_wheels:
+            raise ValueError(f"the disturbance has {len(disturbance.direction)} directions "
+                             f"for {n_wheels} wheels")
+        return rhs_wheels, c
     return (rhs_paper if _is_paper_layout(Jb, p.r_o) else rhs_layout), c
 
 
@@ -336,6 +351,49 @@ def rhs_layout(c, t, x, u):
             (c1 * f1 + c2 * f2 + c3 * f3) * inv_i)
 
 
+def disturbance_push(t, amp, om, ph, t_on, t_off):
+    """Return ``n(t) = amp cos(om t + ph)`` [N] on ``t_on <= t < t_off`` [s], else 0.
+
+    The scalar of :func:`disturbance_forces` without the forces: :func:`rhs_wheels`
+    multiplies it by each wheel's direction.  Floats; the numpy batch runs
+    :func:`rhs_wheels` with :func:`disturbance_push_arrays`, its twin on arrays.
+    """
+    if amp != 0.0 and t_on <= t < t_off:
+        return amp * math.cos(om * t + ph)
+    return 0.0
+
+
+def disturbance_push_arrays(t, amp, om, ph, t_on, t_off):
+    """:func:`disturbance_push` over arrays of runs: each run's own window and amplitude."""
+    on = (t_on <= t) & (t < t_off) & (amp != 0.0)
+    return np.where(on, amp * np.cos(om * t + ph), 0.0)
+
+
+def rhs_wheels(c, t, x, u):
+    """Body-form right-hand side for any number N of wheels (model.md sections 2 and 8).
+
+    ``c`` from :func:`body_rhs_constants`: 8 constants, the disturbance's 5
+    and its N directions, then ``J_b`` row by row (3 N).  The same sums as
+    :func:`rhs_layout`, over N wheels: ``M nu_dot = J_b^T (F - f + n) + m c(nu)``.
+    Floats, or (N,) arrays of runs in the numpy batch (with numpy's atan, cos,
+    sin and :func:`disturbance_push_arrays`).
+    """
+    inv_m, inv_i, alpha, beta, k, fs = c[0], c[1], c[2], c[3], c[4], c[5]
+    n = (len(c) - 13) // 4
+    d, jb = c[13:13 + n], c[13 + n:]
+    th, vx, vy, w = x[2], x[3], x[4], x[5]
+    push = disturbance_push(t, c[8], c[9], c[10], c[11], c[12])
+    fx = fy = fw = 0.0
+    for i in range(n):
+        a, b, r = jb[3 * i], jb[3 * i + 1], jb[3 * i + 2]
+        v = a * vx + b * vy + r * w                              # v = J_b nu
+        f = alpha * u[i] - beta * v - fs * math.atan(k * v) + push * d[i]   # F - f + n
+        fx, fy, fw = fx + a * f, fy + b * f, fw + r * f
+    co, si = math.cos(th), math.sin(th)
+    return (co * vx - si * vy, si * vx + co * vy, w,
+            fx * inv_m + w * vy, fy * inv_m - w * vx, fw * inv_i)
+
+
 # ----------------------------------------------------------- nominal model
 
 def transport(nu) -> np.ndarray:
@@ -349,7 +407,10 @@ class NominalModel:
 
     Attributes are numpy arrays: ``A_hat`` [1/s] (diagonal for the paper's
     layout; a layout with unequal distances or angles couples the channels), ``B_hat``
-    [(m/s^2)/V; row 3 in (rad/s^2)/V] and its inverse ``B_hat_inv``.
+    (3 x N for N wheels) [(m/s^2)/V; row 3 in (rad/s^2)/V] and its inverse
+    ``B_hat_inv`` (N x 3): for three wheels ``B_hat^-1``, for more the
+    Moore-Penrose right inverse ``B_hat^T (B_hat B_hat^T)^-1 = J_b (J_b^T J_b)^-1
+    M / alpha``, the voltages of least norm that give a body acceleration.
     """
 
     A_hat: np.ndarray
@@ -373,8 +434,8 @@ class NominalModel:
         (default: the paper's).
         """
         Jb = body_jacobian(r_o, **layout)
-        if abs(np.linalg.det(Jb)) < 1e-9 * max(1.0, r_o):
-            raise ValueError("the wheel layout is singular: its three drive directions "
+        if np.linalg.matrix_rank(Jb, tol=1e-9 * max(1.0, r_o)) < 3:
+            raise ValueError(f"the wheel layout is singular: its {len(Jb)} drive directions "
                              f"cannot produce every body twist (J_b = {Jb.tolist()})")
         M = np.diag([mass, mass, inertia])
         M_inv = np.diag([1.0 / mass, 1.0 / mass, 1.0 / inertia])
@@ -384,7 +445,10 @@ class NominalModel:
         # the zeros they are
         A_hat[np.abs(A_hat) < 1e-12 * np.max(np.abs(A_hat))] = 0.0
         B_hat = alpha * M_inv @ Jb.T
-        B_hat_inv = np.linalg.inv(Jb.T) @ M / alpha
+        if len(Jb) == 3:
+            B_hat_inv = np.linalg.inv(Jb.T) @ M / alpha
+        else:   # the right inverse of least norm: B_hat B_hat_inv = I (model.md section 8)
+            B_hat_inv = Jb @ np.linalg.solve(Jb.T @ Jb, M) / alpha
         return cls(A_hat=A_hat, B_hat=B_hat, B_hat_inv=B_hat_inv)
 
     @classmethod

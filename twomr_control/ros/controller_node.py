@@ -7,8 +7,8 @@ In:  ``odom`` (nav_msgs/Odometry; the body twist ``twist.twist`` is the
 Out: ``wheel_voltages`` (std_msgs/Float64MultiArray, 3 values [V]; the topic
      is ``commands_topic``), while subscribed the same answer stamped with the
      odometry it answers on ``<commands_topic>_stamped``
-     (geometry_msgs/Vector3Stamped: what a lockstep plant steps on), and the
-     controller's state on ``~/reference``,
+     (geometry_msgs/Vector3Stamped, sensor_msgs/JointState for N != 3 wheels:
+     what a lockstep plant steps on), and the controller's state on ``~/reference``,
      ``~/error``, ``~/sigma``, ``~/gain``, ``~/u_eq``, ``~/u_sw``, ``~/u``,
      ``~/status``; with ``measurement: joint_states`` its wheel odometry on
      ``odom`` and, with ``publish_tf``, ``/tf``.
@@ -30,7 +30,7 @@ import time
 from collections import deque
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import Twist, TwistStamped, Vector3Stamped
+from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
@@ -44,6 +44,7 @@ from ..robot.kinematics import quaternion_yaw
 from ..parameters.spec import REBUILD, RESET
 from .base_messages import finite, stamp_ns
 from .controller_state import ZERO3, StateTopics
+from .voltage_messages import new_voltages, set_volts
 from .joint_states_input import JointStatesInput
 from .node_common import (Interleave, NodeParameters, PublisherWatch, ThrottledLog,
                           diagnostic_array)
@@ -82,16 +83,19 @@ class ControllerNode(JointStatesInput, Node):
         self.holding = "no odometry yet"    # why the output is 0 V, or None
         self.started = time.monotonic()     # for the silent-start warning [s]
         self.silent_warned = set()          # inputs already warned about
+        #: N, the wheels of the nominal layout, and the N zero voltages
+        self.n_wheels = n = len(v["nominal_wheel_angles"])
+        self.zero_volts = (0.0,) * n
         self.voltage_msg = Float64MultiArray()
-        self.voltage_msg.layout.dim = [MultiArrayDimension(label="wheel", size=3, stride=3)]
+        self.voltage_msg.layout.dim = [MultiArrayDimension(label="wheel", size=n, stride=n)]
         self.voltage_pub = self.create_publisher(Float64MultiArray, v["commands_topic"], 10)
-        self.stamped_msg = Vector3Stamped()
-        self.stamped_msg.header.frame_id = "wheels"
+        self.stamped_msg = new_voltages(n, "wheels", v["wheel_joint_names"])
         self.stamped_pub = self.create_publisher(
-            Vector3Stamped, stamped_commands_topic(v["commands_topic"]), 10)
+            type(self.stamped_msg), stamped_commands_topic(v["commands_topic"]), 10)
         self.publish_state = v["publish_state"]
         #: the ~/ state topics (None when publish_state is false)
-        self.state_topics = StateTopics(self, v["controller"]) if self.publish_state else None
+        self.state_topics = StateTopics(self, v["controller"], n, v["wheel_joint_names"]) \
+            if self.publish_state else None
         #: the law's extremes since start, reported on /diagnostics
         self.extremes = StateExtremes()
         qos = qos_profile_sensor_data if v["odom_qos"] == "best_effort" else QoSProfile(depth=10)
@@ -351,10 +355,10 @@ class ControllerNode(JointStatesInput, Node):
             self.holding = reason
         if answers_odom:
             self.last_stamp_ns = t_ns
-            self.last_answer = ZERO3
+            self.last_answer = self.zero_volts
         self.ctrl.hold()
         self.commanded = ZERO3
-        self._publish_voltages(ZERO3, t_ns if answers_odom else None)
+        self._publish_voltages(self.zero_volts, t_ns if answers_odom else None)
         if self.publish_state:
             self.state_topics.publish_status(t_ns, None, reason, self._dropped())
 
@@ -365,12 +369,12 @@ class ControllerNode(JointStatesInput, Node):
         The stamped copy carries ``stamp_ns``, the odometry it answers, and goes
         out only while that topic has a subscriber (a lockstep plant, a bag).
         """
-        self.voltage_msg.data = [float(u[0]), float(u[1]), float(u[2])]
+        self.voltage_msg.data = [float(x) for x in u]
         self.voltage_pub.publish(self.voltage_msg)
         if stamp_ns is not None and self.stamped_pub.get_subscription_count():
             m = self.stamped_msg
             m.header.stamp.sec, m.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
-            m.vector.x, m.vector.y, m.vector.z = self.voltage_msg.data
+            set_volts(m, self.voltage_msg.data)
             self.stamped_pub.publish(m)
 
     def _dropped(self) -> int:

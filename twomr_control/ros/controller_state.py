@@ -9,8 +9,10 @@ more entity in every executor round of every step.
 from __future__ import annotations
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import AccelStamped, TwistStamped, Vector3Stamped
+from geometry_msgs.msg import AccelStamped, TwistStamped
 from rclpy.event_handler import PublisherEventCallbacks
+
+from .voltage_messages import new_voltages, set_volts
 
 ZERO3 = (0.0, 0.0, 0.0)
 
@@ -24,18 +26,20 @@ def _twist(msg, stamp, frame, v3):
     return msg
 
 
-def _vec(stamp, v3):
-    m = Vector3Stamped()
+def _vec(stamp, u, n_wheels: int, joints):
+    m = new_voltages(n_wheels, "wheels", joints)
     m.header.stamp.sec, m.header.stamp.nanosec = stamp
-    m.header.frame_id = "wheels"
-    m.vector.x, m.vector.y, m.vector.z = (float(x) for x in v3)
+    set_volts(m, u)
     return m
 
 
 class StateTopics:
     """The publishers of the ``~/`` topics of one controller node."""
 
-    def __init__(self, node, controller: str):
+    def __init__(self, node, controller: str, n_wheels: int = 3, joints=()):
+        #: N and the wheel joints: the voltage topics' type and names (voltage_messages)
+        self.n_wheels, self.joints = n_wheels, tuple(joints)
+        volts = type(new_voltages(n_wheels, "wheels", joints))
         quiet = PublisherEventCallbacks(use_default_callbacks=False)
 
         def pub(kind, name):
@@ -46,9 +50,9 @@ class StateTopics:
             "error": pub(TwistStamped, "~/error"),
             "sigma": pub(TwistStamped, "~/sigma"),
             "gain": pub(AccelStamped, "~/gain"),
-            "u_eq": pub(Vector3Stamped, "~/u_eq"),
-            "u_sw": pub(Vector3Stamped, "~/u_sw"),
-            "u": pub(Vector3Stamped, "~/u"),
+            "u_eq": pub(volts, "~/u_eq"),
+            "u_sw": pub(volts, "~/u_sw"),
+            "u": pub(volts, "~/u"),
             "status": pub(DiagnosticArray, "~/status"),
         }
         self.controller = controller    #: the law (read-only: fixed for the node's life)
@@ -74,7 +78,7 @@ class StateTopics:
             p["gain"].publish(_twist(AccelStamped(), stamp, "base_link", gain))
         for key in ("u_eq", "u_sw", "u"):
             if p[key].get_subscription_count():
-                p[key].publish(_vec(stamp, getattr(out, key)))
+                p[key].publish(_vec(stamp, getattr(out, key), self.n_wheels, self.joints))
         if p["status"].get_subscription_count():
             self.publish_status(t_ns, out, None, dropped)
 

@@ -24,7 +24,6 @@ from __future__ import annotations
 from rclpy.lifecycle import LifecycleNode, State, TransitionCallbackReturn
 
 from .controller_node import ControllerNode
-from .controller_state import ZERO3
 from .node_common import help_and_exit_if_asked
 from .node_process import note_sigint, spin
 
@@ -84,7 +83,7 @@ class ManagedControllerNode(ControllerNode, LifecycleNode):
     def _zero(self) -> None:
         self.holding = "inactive (lifecycle state)"
         self.ctrl.hold()
-        self._publish_voltages(ZERO3)
+        self._publish_voltages(self.zero_volts)
 
     def _teardown(self) -> None:
         self._destroy(self._entities or ())

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..engine.timeseries import CHANNELS, TRUTH_COLUMNS
+from ..engine.timeseries import CHANNELS, TRUTH_COLUMNS, voltage_columns, wheel_count
 from ..engine.windows import PAPER_WINDOWS, covers
 
 #: Fewest rows a window must hold for a claim on it to be judged [-].
@@ -64,9 +64,9 @@ CONTROL_COLUMNS = ("e_vx", "e_vy", "e_w", "u1", "u2", "u3")
 
 
 def incomplete_rows(run: dict) -> int:
-    """Rows where any of :data:`CONTROL_COLUMNS` is missing (NaN)."""
+    """Rows where any of :data:`CONTROL_COLUMNS` (and ``u4 ..`` of more wheels) is missing."""
     missing = np.zeros(run["t"].size, dtype=bool)
-    for c in CONTROL_COLUMNS:
+    for c in CONTROL_COLUMNS[:3] + voltage_columns(wheel_count(run)):
         missing |= ~np.isfinite(run[c])
     return int(missing.sum())
 
@@ -81,7 +81,7 @@ def chattering_index(run: dict, t_end: float | None = None) -> list:
     t = run["t"]
     m = np.ones_like(t, dtype=bool) if t_end is None else t < t_end - 1e-9
     out = []
-    for w in ("u1", "u2", "u3"):
+    for w in voltage_columns(wheel_count(run)):
         ok = m & np.isfinite(run[w])
         tt, u = t[ok], run[w][ok]
         span = float(tt[-1] - tt[0]) if tt.size > 1 else 0.0
@@ -173,12 +173,13 @@ def compute(run: dict, ideal_end=None, windows=None, t_end=None) -> dict:
     m = t < t_end - 1e-9
     dt = sample_periods(t)
     energy = []
-    for w in ("u1", "u2", "u3"):
+    wheels = voltage_columns(wheel_count(run))
+    for w in wheels:
         ok = m & np.isfinite(run[w])
         energy.append(float(np.sum(run[w][ok] ** 2 * dt[ok])))
     res["control_energy"] = energy
     res["control_energy_total"] = float(sum(energy))
-    volts = np.stack([run[w][m] for w in ("u1", "u2", "u3")])     # the applied ones
+    volts = np.stack([run[w][m] for w in wheels])     # the applied ones
     res["max_abs_voltage"] = (float(np.max(np.abs(volts[np.isfinite(volts)])))
                               if np.isfinite(volts).any() else None)
     if np.isfinite(run["a_hat_w"]).any():

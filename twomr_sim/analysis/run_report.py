@@ -14,7 +14,7 @@ import numpy as np
 
 from . import claims as paper_claims
 from .plotting import pyplot
-from ..engine.timeseries import CHANNELS
+from ..engine.timeseries import CHANNELS, voltage_columns, wheel_count
 
 DISTURBANCE_WINDOW = (15.0, 25.0)
 FIGURES = {
@@ -145,13 +145,14 @@ def draw_figures(runs: dict, out: Path, ideal_path=None, window=DISTURBANCE_WIND
             notes[name] = "skipped: no run has " + ", ".join(cols)
         return ok
 
+    volts = voltage_columns(max((wheel_count(r) for r in runs.values()), default=3))
     specs = [
         ("fig2_linear_velocity_error.png", ["e_vx", "e_vy"], ["e_vx [m/s]", "e_vy [m/s]"]),
         ("fig3_angular_velocity_error.png", ["e_w"], ["e_w [rad/s]"]),
         ("fig4_sliding_surface_linear.png", ["sigma_vx", "sigma_vy"],
          ["sigma_vx [m/s]", "sigma_vy [m/s]"]),
         ("fig5_sliding_surface_angular.png", ["sigma_w"], ["sigma_w [rad/s]"]),
-        ("fig6_wheel_voltages.png", ["u1", "u2", "u3"], ["u1 [V]", "u2 [V]", "u3 [V]"]),
+        ("fig6_wheel_voltages.png", list(volts), [f"{u} [V]" for u in volts]),
         ("fig7_adaptive_gains.png", ["a_hat_vx", "a_hat_vy", "a_hat_w"],
          ["a_hat_vx [m/s^2]", "a_hat_vy [m/s^2]", "a_hat_w [rad/s^2]"]),
     ]

@@ -20,12 +20,14 @@ on recorded bags.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .mcap_blocks import Unsupported, gather
 
-__all__ = ["ODOM_FIELDS", "FIELDS", "fields_block", "join", "joined", "last_per_stamp",
-           "load_columns", "read_blocks"]
+__all__ = ["MAX_WHEELS", "ODOM_FIELDS", "FIELDS", "fields_block", "join", "joined",
+           "last_per_stamp", "load_columns", "read_blocks"]
 
 #: Numbers read per odometry message: position, orientation quaternion, twist.
 ODOM_FIELDS = ("x", "y", "qx", "qy", "qz", "qw", "vx", "vy", "w")
@@ -35,11 +37,18 @@ FIELDS = {"nav_msgs/msg/Odometry": ODOM_FIELDS,
           "geometry_msgs/msg/AccelStamped": ("ax", "ay", "aw"),
           "geometry_msgs/msg/Vector3Stamped": ("x", "y", "z"),
           "geometry_msgs/msg/Twist": ("vx", "vy", "w"),
-          "std_msgs/msg/Float64MultiArray": ("u1", "u2", "u3")}
+          "std_msgs/msg/Float64MultiArray": ("u1", "u2", "u3"),
+          # the stamped voltages of N != 3 wheels (effort), NaN after the N-th
+          "sensor_msgs/msg/JointState": tuple(f"u{i + 1}" for i in range(8))}
+
+#: Most wheels whose stamped voltages (JointState effort) a bag's columns hold [-].
+MAX_WHEELS = 8
+_JOINTS = "sensor_msgs/msg/JointState"
 
 #: Row states of :func:`fields_block`.
 READ, SKIP, FALLBACK = 1, 0, -1
 _MAX_DIMS = 8           # MultiArrayDimension entries read by the fast path
+_MAX_NAMES = 64         # JointState names (and positions, velocities) read by the fast path
 _BLOCK = 8192           # messages joined into one block on the generic path
 
 
@@ -118,12 +127,36 @@ def fields_block(buf: np.ndarray, start: np.ndarray, end: np.ndarray, msgtype: s
         r.ok &= ~skip
         vals = r.take(_align(off + 8, 8), "<f8", 3)
         r.ok |= skip                                           # a skip is read, not failed
+    elif msgtype == "sensor_msgs/msg/JointState":     # N wheels' voltages: the effort
+        stamp, off = r.header()
+        off = _align(off, 4)
+        names = r.take(off, "<u4")[:, 0].astype(np.int64)
+        r.ok &= names <= _MAX_NAMES
+        off = off + 4
+        for d in range(int(names[r.ok].max(initial=0))):        # name: N strings
+            off = np.where(r.ok & (names > d), _align(r.string_end(off), 4), off)
+        for _ in ("position", "velocity"):                       # float64[]: skipped
+            off = _align(off, 4)
+            count = r.take(off, "<u4")[:, 0].astype(np.int64)
+            r.ok &= count <= _MAX_NAMES
+            off = np.where(count > 0, _align(off + 4, 8) + 8 * count, off + 4)
+        off = _align(off, 4)
+        count = r.take(off, "<u4")[:, 0].astype(np.int64)
+        skip = r.ok & ((count < 3) | (count > MAX_WHEELS))        # not N wheels' voltages
+        r.ok &= ~skip
+        first = _align(off + 4, 8)
+        vals = np.full((len(start), MAX_WHEELS), np.nan)
+        for j in range(MAX_WHEELS):
+            has = r.ok & (count > j)
+            v = r.take(np.where(has, first + 8 * j, 0), "<f8")[:, 0]
+            vals[:, j] = np.where(has, v, np.nan)
+        r.ok |= skip
     else:
         raise ValueError(f"no columns for message type {msgtype!r}")
     state = np.where(r.ok, np.where(skip, SKIP, READ), FALLBACK).astype(np.int8)
     if stamp is not None:
         stamp = np.where(r.ok, stamp, 0)
-    return stamp, np.where(r.ok[:, None], vals, 0.0), state
+    return stamp, np.where(r.ok[:, None], vals, 0.0 if msgtype != _JOINTS else np.nan), state
 
 
 def _slow(msg, msgtype: str):
@@ -146,6 +179,11 @@ def _slow(msg, msgtype: str):
         return None, (msg.linear.x, msg.linear.y, msg.angular.z)
     if msgtype == "std_msgs/msg/Float64MultiArray":
         return None, (tuple(float(v) for v in msg.data) if len(msg.data) == 3 else None)
+    if msgtype == "sensor_msgs/msg/JointState":
+        u = [float(v) for v in msg.effort]
+        if not 3 <= len(u) <= MAX_WHEELS:
+            return stamp, None
+        return stamp, tuple(u) + (math.nan,) * (MAX_WHEELS - len(u))
     raise ValueError(f"no columns for message type {msgtype!r}")
 
 

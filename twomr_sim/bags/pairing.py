@@ -69,10 +69,10 @@ def check_pairing(odom_stamps, answers=None, applied=None, lockstep: bool = Fals
         return f"step t = {(int(stamp) - t0) / 1e9:.3f} s"
 
     def volts(row) -> str:
-        return "[" + ", ".join(f"{float(x):.6g}" for x in row) + "]"
+        return "[" + ", ".join(f"{float(x):.6g}" for x in row if x == x) + "]"
 
     if answers is not None and len(answers[0]):
-        s, v = np.asarray(answers[0], np.int64), np.asarray(answers[1], float).reshape(-1, 3)
+        s, v = np.asarray(answers[0], np.int64), _padded(answers[1], len(answers[0]))
         order = np.argsort(s, kind="stable")
         s, v = s[order], v[order]
         same = s[1:] == s[:-1]
@@ -83,7 +83,7 @@ def check_pairing(odom_stamps, answers=None, applied=None, lockstep: bool = Fals
                     f"({volts(v[j])} and {volts(v[j + 1])} V)")
     if applied is not None and len(applied[0]):
         a_s = np.asarray(applied[0], np.int64)
-        a_v = np.asarray(applied[1], float).reshape(-1, 3)
+        a_v = _padded(applied[1], len(a_s))
         order = np.argsort(a_s, kind="stable")          # the first bad step in time
         a_s, a_v = a_s[order], a_v[order]
         if answers is not None and len(answers[0]):
@@ -131,3 +131,13 @@ def reference_rows(odom_times, reference_times) -> np.ndarray:
 
 
 __all__ = ["PairingError", "check_pairing", "reference_rows", "voltage_rows"]
+
+
+def _padded(values, n: int) -> np.ndarray:
+    """Return ``values`` as ``(n, width)`` with the NaN after N wheels' voltages made 0.
+
+    Three wheels: width 3; N != 3 (JointState effort): the column's width,
+    NaN beyond the N-th; 0 there lets two rows of the same N compare.
+    """
+    v = np.asarray(values, float).reshape(n, -1)
+    return np.where(np.isnan(v), 0.0, v)

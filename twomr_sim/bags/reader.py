@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..engine.timeseries import COLUMNS, TRUTH_COLUMNS
+from ..engine.timeseries import TRUTH_COLUMNS, columns as columns_of, voltage_columns
 from . import columns
 from twomr_control.contracts.interfaces import stamped_commands_topic
 
@@ -175,10 +175,10 @@ def status_values(msg) -> dict:
 
 
 def _arrays(pairs) -> tuple:
-    """``(stamps, values (n, 3))`` of ``(stamp, (x, y, z))`` pairs."""
+    """``(stamps, values (n, N))`` of ``(stamp, (u1 .. uN))`` pairs."""
     pairs = list(pairs)
     return (np.array([p[0] for p in pairs], np.int64),
-            np.array([p[1] for p in pairs], float).reshape(-1, 3))
+            np.array([p[1] for p in pairs], float).reshape(len(pairs), -1))
 
 
 def load_run_columns(path, topics: dict | None = None) -> dict:
@@ -267,7 +267,10 @@ def read_run(path, topics: dict | None = None):
             "verified": b["verified"]}
     kind = None if b["status"] is None else status_values(b["status"]).get("controller")
     info["controller"] = kind
-    run = {c: np.full(len(stamps), np.nan) for c in COLUMNS}
+    n_wheels = _wheels(state["u"] if len(state["u"]["stamp"]) else b["applied"])
+    info["wheels"] = n_wheels
+    run = {c: np.full(len(stamps), np.nan) for c in columns_of(n_wheels)}
+    volts = voltage_columns(n_wheels)
     v = b["odom"]["vals"][odom_rows]
     run["t"] = (stamps - t0) / 1e9
     run["x"], run["y"] = v[:, 0].copy(), v[:, 1].copy()
@@ -288,7 +291,7 @@ def read_run(path, topics: dict | None = None):
     if len(state["reference"]["stamp"]):
         info["source"] = "controller state topics (joined on odometry stamps)"
         parts = [("reference", ("vx_d", "vy_d", "w_d")), ("error", ("e_vx", "e_vy", "e_w")),
-                 ("u", ("u1", "u2", "u3"))]
+                 ("u", volts)]
         if kind != "pid":
             parts.append(("sigma", ("sigma_vx", "sigma_vy", "sigma_w")))
         if kind == "aismc":
@@ -299,7 +302,7 @@ def read_run(path, topics: dict | None = None):
                 run[c][found] = vals[:, j]
         if b["applied"] is not None:     # what the plant held over [t_k, t_k+1), exactly
             found, vals = columns.join(stamps, b["applied"])
-            for j, c in enumerate(("u1", "u2", "u3")):
+            for j, c in enumerate(volts):
                 run[c][found] = vals[:, j]
             info["source"] += "; voltages as applied (applied_voltages)"
     else:
@@ -310,6 +313,13 @@ def read_run(path, topics: dict | None = None):
         for ch in ("vx", "vy", "w"):
             run["e_" + ch] = run[ch + "_d"] - run[ch]
     return run, info
+
+
+def _wheels(col) -> int:
+    """Return N, the wheels of a stamped-voltages column (JointState: its finite entries)."""
+    if col is None or not len(col["stamp"]) or col["vals"].shape[1] == 3:
+        return 3
+    return int(np.isfinite(col["vals"][0]).sum())
 
 
 def deserialize(deserialize_cdr, raw, msgtype):
@@ -339,6 +349,9 @@ def accel3(m):
 
 
 def vector3(m):
+    """Return the voltages of a stamped-voltages message (Vector3Stamped, or JointState effort)."""
+    if hasattr(m, "effort"):                 # N != 3 wheels
+        return tuple(float(v) for v in m.effort)
     return (m.vector.x, m.vector.y, m.vector.z)
 
 

@@ -82,7 +82,7 @@ LIMITS = ("max_velocity", "max_acceleration", "max_deceleration", "max_jerk")
 
 
 def rerun(steps, controller_values: dict, limited: bool = False):
-    """Recompute the voltages of ``steps``; returns ``(u_new, u_recorded)`` arrays (n, 3).
+    """Recompute the voltages of ``steps``; returns ``(u_new, u_recorded)`` arrays (n, N).
 
     ``limited``: the steps' references are the recorded ``~/reference``, the
     reference the law used after any reference limits, so they are taken as
@@ -102,7 +102,7 @@ def rerun(steps, controller_values: dict, limited: bool = False):
             ctrl.hold()
             continue
         if z_d is None:
-            u = (0.0, 0.0, 0.0)
+            u = (0.0,) * ctrl.n_wheels
             holding = True
             ctrl.hold()
         else:
@@ -111,16 +111,17 @@ def rerun(steps, controller_values: dict, limited: bool = False):
         last = stamp
         new.append(u)
         old.append(u_rec)
-    return np.array(new, dtype=float).reshape(-1, 3), np.array(old, dtype=float).reshape(-1, 3)
+    n = ctrl.n_wheels
+    return np.array(new, dtype=float).reshape(-1, n), np.array(old, dtype=float).reshape(-1, n)
 
 
 def compare(u_new, u_rec) -> dict:
     """Max and RMS difference per wheel [V]."""
     d = u_new - u_rec
     return {"max_abs_diff": [float(np.max(np.abs(d[:, i]))) if len(d) else math.nan
-                             for i in range(3)],
+                             for i in range(u_new.shape[1])],
             "rms_diff": [float(np.sqrt(np.mean(d[:, i] ** 2))) if len(d) else math.nan
-                         for i in range(3)]}
+                         for i in range(u_new.shape[1])]}
 
 
 def controller_values(bag, info: dict, params=None, controller=None) -> tuple:

@@ -21,7 +21,7 @@ def samples_from_bag(path, topics=None) -> tuple:
     """``(t, z, u)`` from a bag's odometry and the voltages applied after each sample.
 
     ``t`` (n,) [s] odometry stamps, ``z`` (n, 3) the measured body twist,
-    ``u`` (n, 3) [V] the voltage applied over ``[t_j, t_j+1)``: exact with
+    ``u`` (n, N) [V] the voltage applied (N wheels) over ``[t_j, t_j+1)``: exact with
     the plant's ``applied_voltages`` or the controller's ``~/u`` (stamped with
     the odometry it answered; the same in lockstep), otherwise paired by
     record time.  Rows before the first and after the last voltage are cut
@@ -39,11 +39,14 @@ def samples_from_bag(path, topics=None) -> tuple:
     z = np.array([(odom[s].twist.twist.linear.x, odom[s].twist.twist.linear.y,
                    odom[s].twist.twist.angular.z) for s in stamps])
     state_u, applied = b["state"]["u"], b["applied"]
+    # N wheels: the width of the first stamped voltages (three without any)
+    first_u = next(iter(applied.values()), None) if applied else \
+        (vector3(next(iter(state_u.values()))) if state_u else None)
+    gap = (np.nan,) * (len(first_u) if first_u is not None else 3)
     if applied:                 # what the plant held over [t_j, t_j+1), by stamp
-        u = np.array([applied.get(s, (np.nan,) * 3) for s in stamps], dtype=float)
+        u = np.array([applied.get(s, gap) for s in stamps], dtype=float)
     elif state_u:
-        u = np.array([vector3(state_u[s]) if s in state_u else (np.nan,) * 3
-                      for s in stamps])
+        u = np.array([vector3(state_u[s]) if s in state_u else gap for s in stamps])
     else:
         idx, _ = voltage_rows([b["odom_rec"][s] for s in stamps], [tr for tr, _ in b["volts"]])
         u = np.array([b["volts"][i][1] if i >= 0 else (np.nan,) * 3 for i in idx],

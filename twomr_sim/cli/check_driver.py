@@ -79,7 +79,9 @@ def run(args) -> int:
     """Check the protocol against the params, run it, print the table."""
     from ..ros.check_driver import check_driver
     files = common.params_with_overrides(args)
-    c = load_scenario(files).controller
+    sc = load_scenario(files)
+    common.three_wheels_only(sc, "check-driver")
+    c = sc.controller
     if args.volts > c["voltage_limit"]:
         raise common.UsageError(f"--volts {args.volts}: above controller_node.voltage_limit "
                                 f"({c['voltage_limit']:g} V) of {common.params_label(files)}")

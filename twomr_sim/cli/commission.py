@@ -99,6 +99,7 @@ def run(args) -> int:
     spec = tune.parse_spec(args.spec)
     files = common.params_with_overrides(args)
     base = load_scenario(files)
+    common.three_wheels_only(base, "commission")
     out = outputs.check_out(args.out, args.force, inputs=files or ())
     mass = base.plant["mass"]
     print(f"1/4 excitation: {args.duration:g} s, fastest wheel {loop.WHEEL_SPEED:g} m/s")

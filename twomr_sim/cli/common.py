@@ -41,6 +41,22 @@ class UsageError(ValueError):
     """Bad command-line input; exit status 2, nothing done."""
 
 
+def three_wheels_only(scenario, verb: str) -> None:
+    """Refuse (UsageError) a base of N != 3 wheels for a verb that drives three only.
+
+    ``sim``, ``bringup``, ``report``, ``rerun``, ``replay``, ``urdf``,
+    ``excite``, ``identify`` and ``montecarlo`` take any omni base (model.md
+    section 8); check-driver, tuning and commissioning are written for three
+    wheels (a single wheel of N > 3 cannot move the base without turning the
+    others against their friction, so check-driver's one-wheel pushes do not
+    carry over).
+    """
+    n = {len(scenario.plant["wheel_angles"]), len(scenario.controller["nominal_wheel_angles"])}
+    if n != {3}:
+        raise UsageError(f"{verb} drives three-wheel bases only; these params have "
+                         f"{max(n)} wheels (twomr sim and bringup run any omni base)")
+
+
 class RunFailed(RuntimeError):
     """A run that could not finish (a node died, a service is unreachable); exit status 1."""
 

@@ -86,6 +86,8 @@ def run(args) -> int:
     files = common.params_of(args)
     scenario = load_scenario(files, overrides=common.overrides_of(args),
                              overrides_source="--param")
+    if scenario.wheel_mismatch():
+        raise common.UsageError(scenario.wheel_mismatch())
     if scenario.plant["physics"] != "paper":
         raise common.UsageError(
             f"montecarlo batches the paper's physics only, not physics: "
@@ -106,7 +108,7 @@ def run(args) -> int:
     if args.method == "sobol":
         _check_sobol(args, ranges, ranges_path)
     workers = args.workers or os.cpu_count() or 1
-    engine = _engine(args.engine)
+    engine = _engine(args.engine, len(scenario.plant["wheel_angles"]))
     if args.margin:
         try:
             spec = margin.parse_spec(args.spec)
@@ -180,8 +182,16 @@ def _check_sobol(args, ranges: dict, ranges_path: str) -> None:
                                 f"{MAX_RUNS}: use a smaller --runs")
 
 
-def _engine(asked: str | None) -> str:
-    """Return --engine (or TWOMR_BATCH_ENGINE) as numba or numpy; UsageError if it can't be."""
+def _engine(asked: str | None, wheels: int = 3) -> str:
+    """Return --engine (or TWOMR_BATCH_ENGINE) as numba or numpy; UsageError if it can't be.
+
+    A base of N != 3 wheels runs on numpy (the compiled kernel is written for three).
+    """
+    if wheels != 3:
+        if asked == "numba":
+            raise common.UsageError(f"--engine numba: the compiled batch runs three-wheel "
+                                    f"bases; these params have {wheels} wheels (use numpy)")
+        return "numpy"
     try:
         return batch_jit.engine(asked)
     except ValueError as exc:

@@ -61,7 +61,7 @@ def run(args) -> int:
     res = compare(u_new, u_rec)
     print(f"rerun of {args.bag}: {info['steps']} steps, {values['controller']} with "
           f"{source} ({info['mode']})")
-    for i in range(3):
+    for i in range(len(res["max_abs_diff"])):
         print(f"  u{i + 1}: max |diff| {res['max_abs_diff'][i]:.3e} V, "
               f"RMS diff {res['rms_diff'][i]:.3e} V")
     worst = max(res["max_abs_diff"])

@@ -40,6 +40,8 @@ def run(args) -> int:
     files = common.params_of(args)
     scenario = load_scenario(files, overrides=common.overrides_of(args),
                              overrides_source="--param")
+    if scenario.wheel_mismatch() and not args.open_loop:
+        raise common.UsageError(scenario.wheel_mismatch())
     out = outputs.check_out(args.out, args.force, inputs=[*(files or ()), args.open_loop])
     if args.open_loop:
         t_u, u = read_voltage_csv(args.open_loop)  # all input checked before writing
@@ -90,6 +92,10 @@ def _check_rows(t_end: float, scenario) -> None:
 
 def _check_voltages(u, scenario, path) -> None:
     """Refuse voltages beyond the controller's voltage_limit (the driver's rating)."""
+    n = len(scenario.plant["wheel_angles"])
+    if u.shape[1] != n:
+        raise common.UsageError(f"{path}: {u.shape[1]} voltage columns for a base of {n} "
+                                f"wheels (plant_node.wheel_angles): give u1 .. u{n}")
     limit = scenario.controller["voltage_limit"]
     worst = float(abs(u).max()) if u.size else 0.0
     if worst > limit:

@@ -168,6 +168,7 @@ def run(args) -> int:
     spec = parse_spec(args.spec)
     ident = read_identified(args.identified)
     base = load_scenario(files)
+    common.three_wheels_only(base, "tune")
     try:                         # the identified constants against the table's ranges
         load_scenario(files, overrides={"plant_node": {k: v for k, v in ident.values.items()}},
                       overrides_source=f"--identified {args.identified}")

@@ -108,7 +108,7 @@ def channel_verdict(v, c: int) -> str:
     fit = v.fit_percent[c]
     out = f"good fit ({fit:.1f} %)" if fit >= FIT_OK else \
         f"poor fit ({fit:.1f} % < {FIT_OK:g} %)"
-    bad = [i for i in range(3) if v.outside_cross[c, i] > CROSS_OK]
+    bad = [i for i in range(v.outside_cross.shape[1]) if v.outside_cross[c, i] > CROSS_OK]
     if not bad:
         return out + "; residual uncorrelated with the voltages"
     worst = max(float(np.max(np.abs(v.crosscorr[c, i]))) for i in bad)
@@ -119,12 +119,14 @@ def channel_verdict(v, c: int) -> str:
 
 def validation_table(v) -> str:
     """Tabulate the held-out fit and the residual tests per channel in markdown."""
+    wheels = [f"u{i + 1}" for i in range(v.outside_cross.shape[1])]
     lines = ["| channel | fit [%] | autocorrelation outside 99 % bound (not judged) | "
-             "cross-correlation with u1, u2, u3 outside (max abs) | verdict |",
+             f"cross-correlation with {', '.join(wheels)} outside (max abs) | verdict |",
              "|---|---|---|---|---|"]
     for c, name in enumerate(CHANNELS):
         cross = ", ".join(f"{100 * v.outside_cross[c, i]:.0f} % "
-                          f"({np.max(np.abs(v.crosscorr[c, i])):.3f})" for i in range(3))
+                          f"({np.max(np.abs(v.crosscorr[c, i])):.3f})"
+                          for i in range(len(wheels)))
         lines.append(f"| {name} | {v.fit_percent[c]:.1f} | {100 * v.outside_auto[c]:.0f} % "
                      f"| {cross} | {channel_verdict(v, c)} |")
     lines.append(f"\n{len(v.t)} held-out samples ({v.t[-1] - v.t[0]:.1f} s); 99 % bound of a "
@@ -225,7 +227,7 @@ def validation_plot(v, path) -> None:
         a.set_title(f"{name}: fit {v.fit_percent[c]:.1f} %", fontsize=9)
         ax[c, 1].stem(lags, v.autocorr[c], basefmt=" ")
         ax[c, 1].set_title(f"residual autocorrelation ({name})", fontsize=9)
-        for i in range(3):
+        for i in range(v.crosscorr.shape[1]):
             ax[c, 2].plot(both, v.crosscorr[c, i], lw=0.8, label=f"u{i + 1}")
         ax[c, 2].set_title(f"cross-correlation with the voltages ({name})", fontsize=9)
         for a in ax[c, 1:]:

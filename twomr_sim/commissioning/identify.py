@@ -12,9 +12,15 @@ through :mod:`twomr_sim.bags.samples`, the check on held-out data is
     f_s = (2 / (3 pi)) m g mu_max                              (eq. 10)
 
 Row ``i`` involves wheel ``i``'s force only, so each wheel gets its own
-windows: stretches where that wheel moves faster than ``v_min`` throughout
-(the friction's knee, ``|v| < ~1/k``, is below what encoders resolve), cut
-into pieces of at most ``window`` seconds.  Over a window the equation is
+windows.  A base of N > 3 wheels has no ``J_b^-T``: the body motion fixes the
+wheel forces only up to forces that cancel (``J_b^T F = 0``), so the rows
+state the forces' projection onto ``J_b``'s range, ``P = J_b (J_b^T J_b)^-1
+J_b^T``, with ``G = J_b (J_b^T J_b)^-1``: row ``i`` is ``m G[i, :2] [..] + I
+G[i, 2] w_dot = alpha (P u)_i - beta v_i - f_s (P atan(k v))_i`` (``P v = v``),
+and ``f_s = (2 / (N pi)) m g mu_max`` (model.md section 8).  Windows:
+stretches where that wheel moves faster than ``v_min`` throughout (the
+friction's knee, ``|v| < ~1/k``, is below what encoders resolve), cut into
+pieces of at most ``window`` seconds.  Over a window the equation is
 integrated (derivatives become differences of the twist at its ends, the
 integral of encoder speeds is the counted travel), giving one row.  Every
 term is linear in ``theta = (alpha, beta, f_s, I)`` once ``k`` and the
@@ -178,14 +184,21 @@ class _Rows:
         z = delayed(t, z, lag)
         self.width = width_smooth
         ends = smooth(z, width_smooth)
-        G = np.linalg.inv(J).T
+        n_wheels = len(J)
+        # G = J_b^-T for three wheels; for N, J_b (J_b^T J_b)^-1 with the wheel forces
+        # projected onto J_b's range, P = J_b (J_b^T J_b)^-1 J_b^T (module docstring)
+        G = np.linalg.inv(J).T if n_wheels == 3 else J @ np.linalg.inv(J.T @ J)
+        self.P = None if n_wheels == 3 else G @ J.T
         dt = np.diff(t)
         i, a, b = windows
         self.windows, self.dt = windows, dt
         self.vs = ends @ J.T                      # friction is evaluated on the smoothed speed
         Iv = self._integral(z @ J.T)              # counted travel, for encoder speeds
-        Iu = smooth(np.vstack([np.zeros((1, 3)), np.cumsum(u[:-1] * dt[:, None], axis=0)]),
+        Iu = smooth(np.vstack([np.zeros((1, n_wheels)),
+                               np.cumsum(u[:-1] * dt[:, None], axis=0)]),
                     width_smooth)                 # the voltage is held over each period
+        if self.P is not None:
+            Iu = Iu @ self.P.T                    # (P v = v: the rim speeds need none)
         vx, vy, w = z[:, 0], z[:, 1], z[:, 2]
         Iwv = self._integral(np.column_stack([w * vy, w * vx]))
         Iwvy, Iwvx = Iwv[:, 0], Iwv[:, 1]
@@ -207,6 +220,8 @@ class _Rows:
         """``(y, Phi)`` at friction sharpness ``k`` [s/m]."""
         i, a, b = self.windows
         Ia = self._integral(np.arctan(k * self.vs))
+        if self.P is not None:
+            Ia = Ia @ self.P.T
         cols = self.cols + [-(Ia[b, i] - Ia[a, i])]
         if self.inertia_col is not None:
             cols.append(self.inertia_col)
@@ -306,7 +321,7 @@ def identify(t, z, u, J, mass: float, gravity: float, inertia=None, window: floa
     except np.linalg.LinAlgError:
         cov = np.full((p, p), np.inf)
     k_lo, k_hi = _interval(ks, rss, s2)
-    est = _estimates(names, theta, cov, cond, friction_scale(mass, gravity, 1.0),
+    est = _estimates(names, theta, cov, cond, friction_scale(mass, gravity, 1.0, len(J)),
                      _profile_interval(rows, k_prof, 1, 3.84 * s2 + float(rss.min())))
     bad = [k for k in ("alpha", "mu_max", "inertia") if k in est and not est[k].identifiable]
     if bad:

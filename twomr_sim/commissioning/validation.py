@@ -137,8 +137,8 @@ def validate(p: RobotParams, t, z, u, lag: float = 0.0, max_lag: int = MAX_LAG) 
     e = z - z_sim
     bound = Z99 / np.sqrt(len(t))
     auto = np.array([correlation(e[:, c], e[:, c], max_lag)[max_lag:] for c in range(3)])
-    cross = np.array([[correlation(e[:, c], u[:, i], max_lag) for i in range(3)]
-                      for c in range(3)])
+    cross = np.array([[correlation(e[:, c], u[:, i], max_lag) for i in range(u.shape[1])]
+                      for c in range(3)])         # (3, N wheels, lags)
     return Validation(
         t=t, z=z, z_sim=z_sim, fit_percent=fit_percent(z, z_sim), autocorr=auto,
         crosscorr=cross, bound=float(bound),

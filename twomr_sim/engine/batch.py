@@ -33,9 +33,18 @@ def simulate_batch(scenario, controller: str, table: dict, n: int,
     :data:`~twomr_sim.engine.batch_jit.SPAN` steps (numba).  ``engine``:
     ``numba`` (the compiled twin), ``numpy`` or None for
     :func:`twomr_sim.engine.batch_jit.engine`'s choice; both give the same numbers.
+    A base of N != 3 wheels runs on numpy (the compiled kernel is written for three).
     """
-    run = batch_jit.simulate_batch_jit if (engine or batch_jit.engine()) == "numba" \
-        else simulate_batch_numpy
+    if scenario.wheel_mismatch():
+        raise ValueError(scenario.wheel_mismatch())
+    wheels = len(scenario.plant.wheel_angles)
+    chosen = engine or batch_jit.engine()
+    if wheels != 3:
+        if engine == "numba":
+            raise ValueError(f"the compiled batch runs three-wheel bases; this one has {wheels} "
+                             "wheels: use the numpy engine")
+        chosen = "numpy"            # N wheels: the numpy engine (the same numbers)
+    run = batch_jit.simulate_batch_jit if chosen == "numba" else simulate_batch_numpy
     return run(scenario, controller, table, n, duration, ideal_end, t_end, progress)
 
 

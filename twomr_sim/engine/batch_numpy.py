@@ -43,6 +43,9 @@ class BatchControllers:
         self.A = ref.a_mat
         self.B = ref.b_inv
         self.lim = ref.voltage_limit
+        #: N, the wheels; their voltages by the single run's choice of three-wheel or N forms
+        self.wheels = ref.n_wheels
+        self._volts, self._add = ref._volts, ref._add
         self.ie = [np.zeros(n), np.zeros(n), np.zeros(n)]
         # the twist estimator (twist_filter) is the single-run object itself: its
         # update is per-channel arithmetic that runs unchanged on (N,) arrays
@@ -109,11 +112,11 @@ class BatchControllers:
         uf = None
         if self.kind == "pid":
             zp = self.zp if self.zp is not None else z
-            u_fb = law.body_volts(self.B, law.pid_acceleration(self.kp, self.ki, self.kd,
-                                                               e, ie, z, zp, dt))
+            u_fb = self._volts(self.B, law.pid_acceleration(self.kp, self.ki, self.kd,
+                                                            e, ie, z, zp, dt))
             if self.friction is not None:
                 uf = self.friction.volts(z, z_d)
-                u_fb = (uf[0] + u_fb[0], uf[1] + u_fb[1], uf[2] + u_fb[2])
+                u_fb = self._add(uf, u_fb)
             u, sat = law.limit_array(u_fb, self.lim)
             sigma = a_used = None
             self.zp = z
@@ -126,13 +129,12 @@ class BatchControllers:
                 acc_eq = (acc_eq[0] - dh[0], acc_eq[1] - dh[1], acc_eq[2] - dh[2])
             acc_sw = [k[i] * law.switching_array(self.psi_kind, sigma[i] / self.delta[i])
                       for i in (0, 1, 2)]                                # eqs. 18 / 20
-            u_eq = law.body_volts(self.B, acc_eq)
+            u_eq = self._volts(self.B, acc_eq)
             if self.friction is not None:
                 uf = self.friction.volts(z, z_d)
-                u_eq = (u_eq[0] + uf[0], u_eq[1] + uf[1], u_eq[2] + uf[2])
-            u_sw = law.body_volts(self.B, acc_sw)
-            u, sat = law.limit_array((u_eq[0] + u_sw[0], u_eq[1] + u_sw[1], u_eq[2] + u_sw[2]),
-                                     self.lim)
+                u_eq = self._add(u_eq, uf)
+            u_sw = self._volts(self.B, acc_sw)
+            u, sat = law.limit_array(self._add(u_eq, u_sw), self.lim)
             a_used = k
         keep = ~sat                                                      # anti-windup
         if self.pose_lag is not None:
@@ -196,7 +198,7 @@ def simulate_batch_numpy(scenario, controller: str, table: dict, n: int,
     acc = {name: {"sum2": [np.zeros(n) for _ in range(3)], "count": 0,
                   "smax": [np.zeros(n) for _ in range(3)], "a_first": None,
                   "a_max": None, "ab": PAPER_WINDOWS[name]} for name in names}
-    tv = [np.zeros(n) for _ in range(3)]
+    tv = [np.zeros(n) for _ in range(plants.wheels)]
     u_prev = None
     a_max_run = None
     for kk in range(N + 1):
@@ -220,7 +222,7 @@ def simulate_batch_numpy(scenario, controller: str, table: dict, n: int,
             a_max_run = now.copy() if a_max_run is None else np.maximum(a_max_run, now)
         if chat[kk]:                          # chattering over the profile, as metrics do
             if u_prev is not None:
-                for i in (0, 1, 2):
+                for i in range(plants.wheels):
                     tv[i] += np.abs(u[i] - u_prev[i])
             u_prev = u
         if kk < N:

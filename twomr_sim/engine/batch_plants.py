@@ -20,12 +20,12 @@ import numpy as np
 
 from twomr_control.robot import model
 from twomr_control.robot.model import friction_rate, friction_scale, step_limit
-from twomr_control.robot.kinematics import body_jacobian
+from twomr_control.robot.kinematics import body_jacobian, twist_map
 from twomr_control.parameters.typed import typed
 
 from .integrator import quiet_period, rk4_step6, substeps
-from .plant import (count_length, dead_band_volts_arrays, motor_driver, robot_params,
-                    slew_volts_arrays)
+from .plant import (count_length, dead_band_volts_arrays, motor_driver, motor_driver_wheels,
+                    robot_params, slew_volts_arrays)
 from .rebind import with_globals
 
 __all__ = ["BatchPlants", "NOISE_BLOCK", "PERTURBABLE", "VECTOR"]
@@ -57,12 +57,19 @@ _RHS = {(paper, quiet): _on_arrays(model.rhs_paper if paper else model.rhs_layou
                                    model.no_disturbance if quiet
                                    else model.disturbance_forces_arrays)
         for paper in (True, False) for quiet in (True, False)}
+#: N != 3 wheels: :func:`twomr_control.robot.model.rhs_wheels` itself on arrays (its
+#: disturbance by :func:`~twomr_control.robot.model.disturbance_push_arrays`).
+_RHS_WHEELS = with_globals(model.rhs_wheels, "rhs_wheels_arrays", math=_NUMPY_MATH,
+                           disturbance_push=model.disturbance_push_arrays)
 
 
 #: :func:`~.plant.motor_driver` itself, its dead band and slew limit on arrays of runs.
 _MOTOR_DRIVER = with_globals(motor_driver, "motor_driver_arrays",
                              dead_band_volts=dead_band_volts_arrays,
                              slew_volts=slew_volts_arrays)
+_MOTOR_DRIVER_WHEELS = with_globals(motor_driver_wheels, "motor_driver_wheels_arrays",
+                                    dead_band_volts=dead_band_volts_arrays,
+                                    slew_volts=slew_volts_arrays)
 
 
 def _rk4(plants, t0: float, i: int, x, u):
@@ -73,7 +80,8 @@ def _rk4(plants, t0: float, i: int, x, u):
     the right-hand side is the single run's, on the runs' constants ``c``.
     """
     h = plants.h
-    return rk4_step6(_RHS[plants.paper, plants.quiet], plants.c, t0 + i * h, x, u, h)
+    rhs = _RHS_WHEELS if plants.paper is None else _RHS[plants.paper, plants.quiet]
+    return rk4_step6(rhs, plants.c, t0 + i * h, x, u, h)
 
 
 class BatchPlants:
@@ -92,7 +100,7 @@ class BatchPlants:
         self.inv_m, self.inv_i = 1.0 / mass, 1.0 / inertia
         self.r_i = p.r_o / inertia
         self.alpha, self.beta, self.k = col["alpha"], col["beta"], col["k_friction"]
-        self.fs = friction_scale(mass, p.gravity, col["mu_max"])
+        self.fs = friction_scale(mass, p.gravity, col["mu_max"], len(p.wheel_angles))
         # every run its own RK4 step, by the plant's rule (Plant: model.stable_step), so a
         # run is a single `twomr sim` of its constants, whatever the batch around it
         rate = np.broadcast_to(friction_rate(mass, inertia, p.body_jacobian(), self.fs,
@@ -109,7 +117,11 @@ class BatchPlants:
         self.t_on, self.t_off = c.disturbance_t_start, c.disturbance_t_end
         self.d = tuple(float(x) for x in c.disturbance_direction)
         Jb = p.body_jacobian()
-        self.paper = bool(np.array_equal(Jb, body_jacobian(p.r_o)))
+        #: N, the wheels of every run
+        self.wheels = len(Jb)
+        # the paper's layout, another of three wheels, or None: N != 3 (rhs_wheels)
+        self.paper = bool(np.array_equal(Jb, body_jacobian(p.r_o))) if self.wheels == 3 \
+            else None
         self.J = tuple(tuple(float(v) for v in row) for row in Jb)
         self.r_o = p.r_o
         # the constants of twomr_control.robot.model.body_rhs_constants, per run where they vary
@@ -125,15 +137,15 @@ class BatchPlants:
         self.x = tuple(np.full(n, float(v)) for v in x0)
         self.k_step = 0
         # sensors and motor driver, as Plant.__init__ / reset state them
-        self.Jinv = tuple(tuple(float(v) for v in row) for row in np.linalg.inv(Jb))
+        self.Jinv = tuple(tuple(float(v) for v in row) for row in twist_map(Jb))
         self.count_length = count_length(c)
         self.delay_steps = c.odom_delay_steps
         self.dead_band = c.voltage_dead_band
         self.slew_step = c.voltage_slew_rate * self.T
         self.sensor_model = bool(self.count_length or self.delay_steps)
-        self.travel = [np.zeros(n), np.zeros(n), np.zeros(n)]
-        self.counts = (np.zeros(n), np.zeros(n), np.zeros(n))
-        self.u_applied = (np.zeros(n), np.zeros(n), np.zeros(n))
+        self.travel = [np.zeros(n) for _ in range(self.wheels)]
+        self.counts = tuple(np.zeros(n) for _ in range(self.wheels))
+        self.u_applied = tuple(np.zeros(n) for _ in range(self.wheels))
         first = self.x[3:] if not self.count_length else self.counts
         self.history = deque([(self.x[:3], first)], maxlen=self.delay_steps + 1)
         # past the shortest run's sub-steps, only the runs still stepping are
@@ -189,7 +201,7 @@ class BatchPlants:
             if counting:
                 live = None if i < self.n_min else i < self.n_sub   # all runs still stepping?
                 v1 = self._rim(x)
-                for j in (0, 1, 2):
+                for j in range(self.wheels):
                     step = 0.5 * h * (v0[j] + v1[j])
                     self.travel[j] += step if live is None else np.where(live, step, 0.0)
                 v0 = v1
@@ -207,12 +219,13 @@ class BatchPlants:
 
     def _actuate(self, u):
         """:meth:`Plant.actuate` over the batch: the single run's motor driver on arrays."""
-        self.u_applied = u = _MOTOR_DRIVER(u, self.u_applied, self.dead_band, self.slew_step)
+        driver = _MOTOR_DRIVER if self.wheels == 3 else _MOTOR_DRIVER_WHEELS
+        self.u_applied = u = driver(u, self.u_applied, self.dead_band, self.slew_step)
         return u
 
     def _rim(self, x):
         J = self.J
-        return tuple(J[i][0] * x[3] + J[i][1] * x[4] + J[i][2] * x[5] for i in (0, 1, 2))
+        return tuple(r[0] * x[3] + r[1] * x[4] + r[2] * x[5] for r in J)
 
     def _encoder_twist(self, x):
         """:meth:`Plant._encoder_twist` over the batch: the twist from count differences."""
@@ -223,6 +236,8 @@ class BatchPlants:
         v = tuple((c - c0) * q / self.T for c, c0 in zip(counts, self.counts))
         self.counts = counts
         Ji = self.Jinv
+        if self.wheels != 3:                # Plant._body_twist's N-wheel sum
+            return tuple(sum(a * b for a, b in zip(row, v)) for row in Ji)
         return tuple(Ji[i][0] * v[0] + Ji[i][1] * v[1] + Ji[i][2] * v[2] for i in (0, 1, 2))
 
     @property

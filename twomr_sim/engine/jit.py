@@ -79,9 +79,11 @@ def _advance(kind, c, t0, x, u, h, n):
 def stepper(rhs, c):
     """Return ``advance(t0, x, u, h, n) -> x`` compiled for ``rhs(c, ...)``, or None.
 
-    None when ``TWOMR_JIT`` is ``0`` (the default) or it is ``auto`` and numba
-    is not installed; with ``TWOMR_JIT=1`` a missing numba is a RuntimeError.
-    ``x`` is a 6-tuple and ``u`` a 3-tuple of floats.
+    None when ``TWOMR_JIT`` is ``0`` (the default), it is ``auto`` and numba
+    is not installed, or ``rhs`` is not one of the three-wheel forms (a base
+    of N != 3 wheels runs :func:`~twomr_control.robot.model.rhs_wheels` in
+    Python); with ``TWOMR_JIT=1`` a missing numba is a RuntimeError.  ``x`` is
+    a 6-tuple and ``u`` a 3-tuple of floats.
     """
     want = mode()
     if want == "0":
@@ -93,6 +95,8 @@ def stepper(rhs, c):
                                f"(or requirements/optional.txt), or unset {ENV}")
         return None
     advance, kinds = compiled
+    if rhs not in kinds:
+        return None
     kind, c = kinds[rhs], tuple(float(v) for v in c)
 
     def step(t0, x, u, h, n):

@@ -26,7 +26,7 @@ from __future__ import annotations
 import math
 
 from twomr_control.robot.mjcf import mjcf
-from twomr_control.robot.model import disturbance_forces
+from twomr_control.robot.model import disturbance_push
 from twomr_control.robot.wheel_odometry import arc_step
 
 from .integrator import substeps
@@ -123,7 +123,7 @@ class MujocoPlant(Plant):
         cs, sn = math.cos(th0), math.sin(th0)
         d.qvel[0], d.qvel[1], d.qvel[5] = cs * vx - sn * vy, sn * vx + cs * vy, w
         rim = self._rim((0.0, 0.0, 0.0, vx, vy, w))
-        for i in range(3):
+        for i in range(len(self._qadr)):
             d.qpos[self._qadr[i]] = 0.0
             d.qvel[self._dadr[i]] = rim[i] / c.wheel_radius
         d.qfrc_applied[:] = 0.0
@@ -132,7 +132,7 @@ class MujocoPlant(Plant):
         mj.mj_forward(m, d)
         super().reset()                          # counters, noise stream, history
         self.x = self._true_state()
-        self._angles = (0.0, 0.0, 0.0)           # wheel angles at the last period [rad]
+        self._angles = (0.0,) * len(self._qadr)  # wheel angles at the last period [rad]
         self._pose = (x0, y0, th0)               # wheel odometry's pose
         first = (0.0, 0.0, 0.0) if self.count_length else (vx, vy, w)
         self.history.clear()
@@ -162,13 +162,14 @@ class MujocoPlant(Plant):
         if self.dead_band or self.slew_step:
             u = self.actuate(u)
         m, d = self.model, self.data
-        self._ctrl[:] = (u[0], u[1], u[2])
+        self._ctrl[:] = u
         t0, dist = self.k * self.period_ns / 1e9, self.disturbance
         if dist[0] != 0.0 and dist[3] < t0 + self.period and t0 < dist[4]:
             h, rw, frc, dadr = self.h, self.config.wheel_radius, d.qfrc_applied, self._dadr
             for i in range(self.n_sub):
-                n = disturbance_forces(0.0, 0.0, 0.0, t0 + i * h, *dist)
-                frc[dadr[0]], frc[dadr[1]], frc[dadr[2]] = rw * n[0], rw * n[1], rw * n[2]
+                n = disturbance_push(t0 + i * h, *dist[:5])
+                for a, di in zip(dadr, dist[5:]):          # n(t) along each wheel's direction
+                    frc[a] = rw * (n * di)
                 self._mj.mj_step(m, d)
             frc[:] = 0.0
         else:                                    # the voltage held: the steps in one call

@@ -9,7 +9,7 @@ What a real base adds to the paper's perfect sensor, each off by default
 
 * wheel encoders: the twist is computed from count differences over each
   period, ``v_i = dN_i * 2 pi r_w / (N_rev * gear_ratio * T)``,
-  ``nu = J_b^-1 v`` (quantized, as a real driver's);
+  ``nu = J_b^-1 v`` (least squares for N > 3 wheels; quantized, as a real driver's);
 * Gaussian noise on twist and pose;
 * a measurement delay of whole periods;
 * the motor driver's dead band and slew limit on the applied voltage.
@@ -22,6 +22,7 @@ from collections import deque
 
 import numpy as np
 
+from twomr_control.robot.kinematics import twist_map
 from twomr_control.robot.model import Disturbance, RobotParams, body_rhs_constants, stable_step
 from twomr_control.parameters.typed import typed
 
@@ -93,6 +94,18 @@ def motor_driver(u, prev, dead_band: float, slew: float) -> tuple:
     return (u0, u1, u2)
 
 
+def motor_driver_wheels(u, prev, dead_band: float, slew: float) -> tuple:
+    """:func:`motor_driver` for N wheels: the dead band, then the slew limit, per wheel."""
+    out = []
+    for v, p in zip(u, prev):
+        if dead_band != 0.0:
+            v = dead_band_volts(v, dead_band)
+        if slew != 0.0:
+            v = slew_volts(v, p, slew)
+        out.append(v)
+    return tuple(out)
+
+
 def count_length(values) -> float:
     """Return the rim travel of one encoder count, 2 pi r_w / (N_rev gear) [m]; 0: none."""
     p = typed("plant_node", values)
@@ -123,8 +136,12 @@ class Plant:
         self.n_sub = substeps(self.period, min(c.integration_step, stable_step(self.params)))
         self.h = self.period / self.n_sub           # RK4 sub-step [s]
         Jb = self.params.body_jacobian()
+        #: N, the number of wheels (rows of J_b)
+        self.n_wheels = len(Jb)
         self.Jb = tuple(tuple(float(v) for v in row) for row in Jb)
-        self.Jb_inv = tuple(tuple(float(v) for v in row) for row in np.linalg.inv(Jb))
+        # J_b^-1, or for N > 3 wheels the least-squares twist of N rim speeds
+        self.Jb_inv = tuple(tuple(float(v) for v in row) for row in twist_map(Jb))
+        self._driver = motor_driver if self.n_wheels == 3 else motor_driver_wheels
         #: rim travel of one encoder count [m] (0: no encoders)
         self.count_length = count_length(c)
         self.delay_steps = c.odom_delay_steps
@@ -156,9 +173,10 @@ class Plant:
         # numpy's PCG64 stream, six normals per reading (pose, then twist, whichever
         # stds are 0): the batch engine draws the same stream in blocks per run
         self.rng = np.random.default_rng(self.config.noise_seed)
-        self.travel = [0.0, 0.0, 0.0]        # rim travel of each wheel [m]
-        self.counts = (0, 0, 0)              # encoder counts at the last step
-        self.u_applied = (0.0, 0.0, 0.0)     # what the motor driver applies [V]
+        n = self.n_wheels
+        self.travel = [0.0] * n              # rim travel of each wheel [m]
+        self.counts = (0,) * n               # encoder counts at the last step
+        self.u_applied = (0.0,) * n          # what the motor driver applies [V]
         # encoder twist before any count difference exists: 0 (a driver's first reading)
         first = (self.x[3], self.x[4], self.x[5]) if not self.count_length else (0.0, 0.0, 0.0)
         self.history = deque([((self.x[0], self.x[1], self.x[2]), first)],
@@ -179,13 +197,13 @@ class Plant:
         q = self.count_length / self.period
         out = []
         for i in range(3):
-            var = sum(self.Jb_inv[i][j] ** 2 for j in range(3)) * q * q / 6.0
+            var = sum(self.Jb_inv[i][j] ** 2 for j in range(self.n_wheels)) * q * q / 6.0
             out.append(math.sqrt(var + self.twist_noise[i] ** 2))
         return tuple(out)
 
     def actuate(self, u) -> tuple:
         """Voltages the motor driver applies for command ``u`` [V] (:func:`motor_driver`)."""
-        self.u_applied = u = motor_driver(u, self.u_applied, self.dead_band, self.slew_step)
+        self.u_applied = u = self._driver(u, self.u_applied, self.dead_band, self.slew_step)
         return u
 
     @property
@@ -225,7 +243,7 @@ class Plant:
 
     def _rim(self, x) -> tuple:
         J = self.Jb
-        return tuple(J[i][0] * x[3] + J[i][1] * x[4] + J[i][2] * x[5] for i in (0, 1, 2))
+        return tuple(r[0] * x[3] + r[1] * x[4] + r[2] * x[5] for r in J)
 
     def _step_counting(self, x, u, t0) -> tuple:
         """Run the RK4 sub-steps, adding up each wheel's rim travel (trapezoidal rule)."""
@@ -234,7 +252,7 @@ class Plant:
         for i in range(self.n_sub):
             x = rk4_step6(f, c, t0 + i * h, x, u, h)
             v1 = self._rim(x)
-            for j in (0, 1, 2):
+            for j in range(len(travel)):
                 travel[j] += 0.5 * h * (v0[j] + v1[j])
             v0 = v1
         return x
@@ -258,8 +276,13 @@ class Plant:
         return v
 
     def _body_twist(self, v) -> tuple:
-        """Return the body twist ``J_b^-1 v`` [m/s, m/s, rad/s] of the rim speeds ``v``."""
+        """Return the body twist ``J_b^-1 v`` [m/s, m/s, rad/s] of the rim speeds ``v``.
+
+        N > 3 wheels: the least-squares twist (:func:`~twomr_control.robot.kinematics.twist_map`).
+        """
         Ji = self.Jb_inv
+        if self.n_wheels != 3:
+            return tuple(sum(a * b for a, b in zip(row, v)) for row in Ji)
         return tuple(Ji[i][0] * v[0] + Ji[i][1] * v[1] + Ji[i][2] * v[2] for i in (0, 1, 2))
 
     def measure(self) -> tuple:

@@ -18,7 +18,7 @@ from twomr_control.robot.kinematics import pose_as_published
 from twomr_control.parameters.scenario import Scenario
 
 from .physics import make_plant
-from .timeseries import COLUMNS, TRUTH_COLUMNS
+from .timeseries import TRUTH_COLUMNS, columns
 
 _NAN3 = (math.nan, math.nan, math.nan)
 
@@ -79,9 +79,9 @@ def _no_gc():
             gc.enable()
 
 
-def _to_run(rows) -> dict:
+def _to_run(rows, n_wheels: int = 3) -> dict:
     arr = np.array(rows, dtype=float)
-    return {c: arr[:, i] for i, c in enumerate(COLUMNS)}
+    return {c: arr[:, i] for i, c in enumerate(columns(n_wheels))}
 
 
 def _with_truth(run: dict, truth) -> dict:
@@ -100,6 +100,8 @@ def simulate(scenario: Scenario, controller: str | None = None,
     [s] overrides ``trajectory_node.duration``.  Rows ``k = 0..N`` at
     ``t = k * step_period``; the last row is the state at the end.
     """
+    if scenario.wheel_mismatch():
+        raise ValueError(scenario.wheel_mismatch())
     cvals = scenario.controller
     if controller is not None:
         cvals = cvals.replace(controller=controller)
@@ -122,7 +124,7 @@ def simulate(scenario: Scenario, controller: str | None = None,
                     *(out.a_hat if out.a_hat is not None else _NAN3), *out.u))
             if k < N:
                 plant.step(out.u)
-    return _with_truth(_to_run(rows), truth)
+    return _with_truth(_to_run(rows, plant.n_wheels), truth)
 
 
 def simulate_open_loop(scenario: Scenario, t_u, u, duration: float | None = None) -> dict:
@@ -132,16 +134,20 @@ def simulate_open_loop(scenario: Scenario, t_u, u, duration: float | None = None
     time in ``t_u``.  Controller and reference columns are NaN.
     """
     plant = make_plant(scenario.plant)
+    if np.shape(u)[1] != plant.n_wheels:
+        raise ValueError(f"the voltage file has {np.shape(u)[1]} voltages per row for a base "
+                         f"of {plant.n_wheels} wheels")
     T = plant.period
     N = n_steps(duration if duration is not None else float(t_u[-1]), T)
     rows, truth = [], []
+    zero = (0.0,) * plant.n_wheels
     for k in range(N + 1):
         pose, twist = plant.measure()
         truth.append(plant.x[:6])
         t = plant.t
         j = int(np.searchsorted(t_u, t + 1e-9 * T, side="right")) - 1
-        uk = tuple(float(v) for v in u[j]) if j >= 0 else (0.0, 0.0, 0.0)
+        uk = tuple(float(v) for v in u[j]) if j >= 0 else zero
         rows.append((t, *pose, *twist, *_NAN3, *_NAN3, *_NAN3, *_NAN3, *uk))
         if k < N:
             plant.step(uk)
-    return _with_truth(_to_run(rows), truth)
+    return _with_truth(_to_run(rows, plant.n_wheels), truth)

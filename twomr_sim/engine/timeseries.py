@@ -2,7 +2,8 @@
 
 Pure module (numpy and the standard library).  A run is a dict of numpy
 arrays keyed by :data:`COLUMNS` (NaN where a column does not apply, e.g.
-``a_hat_*`` for ISMC); in the CSV such cells are empty.
+``a_hat_*`` for ISMC); in the CSV such cells are empty.  A base of N wheels
+has the voltage columns ``u1 .. uN`` (:func:`columns`).
 """
 
 from __future__ import annotations
@@ -22,6 +23,25 @@ COLUMNS = ("t", "x", "y", "theta", "vx", "vy", "w", "vx_d", "vy_d", "w_d",
 
 CHANNELS = ("vx", "vy", "w")
 
+
+def voltage_columns(n_wheels: int = 3) -> tuple:
+    """Return the names of the voltage columns of ``n_wheels`` wheels: ``u1 .. uN``."""
+    return tuple(f"u{i + 1}" for i in range(n_wheels))
+
+
+def columns(n_wheels: int = 3) -> tuple:
+    """Return the column order of a run of ``n_wheels`` wheels (:data:`COLUMNS` for three)."""
+    return COLUMNS[:-3] + voltage_columns(n_wheels)
+
+
+def wheel_count(run: dict) -> int:
+    """Return N, the wheels whose voltages ``run`` holds (``u1 .. uN``; at least 3)."""
+    n = 3
+    while f"u{n + 1}" in run:
+        n += 1
+    return n
+
+
 #: The true pose and twist a run may hold beside :data:`COLUMNS`: a simulated run's
 #: plant state, a bag's ``ground_truth/odom`` (NaN where it has none); not in the CSV.
 TRUTH_COLUMNS = ("x_true", "y_true", "theta_true", "vx_true", "vy_true", "w_true")
@@ -36,9 +56,9 @@ class InputFileError(ValueError):
         super().__init__(f"{at}: {what}")
 
 
-def empty_run(n: int) -> dict:
-    """Return a run of ``n`` rows, every cell NaN."""
-    return {c: np.full(n, np.nan) for c in COLUMNS}
+def empty_run(n: int, n_wheels: int = 3) -> dict:
+    """Return a run of ``n`` rows of ``n_wheels`` wheels, every cell NaN."""
+    return {c: np.full(n, np.nan) for c in columns(n_wheels)}
 
 
 def write_csv(run: dict, path, rows_per_write: int = 20_000, closed_loop: bool = False) -> None:
@@ -54,16 +74,17 @@ def write_csv(run: dict, path, rows_per_write: int = 20_000, closed_loop: bool =
     formatted column by column (``repr`` in C, not cell by cell), so an hour's
     run costs the memory of a block of text, not of all its cells.
     """
-    cols = [np.asarray(run[c], dtype=float) for c in COLUMNS]
+    names = columns(wheel_count(run))
+    cols = [np.asarray(run[c], dtype=float) for c in names]
     n = len(cols[0])
     if closed_loop and n:
-        for c in ("u1", "u2", "u3"):
-            j = COLUMNS.index(c)
+        for c in voltage_columns(wheel_count(run)):
+            j = names.index(c)
             cols[j] = cols[j].copy()
             cols[j][-1] = np.nan
     with open(path, "w", newline="") as fh:
         # what csv.writer writes (numbers and empty cells need no quoting)
-        fh.write(",".join(COLUMNS) + "\r\n")
+        fh.write(",".join(names) + "\r\n")
         for i in range(0, n, rows_per_write):
             cells = []
             for col in cols:
@@ -79,20 +100,24 @@ def read_csv(path) -> dict:
     """Read a ``timeseries.csv`` back into a run (empty cells become NaN)."""
     with open(path, newline="") as fh:
         rows = list(csv.reader(fh))
-    if not rows or tuple(rows[0]) != COLUMNS:
-        raise InputFileError(path, 1, "header must be " + ",".join(COLUMNS))
-    run = empty_run(len(rows) - 1)
+    n_wheels = len(rows[0]) - len(COLUMNS) + 3 if rows else 3
+    names = columns(max(n_wheels, 3))
+    if not rows or tuple(rows[0]) != names:
+        raise InputFileError(path, 1, "header must be " + ",".join(COLUMNS)
+                             + " (u4, u5, ... after u3 for more wheels)")
+    run = empty_run(len(rows) - 1, len(names) - len(COLUMNS) + 3)
     for i, row in enumerate(rows[1:]):
-        for c, cell in zip(COLUMNS, row):
+        for c, cell in zip(names, row):
             if cell != "":
                 run[c][i] = float(cell)
     return run
 
 
 def read_voltage_csv(path):
-    """Read an open-loop voltage file with header ``t,u1,u2,u3``.
+    """Read an open-loop voltage file with header ``t,u1,u2,u3`` (``u4 ..`` for more wheels).
 
-    Returns ``(t, u)`` numpy arrays, ``u`` of shape (n, 3).  Raises
+    Returns ``(t, u)`` numpy arrays, ``u`` of shape (n, N), N the columns
+    ``u1 .. uN`` the header has (at least three).  Raises
     :class:`InputFileError` naming the file and line for a missing file, a
     missing column, a cell that is not a finite number, or ``t`` that does
     not increase strictly.
@@ -110,13 +135,14 @@ def read_voltage_csv(path):
     if missing:
         raise InputFileError(path, 1, "missing column(s) " + ", ".join(missing)
                              + f" in header {','.join(header)}; expected t,u1,u2,u3")
-    idx = [header.index(c) for c in ("t", "u1", "u2", "u3")]
+    names = ("t",) + voltage_columns(wheel_count(dict.fromkeys(header)))
+    idx = [header.index(c) for c in names]
     ts, us = [], []
     for lineno, row in enumerate(reader, start=2):
         if not row or all(not c.strip() for c in row):
             continue
         vals = []
-        for name, j in zip(("t", "u1", "u2", "u3"), idx):
+        for name, j in zip(names, idx):
             cell = row[j].strip() if j < len(row) else ""
             try:
                 v = float(cell)

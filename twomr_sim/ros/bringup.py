@@ -179,13 +179,17 @@ class Bringup:
                               f"{self.scenario.plant['commands_topic']!r} and "
                               f"controller_node.commands_topic {commands!r} differ: the plant "
                               "would never hear the controller")
+        if "plant_node" in self.nodes and self.scenario.wheel_mismatch():
+            raise ConfigError(" + ".join(self.plan.params), 0, self.scenario.wheel_mismatch())
         #: the voltages' topic, resolved
         self.commands_name = resolved(commands, self.namespace or "/")
         self.topics = expected_graph(self.namespace or "/",
                                      stamped_cmd_vel=self.scenario.trajectory["stamped"],
                                      lockstep=lockstep,
                                      description=self.scenario.plant["publish_robot_description"],
-                                     commands_topic=commands)
+                                     commands_topic=commands,
+                                     n_wheels=len(self.scenario.controller[
+                                         "nominal_wheel_angles"]))
         if record is not None:
             from .recorder import check_compression, check_target
             check_compression(storage, compression)

@@ -1,8 +1,9 @@
 """``plant_node``: the simulated TWOMR base, behind the interface of a real driver.
 
-In:  ``wheel_voltages`` (std_msgs/Float64MultiArray, 3 values [V]); in lockstep
-     with ``lockstep_answers: stamped`` (the default) ``wheel_voltages_stamped``
-     instead (geometry_msgs/Vector3Stamped, stamped with the odometry it answers).
+In:  ``wheel_voltages`` (std_msgs/Float64MultiArray, one value per wheel [V]); in
+     lockstep with ``lockstep_answers: stamped`` (the default)
+     ``wheel_voltages_stamped`` instead (geometry_msgs/Vector3Stamped, or
+     sensor_msgs/JointState for N != 3 wheels, stamped with the odometry it answers).
 Out: ``odom`` (nav_msgs/Odometry), and ``/clock`` in lockstep mode; while
      subscribed ``applied_voltages`` (what was held over each step); with
      each odometry message (each switched by a parameter) ``joint_states``
@@ -29,7 +30,6 @@ from __future__ import annotations
 
 import math
 
-from geometry_msgs.msg import Vector3Stamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile
@@ -43,6 +43,7 @@ from twomr_control.ros.base_messages import set_planar_odometry, set_transform_f
 from twomr_control.ros.node_common import (Interleave, NodeParameters, PublisherWatch,
                                            ThrottledLog, diagnostic_array)
 from twomr_control.ros.node_process import node_main
+from twomr_control.ros.voltage_messages import new_voltages, set_volts, voltage_type, volts_of
 
 from ..engine.physics import make_plant
 from ..engine.plant import disturbance
@@ -73,7 +74,10 @@ class PlantNode(BaseTopics, Node):
         self.limit = v["voltage_limit"]
         self.lockstep = v["lockstep"]
         self.log = ThrottledLog(self.get_logger())
-        self.u = (0.0, 0.0, 0.0)          # held command [V]
+        #: N, the wheels the voltage commands drive
+        self.n_wheels = self.plant.n_wheels
+        self.zero = (0.0,) * self.n_wheels
+        self.u = self.zero                # held command [V]
         self.u_good_ns = None             # time of the last good command [ns]
         self.dead_man = False
         self.anchor_ns = None             # real time: wall time of simulated t = 0 [ns]
@@ -94,15 +98,14 @@ class PlantNode(BaseTopics, Node):
         self._create_base_topics(v)
         if self.stamped_answers:
             sub = self.create_subscription(
-                Vector3Stamped, stamped_commands_topic(v["commands_topic"]),
+                voltage_type(self.n_wheels), stamped_commands_topic(v["commands_topic"]),
                 lambda msg, info: self._on_stamped_voltages(msg, info), 10)
         else:
             sub = self.create_subscription(Float64MultiArray, v["commands_topic"],
                                            lambda msg, info: self._on_voltages(msg, info), 10)
         self.voltage_topic = sub.topic_name
-        self.applied_msg = Vector3Stamped()
-        self.applied_msg.header.frame_id = "wheels"
-        self.applied_pub = self.create_publisher(Vector3Stamped, "applied_voltages", 10)
+        self.applied_msg = new_voltages(self.n_wheels, "wheels", v["wheel_joint_names"])
+        self.applied_pub = self.create_publisher(type(self.applied_msg), "applied_voltages", 10)
         self.watch = PublisherWatch(self, {"wheel_voltages": sub.topic_name})
         self.interleave = Interleave()
         self.create_timer(PublisherWatch.PERIOD, self.watch.check)
@@ -151,17 +154,19 @@ class PlantNode(BaseTopics, Node):
 
     def _check(self, msg) -> str | None:
         d = msg.data
+        n = self.n_wheels
+        names = ", ".join(f"u{i + 1}" for i in range(n))
         if len(d) == 0:
-            return "empty message (expected 3 values u1, u2, u3)"
-        if len(d) != 3:
-            return f"wrong length {len(d)} (expected 3 values u1, u2, u3)"
+            return f"empty message (expected {n} values {names})"
+        if len(d) != n:
+            return f"wrong length {len(d)} (expected {n} values {names})"
         if not all(math.isfinite(x) for x in d):
             return f"non-finite value in {list(d)}"
         if max(abs(x) for x in d) > self.limit:
             return f"beyond the voltage limit {self.limit:g} V: {list(d)}"
         return None
 
-    def _on_stamped_voltages(self, msg: Vector3Stamped, info=None) -> None:
+    def _on_stamped_voltages(self, msg, info=None) -> None:
         """Lockstep, stamped answers: step only on the answer to the awaited odometry.
 
         An answer stamped before the awaited step answers a resend of a step
@@ -171,7 +176,6 @@ class PlantNode(BaseTopics, Node):
         /diagnostics and never applied.
         """
         stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        vec = msg.vector
         if self.waiting_since is None or stamp != self.plant.t_ns:
             kind = "unsolicited" if self.waiting_since is None and stamp == self.plant.t_ns \
                 else "stale" if stamp < self.plant.t_ns else "early"
@@ -182,13 +186,13 @@ class PlantNode(BaseTopics, Node):
                      "info")
             return
         self.interleave.saw(info)
-        self._on_voltages(_AsArray((vec.x, vec.y, vec.z)), None)
+        self._on_voltages(_AsArray(volts_of(msg)), None)
 
     def _on_voltages(self, msg: Float64MultiArray, info=None) -> None:
         self.interleave.saw(info)
         problem = self._check(msg)
         if problem is None:
-            self.u = (float(msg.data[0]), float(msg.data[1]), float(msg.data[2]))
+            self.u = tuple(float(x) for x in msg.data)
             self.u_good_ns = self._now_ns()
             if self.dead_man:
                 self.get_logger().info("wheel_voltages valid again: applying them")
@@ -230,7 +234,7 @@ class PlantNode(BaseTopics, Node):
         if self._fighting():
             self.log("extra-publisher", "applying 0 V: more than one publisher on "
                      + self.watch.describe())
-            return (0.0, 0.0, 0.0)
+            return self.zero
         timeout_ns = int(self.params.values["input_timeout"] * 1e9)
         now = self._now_ns() if now is None else now
         fresh = self.u_good_ns is not None and now - self.u_good_ns <= timeout_ns
@@ -238,7 +242,7 @@ class PlantNode(BaseTopics, Node):
             self.get_logger().warning(
                 f"no valid wheel_voltages for more than {timeout_ns / 1e9:g} s: applying 0 V")
             self.dead_man = True
-        return self.u if fresh else (0.0, 0.0, 0.0)
+        return self.u if fresh else self.zero
 
     # ------------------------------------------------------------------ time
     def _advance(self, now: int | None = None) -> None:
@@ -249,7 +253,7 @@ class PlantNode(BaseTopics, Node):
         if self.applied_pub.get_subscription_count():
             a = self.applied_msg
             a.header.stamp.sec, a.header.stamp.nanosec = divmod(start_ns, 1_000_000_000)
-            a.vector.x, a.vector.y, a.vector.z = (float(x) for x in u)
+            set_volts(a, u)
             self.applied_pub.publish(a)
         self._add_joint_travel(before)
 

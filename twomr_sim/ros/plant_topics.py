@@ -27,7 +27,7 @@ class BaseTopics:
     def _create_base_topics(self, v) -> None:
         """Create what a ROS base has beside odom: joint_states, /tf, ground truth, URDF."""
         self.joint_msg = self.joint_pub = self.tf_msg = self.tf_pub = self.truth_msg = None
-        self.joint_positions = [0.0, 0.0, 0.0]      # [rad], without encoders
+        self.joint_positions = [0.0] * len(v["wheel_joint_names"])   # [rad], no encoders
         if v["publish_joint_states"]:
             self.joint_msg = JointState(name=list(v["wheel_joint_names"]))
             self.joint_pub = self.create_publisher(JointState, "joint_states", 10)
@@ -78,5 +78,5 @@ class BaseTopics:
         w0 = wheel_joint_speeds(before[3:], self.plant.Jb, r)
         w1 = wheel_joint_speeds(self.plant.x[3:], self.plant.Jb, r)
         h = 0.5 * self.plant.period
-        for i in (0, 1, 2):
+        for i in range(len(self.joint_positions)):
             self.joint_positions[i] += h * (w0[i] + w1[i])
