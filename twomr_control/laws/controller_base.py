@@ -310,7 +310,8 @@ class BodyTwistController:
         Raises ValueError (before any state changes) if the law gave a
         non-finite voltage: finite but huge inputs (1e308) can overflow on the way.
         """
-        if sum(x - x for x in u_raw) != 0.0:
+        if ((u_raw[0] - u_raw[0]) + (u_raw[1] - u_raw[1]) + (u_raw[2] - u_raw[2])
+                if self.n_wheels == 3 else sum(x - x for x in u_raw)) != 0.0:
             raise ValueError(f"the control law overflowed to {u_raw} V; input refused")
         return self._clip(u_raw, self.voltage_limit)
 
