@@ -43,7 +43,7 @@ def command(physics: str, integral: str, noise_file: str, seeds: int, out: str,
     params = ["--params", KIWI, "--params", noise_file]
     if physics == "mujoco":
         params += ["--params", MUJOCO]
-    extra = ["--duration", "40", "--verify-runs", "8"] if quick else []
+    extra = ["--duration", "20", "--verify-runs", "4"] if quick else []
     return ["twomr", "commission", "--simulate", *params, "--integral", integral,
             "--seeds", str(seeds), *extra, "--out", out]
 

@@ -209,22 +209,21 @@ def test_five_wheels_at_unequal_angles_run_with_a_real_base_s_sensors_and_observ
     assert m["max_abs_voltage"] <= sc.controller["voltage_limit"]
 
 
-def test_xdrive_lockstep_over_dds_equals_the_offline_run_bit_for_bit(tmp_path):
-    """Three nodes on four wheels: JointState answers paired to their steps, rerun exact."""
+def test_xdrive_lockstep_under_resends_and_a_hog_equals_the_offline_run_bit_for_bit(tmp_path):
+    """Four wheels through the three nodes, with the races forced: resends every 10 ms, the
+    controller paused at random, both cores busy. JointState answers pair with their
+    steps (the stale ones dropped, never applied), and the bag reruns exactly."""
+    from test_under_load import _lockstep_with_pauses
     from twomr_sim.bags.reader import read_run
-    bag = tmp_path / "bag"
-    env = ros_env(next_domain())
-    r = subprocess.run([str(BIN / "twomr"), "bringup", "--lockstep", "--duration", "3.0",
-                        "--params", str(PAPER_CONFIG), "--params", str(XDRIVE),
-                        "--record", str(bag)], env=env, capture_output=True, text=True,
-                       timeout=240)
-    assert r.returncode == 0, r.stderr[-3000:]
+    bag, text, pauses = _lockstep_with_pauses(tmp_path, hog=2, params=(PAPER_CONFIG, XDRIVE))
+    assert pauses >= 1 and "dropping a stale answer" in text
     dds, info = read_run(bag)
     assert info["wheels"] == 4 and "applied_voltages" in info["source"]
     off = simulate(_xdrive(), "aismc", duration=3.0)
+    assert dds["t"].size == off["t"].size == 601
     for c in ("x", "y", "theta", "vx", "vy", "w", "u1", "u2", "u3", "u4"):
         assert np.array_equal(dds[c][:-1], off[c][:-1]), c
-    r = subprocess.run([str(BIN / "twomr"), "rerun", str(bag)], env=env,
+    r = subprocess.run([str(BIN / "twomr"), "rerun", str(bag)], env=ros_env(next_domain()),
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0 and "u4: max |diff| 0.000e+00 V" in r.stdout, r.stdout + r.stderr
 

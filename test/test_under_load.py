@@ -32,17 +32,19 @@ def _pid_of(bringup, node: str) -> int:
     return next(p for p, c in child_processes(bringup.pid).items() if node in c)
 
 
-def _lockstep_with_pauses(tmp_path, extra=(), hog=0, duration=3.0, seed=1):
+def _lockstep_with_pauses(tmp_path, extra=(), hog=0, duration=3.0, seed=1,
+                          params=(PAPER_CONFIG,)):
     """A recorded lockstep run whose controller is paused 8 times for 60 ms each.
 
     60 ms is six resend periods: every pause that falls on a step makes the
     plant publish that odometry again, and the controller answers each copy.
-    Returns ``(bag, log text, pauses made)``.
+    ``params``: the params files, in order.  Returns ``(bag, log text, pauses made)``.
     """
     d = next_domain()
     bag, log = tmp_path / "bag", tmp_path / "bringup.log"
-    argv = [TWOMR, "bringup", "--lockstep", "--duration", str(duration), "--params",
-            str(PAPER_CONFIG), "--record", str(bag), "-p", RESEND, *extra]
+    files = [a for f in params for a in ("--params", str(f))]
+    argv = [TWOMR, "bringup", "--lockstep", "--duration", str(duration), *files,
+            "--record", str(bag), "-p", RESEND, *extra]
     with cpu_hog(hog), open(log, "w") as fh:
         b = subprocess.Popen(argv, env=ros_env(d), stdout=fh, stderr=subprocess.STDOUT)
         try:
