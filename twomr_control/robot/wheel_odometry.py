@@ -82,7 +82,7 @@ class WheelOdometry:
 
     Parameters
     ----------
-    jacobian : the layout's ``J_b`` (3 x 3)
+    jacobian : the layout's ``J_b`` (N x 3, N >= 3 wheels: the twist is the least-squares one)
     wheel_radius : ``r_w`` [m]
     initial_pose : ``[x, y, theta]`` [m, m, rad] at the first reading
     max_gap : longest time between two readings the pose is integrated over [s];

@@ -25,7 +25,8 @@ def add_arguments(parser) -> None:
     g = parser.add_mutually_exclusive_group()
     common.add_controllers(g)
     g.add_argument("--open-loop", metavar="VOLTAGES.csv",
-                   help="drive the plant alone with a t,u1,u2,u3 file (zero-order hold)")
+                   help="drive the plant alone with a t,u1,u2,u3 file (u4 .. for more wheels; "
+                   "zero-order hold)")
     parser.add_argument("--duration", type=common.positive("s"),
                         help="simulated time [s] (default: trajectory_node.duration, or the "
                         f"voltage file's last t; at most {common.MAX_ROWS:,} control periods)")
