@@ -118,13 +118,14 @@ class FrictionCompensation:
             raise ValueError(f"friction compensation {source!r}: use reference or measured")
         self.source, self.scale, self.k = source, float(scale), float(k)
         self.J = tuple(tuple(float(x) for x in row) for row in jacobian)
+        # three wheels: the unrolled form the compiled batch compiles too; N: its twin
+        self._rim_volts = friction_compensation if len(self.J) == 3 else \
+            friction_compensation_wheels
 
     def volts(self, z, z_d) -> tuple:
         """Return ``u_f`` [V] for the estimated twist ``z`` and the reference ``z_d``."""
-        v = z_d if self.source == "reference" else z
-        if len(self.J) != 3:
-            return friction_compensation_wheels(self.J, v, self.scale, self.k)
-        return friction_compensation(self.J, v, self.scale, self.k)
+        return self._rim_volts(self.J, z_d if self.source == "reference" else z,
+                               self.scale, self.k)
 
 
 def friction_compensation(J, v, scale: float, k: float) -> tuple:

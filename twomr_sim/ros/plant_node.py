@@ -77,6 +77,9 @@ class PlantNode(BaseTopics, Node):
         #: N, the wheels the voltage commands drive
         self.n_wheels = self.plant.n_wheels
         self.zero = (0.0,) * self.n_wheels
+        #: what a voltage message must hold, said in the log when it does not
+        self.expected = f"{self.n_wheels} values " + ", ".join(
+            f"u{i + 1}" for i in range(self.n_wheels))
         self.u = self.zero                # held command [V]
         self.u_good_ns = None             # time of the last good command [ns]
         self.dead_man = False
@@ -154,12 +157,10 @@ class PlantNode(BaseTopics, Node):
 
     def _check(self, msg) -> str | None:
         d = msg.data
-        n = self.n_wheels
-        names = ", ".join(f"u{i + 1}" for i in range(n))
         if len(d) == 0:
-            return f"empty message (expected {n} values {names})"
-        if len(d) != n:
-            return f"wrong length {len(d)} (expected {n} values {names})"
+            return f"empty message (expected {self.expected})"
+        if len(d) != self.n_wheels:
+            return f"wrong length {len(d)} (expected {self.expected})"
         if not all(math.isfinite(x) for x in d):
             return f"non-finite value in {list(d)}"
         if max(abs(x) for x in d) > self.limit:
