@@ -16,17 +16,18 @@ from __future__ import annotations
 from geometry_msgs.msg import Vector3Stamped
 from sensor_msgs.msg import JointState
 
-__all__ = ["JOINT_STATE", "VECTOR3_STAMPED", "new_voltages", "set_volts", "voltage_type",
-           "volts_of"]
+from ..contracts.interfaces import voltages_type
 
-#: The ROS names of the two types.
-VECTOR3_STAMPED = "geometry_msgs/msg/Vector3Stamped"
-JOINT_STATE = "sensor_msgs/msg/JointState"
+__all__ = ["new_voltages", "set_volts", "voltage_type", "volts_of"]
+
+#: The classes of the two types :func:`~twomr_control.contracts.interfaces.voltages_type` names.
+_CLASSES = {"geometry_msgs/msg/Vector3Stamped": Vector3Stamped,
+            "sensor_msgs/msg/JointState": JointState}
 
 
 def voltage_type(n_wheels: int):
     """Return the message class of the stamped voltages of ``n_wheels`` wheels."""
-    return Vector3Stamped if n_wheels == 3 else JointState
+    return _CLASSES[voltages_type(n_wheels)]
 
 
 def new_voltages(n_wheels: int, frame_id: str, joint_names=()):
