@@ -177,6 +177,18 @@ def _track(node, spin, odom, seconds):
     return float(np.mean(recent)) if recent else float("nan")
 
 
+def _held(odom, target=0.05, tol=0.005):
+    """The mean forward speed of the last second of stamps within ``tol`` of ``target``."""
+    recent = _recent(odom, 1.0)
+    return len(recent) > 20 and abs(float(np.mean(recent)) - target) < tol
+
+
+def _zero_volt_moments(plant, ctrl) -> int:
+    """How often the plant's dead-man or one of the controller's input timeouts (odometry,
+    cmd_vel) began a 0 V stop so far: each logs its stops."""
+    return plant.log().count("applying 0 V") + ctrl.log().count("holding 0 V")
+
+
 def _tracking(odom, target=0.05, tol=0.005):
     """The last half second of stamps all within ``tol`` of ``target`` (settled, not a
     crossing on the way up)."""
@@ -269,7 +281,18 @@ def test_controller_killed_and_restarted(tmp_path):
                 print(f"tracking {time.monotonic() - t_restart:.1f} s after the restart, "
                       f"{t_restart - t_kill:.1f} s after the kill; ports {ports_killed} -> "
                       f"{_udp_ports(ctrl2.p.pid)}")
+                zeros = _zero_volt_moments(plant, ctrl2)
                 v_again = _track(node, spin, odom, 2.0)
+                if abs(v_again - 0.05) >= 0.005:
+                    # Tracking again, then slower: only a safety stop may do that. A
+                    # machine too busy to deliver within the timeouts makes the plant's
+                    # dead-man or a controller input timeout apply 0 V for a
+                    # moment (as designed, each logs it); the robot must then come back.
+                    assert _zero_volt_moments(plant, ctrl2) > zeros, (
+                        f"{v_again:.4f} m/s after tracking, no dead-man or watchdog moment: "
+                        + ctrl2.log()[-1500:] + " | plant: " + plant.log()[-1500:])
+                    assert spin(30.0, until=lambda: _held(odom)), ctrl2.log()[-1500:]
+                    v_again = _track(node, spin, odom, 0.0)
             finally:
                 ctrl2.stop()
                 for sock in held:

@@ -17,10 +17,17 @@ from ros_helpers import BIN, next_domain
 
 pytestmark = [pytest.mark.dds, pytest.mark.slow]
 
+#: The test's probe, not a node under test: it leaves at once on SIGTERM (its file is
+#: line-buffered; it waits at most 0.1 s at a time, so the handler runs with no odometry
+#: coming), and the exit check below judges the three nodes alone. With rclpy's
+#: default handlers the probe once outlived SIGTERM by more than 20 s after the cut link
+#: (a CI run), while the three nodes left in time.
 OBSERVER = """
-import sys, time, rclpy
+import os, signal, sys, time, rclpy
+from rclpy.signals import SignalHandlerOptions
 from nav_msgs.msg import Odometry
-rclpy.init()
+rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+signal.signal(signal.SIGTERM, lambda *_: os._exit(0))
 n = rclpy.create_node('observer')
 out = open(sys.argv[1], 'w', buffering=1)
 last = [0.0]
@@ -30,7 +37,8 @@ def cb(m):
         last[0] = now
         out.write(f"{now:.3f} {m.twist.twist.linear.x:.6f}\\n")
 n.create_subscription(Odometry, 'odom', cb, 10)
-rclpy.spin(n)
+while True:                     # short waits: the Python handler runs between them
+    rclpy.spin_once(n, timeout_sec=0.1)
 """
 
 
