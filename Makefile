@@ -33,11 +33,15 @@ $(STAMP): setup.py setup.cfg package.xml requirements/base.txt requirements/dev.
 demo: $(STAMP)
 	$(VENV)/bin/twomr demo --params config/paper_uturn.yaml
 
+# two pytest-xdist workers (the tests' DDS domains are per worker: test/ros_helpers.py);
+# TEST_WORKERS=0 runs them in this one process
+TEST_WORKERS ?= 2
+
 test: $(STAMP)
-	$(PY) -m pytest
+	$(PY) -m pytest -n $(TEST_WORKERS) --dist worksteal
 
 test-fast: $(STAMP)
-	$(PY) -m pytest -m "not slow"
+	$(PY) -m pytest -n $(TEST_WORKERS) --dist worksteal -m "not slow"
 
 bench: $(STAMP)
 	$(PY) bench/run_all.py

@@ -114,7 +114,8 @@ def main(argv=None) -> int:
     ap.add_argument("--seconds", type=float, default=5.0, help="bare round-trip window [s]")
     ap.add_argument("--duration", type=float, default=25.0, help="lockstep run [s sim]")
     ap.add_argument("--repeat", type=int, default=2, help="runs of each case")
-    ap.add_argument("--domain", type=int, default=77)
+    ap.add_argument("--domain", type=int, default=int(os.environ.get("ROS_DOMAIN_ID", 77)),
+                    help="ROS_DOMAIN_ID of the runs (default: the environment's, else 77)")
     ap.add_argument("--out", default=str(ROOT / "bench" / "lockstep_results.md"))
     args = ap.parse_args(argv)
     import statistics

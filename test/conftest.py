@@ -11,6 +11,9 @@ PAPER_CONFIG = ROOT / "config" / "paper_uturn.yaml"
 # No rclpy process started by the tests may talk beyond this machine.
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 os.environ.setdefault("ROS_DOMAIN_ID", "57")
+if "PYTEST_XDIST_WORKER" in os.environ:      # each worker's own default (ros_helpers)
+    from ros_helpers import worker_domains
+    os.environ["ROS_DOMAIN_ID"] = str(worker_domains()[0])
 # every process the session starts carries its pid, to find one left running
 os.environ["TWOMR_TEST_SESSION"] = str(os.getpid())
 

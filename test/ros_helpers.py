@@ -19,12 +19,33 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
-# Domains 1-101 are safe; spread by pid so parallel sessions rarely meet.
-_domains = itertools.count(1 + (os.getpid() * 7) % 60)
+
+
+def worker_domains() -> tuple:
+    """Return ``(default, pool)``: this test process's default ROS_DOMAIN_ID and the
+    domains its tests take one after another.
+
+    Domains 1-101 are safe on Linux.  Under pytest-xdist (``make test`` runs two
+    workers) each worker gets a pool of its own, so two tests running at once never
+    share a domain, and a default of its own (57, 58, ...: what a process started
+    without ``ros_env`` talks on) outside every pool.  A run without workers takes
+    the whole range.
+    """
+    workers = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
+    worker = int(os.environ.get("PYTEST_XDIST_WORKER", "gw0")[2:])
+    default = 57 + worker
+    usable = [d for d in range(1, 102) if not 57 <= d < 57 + workers]
+    return default, usable[worker::workers]
+
+
+_default, _pool = worker_domains()
+# spread by pid so that separate pytest sessions on one machine rarely meet
+_domains = itertools.count((os.getpid() * 7) % len(_pool))
 
 
 def next_domain() -> int:
-    return 1 + (next(_domains) % 100)
+    """A ROS_DOMAIN_ID no other test of this run uses at the same time."""
+    return _pool[next(_domains) % len(_pool)]
 
 
 def ros_env(domain: int) -> dict:

@@ -13,14 +13,16 @@ from pathlib import Path
 
 import pytest
 
+from ros_helpers import next_domain
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.mark.slow
 def test_every_section_runs_at_a_tiny_size(tmp_path):
     # the domain is this test's alone: bring-up's look for another system can be short
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID="81",
-               TWOMR_FOREIGN_CHECK="0.5")
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+               ROS_DOMAIN_ID=str(next_domain()), TWOMR_FOREIGN_CHECK="0.5")
     out = tmp_path / "results"
     r = subprocess.run([sys.executable, str(ROOT / "bench" / "run_all.py"), "--quick",
                         "--out", str(out)], env=env, capture_output=True, text=True,
