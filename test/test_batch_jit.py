@@ -150,7 +150,7 @@ print(batch_kernel.SOURCES_DIGEST, repr(float(out["final_x"][0])))
 
 @pytest.mark.slow
 def test_an_edited_model_is_compiled_afresh_not_run_from_a_stale_cache(tmp_path):
-    """numba's cache checks batch_kernel.py only; the kernel holds model.rhs_layout's code."""
+    """numba's cache checks batch_kernel.py only; the kernel holds rhs.rhs_layout's code."""
     import os
     import shutil
     import subprocess
@@ -168,7 +168,7 @@ def test_an_edited_model_is_compiled_afresh_not_run_from_a_stale_cache(tmp_path)
         digest, x = out.stdout.split()
         return digest, float(x)
     d0, x0 = run()
-    model = src / "twomr_control" / "robot" / "model.py"
+    model = src / "twomr_control" / "robot" / "rhs.py"
     text = model.read_text()
     line = "    v1 = a1 * vx + b1 * vy + c1 * w           # v = J_b nu\n"   # rhs_layout
     assert text.count(line) == 1
@@ -182,7 +182,7 @@ def test_every_engine_compiles_the_one_source_not_a_copy():
     # the formulas the compiled engines run are the single run's own functions: numba
     # compiles their code objects, so a change to one reaches every engine
     from twomr_control.laws import controller_base, estimators, law
-    from twomr_control.robot import model
+    from twomr_control.robot import rhs as model
     from twomr_sim.engine import batch_kernel, batch_lanes, integrator, jit, plant
     pairs = [(batch_kernel._tracking_error, law.tracking_error),
              (batch_kernel._sliding_variable, law.sliding_variable),
@@ -205,7 +205,7 @@ def test_every_engine_compiles_the_one_source_not_a_copy():
 
 
 def test_the_numpy_batch_runs_the_single_runs_plant_functions_not_copies():
-    from twomr_control.robot import model
+    from twomr_control.robot import rhs as model
     from twomr_sim.engine import batch_plants, plant
     for (paper, quiet), f in batch_plants._RHS.items():
         assert f.__code__ is (model.rhs_paper if paper else model.rhs_layout).__code__
@@ -224,7 +224,7 @@ def test_the_numpy_batch_runs_the_single_runs_plant_functions_not_copies():
 
 def test_with_globals_shares_the_code_and_replaces_only_the_names_given():
     # the one rebinding every compiled engine uses (pure: jit.py calls it before numba)
-    from twomr_control.robot import model
+    from twomr_control.robot import rhs as model
     from twomr_sim.engine import vmath
     from twomr_sim.engine.rebind import with_globals
     g = with_globals(model.rhs_layout, "rhs_layout_v", math=vmath)

@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from twomr_control.robot.model import body_rhs_constants, make_body_rhs
+from twomr_control.robot.rhs import body_rhs_constants, make_body_rhs
 from twomr_sim.engine.integrator import advance, rk4_step, rk4_step6, substeps
 
 from model_helpers import paper_disturbance, paper_robot

@@ -7,6 +7,7 @@ import pytest
 
 from twomr_control.robot import kinematics, model
 from twomr_control.robot.model import NominalModel
+from twomr_control.robot.rhs import make_body_rhs
 
 from model_helpers import paper_disturbance, paper_robot
 
@@ -96,7 +97,7 @@ def test_world_and_body_dynamics_agree(seed):
 @pytest.mark.parametrize("t", [1.0, 16.0])
 def test_fast_rhs_equals_numpy_body_dynamics(t):
     dist = paper_disturbance(amplitude=5.0)
-    f = model.make_body_rhs(P, dist)
+    f = make_body_rhs(P, dist)
     rng = np.random.default_rng(1)
     for _ in range(10):
         x = np.concatenate([rng.normal(size=3), rng.normal(scale=0.2, size=3)])
@@ -247,7 +248,7 @@ def _world_rhs_as_body(p):
 def test_constant_twist_traces_the_closed_form_circle(form):
     """Catches: a flipped or dropped transport term c(nu) in any of the three forms."""
     p = paper_robot()
-    rhs = {"fast": model.make_body_rhs(p, None), "numpy": _body_rhs_numpy(p),
+    rhs = {"fast": make_body_rhs(p, None), "numpy": _body_rhs_numpy(p),
            "world": _world_rhs_as_body(p)}[form]
     assert _circle_error(rhs, p) < 1e-6
     if form != "world":   # (the world form has no c(nu) of its own to mutate)
@@ -288,7 +289,7 @@ def test_each_wheel_pushes_along_its_own_drive_direction():
     wrong wheel order (wheels swapped) and a mirrored layout."""
     p = paper_robot(k_friction=0.0)
     _, d = _geometry(p.r_o)
-    rhs = model.make_body_rhs(p, None)
+    rhs = make_body_rhs(p, None)
 
     def matches(f):
         return all(np.allclose(_single_wheel_response(f, p, i), [
@@ -317,7 +318,7 @@ def test_power_balance_friction_and_damping_take_energy(seed):
         a = f(0.0, x, (0.0, 0.0, 0.0))[3:]
         return p.mass * (nu[0] * a[0] + nu[1] * a[1]) + p.inertia * nu[2] * a[2]
 
-    rhs = model.make_body_rhs(p, None)
+    rhs = make_body_rhs(p, None)
     assert power(rhs) == pytest.approx(expected, rel=1e-9)
     assert power(_body_rhs_numpy(p)) == pytest.approx(expected, rel=1e-9)
     Jb, M_inv = kinematics.body_jacobian(p.r_o), np.diag([1 / p.mass, 1 / p.mass, 1 / p.inertia])
@@ -329,8 +330,8 @@ def test_power_balance_friction_and_damping_take_energy(seed):
 def test_the_disturbance_twin_equals_the_disturbance_forces():
     # the numpy batch runs rhs_paper / rhs_layout themselves with this twin: each run's
     # amplitude, frequency and phase, at each run's own sub-step time, at the window's edges
-    from twomr_control.robot.model import (disturbance_forces, disturbance_forces_arrays,
-                                           no_disturbance)
+    from twomr_control.robot.rhs import (disturbance_forces, disturbance_forces_arrays,
+                                         no_disturbance)
     rng = np.random.default_rng(11)
     n = 400
     f = [rng.normal(0.0, 5.0, n) for _ in range(3)]

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from twomr_control.robot import kinematics, model
+from twomr_control.robot.rhs import make_body_rhs
 from twomr_control.laws.controllers import make_controller
 from twomr_control.laws.sliding_mode import AdaptiveGain
 from twomr_control.laws.estimators import LowPass, TwistObserver
@@ -68,7 +69,7 @@ def test_rotated_layout_gives_the_same_robot_relabelled():
 def test_general_layout_rhs_matches_the_numpy_body_dynamics():
     p = paper_robot(wheel_angles=_rad(60, 175, 300), wheel_distances=(0.15, 0.0, 0.2),
                     wheel_signs=(1.0, -1.0, 1.0))
-    rhs = model.make_body_rhs(p, None)
+    rhs = make_body_rhs(p, None)
     rng = np.random.default_rng(3)
     for _ in range(20):
         x = rng.normal(size=6) * [1, 1, 3, 0.3, 0.3, 1]
@@ -88,7 +89,7 @@ def test_general_layout_rhs_matches_the_numpy_body_dynamics():
 def test_single_wheel_push_of_an_inverted_wheel_goes_the_other_way():
     """From rest, friction off: u on wheel i accelerates along s_i d_i (alpha u / m each)."""
     p = paper_robot(k_friction=0.0, wheel_signs=(1.0, -1.0, 1.0))
-    rhs = model.make_body_rhs(p, None)
+    rhs = make_body_rhs(p, None)
     a = rhs(0.0, (0.0,) * 6, (0.0, 1.0, 0.0))
     # d_2 = [-sqrt(3)/2, -1/2]; inverted: +[sqrt(3)/2, 1/2] alpha / m; yaw -alpha r / I
     np.testing.assert_allclose(a[3:], [math.sqrt(3) / 2 / p.mass, 0.5 / p.mass,

@@ -24,7 +24,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from twomr_control.robot.model import RobotParams, make_body_rhs, stable_step
+from twomr_control.robot.model import RobotParams, stable_step
+from twomr_control.robot.rhs import make_body_rhs
 
 from ..engine.integrator import advance, substeps
 from .identify import delayed

@@ -5,7 +5,7 @@ for).  :func:`simulate_batch_jit` takes the arguments of
 :func:`twomr_sim.engine.batch.simulate_batch` and returns the same dict.  The
 constants come from the same objects the numpy batch builds (its ``BatchPlants``
 and ``BatchControllers``, which take them from the single-run code), the plant's
-right-hand side is :func:`twomr_control.robot.model.rhs_layout` compiled as it is
+right-hand side is :func:`twomr_control.robot.rhs.rhs_layout` compiled as it is
 (not a copy) but with the vectorizable ``atan``, ``sin`` and ``cos`` of
 :mod:`twomr_sim.engine.vmath` (within 2 ulp of the C library's), and the
 per-step arithmetic repeats the numpy batch's operation for operation,
@@ -155,7 +155,7 @@ def _constants(plants, ctrl, T: float):
 def _plant_constants(plants) -> np.ndarray:
     """Return the plants' ``c``, a row per run.
 
-    The constants of :func:`twomr_control.robot.model.body_rhs_constants`.
+    The constants of :func:`twomr_control.robot.rhs.body_rhs_constants`.
     """
     n = plants.n
 

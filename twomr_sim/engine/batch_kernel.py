@@ -11,7 +11,7 @@ Per control period the kernel first runs each run's measurement, estimator,
 law, metrics and motor driver (one run after another: branchy, cheap), then
 the plant's RK4 sub-steps of :data:`~.batch_lanes.BLOCK` runs at a time, one
 SIMD lane per run (:mod:`twomr_sim.engine.batch_lanes`: the plant's
-right-hand side is :func:`twomr_control.robot.model.rhs_layout` itself, compiled
+right-hand side is :func:`twomr_control.robot.rhs.rhs_layout` itself, compiled
 with :mod:`twomr_sim.engine.vmath`, and its RK4
 :func:`twomr_sim.engine.integrator.rk4_step6` itself).  The law is
 :mod:`twomr_control.laws.law`'s functions compiled, the twist estimators
@@ -45,6 +45,7 @@ import numpy as np
 
 from twomr_control.laws import controller_base, estimators, law
 from twomr_control.robot import kinematics, model
+from twomr_control.robot import rhs as body_rhs
 
 from . import batch_lanes, integrator, plant, vmath
 from .batch_lanes import (BLOCK, P_H, P_NSUB, P_ROWS, P_U, VECTOR, X_RIM, X_ROWS, X_TRAVEL,
@@ -55,8 +56,8 @@ __all__ = ["SOURCES_DIGEST", "kernel"]
 
 #: The first 12 hex digits of the SHA-256 of the other files whose functions the
 #: kernel compiles, in the kernel's cached name (numba checks this file only).
-SOURCES_DIGEST = sources_digest(vmath, model, integrator, law, kinematics, batch_lanes,
-                                estimators, controller_base, plant)
+SOURCES_DIGEST = sources_digest(vmath, model, body_rhs, integrator, law, kinematics,
+                                batch_lanes, estimators, controller_base, plant)
 
 _jit = numba.njit(cache=True)
 _quiet = _jit(integrator.quiet_period)

@@ -3,7 +3,7 @@
 :mod:`twomr_sim.engine.batch_kernel` runs each period's law, sensors and
 motor driver run after run, then calls :data:`substeps` for :data:`BLOCK` runs
 at a time with the runs innermost, so that the compiler turns them into SIMD
-code.  The plant's right-hand side is :func:`twomr_control.robot.model.rhs_layout`
+code.  The plant's right-hand side is :func:`twomr_control.robot.rhs.rhs_layout`
 itself compiled with the vectorizable ``atan``, ``sin`` and ``cos`` of
 :mod:`twomr_sim.engine.vmath` (they differ from the C library's by at most
 2 ulp).  Imports numba: imported only when the compiled engine runs.
@@ -15,7 +15,7 @@ import types
 
 import numba
 
-from twomr_control.robot import model
+from twomr_control.robot import rhs as body_rhs
 
 from . import integrator, vmath
 from .rebind import sources_digest, with_globals
@@ -45,7 +45,7 @@ _small = numba.njit(error_model="numpy")
 def _compiled_with(f, name: str, **names):
     """``f``'s own code, inlined into the lanes, with its globals ``names`` replaced.
 
-    How ``model.rhs_layout`` runs here with ``vmath`` as its ``math``: the
+    How ``rhs.rhs_layout`` runs here with ``vmath`` as its ``math``: the
     function object is new, its code is the model's.
     """
     return _inlined(with_globals(f, name, **names))   # its own name in numba's records
@@ -56,8 +56,8 @@ _vmath = types.ModuleType("vmath_lanes")
 _vmath.atan = _small(vmath.atan)
 _vmath.sin = _compiled_with(vmath.sin, "sin_lanes", _reduced=_reduced)
 _vmath.cos = _compiled_with(vmath.cos, "cos_lanes", _reduced=_reduced)
-_rhs = _compiled_with(model.rhs_layout, "rhs_layout_lanes", math=_vmath,
-                      disturbance_forces=_compiled_with(model.disturbance_forces,
+_rhs = _compiled_with(body_rhs.rhs_layout, "rhs_layout_lanes", math=_vmath,
+                      disturbance_forces=_compiled_with(body_rhs.disturbance_forces,
                                                         "disturbance_forces_lanes",
                                                         math=_vmath))
 #: the RK4 step of every engine (integrator.rk4_step6), inlined into the lanes
@@ -140,9 +140,9 @@ def _substeps_code(i0, i1, blk, m, tk, P, X, J):
 
 
 #: The digest of the files whose functions the lanes compile (numba checks this file
-#: only): :mod:`twomr_control.robot.model` (the right-hand side), :mod:`.integrator`
+#: only): :mod:`twomr_control.robot.rhs` (the right-hand side), :mod:`.integrator`
 #: (RK4) and :mod:`.vmath`.
-LANES_DIGEST = sources_digest(model, integrator, vmath)
+LANES_DIGEST = sources_digest(body_rhs, integrator, vmath)
 
 
 def cached(f, name: str, digest: str, **names):

@@ -2,7 +2,7 @@
 
 Pure module (numpy).  Every step repeats :class:`twomr_sim.engine.plant.Plant`'s
 arithmetic operation for operation (RK4 sub-steps under a zero-order hold of
-:func:`twomr_control.robot.model.rhs_paper` / ``rhs_layout`` themselves, run on arrays:
+:func:`twomr_control.robot.rhs.rhs_paper` / ``rhs_layout`` themselves, run on arrays:
 :func:`_on_arrays`), with the plant's encoders,
 odometry delay, slew limit and dead band, and the noise stream of
 ``Plant.measure`` (six normals per reading from ``numpy.random.default_rng(
@@ -18,8 +18,9 @@ from collections import deque
 
 import numpy as np
 
-from twomr_control.robot import model
 from twomr_control.robot.model import friction_rate, friction_scale, step_limit
+from twomr_control.robot.rhs import (disturbance_forces_arrays, disturbance_push_arrays,
+                                     no_disturbance, rhs_layout, rhs_paper, rhs_wheels)
 from twomr_control.robot.kinematics import body_jacobian, twist_map
 from twomr_control.parameters.typed import typed
 
@@ -49,18 +50,17 @@ def _on_arrays(rhs, disturbance):
                         disturbance_forces=disturbance)
 
 
-#: ``(paper layout, quiet period)`` -> :func:`twomr_control.robot.model.rhs_paper` or
+#: ``(paper layout, quiet period)`` -> :func:`twomr_control.robot.rhs.rhs_paper` or
 #: ``rhs_layout`` on arrays, each run's disturbance in its own window
-#: (:func:`~twomr_control.robot.model.disturbance_forces_arrays`), or none in a period no
+#: (:func:`~twomr_control.robot.rhs.disturbance_forces_arrays`), or none in a period no
 #: run's disturbance reaches (:func:`~.integrator.quiet_period`).
-_RHS = {(paper, quiet): _on_arrays(model.rhs_paper if paper else model.rhs_layout,
-                                   model.no_disturbance if quiet
-                                   else model.disturbance_forces_arrays)
+_RHS = {(paper, quiet): _on_arrays(rhs_paper if paper else rhs_layout,
+                                   no_disturbance if quiet else disturbance_forces_arrays)
         for paper in (True, False) for quiet in (True, False)}
-#: N != 3 wheels: :func:`twomr_control.robot.model.rhs_wheels` itself on arrays (its
-#: disturbance by :func:`~twomr_control.robot.model.disturbance_push_arrays`).
-_RHS_WHEELS = with_globals(model.rhs_wheels, "rhs_wheels_arrays", math=_NUMPY_MATH,
-                           disturbance_push=model.disturbance_push_arrays)
+#: N != 3 wheels: :func:`twomr_control.robot.rhs.rhs_wheels` itself on arrays (its
+#: disturbance by :func:`~twomr_control.robot.rhs.disturbance_push_arrays`).
+_RHS_WHEELS = with_globals(rhs_wheels, "rhs_wheels_arrays", math=_NUMPY_MATH,
+                           disturbance_push=disturbance_push_arrays)
 
 
 #: :func:`~.plant.motor_driver` itself, its dead band and slew limit on arrays of runs.
@@ -124,7 +124,7 @@ class BatchPlants:
             else None
         self.J = tuple(tuple(float(v) for v in row) for row in Jb)
         self.r_o = p.r_o
-        # the constants of twomr_control.robot.model.body_rhs_constants, per run where they vary
+        # the constants of twomr_control.robot.rhs.body_rhs_constants, per run where they vary
         self.c = (self.inv_m, self.inv_i, self.alpha, self.beta, self.k, self.fs, self.r_o,
                   self.r_i, self.amp, self.om, self.ph, self.t_on, self.t_off, *self.d,
                   *(v for row in self.J for v in row))

@@ -4,7 +4,7 @@ Pure module (standard library only).  States are tuples of floats; tuples
 keep a 1 kHz loop cheap.  :func:`rk4_step` is the textbook step for any
 state; :func:`rk4_step6` is the plant's, unrolled, on a right-hand side
 ``f(c, t, x, u)`` with its constants ``c`` first (the form of
-:func:`twomr_control.robot.model.rhs_layout`).  That one function is the RK4 of
+:func:`twomr_control.robot.rhs.rhs_layout`).  That one function is the RK4 of
 the single run (:class:`twomr_sim.engine.plant.Plant`), of the numpy batch
 (on ``(N,)`` arrays), of the compiled stepper (:mod:`.jit`) and of the
 compiled batch's SIMD lanes (:mod:`.batch_lanes`): numba compiles it as it
@@ -34,7 +34,7 @@ def rk4_step6(f, c, t: float, x: tuple, u, h: float) -> tuple:
 
     The same arithmetic without generator overhead: about twice as fast in
     CPython, which is what makes a 1 kHz run 100x faster than real time.
-    ``c``: the right-hand side's constants (:func:`twomr_control.robot.model.body_rhs_constants`;
+    ``c``: the right-hand side's constants (:func:`twomr_control.robot.rhs.body_rhs_constants`;
     the numpy batch passes its :class:`~.batch_plants.BatchPlants`).  ``x``
     and ``u``: floats, or ``(N,)`` arrays with ``t`` a float or per run.
     Numba compiles this function itself (plain arithmetic on tuples, ``f`` a

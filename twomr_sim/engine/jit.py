@@ -3,7 +3,7 @@
 The plant's RK4 sub-steps are most of an offline run's time in pure Python
 (about 5 us per 1-ms step: four right-hand-side calls and the tuples between
 them).  When `numba <https://numba.pydata.org>`_ is installed, :func:`stepper`
-compiles :func:`twomr_control.robot.model.rhs_paper` / ``rhs_layout`` and
+compiles :func:`twomr_control.robot.rhs.rhs_paper` / ``rhs_layout`` and
 :func:`twomr_sim.engine.integrator.rk4_step6` themselves (not copies) into
 one loop, about 1 us per step.  Numba compiles without fast-math, so the
 results are bit-for-bit those of the pure path (``test_jit`` holds it on the
@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import os
 
-from twomr_control.robot import model
+from twomr_control.robot import rhs as body_rhs
 
 from . import integrator
 from .rebind import sources_digest, with_globals
@@ -53,16 +53,16 @@ def _compile():
     # RK4 inlined (numba's IR): the right-hand side it is handed is then called
     # directly; passed on at run time it would keep the loop out of numba's cache
     inline = numba.njit(inline="always")
-    dist = {"disturbance_forces": inline(model.disturbance_forces)}
-    names = {"_paper": jit(with_globals(model.rhs_paper, **dist)),
-             "_layout": jit(with_globals(model.rhs_layout, **dist)),
+    dist = {"disturbance_forces": inline(body_rhs.disturbance_forces)}
+    names = {"_paper": jit(with_globals(body_rhs.rhs_paper, **dist)),
+             "_layout": jit(with_globals(body_rhs.rhs_layout, **dist)),
              "_rk4": inline(integrator.rk4_step6)}
     # numba's cache checks this file only: the loop's name carries a digest of the
     # files compiled into it (the model's right-hand sides, RK4)
     advance = jit(with_globals(_advance, qualname="_advance_"
-                               + sources_digest(model, integrator), **names))
+                               + sources_digest(body_rhs, integrator), **names))
 
-    _compiled = (advance, {model.rhs_paper: 0, model.rhs_layout: 1})
+    _compiled = (advance, {body_rhs.rhs_paper: 0, body_rhs.rhs_layout: 1})
     return _compiled
 
 
@@ -81,7 +81,7 @@ def stepper(rhs, c):
 
     None when ``TWOMR_JIT`` is ``0`` (the default), it is ``auto`` and numba
     is not installed, or ``rhs`` is not one of the three-wheel forms (a base
-    of N != 3 wheels runs :func:`~twomr_control.robot.model.rhs_wheels` in
+    of N != 3 wheels runs :func:`~twomr_control.robot.rhs.rhs_wheels` in
     Python); with ``TWOMR_JIT=1`` a missing numba is a RuntimeError.  ``x`` is
     a 6-tuple and ``u`` a 3-tuple of floats.
     """

@@ -26,7 +26,7 @@ from __future__ import annotations
 import math
 
 from twomr_control.robot.mjcf import mjcf
-from twomr_control.robot.model import disturbance_push
+from twomr_control.robot.rhs import disturbance_push
 from twomr_control.robot.wheel_odometry import arc_step
 
 from .integrator import substeps

@@ -1,6 +1,6 @@
 """The simulated TWOMR plant: true dynamics, zero-order hold, sensors and motor driver.
 
-Pure module (standard library, numpy and :mod:`twomr_control.robot.model`).  Used
+Pure module (standard library, numpy, :mod:`twomr_control.robot.model` and ``.rhs``).  Used
 as it is by the offline simulator and by ``plant_node``, so both integrate
 the same way.
 
@@ -23,7 +23,8 @@ from collections import deque
 import numpy as np
 
 from twomr_control.robot.kinematics import twist_map
-from twomr_control.robot.model import Disturbance, RobotParams, body_rhs_constants, stable_step
+from twomr_control.robot.model import Disturbance, RobotParams, stable_step
+from twomr_control.robot.rhs import body_rhs_constants
 from twomr_control.parameters.typed import typed
 
 from . import jit
