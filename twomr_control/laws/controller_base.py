@@ -175,8 +175,11 @@ class BodyTwistController:
         self.n_wheels = len(self.b_inv)
         # three wheels: the unrolled forms the compiled batch compiles too; N: their twins
         three = self.n_wheels == 3
-        self._volts = law.body_volts if three else law.wheel_volts
-        self._add = _add3 if three else law.wheel_sum
+        #: ``volts_of(b_inv, acc)``: body acceleration to the N voltages, the form for
+        #: this wheel count (the numpy batch takes it from here too)
+        self.volts_of = law.body_volts if three else law.wheel_volts
+        #: ``add_volts(a, b)``: the sum of two voltage tuples, likewise
+        self.add_volts = _add3 if three else law.wheel_sum
         self._clip = law.limit if three else law.limit_wheels
         self.voltage_limit = float(voltage_limit)
         self.max_reference_accel = tuple(float(a) for a in max_reference_accel)
@@ -302,7 +305,7 @@ class BodyTwistController:
 
     def _to_volts(self, acc) -> tuple:
         """``B_hat^-1 acc``: body acceleration [m/s^2, m/s^2, rad/s^2] to volts (N wheels)."""
-        return self._volts(self.b_inv, acc)
+        return self.volts_of(self.b_inv, acc)
 
     def _limit(self, u_raw: tuple) -> tuple:
         """Scale all N voltages by one factor so that max |u_i| <= limit.

@@ -54,7 +54,7 @@ class PidController(BodyTwistController):
         uf, u_in = None, u_fb
         if self.friction is not None:
             uf = self.friction.volts(z, z_d)
-            u_in = self._add(uf, u_fb)
+            u_in = self.add_volts(uf, u_fb)
         u, saturated, scale = self._limit(u_in)
         self._commit_integral(ie, e, z_measured, z_d, dt, saturated, pose)
         self.z_d_prev, self.z_prev, self.u_prev = z_d, z, model_input(u, uf)

@@ -121,9 +121,9 @@ class SlidingModeController(BodyTwistController):
         u_eq, uf = self._to_volts(acc_eq), None
         if self.friction is not None:                    # eq. 11: + u_f, known friction
             uf = self.friction.volts(z, z_d)
-            u_eq = self._add(u_eq, uf)
+            u_eq = self.add_volts(u_eq, uf)
         u_sw = self._to_volts(acc_sw)
-        u, saturated, scale = self._limit(self._add(u_eq, u_sw))
+        u, saturated, scale = self._limit(self.add_volts(u_eq, u_sw))
         a_used = k if self.adaptive is not None else None
         self._commit_integral(ie, e, z_measured, z_d, dt, saturated, pose)  # anti-windup
         if not saturated and self.adaptive is not None:

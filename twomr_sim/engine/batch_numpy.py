@@ -45,7 +45,7 @@ class BatchControllers:
         self.lim = ref.voltage_limit
         #: N, the wheels; their voltages by the single run's choice of three-wheel or N forms
         self.wheels = ref.n_wheels
-        self._volts, self._add = ref._volts, ref._add
+        self.volts_of, self.add_volts = ref.volts_of, ref.add_volts
         self.ie = [np.zeros(n), np.zeros(n), np.zeros(n)]
         # the twist estimator (twist_filter) is the single-run object itself: its
         # update is per-channel arithmetic that runs unchanged on (N,) arrays
@@ -112,11 +112,11 @@ class BatchControllers:
         uf = None
         if self.kind == "pid":
             zp = self.zp if self.zp is not None else z
-            u_fb = self._volts(self.B, law.pid_acceleration(self.kp, self.ki, self.kd,
-                                                            e, ie, z, zp, dt))
+            u_fb = self.volts_of(self.B, law.pid_acceleration(self.kp, self.ki, self.kd,
+                                                              e, ie, z, zp, dt))
             if self.friction is not None:
                 uf = self.friction.volts(z, z_d)
-                u_fb = self._add(uf, u_fb)
+                u_fb = self.add_volts(uf, u_fb)
             u, sat = law.limit_array(u_fb, self.lim)
             sigma = a_used = None
             self.zp = z
@@ -129,12 +129,12 @@ class BatchControllers:
                 acc_eq = (acc_eq[0] - dh[0], acc_eq[1] - dh[1], acc_eq[2] - dh[2])
             acc_sw = [k[i] * law.switching_array(self.psi_kind, sigma[i] / self.delta[i])
                       for i in (0, 1, 2)]                                # eqs. 18 / 20
-            u_eq = self._volts(self.B, acc_eq)
+            u_eq = self.volts_of(self.B, acc_eq)
             if self.friction is not None:
                 uf = self.friction.volts(z, z_d)
-                u_eq = self._add(u_eq, uf)
-            u_sw = self._volts(self.B, acc_sw)
-            u, sat = law.limit_array(self._add(u_eq, u_sw), self.lim)
+                u_eq = self.add_volts(u_eq, uf)
+            u_sw = self.volts_of(self.B, acc_sw)
+            u, sat = law.limit_array(self.add_volts(u_eq, u_sw), self.lim)
             a_used = k
         keep = ~sat                                                      # anti-windup
         if self.pose_lag is not None:
