@@ -1,16 +1,17 @@
 """What a bag offers to prove itself: each mcap chunk's CRC-32, sqlite3's integrity check.
 
-Pure module (standard library; the chunk's fields read by
-:func:`twomr_sim.bags.mcap_blocks.chunk_fields`, compressed chunks opened by
-:func:`twomr_sim.bags.recovery.uncompressed`).  A bag damaged on disk (a bad sector, a copy
-cut short, a partial write) still decodes where the damage falls inside a
-message's payload; only a checksum tells it from a good one.  The recorder
+Pure module (standard library; a chunk opened and checked by
+:func:`twomr_sim.bags.mcap_blocks.chunk_records`, as every reader opens it).
+A bag damaged on disk (a bad sector, a copy cut short, a partial write) still
+decodes where the damage falls inside a message's payload; only a checksum
+tells it from a good one.  The recorder
 writes every mcap chunk's CRC (:func:`twomr_sim.ros.recorder`); this checks
 them, walking the file's records (MCAP spec: opcode, length, content) up to
 its DataEnd, before any reader uses a message, and in a finished file the
 data section's CRC (every byte before DataEnd: schemas, channels, message
 indexes too) and the summary's (indexes and statistics up to the footer),
-which the recorder writes when it closes the file (:func:`seal_mcap`); a
+which the recorder writes when it closes the file (:func:`seal_mcap`; the walk
+reads the data section once for both its chunks and its CRC); a
 finished file must end in its footer and magic, so a copy cut short is
 damage.  Chunks whose CRC is 0 (older bags, other recorders) cannot be
 verified and are counted as such; a compressed chunk (zstd, lz4) is
@@ -29,8 +30,7 @@ import zlib
 from pathlib import Path
 from typing import NamedTuple
 
-from .mcap_blocks import chunk_fields
-from .recovery import MCAP_MAGIC, uncompressed
+from .mcap_blocks import MCAP_MAGIC, chunk_fields, chunk_records
 
 __all__ = ["Damaged", "MESSAGES_CRC", "TABLES_KEY", "Verified", "message_crc",
            "seal_mcap", "tables_crc", "verify_file", "verify_bag"]
@@ -164,6 +164,7 @@ def _mcap(path: Path, unfinished: bool = False) -> Verified:
         if f.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
             raise Damaged(f"{path}: not an mcap file (no magic bytes at its start)")
         at, index, first = len(MCAP_MAGIC), 0, None
+        data_crc = zlib.crc32(MCAP_MAGIC)       # of bytes [0, at), as the walk reads them
         while at < size:
             head = f.read(_HEAD.size)
             if len(head) < _HEAD.size:
@@ -179,15 +180,17 @@ def _mcap(path: Path, unfinished: bool = False) -> Verified:
                               "bytes) overruns the file (cut short, or a damaged length)")
             if op in (_DATA_END, _FOOTER):
                 break
+            content = f.read(n)     # every record read once: the data section's CRC too
+            data_crc = zlib.crc32(content, zlib.crc32(head, data_crc))
             if op != _CHUNK_OP:
-                f.seek(n, 1)
                 at += _HEAD.size + n
                 continue
             index += 1
             try:
-                start, end, length, crc, compression, records = chunk_fields(f.read(n))
+                fields = chunk_fields(content)
             except ValueError as exc:
                 raise Damaged(f"{path}: chunk {index} (byte {at}): {exc}") from None
+            start, end, crc = fields[0], fields[1], fields[3]
             first = start if first is None else first
             where = (f"{path}: chunk {index} (byte {at}, messages {(start - first) / 1e9:.3f} "
                      f"to {(end - first) / 1e9:.3f} s after the first chunk's)")
@@ -196,31 +199,28 @@ def _mcap(path: Path, unfinished: bool = False) -> Verified:
                 at += _HEAD.size + n
                 continue
             try:
-                records = uncompressed(compression, records, length)
+                chunk_records(fields)
             except ValueError as exc:
                 raise Damaged(f"{where}: {exc}") from None
-            if len(records) != length:
-                raise Damaged(f"{where}: {len(records)} bytes of records, the header says "
-                              f"{length}")
-            elif zlib.crc32(records) != crc:
-                raise Damaged(f"{where}: its CRC does not match its records (damaged on "
-                              "disk?)")
-            else:
-                checked += 1
+            checked += 1
             at += _HEAD.size + n
         # then what the chunks' own CRCs do not cover (a chunk's damage is said as such)
-        sections = None if unfinished else _sections(f, path, size)
+        sections = None if unfinished else _sections(f, path, size, (at, data_crc))
     return Verified(checked, unverified, int(sections is not None and all(sections)))
 
 
-def _sections(f, path: Path, size: int) -> tuple:
+def _sections(f, path: Path, size: int, walked: tuple = (0, 0)) -> tuple:
     """Check a finished file's data-section and summary CRCs: ``(data, summary)`` checked.
 
     Every byte outside the chunks is covered so (a damaged schema, channel,
     index or footer): each CRC that is not 0 must match; Damaged says which.
+    ``walked``: ``(end, crc)``, the CRC of the bytes ``[0, end)`` the chunk walk
+    read; used when the footer puts the data section's end there, so that the
+    file is read once (else those bytes are read again).
     """
     data_end_at, data_crc, summary_start, summary_crc = _sections_at(f, path, size)
-    if data_crc and _crc_of(f, 0, data_end_at) != data_crc:
+    if data_crc and (walked[1] if walked[0] == data_end_at
+                     else _crc_of(f, 0, data_end_at)) != data_crc:
         raise Damaged(f"{path}: the data section's CRC (bytes 0 to {data_end_at}) does not "
                       "match (damaged on disk?)")
     if summary_start and summary_crc and \

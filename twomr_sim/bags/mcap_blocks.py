@@ -6,7 +6,7 @@ robot at 200 Hz on 16 topics (10.8 million messages) costs two minutes before
 any number is read.  A run's numbers need no message objects
 (:mod:`twomr_sim.bags.columns`): here each chunk is read as it lies on disk
 (a zstd or lz4 chunk decompressed first,
-:func:`twomr_sim.bags.recovery.uncompressed`),
+:func:`uncompressed`),
 and the positions of its message records come from the chunk's message
 indexes (MCAP spec: one ``MessageIndex`` record per channel after each
 chunk, ``(log_time, offset)`` pairs), gathered with numpy.  Every byte of the
@@ -30,9 +30,11 @@ import zlib
 
 import numpy as np
 
-from .recovery import MCAP_MAGIC, uncompressed
+__all__ = ["MCAP_MAGIC", "Unsupported", "blocks", "chunk_fields", "chunk_records", "gather",
+           "uncompressed"]
 
-__all__ = ["Unsupported", "blocks", "chunk_fields", "gather"]
+#: The first bytes of every mcap file (MCAP spec).
+MCAP_MAGIC = b"\x89MCAP0\r\n"
 
 _HEAD = struct.Struct("<BQ")                  # opcode, record length
 _CHUNK = struct.Struct("<QQQI")               # start, end, uncompressed size, crc
@@ -108,15 +110,55 @@ def chunk_fields(content: bytes) -> tuple:
     return start, end, size, crc, compression, records
 
 
+def uncompressed(compression: str, records, size: int) -> bytes:
+    """Return a chunk's records as they were before ``compression`` ("" for none).
+
+    zstd and lz4 go through rosbags' own decompressors (the library that reads the
+    bag); ValueError for another compression, data that does not decompress, or a
+    result whose length is not ``size`` [bytes], the chunk header's.
+    """
+    if not compression:
+        return records
+    from rosbags.rosbag2.storage_mcap import DECOMPRESSORS
+    if compression not in DECOMPRESSORS:
+        raise ValueError(f"a chunk compressed with {compression!r}, which rosbags does not "
+                         "read")
+    try:
+        raw = DECOMPRESSORS[compression](bytes(records), size)
+    except Exception as exc:      # each decompressor raises its own kind
+        raise ValueError(f"its {compression} data does not decompress ({exc})") from None
+    if len(raw) != size:
+        raise ValueError(f"{len(raw)} bytes decompressed, the chunk's header says {size}")
+    return raw
+
+
+def chunk_records(fields: tuple, check_crc: bool = True) -> bytes:
+    """Return a chunk's records, decompressed and, when it carries a CRC, checked.
+
+    ``fields``: :func:`chunk_fields` of the Chunk record.  Every reader opens a
+    chunk here, so that all judge it alike: the bag readers (:func:`blocks`), the
+    integrity check (:mod:`twomr_sim.bags.integrity`) and the salvaging scan
+    (:mod:`twomr_sim.bags.recovery`).  ``check_crc`` False: decompressed only (a
+    scan that salvages nothing).  Raises ValueError, in words a caller puts
+    after the chunk's place: data that does not decompress, records of another
+    length than the header's, a CRC that does not match (a CRC of 0: none
+    written, nothing to check).
+    """
+    _start, _end, size, crc, compression, records = fields
+    records = uncompressed(compression, records, size)
+    if not check_crc:
+        return records
+    if len(records) != size:
+        raise ValueError(f"{len(records)} bytes of records, the header says {size}")
+    if crc and zlib.crc32(records) != crc:
+        raise ValueError("its CRC does not match its records (damaged on disk?)")
+    return records
+
+
 def _chunk(content: bytes, indexes: list, names: _Names) -> tuple:
     """``(buf, channel, log_time, record start, record end)`` of each message of a chunk."""
-    _start, _end, size, crc, compression, b = chunk_fields(content)
-    b = uncompressed(compression, b, size)
+    b = chunk_records(chunk_fields(content))
     n = len(b)
-    if n != size:
-        raise ValueError("a chunk shorter than its header says")
-    if crc and zlib.crc32(b) != crc:
-        raise ValueError("a chunk's CRC does not match its records")
     buf = np.frombuffer(b, np.uint8)
     pos = np.concatenate([np.frombuffer(ix, "<u8").reshape(-1, 2)[:, 1] for ix in indexes]
                          ) if indexes else np.zeros(0, np.uint64)

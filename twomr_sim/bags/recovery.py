@@ -1,9 +1,9 @@
 """Read what a killed recorder left: a bag folder without ``metadata.yaml``.
 
-Pure module (standard library; a compressed chunk is opened by
-:func:`uncompressed` with rosbags' decompressors, which every reader here
-uses).  An mcap file is scanned record by record (schemas, channels and
-messages, inside its chunks) up to the first incomplete record; an sqlite3
+Pure module (standard library; a chunk is opened, and with a salvage checked,
+by :func:`twomr_sim.bags.mcap_blocks.chunk_records`, as every reader here opens
+it).  An mcap file is scanned record by record (schemas, channels and messages,
+inside its chunks) up to the first incomplete record; an sqlite3
 file is read with SQL (every committed message, a hot journal rolled back on
 a copy).  Each yields ``(topic, msgtype, timestamp_ns, data)``.
 """
@@ -14,36 +14,12 @@ import shutil
 import sqlite3
 import struct
 import tempfile
-import zlib
 from pathlib import Path
 
-MCAP_MAGIC = b"\x89MCAP0\r\n"
-
+from .mcap_blocks import MCAP_MAGIC, chunk_fields, chunk_records
 
 #: The chunk compressions a recorder writes (``--compression``; rosbag2's mcap names).
 COMPRESSIONS = ("zstd", "lz4")
-
-
-def uncompressed(compression: str, records, size: int) -> bytes:
-    """Return a chunk's records as they were before ``compression`` ("" for none).
-
-    zstd and lz4 go through rosbags' own decompressors (the library that reads the
-    bag); ValueError for another compression, data that does not decompress, or a
-    result whose length is not ``size`` [bytes], the chunk header's.
-    """
-    if not compression:
-        return records
-    from rosbags.rosbag2.storage_mcap import DECOMPRESSORS
-    if compression not in DECOMPRESSORS:
-        raise ValueError(f"a chunk compressed with {compression!r}, which rosbags does not "
-                         "read")
-    try:
-        raw = DECOMPRESSORS[compression](bytes(records), size)
-    except Exception as exc:      # each decompressor raises its own kind
-        raise ValueError(f"its {compression} data does not decompress ({exc})") from None
-    if len(raw) != size:
-        raise ValueError(f"{len(raw)} bytes decompressed, the chunk's header says {size}")
-    return raw
 
 
 class _Buf:
@@ -148,30 +124,23 @@ def scan_mcap(path, salvage: Salvage | None = None):
             return
         if op == 0x06:                                  # Chunk
             index += 1
-            b = _Buf(content)
-            start, end, size, crc = b.u64(), b.u64(), b.u64(), b.u32()
-            first = start if first is None else first
-            compression = b.string()
             try:
-                inner = b.take(b.u64())
-            except EOFError:
-                return
-            if compression:
-                try:
-                    inner = uncompressed(compression, inner, size)
-                except ValueError as exc:
-                    if salvage is None:
-                        raise ValueError(f"{path}: chunk {index}: {exc}") from None
-                    salvage.left_out.append(f"chunk {index}: {exc}")
-                    continue
-            if salvage is not None and not crc:
-                salvage.unchecked += 1
-            elif salvage is not None and zlib.crc32(inner) != crc:
+                fields = chunk_fields(content)
+            except ValueError:
+                return                  # a chunk cut inside its own fields: the scan ends
+            start, end, crc = fields[0], fields[1], fields[3]
+            first = start if first is None else first
+            try:
+                inner = chunk_records(fields, check_crc=salvage is not None)
+            except ValueError as exc:
+                if salvage is None:
+                    raise ValueError(f"{path}: chunk {index}: {exc}") from None
                 salvage.left_out.append(
                     f"chunk {index} (messages {(start - first) / 1e9:.3f} to "
-                    f"{(end - first) / 1e9:.3f} s after the first chunk's): its CRC does "
-                    "not match")
+                    f"{(end - first) / 1e9:.3f} s after the first chunk's): {exc}")
                 continue
+            if salvage is not None and not crc:
+                salvage.unchecked += 1
             for iop, icontent in _records(inner):
                 yield from handle(iop, icontent)
         else:
