@@ -62,7 +62,7 @@ class RobotParams:
                              self.wheel_signs)
 
     def has_paper_layout(self) -> bool:
-        """True when ``J_b`` is exactly the paper's (three wheels at 0, 2 pi/3, 4 pi/3)."""
+        """Return True when ``J_b`` is exactly the paper's (wheels at 0, 2 pi/3, 4 pi/3)."""
         return bool(np.array_equal(self.body_jacobian(), body_jacobian(self.r_o)))
 
     @property
