@@ -27,11 +27,6 @@ def steady_twist(samples, t0: float, t1: float, settle: float = 0.5) -> np.ndarr
     return np.mean(tw, axis=0) if tw else None
 
 
-#: Motion with no command in the rests above this share of a single push [-] makes a
-#: failed motion check unjudgeable: an outside force (or coasting) acts.
-UNBIDDEN_SHARE = 0.05
-
-
 def unbidden_twist(samples, phases: dict, name: str) -> np.ndarray:
     """Return the twist the base would have had in push ``name`` with no command.
 
