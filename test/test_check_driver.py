@@ -169,24 +169,26 @@ def _check(tmp_path, driver_args=(), fault=None, tool_args=()):
     return r
 
 
+def _assert_passes(r, names):
+    """PASS (exit 0); or, where a neighbour saturated the CPUs (the suite runs two
+    workers), the tool's honest exit 3 TOO BUSY TO JUDGE: then only load-sensitive rows
+    may fail, each named in the verdict, and every other row of ``names`` passes."""
+    assert r.returncode in (0, 3), r.stdout + r.stderr
+    if r.returncode == 0:
+        assert "result: PASS" in r.stdout, r.stdout
+    assert_rows_pass(r, names)
+
+
 def test_check_driver_passes_the_simulated_plant(tmp_path):
-    r = _check(tmp_path)
-    assert r.returncode == 0, r.stdout + r.stderr
-    assert "result: PASS" in r.stdout
-    for name in ("odometry rate", "stamps increase", "frame ids", "wiring", "dead-man",
-                 "combination [4.0, 4.0, 4.0] V"):
-        assert any(line.startswith(name) and " pass " in line
-                   for line in r.stdout.splitlines()), (name, r.stdout)
+    _assert_passes(_check(tmp_path), ("odometry rate", "stamps increase", "frame ids",
+                                      "wiring", "dead-man", "combination [4.0, 4.0, 4.0] V"))
 
 
 def test_check_driver_passes_the_mujoco_plant(tmp_path):
     """The contract holds on physics nobody here wrote: plant_node on MuJoCo in real
     time, its odometry wheel odometry from the joints, checked as a real driver is."""
-    r = _check(tmp_path, driver_args=["-p", "physics:=mujoco"])
-    assert r.returncode in (0, 3), r.stdout + r.stderr       # 3: too busy to judge
-    assert "wiring" in r.stdout and "FAIL" not in r.stdout.replace("result: ", ""), r.stdout
-    if r.returncode == 0:
-        assert "result: PASS" in r.stdout
+    _assert_passes(_check(tmp_path, driver_args=["-p", "physics:=mujoco"]),
+                   ("stamps increase", "frame ids", "wiring", "dead-man"))
 
 
 @pytest.mark.slow
@@ -216,9 +218,7 @@ def test_check_driver_checks_a_ros2_control_base_on_joint_states(tmp_path):
                           "wheel_3_joint]"],
                tool_args=["--params", str(PAPER_CONFIG), "--params", str(params)])
     assert "wheels 1 and 2 swapped" in _assert_failed(r, "wiring")
-    for name in ("odometry rate", "stamps increase", "wheel joints", "dead-man"):
-        assert any(line.startswith(name) and " pass " in line
-                   for line in r.stdout.splitlines()), (name, r.stdout)
+    assert_rows_pass(r, ("odometry rate", "stamps increase", "wheel joints", "dead-man"))
 
 
 def test_check_driver_says_when_nothing_answers(tmp_path):
@@ -240,6 +240,19 @@ def _assert_failed(r, name):
     else:
         assert r.returncode == 1, r.stdout + r.stderr
     return _failed_line(r.stdout, name)
+
+
+def assert_rows_pass(r, names):
+    """Each row of ``names`` passes; on a run judged too busy (exit 3) a load-sensitive row
+    (busy_machine.LOAD_SENSITIVE) may instead fail, named "not judged" in the verdict."""
+    verdict = r.stdout.strip().splitlines()[-1] if r.stdout.strip() else ""
+    busy = verdict.split("(")[1].split(" not judged")[0].split(", ") \
+        if r.returncode == 3 and verdict.startswith("result: TOO BUSY TO JUDGE (") else []
+    for name in names:
+        rows = [line for line in r.stdout.splitlines() if line.startswith(name)]
+        ok = any(" pass " in line for line in rows) or (
+            name.startswith(busy_machine.LOAD_SENSITIVE) and name in busy)
+        assert ok, (name, r.stdout)
 
 
 def _failed_line(stdout, name):
