@@ -150,6 +150,27 @@ def test_a_bad_layout_is_one_line_and_exit_2_on_the_command_line(tmp_path, args,
     assert says in r.stderr and not (tmp_path / "o").exists()
 
 
+@pytest.mark.dds
+def test_check_driver_names_a_swapped_pair_among_four(tmp_path):
+    """plant_node as an X-drive in real time whose motor channels 2 and 4 are swapped (the
+    plant's wheels 2 and 4 sit where the config puts 4 and 2): the pushes along the body
+    axes name the pair; the stream and dead-man rows pass on four wheels' messages."""
+    from ros_helpers import start_node
+    from test_check_driver import _assert_failed, assert_rows_pass
+    d = next_domain()
+    a = [0.7853981633974483, 5.497787143782138, 3.9269908169872414, 2.356194490192345]
+    drv = start_node("plant_node", d, tmp_path, PAPER_CONFIG,
+                     ros_args=["--params-file", str(XDRIVE), "-p", f"wheel_angles:={a}"])
+    try:
+        r = subprocess.run([str(BIN / "twomr"), "check-driver", "--params", str(PAPER_CONFIG),
+                            "--params", str(XDRIVE)], env=ros_env(d), capture_output=True,
+                           text=True, timeout=120)
+    finally:
+        drv.stop()
+    assert "wheels 2 and 4 swapped" in _assert_failed(r, "wiring"), r.stdout
+    assert_rows_pass(r, ("odometry rate", "stamps increase", "body vx moves", "dead-man"))
+
+
 def test_verbs_written_for_three_wheels_refuse_more_in_one_line(tmp_path):
     r = subprocess.run([str(BIN / "twomr"), "commission", "--simulate", "--params",
                         str(PAPER_CONFIG), "--params", str(XDRIVE), "--out", str(tmp_path / "b")],

@@ -7,10 +7,12 @@ import sys
 
 from twomr_control.parameters.config import load_scenario
 from twomr_control.contracts.interfaces import frame_ids
+from twomr_control.robot.kinematics import layout_jacobian
 
 from ..commissioning.busy_machine import judged_busy
 from ..commissioning.checks import failed, unjudged
 from ..commissioning.driver_check import format_table, options_from
+from ..commissioning.wiring import unequal_push
 from . import common
 from .security import check_secure, written_for
 
@@ -27,7 +29,9 @@ DESCRIPTION = (
     "odometry rate, stamps, jitter, frames (or wheel joints), finite values; small voltages "
     "on each wheel alone and in combinations must move the base as the configured layout "
     "predicts (a swapped, inverted or differently placed wheel is named, with the fix; on "
-    "joint_states: a command that moves another joint than its own); the base must stop "
+    "joint_states: a command that moves another joint than its own; on N != 3 wheels, "
+    "X-drives and + bases: one push along each body axis, a swapped or inverted wheel named "
+    "with the faults these pushes cannot tell from it); the base must stop "
     "when commands stop.  Stop any controller first.  Ctrl-C sends 0 V.  Exit 0 pass, 1 a "
     "check failed, 2 nothing answers, 3 a motion check failed while the machine or the "
     "driver was too busy to judge it (late sends, bursty or sparse odometry: run it again "
@@ -80,8 +84,13 @@ def run(args) -> int:
     from ..ros.check_driver import check_driver
     files = common.params_with_overrides(args)
     sc = load_scenario(files)
-    common.three_wheels_only(sc, "check-driver")
     c = sc.controller
+    J = layout_jacobian({k: c["nominal_" + k]
+                         for k in ("r_o", "wheel_angles", "wheel_distances", "wheel_signs")})
+    why = unequal_push(J) if len(J) != 3 else None
+    if why:
+        raise common.UsageError(f"the base of {common.params_label(files)} has "
+                                f"{len(J)} wheels and {why}")
     if args.volts > c["voltage_limit"]:
         raise common.UsageError(f"--volts {args.volts}: above controller_node.voltage_limit "
                                 f"({c['voltage_limit']:g} V) of {common.params_label(files)}")

@@ -45,11 +45,10 @@ def three_wheels_only(scenario, verb: str) -> None:
     """Refuse (UsageError) a base of N != 3 wheels for a verb that drives three only.
 
     ``sim``, ``bringup``, ``report``, ``rerun``, ``replay``, ``urdf``,
-    ``excite``, ``identify`` and ``montecarlo`` take any omni base (model.md
-    section 8); check-driver, tuning and commissioning are written for three
-    wheels (a single wheel of N > 3 cannot move the base without turning the
-    others against their friction, so check-driver's one-wheel pushes do not
-    carry over).
+    ``excite``, ``identify``, ``montecarlo`` and ``check-driver`` take any
+    omni base (model.md section 8); tuning and commissioning are written for
+    three wheels (their rules of thumb and their driver runs are the
+    three-wheel check-driver's).
     """
     n = {len(scenario.plant["wheel_angles"]), len(scenario.controller["nominal_wheel_angles"])}
     if n != {3}:

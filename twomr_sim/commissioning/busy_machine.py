@@ -33,13 +33,13 @@ BUSY_STAMP_PERIODS = 20.0
 BUSY_CPU = 0.9
 #: Phases the timing and motion checks are judged on.
 JUDGED_PHASES = ("stream", "wheel 1", "wheel 2", "wheel 3", "combination a", "combination b",
-                 "dead-man push")
+                 "body vx", "body vy", "body w", "dead-man push")
 
 
 #: Checks that a starved test or driver can fail on a good base (timing and motion);
 #: the others (stamp order, frames, joints, finite values) fail only on a real fault.
 LOAD_SENSITIVE = ("odometry rate", "stamp jitter", "wheel ", "wiring", "layout fit",
-                  "combination ", "dead-man")
+                  "combination ", "body ", "dead-man")
 
 
 def judged_busy(checks, busy: str | None) -> bool:

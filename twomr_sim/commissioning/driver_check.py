@@ -38,6 +38,7 @@ from twomr_control.robot.kinematics import layout_jacobian
 from .checks import Check, format_table
 from .dead_man import dead_man_check
 from .motion import outside_force, pushed_twists, steady_twist, unbidden_motion
+from .wiring import AXES, ODOM_AXES, body_pushes, diagnose_wiring_wheels
 
 #: A full turn [rad].
 TWO_PI = 2.0 * math.pi
@@ -142,17 +143,6 @@ def fit_layout(R: np.ndarray, r_scale: float | None = None) -> dict:
         dists.append(float(c / math.hypot(a, b)))
         signs.append(s)
     return {"wheel_angles": angles, "wheel_distances": dists, "wheel_signs": signs}
-
-
-#: Axis faults of the odometry a driver can have: (name, matrix A with z_published = A nu).
-ODOM_AXES = (
-    ("", np.eye(3)),
-    ("odometry vx has the wrong sign", np.diag([-1.0, 1.0, 1.0])),
-    ("odometry vy has the wrong sign", np.diag([1.0, -1.0, 1.0])),
-    ("odometry w has the wrong sign", np.diag([1.0, 1.0, -1.0])),
-    ("odometry vx and vy are swapped", np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0],
-                                                 [0.0, 0.0, 1.0]])),
-)
 
 
 def _signed_permutation(M: np.ndarray, tolerance: float):
@@ -287,15 +277,33 @@ def superposition_check(R: np.ndarray, u, measured, tolerance: float = 0.25) -> 
                  f"{100 * tolerance:.0f} %)")
 
 
-def push_voltages(volts: float) -> dict:
+def push_voltages(volts: float, J: np.ndarray | None = None) -> dict:
     """Return the test's pushes in the order they run: ``{name: wheel voltages [V]}``.
 
-    Each wheel alone, then ``[V, V, V]`` and ``[V, -V, 0]`` (superposition);
-    the sequence (:mod:`twomr_sim.ros.check_driver`) rests at 0 V after each.
+    Three wheels (``J`` None or 3 x 3): each wheel alone, then ``[V, V, V]``
+    and ``[V, -V, 0]`` (superposition).  N != 3 wheels (``J`` the configured
+    ``J_b``): one push along each body axis (:func:`~.wiring.body_pushes`).
+    The sequence (:mod:`twomr_sim.ros.check_driver`) rests at 0 V after each.
     """
     v = float(volts)
+    if J is not None and len(J) != 3:
+        return body_pushes(v, J)
     return {"wheel 1": (v, 0.0, 0.0), "wheel 2": (0.0, v, 0.0), "wheel 3": (0.0, 0.0, v),
             "combination a": (v, v, v), "combination b": (v, -v, 0.0)}
+
+
+def single_pushes(n_wheels: int) -> tuple:
+    """Return the names of the pushes whose twists make the response (one column each)."""
+    return ("wheel 1", "wheel 2", "wheel 3") if n_wheels == 3 else AXES
+
+
+def dead_man_push(volts: float, J: np.ndarray) -> tuple:
+    """Return the voltages [V] of the push the dead-man phase cuts off.
+
+    ``[V, V, V]`` on three wheels; on N, the push along the yaw axis (every
+    wheel at ``V`` on a base whose wheels all drive counter-clockwise).
+    """
+    return (float(volts),) * 3 if len(J) == 3 else body_pushes(volts, J)[AXES[2]]
 
 
 @dataclass
@@ -346,6 +354,18 @@ def options_from(controller: dict, odom_topic: str, voltage_topic: str, volts: f
                    best_effort=controller["odom_qos"] == "best_effort")
 
 
+def _wiring_detail(d: dict, unbidden: float, floor: float) -> str:
+    """Return the wiring row's words for a diagnosis ``d`` (three wheels or N)."""
+    detail = "the base moves as the configured layout predicts" if d["ok"] else \
+        "; ".join(d["faults"]) + ". Likely fix: " + "; ".join(d["fixes"]) + (
+            " (the test cannot tell it from: " + " / ".join(d["alternatives"]) + ")"
+            if d["alternatives"] else "")
+    if unbidden > floor:
+        detail += (f"; each push judged against the motion with no command around it "
+                   f"(|twist| up to {unbidden:.2e} at 0 V)")
+    return detail
+
+
 def analyse(samples, phases, opts: Options, t_last_command: float, applied=()) -> list:
     """Judge the samples recorded over the test's ``phases``: the table's checks.
 
@@ -361,39 +381,40 @@ def analyse(samples, phases, opts: Options, t_last_command: float, applied=()) -
                            stamps_of=samples)
     rest = np.array([s["twist"] for s in during("stream")] or [[0.0, 0.0, 0.0]])
     floor = 10.0 * float(np.linalg.norm(rest.std(axis=0))) / np.sqrt(max(len(rest), 1)) + 1e-7
-    pushes = push_voltages(opts.volts)
+    J = layout_jacobian(opts.layout)
+    pushes = push_voltages(opts.volts, J)
+    singles = single_pushes(len(J))
     pushed = pushed_twists(samples, phases, pushes)
     unbidden = unbidden_motion([during(name) for name in phases if name.endswith(" rest")])
-    forced, why = outside_force(unbidden, floor, [pushed[f"wheel {i + 1}"] for i in range(3)])
+    forced, why = outside_force(unbidden, floor, [pushed[name] for name in singles])
 
     def judged(c: Check) -> Check:
         """Return ``c``, or not judged when it failed while the base moved unbidden."""
         return Check(c.name, None, f"not judged: {c.detail}; {why}") \
             if forced and c.ok is not None and not c.ok else c
 
-    resp, moved = [], True
-    for i in range(3):
-        tw = pushed[f"wheel {i + 1}"]
+    resp, moved = [], []
+    how = "alone" if len(J) == 3 else "as the layout asks"
+    for name in singles:
+        tw = pushed[name]
         ok = tw is not None and float(np.linalg.norm(tw)) > floor
-        moved &= ok
+        moved.append(ok)
         resp.append(tw if tw is not None else np.zeros(3))
-        checks.append(judged(Check(f"wheel {i + 1} moves", ok, (
-            f"{opts.volts:g} V alone: twist [{tw[0]:.2e}, {tw[1]:.2e}, {tw[2]:.2e}]" if ok else
-            f"no measurable motion at {opts.volts:g} V (|twist| below {floor:.1e}): raise "
-            "--volts, or check that the driver applies the voltages"))))
-    if moved:
+        checks.append(judged(Check(f"{name} moves", ok, (
+            f"{opts.volts:g} V {how}: twist [{tw[0]:.2e}, {tw[1]:.2e}, {tw[2]:.2e}]" if ok
+            else f"no measurable motion at {opts.volts:g} V (|twist| below {floor:.1e}): "
+            "raise --volts, or check that the driver applies the voltages"))))
+    if len(J) != 3 and any(moved):
+        # N wheels: a push that does not move the base is itself a symptom (its forces
+        # cancel), so the wiring is judged once any push moved
+        U = np.column_stack([pushes[name] for name in singles])
+        d = diagnose_wiring_wheels(np.column_stack(resp), J, U, opts.layout["r_o"])
+        checks.append(judged(Check("wiring", d["ok"], _wiring_detail(d, unbidden, floor))))
+    elif len(J) == 3 and all(moved):
         R = response_matrix(resp, opts.volts)
         L = opts.layout
-        J = layout_jacobian(L)
         d = diagnose_wiring(R, J)
-        detail = "the base moves as the configured layout predicts" if d["ok"] else \
-            "; ".join(d["faults"]) + ". Likely fix: " + "; ".join(d["fixes"]) + (
-                " (the test cannot tell it from: " + " / ".join(d["alternatives"]) + ")"
-                if d["alternatives"] else "")
-        if unbidden > floor:
-            detail += (f"; each push judged against the motion with no command around it "
-                       f"(|twist| up to {unbidden:.2e} at 0 V)")
-        checks.append(judged(Check("wiring", d["ok"], detail)))
+        checks.append(judged(Check("wiring", d["ok"], _wiring_detail(d, unbidden, floor))))
         dist = [x if x > 0 else L["r_o"] for x in L["wheel_distances"]]
         checks.append(judged(layout_check(d["layout"], L["wheel_angles"], dist,
                                           L["wheel_signs"])))
@@ -403,8 +424,8 @@ def analyse(samples, phases, opts: Options, t_last_command: float, applied=()) -
                           Check(f"combination {list(u)} V", False, "no odometry"))
     else:
         checks.append(Check("wiring", None if forced else False,
-                            "not judged: a wheel did not move" + (f"; {why}" if forced
-                                                                  else "")))
+                            f"not judged: {'a wheel' if len(J) == 3 else 'no push'} did not "
+                            "move" + (f"; {why}" if forced else "")))
     t0, t1 = phases["dead-man push"]
     moving = steady_twist(samples, t0, t1)
     checks.append(dead_man_check(samples, t_last_command,
@@ -413,8 +434,8 @@ def analyse(samples, phases, opts: Options, t_last_command: float, applied=()) -
     return checks
 
 
-__all__ = ["Check", "JOINT_STATES", "NothingAnswers", "ODOM_AXES", "Options", "TWO_PI",
+__all__ = ["Check", "JOINT_STATES", "NothingAnswers", "Options", "TWO_PI",
            "analyse", "dead_man_check", "diagnose_wiring", "fit_layout", "format_table",
-           "joint_key", "layout_check", "options_from", "push_voltages", "response_matrix",
-           "stamp_check",
+           "dead_man_push", "joint_key", "layout_check", "options_from", "push_voltages",
+           "response_matrix", "single_pushes", "stamp_check",
            "stream_checks", "superposition_check"]

@@ -38,20 +38,23 @@ class _Runner:
         self.node, self.executor, self.opts, self.should_stop = node, executor, opts, should_stop
         self.samples = []
         qos = qos_profile_sensor_data if opts.best_effort else QoSProfile(depth=50)
+        from twomr_control.robot.kinematics import layout_jacobian
+        from twomr_control.ros.voltage_messages import voltage_type
+        #: the configured J_b: N wheels, their pushes
+        self.J = layout_jacobian(opts.layout)
+        self.zero_volts = (0.0,) * len(self.J)
         if opts.measurement == driver_check.JOINT_STATES:
             from sensor_msgs.msg import JointState
-            from twomr_control.robot.kinematics import layout_jacobian
             from twomr_control.robot.wheel_odometry import WheelOdometry
-            self.odometry = WheelOdometry(layout_jacobian(opts.layout), opts.wheel_radius)
+            self.odometry = WheelOdometry(self.J, opts.wheel_radius)
             node.create_subscription(JointState, opts.odom_topic, self._on_joints, qos)
         else:
             node.create_subscription(Odometry, opts.odom_topic, self._on_odom, qos)
-        from geometry_msgs.msg import Vector3Stamped
         # what the driver says it applied, where it says so (plant_node does): the dead-man
         # is then judged by it, not by a motion an outside force could make
         self.applied = []
         base = opts.odom_topic.rsplit("/", 1)[0] + "/" if "/" in opts.odom_topic else ""
-        node.create_subscription(Vector3Stamped, f"{base}applied_voltages",
+        node.create_subscription(voltage_type(len(self.J)), f"{base}applied_voltages",
                                  self._on_applied, QoSProfile(depth=50))
         self.msg_type = Float64MultiArray
         self.pub = None
@@ -59,7 +62,8 @@ class _Runner:
         self.sends = []         #: monotonic times of the voltage messages sent [s]
 
     def _on_applied(self, m) -> None:
-        self.applied.append({"rx": time.monotonic(), "u": (m.vector.x, m.vector.y, m.vector.z)})
+        from twomr_control.ros.voltage_messages import volts_of
+        self.applied.append({"rx": time.monotonic(), "u": volts_of(m)})
 
     def _on_odom(self, m) -> None:
         tw, p = m.twist.twist, m.pose.pose
@@ -129,7 +133,7 @@ class _Runner:
 
     def send(self, u) -> None:
         m = self.msg_type()
-        m.data = [float(u[0]), float(u[1]), float(u[2])]
+        m.data = [float(x) for x in u]
         self.pub.publish(m)
         self.sends.append(time.monotonic())
 
@@ -151,7 +155,7 @@ class _Runner:
     def zero(self) -> None:
         if self.pub is not None:
             for _ in range(3):
-                self.send((0.0, 0.0, 0.0))
+                self.send(self.zero_volts)
                 self.executor.spin_once(timeout_sec=0.01)
 
 
@@ -204,12 +208,12 @@ def _sequence(r: _Runner, opts: Options, should_stop) -> tuple:
 
 
 def _one_run(r: _Runner, opts: Options, should_stop) -> tuple:
-    V = opts.volts
-    r.phase("stream", (0.0, 0.0, 0.0), opts.stream)
-    for name, u in driver_check.push_voltages(V).items():
+    V, zero = opts.volts, r.zero_volts
+    r.phase("stream", zero, opts.stream)
+    for name, u in driver_check.push_voltages(V, r.J).items():
         r.phase(name, u, opts.pulse)
-        r.phase(name + " rest", (0.0, 0.0, 0.0), opts.rest)
-    r.phase("dead-man push", (V, V, V), opts.pulse)
+        r.phase(name + " rest", zero, opts.rest)
+    r.phase("dead-man push", driver_check.dead_man_push(V, r.J), opts.pulse)
     t_last = time.monotonic()
     r.phase("dead-man silence", None, max(1.5, 3 * opts.dead_man_limit))
     if should_stop():
