@@ -38,7 +38,7 @@ def worker_domains() -> tuple:
     return default, usable[worker::workers]
 
 
-_default, _pool = worker_domains()
+_pool = worker_domains()[1]
 # spread by pid so that separate pytest sessions on one machine rarely meet
 _domains = itertools.count((os.getpid() * 7) % len(_pool))
 

@@ -85,8 +85,7 @@ def run(args) -> int:
     files = common.params_with_overrides(args)
     sc = load_scenario(files)
     c = sc.controller
-    J = layout_jacobian({k: c["nominal_" + k]
-                         for k in ("r_o", "wheel_angles", "wheel_distances", "wheel_signs")})
+    J = layout_jacobian(c, "nominal_")
     why = unequal_push(J) if len(J) != 3 else None
     if why:
         raise common.UsageError(f"the base of {common.params_label(files)} has "

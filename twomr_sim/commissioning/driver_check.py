@@ -38,7 +38,7 @@ from twomr_control.robot.kinematics import layout_jacobian
 from .checks import Check, format_table
 from .dead_man import dead_man_check
 from .motion import outside_force, pushed_twists, steady_twist, unbidden_motion
-from .wiring import AXES, ODOM_AXES, body_pushes, diagnose_wiring_wheels
+from .wiring import AXES, ODOM_AXES, body_pushes, diagnose_wiring_wheels, odometry_fix
 
 #: A full turn [rad].
 TWO_PI = 2.0 * math.pi
@@ -169,8 +169,7 @@ def _explain(name, perm, signs, layout) -> tuple:
     faults, fixes = [], []
     if name:
         faults.append(name)
-        fixes.append("fix the driver's odometry (" + name.split(" has")[0].split(" are")[0]
-                     + ")")
+        fixes.append(odometry_fix(name))
     if any(perm[i] != i for i in range(3)):
         for cyc in _cycles(perm):
             if len(cyc) == 2:

@@ -38,8 +38,8 @@ import itertools
 
 import numpy as np
 
-__all__ = ["AXES", "ODOM_AXES", "body_pushes", "diagnose_wiring_wheels", "predicted_twists",
-           "unequal_push"]
+__all__ = ["AXES", "ODOM_AXES", "body_pushes", "diagnose_wiring_wheels", "odometry_fix",
+           "predicted_twists", "unequal_push"]
 
 #: Axis faults of the odometry a driver can have: (name, matrix A with z_published = A nu).
 #: Both diagnoses (three wheels: :func:`~.driver_check.diagnose_wiring`) try each.
@@ -51,6 +51,12 @@ ODOM_AXES = (
     ("odometry vx and vy are swapped", np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0],
                                                  [0.0, 0.0, 1.0]])),
 )
+
+
+def odometry_fix(name: str) -> str:
+    """Return the fix of the odometry axis fault ``name`` (one of :data:`ODOM_AXES`)."""
+    return "fix the driver's odometry (" + name.split(" has")[0].split(" are")[0] + ")"
+
 
 #: The pushes' names, one per body axis, in the order they run.
 AXES = ("body vx", "body vy", "body w")
@@ -173,8 +179,7 @@ def diagnose_wiring_wheels(R: np.ndarray, J_cfg: np.ndarray, U: np.ndarray, r_o:
             P = predicted_twists(J, S, U, A)
             if axis_name:
                 faults = faults + [axis_name]
-                fixes = fixes + ["fix the driver's odometry ("
-                                 + axis_name.split(" has")[0].split(" are")[0] + ")"]
+                fixes = fixes + [odometry_fix(axis_name)]
             found.append((len(faults), _misfit(R, P, W), faults, fixes, P))
     best_misfit = min(f[1] for f in found)
     # of the explanations that fit about as well as the best one, the fewest faults

@@ -39,7 +39,8 @@ class _Runner:
         self.samples = []
         qos = qos_profile_sensor_data if opts.best_effort else QoSProfile(depth=50)
         from twomr_control.robot.kinematics import layout_jacobian
-        from twomr_control.ros.voltage_messages import voltage_type
+        from twomr_control.ros.voltage_messages import voltage_type, volts_of
+        self._volts_of = volts_of       # bound once: applied_voltages comes every period
         #: the configured J_b: N wheels, their pushes
         self.J = layout_jacobian(opts.layout)
         self.zero_volts = (0.0,) * len(self.J)
@@ -62,8 +63,7 @@ class _Runner:
         self.sends = []         #: monotonic times of the voltage messages sent [s]
 
     def _on_applied(self, m) -> None:
-        from twomr_control.ros.voltage_messages import volts_of
-        self.applied.append({"rx": time.monotonic(), "u": volts_of(m)})
+        self.applied.append({"rx": time.monotonic(), "u": self._volts_of(m)})
 
     def _on_odom(self, m) -> None:
         tw, p = m.twist.twist, m.pose.pose
